@@ -1,0 +1,104 @@
+"""Pinhole camera of the shared sequence format (OpenCV convention).
+
+A world point ``X`` maps to camera coordinates ``x_c = R @ X + t`` and to pixels
+``u = K @ x_c / x_c[2]``, with optional OpenCV lens distortion ``(k1, k2, p1, p2, k3)``
+applied to the normalised coordinates before ``K``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import torch
+from torch import Tensor
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A calibrated pinhole camera.
+
+    Attributes:
+        K: intrinsics ``(3, 3)``.
+        R: world-to-camera rotation ``(3, 3)``.
+        t: world-to-camera translation ``(3,)``.
+        dist: OpenCV distortion ``(5,)`` (``k1 k2 p1 p2 k3``).
+        image_size: ``(width, height)`` in pixels.
+    """
+
+    K: Tensor
+    R: Tensor
+    t: Tensor
+    dist: Tensor
+    image_size: tuple[int, int]
+
+    @classmethod
+    def from_arrays(
+        cls,
+        K,
+        R,
+        t,
+        dist=None,
+        image_size: tuple[int, int] = (320, 240),
+        dtype: torch.dtype = torch.float32,
+        device: torch.device | str | None = None,
+    ) -> Camera:
+        """Build from nested lists or arrays (as read from ``sequence.json``)."""
+
+        def as_t(x, shape):
+            return torch.as_tensor(x, dtype=dtype, device=device).reshape(shape)
+
+        d = torch.zeros(5, dtype=dtype, device=device) if dist is None else as_t(dist, (5,))
+        return cls(as_t(K, (3, 3)), as_t(R, (3, 3)), as_t(t, (3,)), d, tuple(image_size))
+
+    def to(self, device=None, dtype=None) -> Camera:
+        """Move every tensor to ``device`` and ``dtype``."""
+        f = lambda x: x.to(device=device, dtype=dtype)  # noqa: E731
+        return replace(self, K=f(self.K), R=f(self.R), t=f(self.t), dist=f(self.dist))
+
+    def scaled(self, factor: float) -> Camera:
+        """The same camera for an image resized by ``factor`` (e.g. 0.5 for half resolution).
+
+        Pixel centres follow OpenCV's resize convention: ``u' = (u + 0.5) * f - 0.5``.
+        """
+        S = torch.diag(torch.tensor([factor, factor, 1.0], dtype=self.K.dtype, device=self.K.device))
+        K = S @ self.K
+        K = K.clone()
+        K[0, 2] += 0.5 * factor - 0.5
+        K[1, 2] += 0.5 * factor - 0.5
+        w, h = self.image_size
+        return replace(self, K=K, image_size=(round(w * factor), round(h * factor)))
+
+    @property
+    def center(self) -> Tensor:
+        """Optical centre in world coordinates ``(3,)``."""
+        return -self.R.T @ self.t
+
+    def world_to_camera(self, X: Tensor) -> Tensor:
+        """World points ``(..., 3)`` to camera coordinates ``(..., 3)``."""
+        return X @ self.R.T + self.t
+
+    def project(self, X: Tensor) -> Tensor:
+        """World points ``(..., 3)`` to pixel coordinates ``(..., 2)``.
+
+        Points behind the camera are clamped to a small positive depth so that the
+        result stays finite (they land far outside the image).
+        """
+        xc = self.world_to_camera(X)
+        z = xc[..., 2:3].clamp_min(1e-6)
+        xn = xc[..., :2] / z
+        if bool(torch.any(self.dist != 0)):
+            xn = self._distort(xn)
+        return xn @ self.K[:2, :2].T + self.K[:2, 2]
+
+    def _distort(self, xn: Tensor) -> Tensor:
+        k1, k2, p1, p2, k3 = self.dist.unbind()
+        x, y = xn[..., 0], xn[..., 1]
+        r2 = x * x + y * y
+        radial = 1 + k1 * r2 + k2 * r2 * r2 + k3 * r2 * r2 * r2
+        xd = x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x)
+        yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
+        return torch.stack([xd, yd], dim=-1)
+
+    def depth(self, X: Tensor) -> Tensor:
+        """Depth along the optical axis of world points ``(..., 3)`` -> ``(...)``."""
+        return self.world_to_camera(X)[..., 2]
