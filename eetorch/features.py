@@ -1,0 +1,121 @@
+"""Per-frame image features of the likelihood (Sec. 4), computed once and shared by all particles.
+
+* colour: the HSV saturation ``S`` (kornia's ``rgb_to_hsv``, ``S = (max - min) / max``);
+* texture: the Sobel gradient ``(gx, gy)`` of the grey image (ITU-R 601 weights, as OpenCV),
+  its length ``beta`` and orientation ``psi = atan2(gy, gx)``;
+* background subtraction: a 0/1 foreground mask at a reduced resolution.
+
+Pixel convention (shared with :mod:`eetorch.camera` and OpenCV): the centre of pixel ``(row i,
+column j)`` is at the point ``(x, y) = (j, i)``; ``x`` runs along the width, ``y`` down the rows.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+__all__ = ["FrameFeatures", "compute_features", "STACK_CHANNELS", "foreground_scale"]
+
+#: Channel order of :attr:`FrameFeatures.stack`.
+STACK_CHANNELS = ("saturation", "gx", "gy", "beta")
+
+
+class FrameFeatures(NamedTuple):
+    """Features of one frame.
+
+    Attributes:
+        saturation: ``(H, W)`` HSV saturation in ``[0, 1]``.
+        gx: ``(H, W)`` grey-level derivative along ``x`` (columns), in grey units per pixel.
+        gy: ``(H, W)`` derivative along ``y`` (rows).
+        beta: ``(H, W)`` gradient length ``sqrt(gx^2 + gy^2)``.
+        psi: ``(H, W)`` gradient orientation ``atan2(gy, gx)`` in ``(-pi, pi]``.
+        stack: ``(C, H, W)`` the maps of :data:`STACK_CHANNELS` stacked for one ``grid_sample``.
+        foreground: ``(h, w)`` 0/1 foreground mask at the reduced resolution, or ``None`` when
+            no background image was given (the background term is then zero).
+    """
+
+    saturation: Tensor
+    gx: Tensor
+    gy: Tensor
+    beta: Tensor
+    psi: Tensor
+    stack: Tensor
+    foreground: Tensor | None
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        """``(width, height)`` of the full-resolution maps."""
+        return self.saturation.shape[-1], self.saturation.shape[-2]
+
+
+def foreground_scale(features: FrameFeatures) -> tuple[float, float]:
+    """Exact ``(x, y)`` scale factors between the foreground mask and the full-resolution maps.
+
+    They are ``w / W`` and ``h / H`` (the requested ``bg_scale`` up to rounding of the size).
+    A full-resolution point ``u`` maps to ``u' = (u + 0.5) * s - 0.5`` in the mask (pixel-centre
+    convention of OpenCV's ``resize`` and :meth:`eetorch.camera.Camera.scaled`).
+    """
+    if features.foreground is None:
+        raise ValueError("features carry no foreground mask")
+    h, w = features.foreground.shape
+    H, W = features.saturation.shape
+    return w / W, h / H
+
+
+def compute_features(
+    image: Tensor,
+    background: Tensor | None = None,
+    bg_threshold: float = 0.1,
+    bg_scale: float = 0.25,
+) -> FrameFeatures:
+    """Compute the features of one RGB frame.
+
+    Args:
+        image: ``(3, H, W)`` float RGB in ``[0, 1]``.
+        background: ``(3, H, W)`` image of the empty scene, or ``None``.
+        bg_threshold: a mask pixel is foreground where ``max_c |image - background|``, averaged
+            down to the reduced resolution, exceeds this value.
+        bg_scale: resolution factor of the mask (``h = round(H * bg_scale)``, same for ``w``).
+
+    Returns:
+        The :class:`FrameFeatures`, on the device and in the dtype of ``image``.
+
+    Example:
+        >>> f = compute_features(torch.rand(3, 48, 64), torch.rand(3, 48, 64))
+        >>> f.stack.shape, f.foreground.shape
+        (torch.Size([4, 48, 64]), torch.Size([12, 16]))
+    """
+    import kornia  # heavy import kept local
+
+    if image.ndim != 3 or image.shape[0] != 3:
+        raise ValueError(f"image must be (3, H, W), got {tuple(image.shape)}")
+    if not image.is_floating_point():
+        raise TypeError(f"image must be a float tensor in [0, 1], got {image.dtype}")
+    if background is not None and background.shape != image.shape:
+        raise ValueError(
+            f"background must have the image's shape {tuple(image.shape)}, "
+            f"got {tuple(background.shape)}"
+        )
+    if not 0 < bg_scale <= 1:
+        raise ValueError(f"bg_scale must be in (0, 1], got {bg_scale}")
+    img = image.unsqueeze(0)
+    sat = kornia.color.rgb_to_hsv(img)[0, 1]
+    grey = kornia.color.rgb_to_grayscale(img)  # (1, 1, H, W)
+    grad = kornia.filters.spatial_gradient(grey, mode="sobel", order=1, normalized=True)
+    gx, gy = grad[0, 0, 0], grad[0, 0, 1]
+    beta = torch.sqrt(gx * gx + gy * gy)
+    psi = torch.atan2(gy, gx)
+    stack = torch.stack([sat, gx, gy, beta], dim=0)
+
+    fg = None
+    if background is not None:
+        H, W = image.shape[-2:]
+        size = (max(1, round(H * bg_scale)), max(1, round(W * bg_scale)))
+        diff = (image - background.to(image)).abs().amax(0)[None, None]
+        if size != (H, W):
+            diff = F.interpolate(diff, size=size, mode="area")
+        fg = (diff[0, 0] > bg_threshold).to(image.dtype)
+    return FrameFeatures(sat, gx, gy, beta, psi, stack, fg)

@@ -1,0 +1,362 @@
+"""Tests of BVH parsing, forward kinematics, standard joints and resampling (eetorch.data.bvh)."""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from eetorch.data import (
+    BVH_TO_WORLD,
+    CMU_SCALE,
+    STANDARD_JOINTS,
+    BVHFormatError,
+    bvh_forward_kinematics,
+    bvh_global_positions,
+    bvh_standard_joints,
+    parse_bvh,
+    resample,
+)
+
+BVH_DIR = Path("/work/shared/data/bvh")
+CLIPS = ["cmu_131_01", "cmu_131_02", "cmu_131_03"]
+
+TOY = """HIERARCHY
+ROOT root
+{
+  OFFSET 1.0 2.0 3.0
+  CHANNELS 6 Zrotation Xposition Yrotation Yposition Zposition Xrotation
+  JOINT a
+  {
+    OFFSET 0.0 2.0 0.0
+    CHANNELS 3 Xrotation Yrotation Zrotation
+    JOINT b
+    {
+      OFFSET 1.0 0.0 0.5
+      CHANNELS 2 Yrotation Zrotation
+      End Site
+      {
+        OFFSET 0.0 0.0 1.0
+      }
+    }
+  }
+  JOINT c
+  {
+    OFFSET -1.0 0.0 0.0
+    CHANNELS 6 Xposition Yposition Zposition Yrotation Xrotation Zrotation
+    End Site
+    {
+      OFFSET 0.3 0.2 0.1
+    }
+  }
+}
+MOTION
+Frames: 4
+Frame Time: 0.04
+"""
+TOY_CHANNELS = 6 + 3 + 2 + 6
+
+
+def _toy(tmp_path: Path, rows: np.ndarray | None = None) -> Path:
+    if rows is None:
+        rows = np.random.default_rng(0).uniform(-90, 90, size=(4, TOY_CHANNELS))
+    text = TOY + "\n".join(" ".join(f"{v:.6f}" for v in r) for r in rows) + "\n"
+    p = tmp_path / "toy.bvh"
+    p.write_text(text)
+    return p
+
+
+def _reference_fk(bvh, frame: int, scale: float) -> np.ndarray:
+    """Plain per-joint loop with 4x4 homogeneous matrices and scipy intrinsic Euler angles."""
+    G = []
+    for j, name in enumerate(bvh.names):
+        row = bvh.motion[frame, bvh.channel_start[j] : bvh.channel_start[j] + len(bvh.channels[j])]
+        trans = bvh.offsets[j].copy()
+        axes, angles = "", []
+        for ch, v in zip(bvh.channels[j], row):
+            if ch.endswith("position"):
+                trans["XYZ".index(ch[0])] += v
+            else:
+                axes += ch[0]
+                angles.append(v)
+        M = np.eye(4)
+        if axes:
+            M[:3, :3] = Rotation.from_euler(axes, angles, degrees=True).as_matrix()
+        M[:3, 3] = scale * trans
+        p = bvh.parents[j]
+        G.append(M if p < 0 else G[p] @ M)
+    return np.array([g[:3, 3] for g in G])
+
+
+def _to_world(x: np.ndarray) -> np.ndarray:
+    return np.stack([x[..., 0], -x[..., 2], x[..., 1]], axis=-1)
+
+
+@pytest.fixture(scope="module")
+def clips():
+    return {c: parse_bvh(BVH_DIR / f"{c}.bvh") for c in CLIPS}
+
+
+# ---------------------------------------------------------------------------------------
+# Parsing
+# ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("clip", CLIPS)
+def test_parse_counts_match_file(clips, clip):
+    text = (BVH_DIR / f"{clip}.bvh").read_text()
+    b = clips[clip]
+    frames = int(re.search(r"Frames:\s*(\d+)", text).group(1))
+    n_joints = len(re.findall(r"^\s*(?:ROOT|JOINT)\s", text, re.MULTILINE))
+    n_end = len(re.findall(r"^\s*End Site", text, re.MULTILINE))
+    n_chan = sum(int(n) for n in re.findall(r"CHANNELS\s+(\d+)", text))
+    assert b.num_frames == frames
+    assert b.num_joints == n_joints + n_end and int(b.is_end_site.sum()) == n_end
+    assert b.motion.shape == (frames, n_chan)
+    assert b.frame_time == pytest.approx(1 / 120, rel=1e-3)
+    lines = text.splitlines()
+    first = lines[[k for k, ln in enumerate(lines) if ln.startswith("Frame Time")][0] + 1]
+    np.testing.assert_array_equal(b.motion[0], np.array(first.split(), dtype=float))
+    assert b.channels[0] == (
+        "Xposition", "Yposition", "Zposition", "Zrotation", "Yrotation", "Xrotation",
+    )  # fmt: skip
+    assert b.channels[b.index("LeftElbow")] == ("Zrotation", "Xrotation", "Yrotation")
+    assert b.names[b.parents[b.index("Head_End")]] == "Head"
+    assert all(b.parents[j] < j for j in range(b.num_joints))
+
+
+def test_toy_structure(tmp_path):
+    b = parse_bvh(_toy(tmp_path))
+    assert b.names == ["root", "a", "b", "b_End", "c", "c_End"]
+    np.testing.assert_array_equal(b.parents, [-1, 0, 1, 2, 0, 4])
+    np.testing.assert_array_equal(b.channel_start, [0, 6, 9, 11, 11, 17])
+    assert b.channels[3] == () and b.is_end_site.tolist() == [0, 0, 0, 1, 0, 1]
+    np.testing.assert_array_equal(b.offsets[5], [0.3, 0.2, 0.1])
+    assert b.fps == pytest.approx(25.0)
+
+
+# ---------------------------------------------------------------------------------------
+# Forward kinematics
+# ---------------------------------------------------------------------------------------
+
+
+def test_fk_arbitrary_channel_orders_match_loop(tmp_path):
+    b = parse_bvh(_toy(tmp_path))
+    R, X = bvh_forward_kinematics(b, scale=0.5)
+    for f in range(b.num_frames):
+        np.testing.assert_allclose(X[f], _reference_fk(b, f, 0.5), atol=1e-12)
+    np.testing.assert_allclose(R @ np.swapaxes(R, -1, -2), np.broadcast_to(np.eye(3), R.shape), atol=1e-12)
+
+
+@pytest.mark.parametrize("clip", CLIPS)
+def test_fk_cmu_matches_loop(clips, clip):
+    b = clips[clip]
+    X = bvh_global_positions(b)
+    for f in (0, b.num_frames // 2, b.num_frames - 1):
+        np.testing.assert_allclose(X[f], _to_world(_reference_fk(b, f, CMU_SCALE)), atol=1e-10)
+
+
+def test_world_mapping_is_proper_rotation():
+    np.testing.assert_allclose(BVH_TO_WORLD @ BVH_TO_WORLD.T, np.eye(3))
+    assert np.linalg.det(BVH_TO_WORLD) == pytest.approx(1.0)
+    np.testing.assert_array_equal(BVH_TO_WORLD @ [0.0, 1.0, 0.0], [0.0, 0.0, 1.0])  # y up -> z up
+
+
+@pytest.mark.parametrize("clip", CLIPS)
+def test_bone_lengths_constant(clips, clip):
+    b = clips[clip]
+    X = bvh_global_positions(b)
+    for j in range(1, b.num_joints):
+        if any(c.endswith("position") for c in b.channels[j]):
+            continue
+        d = np.linalg.norm(X[:, j] - X[:, b.parents[j]], axis=-1)
+        np.testing.assert_allclose(d, CMU_SCALE * np.linalg.norm(b.offsets[j]), atol=1e-9)
+
+
+@pytest.mark.parametrize("clip", CLIPS)
+def test_subject_upright_and_plausible_height(clips, clip):
+    b = clips[clip]
+    S = bvh_standard_joints(b)
+    X = bvh_global_positions(b)
+    rise = S[:, STANDARD_JOINTS.index("head"), 2] - S[:, STANDARD_JOINTS.index("pelvis"), 2]
+    assert 0.4 < rise[0] < 0.9
+    assert 0.4 < np.median(rise) < 0.9
+    toes = X[:, [b.index("LeftToe_End"), b.index("RightToe_End")], 2].min(axis=1)
+    height = X[:, b.index("Head_End"), 2] - toes
+    assert 1.2 < height.max() < 2.0
+    # feet near the floor, which is flat (z up, not another axis)
+    assert np.abs(np.median(X[:, [b.index("LeftToe_End"), b.index("RightToe_End")], 2])) < 0.15
+
+
+@pytest.mark.parametrize("clip", CLIPS)
+def test_left_right_and_facing(clips, clip):
+    """The facing direction (right->left shoulder) x up must agree with the toes and the walk."""
+    b = clips[clip]
+    S = bvh_standard_joints(b)
+    X = bvh_global_positions(b)
+    left = S[:, STANDARD_JOINTS.index("l_shoulder")] - S[:, STANDARD_JOINTS.index("r_shoulder")]
+    up = np.array([0.0, 0.0, 1.0])
+    facing = np.cross(left, up)  # right-handed world: forward x left = up
+    facing /= np.linalg.norm(facing, axis=-1, keepdims=True)
+    toe = sum(X[:, b.index(f"{s}Toe_End")] - X[:, b.index(f"{s}Ankle")] for s in ("Left", "Right"))
+    toe[:, 2] = 0.0
+    toe /= np.linalg.norm(toe, axis=-1, keepdims=True)
+    assert np.median(np.sum(facing * toe, axis=-1)) > 0.8
+    walk = S[-1, 0] - S[0, 0]
+    walk[2] = 0.0
+    assert np.linalg.norm(walk) > 1.0  # the clips walk/hop forward more than a metre
+    mean_facing = facing.mean(axis=0)
+    assert mean_facing @ walk / np.linalg.norm(mean_facing) / np.linalg.norm(walk) > 0.8
+    # and the subject's own left hip is on the left, too
+    hips = X[:, b.index("LeftHip")] - X[:, b.index("RightHip")]
+    hips /= np.linalg.norm(hips, axis=-1, keepdims=True)
+    assert np.median(np.sum(np.cross(hips, up) * facing, axis=-1)) > 0.8
+
+
+def test_rest_pose_orientation(clips):
+    b = dataclasses.replace(clips["cmu_131_01"], motion=np.zeros((1, clips["cmu_131_01"].motion.shape[1])))
+    X = bvh_global_positions(b)[0]
+    assert X[b.index("LeftHip"), 0] > 0 > X[b.index("RightHip"), 0]  # subject's left is +x
+    assert X[b.index("LeftToe_End"), 1] < X[b.index("LeftAnkle"), 1]  # faces -y
+    assert X[b.index("Head_End"), 2] > X[b.index("Hips"), 2] > X[b.index("LeftAnkle"), 2]
+
+
+# ---------------------------------------------------------------------------------------
+# Standard joints
+# ---------------------------------------------------------------------------------------
+
+
+def test_standard_joints_definition(clips):
+    b = clips["cmu_131_02"]
+    X = bvh_global_positions(b)
+    S = bvh_standard_joints(b)
+    assert S.shape == (b.num_frames, 10, 3)
+    g = {n: X[:, b.index(n)] for n in b.names}
+    exp = {
+        "pelvis": (g["LeftHip"] + g["RightHip"]) / 2,
+        "thorax": g["Neck"],
+        "neck": g["Head"],
+        "head": (g["Head"] + g["Head_End"]) / 2,
+        "l_shoulder": g["LeftShoulder"],
+        "r_elbow": g["RightElbow"],
+        "l_wrist": g["LeftWrist"],
+    }
+    for n, v in exp.items():
+        np.testing.assert_allclose(S[:, STANDARD_JOINTS.index(n)], v, atol=1e-12)
+    # anatomy: head above neck above thorax above pelvis; shoulders beside the thorax
+    z = S[0, :, 2]
+    idx = STANDARD_JOINTS.index
+    assert z[idx("head")] > z[idx("neck")] > z[idx("thorax")] > z[idx("pelvis")]
+    width = np.linalg.norm(S[:, idx("l_shoulder")] - S[:, idx("r_shoulder")], axis=-1)
+    assert 0.25 < width.mean() < 0.5
+
+
+def test_cgspeed_names_picked_automatically(tmp_path):
+    text = (BVH_DIR / "cmu_131_01.bvh").read_text()
+    for old, new in [
+        ("LeftHip", "LeftUpLeg"), ("RightHip", "RightUpLeg"), ("Neck", "Neck1"),
+        ("LeftShoulder", "LeftArm"), ("RightShoulder", "RightArm"),
+        ("LeftElbow", "LeftForeArm"), ("RightElbow", "RightForeArm"),
+        ("LeftWrist", "LeftHand"), ("RightWrist", "RightHand"),
+    ]:  # fmt: skip
+        text = re.sub(rf"JOINT {old}\b", f"JOINT {new}", text)
+    p = tmp_path / "cg.bvh"
+    p.write_text(text)
+    renamed = parse_bvh(p)
+    assert "LeftForeArm" in renamed.names and "LeftElbow" not in renamed.names
+    np.testing.assert_array_equal(
+        bvh_standard_joints(renamed), bvh_standard_joints(parse_bvh(BVH_DIR / "cmu_131_01.bvh"))
+    )
+
+
+def test_unknown_skeleton_raises(tmp_path):
+    with pytest.raises(KeyError, match="toy.bvh.*no known joint mapping"):
+        bvh_standard_joints(parse_bvh(_toy(tmp_path)))
+
+
+# ---------------------------------------------------------------------------------------
+# Resampling
+# ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("src,dst", [(120.0, 25.0), (25.0, 60.0), (30.0, 30.0), (120.0, 24.0)])
+def test_resample_matches_numpy_interp(src, dst):
+    x = np.random.default_rng(1).normal(size=(37, 4, 3))
+    y = resample(x, src, dst)
+    n = int(np.floor((x.shape[0] - 1) * dst / src + 1e-9)) + 1
+    assert y.shape == (n, 4, 3)
+    t_in = np.arange(x.shape[0]) / src
+    t_out = np.arange(n) / dst
+    ref = np.stack(
+        [np.interp(t_out, t_in, x[:, j, k]) for j in range(4) for k in range(3)], axis=-1
+    ).reshape(n, 4, 3)
+    np.testing.assert_allclose(y, ref, atol=1e-12)
+
+
+def test_resample_cmu_clip_to_25fps(clips):
+    b = clips["cmu_131_03"]
+    S = bvh_standard_joints(b)
+    y = resample(S, b.fps, 25.0)
+    assert y.shape[0] == int(np.floor((b.num_frames - 1) * 25.0 / b.fps + 1e-9)) + 1
+    np.testing.assert_allclose(y[0], S[0])
+    # 5 / 25 s is source frame 24.0001 (Frame Time .0083333 -> 120.0005 fps)
+    np.testing.assert_allclose(y[5], S[24], atol=1e-4)
+
+
+# ---------------------------------------------------------------------------------------
+# Malformed files
+# ---------------------------------------------------------------------------------------
+
+
+def _line_of(text: str, needle: str) -> int:
+    return next(k + 1 for k, ln in enumerate(text.splitlines()) if needle in ln)
+
+
+@pytest.mark.parametrize(
+    "old,new,needle,msg",
+    [
+        ("OFFSET 0.0 2.0 0.0", "OFFSET 0.0 two 0.0", "two", "expected a number"),
+        ("Xrotation Yrotation Zrotation", "Xrotation Wrotation Zrotation", "Wrotation", "unknown channel"),
+        ("CHANNELS 2 Yrotation", "CHANELS 2 Yrotation", "CHANELS", "unexpected 'CHANELS'"),
+        ("Frames: 4", "Frames: four", "Frames:", "'Frames:' needs an integer"),
+        ("Frames: 4", "Frames: 5", "Frames:", "'Frames: 5' but 4 frame lines follow"),
+    ],
+)  # fmt: skip
+def test_malformed_raises_with_file_and_line(tmp_path, old, new, needle, msg):
+    p = _toy(tmp_path)
+    text = p.read_text().replace(old, new, 1)
+    p.write_text(text)
+    line = _line_of(text, needle)
+    if "frame lines follow" in msg:
+        line = len(text.splitlines())  # reported at the last frame line
+    with pytest.raises(BVHFormatError, match=rf"toy\.bvh:{line}: .*{re.escape(msg)}"):
+        parse_bvh(p)
+
+
+def test_malformed_short_motion_row(tmp_path):
+    p = _toy(tmp_path)
+    lines = p.read_text().splitlines()
+    lines[-2] = " ".join(lines[-2].split()[:-1])
+    p.write_text("\n".join(lines) + "\n")
+    with pytest.raises(
+        BVHFormatError, match=rf"toy\.bvh:{len(lines) - 1}: expected {TOY_CHANNELS} channel values, got {TOY_CHANNELS - 1}"
+    ):
+        parse_bvh(p)
+
+
+def test_malformed_structure(tmp_path):
+    p = _toy(tmp_path)
+    text = p.read_text()
+    p.write_text(text.replace("MOTION", "NOTION"))
+    with pytest.raises(BVHFormatError, match=r"toy\.bvh:\d+: no MOTION section"):
+        parse_bvh(p)
+    p.write_text(text.replace("}\nMOTION", "MOTION"))  # unbalanced braces
+    with pytest.raises(BVHFormatError, match=r"toy\.bvh:\d+: unexpected end of hierarchy"):
+        parse_bvh(p)
+    p.write_text(text.replace("1.0 2.0 3.0", "1.0 2.0 3.0 x"))
+    with pytest.raises(BVHFormatError, match=r"toy\.bvh:4: "):
+        parse_bvh(p)

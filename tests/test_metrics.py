@@ -1,0 +1,199 @@
+"""Tests of the evaluation metrics (eetorch.metrics)."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from scipy.spatial.transform import Rotation
+
+from eetorch.camera import Camera
+from eetorch.data import REQUIRED_METRIC_KEYS, STANDARD_JOINTS
+from eetorch.metrics import (
+    jitter,
+    mpjpe_2d_per_frame,
+    mpjpe_per_frame,
+    per_joint_error,
+    project_points,
+    to_jsonable,
+    tracking_metrics,
+)
+
+
+def _camera(rng: np.random.Generator, dist: bool = True) -> dict:
+    R = Rotation.random(random_state=int(rng.integers(1 << 31))).as_matrix()
+    return {
+        "K": np.array([[310.0, 0.0, 158.0], [0.0, 305.0, 121.0], [0.0, 0.0, 1.0]]),
+        "R": R,
+        "t": np.array([0.1, -0.2, 4.0]),
+        "dist": np.array([0.05, -0.01, 0.002, -0.001, 0.003]) if dist else np.zeros(5),
+    }
+
+
+def _in_front(rng: np.random.Generator, cam: dict, shape: tuple[int, ...]) -> np.ndarray:
+    """World points about 4 m in front of the camera."""
+    xc = rng.uniform([-1.0, -1.0, 3.0], [1.0, 1.0, 5.0], size=(*shape, 3))
+    return (xc - cam["t"]) @ cam["R"]  # R^T (xc - t)
+
+
+def _cv2_project(cam: dict, X: np.ndarray) -> np.ndarray:
+    rvec, _ = cv2.Rodrigues(cam["R"])
+    uv, _ = cv2.projectPoints(X.reshape(-1, 1, 3), rvec, cam["t"], cam["K"], cam["dist"])
+    return uv.reshape(*X.shape[:-1], 2)
+
+
+# ---------------------------------------------------------------------------------------
+# 3-D errors
+# ---------------------------------------------------------------------------------------
+
+
+def test_mpjpe_hand_example():
+    gt = np.zeros((2, 3, 3))
+    gt[1, 2] = np.nan  # joint 2 unknown in frame 1
+    est = np.zeros((2, 3, 3))
+    est[0] = [[3.0, 4.0, 0.0], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]]  # 5, 1, 0 -> mean 2
+    est[1] = [[1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [7.0, 7.0, 7.0]]  # 1, 2, (ignored) -> 1.5
+    np.testing.assert_allclose(mpjpe_per_frame(est, gt), [2.0, 1.5])
+    # per joint over frames 1.. : 1, 2, none known
+    np.testing.assert_allclose(per_joint_error(est, gt), [1.0, 2.0, np.nan])
+    np.testing.assert_allclose(per_joint_error(est, gt, frames=slice(None)), [3.0, 1.5, 0.0])
+
+
+def test_mpjpe_matches_loop_and_nan_rules():
+    rng = np.random.default_rng(0)
+    est, gt = rng.normal(size=(2, 7, 5, 3))
+    gt[rng.random((7, 5)) < 0.3] = np.nan
+    gt[4] = np.nan  # a frame without ground truth
+    est[5, 1] = np.nan
+    ref = []
+    for t in range(7):
+        ds = [np.sqrt(np.sum((est[t, j] - gt[t, j]) ** 2)) for j in range(5) if np.isfinite(gt[t, j]).all()]
+        ref.append(np.mean(ds) if ds else np.nan)
+    out = mpjpe_per_frame(est, gt)
+    np.testing.assert_allclose(out[[0, 1, 2, 3, 6]], np.array(ref)[[0, 1, 2, 3, 6]])
+    assert np.isnan(out[4])
+    assert np.isnan(out[5]) == np.isfinite(gt[5, 1]).all()  # NaN estimate of a known joint
+
+
+def test_shape_errors():
+    with pytest.raises(ValueError, match=r"gt must have the shape of est \(2, 3, 3\)"):
+        mpjpe_per_frame(np.zeros((2, 3, 3)), np.zeros((2, 4, 3)))
+    with pytest.raises(ValueError, match=r"est must have shape \(T, J, 3\)"):
+        mpjpe_per_frame(np.zeros((2, 3)), np.zeros((2, 3)))
+
+
+def test_jitter_matches_loop():
+    rng = np.random.default_rng(1)
+    est = rng.normal(size=(6, 4, 3))
+    acc = [
+        np.linalg.norm(est[t + 1, j] - 2 * est[t, j] + est[t - 1, j])
+        for t in range(1, 5)
+        for j in range(4)
+    ]
+    assert jitter(est) == pytest.approx(np.mean(acc))
+    lin = np.arange(5.0)[:, None, None] * np.ones((5, 2, 3))  # constant velocity: no jitter
+    assert jitter(lin) == pytest.approx(0.0, abs=1e-12)
+    assert np.isnan(jitter(est[:2]))
+
+
+# ---------------------------------------------------------------------------------------
+# Projection
+# ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("dist", [False, True])
+def test_project_points_matches_opencv(dist):
+    rng = np.random.default_rng(2)
+    cam = _camera(rng, dist)
+    X = _in_front(rng, cam, (4, 10))
+    np.testing.assert_allclose(project_points(cam, X), _cv2_project(cam, X), atol=1e-6)
+
+
+def test_project_points_matches_camera_class():
+    rng = np.random.default_rng(3)
+    cam = _camera(rng)
+    X = _in_front(rng, cam, (3, 10))
+    c = Camera.from_arrays(cam["K"], cam["R"], cam["t"], cam["dist"], dtype=torch.float64)
+    ref = c.project(torch.from_numpy(X)).numpy()
+    np.testing.assert_allclose(project_points(c, X), ref, atol=1e-9)
+    np.testing.assert_allclose(project_points(cam, X), ref, atol=1e-9)
+
+
+def test_mpjpe_2d_against_opencv():
+    rng = np.random.default_rng(4)
+    cam = _camera(rng)
+    gt = _in_front(rng, cam, (5, 10))
+    est = gt + rng.normal(scale=0.05, size=gt.shape)
+    gt[2, 3] = np.nan
+    ue, ug = _cv2_project(cam, est), _cv2_project(cam, np.nan_to_num(gt))
+    ref = []
+    for t in range(5):
+        known = [j for j in range(10) if np.isfinite(gt[t, j]).all()]
+        ref.append(np.mean([np.linalg.norm(ue[t, j] - ug[t, j]) for j in known]))
+    np.testing.assert_allclose(mpjpe_2d_per_frame(est, gt, cam), ref, atol=1e-5)
+
+
+# ---------------------------------------------------------------------------------------
+# tracking_metrics
+# ---------------------------------------------------------------------------------------
+
+
+def _run_kw() -> dict:
+    return dict(sequence="toy", space="ee", particles=25, seed=3, seconds_per_frame=0.031)
+
+
+def test_tracking_metrics_hand_example():
+    rng = np.random.default_rng(5)
+    cam = _camera(rng)
+    gt = np.repeat(_in_front(rng, cam, (1, 10)), 4, axis=0)  # a static pose
+    shift = np.array([[0.0, 0.0, 0.0], [0.1, 0.0, 0.0], [0.0, 0.12, 0.16], [0.0, 0.0, 0.05]])
+    est = gt + shift[:, None, :]  # every joint off by 0, 100, 200, 50 mm
+    m = tracking_metrics(est, gt, cam, **_run_kw())
+    assert list(m)[: len(REQUIRED_METRIC_KEYS)] == list(REQUIRED_METRIC_KEYS)
+    assert (m["sequence"], m["space"], m["particles"], m["seed"], m["num_frames"]) == ("toy", "ee", 25, 3, 4)
+    np.testing.assert_allclose(m["per_frame_mpjpe_mm"], [0.0, 100.0, 200.0, 50.0], atol=1e-9)
+    assert m["mpjpe_mm"] == pytest.approx(350.0 / 3)  # frames 1..
+    assert m["lost_frames"] == 1  # only 200 mm > 150 mm
+    assert set(m["per_joint_mpjpe_mm"]) == set(STANDARD_JOINTS)
+    assert m["per_joint_mpjpe_mm"]["r_wrist"] == pytest.approx(350.0 / 3)
+    ue, ug = _cv2_project(cam, est), _cv2_project(cam, gt)
+    px = np.linalg.norm(ue - ug, axis=-1).mean(axis=1)
+    assert m["mpjpe_2d_px"] == pytest.approx(px[1:].mean(), abs=1e-5)
+    # second differences of the shifts (the pose itself is static): (-0.2, 0.12, 0.16) and
+    # (0.1, -0.24, -0.27) -> norms sqrt(0.08) and sqrt(0.1405)
+    assert m["jitter_mm_per_frame2"] == pytest.approx(1000.0 * (0.08**0.5 + 0.1405**0.5) / 2)
+    strict = tracking_metrics(est, gt, cam, **_run_kw(), lost_threshold_mm=40.0)
+    assert strict["lost_frames"] == 3
+    json.dumps(m, allow_nan=False)  # plain JSON
+    assert all(type(v) in (float, int) for v in m["per_frame_mpjpe_mm"])
+
+
+def test_tracking_metrics_without_ground_truth():
+    est = np.random.default_rng(6).normal(size=(5, 10, 3))
+    m = tracking_metrics(est, None, None, **_run_kw())
+    for k in ("mpjpe_mm", "per_frame_mpjpe_mm", "mpjpe_2d_px", "lost_frames", "per_joint_mpjpe_mm"):
+        assert m[k] is None
+    assert m["num_frames"] == 5 and m["jitter_mm_per_frame2"] > 0
+    assert json.loads(json.dumps(m, allow_nan=False)) == m
+
+
+def test_tracking_metrics_nan_becomes_null():
+    rng = np.random.default_rng(7)
+    gt = rng.normal(size=(3, 10, 3))
+    gt[1] = np.nan  # frame 1 unknown
+    gt[:, 0] = np.nan  # pelvis never known
+    m = tracking_metrics(gt.copy(), gt, None, **_run_kw())
+    assert m["per_frame_mpjpe_mm"][1] is None and m["per_frame_mpjpe_mm"][2] == 0.0
+    assert m["mpjpe_mm"] == 0.0 and m["lost_frames"] == 0 and m["mpjpe_2d_px"] is None
+    assert m["per_joint_mpjpe_mm"]["pelvis"] is None
+    json.dumps(m, allow_nan=False)
+    one = tracking_metrics(gt[:1], gt[:1], None, **_run_kw())
+    assert one["mpjpe_mm"] is None and one["jitter_mm_per_frame2"] is None
+
+
+def test_to_jsonable():
+    x = {"a": np.float32(1.5), "b": np.array([1, 2]), "c": [np.inf, np.int64(3)], "d": torch.tensor(2.0)}
+    assert to_jsonable(x) == {"a": 1.5, "b": [1, 2], "c": [None, 3], "d": 2.0}
