@@ -166,15 +166,16 @@ def jitter(est: np.ndarray) -> float:
 
     Returns:
         Mean over frames ``1..T-2`` and joints of ``|X[t+1] - 2 X[t] + X[t-1]|`` (input unit
-        per frame squared); NaN when ``T < 3``.
+        per frame squared), skipping non-finite terms; NaN when none is left (e.g. ``T < 3``).
     """
     est = np.asarray(est, dtype=np.float64)
     if est.ndim != 3 or est.shape[-1] != 3:
         raise ValueError(f"est must have shape (T, J, 3), got {est.shape}")
     if est.shape[0] < 3:
         return math.nan
-    acc = est[2:] - 2.0 * est[1:-1] + est[:-2]
-    return float(np.nanmean(np.linalg.norm(acc, axis=-1)))
+    acc = np.linalg.norm(est[2:] - 2.0 * est[1:-1] + est[:-2], axis=-1)
+    acc = acc[np.isfinite(acc)]  # NaN estimates are skipped
+    return float(acc.mean()) if acc.size else math.nan
 
 
 def to_jsonable(x: Any) -> Any:

@@ -73,7 +73,7 @@ def _toy(tmp_path: Path, rows: np.ndarray | None = None) -> Path:
 def _reference_fk(bvh, frame: int, scale: float) -> np.ndarray:
     """Plain per-joint loop with 4x4 homogeneous matrices and scipy intrinsic Euler angles."""
     G = []
-    for j, name in enumerate(bvh.names):
+    for j in range(bvh.num_joints):
         row = bvh.motion[frame, bvh.channel_start[j] : bvh.channel_start[j] + len(bvh.channels[j])]
         trans = bvh.offsets[j].copy()
         axes, angles = "", []
@@ -149,7 +149,9 @@ def test_fk_arbitrary_channel_orders_match_loop(tmp_path):
     R, X = bvh_forward_kinematics(b, scale=0.5)
     for f in range(b.num_frames):
         np.testing.assert_allclose(X[f], _reference_fk(b, f, 0.5), atol=1e-12)
-    np.testing.assert_allclose(R @ np.swapaxes(R, -1, -2), np.broadcast_to(np.eye(3), R.shape), atol=1e-12)
+    np.testing.assert_allclose(
+        R @ np.swapaxes(R, -1, -2), np.broadcast_to(np.eye(3), R.shape), atol=1e-12
+    )
 
 
 @pytest.mark.parametrize("clip", CLIPS)
@@ -218,7 +220,9 @@ def test_left_right_and_facing(clips, clip):
 
 
 def test_rest_pose_orientation(clips):
-    b = dataclasses.replace(clips["cmu_131_01"], motion=np.zeros((1, clips["cmu_131_01"].motion.shape[1])))
+    b = dataclasses.replace(
+        clips["cmu_131_01"], motion=np.zeros((1, clips["cmu_131_01"].motion.shape[1]))
+    )
     X = bvh_global_positions(b)[0]
     assert X[b.index("LeftHip"), 0] > 0 > X[b.index("RightHip"), 0]  # subject's left is +x
     assert X[b.index("LeftToe_End"), 1] < X[b.index("LeftAnkle"), 1]  # faces -y
@@ -320,7 +324,7 @@ def _line_of(text: str, needle: str) -> int:
     "old,new,needle,msg",
     [
         ("OFFSET 0.0 2.0 0.0", "OFFSET 0.0 two 0.0", "two", "expected a number"),
-        ("Xrotation Yrotation Zrotation", "Xrotation Wrotation Zrotation", "Wrotation", "unknown channel"),
+        ("Xrotation Yrotation Z", "Xrotation Wrotation Z", "Wrotation", "unknown channel"),
         ("CHANNELS 2 Yrotation", "CHANELS 2 Yrotation", "CHANELS", "unexpected 'CHANELS'"),
         ("Frames: 4", "Frames: four", "Frames:", "'Frames:' needs an integer"),
         ("Frames: 4", "Frames: 5", "Frames:", "'Frames: 5' but 4 frame lines follow"),
@@ -341,9 +345,11 @@ def test_malformed_short_motion_row(tmp_path):
     p = _toy(tmp_path)
     lines = p.read_text().splitlines()
     lines[-2] = " ".join(lines[-2].split()[:-1])
+    n = TOY_CHANNELS
     p.write_text("\n".join(lines) + "\n")
     with pytest.raises(
-        BVHFormatError, match=rf"toy\.bvh:{len(lines) - 1}: expected {TOY_CHANNELS} channel values, got {TOY_CHANNELS - 1}"
+        BVHFormatError,
+        match=rf"toy\.bvh:{len(lines) - 1}: expected {n} channel values, got {n - 1}",
     ):
         parse_bvh(p)
 

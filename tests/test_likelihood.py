@@ -55,7 +55,7 @@ def _scene(h=240, w=320, seed=0):
         segs.append([s, e])
         widths.append((t / d) ** 2)  # 2.5 sigma across the limb = half its thickness
     to_t = lambda a: torch.tensor(np.ascontiguousarray(a.transpose(2, 0, 1)))  # noqa: E731
-    return to_t(frame), to_t(bg), torch.tensor([segs]), torch.tensor(widths)
+    return to_t(frame), to_t(bg), torch.tensor(np.array([segs])), torch.tensor(widths)
 
 
 # ----------------------------------------------------------------------------- numpy reference
@@ -128,6 +128,14 @@ def _reference_background(fg, shapes, H, W):
     return np.mean(inside != (fg > 0.5))
 
 
+def _circular_emd_brute_force(p, q):
+    """min over the shift c of sum_k |D_k - c| / K; the minimum of this convex, piecewise-linear
+    function of c lies at one of the D_k. (POT 0.9.7's ot.wasserstein_circle, a binary search,
+    returns 0.906 > 1/2 on one of these pairs, so it is not used here; cv2.EMD agrees with this.)"""
+    d = np.cumsum(p - q)
+    return min(np.abs(d - c).sum() for c in d) / len(p)
+
+
 def _reference_energy(f, seg, width, cfg):
     feats = {k: getattr(f, k).numpy() for k in ("gx", "gy", "beta")}
     feats["sat"] = f.saturation.numpy()
@@ -147,7 +155,7 @@ def _reference_energy(f, seg, width, cfg):
             hs, ht, shape = _reference_limb(feats, seg[p, n, 0], seg[p, n, 1], width[n], cfg)
             shapes.append(shape)
             emd_c = ot.wasserstein_1d(x, x, hs, model[n][0], p=1)
-            emd_t = ot.wasserstein_circle(x, x, ht, model[n][1], p=1)[0]
+            emd_t = _circular_emd_brute_force(ht, model[n][1])
             limbs[p, n] = a_t[n] * emd_t + a_c[n] * emd_c
         bgd[p] = _reference_background(f.foreground.numpy(), shapes, H, W)
         total[p] = limbs[p].sum() + cfg.alpha_B * bgd[p]

@@ -70,7 +70,11 @@ def test_mpjpe_matches_loop_and_nan_rules():
     est[5, 1] = np.nan
     ref = []
     for t in range(7):
-        ds = [np.sqrt(np.sum((est[t, j] - gt[t, j]) ** 2)) for j in range(5) if np.isfinite(gt[t, j]).all()]
+        ds = [
+            np.sqrt(np.sum((est[t, j] - gt[t, j]) ** 2))
+            for j in range(5)
+            if np.isfinite(gt[t, j]).all()
+        ]
         ref.append(np.mean(ds) if ds else np.nan)
     out = mpjpe_per_frame(est, gt)
     np.testing.assert_allclose(out[[0, 1, 2, 3, 6]], np.array(ref)[[0, 1, 2, 3, 6]])
@@ -153,7 +157,13 @@ def test_tracking_metrics_hand_example():
     est = gt + shift[:, None, :]  # every joint off by 0, 100, 200, 50 mm
     m = tracking_metrics(est, gt, cam, **_run_kw())
     assert list(m)[: len(REQUIRED_METRIC_KEYS)] == list(REQUIRED_METRIC_KEYS)
-    assert (m["sequence"], m["space"], m["particles"], m["seed"], m["num_frames"]) == ("toy", "ee", 25, 3, 4)
+    assert (m["sequence"], m["space"], m["particles"], m["seed"], m["num_frames"]) == (
+        "toy",
+        "ee",
+        25,
+        3,
+        4,
+    )
     np.testing.assert_allclose(m["per_frame_mpjpe_mm"], [0.0, 100.0, 200.0, 50.0], atol=1e-9)
     assert m["mpjpe_mm"] == pytest.approx(350.0 / 3)  # frames 1..
     assert m["lost_frames"] == 1  # only 200 mm > 150 mm
@@ -195,5 +205,10 @@ def test_tracking_metrics_nan_becomes_null():
 
 
 def test_to_jsonable():
-    x = {"a": np.float32(1.5), "b": np.array([1, 2]), "c": [np.inf, np.int64(3)], "d": torch.tensor(2.0)}
+    x = {
+        "a": np.float32(1.5),
+        "b": np.array([1, 2]),
+        "c": [np.inf, np.int64(3)],
+        "d": torch.tensor(2.0),
+    }
     assert to_jsonable(x) == {"a": 1.5, "b": [1, 2], "c": [None, 3], "d": 2.0}

@@ -73,11 +73,9 @@ def _edit_json(seq: Path, fn) -> None:
     p.write_text(json.dumps(meta))
 
 
-def _raises(seq: Path, file: str, field: str):
+def _raises(file: str, field: str):
     """pytest.raises for a SequenceFormatError naming ``file`` and ``field``."""
-    return pytest.raises(
-        SequenceFormatError, match=rf"{re.escape(file)}.*: .*{re.escape(field)}"
-    )
+    return pytest.raises(SequenceFormatError, match=rf"{re.escape(file)}.*: .*{re.escape(field)}")
 
 
 # ---------------------------------------------------------------------------------------
@@ -108,7 +106,13 @@ def test_round_trip_all_parts(tmp_path):
         extra_npz={"angles.npz": {"theta": angles}},
     )
     s = load_sequence(seq_dir)
-    assert (s.name, s.fps, s.image_size, s.num_frames, len(s.frames)) == ("round", 30.0, (W, H), T, T)
+    assert (s.name, s.fps, s.image_size, s.num_frames, len(s.frames)) == (
+        "round",
+        30.0,
+        (W, H),
+        T,
+        T,
+    )
     for i in range(T):
         np.testing.assert_array_equal(s.frames[i], frames[i])  # PNG is lossless
     np.testing.assert_array_equal(s.background, bg)
@@ -270,21 +274,21 @@ def test_video_written_by_user_is_read(tmp_path):
 
 def test_error_missing_sequence_json(tmp_path):
     (tmp_path / "empty").mkdir()
-    with _raises(tmp_path / "empty", "empty/sequence.json", "not found"):
+    with _raises("empty/sequence.json", "not found"):
         load_sequence(tmp_path / "empty")
 
 
 def test_error_invalid_json(tmp_path):
     seq = _make(tmp_path)
     (seq / "sequence.json").write_text('{"format": "eetorch-sequence/1", ')
-    with _raises(seq, "seq/sequence.json", "invalid JSON"):
+    with _raises("seq/sequence.json", "invalid JSON"):
         load_sequence(seq)
 
 
 def test_error_unknown_format_version(tmp_path):
     seq = _make(tmp_path)
     _edit_json(seq, lambda m: m.update(format="eetorch-sequence/2"))
-    with _raises(seq, "sequence.json", "format"):
+    with _raises("sequence.json", "format"):
         load_sequence(seq)
 
 
@@ -299,49 +303,49 @@ def test_error_missing_required_field(tmp_path, key):
         (m[parts[0]] if len(parts) == 2 else m).pop(parts[-1])
 
     _edit_json(seq, drop)
-    with _raises(seq, "sequence.json", f"missing required field {key}"):
+    with _raises("sequence.json", f"missing required field {key}"):
         load_sequence(seq)
 
 
 def test_error_K_not_3x3(tmp_path):
     seq = _make(tmp_path)
     _edit_json(seq, lambda m: m["camera"].update(K=[[300.0, 0, 16], [0, 300.0, 12]]))
-    with _raises(seq, "sequence.json", "camera.K must be 3x3, got 2x3"):
+    with _raises("sequence.json", "camera.K must be 3x3, got 2x3"):
         load_sequence(seq)
 
 
 def test_error_R_not_3x3(tmp_path):
     seq = _make(tmp_path)
     _edit_json(seq, lambda m: m["camera"].update(R=[[1.0, 0.0], [0.0, 1.0]]))
-    with _raises(seq, "sequence.json", "camera.R must be 3x3, got 2x2"):
+    with _raises("sequence.json", "camera.R must be 3x3, got 2x2"):
         load_sequence(seq)
 
 
 def test_error_R_not_orthonormal(tmp_path):
     seq = _make(tmp_path)
     _edit_json(seq, lambda m: m["camera"].update(R=[[1.0, 1e-4, 0], [0, 1, 0], [0, 0, 1]]))
-    with _raises(seq, "sequence.json", "camera.R must be a rotation"):
+    with _raises("sequence.json", "camera.R must be a rotation"):
         load_sequence(seq)
 
 
 def test_error_R_reflection(tmp_path):
     seq = _make(tmp_path)
     _edit_json(seq, lambda m: m["camera"].update(R=[[1.0, 0, 0], [0, 1, 0], [0, 0, -1]]))
-    with _raises(seq, "sequence.json", "camera.R must be a rotation with det +1"):
+    with _raises("sequence.json", "camera.R must be a rotation with det +1"):
         load_sequence(seq)
 
 
 def test_error_t_not_3(tmp_path):
     seq = _make(tmp_path)
     _edit_json(seq, lambda m: m["camera"].update(t=[0.0, 1.0]))
-    with _raises(seq, "sequence.json", "camera.t must be 3 numbers, got 2"):
+    with _raises("sequence.json", "camera.t must be 3 numbers, got 2"):
         load_sequence(seq)
 
 
 def test_error_dist_not_5(tmp_path):
     seq = _make(tmp_path)
     _edit_json(seq, lambda m: m["camera"].update(dist=[0.0, 0.0, 0.0, 0.0]))
-    with _raises(seq, "sequence.json", "camera.dist must be 5 numbers, got 4"):
+    with _raises("sequence.json", "camera.dist must be 5 numbers, got 4"):
         load_sequence(seq)
 
 
@@ -349,7 +353,7 @@ def test_error_dist_not_5(tmp_path):
 def test_error_bad_image_size(tmp_path, size):
     seq = _make(tmp_path)
     _edit_json(seq, lambda m: m.update(image_size=size))
-    with _raises(seq, "sequence.json", "image_size must be two positive integers"):
+    with _raises("sequence.json", "image_size must be two positive integers"):
         load_sequence(seq)
 
 
@@ -357,21 +361,21 @@ def test_error_bad_image_size(tmp_path, size):
 def test_error_bad_fps(tmp_path, fps):
     seq = _make(tmp_path)
     _edit_json(seq, lambda m: m.update(fps=fps))
-    with _raises(seq, "sequence.json", "fps must be a positive number"):
+    with _raises("sequence.json", "fps must be a positive number"):
         load_sequence(seq)
 
 
 def test_error_num_frames_vs_frame_files(tmp_path):
     seq = _make(tmp_path)
     _edit_json(seq, lambda m: m.update(num_frames=T + 1))
-    with _raises(seq, "sequence.json", f"num_frames is {T + 1}, but"):
+    with _raises("sequence.json", f"num_frames is {T + 1}, but"):
         load_sequence(seq)
 
 
 def test_error_frame_file_gap(tmp_path):
     seq = _make(tmp_path)
     os.rename(seq / "frames" / "000002.png", seq / "frames" / f"{T:06d}.png")
-    with _raises(seq, "frames/000002.png", "frame 2 missing"):
+    with _raises("frames/000002.png", "frame 2 missing"):
         load_sequence(seq)
 
 
@@ -380,84 +384,100 @@ def test_error_frames_directory_missing(tmp_path):
     for p in (seq / "frames").iterdir():
         p.unlink()
     (seq / "frames").rmdir()
-    with _raises(seq, "seq/frames", "frames directory missing"):
+    with _raises("seq/frames", "frames directory missing"):
         load_sequence(seq)
 
 
 def test_error_num_frames_vs_video(tmp_path):
     seq = _make(tmp_path, frames=_smooth_frames(n=4, w=64, h=48), video="v.mp4")
     _edit_json(seq, lambda m: m.update(num_frames=9))
-    with _raises(seq, "sequence.json", "num_frames is 9, but video v.mp4 has 4 frames"):
+    with _raises("sequence.json", "num_frames is 9, but video v.mp4 has 4 frames"):
         load_sequence(seq)
 
 
 def test_error_first_frame_size(tmp_path):
     seq = _make(tmp_path)
     _edit_json(seq, lambda m: m.update(image_size=[W + 1, H]))
-    with _raises(seq, "frames/000000.png", f"does not match image_size {W + 1}x{H}"):
+    with _raises("frames/000000.png", f"does not match image_size {W + 1}x{H}"):
         load_sequence(seq)
 
 
 def test_error_video_frame_size(tmp_path):
     seq = _make(tmp_path, frames=_smooth_frames(n=3, w=64, h=48), video="v.mp4")
     _edit_json(seq, lambda m: m.update(image_size=[64, 50]))
-    with _raises(seq, "v.mp4", "does not match image_size 64x50"):
+    with _raises("v.mp4", "does not match image_size 64x50"):
         load_sequence(seq)
 
 
 def test_error_background_size(tmp_path):
     seq = _make(tmp_path)
     cv2.imwrite(str(seq / "background.png"), np.zeros((H + 2, W, 3), np.uint8))
-    with _raises(seq, "background.png", f"does not match image_size {W}x{H}"):
+    with _raises("background.png", f"does not match image_size {W}x{H}"):
         load_sequence(seq)
 
 
 def test_error_joints_npz_missing_key(tmp_path):
     seq = _make(tmp_path)
     np.savez(seq / "joints3d.npz", joints3d=np.zeros((T, 10, 3)))
-    with _raises(seq, "joints3d.npz", "missing key 'joint_names'"):
+    with _raises("joints3d.npz", "missing key 'joint_names'"):
         load_sequence(seq)
 
 
 def test_error_joints_npz_bad_shape(tmp_path):
     seq = _make(tmp_path)
     np.savez(seq / "joints3d.npz", joints3d=np.zeros((T, 10, 2)), joint_names=STANDARD_JOINTS)
-    with _raises(seq, "joints3d.npz", "joints3d must be a float array of shape"):
+    with _raises("joints3d.npz", "joints3d must be a float array of shape"):
         load_sequence(seq)
 
 
 def test_error_joints_npz_names_mismatch(tmp_path):
     seq = _make(tmp_path)
     np.savez(seq / "joints3d.npz", joints3d=np.zeros((T, 10, 3)), joint_names=STANDARD_JOINTS[:9])
-    with _raises(seq, "joints3d.npz", "joint_names must be a string array of shape (J,) = (10,)"):
+    with _raises("joints3d.npz", "joint_names must be a string array of shape (J,) = (10,)"):
         load_sequence(seq)
+
+
+def test_error_joints_npz_pickled_names(tmp_path):
+    seq = _make(tmp_path)
+    names = np.array(list(STANDARD_JOINTS), dtype=object)  # would need pickle to load
+    np.savez(seq / "joints3d.npz", joints3d=np.zeros((T, 10, 3)), joint_names=names)
+    with _raises("joints3d.npz", "joint_names must be plain arrays"):
+        load_sequence(seq)
+
+
+def test_error_later_frame_size_on_access(tmp_path):
+    s = load_sequence(_make(tmp_path))
+    cv2.imwrite(str(s.path / "frames" / "000003.png"), np.zeros((H, W + 4, 3), np.uint8))
+    with _raises("frames/000003.png", f"frame size {W + 4}x{H}"):
+        s.frames[3]
+    assert s.frames[2].shape == (H, W, 3)
 
 
 def test_error_joints_npz_frame_count(tmp_path):
     seq = _make(tmp_path)
     np.savez(seq / "joints3d.npz", joints3d=np.zeros((T - 1, 10, 3)), joint_names=STANDARD_JOINTS)
-    with _raises(seq, "joints3d.npz", f"joints3d has {T - 1} frames but sequence.json num_frames"):
+    with _raises("joints3d.npz", f"joints3d has {T - 1} frames but sequence.json num_frames"):
         load_sequence(seq)
 
 
 def test_error_initial_pose_missing_joint(tmp_path):
     seq = _make(tmp_path)
     _edit_json(seq, lambda m: m["initial_pose"]["joints3d"].pop("r_wrist"))
-    with _raises(seq, "sequence.json", "initial_pose.joints3d.r_wrist missing"):
+    with _raises("sequence.json", "initial_pose.joints3d.r_wrist missing"):
         load_sequence(seq)
 
 
 def test_error_initial_pose_nan(tmp_path):
     seq = _make(tmp_path)
     _edit_json(seq, lambda m: m["initial_pose"]["joints3d"].update(head=[0.0, float("nan"), 1.0]))
-    with _raises(seq, "sequence.json", "initial_pose.joints3d.head must be 3 finite numbers"):
+    with _raises("sequence.json", "initial_pose.joints3d.head must be 3 finite numbers"):
         load_sequence(seq)
 
 
 def test_error_initial_pose_omitted_without_ground_truth(tmp_path):
     seq = _make(tmp_path)
     _edit_json(seq, lambda m: m.pop("initial_pose"))
-    with _raises(seq, "sequence.json", "initial_pose missing"):
+    with _raises("sequence.json", "initial_pose missing"):
         load_sequence(seq)
 
 
@@ -466,7 +486,7 @@ def test_error_initial_pose_omitted_and_gt_frame0_incomplete(tmp_path):
     seq = _make(tmp_path, joints3d=j3, initial_joints=None)
     j3[0, STANDARD_JOINTS.index("l_elbow")] = np.nan
     np.savez(seq / "joints3d.npz", joints3d=j3, joint_names=np.asarray(STANDARD_JOINTS))
-    with _raises(seq, "joints3d.npz", "frame 0 must give all standard joints"):
+    with _raises("joints3d.npz", "frame 0 must give all standard joints"):
         load_sequence(seq)
     np.savez(seq / "joints3d.npz", joints3d=j3[:, 1:], joint_names=np.asarray(STANDARD_JOINTS[1:]))
     with pytest.raises(SequenceFormatError, match="missing or NaN: pelvis, l_elbow"):
@@ -476,14 +496,14 @@ def test_error_initial_pose_omitted_and_gt_frame0_incomplete(tmp_path):
 def test_error_unreadable_video(tmp_path):
     seq = _make(tmp_path, frames=_smooth_frames(n=3, w=64, h=48), video="v.mp4")
     (seq / "v.mp4").write_bytes(b"this is not a video" * 50)
-    with _raises(seq, "v.mp4", "unreadable video"):
+    with _raises("v.mp4", "unreadable video"):
         load_sequence(seq)
 
 
 def test_error_video_file_missing(tmp_path):
     seq = _make(tmp_path, frames=_smooth_frames(n=3, w=64, h=48), video="v.mp4")
     (seq / "v.mp4").unlink()
-    with _raises(seq, "sequence.json", "video file"):
+    with _raises("sequence.json", "video file"):
         load_sequence(seq)
 
 
@@ -539,6 +559,8 @@ def test_write_results_atomic_on_error(tmp_path):
 
 def test_camera_of_sequence_projects_like_dict(tmp_path):
     s = load_sequence(_make(tmp_path))
-    cam = Camera.from_arrays(**{k: CAMERA[k] for k in CAMERA}, image_size=(W, H), dtype=torch.float64)
+    cam = Camera.from_arrays(
+        **{k: CAMERA[k] for k in CAMERA}, image_size=(W, H), dtype=torch.float64
+    )
     X = torch.tensor([[0.1, 0.2, 1.0], [-0.3, 0.5, 1.5]], dtype=torch.float64)
     torch.testing.assert_close(s.camera.project(X), cam.project(X))

@@ -118,10 +118,12 @@ def kalman_z_scores(results: list[StepResult], model: LinearGaussian, ys: np.nda
 
 
 # Tolerances, in importance-sampling standard errors (see kalman_z_scores). Past resampling
-# inflates the true Monte Carlo error above that figure; over 30 seeds x 30 steps of this model
-# with 20k particles the inflation was at most 1.6 (median 1.0-1.2) and the largest |z| 4.7.
-# We allow twice that inflation and 5 standard errors per step, and an RMS over all steps of 2.5.
-Z_MAX = 10.0
+# inflates the true Monte Carlo error above that figure: over 30 seeds x 30 steps of this model
+# with 20k particles, the across-seed standard deviation of the error was at most 1.6 (median
+# 1.0-1.2) importance-sampling standard errors. Z_MAX = 5 x 1.6 true standard errors per step
+# (largest |z| seen over the 30 seeds and 5 configurations below: 5.0); Z_RMS bounds the RMS over
+# all steps of one run (largest seen 1.45, median 1.05), which catches small systematic bias.
+Z_MAX = 8.0
 Z_RMS = 2.5
 
 
@@ -149,7 +151,9 @@ def test_matches_kalman_filter(resampler, ess_threshold):
         assert np.sqrt(np.mean(z**2)) < Z_RMS, f"{name}: rms z = {np.sqrt(np.mean(z**2)):.2f}"
     _, _, lls = kalman_filter(model, ys)
     assert pf.log_evidence == pytest.approx(sum(r.log_evidence for r in results))
-    assert abs(pf.log_evidence - lls.sum()) < 0.1
+    ess = np.array([r.ess for r in results])
+    se_total = np.sqrt(np.sum((P / ess - 1) / P))
+    assert abs(pf.log_evidence - lls.sum()) < Z_MAX * se_total
     if ess_threshold == 1.0:
         assert all(r.resampled for r in results)
     else:
@@ -169,3 +173,333 @@ def test_kalman_check_detects_a_biased_filter():
     results = ParticleFilter(blind, P, generator=torch.Generator().manual_seed(1)).run(ys)
     z_mean, _, _ = kalman_z_scores(results, model, ys, P)
     assert np.abs(z_mean).max() > Z_MAX
+
+
+# ---------------------------------------------------------------------------------------------
+# Contract tests on a small random-walk model that records what the filter handed it.
+
+
+class RandomWalk:
+    """x_t = x_{t-1} + N(0, 1) in 2-D, y_t observed with noise ``obs_sd``.
+
+    Carries extras through the state: ``id`` (P,) long (the original particle), ``born`` (P, 2)
+    (x at t=0, never changed) and ``flag`` (P, 3) bool. Records the last propagated state and
+    log-likelihood.
+    """
+
+    def __init__(self, obs_sd=1.0, dtype=torch.float64, loglik_fn=None):
+        self.obs_sd, self.dtype, self.loglik_fn = obs_sd, dtype, loglik_fn
+        self.propagated, self.loglik, self.estimate_calls = None, None, []
+
+    def initial_state(self, num_particles, generator):
+        x = torch.randn(num_particles, 2, generator=generator, dtype=self.dtype)
+        return {
+            "x": x,
+            "id": torch.arange(num_particles),
+            "born": x.clone(),
+            "flag": torch.rand(num_particles, 3, generator=generator) > 0.5,
+        }
+
+    def propagate(self, state, t, generator):
+        x = state["x"]
+        new = dict(state, x=x + torch.randn(x.shape, generator=generator, dtype=x.dtype))
+        self.propagated = {k: v.clone() for k, v in new.items()}
+        return new
+
+    def log_likelihood(self, state, observation, t):
+        if self.loglik_fn is not None:
+            ll = self.loglik_fn(state, observation, t)
+        else:
+            y = torch.as_tensor(observation, dtype=self.dtype)
+            ll = -0.5 * ((state["x"] - y) ** 2).sum(1) / self.obs_sd**2
+        self.loglik = ll.clone()
+        return ll
+
+    def estimate(self, state, weights):
+        self.estimate_calls.append(weights.clone())
+        return weights @ state["x"]
+
+
+def walk_observations(T, seed=0):
+    rng = np.random.default_rng(seed)
+    return np.cumsum(rng.normal(size=(T, 2)), axis=0)
+
+
+def test_model_satisfies_protocol():
+    assert isinstance(RandomWalk(), StateSpaceModel)
+    assert isinstance(toy_model(), StateSpaceModel)
+
+
+def test_resampling_carries_every_state_key():
+    model, P = RandomWalk(obs_sd=0.5), 300
+    pf = ParticleFilter(model, P, generator=torch.Generator().manual_seed(0))
+    born0 = pf.state["born"].clone()
+    flag0 = pf.state["flag"].clone()
+    for y in walk_observations(5):
+        before = pf.state
+        r = pf.step(y)
+        a = r.ancestors
+        assert r.resampled and a.dtype == torch.long and a.shape == (P,)
+        # Every key of the new state is the propagated state indexed by the same ancestors.
+        for key, value in pf.state.items():
+            assert torch.equal(value, model.propagated[key][a]), key
+        # Genealogy: the ids are the previous ids of the ancestors, and the extras never
+        # changed, so they still match the particle they were born with.
+        assert torch.equal(pf.state["id"], before["id"][a])
+        assert torch.equal(pf.state["born"], born0[pf.state["id"]])
+        assert torch.equal(pf.state["flag"], flag0[pf.state["id"]])
+    # Resampling with informative observations must have duplicated some particles.
+    assert pf.state["id"].unique().numel() < P
+
+
+def test_estimate_uses_weights_before_resampling():
+    model, P = RandomWalk(obs_sd=0.5), 200
+    pf = ParticleFilter(model, P, generator=torch.Generator().manual_seed(0))
+    r = pf.step(walk_observations(1)[0])
+    w = torch.softmax(model.loglik, 0)
+    torch.testing.assert_close(model.estimate_calls[-1], w)
+    torch.testing.assert_close(r.estimate, w @ model.propagated["x"])
+    assert r.ess == pytest.approx(1.0 / float((w**2).sum()))
+    assert r.max_log_likelihood == float(model.loglik.max())
+    logmeanexp = float(torch.logsumexp(model.loglik, 0)) - math.log(P)
+    assert r.log_evidence == pytest.approx(logmeanexp)
+
+
+def test_max_estimator_returns_heaviest_particle():
+    model, P = RandomWalk(obs_sd=0.7), 500
+    pf = ParticleFilter(model, P, estimator="max", generator=torch.Generator().manual_seed(3))
+    for y in walk_observations(4):
+        r = pf.step(y)
+        best = int(torch.argmax(model.loglik))
+        assert torch.equal(r.estimate, model.propagated["x"][best])
+        w = model.estimate_calls[-1]
+        assert float(w.sum()) == 1.0 and int((w != 0).sum()) == 1 and int(w.argmax()) == best
+
+
+def test_max_estimator_without_resampling_uses_accumulated_weights():
+    model, P = RandomWalk(obs_sd=3.0), 400
+    pf = ParticleFilter(
+        model, P, ess_threshold=0.0, estimator="max", generator=torch.Generator().manual_seed(4)
+    )
+    for y in walk_observations(4):
+        prev = pf.log_weights.lw
+        r = pf.step(y)
+        best = int(torch.argmax(prev + model.loglik))
+        assert not r.resampled
+        assert torch.equal(r.estimate, model.propagated["x"][best])
+
+
+def test_near_zero_likelihood_gives_finite_weights():
+    # Every particle's log-likelihood is around -1e6 (likelihood underflows to 0 in linear scale).
+    def loglik(state, y, t):
+        return -1e6 - ((state["x"] - torch.as_tensor(y, dtype=state["x"].dtype)) ** 2).sum(1)
+
+    for dtype in (torch.float32, torch.float64):
+        model = RandomWalk(dtype=dtype, loglik_fn=loglik)
+        for threshold in (1.0, 0.5):
+            pf = ParticleFilter(model, 256, "systematic", threshold, generator=_gen(5))
+            for r in pf.run(walk_observations(6)):
+                assert torch.isfinite(r.estimate).all()
+                assert 1.0 <= r.ess <= 256 * (1 + 1e-5)
+                assert math.isfinite(r.log_evidence) and r.log_evidence < -9e5
+                assert r.max_log_likelihood < -1e6 + 1e-3
+            w = pf.log_weights.normalized
+            assert torch.isfinite(w).all() and float(w.sum()) == pytest.approx(1.0)
+            # The -1e6 offset cancels in the normalised weights, as in float64 without it.
+            shifted = torch.softmax((model.loglik + 1e6).double(), 0)
+            torch.testing.assert_close(
+                model.estimate_calls[-1].double(), shifted, rtol=1e-3, atol=1e-6
+            )
+
+
+def _gen(seed):
+    return torch.Generator().manual_seed(seed)
+
+
+def test_all_minus_inf_raises_and_keeps_state():
+    def loglik(state, y, t):
+        if t == 2:
+            return torch.full((state["x"].shape[0],), float("-inf"), dtype=state["x"].dtype)
+        return -(state["x"] ** 2).sum(1)
+
+    model = RandomWalk(loglik_fn=loglik)
+    pf = ParticleFilter(model, 64, generator=_gen(0))
+    pf.step(None)
+    pf.step(None)
+    before, lw_before = pf.state, pf.log_weights.lw
+    with pytest.raises(DegenerateWeightsError, match="frame 2"):
+        pf.step(None)
+    assert pf.t == 2
+    assert all(torch.equal(v, before[k]) for k, v in pf.state.items())
+    assert torch.equal(pf.log_weights.lw, lw_before)
+
+
+def test_some_minus_inf_is_fine():
+    def loglik(state, y, t):
+        ll = -(state["x"] ** 2).sum(1)
+        return torch.where(state["x"][:, 0] > 0, ll, torch.full_like(ll, float("-inf")))
+
+    pf = ParticleFilter(RandomWalk(loglik_fn=loglik), 128, generator=_gen(0))
+    r = pf.step(None)
+    assert (pf.state["x"][:, 0] > 0).all() and torch.isfinite(r.estimate).all()
+
+
+@pytest.mark.parametrize("bad", [float("nan"), float("inf")])
+def test_nan_or_inf_likelihood_raises(bad):
+    def loglik(state, y, t):
+        ll = -(state["x"] ** 2).sum(1)
+        ll[:3] = bad
+        return ll
+
+    pf = ParticleFilter(RandomWalk(loglik_fn=loglik), 32, generator=_gen(0))
+    with pytest.raises(InvalidWeightsError, match="3"):
+        pf.step(None)
+
+
+def test_same_seed_same_results_different_seed_different():
+    obs = walk_observations(5)
+
+    def run(seed, **kw):
+        return ParticleFilter(RandomWalk(), 100, generator=_gen(seed), **kw).run(obs)
+
+    for kw in ({}, {"resampler": "residual", "ess_threshold": 0.6}):
+        a, b, c = run(7, **kw), run(7, **kw), run(8, **kw)
+        for ra, rb in zip(a, b):
+            assert torch.equal(ra.estimate, rb.estimate)
+            assert ra.ess == rb.ess and ra.log_evidence == rb.log_evidence
+            assert ra.resampled == rb.resampled
+            assert (ra.ancestors is None) == (rb.ancestors is None)
+            if ra.ancestors is not None:
+                assert torch.equal(ra.ancestors, rb.ancestors)
+        assert not all(torch.equal(ra.estimate, rc.estimate) for ra, rc in zip(a, c))
+
+
+def test_reset_restarts():
+    obs = walk_observations(3)
+    pf = ParticleFilter(RandomWalk(), 50, generator=_gen(1), t0=10)
+    first = pf.run(obs)
+    assert [r.t for r in first] == [10, 11, 12] and pf.t == 13
+    pf.reset()
+    assert pf.t == 10 and pf.log_evidence == 0.0
+    assert torch.equal(pf.log_weights.lw, torch.full((50,), -math.log(50), dtype=torch.float64))
+
+
+def test_ess_threshold_skips_resampling_and_accumulates_weights():
+    model, P, threshold = RandomWalk(obs_sd=2.0), 500, 0.5
+    pf = ParticleFilter(model, P, ess_threshold=threshold, generator=_gen(2))
+    flags = []
+    for y in walk_observations(12):
+        prev_lw, prev_state = pf.log_weights.lw, pf.state
+        r = pf.step(y)
+        flags.append(r.resampled)
+        expected = torch.log_softmax(prev_lw + model.loglik, 0)
+        assert r.ess == pytest.approx(1.0 / float((expected.exp() ** 2).sum()))
+        assert r.resampled == (r.ess < threshold * P)
+        # The estimate used the accumulated weights, before resampling.
+        torch.testing.assert_close(model.estimate_calls[-1], expected.exp())
+        # Evidence increment: log sum_i W_{t-1,i} g_t,i with the previous normalised weights.
+        assert r.log_evidence == pytest.approx(float(torch.logsumexp(prev_lw + model.loglik, 0)))
+        if r.resampled:
+            assert torch.equal(pf.log_weights.lw, torch.full_like(prev_lw, -math.log(P)))
+        else:
+            assert r.ancestors is None
+            torch.testing.assert_close(pf.log_weights.lw, expected)
+            # Particles were moved but not reindexed: extras are where they were.
+            assert torch.equal(pf.state["id"], prev_state["id"])
+            assert torch.equal(pf.state["x"], model.propagated["x"])
+    assert any(flags) and not all(flags)
+
+
+def test_threshold_one_resamples_even_at_full_ess():
+    # A constant likelihood gives ESS == P exactly; threshold 1 must still resample.
+    def flat(state, y, t):
+        return torch.zeros(state["x"].shape[0], dtype=state["x"].dtype)
+
+    pf = ParticleFilter(RandomWalk(loglik_fn=flat), 64, generator=_gen(0))
+    assert pf.resample_every_frame
+    results = pf.run(range(3))
+    assert all(r.resampled and r.ess == pytest.approx(64) for r in results)
+    never = ParticleFilter(RandomWalk(), 64, ess_threshold=0.0, generator=_gen(0))
+    assert not any(r.resampled for r in never.run(walk_observations(5)))
+
+
+def test_iterate_allows_inspection_between_frames():
+    pf = ParticleFilter(RandomWalk(), 40, generator=_gen(0))
+    seen = []
+    for r in pf.iterate(walk_observations(3)):
+        seen.append((r.t, pf.t, pf.state["x"].shape))
+    assert seen == [(0, 1, (40, 2)), (1, 2, (40, 2)), (2, 3, (40, 2))]
+
+
+def test_custom_resampler_callable():
+    calls = []
+
+    def first_particle(weights, n, generator):
+        calls.append(weights.shape)
+        return torch.zeros(n, dtype=torch.long)
+
+    pf = ParticleFilter(RandomWalk(), 30, first_particle, generator=_gen(0))
+    pf.step(walk_observations(1)[0])
+    assert calls == [(30,)] and (pf.state["id"] == pf.state["id"][0]).all()
+
+
+class _Broken(RandomWalk):
+    def __init__(self, where):
+        super().__init__()
+        self.where = where
+
+    def initial_state(self, num_particles, generator):
+        s = super().initial_state(num_particles, generator)
+        if self.where == "initial":
+            s["ik_warm_start"] = torch.zeros(num_particles + 1, 7)
+        return s
+
+    def propagate(self, state, t, generator):
+        s = super().propagate(state, t, generator)
+        if self.where == "propagate":
+            s["velocity"] = torch.zeros(2)
+        if self.where == "not_tensor":
+            s["velocity"] = [0.0] * len(s["x"])
+        return s
+
+    def log_likelihood(self, state, observation, t):
+        ll = super().log_likelihood(state, observation, t)
+        return ll[:, None] if self.where == "loglik" else ll
+
+
+@pytest.mark.parametrize(
+    ("where", "error", "match"),
+    [
+        ("initial", ValueError, r"initial_state.*'ik_warm_start'.*\(11, 7\)"),
+        ("propagate", ValueError, r"propagate.*'velocity'.*\(2,\)"),
+        ("not_tensor", TypeError, r"'velocity'.*list"),
+        ("loglik", ValueError, r"log_likelihood.*\(10,\).*\(10, 1\)"),
+    ],
+)
+def test_shape_errors_name_the_culprit(where, error, match):
+    with pytest.raises(error, match=match):
+        pf = ParticleFilter(_Broken(where), 10, generator=_gen(0))
+        pf.step(np.zeros(2))
+
+
+def test_constructor_validation():
+    with pytest.raises(ValueError, match="systematic"):
+        ParticleFilter(RandomWalk(), 10, "sytematic", generator=_gen(0))
+    with pytest.raises(ValueError, match="mean"):
+        ParticleFilter(RandomWalk(), 10, estimator="median", generator=_gen(0))
+    with pytest.raises(ValueError, match="ess_threshold"):
+        ParticleFilter(RandomWalk(), 10, ess_threshold=1.5, generator=_gen(0))
+    with pytest.raises(ValueError, match="num_particles"):
+        ParticleFilter(RandomWalk(), 0, generator=_gen(0))
+    with pytest.raises(TypeError, match="generator"):
+        ParticleFilter(RandomWalk(), 10, generator=0)
+    with pytest.raises(TypeError, match="propagate"):
+        ParticleFilter(object(), 10, generator=_gen(0))
+
+
+def test_state_property_is_a_copy():
+    pf = ParticleFilter(RandomWalk(), 10, generator=_gen(0))
+    s = pf.state
+    s["x"] = torch.zeros(3)
+    del s["id"]
+    assert pf.state["x"].shape == (10, 2) and "id" in pf.state
