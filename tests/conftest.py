@@ -10,3 +10,8 @@ def dtype(request):
 @pytest.fixture
 def device():
     return torch.device("cpu")
+
+
+# The suite is made of many small tensor operations: one thread avoids the thread-pool
+# overhead that dominates them on the 2-core CI machines.
+torch.set_num_threads(1)

@@ -1,4 +1,4 @@
-"""Tests of eetorch.filter.smc: the particle filter against an exact Kalman filter and its contract."""
+"""Tests of eetorch.filter.smc: the filter against an exact Kalman filter, and its contract."""
 
 from __future__ import annotations
 
@@ -76,7 +76,8 @@ def kalman_filter(model: LinearGaussian, ys: np.ndarray):
         S = model.H @ P @ model.H.T + model.R
         r = y - model.H @ m
         lls.append(
-            -0.5 * (r @ np.linalg.solve(S, r) + np.linalg.slogdet(S)[1] + len(y) * np.log(2 * np.pi))
+            -0.5
+            * (r @ np.linalg.solve(S, r) + np.linalg.slogdet(S)[1] + len(y) * np.log(2 * np.pi))
         )
         K = P @ model.H.T @ np.linalg.inv(S)
         m, P = m + K @ r, (np.eye(len(m)) - K @ model.H) @ P

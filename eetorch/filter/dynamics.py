@@ -56,7 +56,7 @@ def predictive_mean(x: Tensor, x_prev: Tensor, damping: float = 1.0) -> Tensor:
         )
     if damping == 0:
         return x.clone()
-    return x + (x - x_prev)
+    return x + damping * (x - x_prev)
 
 
 def second_order_predict(
