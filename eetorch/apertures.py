@@ -30,8 +30,10 @@ feature values and are down-weighted by the analytic bilinear coverage
 map of ones with zero padding would give), so the image border is not smeared into histograms
 and points one pixel or more outside count nothing.
 
-Orientation is measured in the aperture's own frame, ``psi' = atan2(g . v2, g . v1)``, so that the
-histogram of a limb does not depend on the limb's orientation in the image.
+Orientation is measured in the aperture's own frame, ``psi' = atan2(g . v2, g . v1)``
+(:meth:`ApertureSamples.orientation`), so that the histogram of a limb does not depend on the
+limb's orientation in the image. It equals ``atan2(gy, gx) - atan2(v1_y, v1_x)`` modulo the
+period, which is how it is computed (one ``atan2`` per sample; circular histograms wrap).
 """
 
 from __future__ import annotations
@@ -83,16 +85,33 @@ class ApertureSamples(NamedTuple):
 
     Attributes:
         saturation: ``(P, L, N)`` saturation.
-        orientation: ``(P, L, N)`` gradient orientation in the aperture frame, in
-            ``(-pi, pi]`` (period ``2 pi``) or ``[0, pi)`` (period ``pi``).
+        image_orientation: ``(P, L, N)`` gradient orientation ``atan2(gy, gx)`` in the image frame.
+        limb_angle: ``(P, L)`` orientation ``atan2(v1_y, v1_x)`` of each limb in the image.
         magnitude: ``(P, L, N)`` gradient length.
         weight: ``(P, L, N)`` Gaussian weight times in-image coverage.
     """
 
     saturation: Tensor
-    orientation: Tensor
+    image_orientation: Tensor
+    limb_angle: Tensor
     magnitude: Tensor
     weight: Tensor
+
+    def orientation(self, period: float = 2.0 * math.pi) -> Tensor:
+        """Gradient orientation in the aperture frame, ``psi' = atan2(g . v2, g . v1)``.
+
+        Computed as ``atan2(gy, gx) - atan2(v1_y, v1_x)`` (one ``atan2`` per sample instead of
+        projecting every gradient), wrapped to ``[-pi, pi)`` for ``period = 2 pi`` or to
+        ``[0, pi)`` for ``period = pi`` (unsigned orientation); rounding may give the upper end
+        of the interval.
+
+        Returns:
+            ``(P, L, N)`` angles.
+        """
+        rel = self.image_orientation - self.limb_angle.unsqueeze(-1)
+        if math.isclose(period, 2.0 * math.pi):
+            return torch.remainder(rel + math.pi, period) - math.pi
+        return torch.remainder(rel, period)
 
 
 def check_segments(seg: Tensor, width: Tensor) -> None:
@@ -177,18 +196,12 @@ def sample_points(ap: Apertures, patch: int) -> tuple[Tensor, Tensor]:
     return ap.mean.unsqueeze(-2) + along + across, wgt
 
 
-def _coverage(x: Tensor, size: int) -> Tensor:
-    """Bilinear coverage of a point by an image of ``size`` pixels along one axis."""
-    return torch.minimum(x + 1.0, size - x).clamp(0.0, 1.0)
-
-
 def sample_apertures(
     features: FrameFeatures,
     seg: Tensor,
     width: Tensor,
     patch: int = 14,
     min_length: float = 1.0,
-    orientation_period: float = 2.0 * math.pi,
 ) -> ApertureSamples:
     """Read the frame features at the aperture samples of all particles and limbs at once.
 
@@ -198,35 +211,45 @@ def sample_apertures(
         width: ``(L,)`` width factors.
         patch: ``S``, samples per axis of an aperture.
         min_length: see :func:`limb_apertures`.
-        orientation_period: ``2 pi`` for signed gradient orientation, ``pi`` for unsigned.
 
     Returns:
-        :class:`ApertureSamples` of shape ``(P, L, S * S)``.
+        :class:`ApertureSamples` of shape ``(P, L, S * S)``; ``.orientation()`` gives the
+        orientation in the aperture frame.
     """
     check_segments(seg, width)
     stack = features.stack
     if stack.dtype != seg.dtype or stack.device != seg.device:
         stack = stack.to(seg)
-    _, H, W = stack.shape
+    C, H, W = stack.shape
     if H < 2 or W < 2:
         raise ValueError(f"feature maps must be at least 2 x 2, got {H} x {W}")
     P, L = seg.shape[:2]
-    ap = limb_apertures(seg, width, min_length)
-    pts, wgt = sample_points(ap, patch)  # (P, L, N, 2)
-    N = pts.shape[-2]
-    x, y = pts[..., 0], pts[..., 1]
-    scale = pts.new_tensor([2.0 / (W - 1), 2.0 / (H - 1)])
-    grid = (pts * scale - 1.0).reshape(1, P * L, N, 2)
+    ap = limb_apertures(seg, width.to(seg), min_length)
+    a, b, gauss = sample_grid(patch, seg.dtype, seg.device)
+    N = a.shape[0]
+    # grid_sample's normalised coordinates t = x * 2 / (W - 1) - 1 (align_corners=True) by one
+    # matmul, laid out (P L, 2, N): t = M @ [a, b]^T + offset with M = scale * [sd1 v1, sd2 v2]
+    scale = seg.new_tensor([2.0 / (W - 1), 2.0 / (H - 1)])
+    M = torch.stack([ap.sd1.unsqueeze(-1) * ap.v1, ap.sd2.unsqueeze(-1) * ap.v2], dim=-1)
+    M = (scale.unsqueeze(-1) * M).reshape(P * L * 2, 2)
+    offset = (ap.mean * scale - 1.0).reshape(P * L * 2, 1)
+    t = torch.addmm(offset, M, torch.stack([a, b])).view(P * L, 2, N)
     out = F.grid_sample(
-        stack.unsqueeze(0), grid, mode="bilinear", padding_mode="border", align_corners=True
-    ).reshape(stack.shape[0], P, L, N)
+        stack.unsqueeze(0),
+        t.transpose(1, 2).unsqueeze(0),
+        mode="bilinear",
+        padding_mode="border",
+        align_corners=True,
+    ).view(C, P, L, N)
     sat, gx, gy, beta = out[0], out[1], out[2], out[3]
-    weight = wgt * _coverage(x, W) * _coverage(y, H)
-    v1 = ap.v1.unsqueeze(-2)  # (P, L, 1, 2)
-    g1 = gx * v1[..., 0] + gy * v1[..., 1]
-    g2 = gy * v1[..., 0] - gx * v1[..., 1]  # g . v2 with v2 = (-v1_y, v1_x)
-    zero = (g1 == 0) & (g2 == 0)  # atan2(0, 0) has a NaN gradient: keep it out of the graph
-    psi = torch.atan2(torch.where(zero, torch.zeros_like(g2), g2), torch.where(zero, 1.0, g1))
-    if orientation_period != 2.0 * math.pi:
-        psi = torch.remainder(psi, orientation_period)
-    return ApertureSamples(sat, psi, beta, weight)
+    # bilinear coverage clamp(min(x + 1, W - x), 0, 1) = clamp((W + 1)/2 - |t| (W - 1)/2, 0, 1)
+    half = seg.new_tensor([(W - 1) / 2.0, (H - 1) / 2.0]).view(2, 1)
+    cover = ((half + 1.0) - t.abs() * half).clamp_(0.0, 1.0)
+    weight = (cover[:, 0] * cover[:, 1]).mul_(gauss).view(P, L, N)
+    if gx.requires_grad:  # atan2(0, 0) has a NaN gradient: keep flat pixels out of the graph
+        zero = (gx == 0) & (gy == 0)
+        gx = torch.where(zero, torch.ones_like(gx), gx)
+        gy = torch.where(zero, torch.zeros_like(gy), gy)
+    psi = torch.atan2(gy, gx)
+    theta = torch.atan2(ap.v1[..., 1], ap.v1[..., 0])
+    return ApertureSamples(sat, psi, theta, beta, weight)

@@ -25,6 +25,8 @@ after per-value normalisation as well. Circular histograms measure distances mod
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import Tensor
 
@@ -49,7 +51,7 @@ def soft_histogram(
     Args:
         values: ``(..., N)`` samples.
         weights: ``(..., N)`` non-negative weights (broadcastable to ``values``), or ``None`` for 1.
-        bins: number of bins ``K``.
+        bins: number of bins ``K`` (>= 2).
         lo: lower end of the range.
         hi: upper end of the range (for circular histograms ``hi - lo`` is the period).
         circular: wrap around the range (orientation histograms).
@@ -64,8 +66,8 @@ def soft_histogram(
         >>> soft_histogram(torch.rand(5, 100), None, 8, 0.0, 1.0).shape
         torch.Size([5, 8])
     """
-    if bins < 1:
-        raise ValueError(f"bins must be >= 1, got {bins}")
+    if bins < 2:
+        raise ValueError(f"bins must be >= 2, got {bins}")
     if not hi > lo:
         raise ValueError(f"need hi > lo, got lo={lo}, hi={hi}")
     if kernel not in KERNELS:
@@ -77,11 +79,11 @@ def soft_histogram(
     else:
         weights = torch.broadcast_to(weights, values.shape)
     width = (hi - lo) / bins
-    # position in bin units, bin centre k at position k
-    pos = (values - lo) / width - 0.5
     if kernel == "triangular" and bandwidth == 1.0:
-        hist = _linear_histogram(pos, weights, bins, circular)
+        hist = _linear_histogram(values, weights, bins, lo, hi, circular)
     else:
+        # position in bin units, bin centre k at position k
+        pos = (values - (lo + 0.5 * width)).mul_(1.0 / width)
         centres = torch.arange(bins, dtype=values.dtype, device=values.device)
         dist = pos.unsqueeze(-1) - centres  # (..., N, K)
         if circular:
@@ -99,24 +101,54 @@ def soft_histogram(
     return (hist + eps / bins) / (total + eps)
 
 
-def _linear_histogram(pos: Tensor, weights: Tensor, bins: int, circular: bool) -> Tensor:
-    """Linear interpolation onto bin centres by two scatter-adds: ``(..., N)`` -> ``(..., K)``."""
+def _linear_histogram(
+    values: Tensor, weights: Tensor, bins: int, lo: float, hi: float, circular: bool
+) -> Tensor:
+    """Linear interpolation onto bin centres, ``(..., N)`` -> ``(..., K)`` (unnormalised).
+
+    The positions ``pos`` (bin units, centre ``k`` at ``k``) are shifted by a whole number of
+    bins (circular: of periods) so that they are non-negative; each value is then split between
+    the spare-padded bins ``floor(pos)`` and ``floor(pos) + 1`` by two scatter-adds on the same
+    index, and the spare bins are folded back: into the edge bins (not circular, the same as
+    clamping to the outer bin centres) or modulo ``K`` (circular). This avoids per-sample
+    wrapping, clamping and index arithmetic in the hot path.
+    """
+    width = (hi - lo) / bins
+    if values.numel() == 0:
+        return torch.zeros(values.shape[:-1] + (bins,), dtype=values.dtype, device=values.device)
+    vmin, vmax = (float(v) for v in torch.aminmax(values.detach()))
+    if not (math.isfinite(vmin) and math.isfinite(vmax)):
+        raise ValueError("soft_histogram: values must be finite")
+    p_min, p_max = (vmin - lo) / width - 0.5, (vmax - lo) / width - 0.5
     if circular:
-        pos = torch.remainder(pos, bins)
+        shift = math.ceil((0.5 - p_min) / bins) * bins  # whole periods, pos >= 0.5
+        if (p_max + shift) / bins > 16:  # values spread over many periods: wrap them
+            values = lo + torch.remainder(values - lo, hi - lo)
+            p_max, shift = bins - 0.5, bins
     else:
-        pos = pos.clamp(0.0, bins - 1)
-    base = pos.detach().floor()
-    frac = pos - base
-    i0 = base.long()
+        if p_min < -1.0 or p_max > bins:  # beyond the outer centres all mass goes to edge bins
+            values = values.clamp(lo - 0.5 * width, hi + 0.5 * width)
+            p_max = min(p_max, bins)
+        shift = 1  # spare bin below bin 0
+    pos = (values - (lo + (0.5 - shift) * width)).mul_(1.0 / width)
+    i0 = pos.detach().long()  # pos >= 0 (up to rounding): truncation is the floor
+    w1 = weights * pos.frac()
+    w0 = weights - w1
+    nbuf = int(p_max + shift) + 3  # > largest i0 + 1, with a margin for rounding
     if circular:
-        i0 = i0.remainder(bins)  # remainder may round up to exactly `bins`
-        i1 = (i0 + 1).remainder(bins)
+        nbuf = -(-nbuf // bins) * bins  # whole periods
     else:
-        i1 = (i0 + 1).clamp_max(bins - 1)
-    shape = pos.shape[:-1] + (bins,)
-    hist = torch.zeros(shape, dtype=pos.dtype, device=pos.device)
-    hist = hist.scatter_add(-1, i0, weights * (1.0 - frac))
-    return hist.scatter_add(-1, i1, weights * frac)
+        nbuf = max(nbuf, bins + 2)
+    shape = pos.shape[:-1] + (nbuf,)
+    b0 = torch.zeros(shape, dtype=pos.dtype, device=pos.device).scatter_add_(-1, i0, w0)
+    b1 = torch.zeros(shape, dtype=pos.dtype, device=pos.device).scatter_add_(-1, i0, w1)
+    hist = torch.cat([b0[..., :1], b0[..., 1:] + b1[..., :-1]], dim=-1)  # b1[-1] is empty
+    if circular:
+        return hist.reshape(pos.shape[:-1] + (nbuf // bins, bins)).sum(-2)  # shift: whole periods
+    # spare bin 0 is below the first centre, bins K + 1 .. are above the last one
+    first = hist[..., :2].sum(-1, keepdim=True)
+    last = hist[..., bins:].sum(-1, keepdim=True)
+    return torch.cat([first, hist[..., 2:bins], last], dim=-1)
 
 
 def entropy(p: Tensor, eps: float = 1e-12) -> Tensor:

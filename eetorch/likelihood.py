@@ -183,16 +183,14 @@ def limb_histograms(
     Returns:
         ``(sat, tex)``, each ``(P, L, K)`` and normalised.
     """
-    s = sample_apertures(
-        features, seg, width, cfg.patch, cfg.min_length, cfg.orientation_period
-    )
+    s = sample_apertures(features, seg, width, cfg.patch, cfg.min_length)
     signed = math.isclose(cfg.orientation_period, 2 * math.pi)
     lo, hi = (-math.pi, math.pi) if signed else (0.0, math.pi)
     kw = dict(bandwidth=cfg.bandwidth, kernel=cfg.kernel, eps=cfg.eps)
     sat = soft_histogram(s.saturation, s.weight, cfg.bins, 0.0, 1.0, circular=False, **kw)
-    tex = soft_histogram(
-        s.orientation, s.weight * s.magnitude, cfg.bins, lo, hi, circular=True, **kw
-    )
+    # orientation relative to the limb; the circular histogram does the wrapping
+    rel = s.image_orientation - s.limb_angle.unsqueeze(-1)
+    tex = soft_histogram(rel, s.weight * s.magnitude, cfg.bins, lo, hi, circular=True, **kw)
     return sat, tex
 
 
@@ -243,30 +241,34 @@ def _mask_frame(ap: Apertures, sx: float, sy: float) -> tuple[Tensor, Tensor, Te
 
 
 def _hard_background(ap: Apertures, fg: Tensor, sx: float, sy: float, radius: float) -> Tensor:
-    """Exact pixel count of ``silhouette XOR foreground`` / (h w) from ellipse row spans: ``(P,)``."""
+    """Exact pixel count of ``silhouette XOR foreground`` / (h w) from ellipse row spans: ``(P,)``.
+
+    Row ``y`` of limb ``n``'s ellipse ``[dx, dy] Q [dx, dy]^T <= r^2`` (``Q = [[A, B], [B, C]]``)
+    is the span ``x_c +- sqrt(A r^2 - det(Q) dy^2) / A`` with ``x_c = m_x - B dy / A``; rows that
+    miss the ellipse get the signed root ``-sqrt(|.|)``, i.e. an empty span ``a > b``. Per
+    particle and row the spans are sorted by start; span ``i`` adds the integer pixels of
+    ``[a_i, b_i]`` beyond the running maximum of the earlier ends (the union of sorted intervals),
+    read off the row's prefix sums of ``1 - 2 fg``. Then
+    ``#(sil XOR fg) = sum_sil (1 - 2 fg) + #fg``.
+    """
     h, w = fg.shape
-    mx, my, A, B, C = _mask_frame(ap, sx, sy)  # (P, L)
-    det = A * C - B * B
-    rows = torch.arange(h, dtype=mx.dtype, device=mx.device)
-    dy = rows - my.unsqueeze(-1)  # (P, L, h)
-    disc = (A * radius * radius).unsqueeze(-1) - det.unsqueeze(-1) * dy * dy
-    inside = disc >= 0
-    half = torch.sqrt(disc.clamp_min(0.0)) / A.unsqueeze(-1)
-    xc = mx.unsqueeze(-1) - (B / A).unsqueeze(-1) * dy
-    big = 4.0 * (w + h) + 16.0
-    a = torch.where(inside, xc - half, big).clamp(-big, big).transpose(-1, -2)  # (P, h, L)
-    b = torch.where(inside, xc + half, -big).clamp(-big, big).transpose(-1, -2)
-    a, order = a.sort(dim=-1)
-    b = b.gather(-1, order)
+    mx, my, A, B, C = (x.unsqueeze(-2) for x in _mask_frame(ap, sx, sy))  # (P, 1, L)
+    rows = torch.arange(h, dtype=mx.dtype, device=mx.device).view(h, 1)
+    dy = rows - my  # (P, h, L)
+    disc = (A * (radius * radius)) - (A * C - B * B) * dy * dy
+    half = torch.sqrt(disc.abs()).copysign_(disc).div_(A)  # negative: the row misses
+    xc = mx - (B / A) * dy
+    a, order = (xc - half).sort(dim=-1)
+    b = (xc + half).gather(-1, order)
     reach = b.cummax(dim=-1).values
-    prev = torch.cat([torch.full_like(reach[..., :1], -big), reach[..., :-1]], dim=-1)
-    # new integer pixels of interval i: those in [a_i, b_i] beyond all earlier intervals' reach
-    lo = torch.maximum(a.ceil(), prev.floor() + 1).clamp(0, w).long()
-    hi = b.floor().clamp(-1, w - 1).long()
+    # new integer pixels of span i: those in [a_i, b_i] beyond the earlier spans' reach
+    prev = torch.cat([torch.full_like(reach[..., :1], -1.0), reach[..., :-1]], dim=-1)
+    lo = torch.maximum(a.ceil(), prev.floor_().add_(1.0)).clamp_(0, w).long()
+    hi = b.floor_().clamp_(-1, w - 1).long()
     g = 1.0 - 2.0 * fg.to(mx.dtype)  # +1 where background, -1 where foreground
     csum = torch.nn.functional.pad(g.cumsum(-1), (1, 0)).reshape(-1)  # (h * (w + 1),)
     base = (torch.arange(h, device=mx.device) * (w + 1)).view(h, 1)
-    gain = torch.where(hi >= lo, csum[base + hi + 1] - csum[base + lo], 0.0)
+    gain = (csum[base + hi + 1] - csum[base + lo]) * (hi >= lo)
     return (gain.sum((-1, -2)) + fg.sum().to(mx.dtype)) / (h * w)
 
 

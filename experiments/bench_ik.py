@@ -58,7 +58,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--sizes", type=int, nargs="+", default=[25, 100, 1000, 5000])
     ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--scipy-max", type=int, default=100, help="largest batch for the scipy loop")
+    ap.add_argument("--scipy-max", type=int, default=25, help="largest batch for the scipy loop")
     ap.add_argument("--out", default="outputs/bench_ik.json")
     args = ap.parse_args()
 
@@ -121,7 +121,7 @@ def _pk_row(body, th, th0, n, repeats):
     """pytorch-kinematics PseudoInverseIK on the left-arm serial chain (its only case)."""
     import pytorch_kinematics as pk
 
-    serial = pk.SerialChain(body.chain, "l_wrist_frame", "thorax_frame")
+    serial = pk.SerialChain(body.chain, "l_wrist", "thorax")
     names = serial.get_joint_parameter_names()
     cols = torch.tensor([body.dof_names.index(nm) for nm in names])
     lim = torch.stack([body.lower[cols], body.upper[cols]], dim=1)

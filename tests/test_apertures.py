@@ -114,12 +114,35 @@ def test_orientation_in_aperture_frame_on_ramp():
     )
     s = sample_apertures(f, seg, torch.full((3,), 0.1, dtype=torch.float64), patch=6)
     # gradient +x: along limb 0, at -90 degrees from limb 1 (v1 = +y), opposite to limb 2
-    np.testing.assert_allclose(s.orientation[0, 0].numpy(), 0.0, atol=1e-12)
-    np.testing.assert_allclose(s.orientation[0, 1].numpy(), -math.pi / 2, atol=1e-12)
-    np.testing.assert_allclose(np.abs(s.orientation[0, 2].numpy()), math.pi, atol=1e-12)
-    s = sample_apertures(f, seg, torch.full((3,), 0.1, dtype=torch.float64), 6, 1.0, math.pi)
-    np.testing.assert_allclose(s.orientation[0, 1].numpy(), math.pi / 2, atol=1e-12)
-    np.testing.assert_allclose(np.cos(2 * s.orientation[0, 2].numpy()), 1.0, atol=1e-12)
+    psi = s.orientation()
+    np.testing.assert_allclose(psi[0, 0].numpy(), 0.0, atol=1e-12)
+    np.testing.assert_allclose(psi[0, 1].numpy(), -math.pi / 2, atol=1e-12)
+    np.testing.assert_allclose(np.cos(psi[0, 2].numpy()), -1.0, atol=1e-12)  # +-pi
+    assert psi.min() >= -math.pi and psi.max() <= math.pi
+    unsigned = s.orientation(math.pi)
+    np.testing.assert_allclose(unsigned[0, 1].numpy(), math.pi / 2, atol=1e-12)
+    np.testing.assert_allclose(np.sin(unsigned[0, 2].numpy()), 0.0, atol=1e-12)
+
+
+def test_orientation_equals_projected_gradient_angle():
+    rng = np.random.default_rng(5)
+    img = cv2.GaussianBlur(rng.random((40, 50, 3)), (0, 0), 1.5).transpose(2, 0, 1)
+    f = compute_features(torch.tensor(img))
+    seg = torch.tensor(rng.uniform(0, 40, size=(3, 4, 2, 2)))
+    width = torch.full((4,), 0.3, dtype=torch.float64)
+    s = sample_apertures(f, seg, width, patch=7)
+    pts, _ = sample_points(limb_apertures(seg, width), 7)
+    x, y = pts[..., 0].numpy(), pts[..., 1].numpy()
+    gx = _numpy_bilinear_border(f.gx.numpy(), x, y)
+    gy = _numpy_bilinear_border(f.gy.numpy(), x, y)
+    d = (seg[:, :, 1] - seg[:, :, 0]).numpy()
+    v1 = d / np.linalg.norm(d, axis=-1, keepdims=True)
+    g1 = gx * v1[..., None, 0] + gy * v1[..., None, 1]
+    g2 = -gx * v1[..., None, 1] + gy * v1[..., None, 0]
+    ref = np.arctan2(g2, g1)
+    got = s.orientation().numpy()
+    diff = np.angle(np.exp(1j * (got - ref)))  # circular difference
+    np.testing.assert_allclose(diff, 0.0, atol=1e-10)
 
 
 def test_rotation_invariance():
@@ -134,8 +157,10 @@ def test_rotation_invariance():
     width = torch.tensor([0.2, 0.4, 0.3], dtype=torch.float64)
     s0 = sample_apertures(f0, seg, width, patch=8)
     s1 = sample_apertures(f1, seg_rot, width, patch=8)
-    for a, b in zip(s0, s1):
-        torch.testing.assert_close(a, b)
+    for name in ("saturation", "magnitude", "weight"):
+        torch.testing.assert_close(getattr(s0, name), getattr(s1, name))
+    diff = torch.remainder(s0.orientation() - s1.orientation() + math.pi, 2 * math.pi) - math.pi
+    torch.testing.assert_close(diff, torch.zeros_like(diff), atol=1e-9, rtol=0)
 
 
 def test_batch_equals_loop_and_dtypes():
