@@ -23,7 +23,7 @@ multiplies every weight of one aperture by the same ``sqrt(lambda1 lambda2)``; t
 normalised afterwards, so that constant cancels and is left out.
 
 The feature maps are read with one ``torch.nn.functional.grid_sample`` call for all apertures of
-all particles (bilinear, ``align_corners=True``, so pixel centres sit at integer coordinates,
+all particles (the ``C`` maps as a batch of one-channel images) (bilinear, ``align_corners=True``, so pixel centres sit at integer coordinates,
 ``x = 0 .. W-1``, as in OpenCV). Points outside the image use ``padding_mode="border"`` for the
 feature values and are down-weighted by the analytic bilinear coverage
 ``clamp(min(x + 1, W - x), 0, 1) * clamp(min(y + 1, H - y), 0, 1)`` (the value that sampling a
@@ -196,6 +196,26 @@ def sample_points(ap: Apertures, patch: int) -> tuple[Tensor, Tensor]:
     return ap.mean.unsqueeze(-2) + along + across, wgt
 
 
+def _weights(t: Tensor, M: Tensor, offset: Tensor, gauss: Tensor, W: int, H: int) -> Tensor:
+    """Gaussian weight times bilinear in-image coverage, ``(P L, N)``.
+
+    Coverage ``clamp(min(x + 1, W - x), 0, 1)`` per axis is
+    ``clamp((W + 1)/2 - |t| (W - 1)/2, 0, 1)`` in normalised coordinates ``t``; it is evaluated
+    only for apertures whose sample box leaves the image (``|t| <= 1`` everywhere otherwise).
+    """
+    ext = offset.abs() + EXTENT * M.abs().sum(-1)  # (P L, 2): max |t| over the grid
+    border = (ext > 1.0).any(-1)
+    weight = gauss.expand(t.shape[0], -1)
+    if not bool(border.any()):
+        return weight
+    idx = border.nonzero().squeeze(-1)
+    half = t.new_tensor([(W - 1) / 2.0, (H - 1) / 2.0]).view(2, 1)
+    cover = t[idx].abs_().mul_(-half).add_(half + 1.0).clamp_(0.0, 1.0)
+    weight = weight.clone()
+    weight[idx] = cover[:, 0] * cover[:, 1] * gauss
+    return weight
+
+
 def sample_apertures(
     features: FrameFeatures,
     seg: Tensor,
@@ -234,18 +254,17 @@ def sample_apertures(
     M = (scale.unsqueeze(-1) * M).reshape(P * L * 2, 2)
     offset = (ap.mean * scale - 1.0).reshape(P * L * 2, 1)
     t = torch.addmm(offset, M, torch.stack([a, b])).view(P * L, 2, N)
+    # the maps as a batch of C one-channel images: much faster than one C-channel image with
+    # PyTorch's CPU kernel (and parallel over channels), same values
     out = F.grid_sample(
-        stack.unsqueeze(0),
-        t.transpose(1, 2).unsqueeze(0),
+        stack.unsqueeze(1),
+        t.transpose(1, 2).unsqueeze(0).expand(C, -1, -1, -1),
         mode="bilinear",
         padding_mode="border",
         align_corners=True,
     ).view(C, P, L, N)
     sat, gx, gy, beta = out[0], out[1], out[2], out[3]
-    # bilinear coverage clamp(min(x + 1, W - x), 0, 1) = clamp((W + 1)/2 - |t| (W - 1)/2, 0, 1)
-    half = seg.new_tensor([(W - 1) / 2.0, (H - 1) / 2.0]).view(2, 1)
-    cover = ((half + 1.0) - t.abs() * half).clamp_(0.0, 1.0)
-    weight = (cover[:, 0] * cover[:, 1]).mul_(gauss).view(P, L, N)
+    weight = _weights(t, M.view(P * L, 2, 2), offset.view(P * L, 2), gauss, W, H).view(P, L, N)
     if gx.requires_grad:  # atan2(0, 0) has a NaN gradient: keep flat pixels out of the graph
         zero = (gx == 0) & (gy == 0)
         gx = torch.where(zero, torch.ones_like(gx), gx)

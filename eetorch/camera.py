@@ -60,7 +60,9 @@ class Camera:
 
         Pixel centres follow OpenCV's resize convention: ``u' = (u + 0.5) * f - 0.5``.
         """
-        S = torch.diag(torch.tensor([factor, factor, 1.0], dtype=self.K.dtype, device=self.K.device))
+        S = torch.diag(
+            torch.tensor([factor, factor, 1.0], dtype=self.K.dtype, device=self.K.device)
+        )
         K = S @ self.K
         K = K.clone()
         K[0, 2] += 0.5 * factor - 0.5

@@ -109,8 +109,9 @@ def test_axes_signs_are_anatomical(dof, point, direction):
     assert torch.dot(p1 - p0, torch.tensor(direction, dtype=th.dtype)) > 0.01
 
 
-def test_geometric_jacobian_matches_autograd_and_finite_differences():
-    body = BodyModel(dtype=torch.float64)
+@pytest.mark.parametrize("backend", ["pk", "fused"])
+def test_geometric_jacobian_matches_autograd_and_finite_differences(backend):
+    body = BodyModel(dtype=torch.float64, fk_backend=backend)
     th = random_poses(body, 3, torch.Generator().manual_seed(2))
     _, J = body.points_and_jacobian(th)  # (P, J, 3, D)
     for b in range(th.shape[0]):
@@ -119,8 +120,16 @@ def test_geometric_jacobian_matches_autograd_and_finite_differences():
             T = body.chain.forward_kinematics_tensor(t[None], analytical_grad=False)
             return T[body._point_frames, 0, :3, 3]
 
-        Ja = torch.autograd.functional.jacobian(f, th[b])  # (J, 3, D)
-        torch.testing.assert_close(J[b], Ja, atol=1e-10, rtol=1e-8)
+        if backend == "pk":  # autograd through pytorch-kinematics' own transforms
+            Ja = torch.autograd.functional.jacobian(f, th[b])  # (J, 3, D)
+            torch.testing.assert_close(J[b], Ja, atol=1e-10, rtol=1e-8)
+        else:  # autograd through the fused kernel
+
+            def f(t):
+                return body.points(t[None])[0]
+
+            Ja = torch.autograd.functional.jacobian(f, th[b])
+            torch.testing.assert_close(J[b], Ja, atol=1e-10, rtol=1e-8)
         eps = 1e-6
         for d in range(0, body.dof, 5):
             e = torch.zeros_like(th[b])
@@ -161,7 +170,9 @@ def test_fit_subject_reaches_reachable_pose():
     th = truth.clamp(th)
     joints = truth.points(th)[0, truth.standard_index].numpy()
     body, theta, res = fit_subject(joints)
-    assert body.bones.l_upper_arm == pytest.approx(0.33, abs=1e-6)  # pk parses URDF offsets in float32
+    assert body.bones.l_upper_arm == pytest.approx(
+        0.33, abs=1e-6
+    )  # pk parses URDF offsets in float32
     assert res.error.item() < 0.01
     fitted = body.points(theta)[0, body.standard_index].detach().numpy()
     assert np.abs(fitted - joints).max() < 0.01
@@ -171,3 +182,31 @@ def test_fit_subject_reaches_reachable_pose():
 def test_fit_rejects_nan():
     with pytest.raises(ValueError, match="finite"):
         fit_subject(np.full((10, 3), np.nan))
+
+
+@pytest.mark.parametrize("n_spine", [2, 5])
+def test_fused_kernel_matches_pytorch_kinematics(n_spine):
+    """The fast FK path equals the pytorch-kinematics chain it replaces."""
+    fused = BodyModel(spine_segments=n_spine, dtype=torch.float64, fk_backend="fused")
+    ref = BodyModel(spine_segments=n_spine, dtype=torch.float64, fk_backend="pk")
+    th = random_poses(fused, 32, torch.Generator().manual_seed(4))
+    torch.testing.assert_close(fused.points(th), ref.points(th), atol=1e-6, rtol=0)
+    p1, J1 = fused.points_and_jacobian(th)
+    p2, J2 = ref.points_and_jacobian(th)
+    torch.testing.assert_close(J1, J2, atol=1e-6, rtol=0)
+
+
+def test_fused_kernel_is_differentiable():
+    body = BodyModel(dtype=torch.float64, fk_backend="fused")
+    th = random_poses(body, 2, torch.Generator().manual_seed(5)).requires_grad_(True)
+    idx = body.end_effector_index
+    (body.points(th)[:, idx] ** 2).sum().backward()
+    _, J = body.points_and_jacobian(th.detach(), idx)
+    p = body.points(th.detach())[:, idx]
+    expected = 2 * torch.einsum("pki,pkid->pd", p, J)
+    torch.testing.assert_close(th.grad, expected, atol=1e-8, rtol=1e-6)
+
+
+def test_unknown_fk_backend():
+    with pytest.raises(ValueError, match="fk_backend"):
+        BodyModel(fk_backend="mujoco")

@@ -69,11 +69,15 @@ def test_lm_no_worse_than_scipy_trf(body64):
             return body64.points(torch.from_numpy(x)[None])[0, idx].numpy().ravel() - g
 
         def jac(x):
-            return body64.points_and_jacobian(torch.from_numpy(x)[None], idx)[1][0].reshape(
-                9, -1
-            ).numpy()
+            return (
+                body64.points_and_jacobian(torch.from_numpy(x)[None], idx)[1][0]
+                .reshape(9, -1)
+                .numpy()
+            )
 
-        ref = least_squares(fun, th0[p].numpy(), jac=jac, bounds=(lo, hi), method="trf", max_nfev=200)
+        ref = least_squares(
+            fun, th0[p].numpy(), jac=jac, bounds=(lo, hi), method="trf", max_nfev=200
+        )
         ref_err = np.linalg.norm(fun(ref.x).reshape(3, 3), axis=1).max()
         assert res.error[p].item() <= max(ref_err, tol) + 1e-6
 

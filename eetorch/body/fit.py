@@ -79,9 +79,7 @@ def rigid_initial_guess(body: BodyModel, joints: np.ndarray) -> Tensor:
     R, t = kabsch(src, np.asarray(joints, dtype=np.float64)[ti])
     yaw, pitch, roll = euler_zyx(R)
     theta = zero.clone()
-    root = body.dof_index(
-        ["root_tx", "root_ty", "root_tz", "root_yaw", "root_pitch", "root_roll"]
-    )
+    root = body.dof_index(["root_tx", "root_ty", "root_tz", "root_yaw", "root_pitch", "root_roll"])
     # the pelvis sits at the root's origin, so the translation is R @ 0 + t
     theta[0, root] = torch.tensor(
         [*t.tolist(), yaw, pitch, roll], dtype=theta.dtype, device=theta.device
@@ -126,6 +124,8 @@ def fit_subject(
         fit_body.upper,
         cfg,
     )
-    body = fit_body if dtype == torch.float64 and str(device) == "cpu" else fit_body.to(device, dtype)
+    body = (
+        fit_body if dtype == torch.float64 and str(device) == "cpu" else fit_body.to(device, dtype)
+    )
     res = replace(res, theta=res.theta.to(device=device, dtype=dtype))
     return body, res.theta, res

@@ -15,6 +15,7 @@ import pytorch_kinematics as pk
 import torch
 from torch import Tensor
 
+from eetorch.body.kernel import FusedKinematics
 from eetorch.body.skeleton import (
     END_EFFECTORS,
     POINTS,
@@ -39,8 +40,14 @@ def _point_parents(bones: BoneLengths, spine_segments: int) -> dict[str, tuple[s
     pts["head"] = ("head", (0.0, 0.0, bones.head))
     pts["head_top"] = ("head", (0.0, 0.0, bones.head + bones.head_top))
     for side, s in (("l", 1.0), ("r", -1.0)):
-        pts[f"{side}_shoulder"] = (f"{side}_clavicle", (0.0, s * getattr(bones, f"{side}_clavicle"), 0.0))
-        pts[f"{side}_elbow"] = (f"{side}_shoulder", (0.0, 0.0, -getattr(bones, f"{side}_upper_arm")))
+        pts[f"{side}_shoulder"] = (
+            f"{side}_clavicle",
+            (0.0, s * getattr(bones, f"{side}_clavicle"), 0.0),
+        )
+        pts[f"{side}_elbow"] = (
+            f"{side}_shoulder",
+            (0.0, 0.0, -getattr(bones, f"{side}_upper_arm")),
+        )
         pts[f"{side}_wrist"] = (f"{side}_elbow", (0.0, 0.0, -getattr(bones, f"{side}_forearm")))
         pts[f"{side}_hand"] = (f"{side}_wrist", (0.0, 0.0, -getattr(bones, f"{side}_hand")))
     return pts
@@ -111,8 +118,11 @@ class BodyModel:
     limbs: tuple[Limb, ...] = field(default_factory=default_limbs)
     dtype: torch.dtype = torch.float32
     device: torch.device | str = "cpu"
+    fk_backend: str = "fused"
 
     def __post_init__(self) -> None:
+        if self.fk_backend not in ("fused", "pk"):
+            raise ValueError(f"fk_backend must be 'fused' or 'pk', got {self.fk_backend!r}")
         self.urdf = make_urdf(self.bones, self.spine_segments)
         self.chain = pk.build_chain_from_urdf(self.urdf).to(dtype=self.dtype, device=self.device)
         self.dof_names: list[str] = list(self.chain.get_joint_parameter_names())
@@ -145,6 +155,45 @@ class BodyModel:
             for d, f in enumerate(dof_frame):
                 mask[d, k] = f in ancestors
         self._moves = mask.to(self.device)
+        self._fused = self._build_fused()
+
+    def _build_fused(self) -> FusedKinematics:
+        pts = _point_parents(self.bones, self.spine_segments)
+        balls = ball_joints(self.spine_segments)
+        bidx = {b.name: i for i, b in enumerate(balls)}
+        kw = {"dtype": self.dtype, "device": self.device}
+        table = []
+        axes = torch.zeros(self.dof, 3, **kw)
+        prismatic = torch.zeros(self.dof, dtype=torch.bool, device=self.device)
+        for b in balls:
+            if b.at == "world":
+                parent, off = -1, (0.0, 0.0, 0.0)
+            else:
+                parent, off = bidx[pts[b.at][0]], pts[b.at][1]
+            dofs = [self.dof_names.index(f"{b.name}_{a.name}") for a in b.axes]
+            for d, a in zip(dofs, b.axes):
+                axes[d] = torch.tensor(a.axis, **kw)
+                prismatic[d] = a.prismatic
+            table.append((parent, torch.tensor(off, **kw), dofs))
+        point_ball = torch.tensor([bidx[pts[p][0]] for p in POINTS], device=self.device)
+        point_off = torch.tensor([pts[p][1] for p in POINTS], **kw)
+        # DOF d moves point k iff d's ball is an ancestor of (or is) k's ball
+        anc = []
+        for i in range(len(balls)):
+            chain, j = {i}, i
+            while table[j][0] >= 0:
+                j = table[j][0]
+                chain.add(j)
+            anc.append(chain)
+        dof_ball = [0] * self.dof
+        for i, (_, _, dofs) in enumerate(table):
+            for d in dofs:
+                dof_ball[d] = i
+        moves = torch.tensor(
+            [[dof_ball[d] in anc[int(pb)] for pb in point_ball] for d in range(self.dof)],
+            device=self.device,
+        )
+        return FusedKinematics(table, axes, prismatic, point_ball, point_off, moves)
 
     @staticmethod
     def _frame_key(name: str) -> str:
@@ -175,9 +224,7 @@ class BodyModel:
 
     def limb_index(self) -> Tensor:
         """Start and end point index of each limb ``(L, 2)``."""
-        return torch.stack(
-            [self.point_index([lb.start, lb.end]) for lb in self.limbs]
-        )
+        return torch.stack([self.point_index([lb.start, lb.end]) for lb in self.limbs])
 
     def limb_widths(self) -> Tensor:
         """Width factors ``w_n`` of the limbs ``(L,)``."""
@@ -204,6 +251,7 @@ class BodyModel:
             self.limbs,
             dtype=dtype or self.dtype,
             device=device or self.device,
+            fk_backend=self.fk_backend,
         )
 
     # ------------------------------------------------------------------ kinematics
@@ -218,10 +266,19 @@ class BodyModel:
 
         Differentiable with respect to ``theta`` (pytorch-kinematics' analytical backward).
         """
+        self._check(theta)
+        if self.fk_backend == "fused":
+            return self._fused.points(theta)
         T = self.transforms(theta)
         return T[self._point_frames, :, :3, 3].transpose(0, 1)
 
-    def points_and_jacobian(self, theta: Tensor, index: Tensor | None = None) -> tuple[Tensor, Tensor]:
+    def _check(self, theta: Tensor) -> None:
+        if theta.ndim != 2 or theta.shape[1] != self.dof:
+            raise ValueError(f"theta must be (P, {self.dof}), got {tuple(theta.shape)}")
+
+    def points_and_jacobian(
+        self, theta: Tensor, index: Tensor | None = None
+    ) -> tuple[Tensor, Tensor]:
         """Body points and their geometric Jacobian from one forward pass.
 
         For a revolute DOF ``i`` with world axis ``a_i`` through ``o_i`` that is an ancestor
@@ -235,9 +292,12 @@ class BodyModel:
         Returns:
             points ``(P, K, 3)`` and Jacobian ``(P, K, 3, D)``.
         """
-        T = self.transforms(theta.detach())
+        self._check(theta)
         if index is None:
             index = torch.arange(len(self.point_names), device=self.device)
+        if self.fk_backend == "fused":
+            return self._fused.points_and_jacobian(theta.detach(), index)
+        T = self.transforms(theta.detach())
         pf = self._point_frames[index]
         p = T[pf, :, :3, 3].transpose(0, 1)  # (P, K, 3)
         Tj = T[self._dof_frames]  # (D, P, 4, 4)
@@ -245,7 +305,9 @@ class BodyModel:
         origin = Tj[..., :3, 3].transpose(0, 1)  # (P, D, 3)
         lever = p[:, :, None, :] - origin[:, None, :, :]  # (P, K, D, 3)
         rev = torch.linalg.cross(axis_w[:, None].expand_as(lever), lever, dim=-1)
-        col = torch.where(self._prismatic[None, None, :, None], axis_w[:, None].expand_as(lever), rev)
+        col = torch.where(
+            self._prismatic[None, None, :, None], axis_w[:, None].expand_as(lever), rev
+        )
         col = col * self._moves[:, index].T[None, :, :, None].to(col.dtype)
         return p, col.permute(0, 1, 3, 2)
 

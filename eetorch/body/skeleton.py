@@ -131,8 +131,11 @@ def ball_joints(spine_segments: int = 5) -> tuple[BallJoint, ...]:
     )
     # Thoraco-lumbar totals: flexion 80, extension 25, lateral 35, rotation 45.
     spine = tuple(
-        BallJoint(f"spine_{k + 1}", "pelvis" if k == 0 else f"spine_{k}", _spine_axes(
-            (-25.0 / n, 80.0 / n), 35.0 / n, 45.0 / n))
+        BallJoint(
+            f"spine_{k + 1}",
+            "pelvis" if k == 0 else f"spine_{k}",
+            _spine_axes((-25.0 / n, 80.0 / n), 35.0 / n, 45.0 / n),
+        )
         for k in range(n)
     )
     # Cervical totals: flexion 45, extension 45, lateral 45, rotation 60 (60/40 split).
