@@ -55,6 +55,7 @@ __all__ = [
     "sample_grid",
     "sample_points",
     "sample_apertures",
+    "sample_features",
     "check_segments",
 ]
 
@@ -237,19 +238,24 @@ def sample_apertures(
         orientation in the aperture frame.
     """
     check_segments(seg, width)
+    return sample_features(features, limb_apertures(seg, width.to(seg), min_length), patch)
+
+
+def sample_features(features: FrameFeatures, ap: Apertures, patch: int = 14) -> ApertureSamples:
+    """:func:`sample_apertures` for apertures already built (``ap`` with leading ``(P, L)``)."""
+    P, L = ap.sd1.shape
+    ref = ap.mean
     stack = features.stack
-    if stack.dtype != seg.dtype or stack.device != seg.device:
-        stack = stack.to(seg)
+    if stack.dtype != ref.dtype or stack.device != ref.device:
+        stack = stack.to(ref)
     C, H, W = stack.shape
     if H < 2 or W < 2:
         raise ValueError(f"feature maps must be at least 2 x 2, got {H} x {W}")
-    P, L = seg.shape[:2]
-    ap = limb_apertures(seg, width.to(seg), min_length)
-    a, b, gauss = sample_grid(patch, seg.dtype, seg.device)
+    a, b, gauss = sample_grid(patch, ref.dtype, ref.device)
     N = a.shape[0]
     # grid_sample's normalised coordinates t = x * 2 / (W - 1) - 1 (align_corners=True) by one
     # matmul, laid out (P L, 2, N): t = M @ [a, b]^T + offset with M = scale * [sd1 v1, sd2 v2]
-    scale = seg.new_tensor([2.0 / (W - 1), 2.0 / (H - 1)])
+    scale = ref.new_tensor([2.0 / (W - 1), 2.0 / (H - 1)])
     M = torch.stack([ap.sd1.unsqueeze(-1) * ap.v1, ap.sd2.unsqueeze(-1) * ap.v2], dim=-1)
     M = (scale.unsqueeze(-1) * M).reshape(P * L * 2, 2)
     offset = (ap.mean * scale - 1.0).reshape(P * L * 2, 1)

@@ -1,6 +1,7 @@
 """Per-frame image features of the likelihood (Sec. 4), computed once and shared by all particles.
 
-* colour: the HSV saturation ``S`` (kornia's ``rgb_to_hsv``, ``S = (max - min) / max``);
+* colour: the HSV saturation ``S = (max - min) / max`` (the S channel of kornia's
+  ``rgb_to_hsv``, computed alone);
 * texture: the Sobel gradient ``(gx, gy)`` of the grey image (ITU-R 601 weights, as OpenCV),
   its length ``beta`` and orientation ``psi = atan2(gy, gx)``;
 * background subtraction: a 0/1 foreground mask at a reduced resolution.
@@ -17,7 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-__all__ = ["FrameFeatures", "compute_features", "STACK_CHANNELS", "foreground_scale"]
+__all__ = ["FrameFeatures", "compute_features", "saturation", "STACK_CHANNELS", "foreground_scale"]
 
 #: Channel order of :attr:`FrameFeatures.stack`.
 STACK_CHANNELS = ("saturation", "gx", "gy", "beta")
@@ -27,28 +28,63 @@ class FrameFeatures(NamedTuple):
     """Features of one frame.
 
     Attributes:
+        stack: ``(C, H, W)`` the maps of :data:`STACK_CHANNELS`, stacked for ``grid_sample``;
+            ``saturation``, ``gx``, ``gy`` and ``beta`` are views of it.
+        foreground: ``(h, w)`` 0/1 foreground mask at the reduced resolution, or ``None`` when
+            no background image was given (the background term is then zero).
+
+    Properties:
         saturation: ``(H, W)`` HSV saturation in ``[0, 1]``.
         gx: ``(H, W)`` grey-level derivative along ``x`` (columns), in grey units per pixel.
         gy: ``(H, W)`` derivative along ``y`` (rows).
         beta: ``(H, W)`` gradient length ``sqrt(gx^2 + gy^2)``.
-        psi: ``(H, W)`` gradient orientation ``atan2(gy, gx)`` in ``(-pi, pi]``.
-        stack: ``(C, H, W)`` the maps of :data:`STACK_CHANNELS` stacked for one ``grid_sample``.
-        foreground: ``(h, w)`` 0/1 foreground mask at the reduced resolution, or ``None`` when
-            no background image was given (the background term is then zero).
+        psi: ``(H, W)`` gradient orientation ``atan2(gy, gx)`` in ``(-pi, pi]`` (computed on
+            access: the likelihood does not need it per pixel).
     """
 
-    saturation: Tensor
-    gx: Tensor
-    gy: Tensor
-    beta: Tensor
-    psi: Tensor
     stack: Tensor
     foreground: Tensor | None
 
     @property
+    def saturation(self) -> Tensor:
+        return self.stack[0]
+
+    @property
+    def gx(self) -> Tensor:
+        return self.stack[1]
+
+    @property
+    def gy(self) -> Tensor:
+        return self.stack[2]
+
+    @property
+    def beta(self) -> Tensor:
+        return self.stack[3]
+
+    @property
+    def psi(self) -> Tensor:
+        return torch.atan2(self.gy, self.gx)
+
+    @property
     def image_size(self) -> tuple[int, int]:
         """``(width, height)`` of the full-resolution maps."""
-        return self.saturation.shape[-1], self.saturation.shape[-2]
+        return self.stack.shape[-1], self.stack.shape[-2]
+
+    def to(self, device=None, dtype=None) -> FrameFeatures:
+        """Move the maps (the mask keeps its 0/1 values)."""
+        fg = None if self.foreground is None else self.foreground.to(device=device, dtype=dtype)
+        return FrameFeatures(self.stack.to(device=device, dtype=dtype), fg)
+
+
+def saturation(image: Tensor, eps: float = 1e-8) -> Tensor:
+    """HSV saturation ``(max - min) / max`` of RGB images ``(*, 3, H, W)`` -> ``(*, H, W)``.
+
+    The S channel of ``kornia.color.rgb_to_hsv`` (same ``eps`` guard, 0 for black pixels),
+    without computing hue and value, which the likelihood does not use (about 10x cheaper).
+    """
+    mx = image.amax(-3)
+    delta = mx - image.amin(-3)
+    return delta / torch.where(mx == 0, torch.ones_like(mx), mx + eps)
 
 
 def foreground_scale(features: FrameFeatures) -> tuple[float, float]:
@@ -102,20 +138,18 @@ def compute_features(
     if not 0 < bg_scale <= 1:
         raise ValueError(f"bg_scale must be in (0, 1], got {bg_scale}")
     img = image.unsqueeze(0)
-    sat = kornia.color.rgb_to_hsv(img)[0, 1]
-    grey = kornia.color.rgb_to_grayscale(img)  # (1, 1, H, W)
-    grad = kornia.filters.spatial_gradient(grey, mode="sobel", order=1, normalized=True)
-    gx, gy = grad[0, 0, 0], grad[0, 0, 1]
-    beta = torch.sqrt(gx * gx + gy * gy)
-    psi = torch.atan2(gy, gx)
-    stack = torch.stack([sat, gx, gy, beta], dim=0)
+    H, W = image.shape[-2:]
+    stack = image.new_empty((len(STACK_CHANNELS), H, W))
+    stack[0] = saturation(image)
+    grey = kornia.color.rgb_to_grayscale(img)  # (1, 1, H, W), ITU-R 601 weights
+    stack[1:3] = kornia.filters.spatial_gradient(grey, mode="sobel", order=1, normalized=True)[0, 0]
+    torch.hypot(stack[1], stack[2], out=stack[3])
 
     fg = None
     if background is not None:
-        H, W = image.shape[-2:]
         size = (max(1, round(H * bg_scale)), max(1, round(W * bg_scale)))
         diff = (image - background.to(image)).abs().amax(0)[None, None]
         if size != (H, W):
             diff = F.interpolate(diff, size=size, mode="area")
         fg = (diff[0, 0] > bg_threshold).to(image.dtype)
-    return FrameFeatures(sat, gx, gy, beta, psi, stack, fg)
+    return FrameFeatures(stack, fg)

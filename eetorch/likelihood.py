@@ -43,7 +43,7 @@ from typing import NamedTuple
 import torch
 from torch import Tensor
 
-from eetorch.apertures import Apertures, check_segments, limb_apertures, sample_apertures
+from eetorch.apertures import Apertures, check_segments, limb_apertures, sample_features
 from eetorch.emd import emd_1d, emd_circular
 from eetorch.features import FrameFeatures, foreground_scale
 from eetorch.histograms import entropy, soft_histogram
@@ -95,7 +95,7 @@ class LikelihoodConfig:
     bg_softness: float = 0.25
     alpha_B: float = 1.0
     temperature: float = 0.05
-    chunk: int = 1024
+    chunk: int = 256
     eps: float = 1e-8
 
     def __post_init__(self) -> None:
@@ -183,7 +183,12 @@ def limb_histograms(
     Returns:
         ``(sat, tex)``, each ``(P, L, K)`` and normalised.
     """
-    s = sample_apertures(features, seg, width, cfg.patch, cfg.min_length)
+    check_segments(seg, width)
+    return _histograms(features, limb_apertures(seg, width.to(seg), cfg.min_length), cfg)
+
+
+def _histograms(features: FrameFeatures, ap: Apertures, cfg: LikelihoodConfig):
+    s = sample_features(features, ap, cfg.patch)
     signed = math.isclose(cfg.orientation_period, 2 * math.pi)
     lo, hi = (-math.pi, math.pi) if signed else (0.0, math.pi)
     kw = dict(bandwidth=cfg.bandwidth, kernel=cfg.kernel, eps=cfg.eps)
@@ -317,11 +322,14 @@ def background_distance(
     """
     cfg = LikelihoodConfig() if cfg is None else cfg
     check_segments(seg, width)
+    return _background(features, limb_apertures(seg, width.to(seg), cfg.min_length), cfg, soft)
+
+
+def _background(features: FrameFeatures, ap: Apertures, cfg: LikelihoodConfig, soft: bool):
     if features.foreground is None:
-        return seg.new_zeros(seg.shape[0])
-    fg = features.foreground.to(device=seg.device)
+        return ap.sd1.new_zeros(ap.sd1.shape[0])
+    fg = features.foreground.to(device=ap.sd1.device)
     sx, sy = foreground_scale(features)
-    ap = limb_apertures(seg, width.to(seg), cfg.min_length)
     if soft:
         return _soft_background(ap, fg, sx, sy, cfg.bg_mahalanobis, cfg.bg_softness)
     return _hard_background(ap, fg, sx, sy, cfg.bg_mahalanobis)
@@ -359,12 +367,12 @@ def energy_terms(
     m = model.to(device=seg.device, dtype=seg.dtype)
     parts = []
     for i in range(0, seg.shape[0], chunk):  # chunks of particles bound the memory
-        sg = seg[i : i + chunk]
-        sat, tex = limb_histograms(features, sg, width, cfg)
+        ap = limb_apertures(seg[i : i + chunk], width, cfg.min_length)
+        sat, tex = _histograms(features, ap, cfg)
         e_c = emd_1d(sat, m.sat)
         e_t = emd_circular(tex, m.tex)
         limbs = m.alpha_T * e_t + m.alpha_C * e_c
-        d_b = background_distance(features, sg, width, cfg, soft=soft)
+        d_b = _background(features, ap, cfg, soft)
         parts.append((limbs.sum(-1) + m.alpha_B * d_b, limbs, e_t, e_c, d_b))
     return EnergyTerms(*(torch.cat(p, dim=0) for p in zip(*parts)))
 

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import torch
 
-from eetorch.features import STACK_CHANNELS, compute_features, foreground_scale
+from eetorch.features import STACK_CHANNELS, compute_features, foreground_scale, saturation
 
 
 def _smooth_image(h=48, w=64, dtype=np.float64):
@@ -23,6 +23,15 @@ def test_saturation_equals_opencv():
     hsv = cv2.cvtColor(np.ascontiguousarray(img.transpose(1, 2, 0)), cv2.COLOR_RGB2HSV)
     np.testing.assert_allclose(f.saturation.numpy(), hsv[..., 1], atol=1e-6)
     assert f.saturation[0, :5].abs().max() == 0 and f.saturation[1, :5].abs().max() == 0
+
+
+def test_saturation_equals_kornia_hsv():
+    import kornia
+
+    img = torch.rand(2, 3, 20, 30, dtype=torch.float64)
+    img[0, :, :3, :3] = 0.0
+    ref = kornia.color.rgb_to_hsv(img)[:, 1]
+    torch.testing.assert_close(saturation(img), ref, rtol=0, atol=0)
 
 
 def test_gradient_equals_sobel_and_central_differences():
@@ -81,7 +90,9 @@ def test_dtypes_and_no_background(dtype):
     img = torch.rand(3, 30, 40, dtype=dtype)
     f = compute_features(img)
     assert f.foreground is None
-    assert all(t.dtype == dtype for t in f[:6])
+    assert f.stack.dtype == dtype and f.psi.dtype == dtype and f.saturation.dtype == dtype
+    g = f.to(dtype=torch.float64 if dtype == torch.float32 else torch.float32)
+    assert g.stack.dtype != dtype
     f = compute_features(img, torch.rand(3, 30, 40, dtype=dtype), bg_scale=0.5)
     assert f.foreground.shape == (15, 20) and f.foreground.dtype == dtype
 

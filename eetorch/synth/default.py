@@ -74,8 +74,14 @@ def default_sequence(cache_dir: str | os.PathLike | None = None) -> Path:
     try:
         s = dict(DEFAULT_SETTINGS)
         log.info("rendering the default sequence into %s (first use)", target)
-        render_sequence(tmp, s.pop("motion"), name="default_" + DEFAULT_SETTINGS["motion"],
-                        progress=False, overwrite=True, **s)
+        render_sequence(
+            tmp,
+            s.pop("motion"),
+            name="default_" + DEFAULT_SETTINGS["motion"],
+            progress=False,
+            overwrite=True,
+            **s,
+        )
         if target.exists() and not (target / "sequence.json").is_file():
             # a broken leftover (not written by this function, whose renames are atomic)
             stale = target.with_name(f".{target.name}.stale-{os.getpid()}")
@@ -93,4 +99,10 @@ def default_sequence(cache_dir: str | os.PathLike | None = None) -> Path:
     return target
 
 
-__all__ = ["DEFAULT_SETTINGS", "DEFAULT_VERSION", "default_cache_dir", "default_key", "default_sequence"]
+__all__ = [
+    "DEFAULT_SETTINGS",
+    "DEFAULT_VERSION",
+    "default_cache_dir",
+    "default_key",
+    "default_sequence",
+]

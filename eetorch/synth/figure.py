@@ -139,7 +139,9 @@ def _unit(v: np.ndarray, fallback=(1.0, 0.0, 0.0)) -> np.ndarray:
     return np.where(n > 1e-9, v / np.maximum(n, 1e-300), np.asarray(fallback, dtype=np.float64))
 
 
-def build_figure(body: BodyModel, theta: Tensor, shape: FigureShape | None = None) -> FigureSequence:
+def build_figure(
+    body: BodyModel, theta: Tensor, shape: FigureShape | None = None
+) -> FigureSequence:
     """The rendered person for joint angles ``theta (T, D)`` of ``body``.
 
     Args:

@@ -563,7 +563,12 @@ PRIMARY_DOFS: dict[str, tuple[str, ...]] = {
         "r_shoulder_flexion",
         "r_shoulder_abduction",
     ),
-    "reach_across": ("l_shoulder_flexion", "r_shoulder_flexion", "spine_1_rotation"),
+    "reach_across": (
+        "l_shoulder_flexion",
+        "l_shoulder_abduction",
+        "r_shoulder_flexion",
+        "r_shoulder_abduction",
+    ),
     "trunk_rotation": tuple(f"spine_{k}_rotation" for k in range(1, 6)),
     "head_turn": ("neck_rotation", "head_rotation"),
     "alternating_arm_raises": ("l_shoulder_flexion", "r_shoulder_flexion"),

@@ -1,0 +1,194 @@
+"""The tracker: a state space, the body model and the image likelihood as one filter model.
+
+:class:`PoseModel` is the :class:`~eetorch.filter.smc.StateSpaceModel` the particle filter
+talks to. :func:`track` runs the bootstrap filter over a sequence, frame by frame, and
+returns the estimated poses; it reads frames lazily and never writes files.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from eetorch.body.model import BodyModel
+from eetorch.camera import Camera
+from eetorch.features import FrameFeatures, compute_features
+from eetorch.filter.smc import ParticleFilter
+from eetorch.likelihood import AppearanceModel, LikelihoodConfig, energy, train_appearance
+
+
+def limb_segments(body: BodyModel, camera: Camera, theta: Tensor) -> Tensor:
+    """Projected limb segments ``(P, L, 2, 2)`` (start, end pixels) of poses ``theta (P, D)``."""
+    pts = body.points(theta)  # (P, J, 3)
+    li = body.limb_index()  # (L, 2)
+    return camera.project(pts[:, li])  # (P, L, 2, 2)
+
+
+def image_to_tensor(frame: np.ndarray, dtype: torch.dtype, device) -> Tensor:
+    """uint8 RGB ``(H, W, 3)`` to float ``(3, H, W)`` in ``[0, 1]``."""
+    return torch.from_numpy(np.ascontiguousarray(frame)).to(device).permute(2, 0, 1).to(dtype) / 255.0
+
+
+@dataclass
+class PoseModel:
+    """The state-space model of the tracker.
+
+    Args:
+        space: a :class:`~eetorch.spaces.FullPoseSpace` or :class:`~eetorch.spaces.EndEffectorSpace`.
+        body: the subject's body model.
+        camera: the sequence camera (same device and dtype as the body).
+        appearance: per-limb model histograms (from the first frame).
+        theta0: the known initial pose ``(1, D)``.
+    """
+
+    space: object
+    body: BodyModel
+    camera: Camera
+    appearance: AppearanceModel
+    theta0: Tensor
+
+    def __post_init__(self) -> None:
+        self.width = self.body.limb_widths()
+
+    def initial_state(self, num_particles: int, generator: torch.Generator) -> dict[str, Tensor]:
+        return self.space.initial_state(self.theta0, num_particles)
+
+    def propagate(self, state: dict[str, Tensor], t: int, generator: torch.Generator):
+        return self.space.propagate(state, generator)
+
+    def log_likelihood(self, state: dict[str, Tensor], observation: FrameFeatures, t: int) -> Tensor:
+        seg = limb_segments(self.body, self.camera, state["theta"])
+        return -energy(observation, seg, self.width, self.appearance) / self.appearance.temperature
+
+    def estimate(self, state: dict[str, Tensor], weights: Tensor) -> Tensor:
+        return self.space.estimate(state, weights)
+
+
+@dataclass(frozen=True)
+class FilterConfig:
+    """Particle-filter settings (``conf/filter``)."""
+
+    resampler: str = "multinomial"
+    ess_threshold: float = 1.0
+    estimator: str = "mean"
+
+
+@dataclass
+class TrackResult:
+    """Output of :func:`track`.
+
+    Attributes:
+        theta: estimated joint angles ``(T, D)``; frame 0 is the initial pose.
+        joints: estimated standard joints ``(T, 10, 3)`` in the world frame.
+        seconds_per_frame: wall-clock tracking time per frame (features + filter step).
+        ess: effective sample size per frame ``(T,)`` (frame 0: P).
+        frame_seconds: tracking time of each frame ``(T,)``.
+    """
+
+    theta: np.ndarray
+    joints: np.ndarray
+    seconds_per_frame: float
+    ess: np.ndarray
+    frame_seconds: np.ndarray
+    extras: dict = field(default_factory=dict)
+
+
+def train_first_frame(
+    body: BodyModel,
+    camera: Camera,
+    theta0: Tensor,
+    frame0: Tensor,
+    background: Tensor | None,
+    cfg: LikelihoodConfig,
+) -> AppearanceModel:
+    """Per-limb appearance model from the first frame at the known initial pose."""
+    f0 = compute_features(frame0, background, cfg.bg_threshold, cfg.bg_scale)
+    seg0 = limb_segments(body, camera, theta0)
+    return train_appearance(f0, seg0, body.limb_widths(), cfg)
+
+
+def track(
+    frames: Iterable[np.ndarray],
+    num_frames: int,
+    space,
+    body: BodyModel,
+    camera: Camera,
+    theta0: Tensor,
+    background: np.ndarray | None,
+    likelihood: LikelihoodConfig,
+    num_particles: int,
+    filter_cfg: FilterConfig = FilterConfig(),
+    seed: int = 0,
+    progress: Callable[[int, float], None] | None = None,
+) -> TrackResult:
+    """Track a sequence with the bootstrap particle filter.
+
+    Args:
+        frames: uint8 RGB frames ``(H, W, 3)``, frame 0 first (read lazily).
+        num_frames: number of frames T to track (frames beyond are not read).
+        space: the state space (its body is ``body``).
+        body: the subject's body model (device and dtype of the computation).
+        camera: the camera, on the body's device and dtype.
+        theta0: the known initial pose ``(1, D)``.
+        background: the empty scene ``(H, W, 3)`` uint8 or ``None``.
+        likelihood: likelihood settings.
+        num_particles: P.
+        filter_cfg: resampling and estimator settings.
+        seed: seed of the filter's generator.
+        progress: called as ``progress(t, seconds)`` after every frame.
+
+    Returns:
+        A :class:`TrackResult`.
+    """
+    dt, dev = body.dtype, body.device
+    it = iter(frames)
+    frame0 = image_to_tensor(next(it), dt, dev)
+    bg = None if background is None else image_to_tensor(background, dt, dev)
+    appearance = train_first_frame(body, camera, theta0, frame0, bg, likelihood)
+    model = PoseModel(space, body, camera, appearance, theta0)
+    gen = torch.Generator(device=dev).manual_seed(int(seed))
+    pf = ParticleFilter(
+        model,
+        num_particles,
+        resampler=filter_cfg.resampler,
+        ess_threshold=filter_cfg.ess_threshold,
+        estimator=filter_cfg.estimator,
+        generator=gen,
+        t0=1,
+    )
+    thetas = [theta0.detach().cpu().double().numpy()[0]]
+    ess = [float(num_particles)]
+    secs = [0.0]
+    with torch.no_grad():
+        for t in range(1, num_frames):
+            try:
+                raw = next(it)
+            except StopIteration:
+                raise ValueError(f"sequence ended at frame {t}, expected {num_frames}") from None
+            img = image_to_tensor(raw, dt, dev)
+            start = time.perf_counter()
+            feats = compute_features(img, bg, likelihood.bg_threshold, likelihood.bg_scale)
+            res = pf.step(feats)
+            est = res.estimate.detach()
+            elapsed = time.perf_counter() - start
+            thetas.append(est.cpu().double().numpy()[0])
+            ess.append(res.ess)
+            secs.append(elapsed)
+            if progress is not None:
+                progress(t, elapsed)
+    theta = np.stack(thetas)
+    th = torch.as_tensor(theta, dtype=dt, device=dev)
+    joints = body.points(th)[:, body.standard_index].detach().cpu().double().numpy()
+    fs = np.asarray(secs)
+    return TrackResult(
+        theta=theta,
+        joints=joints,
+        seconds_per_frame=float(fs[1:].mean()) if num_frames > 1 else 0.0,
+        ess=np.asarray(ess),
+        frame_seconds=fs,
+    )
