@@ -111,7 +111,8 @@ def _linear_histogram(
     the spare-padded bins ``floor(pos)`` and ``floor(pos) + 1`` by two scatter-adds on the same
     index, and the spare bins are folded back: into the edge bins (not circular, the same as
     clamping to the outer bin centres) or modulo ``K`` (circular). This avoids per-sample
-    wrapping, clamping and index arithmetic in the hot path.
+    wrapping, clamping and index arithmetic in the hot path; the value range costs one
+    ``aminmax`` and one host sync per call.
     """
     width = (hi - lo) / bins
     if values.numel() == 0:

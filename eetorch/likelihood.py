@@ -18,7 +18,8 @@ gradient length. EMDs are in units of the histogram range (bin width ``1 / K``, 
 Feature weights, eq. (21): with ``H_T,n`` and ``H_C,n`` the entropies (nats) of limb ``n``'s model
 texture and colour histograms, ``alpha_T,n = H_C,n / (H_T,n + H_C,n)`` and
 ``alpha_C,n = H_T,n / (H_T,n + H_C,n)``: the feature whose model histogram has the lower entropy
-(is more informative) gets the larger weight, and the two weights of a limb sum to 1.
+(is more informative) gets the larger weight, and the two weights of a limb sum to 1 (both are 0
+in the degenerate case of two zero entropies).
 
 Background distance ``d_B``: the silhouette of the apertures is rendered at the foreground
 mask's resolution; a mask pixel (centre ``u'``, full-resolution point ``u = (u' + 0.5) / s - 0.5``)
@@ -103,7 +104,9 @@ class LikelihoodConfig:
             math.isclose(self.orientation_period, 2 * math.pi)
             or math.isclose(self.orientation_period, math.pi)
         ):
-            raise ValueError(f"orientation_period must be 2*pi or pi, got {self.orientation_period}")
+            raise ValueError(
+                f"orientation_period must be 2*pi or pi, got {self.orientation_period}"
+            )
         if self.chunk < 1 or self.bins < 2 or self.patch < 2:
             raise ValueError(f"need chunk >= 1, bins >= 2, patch >= 2: {self}")
         if self.temperature <= 0 or self.bg_softness <= 0:
@@ -219,7 +222,9 @@ def train_appearance(
     cfg = LikelihoodConfig() if cfg is None else cfg
     check_segments(seg, width)
     if seg.shape[0] != 1:
-        raise ValueError(f"train_appearance needs one pose, seg (1, L, 2, 2); got {tuple(seg.shape)}")
+        raise ValueError(
+            f"train_appearance needs one pose, seg (1, L, 2, 2); got {tuple(seg.shape)}"
+        )
     with torch.no_grad():
         sat, tex = limb_histograms(features, seg, width, cfg)
         sat, tex = sat[0], tex[0]
@@ -229,7 +234,9 @@ def train_appearance(
     return AppearanceModel(sat, tex, alpha_t, alpha_c, cfg.alpha_B, cfg.temperature, cfg)
 
 
-def _mask_frame(ap: Apertures, sx: float, sy: float) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
+def _mask_frame(
+    ap: Apertures, sx: float, sy: float
+) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor]:
     """Centres and inverse-covariance entries of the apertures in mask pixel coordinates.
 
     Returns:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -88,6 +88,7 @@ class TrackResult:
         seconds_per_frame: wall-clock tracking time per frame (features + filter step).
         ess: effective sample size per frame ``(T,)`` (frame 0: P).
         frame_seconds: tracking time of each frame ``(T,)``.
+        error: why tracking stopped early (frames after it are NaN), or ``None``.
     """
 
     theta: np.ndarray
@@ -95,7 +96,7 @@ class TrackResult:
     seconds_per_frame: float
     ess: np.ndarray
     frame_seconds: np.ndarray
-    extras: dict = field(default_factory=dict)
+    error: str | None = None
 
 
 def train_first_frame(
@@ -161,34 +162,46 @@ def track(
         generator=gen,
         t0=1,
     )
-    thetas = [theta0.detach().cpu().double().numpy()[0]]
-    ess = [float(num_particles)]
-    secs = [0.0]
+    D = theta0.shape[1]
+    theta = np.full((num_frames, D), np.nan)
+    theta[0] = theta0.detach().cpu().double().numpy()[0]
+    ess = np.full(num_frames, np.nan)
+    ess[0] = float(num_particles)
+    secs = np.full(num_frames, np.nan)
+    secs[0] = 0.0
+    error = None
     with torch.no_grad():
         for t in range(1, num_frames):
             try:
                 raw = next(it)
             except StopIteration:
-                raise ValueError(f"sequence ended at frame {t}, expected {num_frames}") from None
-            img = image_to_tensor(raw, dt, dev)
-            start = time.perf_counter()
-            feats = compute_features(img, bg, likelihood.bg_threshold, likelihood.bg_scale)
-            res = pf.step(feats)
-            est = res.estimate.detach()
-            elapsed = time.perf_counter() - start
-            thetas.append(est.cpu().double().numpy()[0])
-            ess.append(res.ess)
-            secs.append(elapsed)
+                error = f"sequence ended at frame {t}, expected {num_frames} frames"
+                break
+            try:
+                img = image_to_tensor(raw, dt, dev)
+                start = time.perf_counter()
+                feats = compute_features(img, bg, likelihood.bg_threshold, likelihood.bg_scale)
+                res = pf.step(feats)
+                est = res.estimate.detach()
+                elapsed = time.perf_counter() - start
+            except Exception as err:  # keep what was tracked so far
+                error = f"frame {t}: {type(err).__name__}: {err}"
+                break
+            theta[t] = est.cpu().double().numpy()[0]
+            ess[t] = res.ess
+            secs[t] = elapsed
             if progress is not None:
                 progress(t, elapsed)
-    theta = np.stack(thetas)
-    th = torch.as_tensor(theta, dtype=dt, device=dev)
-    joints = body.points(th)[:, body.standard_index].detach().cpu().double().numpy()
-    fs = np.asarray(secs)
+    done = np.isfinite(theta).all(axis=1)
+    joints = np.full((num_frames, 10, 3), np.nan)
+    th = torch.as_tensor(theta[done], dtype=dt, device=dev)
+    joints[done] = body.points(th)[:, body.standard_index].detach().cpu().double().numpy()
+    tracked = secs[1:][np.isfinite(secs[1:])]
     return TrackResult(
         theta=theta,
         joints=joints,
-        seconds_per_frame=float(fs[1:].mean()) if num_frames > 1 else 0.0,
-        ess=np.asarray(ess),
-        frame_seconds=fs,
+        seconds_per_frame=float(tracked.mean()) if tracked.size else 0.0,
+        ess=ess,
+        frame_seconds=secs,
+        error=error,
     )

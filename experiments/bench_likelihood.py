@@ -81,7 +81,7 @@ def loop_features(img: np.ndarray, bg: np.ndarray, cfg: LikelihoodConfig) -> dic
     stack = np.ascontiguousarray(np.dstack([sat, gx, gy, cv2.magnitude(gx, gy)]))
     h, w = round(img.shape[0] * cfg.bg_scale), round(img.shape[1] * cfg.bg_scale)
     diff = np.abs(img - bg).max(-1)
-    fg = (cv2.resize(diff, (w, h), interpolation=cv2.INTER_AREA) > cfg.bg_threshold)
+    fg = cv2.resize(diff, (w, h), interpolation=cv2.INTER_AREA) > cfg.bg_threshold
     return {"stack": stack, "fg": fg.astype(np.uint8)}
 
 
@@ -95,8 +95,9 @@ def _lin_hist(values, weights, k, lo, hi, circular):
     return (h + 1e-8 / k) / (h.sum() + 1e-8)
 
 
-def loop_energy(feats, seg, width, model, cfg: LikelihoodConfig) -> np.ndarray:
-    """Energy of every particle, one particle and one limb at a time."""
+def loop_energy(feats, seg, width, model, cfg: LikelihoodConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Appearance energy and background distance of every particle, one particle and limb at
+    a time: ``(P,)`` each; the energy is ``app + alpha_B * d_B``."""
     stack, fg = feats["stack"], feats["fg"]
     H, W = stack.shape[:2]
     h, w = fg.shape
@@ -105,7 +106,7 @@ def loop_energy(feats, seg, width, model, cfg: LikelihoodConfig) -> np.ndarray:
     t = np.linspace(-2.5, 2.5, cfg.patch)
     A, B = np.meshgrid(t, t, indexing="ij")
     gauss = np.exp(-(A**2 + B**2) / 2)
-    out = np.zeros(len(seg))
+    app, d_b = np.zeros(len(seg)), np.zeros(len(seg))
     for p in range(len(seg)):
         sil = np.zeros((h, w), np.uint8)
         e = 0.0
@@ -140,8 +141,9 @@ def loop_energy(feats, seg, width, model, cfg: LikelihoodConfig) -> np.ndarray:
                 (round(axes[0] * sh), round(axes[1] * sh)),
                 ang, 0, 360, 1, -1, cv2.LINE_8, 4,
             )  # fmt: skip
-        out[p] = e + cfg.alpha_B * np.count_nonzero(sil != fg) / (h * w)
-    return out
+        app[p] = e
+        d_b[p] = np.count_nonzero(sil != fg) / (h * w)
+    return app, d_b
 
 
 # ------------------------------------------------------------------ measurement
@@ -232,7 +234,7 @@ def run(threads: int | None, repeats: int, out: Path) -> dict:
 
             def frame(seg=seg):
                 f = compute_features(img, bg, cfg.bg_threshold, cfg.bg_scale)
-                return energy_terms(f, seg, wid, model).total
+                return energy_terms(f, seg, wid, model)
 
             reps = repeats if P <= 1000 else max(3, repeats // 2)
             peak = _peak_in_fresh_process(width, height, P, threads) if P == 5000 else None
@@ -241,7 +243,8 @@ def run(threads: int | None, repeats: int, out: Path) -> dict:
                 "image": f"{width}x{height}", "particles": P, "limbs": L,
                 "features_ms": round(feat_ms, 3), "batched_ms_per_frame": round(ms, 3),
                 "batched_us_per_particle": round(1e3 * (ms - feat_ms) / P, 2),
-                "loop_ms_per_frame": None, "speedup": None, "max_abs_energy_diff": None,
+                "loop_ms_per_frame": None, "speedup": None,
+                "max_abs_diff_appearance": None, "max_abs_diff_background": None,
                 "peak_rss_mib_above_baseline": None if peak is None else round(peak, 1),
             }  # fmt: skip
             if P <= 100:
@@ -254,7 +257,11 @@ def run(threads: int | None, repeats: int, out: Path) -> dict:
                 lms, e_loop = _median_ms(loop, max(2, repeats // 2))
                 row["loop_ms_per_frame"] = round(lms, 2)
                 row["speedup"] = round(lms / ms, 1)
-                row["max_abs_energy_diff"] = float(np.abs(e_loop - e_t.numpy()).max())
+                app, d_b = e_loop
+                row["max_abs_diff_appearance"] = float(
+                    np.abs(app - e_t.limbs.sum(-1).numpy()).max()
+                )
+                row["max_abs_diff_background"] = float(np.abs(d_b - e_t.background.numpy()).max())
             rows.append(row)
             print(_fmt(row), flush=True)
     result = {
@@ -265,7 +272,8 @@ def run(threads: int | None, repeats: int, out: Path) -> dict:
         "dtype": "float32", "repeats": repeats, "rows": rows,
         "notes": "ms per frame = compute_features + energy_terms of all particles (median); "
                  "loop = numpy/OpenCV per-particle, per-limb reference (features included); "
-                 "max_abs_energy_diff mostly from cv2.ellipse rasterising the silhouette; "
+                 "max_abs_diff_*: batched vs loop (appearance energy; d_B, where the loop's "
+                 "cv2.ellipse rasterises the silhouette differently from the exact span count); "
                  "peak = VmHWM - VmRSS of one frame in a fresh process",
     }  # fmt: skip
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -275,7 +283,7 @@ def run(threads: int | None, repeats: int, out: Path) -> dict:
 
 HEADER = (
     f"{'image':>8} {'P':>5} {'feat ms':>8} {'batched ms':>11} {'us/particle':>11} "
-    f"{'loop ms':>9} {'speedup':>8} {'max|dE|':>9} {'peak MiB':>9}"
+    f"{'loop ms':>9} {'speedup':>8} {'d app':>9} {'d bg':>9} {'peak MiB':>9}"
 )
 
 
@@ -285,7 +293,8 @@ def _fmt(r: dict) -> str:
         f"{r['image']:>8} {r['particles']:>5} {r['features_ms']:>8.2f} "
         f"{r['batched_ms_per_frame']:>11.2f} {r['batched_us_per_particle']:>11.1f} "
         f"{f(r['loop_ms_per_frame'], '>9.1f')} {f(r['speedup'], '>8.1f')} "
-        f"{f(r['max_abs_energy_diff'], '>9.2e')} {f(r['peak_rss_mib_above_baseline'], '>9.1f')}"
+        f"{f(r['max_abs_diff_appearance'], '>9.1e')} {f(r['max_abs_diff_background'], '>9.1e')} "
+        f"{f(r['peak_rss_mib_above_baseline'], '>9.1f')}"
     )
 
 

@@ -104,6 +104,20 @@ def test_sampling_matches_explicit_bilinear_and_remap():
     assert 0 < (s.weight[0, 1] == 0).sum() < s.weight.shape[-1]
 
 
+def test_gradients_through_border_coverage():
+    f = compute_features(torch.rand(3, 30, 40, dtype=torch.float64))
+    seg = torch.tensor(
+        [[[[-3.0, 10.0], [12.0, 14.0]], [[20.0, 10.0], [25.0, 20.0]]]], dtype=torch.float64
+    )
+    seg = (seg + 0.137).requires_grad_()  # off the pixel grid, where bilinear sampling has kinks
+    width = torch.tensor([0.4, 0.3], dtype=torch.float64)
+    s = sample_apertures(f, seg, width, 5)
+    assert s.weight[0, 0].min() < s.weight[0, 0].max() * 1e-3  # some samples outside
+    for name in ("weight", "saturation", "magnitude"):
+        fn = lambda x, name=name: getattr(sample_apertures(f, x, width, 5), name)  # noqa: E731
+        assert torch.autograd.gradcheck(fn, (seg,))
+
+
 def test_orientation_in_aperture_frame_on_ramp():
     h, w = 40, 40
     ramp = np.tile(np.arange(w, dtype=np.float64) / w, (h, 1))

@@ -46,7 +46,14 @@ def test_tiny_bandwidth_is_hard_histogram(kernel, circular):
     v = (idx + 0.5 + rng.uniform(-0.4, 0.4, size=idx.shape)) / K
     w = rng.random(idx.shape)
     got = soft_histogram(
-        torch.tensor(v), torch.tensor(w), K, lo, hi, circular=circular, bandwidth=1e-3, kernel=kernel
+        torch.tensor(v),
+        torch.tensor(w),
+        K,
+        lo,
+        hi,
+        circular=circular,
+        bandwidth=1e-3,
+        kernel=kernel,
     ).numpy()
     for i in range(3):
         ref, _ = np.histogram(v[i], bins=K, range=(lo, hi), weights=w[i])
@@ -85,6 +92,8 @@ def test_circular_wrap():
         kw = dict(circular=True, kernel=kernel, bandwidth=bw)
         h0 = soft_histogram(v, None, K, 0.0, 1.0, **kw)
         torch.testing.assert_close(soft_histogram(v + 3.0, None, K, 0.0, 1.0, **kw), h0)
+        # far from the base period (the remainder path of the linear kernel)
+        torch.testing.assert_close(soft_histogram(v - 40.0, None, K, 0.0, 1.0, **kw), h0)
         torch.testing.assert_close(
             soft_histogram(v + 1.0 / K, None, K, 0.0, 1.0, **kw), h0.roll(1, -1)
         )
@@ -123,6 +132,9 @@ def test_float32_and_errors():
         soft_histogram(torch.rand(3), None, 5, 0.0, 1.0, kernel="box")
     with pytest.raises(ValueError, match="hi > lo"):
         soft_histogram(torch.rand(3), None, 5, 1.0, 1.0)
+    with pytest.raises(ValueError, match="finite"):
+        soft_histogram(torch.tensor([0.5, float("nan")]), None, 5, 0.0, 1.0)
+    assert soft_histogram(torch.zeros(2, 0), None, 4, 0.0, 1.0).shape == (2, 4)
 
 
 def test_entropy_against_scipy():

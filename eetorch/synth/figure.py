@@ -42,7 +42,8 @@ class FigureShape:
             fraction of the way from the thorax to each shoulder joint.
         neck_radius: neck capsule (thorax to the base of the skull).
         head_axes: semi-axes of the head ellipsoid (face direction, width, crown), centred
-            at the ``head`` joint and turning with the skull.
+            at the ``head`` joint and turning with the skull; the crown semi-axis is at
+            least the model's ``head_top`` bone.
         upper_arm_radius, forearm_radius: arm capsules.
         hand_width, hand_thickness: semi-axes of the hand ellipsoid across the hand; along
             it the ellipsoid spans the model's wrist -> hand-tip segment.
@@ -258,7 +259,9 @@ def build_figure(
         cap(f"{side}_foot", heel, toe, sh.foot_radius, f"{side}_foot", np.array([0.0, 0.0, 1.0]))
 
     ells: list[tuple[str, np.ndarray, np.ndarray, np.ndarray, str]] = []
-    ells.append(("head", pos("head"), rot("head"), np.asarray(sh.head_axes) * s, "head"))
+    head_axes = np.asarray(sh.head_axes) * s
+    head_axes[2] = max(head_axes[2], bones.head_top + 0.005)  # reach the model's crown
+    ells.append(("head", pos("head"), rot("head"), head_axes, "head"))
     for side in ("l", "r"):
         length = float(getattr(bones, f"{side}_hand"))
         ells.append(

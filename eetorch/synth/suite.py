@@ -7,7 +7,8 @@ empty scene), ``joints3d.npz`` (the ten standard joints, world frame), ``angles.
 generator's settings) and ``sequence.json`` with the camera and the initial pose.
 
 The camera is a perspective camera in front of the subject (the subject faces it), at
-``camera_distance`` metres and ``camera_height`` metres above the floor, looking at the
+``camera_distance`` metres from the pelvis (its nearest position during the sequence)
+and ``camera_height`` metres above the floor, looking at the
 centre of the space the figure occupies during the sequence and, by default, of its
 reach with both arms raised overhead; its focal length makes all of that fit in the
 image with a margin. It is the same for every size up to the pixel scale.
@@ -90,13 +91,15 @@ def frame_camera(
     distance: float = 3.2,
     height_m: float = 1.3,
     margin: float = 0.05,
+    anchor: np.ndarray | None = None,
 ) -> dict[str, list]:
     """A camera in front of a subject that keeps every given sphere in the image.
 
     The camera stands at ``height_m`` on the horizontal line through the centre of the
-    spheres' bounding box along ``facing``, ``distance`` metres in front of the nearest
-    sphere centre, and looks at the box centre. The focal length is the largest that keeps
-    every sphere ``margin`` (a fraction of the image size) inside the image.
+    spheres' bounding box along ``facing``, ``distance`` metres (horizontally, along
+    ``facing``) in front of the nearest ``anchor`` point, and looks at the box centre. The
+    focal length is the largest that keeps every sphere ``margin`` (a fraction of the image
+    size) inside the image.
 
     Args:
         points: sphere centres ``(N, 3)``, world.
@@ -106,6 +109,8 @@ def frame_camera(
         distance: camera distance in front of the subject, metres.
         height_m: camera height above the floor, metres.
         margin: border left free on every side, fraction of the image size.
+        anchor: ``(A, 3)`` the points the distance is measured from, e.g. the pelvis
+            trajectory (default ``points``).
 
     Returns:
         ``{"K", "R", "t", "dist"}`` nested lists (the ``camera`` of ``sequence.json``).
@@ -118,7 +123,8 @@ def frame_camera(
     f /= np.linalg.norm(f)
     lo, hi = (pts - r[:, None]).min(0), (pts + r[:, None]).max(0)
     centre = 0.5 * (lo + hi)
-    ahead = float(((pts - centre) @ f).max())  # the sphere centre nearest to the camera
+    anc = pts if anchor is None else np.asarray(anchor, dtype=np.float64).reshape(-1, 3)
+    ahead = float(((anc - centre) @ f).max())  # the anchor point nearest to the camera
     eye = centre + (distance + ahead) * f
     eye[2] = height_m
     R, t = look_at(eye, centre)
@@ -307,7 +313,9 @@ def render_sequence(
         up = build_figure(body, _raised_arms(body, theta[:1]), shape).bounding_points()
         pts, radii = np.concatenate([pts, up[0][0]]), np.concatenate([radii, up[1]])
     facing = figure.cap_ref[0, figure.cap_names.index("pelvis")]
-    cam = frame_camera(pts, radii, facing, width, height, camera_distance, camera_height)
+    cam = frame_camera(
+        pts, radii, facing, width, height, camera_distance, camera_height, anchor=joints[:, 0]
+    )
     camera = _camera(cam, width, height)
 
     background = make_background(width, height, sd["background"])

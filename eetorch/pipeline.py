@@ -1,0 +1,178 @@
+"""One tracking run from plain configuration: load, fit, track, evaluate, write.
+
+:func:`run_tracking` is what ``python -m eetorch.run`` calls; it takes a plain dict (the
+resolved Hydra config) and an output directory, builds the library's objects, and
+returns the metrics. Results (poses.npz, metrics.json) are written before the optional
+video and plots, so a failure there never loses them; a failure while tracking still
+writes the frames tracked so far (NaN after) with the error in metrics.json.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Mapping
+from itertools import islice
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from eetorch.body.fit import fit_subject
+from eetorch.body.skeleton import STANDARD_JOINTS, default_limbs
+from eetorch.data import load_sequence, write_results
+from eetorch.ik import IKConfig
+from eetorch.likelihood import LikelihoodConfig
+from eetorch.metrics import tracking_metrics
+from eetorch.spaces import EndEffectorSpace, FullPoseSpace
+from eetorch.tracker import FilterConfig, TrackResult, track
+
+log = logging.getLogger("eetorch")
+
+_DTYPES = {"float32": torch.float32, "float64": torch.float64}
+
+
+def build_space(space: Mapping[str, Any], body, ik: IKConfig):
+    """The state space named by ``space["name"]`` (``conf/space``)."""
+    kw = {k: v for k, v in space.items() if k != "name"}
+    if space["name"] == "ee":
+        if "sigma" in kw and not isinstance(kw["sigma"], (int, float)):
+            kw["sigma"] = tuple(float(v) for v in kw["sigma"])
+        return EndEffectorSpace(body, ik=ik, **kw)
+    if space["name"] == "fp":
+        return FullPoseSpace(body, **kw)
+    raise ValueError(f"space.name must be 'ee' or 'fp', got {space['name']!r}")
+
+
+def resolve_sequence_path(path: str | None) -> Path:
+    """The sequence directory: ``path``, or the embedded default (generated on first use)."""
+    if path:
+        return Path(path).expanduser()
+    from eetorch.synth.default import default_sequence
+
+    return default_sequence()
+
+
+def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
+    """Track one sequence and write the run's outputs.
+
+    Args:
+        cfg: the resolved configuration (see ``conf/run.yaml``) as plain dicts.
+        outdir: the run directory.
+
+    Returns:
+        The metrics (also in ``outdir/metrics.json``).
+    """
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    if cfg.get("threads"):
+        torch.set_num_threads(int(cfg["threads"]))
+    dtype = _DTYPES[cfg.get("dtype", "float32")]
+    device = torch.device(cfg.get("device", "cpu"))
+    seq_cfg = cfg["sequence"]
+    seq = load_sequence(resolve_sequence_path(seq_cfg.get("path")))
+    T = seq.num_frames if not seq_cfg.get("max_frames") else min(seq.num_frames, int(seq_cfg["max_frames"]))
+    log.info("sequence %s: %d frames %dx%d at %s fps", seq.path, T, *seq.image_size, seq.fps)
+
+    bcfg = cfg["body"]
+    body, theta0, fit = fit_subject(
+        seq.initial_joints,
+        spine_segments=int(bcfg["spine_segments"]),
+        limbs=default_limbs(dict(bcfg.get("limb_widths") or {})),
+        hand_ratio=float(bcfg["hand_ratio"]),
+        head_top_ratio=float(bcfg["head_top_ratio"]),
+        dtype=dtype,
+        device=device,
+    )
+    if bcfg.get("fk_backend", "fused") != body.fk_backend:
+        body = type(body)(body.bones, body.spine_segments, body.limbs, dtype, device, bcfg["fk_backend"])
+    log.info("subject fitted: %d DOF, initial-pose residual %.1f mm", body.dof, 1e3 * float(fit.error.max()))
+
+    ik = IKConfig(**dict(cfg["ik"]))
+    space = build_space(dict(cfg["space"]), body, ik)
+    likelihood = LikelihoodConfig(**dict(cfg["likelihood"]))
+    filt = FilterConfig(**dict(cfg["filter"]))
+    camera = seq.camera.to(device=device, dtype=dtype)
+    P = int(cfg["particles"])
+
+    bar = None
+    if cfg.get("outputs", {}).get("progress", True):
+        from tqdm import tqdm
+
+        bar = tqdm(total=T - 1, desc=f"{cfg['space']['name']} P={P}", unit="frame")
+
+    def progress(t: int, seconds: float) -> None:
+        if bar is not None:
+            bar.set_postfix(fps=f"{1.0 / max(seconds, 1e-9):.1f}")
+            bar.update(1)
+
+    result: TrackResult = track(
+        islice(iter(seq.frames), T),
+        T,
+        space,
+        body,
+        camera,
+        theta0,
+        seq.background,
+        likelihood,
+        P,
+        filt,
+        seed=int(cfg.get("seed", 0)),
+        progress=progress,
+    )
+    if bar is not None:
+        bar.close()
+
+    est = result.joints
+    est[0] = seq.initial_joints  # frame 0 is the known initial pose
+    gt = None if seq.gt_joints is None else seq.gt_joints[:T]
+    metrics = tracking_metrics(
+        est,
+        gt,
+        seq.camera,
+        sequence=seq.name,
+        space=cfg["space"]["name"],
+        particles=P,
+        seed=int(cfg.get("seed", 0)),
+        seconds_per_frame=result.seconds_per_frame,
+    )
+    metrics["frames_per_second"] = (
+        1.0 / result.seconds_per_frame if result.seconds_per_frame > 0 else None
+    )
+    metrics["mean_ess"] = float(np.nanmean(result.ess[1:])) if T > 1 else None
+    metrics["error"] = result.error
+    write_results(outdir, est, STANDARD_JOINTS, metrics)
+    np.savez(outdir / "angles.npz", theta=result.theta, dof_names=np.array(body.dof_names))
+    if result.error:
+        log.error("tracking stopped early: %s (frames tracked so far are saved)", result.error)
+
+    outs = cfg.get("outputs", {})
+    title = f"{seq.name}  {cfg['space']['name']}  P={P}  seed={cfg.get('seed', 0)}"
+    try:
+        from eetorch import viz
+
+        if outs.get("plots", True):
+            if metrics.get("per_frame_mpjpe_mm") is not None:
+                viz.plot_error(outdir / "error.png", metrics["per_frame_mpjpe_mm"], title)
+            viz.plot_trajectories(outdir / "trajectories.png", est, gt, seq.fps, title)
+        if outs.get("video", True):
+            viz.write_overlay_video(
+                outdir / "overlay.mp4", islice(iter(seq.frames), T), est, seq.camera, seq.fps, gt
+            )
+    except Exception as err:  # the results are already on disk
+        log.error("could not write the video or plots: %s", err)
+
+    def fmt(v):
+        return "n/a" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:.1f}"
+
+    log.info(
+        "mpjpe %s mm | 2-D %s px | lost frames %s | %.4f s/frame (%s fps)",
+        fmt(metrics["mpjpe_mm"]),
+        fmt(metrics["mpjpe_2d_px"]),
+        metrics["lost_frames"],
+        metrics["seconds_per_frame"],
+        fmt(metrics["frames_per_second"]),
+    )
+    log.info("outputs in %s", outdir)
+    return metrics

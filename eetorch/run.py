@@ -1,0 +1,30 @@
+"""Entry point: ``python -m eetorch.run space=ee particles=25 [sequence.path=DIR] [seed=S]``.
+
+A thin Hydra wrapper around :func:`eetorch.pipeline.run_tracking`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+OmegaConf.register_new_resolver(
+    "basename", lambda p: Path(str(p)).name if p else "default", replace=True
+)
+
+
+@hydra.main(config_path="../conf", config_name="run", version_base="1.3")
+def main(cfg: DictConfig) -> float | None:
+    from hydra.core.hydra_config import HydraConfig
+
+    from eetorch.pipeline import run_tracking
+
+    outdir = HydraConfig.get().runtime.output_dir
+    metrics = run_tracking(OmegaConf.to_container(cfg, resolve=True), outdir)
+    return metrics["mpjpe_mm"]
+
+
+if __name__ == "__main__":
+    main()
