@@ -100,7 +100,7 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     if cfg.get("outputs", {}).get("progress", True):
         from tqdm import tqdm
 
-        bar = tqdm(total=T - 1, desc=f"{cfg['space']['name']} P={P}", unit="frame")
+        bar = tqdm(total=T - 1, desc=f"{cfg['space']['name']} P={P}", unit="frame", mininterval=1.0)
 
     def progress(t: int, seconds: float) -> None:
         if bar is not None:

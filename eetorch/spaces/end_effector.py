@@ -53,7 +53,7 @@ class EndEffectorSpace:
         sigma: noise std per frame (metres) of the head position and of each hand's
             position relative to the head: one number for all nine coordinates, or
             ``(head, hands)``.
-        damping: weight of the velocity term (1 = eq. (11)).
+        damping: weight of the velocity term (1 = eq. (11); 0.5 by default, see docs/results.md).
         project_state: replace the state by the reached end-effector positions.
         estimate_mode: ``"state"`` or ``"pose"`` (see the module docstring).
         stiffness: per-DOF-prefix IK damping weights, e.g. ``{"root": 10.0}``.
@@ -61,11 +61,11 @@ class EndEffectorSpace:
 
     body: BodyModel
     ik: IKConfig = field(default_factory=lambda: IKConfig(method="lm", max_iter=5, tol=1e-3))
-    sigma: float | tuple[float, float] = (0.01, 0.04)
-    damping: float = 1.0
+    sigma: float | tuple[float, float] = (0.005, 0.03)
+    damping: float = 0.5
     project_state: bool = True
     estimate_mode: str = "state"
-    stiffness: dict[str, float] = field(default_factory=lambda: {"root": 10.0, "spine": 3.0})
+    stiffness: dict[str, float] = field(default_factory=lambda: {"root": 100.0, "spine": 10.0})
 
     def __post_init__(self) -> None:
         if self.estimate_mode not in ("state", "pose"):

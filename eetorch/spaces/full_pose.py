@@ -40,8 +40,8 @@ class FullPoseSpace:
 
     body: BodyModel
     sigma_rot: float = 0.03
-    sigma_trans: float = 0.01
-    damping: float = 1.0
+    sigma_trans: float = 0.005
+    damping: float = 0.5
     limits: str = "reflect"
     estimate_mode: str = "pose"
 
