@@ -72,7 +72,11 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     device = torch.device(cfg.get("device", "cpu"))
     seq_cfg = cfg["sequence"]
     seq = load_sequence(resolve_sequence_path(seq_cfg.get("path")))
-    T = seq.num_frames if not seq_cfg.get("max_frames") else min(seq.num_frames, int(seq_cfg["max_frames"]))
+    T = (
+        seq.num_frames
+        if not seq_cfg.get("max_frames")
+        else min(seq.num_frames, int(seq_cfg["max_frames"]))
+    )
     log.info("sequence %s: %d frames %dx%d at %s fps", seq.path, T, *seq.image_size, seq.fps)
 
     bcfg = cfg["body"]
@@ -86,8 +90,14 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         device=device,
     )
     if bcfg.get("fk_backend", "fused") != body.fk_backend:
-        body = type(body)(body.bones, body.spine_segments, body.limbs, dtype, device, bcfg["fk_backend"])
-    log.info("subject fitted: %d DOF, initial-pose residual %.1f mm", body.dof, 1e3 * float(fit.error.max()))
+        body = type(body)(
+            body.bones, body.spine_segments, body.limbs, dtype, device, bcfg["fk_backend"]
+        )
+    log.info(
+        "subject fitted: %d DOF, initial-pose residual %.1f mm",
+        body.dof,
+        1e3 * float(fit.error.max()),
+    )
 
     ik = IKConfig(**dict(cfg["ik"]))
     space = build_space(dict(cfg["space"]), body, ik)

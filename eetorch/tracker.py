@@ -31,7 +31,9 @@ def limb_segments(body: BodyModel, camera: Camera, theta: Tensor) -> Tensor:
 
 def image_to_tensor(frame: np.ndarray, dtype: torch.dtype, device) -> Tensor:
     """uint8 RGB ``(H, W, 3)`` to float ``(3, H, W)`` in ``[0, 1]``."""
-    return torch.from_numpy(np.ascontiguousarray(frame)).to(device).permute(2, 0, 1).to(dtype) / 255.0
+    return (
+        torch.from_numpy(np.ascontiguousarray(frame)).to(device).permute(2, 0, 1).to(dtype) / 255.0
+    )
 
 
 @dataclass
@@ -61,7 +63,9 @@ class PoseModel:
     def propagate(self, state: dict[str, Tensor], t: int, generator: torch.Generator):
         return self.space.propagate(state, generator)
 
-    def log_likelihood(self, state: dict[str, Tensor], observation: FrameFeatures, t: int) -> Tensor:
+    def log_likelihood(
+        self, state: dict[str, Tensor], observation: FrameFeatures, t: int
+    ) -> Tensor:
         seg = limb_segments(self.body, self.camera, state["theta"])
         return -energy(observation, seg, self.width, self.appearance) / self.appearance.temperature
 

@@ -77,12 +77,16 @@ def write_overlay_video(
             if t >= len(est):
                 break
             left = draw_skeleton(frame.copy(), uv_est[t], (0, 255, 0))
-            cv2.putText(left, f"estimate {t}", (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1)
+            cv2.putText(
+                left, f"estimate {t}", (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1
+            )
             panel = left
             if uv_gt is not None:
                 right = draw_skeleton(frame.copy(), uv_gt[t], (255, 0, 0))
                 draw_skeleton(right, uv_est[t], (0, 255, 0))
-                cv2.putText(right, "truth (red)", (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1)
+                cv2.putText(
+                    right, "truth (red)", (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1
+                )
                 panel = np.concatenate([left, right], axis=1)
             if writer is None:
                 h, w = panel.shape[:2]

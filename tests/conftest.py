@@ -15,3 +15,16 @@ def device():
 # The suite is made of many small tensor operations: one thread avoids the thread-pool
 # overhead that dominates them on the 2-core CI machines.
 torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="session")
+def short_sequence(tmp_path_factory):
+    """The first 40 frames of an 8-s lateral raise (320x240), rendered once per session."""
+    from eetorch.body import BodyModel
+    from eetorch.synth.motions import make_motion
+    from eetorch.synth.suite import render_sequence
+
+    body = BodyModel(dtype=torch.float64)
+    theta = make_motion("shoulder_abduction", body, fps=25.0)[:40]
+    out = tmp_path_factory.mktemp("seq") / "abduction"
+    return render_sequence(out, theta, body, name="abduction", progress=False, seed=0)

@@ -82,9 +82,7 @@ class EndEffectorSpace:
         sig = (self.sigma, self.sigma) if isinstance(self.sigma, (int, float)) else self.sigma
         if len(sig) != 2:
             raise ValueError(f"sigma must be a number or (head, hands), got {self.sigma!r}")
-        self._sigma = torch.tensor(
-            [sig[0]] * 3 + [sig[1]] * 6, dtype=b.dtype, device=b.device
-        )
+        self._sigma = torch.tensor([sig[0]] * 3 + [sig[1]] * 6, dtype=b.dtype, device=b.device)
         self.last_ik: IKResult | None = None
 
     def solve_ik(self, s: Tensor, theta0: Tensor) -> IKResult:

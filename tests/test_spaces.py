@@ -1,0 +1,153 @@
+"""State spaces: dynamics against their definitions, limits, IK warm starts, estimates."""
+
+import math
+
+import pytest
+import torch
+
+from eetorch.body import BodyModel
+from eetorch.filter import ParticleFilter
+from eetorch.ik import IKConfig
+from eetorch.spaces import EndEffectorSpace, FullPoseSpace, ee_state_from_points, reflect
+from eetorch.spaces.end_effector import ee_goals_from_state
+
+
+@pytest.fixture(scope="module")
+def body():
+    return BodyModel(dtype=torch.float64)
+
+
+def standing(body, P=1):
+    th = body.zero_pose(P)
+    th[:, body.dof_index(["root_tz"])] = 1.0
+    th[:, body.dof_index(["l_shoulder_abduction", "r_shoulder_abduction"])] = 0.3
+    th[:, body.dof_index(["l_elbow_flexion", "r_elbow_flexion"])] = 0.5
+    return body.clamp(th)
+
+
+def test_reflect_matches_mirror_definition():
+    lo, hi = torch.tensor([-1.0, 0.0]), torch.tensor([1.0, 2.0])
+    x = torch.tensor([[0.5, 1.0], [1.5, -0.5], [-3.5, 4.5], [1.0, 2.0]])
+    y = reflect(x, lo, hi)
+    # by hand: 1.5 -> 0.5; -0.5 -> 0.5; -3.5 -> (-1 - (-3.5 + 1) = 1.5 ... mirrored twice) -> 0.5;
+    # 4.5 -> 2 - 2.5 = -0.5 -> 0.5
+    expected = torch.tensor([[0.5, 1.0], [0.5, 0.5], [0.5, 0.5], [1.0, 2.0]])
+    torch.testing.assert_close(y, expected)
+    z = reflect(torch.randn(1000, 2) * 10, lo, hi)
+    assert torch.all(z >= lo) and torch.all(z <= hi)
+
+
+def test_full_pose_prediction_mean_and_spread(body):
+    space = FullPoseSpace(body, sigma_rot=0.01, sigma_trans=0.002, damping=0.5, limits="clamp")
+    th = standing(body)
+    prev = th.clone()
+    prev[:, body.dof_index(["l_elbow_flexion"])] -= 0.02  # elbow flexing at 0.02 rad / frame
+    P = 20000
+    state = {"theta": th.expand(P, -1).clone(), "theta_prev": prev.expand(P, -1).clone()}
+    new = space.propagate(state, torch.Generator().manual_seed(0))
+    e = body.dof_index(["l_elbow_flexion"]).item()
+    tz = body.dof_index(["root_tz"]).item()
+    mean_e = new["theta"][:, e].mean().item()
+    assert mean_e == pytest.approx(th[0, e].item() + 0.5 * 0.02, abs=4 * 0.01 / math.sqrt(P))
+    assert new["theta"][:, e].std().item() == pytest.approx(0.01, rel=0.03)
+    assert new["theta"][:, tz].std().item() == pytest.approx(0.002, rel=0.03)
+    assert torch.all(new["theta"] >= body.lower) and torch.all(new["theta"] <= body.upper)
+    torch.testing.assert_close(new["theta_prev"], state["theta"])
+
+
+def test_full_pose_reflects_at_limits(body):
+    space = FullPoseSpace(body, sigma_rot=0.2, limits="reflect")
+    th = body.zero_pose(5000)  # elbows at their 0 lower bound
+    new = space.propagate({"theta": th, "theta_prev": th.clone()}, torch.Generator().manual_seed(1))
+    e = body.dof_index(["l_elbow_flexion"]).item()
+    assert torch.all(new["theta"][:, e] >= 0)
+    # reflection, not clamping: no mass piles up on the bound
+    assert (new["theta"][:, e] == 0).float().mean() < 0.01
+
+
+def test_ee_state_round_trip():
+    ee = torch.randn(7, 3, 3, dtype=torch.float64)
+    s = ee_state_from_points(ee)
+    torch.testing.assert_close(s[:, 3:6], ee[:, 1] - ee[:, 0])
+    torch.testing.assert_close(ee_goals_from_state(s), ee)
+
+
+def test_ee_initial_state_and_propagation(body):
+    space = EndEffectorSpace(body, ik=IKConfig(max_iter=10, tol=1e-4), sigma=(0.005, 0.02))
+    th0 = standing(body)
+    state = space.initial_state(th0, 64)
+    idx = body.end_effector_index
+    torch.testing.assert_close(
+        state["s"], ee_state_from_points(body.points(state["theta"])[:, idx])
+    )
+    new = space.propagate(state, torch.Generator().manual_seed(2))
+    assert torch.all(new["theta"] >= body.lower) and torch.all(new["theta"] <= body.upper)
+    # project_state: the state is what the pose reaches
+    torch.testing.assert_close(new["s"], ee_state_from_points(body.points(new["theta"])[:, idx]))
+    # the prediction moved the hands by about sigma and IK followed from each particle's pose
+    moved = (new["s"] - state["s"])[:, 3:].norm(dim=-1).mean()
+    assert 0.01 < moved < 0.08
+    assert space.last_ik.converged.float().mean() > 0.9
+
+
+def test_ee_without_projection_keeps_predicted_state(body):
+    space = EndEffectorSpace(body, project_state=False)
+    th0 = standing(body)
+    state = space.initial_state(th0, 8)
+    state["s"] = state["s"].clone()
+    state["s"][:, 3] += 5.0  # an unreachable hand
+    new = space.propagate(state, torch.Generator().manual_seed(3))
+    assert torch.all(new["s"][:, 3] > 4.0)
+    assert torch.isfinite(new["theta"]).all()
+
+
+def test_ee_estimates(body):
+    space = EndEffectorSpace(body, ik=IKConfig(max_iter=20, tol=1e-5))
+    th0 = standing(body)
+    state = space.propagate(space.initial_state(th0, 32), torch.Generator().manual_seed(4))
+    w = torch.rand(32, dtype=torch.float64)
+    w = w / w.sum()
+    space.estimate_mode = "pose"
+    torch.testing.assert_close(space.estimate(state, w), (w[:, None] * state["theta"]).sum(0)[None])
+    space.estimate_mode = "state"
+    est = space.estimate(state, w)
+    mean_s = (w[:, None] * state["s"]).sum(0, keepdim=True)
+    reached = ee_state_from_points(body.points(est)[:, body.end_effector_index])
+    assert (reached - mean_s).abs().max() < 2e-3
+
+
+def test_resampling_carries_each_particles_pose(body):
+    """Through the filter, a particle's IK warm start (theta) follows its state."""
+
+    class Model:
+        def __init__(self):
+            self.space = EndEffectorSpace(body)
+
+        def initial_state(self, n, g):
+            return self.space.initial_state(standing(body), n)
+
+        def propagate(self, state, t, g):
+            return self.space.propagate(state, g)
+
+        def log_likelihood(self, state, obs, t):
+            return -100.0 * (state["s"][:, 3] - obs) ** 2
+
+        def estimate(self, state, w):
+            return (w[:, None] * state["s"]).sum(0)
+
+    pf = ParticleFilter(Model(), 16, generator=torch.Generator().manual_seed(5))
+    x0 = pf.state["s"][0, 3].item()
+    for t in range(3):
+        pf.step(torch.tensor(x0 + 0.01 * (t + 1), dtype=torch.float64))
+        st = pf.state
+        reached = ee_state_from_points(body.points(st["theta"])[:, body.end_effector_index])
+        torch.testing.assert_close(reached, st["s"])
+
+
+def test_bad_space_settings(body):
+    with pytest.raises(ValueError, match="limits"):
+        FullPoseSpace(body, limits="wrap")
+    with pytest.raises(ValueError, match="estimate_mode"):
+        EndEffectorSpace(body, estimate_mode="median")
+    with pytest.raises(ValueError, match="matches no DOF"):
+        EndEffectorSpace(body, stiffness={"tail": 2.0})
