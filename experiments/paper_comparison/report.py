@@ -197,13 +197,13 @@ def fig4(
     seed: int = 0,
     crop: bool = True,
     scale: int = 2,
-    colors: int | None = None,
+    compact: bool = False,
 ) -> Path | None:
     """Overlays of the estimate (cyan) and the truth (red): rows frames, columns configs.
 
     The cells are cropped to the skeletons' region (``crop``) and enlarged ``scale`` times
-    before drawing; ``colors`` quantises each frame to that many palette colours before drawing (a much
-    smaller PNG; the skeletons keep their colours).
+    before drawing; ``compact`` median-filters each frame and reduces it to 32 colours before drawing (a PNG
+    a few times smaller, for the documentation; the skeletons keep their colours).
     """
     import cv2
 
@@ -212,7 +212,9 @@ def fig4(
 
     pick = {}
     for c in configs:
-        rs = sorted((r for r in runs if r["config"] == c and r["seq"] == sequence), key=lambda r: r["seed"])
+        rs = sorted(
+            (r for r in runs if r["config"] == c and r["seq"] == sequence), key=lambda r: r["seed"]
+        )
         rs = [r for r in rs if r["seed"] == seed] or rs
         if rs:
             pick[c] = rs[0]
@@ -222,11 +224,16 @@ def fig4(
     seq = load_sequence(seq_root / sequence)
     frames = [f for f in frames if f < seq.num_frames]
     uv_gt = project_numpy(seq.camera, seq.gt_joints)
-    uvs = {c: project_numpy(seq.camera, np.load(r["dir"] / "poses.npz")["joints3d"]) for c, r in pick.items()}
+    uvs = {
+        c: project_numpy(seq.camera, np.load(r["dir"] / "poses.npz")["joints3d"])
+        for c, r in pick.items()
+    }
     W, H = seq.image_size
     x0, y0, x1, y1 = 0, 0, W, H
     if crop:  # the region the skeletons occupy on the chosen frames, with a margin
-        pts = np.concatenate([uv_gt[frames].reshape(-1, 2)] + [u[frames].reshape(-1, 2) for u in uvs.values()])
+        pts = np.concatenate(
+            [uv_gt[frames].reshape(-1, 2)] + [u[frames].reshape(-1, 2) for u in uvs.values()]
+        )
         pts = pts[np.isfinite(pts).all(1)]
         m = 0.08 * max(W, H)
         x0, y0 = (max(0, int(v - m)) for v in pts.min(0))
@@ -237,14 +244,26 @@ def fig4(
         row = []
         for c in pick:
             img = np.ascontiguousarray(seq.frames[t][y0:y1, x0:x1])
-            if colors is not None:  # a small palette for the frame only, before drawing
+            if compact:  # denoise and palette the frame only (before drawing): small PNG
                 from PIL import Image
 
-                img = np.asarray(Image.fromarray(img).quantize(colors=colors).convert("RGB"))
-            img = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC)
+                pal = Image.fromarray(cv2.medianBlur(img, 5)).quantize(32, dither=Image.Dither.NONE)
+                img = np.array(pal.convert("RGB"))
+                img = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+            else:
+                img = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC)
             draw_skeleton(img, (uv_gt[t] - off) * scale, GT_COLOR)
             draw_skeleton(img, (uvs[c][t] - off) * scale, EST_COLOR)
-            cv2.putText(img, f"frame {t}", (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+            cv2.putText(
+                img,
+                f"frame {t}",
+                (4, 16),
+                cv2.FONT_HERSHEY_SIMPLEX,
+                0.45,
+                (255, 255, 255),
+                1,
+                cv2.LINE_AA,
+            )
             row.append(np.pad(img, ((2, 2), (2, 2), (0, 0)), constant_values=255))
         cells.append(np.concatenate(row, axis=1))
     grid = np.concatenate(cells, axis=0)
@@ -253,7 +272,16 @@ def fig4(
     for i, c in enumerate(pick):
         lab = LABELS.get(c, c)
         (tw, _), _ = cv2.getTextSize(lab, cv2.FONT_HERSHEY_SIMPLEX, 0.5, 1)
-        cv2.putText(head, lab, (i * cw + (cw - tw) // 2, 19), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.putText(
+            head,
+            lab,
+            (i * cw + (cw - tw) // 2, 19),
+            cv2.FONT_HERSHEY_SIMPLEX,
+            0.5,
+            (0, 0, 0),
+            1,
+            cv2.LINE_AA,
+        )
     foot = np.full((22, grid.shape[1], 3), 255, np.uint8)
     note = f"{sequence}, seed {seed}: estimate cyan, ground truth red"
     cv2.putText(foot, note, (6, 15), cv2.FONT_HERSHEY_SIMPLEX, 0.42, (0, 0, 0), 1, cv2.LINE_AA)
@@ -263,7 +291,9 @@ def fig4(
     return path
 
 
-def error_plot(runs: list[dict], sequence: str, configs: list[str], path: Path, seed: int = 0) -> Path | None:
+def error_plot(
+    runs: list[dict], sequence: str, configs: list[str], path: Path, seed: int = 0
+) -> Path | None:
     """Per-frame mean 3-D error of one sequence, one line per configuration (one seed)."""
     import matplotlib
 
@@ -302,7 +332,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", type=Path, default=OUT / "runs")
     ap.add_argument("--suite", type=Path, default=OUT / "suite")
     ap.add_argument("--out", type=Path, default=OUT)
-    ap.add_argument("--sequence", default="shoulder_abduction_320x240", help="the figure's sequence")
+    ap.add_argument(
+        "--sequence", default="shoulder_abduction_320x240", help="the figure's sequence"
+    )
     ap.add_argument("--docs-figure", type=Path, default=None, help="also write the figure here")
     args = ap.parse_args(argv)
 
@@ -338,12 +370,19 @@ def main(argv: list[str] | None = None) -> int:
     if damp_seqs and "ee25" in by_cfg:
         res["damping"] = {
             "sequences": damp_seqs,
-            "ee25": per_sequence([r for r in by_cfg["ee25"] if r["seq"] in damp_seqs and r["seed"] == 0]),
+            "ee25": per_sequence(
+                [r for r in by_cfg["ee25"] if r["seq"] in damp_seqs and r["seed"] == 0]
+            ),
             "ee25_damping1": per_sequence(by_cfg["ee25_damping1"]),
         }
 
     md = ["# Paper comparison: results", ""]
-    md += ["## Overall (every sequence each configuration ran)", "", overall_table(res["overall"]), ""]
+    md += [
+        "## Overall (every sequence each configuration ran)",
+        "",
+        overall_table(res["overall"]),
+        "",
+    ]
     md += [
         f"## Overall on the {len(common)} sequences every configuration ran",
         "",
@@ -356,22 +395,46 @@ def main(argv: list[str] | None = None) -> int:
     for key, title, fmt in METRICS:
         md += [f"## Per sequence: {title}", "", sequence_table(seqs, main_cfgs, key, fmt), ""]
     md += ["## Ground-truth jitter (mm/frame²), for reference", ""]
-    md += [_table(["sequence", "jitter"], [[q.removesuffix("_320x240"), f"{v:.1f}"] for q, v in gt_jitter.items()]), ""]
+    md += [
+        _table(
+            ["sequence", "jitter"],
+            [[q.removesuffix("_320x240"), f"{v:.1f}"] for q, v in gt_jitter.items()],
+        ),
+        "",
+    ]
     names = list(next(iter(res["per_joint_mm"].values())))
     md += ["## Per-joint 3-D error (mm), mean over runs", ""]
     md += [
         _table(
             ["configuration", *names],
-            [[LABELS.get(c, c), *[f"{v:.0f}" for v in pj.values()]] for c, pj in res["per_joint_mm"].items()],
+            [
+                [LABELS.get(c, c), *[f"{v:.0f}" for v in pj.values()]]
+                for c, pj in res["per_joint_mm"].items()
+            ],
         ),
         "",
     ]
     md += ["## 3-D error along the optical axis (depth) and in the image plane (mm)", ""]
     md += [
         _table(
-            ["configuration", "wrists: depth", "wrists: image plane", "all joints: depth", "all joints: image plane"],
             [
-                [LABELS.get(c, c)] + [f"{d[k]:.0f}" for k in ("wrist_depth_mm", "wrist_image_plane_mm", "all_depth_mm", "all_image_plane_mm")]
+                "configuration",
+                "wrists: depth",
+                "wrists: image plane",
+                "all joints: depth",
+                "all joints: image plane",
+            ],
+            [
+                [LABELS.get(c, c)]
+                + [
+                    f"{d[k]:.0f}"
+                    for k in (
+                        "wrist_depth_mm",
+                        "wrist_image_plane_mm",
+                        "all_depth_mm",
+                        "all_image_plane_mm",
+                    )
+                ]
                 for c, d in depth.items()
             ],
         ),
@@ -400,7 +463,7 @@ def main(argv: list[str] | None = None) -> int:
     fig = fig4(runs, args.suite, args.sequence, main_cfgs, args.out / "fig4.png")
     error_plot(runs, args.sequence, main_cfgs, args.out / "errors.png")
     if fig is not None and args.docs_figure is not None:
-        fig4(runs, args.suite, args.sequence, main_cfgs, args.docs_figure, colors=32)
+        fig4(runs, args.suite, args.sequence, main_cfgs, args.docs_figure, compact=True)
     for p in (fig, args.out / "errors.png", args.docs_figure):
         if p is not None and Path(p).exists():
             print(f"wrote {p} ({Path(p).stat().st_size / 1024:.0f} KB)")
@@ -409,4 +472,3 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     raise SystemExit(main())
-

@@ -168,7 +168,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--configs", nargs="+", default=list(CONFIGS), choices=CONFIGS)
     ap.add_argument("--seeds", nargs="*", default=[], metavar="CONFIG=N", help="seeds 0..N-1")
     ap.add_argument(
-        "--sequences", nargs="*", default=None, help="sequence directory names (default: all 320x240)"
+        "--sequences",
+        nargs="*",
+        default=None,
+        help="sequence directory names (default: all 320x240)",
     )
     ap.add_argument("--jobs", type=int, default=2, help="parallel processes (1 thread each)")
     ap.add_argument(

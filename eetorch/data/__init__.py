@@ -1,0 +1,53 @@
+"""Data layer: the shared sequence format (read, write, validate) and BVH motion capture."""
+
+from eetorch.data.bvh import (
+    BVH,
+    BVH_TO_WORLD,
+    CMU_CGSPEED_TO_STANDARD,
+    CMU_SCALE,
+    CMU_TO_STANDARD,
+    BVHFormatError,
+    bvh_forward_kinematics,
+    bvh_global_positions,
+    bvh_standard_joints,
+    parse_bvh,
+    resample,
+)
+from eetorch.data.sequence import (
+    FORMAT_VERSION,
+    REQUIRED_METRIC_KEYS,
+    STANDARD_JOINTS,
+    FrameSource,
+    ImageFolderFrames,
+    Sequence,
+    SequenceFormatError,
+    VideoFrames,
+    load_sequence,
+    write_results,
+    write_sequence,
+)
+
+__all__ = [
+    "BVH",
+    "BVH_TO_WORLD",
+    "CMU_CGSPEED_TO_STANDARD",
+    "CMU_SCALE",
+    "CMU_TO_STANDARD",
+    "FORMAT_VERSION",
+    "REQUIRED_METRIC_KEYS",
+    "STANDARD_JOINTS",
+    "BVHFormatError",
+    "FrameSource",
+    "ImageFolderFrames",
+    "Sequence",
+    "SequenceFormatError",
+    "VideoFrames",
+    "bvh_forward_kinematics",
+    "bvh_global_positions",
+    "bvh_standard_joints",
+    "load_sequence",
+    "parse_bvh",
+    "resample",
+    "write_results",
+    "write_sequence",
+]

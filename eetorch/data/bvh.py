@@ -1,0 +1,482 @@
+"""BVH motion capture: parsing, forward kinematics, standard joints and resampling.
+
+BVH conventions used here (those of the CMU conversions and most exporters):
+
+- A joint's position is its parent's position plus the parent's global rotation applied to
+  the joint's local translation ``OFFSET + (Xposition, Yposition, Zposition)`` (the position
+  channels, usually only on the root; missing ones are zero).
+- A joint's local rotation is the product of its rotation channels *in the order listed*,
+  e.g. ``Zrotation Yrotation Xrotation`` gives ``Rz(a) @ Ry(b) @ Rx(c)`` (intrinsic
+  rotations, scipy's uppercase ``"ZYX"``); angles are in degrees. Its global rotation is
+  ``R_parent_global @ R_local``.
+- ``End Site`` blocks become joints without channels, named ``<parent>_End``.
+
+World frame. BVH is y-up and right-handed (for CMU, the subject's left is ``+x`` in the
+rest pose and the toes point ``+z``). eetorch's world is right-handed with ``+z`` up, so
+positions are mapped by the proper rotation :data:`BVH_TO_WORLD` (``+90`` degrees about
+``x``)::
+
+    x_world = x_bvh,   y_world = -z_bvh,   z_world = y_bvh
+
+so a CMU subject in its rest pose faces ``-y`` in the world with its left towards ``+x``.
+Units: :data:`CMU_SCALE` (0.056444) converts CMU units to metres (CMU mocap FAQ).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from eetorch.data.sequence import STANDARD_JOINTS
+
+__all__ = [
+    "BVH",
+    "BVH_TO_WORLD",
+    "CMU_CGSPEED_TO_STANDARD",
+    "CMU_SCALE",
+    "CMU_TO_STANDARD",
+    "BVHFormatError",
+    "bvh_forward_kinematics",
+    "bvh_global_positions",
+    "bvh_standard_joints",
+    "parse_bvh",
+    "resample",
+]
+
+CMU_SCALE = 0.056444
+"""Metres per CMU BVH unit."""
+
+BVH_TO_WORLD = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+"""Rotation taking y-up BVH coordinates to the z-up eetorch world: ``X_w = BVH_TO_WORLD @ X_b``."""
+
+CMU_TO_STANDARD: dict[str, tuple[str, ...]] = {
+    # The CMU skeleton as named in /work/shared/data/bvh (131_*.bvh): Hips -> LHipJoint ->
+    # LeftHip (hip joint centre) ...; Hips -> lowerback -> Chest -> Chest2 -> lowerneck ->
+    # Neck (on the spine at shoulder height) -> Head (base of the skull) -> End Site (top of
+    # the head); Chest2 -> LeftCollar -> LeftShoulder (gleno-humeral) -> LeftElbow ->
+    # LeftWrist. Each standard joint is the mean of the listed BVH joints.
+    "pelvis": ("LeftHip", "RightHip"),  # centre of the hip joints
+    "thorax": ("Neck",),  # top of the spine, level with the shoulders
+    "neck": ("Head",),  # the CMU Head joint sits at the base of the skull
+    "head": ("Head", "Head_End"),  # centre of the head: halfway to the top of the head
+    "l_shoulder": ("LeftShoulder",),
+    "r_shoulder": ("RightShoulder",),
+    "l_elbow": ("LeftElbow",),
+    "r_elbow": ("RightElbow",),
+    "l_wrist": ("LeftWrist",),
+    "r_wrist": ("RightWrist",),
+}
+"""Standard joint -> BVH joints averaged, for the CMU files in ``/work/shared/data/bvh``."""
+
+CMU_CGSPEED_TO_STANDARD: dict[str, tuple[str, ...]] = {
+    # The widespread "cgspeed" conversion of CMU: LeftUpLeg/LeftLeg/LeftFoot, Spine1 -> Neck
+    # (offset 0) -> Neck1 -> Head; Spine1 -> LeftShoulder (clavicle) -> LeftArm -> LeftForeArm
+    # -> LeftHand.
+    "pelvis": ("LeftUpLeg", "RightUpLeg"),
+    "thorax": ("Neck1",),
+    "neck": ("Head",),
+    "head": ("Head", "Head_End"),
+    "l_shoulder": ("LeftArm",),
+    "r_shoulder": ("RightArm",),
+    "l_elbow": ("LeftForeArm",),
+    "r_elbow": ("RightForeArm",),
+    "l_wrist": ("LeftHand",),
+    "r_wrist": ("RightHand",),
+}
+"""Standard joint -> BVH joints averaged, for the cgspeed naming of CMU BVH files."""
+
+_CHANNELS = {
+    "xposition": "Xposition",
+    "yposition": "Yposition",
+    "zposition": "Zposition",
+    "xrotation": "Xrotation",
+    "yrotation": "Yrotation",
+    "zrotation": "Zrotation",
+}
+_TOKEN_RE = re.compile(r"[{}]|[^\s{}]+")
+
+
+class BVHFormatError(ValueError):
+    """A malformed BVH file; the message gives ``file:line``."""
+
+
+@dataclass
+class BVH:
+    """A parsed BVH file. ``Jb`` joints (End Sites included), ``C`` channels, ``T`` frames.
+
+    Attributes:
+        names: ``(Jb,)`` joint names; End Sites are ``<parent>_End``.
+        parents: ``(Jb,)`` int parent index, ``-1`` for a root; parents precede children.
+        offsets: ``(Jb, 3)`` OFFSET of each joint from its parent, BVH units.
+        channels: ``(Jb,)`` tuples of channel names in file order (empty for End Sites).
+        channel_start: ``(Jb,)`` column of each joint's first channel in ``motion``.
+        is_end_site: ``(Jb,)`` bool.
+        motion: ``(T, C)`` channel values (BVH units and degrees).
+        frame_time: seconds per frame.
+        path: the file it was read from.
+    """
+
+    names: list[str]
+    parents: np.ndarray
+    offsets: np.ndarray
+    channels: list[tuple[str, ...]]
+    channel_start: np.ndarray
+    is_end_site: np.ndarray
+    motion: np.ndarray
+    frame_time: float
+    path: Path | None = None
+
+    @property
+    def num_frames(self) -> int:
+        return int(self.motion.shape[0])
+
+    @property
+    def num_joints(self) -> int:
+        return len(self.names)
+
+    @property
+    def fps(self) -> float:
+        return 1.0 / self.frame_time
+
+    def index(self, name: str) -> int:
+        """Index of joint ``name``."""
+        try:
+            return self.names.index(name)
+        except ValueError:
+            raise KeyError(f"{self.path}: no joint named {name!r}") from None
+
+
+class _Tokens:
+    def __init__(self, path: str, lines: list[str]):
+        self.path = path
+        self.toks: list[tuple[str, int]] = [
+            (tok, ln + 1) for ln, line in enumerate(lines) for tok in _TOKEN_RE.findall(line)
+        ]
+        self.i = 0
+        self.last_line = len(lines)
+
+    def error(self, msg: str, line: int | None = None) -> BVHFormatError:
+        if line is None:
+            line = self.toks[self.i][1] if self.i < len(self.toks) else self.last_line
+        return BVHFormatError(f"{self.path}:{line}: {msg}")
+
+    def peek(self) -> str | None:
+        return self.toks[self.i][0] if self.i < len(self.toks) else None
+
+    def next(self, what: str) -> str:
+        if self.i >= len(self.toks):
+            raise self.error(f"unexpected end of hierarchy, expected {what}")
+        tok = self.toks[self.i][0]
+        self.i += 1
+        return tok
+
+    def expect(self, word: str) -> None:
+        tok = self.next(repr(word))
+        if tok.upper() != word.upper():
+            self.i -= 1
+            raise self.error(f"expected {word!r}, got {tok!r}")
+
+    def number(self, what: str) -> float:
+        tok = self.next(what)
+        try:
+            return float(tok)
+        except ValueError:
+            self.i -= 1
+            raise self.error(f"expected a number for {what}, got {tok!r}") from None
+
+
+def _parse_hierarchy(tk: _Tokens) -> tuple[list, list, list, list, list]:
+    names: list[str] = []
+    parents: list[int] = []
+    offsets: list[list[float]] = []
+    channels: list[tuple[str, ...]] = []
+    end: list[bool] = []
+
+    def block(name: str, parent: int, end_site: bool) -> None:
+        me = len(names)
+        names.append(name)
+        parents.append(parent)
+        offsets.append([0.0, 0.0, 0.0])
+        channels.append(())
+        end.append(end_site)
+        tk.expect("{")
+        seen_offset = False
+        while True:
+            tok = tk.peek()
+            if tok is None:
+                raise tk.error(f"unexpected end of hierarchy inside joint {name!r} (missing '}}')")
+            up = tok.upper()
+            if tok == "}":
+                tk.next("'}'")
+                break
+            if up == "OFFSET":
+                tk.next("OFFSET")
+                offsets[me] = [tk.number(f"OFFSET of {name!r}") for _ in range(3)]
+                seen_offset = True
+            elif up == "CHANNELS" and not end_site:
+                tk.next("CHANNELS")
+                n_tok = tk.next("channel count")
+                if not n_tok.isdigit():
+                    tk.i -= 1
+                    raise tk.error(f"expected a channel count for {name!r}, got {n_tok!r}")
+                chans = []
+                for _ in range(int(n_tok)):
+                    c = tk.next("channel name")
+                    if c.lower() not in _CHANNELS:
+                        tk.i -= 1
+                        raise tk.error(f"unknown channel {c!r} in joint {name!r}")
+                    chans.append(_CHANNELS[c.lower()])
+                channels[me] = tuple(chans)
+            elif up == "JOINT" and not end_site:
+                tk.next("JOINT")
+                block(_name(tk), me, False)
+            elif up == "END" and not end_site:
+                tk.next("End")
+                tk.expect("Site")
+                stem = f"{name}_End"
+                k, nm = 1, stem
+                while nm in names:
+                    k += 1
+                    nm = f"{stem}{k}"
+                block(nm, me, True)
+            else:
+                raise tk.error(f"unexpected {tok!r} in joint {name!r}")
+        if not seen_offset:
+            raise tk.error(f"joint {name!r} has no OFFSET", line=tk.toks[tk.i - 1][1])
+
+    def _name(tk: _Tokens) -> str:
+        parts = []
+        while tk.peek() not in (None, "{"):
+            parts.append(tk.next("joint name"))
+        if not parts:
+            raise tk.error("missing joint name")
+        return " ".join(parts)
+
+    tk.expect("HIERARCHY")
+    while tk.peek() is not None:
+        tk.expect("ROOT")
+        block(_name(tk), -1, False)
+    if not names:
+        raise tk.error("no ROOT joint in HIERARCHY")
+    return names, parents, offsets, channels, end
+
+
+def parse_bvh(path: str | os.PathLike) -> BVH:
+    """Parse a BVH file.
+
+    Args:
+        path: the ``.bvh`` file.
+
+    Returns:
+        The :class:`BVH`, ``motion`` of shape ``(T, C)`` with ``T`` from the ``Frames:`` line.
+
+    Raises:
+        BVHFormatError: malformed file, with file name and line number.
+    """
+    p = Path(path)
+    try:
+        lines = p.read_text(encoding="utf-8", errors="replace").splitlines()
+    except OSError as e:
+        raise BVHFormatError(f"{p}: cannot read ({e})") from None
+    motion_at = next((k for k, ln in enumerate(lines) if ln.strip().upper() == "MOTION"), None)
+    if motion_at is None:
+        raise BVHFormatError(f"{p}:{len(lines)}: no MOTION section")
+    tk = _Tokens(str(p), lines[:motion_at])
+    names, parents, offsets, channels, end = _parse_hierarchy(tk)
+
+    starts = np.cumsum([0] + [len(c) for c in channels])
+    C = int(starts[-1])
+    body = [(k + 1, ln.strip()) for k, ln in enumerate(lines) if k > motion_at and ln.strip()]
+
+    def header(idx: int, key: str) -> str:
+        if idx >= len(body):
+            raise BVHFormatError(f"{p}:{len(lines)}: missing {key!r} line after MOTION")
+        ln, text = body[idx]
+        m = re.match(rf"^{key}\s*(.*)$", text, re.IGNORECASE)
+        if m is None:
+            raise BVHFormatError(f"{p}:{ln}: expected {key!r}, got {text[:40]!r}")
+        return m.group(1).strip()
+
+    ln_frames = body[0][0] if body else len(lines)
+    try:
+        T = int(header(0, "Frames:"))
+    except ValueError:
+        raise BVHFormatError(f"{p}:{ln_frames}: 'Frames:' needs an integer") from None
+    try:
+        frame_time = float(header(1, "Frame Time:"))
+    except ValueError:
+        raise BVHFormatError(f"{p}:{body[1][0]}: 'Frame Time:' needs a number") from None
+    if T < 0 or not frame_time > 0:
+        raise BVHFormatError(f"{p}:{ln_frames}: need Frames >= 0 and Frame Time > 0")
+    data = body[2:]
+    if len(data) != T:
+        at = data[-1][0] if data else body[1][0]
+        raise BVHFormatError(f"{p}:{at}: 'Frames: {T}' but {len(data)} frame lines follow")
+    values: list[str] = []
+    for ln, text in data:
+        row = text.split()
+        if len(row) != C:
+            raise BVHFormatError(f"{p}:{ln}: expected {C} channel values, got {len(row)}")
+        values.extend(row)
+    try:
+        motion = np.array(values, dtype=np.float64).reshape(T, C)
+    except ValueError:
+        bad = next(
+            ln for ln, text in data if not all(_is_float(v) for v in text.split())
+        )  # the line with a non-number
+        raise BVHFormatError(f"{p}:{bad}: non-numeric channel value") from None
+    return BVH(
+        names=names,
+        parents=np.asarray(parents, dtype=np.int64),
+        offsets=np.asarray(offsets, dtype=np.float64).reshape(-1, 3),
+        channels=channels,
+        channel_start=starts[:-1].astype(np.int64),
+        is_end_site=np.asarray(end, dtype=bool),
+        motion=motion,
+        frame_time=frame_time,
+        path=p,
+    )
+
+
+def _is_float(s: str) -> bool:
+    try:
+        float(s)
+    except ValueError:
+        return False
+    return True
+
+
+def _axis_rotation(axis: str, deg: np.ndarray) -> np.ndarray:
+    """Elementary rotations about ``axis`` by ``deg`` degrees ``(T,)`` -> ``(T, 3, 3)``."""
+    a = np.deg2rad(deg)
+    c, s = np.cos(a), np.sin(a)
+    o, z = np.ones_like(a), np.zeros_like(a)
+    if axis == "X":
+        m = [[o, z, z], [z, c, -s], [z, s, c]]
+    elif axis == "Y":
+        m = [[c, z, s], [z, o, z], [-s, z, c]]
+    else:
+        m = [[c, -s, z], [s, c, z], [z, z, o]]
+    return np.moveaxis(np.array(m), (0, 1), (-2, -1))
+
+
+def bvh_forward_kinematics(bvh: BVH, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Global rotations and positions of every joint, in BVH coordinates.
+
+    Vectorised over frames (one pass over the ``Jb`` joints in file order).
+
+    Args:
+        bvh: the parsed file.
+        scale: multiplies all lengths (offsets and position channels).
+
+    Returns:
+        ``(R, X)``: ``R`` ``(T, Jb, 3, 3)`` global rotations and ``X`` ``(T, Jb, 3)`` global
+        positions in BVH axes, units ``scale`` times BVH units.
+    """
+    T, Jb = bvh.num_frames, bvh.num_joints
+    R = np.empty((T, Jb, 3, 3))
+    X = np.empty((T, Jb, 3))
+    for j in range(Jb):
+        local_t = np.broadcast_to(bvh.offsets[j] * scale, (T, 3)).copy()
+        local_R = np.broadcast_to(np.eye(3), (T, 3, 3)).copy()
+        c0 = bvh.channel_start[j]
+        for k, ch in enumerate(bvh.channels[j]):
+            col = bvh.motion[:, c0 + k]
+            axis = ch[0]
+            if ch.endswith("position"):
+                local_t[:, "XYZ".index(axis)] += scale * col
+            else:
+                local_R = local_R @ _axis_rotation(axis, col)
+        p = bvh.parents[j]
+        if p < 0:
+            R[:, j] = local_R
+            X[:, j] = local_t
+        else:
+            R[:, j] = R[:, p] @ local_R
+            X[:, j] = X[:, p] + np.einsum("tij,tj->ti", R[:, p], local_t)
+    return R, X
+
+
+def bvh_global_positions(bvh: BVH, scale: float = CMU_SCALE) -> np.ndarray:
+    """Joint positions in the eetorch world frame (z up, right-handed).
+
+    Args:
+        bvh: the parsed file.
+        scale: metres per BVH unit (default CMU's 0.056444).
+
+    Returns:
+        ``(T, Jb, 3)`` positions in metres, ``X_w = BVH_TO_WORLD @ X_bvh``.
+    """
+    _, X = bvh_forward_kinematics(bvh, scale)
+    return X @ BVH_TO_WORLD.T
+
+
+def _pick_mapping(bvh: BVH) -> Mapping[str, tuple[str, ...]]:
+    have = set(bvh.names)
+    for m in (CMU_TO_STANDARD, CMU_CGSPEED_TO_STANDARD):
+        if all(set(src) <= have for src in m.values()):
+            return m
+    missing = sorted({n for src in CMU_TO_STANDARD.values() for n in src} - have)
+    raise KeyError(
+        f"{bvh.path}: no known joint mapping fits this skeleton (CMU_TO_STANDARD lacks "
+        f"{', '.join(missing)}); pass mapping="
+    )
+
+
+def bvh_standard_joints(
+    bvh: BVH,
+    scale: float = CMU_SCALE,
+    mapping: Mapping[str, tuple[str, ...]] | None = None,
+) -> np.ndarray:
+    """The ten standard joints of a BVH file, in the eetorch world frame.
+
+    Args:
+        bvh: the parsed file.
+        scale: metres per BVH unit.
+        mapping: standard joint name -> BVH joint names whose positions are averaged; by
+            default :data:`CMU_TO_STANDARD` or :data:`CMU_CGSPEED_TO_STANDARD`, whichever
+            fits the skeleton's names.
+
+    Returns:
+        ``(T, 10, 3)`` positions in metres in :data:`STANDARD_JOINTS` order.
+    """
+    mapping = _pick_mapping(bvh) if mapping is None else mapping
+    missing = [n for n in STANDARD_JOINTS if n not in mapping]
+    if missing:
+        raise KeyError(f"mapping lacks standard joints: {', '.join(missing)}")
+    X = bvh_global_positions(bvh, scale)
+    cols = [X[:, [bvh.index(s) for s in mapping[n]]].mean(axis=1) for n in STANDARD_JOINTS]
+    return np.stack(cols, axis=1)
+
+
+def resample(positions: np.ndarray, src_fps: float, dst_fps: float) -> np.ndarray:
+    """Resample a time series by linear interpolation in time.
+
+    Output frame ``k`` is at time ``k / dst_fps``; the output covers the input's time span
+    ``[0, (T - 1) / src_fps]``.
+
+    Args:
+        positions: ``(T, ...)`` samples at ``src_fps``.
+        src_fps: input rate; dst_fps: output rate (both positive).
+
+    Returns:
+        ``(T', ...)`` with ``T' = floor((T - 1) * dst_fps / src_fps) + 1``.
+    """
+    x = np.asarray(positions, dtype=np.float64)
+    if x.ndim < 1 or x.shape[0] < 1:
+        raise ValueError(f"positions must have shape (T, ...) with T >= 1, got {x.shape}")
+    if not (src_fps > 0 and dst_fps > 0):
+        raise ValueError(f"fps must be positive, got src_fps={src_fps}, dst_fps={dst_fps}")
+    T = x.shape[0]
+    n_out = int(np.floor((T - 1) * dst_fps / src_fps + 1e-9)) + 1
+    s = np.arange(n_out) * (src_fps / dst_fps)  # fractional source index
+    s = np.minimum(s, T - 1)
+    i0 = np.minimum(np.floor(s).astype(np.int64), max(T - 2, 0))
+    i1 = np.minimum(i0 + 1, T - 1)
+    w = (s - i0).reshape((-1,) + (1,) * (x.ndim - 1))
+    return (1.0 - w) * x[i0] + w * x[i1]
