@@ -88,11 +88,8 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         head_top_ratio=float(bcfg["head_top_ratio"]),
         dtype=dtype,
         device=device,
+        fk_backend=bcfg.get("fk_backend", "fused"),
     )
-    if bcfg.get("fk_backend", "fused") != body.fk_backend:
-        body = type(body)(
-            body.bones, body.spine_segments, body.limbs, dtype, device, bcfg["fk_backend"]
-        )
     log.info(
         "subject fitted: %d DOF, initial-pose residual %.1f mm",
         body.dof,

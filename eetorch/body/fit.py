@@ -96,6 +96,7 @@ def fit_subject(
     ik: IKConfig | None = None,
     dtype: torch.dtype = torch.float32,
     device: torch.device | str = "cpu",
+    fk_backend: str = "fused",
 ) -> tuple[BodyModel, Tensor, IKResult]:
     """Build the subject's model and find its initial joint angles.
 
@@ -103,6 +104,7 @@ def fit_subject(
         joints: the initial pose, standard joints ``(10, 3)`` in world coordinates.
         spine_segments, limbs, hand_ratio, head_top_ratio: model settings.
         ik: IK settings for the fit (default: LM, 100 iterations, 0.1 mm tolerance).
+        dtype, device, fk_backend: of the returned model (the fit itself runs in float64).
 
     Returns:
         ``(body, theta (1, D), ik_result)``; ``ik_result.error`` is the largest
@@ -124,8 +126,6 @@ def fit_subject(
         fit_body.upper,
         cfg,
     )
-    body = (
-        fit_body if dtype == torch.float64 and str(device) == "cpu" else fit_body.to(device, dtype)
-    )
+    body = BodyModel(bones, spine_segments, fit_body.limbs, dtype, device, fk_backend)
     res = replace(res, theta=res.theta.to(device=device, dtype=dtype))
     return body, res.theta, res
