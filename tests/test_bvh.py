@@ -22,7 +22,7 @@ from eetorch.data import (
     resample,
 )
 
-BVH_DIR = Path("/work/shared/data/bvh")
+BVH_DIR = Path(__file__).resolve().parents[2] / "shared" / "data" / "bvh"  # ../shared
 CLIPS = ["cmu_131_01", "cmu_131_02", "cmu_131_03"]
 
 TOY = """HIERARCHY

@@ -55,7 +55,7 @@ BVH_TO_WORLD = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 """Rotation taking y-up BVH coordinates to the z-up eetorch world: ``X_w = BVH_TO_WORLD @ X_b``."""
 
 CMU_TO_STANDARD: dict[str, tuple[str, ...]] = {
-    # The CMU skeleton as named in /work/shared/data/bvh (131_*.bvh): Hips -> LHipJoint ->
+    # The CMU skeleton as named in ../shared/data/bvh (131_*.bvh): Hips -> LHipJoint ->
     # LeftHip (hip joint centre) ...; Hips -> lowerback -> Chest -> Chest2 -> lowerneck ->
     # Neck (on the spine at shoulder height) -> Head (base of the skull) -> End Site (top of
     # the head); Chest2 -> LeftCollar -> LeftShoulder (gleno-humeral) -> LeftElbow ->
@@ -71,7 +71,7 @@ CMU_TO_STANDARD: dict[str, tuple[str, ...]] = {
     "l_wrist": ("LeftWrist",),
     "r_wrist": ("RightWrist",),
 }
-"""Standard joint -> BVH joints averaged, for the CMU files in ``/work/shared/data/bvh``."""
+"""Standard joint -> BVH joints averaged, for the CMU files in ``../shared/data/bvh``."""
 
 CMU_CGSPEED_TO_STANDARD: dict[str, tuple[str, ...]] = {
     # The widespread "cgspeed" conversion of CMU: LeftUpLeg/LeftLeg/LeftFoot, Spine1 -> Neck

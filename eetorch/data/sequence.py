@@ -1,6 +1,6 @@
 """Reader, writer and validator of the shared sequence format, version 1.
 
-The format (``/work/shared/sequence-format.md``) is a directory::
+The format (``../shared/sequence-format.md``) is a directory::
 
     <sequence>/
       sequence.json      required
