@@ -37,19 +37,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-# Standard joints of the shared sequence format, in eetorch's canonical order.
-STANDARD_JOINTS: tuple[str, ...] = (
-    "pelvis",
-    "thorax",
-    "neck",
-    "head",
-    "l_shoulder",
-    "r_shoulder",
-    "l_elbow",
-    "r_elbow",
-    "l_wrist",
-    "r_wrist",
-)
+from eetorch.joints import STANDARD_JOINTS
 
 # Body points computed by forward kinematics: the standard joints, then the extra
 # limb end points used by the image model.

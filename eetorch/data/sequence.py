@@ -38,6 +38,7 @@ import numpy as np
 import torch
 
 from eetorch.camera import Camera
+from eetorch.joints import STANDARD_JOINTS
 
 __all__ = [
     "FORMAT_VERSION",
@@ -53,19 +54,6 @@ __all__ = [
     "write_sequence",
 ]
 
-STANDARD_JOINTS: tuple[str, ...] = (
-    "pelvis",
-    "thorax",
-    "neck",
-    "head",
-    "l_shoulder",
-    "r_shoulder",
-    "l_elbow",
-    "r_elbow",
-    "l_wrist",
-    "r_wrist",
-)
-"""The ten standard joints in the canonical order used everywhere in eetorch."""
 
 FORMAT_VERSION = "eetorch-sequence/1"
 
