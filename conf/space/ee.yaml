@@ -6,5 +6,5 @@ damping: 0.5             # velocity weight of the second-order model (1 = the pa
 project_state: true      # state := end-effector positions the IK pose reaches
 estimate_mode: state     # state: IK of the weighted mean state; pose: mean joint angles
 stiffness:               # IK damping weight per DOF-name prefix (larger moves less)
-  root: 100.0
+  root: 10000.0
   spine: 10.0
