@@ -18,7 +18,15 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-__all__ = ["FrameFeatures", "compute_features", "saturation", "STACK_CHANNELS", "foreground_scale"]
+__all__ = [
+    "FrameFeatures",
+    "compute_features",
+    "saturation",
+    "sobel",
+    "STACK_CHANNELS",
+    "GRADIENTS",
+    "foreground_scale",
+]
 
 #: Channel order of :attr:`FrameFeatures.stack`.
 STACK_CHANNELS = ("saturation", "gx", "gy", "beta")
@@ -87,6 +95,34 @@ def saturation(image: Tensor, eps: float = 1e-8) -> Tensor:
     return delta / torch.where(mx == 0, torch.ones_like(mx), mx + eps)
 
 
+GRADIENTS = ("direct", "kornia")
+
+
+def sobel(grey: Tensor, out: Tensor | None = None) -> Tensor:
+    """Normalised 3x3 Sobel derivatives of ``grey (H, W)`` with replicated borders -> ``(2, H, W)``.
+
+    The same values as ``kornia.filters.spatial_gradient(mode="sobel", normalized=True)`` (the
+    kernel ``[1, 2, 1]^T [-1, 0, 1] / 8`` along ``x`` and its transpose along ``y``, as OpenCV's
+    ``Sobel / 8`` with ``BORDER_REPLICATE``), computed separably by shifted differences of the
+    padded image: a few elementwise passes instead of a two-channel convolution.
+
+    Args:
+        grey: ``(H, W)`` image.
+        out: optional ``(2, H, W)`` output (``gx``, ``gy``).
+    """
+    H, W = grey.shape
+    if out is None:
+        out = grey.new_empty((2, H, W))
+    p = F.pad(grey[None, None], (1, 1, 1, 1), mode="replicate")[0, 0]  # (H + 2, W + 2)
+    dx = p[:, 2:] - p[:, :-2]  # (H + 2, W)
+    gx = torch.add(dx[:-2], dx[2:], out=out[0])
+    gx.add_(dx[1:-1], alpha=2.0).mul_(0.125)
+    dy = p[2:] - p[:-2]  # (H, W + 2)
+    gy = torch.add(dy[:, :-2], dy[:, 2:], out=out[1])
+    gy.add_(dy[:, 1:-1], alpha=2.0).mul_(0.125)
+    return out
+
+
 def foreground_scale(features: FrameFeatures) -> tuple[float, float]:
     """Exact ``(x, y)`` scale factors between the foreground mask and the full-resolution maps.
 
@@ -106,6 +142,7 @@ def compute_features(
     background: Tensor | None = None,
     bg_threshold: float = 0.1,
     bg_scale: float = 0.25,
+    gradient: str = "direct",
 ) -> FrameFeatures:
     """Compute the features of one RGB frame.
 
@@ -115,6 +152,9 @@ def compute_features(
         bg_threshold: a mask pixel is foreground where ``max_c |image - background|``, averaged
             down to the reduced resolution, exceeds this value.
         bg_scale: resolution factor of the mask (``h = round(H * bg_scale)``, same for ``w``).
+        gradient: ``"direct"`` (:func:`sobel`, the fast path) or ``"kornia"``
+            (``kornia.filters.spatial_gradient``, the straightforward path); the same values up
+            to rounding.
 
     Returns:
         The :class:`FrameFeatures`, on the device and in the dtype of ``image``.
@@ -137,12 +177,18 @@ def compute_features(
         )
     if not 0 < bg_scale <= 1:
         raise ValueError(f"bg_scale must be in (0, 1], got {bg_scale}")
+    if gradient not in GRADIENTS:
+        raise ValueError(f"gradient must be one of {GRADIENTS}, got {gradient!r}")
     img = image.unsqueeze(0)
     H, W = image.shape[-2:]
     stack = image.new_empty((len(STACK_CHANNELS), H, W))
     stack[0] = saturation(image)
     grey = kornia.color.rgb_to_grayscale(img)  # (1, 1, H, W), ITU-R 601 weights
-    stack[1:3] = kornia.filters.spatial_gradient(grey, mode="sobel", order=1, normalized=True)[0, 0]
+    if gradient == "direct":
+        sobel(grey[0, 0], out=stack[1:3])
+    else:
+        g = kornia.filters.spatial_gradient(grey, mode="sobel", order=1, normalized=True)
+        stack[1:3] = g[0, 0]
     torch.hypot(stack[1], stack[2], out=stack[3])
 
     fg = None

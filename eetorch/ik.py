@@ -42,12 +42,15 @@ class IKResult:
         converged: ``(P,)`` bool, largest goal distance below ``tol``.
         error: ``(P,)`` largest goal distance (metres) at the solution.
         iterations: ``(P,)`` iterations used by each problem.
+        points: ``(P, K, 3)`` the end-effector points ``F(theta)`` at the solutions (what the
+            solver last evaluated there, so callers need not run forward kinematics again).
     """
 
     theta: Tensor
     converged: Tensor
     error: Tensor
     iterations: Tensor
+    points: Tensor | None = None
 
 
 @dataclass(frozen=True)
@@ -182,7 +185,7 @@ def _solve_lm(pj, goals, theta0, lower, upper, cfg, w, stiffness) -> IKResult:
         # stop: converged, or the damping blew up (no descent possible: a local minimum)
         active = active & (err >= cfg.tol) & (lam < 1e10)
     err = _max_dist(pts, goals)
-    return IKResult(theta, err < cfg.tol, err, iters)
+    return IKResult(theta, err < cfg.tol, err, iters, pts)
 
 
 def _solve_gp(pj, pf, goals, theta0, lower, upper, cfg, w) -> IKResult:
@@ -225,4 +228,4 @@ def _solve_gp(pj, pf, goals, theta0, lower, upper, cfg, w) -> IKResult:
         err = _max_dist(pts, goals)
         # a problem whose line search failed is at a (constrained) stationary point
         active = active & moved & (err >= cfg.tol)
-    return IKResult(theta, err < cfg.tol, err, iters)
+    return IKResult(theta, err < cfg.tol, err, iters, pts)

@@ -82,6 +82,8 @@ class LikelihoodConfig:
         temperature: ``log_likelihood = -energy / temperature``.
         chunk: particles processed at once (bounds memory; results do not depend on it).
         eps: normalisation guard of the histograms.
+        gradient: image-gradient implementation of :func:`eetorch.features.compute_features`,
+            ``"direct"`` (fast) or ``"kornia"`` (the straightforward path); same values.
     """
 
     bins: int = 16
@@ -98,6 +100,7 @@ class LikelihoodConfig:
     temperature: float = 0.05
     chunk: int = 256
     eps: float = 1e-8
+    gradient: str = "direct"
 
     def __post_init__(self) -> None:
         if not (
@@ -111,6 +114,8 @@ class LikelihoodConfig:
             raise ValueError(f"need chunk >= 1, bins >= 2, patch >= 2: {self}")
         if self.temperature <= 0 or self.bg_softness <= 0:
             raise ValueError("temperature and bg_softness must be > 0")
+        if self.gradient not in ("direct", "kornia"):
+            raise ValueError(f"gradient must be 'direct' or 'kornia', got {self.gradient!r}")
 
 
 @dataclass

@@ -5,10 +5,16 @@ A thin Hydra wrapper around :func:`eetorch.pipeline.run_tracking`.
 
 from __future__ import annotations
 
-from pathlib import Path
+import os
 
-import hydra
-from omegaconf import DictConfig, OmegaConf
+# Busy-waiting OpenMP threads make small tensor work up to 50x slower on a shared CPU;
+# passive waiting costs nothing measurable when the cores are free. Must precede torch.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+from pathlib import Path  # noqa: E402
+
+import hydra  # noqa: E402
+from omegaconf import DictConfig, OmegaConf  # noqa: E402
 
 OmegaConf.register_new_resolver(
     "basename", lambda p: Path(str(p)).name if p else "default", replace=True

@@ -112,7 +112,7 @@ def train_first_frame(
     cfg: LikelihoodConfig,
 ) -> AppearanceModel:
     """Per-limb appearance model from the first frame at the known initial pose."""
-    f0 = compute_features(frame0, background, cfg.bg_threshold, cfg.bg_scale)
+    f0 = compute_features(frame0, background, cfg.bg_threshold, cfg.bg_scale, cfg.gradient)
     seg0 = limb_segments(body, camera, theta0)
     return train_appearance(f0, seg0, body.limb_widths(), cfg)
 
@@ -184,7 +184,9 @@ def track(
             try:
                 img = image_to_tensor(raw, dt, dev)
                 start = time.perf_counter()
-                feats = compute_features(img, bg, likelihood.bg_threshold, likelihood.bg_scale)
+                feats = compute_features(
+                    img, bg, likelihood.bg_threshold, likelihood.bg_scale, likelihood.gradient
+                )
                 res = pf.step(feats)
                 est = res.estimate.detach()
                 elapsed = time.perf_counter() - start

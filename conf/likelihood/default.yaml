@@ -12,3 +12,4 @@ bg_softness: 0.25
 alpha_B: 10.0
 temperature: 0.05
 chunk: 1024
+gradient: direct         # direct separable Sobel (fast path) | kornia (straightforward)

@@ -10,13 +10,15 @@ the pytorch-kinematics chain it replaces, which stays selectable (``fk_backend``
 
 Two walks compute the same transforms (``FusedKinematics(..., walk=...)``):
 
-* ``"levels"`` (default): every ball joint is split into chunks of at most three axes; the
-  local rotation and translation of all chunks come from one batched Rodrigues evaluation and
-  two batched 3x3 products, and the tree is then walked one *depth level* at a time (11 levels
-  for the default tree, the chunks of a level in one batched product). About half the tensor
-  operations of the per-ball walk, which is what costs time for small batches (the
-  end-effector tracker's IK calls it a dozen times per frame for 25 particles).
-* ``"balls"``: the straightforward walk, ball joint by ball joint and axis by axis.
+* ``"levels"`` (default): every ball joint is split into chunks of at most three axes; all
+  tensors are laid out *components first*, ``(3, 3, C, P)`` for the rotations of ``C`` chunks,
+  so that a batch of 3x3 products is a handful of elementwise operations on contiguous
+  ``P``-vectors instead of a batched matrix multiply over tiny matrices (which is several
+  times slower on a CPU). The local rotations and translations of all chunks come from one
+  Rodrigues evaluation; the tree is then walked one depth level at a time (11 levels for the
+  default tree, all chunks of a level at once).
+* ``"balls"``: the straightforward walk, ball joint by ball joint and axis by axis, with
+  batched 3x3 matrix products (the original kernel).
 """
 
 from __future__ import annotations
@@ -38,6 +40,26 @@ def _skew(a: Tensor) -> Tensor:
     )
 
 
+def _mm(A: Tensor, B: Tensor) -> Tensor:
+    """Products of 3x3 matrices laid out ``(3, 3, ...)``: ``(3, 3, ...) x (3, 3, ...)``."""
+    return (A.unsqueeze(2) * B.unsqueeze(0)).sum(1)
+
+
+def _mv(A: Tensor, v: Tensor) -> Tensor:
+    """``(3, 3, ...) x (3, ...)`` matrix-vector products."""
+    return (A * v.unsqueeze(0)).sum(1)
+
+
+def _cross(a: Tensor, b: Tensor) -> Tensor:
+    """Cross products of vectors laid out ``(3, ...)``."""
+    return torch.stack(
+        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    )
+
+
+WALKS = ("levels", "balls")
+
+
 class FusedKinematics:
     """Forward kinematics and Jacobian of a tree of ball joints.
 
@@ -49,8 +71,9 @@ class FusedKinematics:
         point_ball: ``(J,)`` ball index carrying each body point.
         point_offset: ``(J, 3)`` offset of each point in its ball's frame.
         moves: ``(D, J)`` bool, DOF moves point.
-        walk: ``"levels"`` (batched over the chunks of each tree depth) or ``"balls"`` (one ball
-            joint at a time); same results up to rounding. May be changed after construction.
+        walk: ``"levels"`` (components-first, one depth level at a time) or ``"balls"`` (one
+            ball joint at a time); the same results up to rounding. The attribute may be
+            changed after construction.
     """
 
     def __init__(self, balls, axes, prismatic, point_ball, point_offset, moves, walk="levels"):
@@ -88,12 +111,35 @@ class FusedKinematics:
 
     @walk.setter
     def walk(self, value: str) -> None:
-        if value not in ("levels", "balls"):
-            raise ValueError(f"walk must be 'levels' or 'balls', got {value!r}")
+        if value not in WALKS:
+            raise ValueError(f"walk must be one of {WALKS}, got {value!r}")
         self._walk_name = value
 
+    def points(self, theta: Tensor) -> Tensor:
+        """Body points ``(P, J, 3)``."""
+        if self._walk_name == "levels":
+            o, R, _ = self._walk_levels(theta)
+            pts = o[:, self._lv_point] + _mv(R[:, :, self._lv_point], self._lv_point_off)
+            return pts.permute(2, 1, 0).contiguous()
+        return self._points_balls(theta)
+
+    def points_and_jacobian(self, theta: Tensor, index: Tensor) -> tuple[Tensor, Tensor]:
+        """Points ``(P, K, 3)`` and geometric Jacobian ``(P, K, 3, D)`` of points ``index``."""
+        if self._walk_name == "balls":
+            return self._points_and_jacobian_balls(theta, index)
+        o, R, axis = self._walk_levels(theta)  # (3, C, P), (3, 3, C, P), (3, D, P)
+        ch = self._lv_point[index]
+        p = o[:, ch] + _mv(R[:, :, ch], self._lv_point_off[:, index])  # (3, K, P)
+        origin = o[:, self._lv_dof_chunk]  # (3, D, P): through the DOF's ball joint's origin
+        lever = p.unsqueeze(2) - origin.unsqueeze(1)  # (3, K, D, P)
+        # revolute: axis x lever; prismatic: the axis itself
+        col = _cross((axis * self._lv_revolute).unsqueeze(1), lever)
+        col = (col + (axis * self._lv_prismatic).unsqueeze(1)) * self._lv_moves[:, index]
+        return p.permute(2, 1, 0).contiguous(), col.permute(3, 1, 0, 2).contiguous()
+
+    # ------------------------------------------------------------------ the level walk
     def _build_levels(self) -> None:
-        """Chunk tables of the level walk (built once)."""
+        """Chunk and level tables of the level walk (built once)."""
         dev, dt = self.axes.device, self.axes.dtype
         D = self.axes.shape[0]
         prism = self.prismatic.tolist()
@@ -118,97 +164,105 @@ class FusedKinematics:
         real = torch.zeros(C, 3, dtype=torch.bool)
         is_prism = torch.zeros(C, 3, dtype=torch.bool)
         offsets = torch.zeros(C, 3, dtype=dt, device=dev)
-        dof_slot = [0] * D
+        dof_chunk = [0] * D
         for c in order:
             i = new[c]
             _, off, dofs = chunks[c]
             offsets[i] = off
             for k, d in enumerate(dofs):
                 slot_dof[i, k], real[i, k], is_prism[i, k] = d, True, bool(prism[d])
-                dof_slot[d] = 3 * i + k
+        # a DOF's axis passes through the origin of its ball joint (after all its translations)
+        for b, (_, _, dofs) in enumerate(self.balls):
+            for d in dofs:
+                dof_chunk[d] = new[last_chunk[b]]
         rot = (real & ~is_prism).to(dev)
-        ax = self.axes[slot_dof.to(dev)] * real.to(dev, dt)[..., None]  # (C, 3, 3): slot, xyz
-        K = _skew(ax.reshape(-1, 3)) * rot.reshape(-1).to(dt)[:, None, None]  # identity if not
+        ax = self.axes[slot_dof.to(dev)] * real.to(dev, dt)[..., None]  # (C, 3 slots, 3)
+        K = _skew(ax.reshape(-1, 3)) * rot.reshape(-1).to(dt)[:, None, None]  # 0: identity
+        # components first: (3, 3, 3C, 1) for the slots' Rodrigues terms
         self._lv_slot_dof = slot_dof.reshape(-1).to(dev)
-        self._lv_K = K
-        self._lv_K2 = K @ K
-        self._lv_axes = ax
-        self._lv_prism = (is_prism & real).to(dev, dt)  # (C, 3)
-        self._lv_offsets = offsets
+        self._lv_K = K.permute(1, 2, 0).unsqueeze(-1).contiguous()
+        self._lv_K2 = (K @ K).permute(1, 2, 0).unsqueeze(-1).contiguous()
+        self._lv_axes = ax.permute(1, 2, 0).unsqueeze(-1).contiguous()  # (3 slots, 3, C, 1)
+        self._lv_prism = (is_prism & real).to(dev, dt).unsqueeze(-1)  # (C, 3 slots, 1)
+        self._lv_offsets = offsets.T.contiguous().unsqueeze(-1)  # (3, C, 1)
+        self._lv_dof_chunk = torch.tensor(dof_chunk, dtype=torch.long, device=dev)
+        # world axis of DOF d is the (slot) axis of its chunk rotated by the chunk's parent
+        dof_slot = [0] * D
+        for i in range(C):
+            for k in range(3):
+                if real[i, k]:
+                    dof_slot[int(slot_dof[i, k])] = 3 * i + k
         self._lv_dof_slot = torch.tensor(dof_slot, dtype=torch.long, device=dev)
-        self._lv_ball = torch.tensor([new[c] for c in last_chunk], dtype=torch.long, device=dev)
-        levels = []  # (start, end, parent gather): None = same layout, "bcast" = one parent
+        ball_chunk = [new[c] for c in last_chunk]
+        self._lv_point = torch.tensor(
+            [ball_chunk[int(b)] for b in self.point_ball], dtype=torch.long, device=dev
+        )
+        self._lv_point_off = self.point_offset.T.contiguous().unsqueeze(-1)  # (3, J, 1)
+        self._lv_prismatic = self.prismatic.to(dt).view(1, -1, 1)  # (1, D, 1)
+        self._lv_revolute = 1.0 - self._lv_prismatic
+        self._lv_moves = self.moves.T.to(dt).unsqueeze(0).unsqueeze(-1)  # (1, J, D, 1)
+        levels = []  # (start, end, parent gather): None same layout, "bcast" a single parent
         for lvl in range(max(depth) + 1):
             members = [new[c] for c in order if depth[c] == lvl]
             start, end = members[0], members[-1] + 1
             if lvl == 0:
                 levels.append((start, end, None))
                 continue
-            pstart = levels[-1][0]
+            pstart, pend = levels[-1][0], levels[-1][1]
             par = [new[chunks[order[i]][0]] - pstart for i in range(start, end)]
-            prev_n = levels[-1][1] - levels[-1][0]
-            if prev_n == 1:
+            if pend - pstart == 1:
                 gather = "bcast"
-            elif par == list(range(prev_n)) and end - start == prev_n:
+            elif par == list(range(pend - pstart)):
                 gather = None
             else:
                 gather = torch.tensor(par, dtype=torch.long, device=dev)
             levels.append((start, end, gather))
         self._levels = levels
 
-    def _walk(self, theta: Tensor):
-        """World rotation (P, B, 3, 3), origin (P, B, 3) of every ball; world axis (P, D, 3)."""
-        if self._walk_name == "levels":
-            return self._walk_levels(theta)
-        return self._walk_balls(theta)
-
-    def _walk_levels(self, theta: Tensor):
+    def _walk_levels(self, theta: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """World origins ``(3, C, P)``, rotations ``(3, 3, C, P)`` of every chunk and world
+        axes ``(3, D, P)`` of every DOF, components first."""
         P = theta.shape[0]
-        C = self._lv_offsets.shape[0]
-        th = theta.index_select(1, self._lv_slot_dof)  # (P, 3C)
-        s, c = torch.sin(th)[..., None, None], torch.cos(th)[..., None, None]
-        eye = torch.eye(3, dtype=theta.dtype, device=theta.device)
-        R = (eye + s * self._lv_K + (1 - c) * self._lv_K2).view(P, C, 3, 3, 3)
-        R1, R2, R3 = R.unbind(2)
-        pre2 = R1 @ R2
-        rloc = pre2 @ R3  # (P, C, 3, 3) local rotation of each chunk
-        a = self._lv_axes  # (C, 3, 3)
-        # axis of each slot in the chunk's parent frame: a0, R1 a1, R1 R2 a2
-        u = torch.stack(
-            [
-                a[:, 0].expand(P, C, 3),
-                (R1 @ a[:, 1, :, None])[..., 0],
-                (pre2 @ a[:, 2, :, None])[..., 0],
-            ],
-            2,
-        )  # (P, C, 3, 3)
-        shift = (u * (th.view(P, C, 3) * self._lv_prism)[..., None]).sum(2) + self._lv_offsets
-        Ws, os, Wps = [], [], []
+        C = self._lv_offsets.shape[1]
+        th = theta.index_select(1, self._lv_slot_dof).T.contiguous()  # (3C, P)
+        eye = torch.eye(3, dtype=theta.dtype, device=theta.device).view(3, 3, 1, 1)
+        R = eye + torch.sin(th) * self._lv_K + (1 - torch.cos(th)) * self._lv_K2  # (3, 3, 3C, P)
+        R = R.view(3, 3, C, 3, P)
+        R1, R2, R3 = R[:, :, :, 0], R[:, :, :, 1], R[:, :, :, 2]
+        pre2 = _mm(R1, R2)
+        rloc = _mm(pre2, R3)  # (3, 3, C, P) local rotation of every chunk
+        a = self._lv_axes  # (3 slots, 3, C, 1)
+        # the slots' axes in the chunk's parent frame: a0, R1 a1, R1 R2 a2  -> (3, C, 3 slots, P)
+        u = torch.stack([a[0].expand(3, C, P), _mv(R1, a[1]), _mv(pre2, a[2])], 2)
+        shift = (u * (th.view(C, 3, P) * self._lv_prism)).sum(2)
+        shift = shift + self._lv_offsets  # (3, C, P) origin of each chunk in its parent frame
+        Os, Ws, Wps = [], [], []
         W_prev = o_prev = None
         for start, end, gather in self._levels:
-            if W_prev is None:
-                W, o = rloc[:, start:end], shift[:, start:end]
-                Wp = eye.expand(P, end - start, 3, 3)
+            n = end - start
+            if W_prev is None:  # the root level hangs off the world
+                W, o = rloc[:, :, start:end], shift[:, start:end]
+                Wp = eye.expand(3, 3, n, P)
             else:
                 if gather is None:
                     Wp, op = W_prev, o_prev
                 elif isinstance(gather, str):
-                    Wp = W_prev.expand(P, end - start, 3, 3)
-                    op = o_prev.expand(P, end - start, 3)
+                    Wp, op = W_prev.expand(3, 3, n, P), o_prev.expand(3, n, P)
                 else:
-                    Wp, op = W_prev.index_select(1, gather), o_prev.index_select(1, gather)
-                o = op + (Wp @ shift[:, start:end, :, None])[..., 0]
-                W = Wp @ rloc[:, start:end]
+                    Wp, op = W_prev[:, :, gather], o_prev[:, gather]
+                o = op + _mv(Wp, shift[:, start:end])
+                W = _mm(Wp, rloc[:, :, start:end])
+            Os.append(o)
             Ws.append(W)
-            os.append(o)
             Wps.append(Wp)
             W_prev, o_prev = W, o
-        W_all, o_all, Wpar = torch.cat(Ws, 1), torch.cat(os, 1), torch.cat(Wps, 1)
-        axis_w = (Wpar[:, :, None] @ u[..., None])[..., 0].reshape(P, 3 * C, 3)
-        b = self._lv_ball
-        return W_all[:, b], o_all[:, b], axis_w[:, self._lv_dof_slot]
+        o_all, W_all, Wpar = torch.cat(Os, 1), torch.cat(Ws, 2), torch.cat(Wps, 2)
+        axis = _mv(Wpar.unsqueeze(3), u).reshape(3, 3 * C, P)  # (3, 3C, P), chunk-major
+        return o_all, W_all, axis[:, self._lv_dof_slot]
 
-    def _walk_balls(self, theta: Tensor):
+    # ------------------------------------------------------------------ the ball walk
+    def _walk(self, theta: Tensor):
+        """World rotation (P, B, 3, 3), origin (P, B, 3) of every ball; world axis (P, D, 3)."""
         P = theta.shape[0]
         s, c = torch.sin(theta), torch.cos(theta)
         eye = torch.eye(3, dtype=theta.dtype, device=theta.device)
@@ -234,14 +288,12 @@ class FusedKinematics:
             origins.append(o)
         return torch.stack(rots, 1), torch.stack(origins, 1), torch.stack(axis_w, 1)
 
-    def points(self, theta: Tensor) -> Tensor:
-        """Body points ``(P, J, 3)``."""
+    def _points_balls(self, theta: Tensor) -> Tensor:
         R, o, _ = self._walk(theta)
         Rb = R[:, self.point_ball]
         return o[:, self.point_ball] + (Rb @ self.point_offset[..., None])[..., 0]
 
-    def points_and_jacobian(self, theta: Tensor, index: Tensor) -> tuple[Tensor, Tensor]:
-        """Points ``(P, K, 3)`` and geometric Jacobian ``(P, K, 3, D)`` of points ``index``."""
+    def _points_and_jacobian_balls(self, theta: Tensor, index: Tensor) -> tuple[Tensor, Tensor]:
         R, o, a = self._walk(theta)
         pb = self.point_ball[index]
         p = o[:, pb] + (R[:, pb] @ self.point_offset[index][..., None])[..., 0]

@@ -65,7 +65,7 @@ class EndEffectorSpace:
     damping: float = 0.5
     project_state: bool = True
     estimate_mode: str = "state"
-    stiffness: dict[str, float] = field(default_factory=lambda: {"root": 100.0, "spine": 10.0})
+    stiffness: dict[str, float] = field(default_factory=lambda: {"root": 1e4, "spine": 10.0})
 
     def __post_init__(self) -> None:
         if self.estimate_mode not in ("state", "pose"):
@@ -111,8 +111,11 @@ class EndEffectorSpace:
         new = second_order_predict(s, prev, self._sigma, generator, damping=self.damping)
         res = self.solve_ik(new, state["theta"])
         self.last_ik = res
-        if self.project_state:
-            new = ee_state_from_points(self.body.points(res.theta)[:, self._idx])
+        if self.project_state:  # the IK's own evaluation of the reached end-effectors
+            reached = (
+                res.points if res.points is not None else self.body.points(res.theta)[:, self._idx]
+            )
+            new = ee_state_from_points(reached)
         return {"s": new, "s_prev": s, "theta": res.theta}
 
     def estimate(self, state: dict[str, Tensor], weights: Tensor) -> Tensor:

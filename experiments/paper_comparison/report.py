@@ -7,7 +7,8 @@ sequence's ground truth for the depth analysis and the figure) and writes into `
   3-D error (mm), the 2-D error (px), the jitter (mean joint acceleration, mm/frame^2),
   the lost frames and the seconds per frame, mean ± std over seeds; the per-joint 3-D
   error; the wrists' error split into depth (along the camera's optical axis) and image
-  plane; the damping study (``ee25`` against ``ee25_damping1``).
+  plane; the damping study (``ee25`` against ``ee25_damping1``). Run directories of other
+  names (e.g. an earlier ``ee25_root100``) appear in the overall tables.
 - ``fig4.png``: like the paper's Fig. 4, the estimated skeleton (cyan) and the ground
   truth (red) on frames 32, 94, 126, 196 of one sequence, one column per configuration.
 - ``errors.png``: the per-frame 3-D error of that sequence, one line per configuration.
@@ -37,15 +38,22 @@ METRICS: tuple[tuple[str, str, str], ...] = (
     ("jitter_mm_per_frame2", "jitter (mm/frame²)", "{:.1f}"),
     ("lost_frames", "lost frames (of 199)", "{:.1f}"),
     ("seconds_per_frame", "s/frame", "{:.3f}"),
+    ("mean_ess", "mean ESS", "{:.1f}"),
 )
 """(metrics.json key, column title, format) of the main tables."""
 
-ORDER = ("fp100", "fp5000", "ee25", "ee25_damping1")
+MAIN = ("fp100", "fp5000", "ee25")
+"""The paper's three configurations: the figure's columns and the per-sequence tables."""
+ORDER = (*MAIN, "ee25_damping1", "ee25_root100", "ee25_damping1_root100")
+DAMPING_PAIRS = (("ee25", "ee25_damping1"), ("ee25_root100", "ee25_damping1_root100"))
+"""(damping 0.5, damping 1) configuration pairs of the damping study."""
 LABELS = {
     "fp100": "full pose, 100",
     "fp5000": "full pose, 5000",
     "ee25": "end-effector, 25",
     "ee25_damping1": "end-effector, 25, damping 1",
+    "ee25_root100": "end-effector, 25, root stiffness 100",
+    "ee25_damping1_root100": "end-effector, 25, damping 1, root stiffness 100",
 }
 FIG_FRAMES = (32, 94, 126, 196)
 WRISTS = ("l_wrist", "r_wrist")
@@ -127,7 +135,9 @@ def depth_split(run: dict, seq_root: Path, cache: dict) -> dict[str, float]:
     """Mean error of the wrists and of all joints along the optical axis and across it (mm).
 
     The error ``R (x_est - x_gt)`` in camera axes splits into ``|e_z|`` (depth, what one
-    camera cannot see) and ``|(e_x, e_y)|`` (image plane), averaged over frames ``1..``.
+    camera cannot see) and ``|(e_x, e_y)|`` (image plane), averaged over frames ``1..``;
+    also the pelvis-aligned error (both skeletons translated to put the pelvis at the
+    origin: the pose without the global position).
     """
     from eetorch.data import load_sequence
     from eetorch.data.sequence import STANDARD_JOINTS
@@ -140,7 +150,11 @@ def depth_split(run: dict, seq_root: Path, cache: dict) -> dict[str, float]:
     R = np.asarray(seq.camera_dict["R"], dtype=float).reshape(3, 3)
     e = (est - gt) @ R.T * 1000.0
     wi = [STANDARD_JOINTS.index(n) for n in WRISTS]
+    pi = STANDARD_JOINTS.index("pelvis")
+    rel = 1000.0 * ((est - est[:, pi : pi + 1]) - (gt - gt[:, pi : pi + 1]))
     return {
+        "pelvis_aligned_mm": float(np.nanmean(np.linalg.norm(rel, axis=-1))),
+        "pelvis_aligned_wrist_mm": float(np.nanmean(np.linalg.norm(rel[:, wi], axis=-1))),
         "wrist_depth_mm": float(np.nanmean(np.abs(e[:, wi, 2]))),
         "wrist_image_plane_mm": float(np.nanmean(np.linalg.norm(e[:, wi, :2], axis=-1))),
         "all_depth_mm": float(np.nanmean(np.abs(e[..., 2]))),
@@ -333,6 +347,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--suite", type=Path, default=OUT / "suite")
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument(
+        "--timing",
+        type=Path,
+        default=OUT / "timing",
+        help="runs of run.py --jobs 1 --max-frames N (one process, same code): the speed table",
+    )
+    ap.add_argument(
         "--sequence", default="shoulder_abduction_320x240", help="the figure's sequence"
     )
     ap.add_argument("--docs-figure", type=Path, default=None, help="also write the figure here")
@@ -342,7 +362,7 @@ def main(argv: list[str] | None = None) -> int:
     if not runs:
         raise SystemExit(f"no finished runs under {args.runs}")
     configs = configs_of(runs)
-    main_cfgs = [c for c in configs if c != "ee25_damping1"]
+    main_cfgs = [c for c in MAIN if c in configs]
     by_cfg = {c: [r for r in runs if r["config"] == c] for c in configs}
     common = sorted(set.intersection(*({r["seq"] for r in by_cfg[c]} for c in main_cfgs)))
 
@@ -361,20 +381,26 @@ def main(argv: list[str] | None = None) -> int:
         "overall": {c: summarise(by_cfg[c]) for c in configs},
         "common_sequences": common,
         "overall_common": {c: summarise(by_cfg[c], common) for c in main_cfgs},
+        "overall_common_exercises": {
+            c: summarise(by_cfg[c], [q for q in common if not q.startswith("bvh_")])
+            for c in main_cfgs
+        },
         "per_sequence": {c: per_sequence(by_cfg[c]) for c in configs},
         "per_joint_mm": {c: per_joint(by_cfg[c]) for c in configs},
         "depth_split_mm": depth,
         "ground_truth_jitter_mm_per_frame2": gt_jitter,
     }
-    damp_seqs = sorted({r["seq"] for r in by_cfg.get("ee25_damping1", [])})
-    if damp_seqs and "ee25" in by_cfg:
-        res["damping"] = {
-            "sequences": damp_seqs,
-            "ee25": per_sequence(
-                [r for r in by_cfg["ee25"] if r["seq"] in damp_seqs and r["seed"] == 0]
-            ),
-            "ee25_damping1": per_sequence(by_cfg["ee25_damping1"]),
-        }
+    res["damping"] = {}
+    for base, damped in DAMPING_PAIRS:
+        damp_seqs = sorted({r["seq"] for r in by_cfg.get(damped, [])})
+        if damp_seqs and base in by_cfg:
+            res["damping"][damped] = {
+                "sequences": damp_seqs,
+                base: per_sequence(
+                    [r for r in by_cfg[base] if r["seq"] in damp_seqs and r["seed"] == 0]
+                ),
+                damped: per_sequence([r for r in by_cfg[damped] if r["seed"] == 0]),
+            }
 
     md = ["# Paper comparison: results", ""]
     md += [
@@ -389,6 +415,10 @@ def main(argv: list[str] | None = None) -> int:
         ", ".join(q.removesuffix("_320x240") for q in common),
         "",
         overall_table(res["overall_common"]),
+        "",
+        "The same without the BVH (motion-capture) sequence:",
+        "",
+        overall_table(res["overall_common_exercises"]),
         "",
     ]
     seqs = res["per_sequence"]
@@ -414,37 +444,30 @@ def main(argv: list[str] | None = None) -> int:
         ),
         "",
     ]
-    md += ["## 3-D error along the optical axis (depth) and in the image plane (mm)", ""]
+    split_cols = {
+        "wrist_depth_mm": "wrists: depth",
+        "wrist_image_plane_mm": "wrists: image plane",
+        "all_depth_mm": "all joints: depth",
+        "all_image_plane_mm": "all joints: image plane",
+        "pelvis_aligned_mm": "pelvis-aligned: all joints",
+        "pelvis_aligned_wrist_mm": "pelvis-aligned: wrists",
+    }
+    md += ["## 3-D error along the optical axis (depth), in the image plane, pelvis-aligned (mm)"]
     md += [
+        "",
         _table(
-            [
-                "configuration",
-                "wrists: depth",
-                "wrists: image plane",
-                "all joints: depth",
-                "all joints: image plane",
-            ],
-            [
-                [LABELS.get(c, c)]
-                + [
-                    f"{d[k]:.0f}"
-                    for k in (
-                        "wrist_depth_mm",
-                        "wrist_image_plane_mm",
-                        "all_depth_mm",
-                        "all_image_plane_mm",
-                    )
-                ]
-                for c, d in depth.items()
-            ],
+            ["configuration", *split_cols.values()],
+            [[LABELS.get(c, c), *[f"{d[k]:.0f}" for k in split_cols]] for c, d in depth.items()],
         ),
         "",
     ]
-    if "damping" in res:
-        dm = res["damping"]
+    for base, damped in DAMPING_PAIRS:
+        if damped not in res["damping"]:
+            continue
+        dm = res["damping"][damped]
         rows = []
         for q in dm["sequences"]:
-            a, b = dm["ee25"].get(q), dm["ee25_damping1"][q]
+            a, b = dm[base].get(q), dm[damped][q]
             rows.append(
                 [q.removesuffix("_320x240")]
                 + [
@@ -452,8 +475,40 @@ def main(argv: list[str] | None = None) -> int:
                     for k, _, f in METRICS[:4]
                 ]
             )
-        md += ["## Damping study, seed 0: damping 0.5 (default) / 1.0 (the paper's model)", ""]
-        md += [_table(["sequence", *[t for _, t, _ in METRICS[:4]]], rows), ""]
+        md += [
+            f"## Damping study, seed 0: damping 0.5 / 1.0 (the paper's model): {base} / {damped}",
+            "",
+            _table(["sequence", *[t for _, t, _ in METRICS[:4]]], rows),
+            "",
+        ]
+
+    timing = load_runs(args.timing) if args.timing.is_dir() else []
+    if timing:
+        res["timing"] = {
+            c: {
+                "seconds_per_frame": float(np.mean([r["m"]["seconds_per_frame"] for r in rs])),
+                "frames": rs[0]["m"]["num_frames"],
+                "sequences": sorted({r["seq"] for r in rs}),
+            }
+            for c in configs_of(timing)
+            if (rs := [r for r in timing if r["config"] == c])
+        }
+        t_rows = [
+            [
+                LABELS.get(c, c),
+                ", ".join(q.removesuffix("_320x240") for q in t["sequences"]),
+                str(t["frames"]),
+                f"{t['seconds_per_frame']:.3f}",
+                f"{200 * t['seconds_per_frame']:.0f}",
+            ]
+            for c, t in res["timing"].items()
+        ]
+        md += [
+            "## Speed: one process, one thread, the configurations one after the other",
+            "",
+            _table(["configuration", "sequence", "frames", "s/frame", "s per 200 frames"], t_rows),
+            "",
+        ]
 
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "results.md").write_text("\n".join(md))

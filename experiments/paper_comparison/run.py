@@ -108,7 +108,9 @@ def compose_config(config: str, overrides: list[str]) -> dict:
     return OmegaConf.to_container(cfg, resolve=True)
 
 
-def run_one(config: str, seq_dir: str, seed: int, outdir: str, video: bool) -> dict:
+def run_one(
+    config: str, seq_dir: str, seed: int, outdir: str, video: bool, max_frames: int | None = None
+) -> dict:
     """One tracking run in a worker process; returns a short summary (never raises)."""
     import torch
 
@@ -130,6 +132,8 @@ def run_one(config: str, seq_dir: str, seed: int, outdir: str, video: bool) -> d
             "outputs.plots=false",
             "outputs.progress=false",
         ]
+        if max_frames:
+            overrides.append(f"sequence.max_frames={max_frames}")
         cfg = compose_config(config, overrides)
         (out / "config.json").write_text(json.dumps({"experiment": config, **cfg}, indent=2))
         from eetorch.pipeline import run_tracking
@@ -177,6 +181,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--video", nargs="*", default=[], metavar="SEQUENCE", help="write overlay.mp4 for these"
     )
+    ap.add_argument(
+        "--max-frames", type=int, default=None, help="track only the first N frames (timing runs)"
+    )
     ap.add_argument("--dry-run", action="store_true", help="print the queue and exit")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
@@ -211,7 +218,13 @@ def main(argv: list[str] | None = None) -> int:
     with ProcessPoolExecutor(max_workers=args.jobs, mp_context=get_context("spawn")) as pool:
         futures = {
             pool.submit(
-                run_one, c, str((args.suite / s).resolve()), seed, str(o), s in args.video
+                run_one,
+                c,
+                str((args.suite / s).resolve()),
+                seed,
+                str(o),
+                s in args.video,
+                args.max_frames,
             ): (c, s, seed)
             for c, s, seed, o in queue
         }
