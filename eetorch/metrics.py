@@ -148,14 +148,26 @@ def mpjpe_2d_per_frame(
 
     Returns:
         ``(T,)`` mean pixel distance over the joints present in ``gt``; NaN for frames
-        without ground truth.
+        without ground truth, and for frames where an estimated joint lies behind the
+        camera (its projection is undefined; such a frame is far off in 3-D anyway).
     """
     est, gt = _check_pair(est, gt)
     mask = _present(gt)
     ue = project_points(camera, est)
     ug = project_points(camera, np.where(mask[..., None], gt, 0.0))
     d = np.linalg.norm(ue - ug, axis=-1)
-    return _masked_mean(d, mask, axis=1)
+    out = _masked_mean(d, mask, axis=1)
+    behind = (_depth(camera, est) <= 0) & mask
+    return np.where(behind.any(axis=1), np.nan, out)
+
+
+def _depth(camera: Camera | Mapping[str, Any], X: np.ndarray) -> np.ndarray:
+    """Depth along the optical axis of world points ``(..., 3)`` -> ``(...)``."""
+    if isinstance(camera, Camera):
+        R, t = camera.R.detach().cpu().double().numpy(), camera.t.detach().cpu().double().numpy()
+    else:
+        R, t = np.asarray(camera["R"], float), np.asarray(camera["t"], float)
+    return np.nan_to_num(X, nan=0.0) @ R[2] + t[2]
 
 
 def jitter(est: np.ndarray) -> float:

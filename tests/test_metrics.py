@@ -212,3 +212,18 @@ def test_to_jsonable():
         "d": torch.tensor(2.0),
     }
     assert to_jsonable(x) == {"a": 1.5, "b": [1, 2], "c": [None, 3], "d": 2.0}
+
+
+def test_2d_error_undefined_behind_the_camera():
+    from eetorch.camera import Camera
+    from eetorch.metrics import mpjpe_2d_per_frame
+
+    cam = Camera.from_arrays(
+        [[300, 0, 160], [0, 300, 120], [0, 0, 1]], np.eye(3), [0, 0, 3.0], dtype=torch.float64
+    )
+    gt = np.zeros((2, 10, 3))
+    gt[..., 0] = np.linspace(-0.3, 0.3, 10)
+    est = gt.copy()
+    est[1, 4, 2] = -4.0  # one joint of frame 1 behind the camera (depth -1 m)
+    d = mpjpe_2d_per_frame(est, gt, cam)
+    assert d[0] == 0.0 and np.isnan(d[1])
