@@ -14,13 +14,16 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
 import time
 from pathlib import Path
 
-import numpy as np
-import torch
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before torch: see docs/benchmarks.md
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
 
 
 def make_problems(body, n, seed, max_move=0.05):
@@ -60,7 +63,10 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--scipy-max", type=int, default=25, help="largest batch for the scipy loop")
     ap.add_argument("--out", default="outputs/bench_ik.json")
+    ap.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
     args = ap.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
 
     body = BodyModel(dtype=torch.float32)
     rows = []
