@@ -210,3 +210,12 @@ def test_fused_kernel_is_differentiable():
 def test_unknown_fk_backend():
     with pytest.raises(ValueError, match="fk_backend"):
         BodyModel(fk_backend="mujoco")
+
+
+def test_all_fk_backends_agree():
+    th = random_poses(BodyModel(dtype=torch.float64), 8, torch.Generator().manual_seed(6))
+    ref = BodyModel(dtype=torch.float64, fk_backend="pk").points(th)
+    for backend in ("fused", "fused_balls"):
+        body = BodyModel(dtype=torch.float64, fk_backend=backend)
+        assert body._fused.walk == ("balls" if backend == "fused_balls" else "levels")
+        torch.testing.assert_close(body.points(th), ref, atol=1e-6, rtol=0)

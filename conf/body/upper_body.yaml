@@ -2,7 +2,7 @@
 spine_segments: 5        # 5 segments -> 47 DOF as in the paper
 hand_ratio: 0.7          # hand length / forearm length
 head_top_ratio: 1.2      # (head centre -> crown) / (neck -> head centre)
-fk_backend: fused        # fused | pk (pytorch-kinematics chain, the straightforward path)
+fk_backend: fused        # fused (level-wise fused kernel) | fused_balls (ball by ball) | pk (pytorch-kinematics chain)
 limb_widths:             # w_n = lambda_2 / lambda_1 of eq. (18), (width / length)^2
   torso: 0.5
   head: 0.7

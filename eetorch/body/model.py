@@ -99,6 +99,11 @@ def make_urdf(bones: BoneLengths, spine_segments: int = 5) -> str:
     return f'<?xml version="1.0"?><robot name="eetorch_upper_body">{body}</robot>'
 
 
+# "fused": the fused kernel walked level by level (fast path); "fused_balls": the same
+# kernel walked ball joint by ball joint; "pk": the pytorch-kinematics chain.
+FK_BACKENDS = ("fused", "fused_balls", "pk")
+
+
 @dataclass
 class BodyModel:
     """Batched kinematics of the upper body.
@@ -121,8 +126,8 @@ class BodyModel:
     fk_backend: str = "fused"
 
     def __post_init__(self) -> None:
-        if self.fk_backend not in ("fused", "pk"):
-            raise ValueError(f"fk_backend must be 'fused' or 'pk', got {self.fk_backend!r}")
+        if self.fk_backend not in FK_BACKENDS:
+            raise ValueError(f"fk_backend must be one of {FK_BACKENDS}, got {self.fk_backend!r}")
         self.urdf = make_urdf(self.bones, self.spine_segments)
         self.chain = pk.build_chain_from_urdf(self.urdf).to(dtype=self.dtype, device=self.device)
         self.dof_names: list[str] = list(self.chain.get_joint_parameter_names())
@@ -193,7 +198,8 @@ class BodyModel:
             [[dof_ball[d] in anc[int(pb)] for pb in point_ball] for d in range(self.dof)],
             device=self.device,
         )
-        return FusedKinematics(table, axes, prismatic, point_ball, point_off, moves)
+        walk = "balls" if self.fk_backend == "fused_balls" else "levels"
+        return FusedKinematics(table, axes, prismatic, point_ball, point_off, moves, walk=walk)
 
     @staticmethod
     def _frame_key(name: str) -> str:
@@ -267,7 +273,7 @@ class BodyModel:
         Differentiable with respect to ``theta`` (pytorch-kinematics' analytical backward).
         """
         self._check(theta)
-        if self.fk_backend == "fused":
+        if self.fk_backend != "pk":
             return self._fused.points(theta)
         T = self.transforms(theta)
         return T[self._point_frames, :, :3, 3].transpose(0, 1)
@@ -295,7 +301,7 @@ class BodyModel:
         self._check(theta)
         if index is None:
             index = torch.arange(len(self.point_names), device=self.device)
-        if self.fk_backend == "fused":
+        if self.fk_backend != "pk":
             return self._fused.points_and_jacobian(theta.detach(), index)
         T = self.transforms(theta.detach())
         pf = self._point_frames[index]
