@@ -19,7 +19,12 @@ from eetorch.body.model import BodyModel
 from eetorch.camera import Camera
 from eetorch.features import FrameFeatures, compute_features
 from eetorch.filter.smc import ParticleFilter
-from eetorch.likelihood import AppearanceModel, LikelihoodConfig, energy, train_appearance
+from eetorch.likelihood import (
+    AppearanceModel,
+    LikelihoodConfig,
+    log_likelihood,
+    train_appearance,
+)
 
 
 def limb_segments(body: BodyModel, camera: Camera, theta: Tensor) -> Tensor:
@@ -67,7 +72,7 @@ class PoseModel:
         self, state: dict[str, Tensor], observation: FrameFeatures, t: int
     ) -> Tensor:
         seg = limb_segments(self.body, self.camera, state["theta"])
-        return -energy(observation, seg, self.width, self.appearance) / self.appearance.temperature
+        return log_likelihood(observation, seg, self.width, self.appearance)
 
     def estimate(self, state: dict[str, Tensor], weights: Tensor) -> Tensor:
         return self.space.estimate(state, weights)

@@ -70,7 +70,7 @@ def write_overlay_video(
     """
     path = Path(path)
     uv_est = project_numpy(camera, est)
-    uv_gt = None if gt is None else project_numpy(camera, np.nan_to_num(gt, nan=np.nan))
+    uv_gt = None if gt is None else project_numpy(camera, gt)
     writer = None
     try:
         for t, frame in enumerate(frames):
