@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from eetorch.background import resolve_background
 from eetorch.body.fit import fit_subject
 from eetorch.body.skeleton import STANDARD_JOINTS, default_limbs
 from eetorch.data import load_sequence, write_results
@@ -39,6 +40,9 @@ def build_space(space: Mapping[str, Any], body, ik: IKConfig):
     if space["name"] == "ee":
         if "sigma" in kw and not isinstance(kw["sigma"], (int, float)):
             kw["sigma"] = tuple(float(v) for v in kw["sigma"])
+        for key in ("root_dofs", "root_sigma"):
+            if key in kw:
+                kw[key] = tuple(kw[key])
         return EndEffectorSpace(body, ik=ik, **kw)
     if space["name"] == "fp":
         return FullPoseSpace(body, **kw)
@@ -114,6 +118,14 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
             bar.set_postfix(fps=f"{1.0 / max(seconds, 1e-9):.1f}")
             bar.update(1)
 
+    background, bg_source = resolve_background(
+        seq.background,
+        seq.frames,
+        seq_cfg.get("background", "auto"),
+        int(seq_cfg.get("background_samples", 25)),
+    )
+    log.info("background: %s", bg_source)
+
     result: TrackResult = track(
         islice(iter(seq.frames), T),
         T,
@@ -121,7 +133,7 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         body,
         camera,
         theta0,
-        seq.background,
+        background,
         likelihood,
         P,
         filt,
@@ -148,6 +160,7 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         1.0 / result.seconds_per_frame if result.seconds_per_frame > 0 else None
     )
     metrics["mean_ess"] = float(np.nanmean(result.ess[1:])) if T > 1 else None
+    metrics["background"] = bg_source
     metrics["error"] = result.error
     write_results(outdir, est, STANDARD_JOINTS, metrics)
     np.savez(outdir / "angles.npz", theta=result.theta, dof_names=np.array(body.dof_names))

@@ -22,9 +22,19 @@ from eetorch.filter.smc import ParticleFilter
 from eetorch.likelihood import (
     AppearanceModel,
     LikelihoodConfig,
-    log_likelihood,
+    energy_terms,
     train_appearance,
 )
+
+
+def limb_partition(limb_names: list[str], partitions: tuple[str, ...]) -> Tensor:
+    """Partition index of every limb ``(L,)``: ``l_*`` limbs to ``l_arm``, ``r_*`` to ``r_arm``,
+    the rest (torso, head) to ``torso``."""
+
+    def part(name: str) -> str:
+        return "l_arm" if name.startswith("l_") else "r_arm" if name.startswith("r_") else "torso"
+
+    return torch.tensor([partitions.index(part(n)) for n in limb_names], dtype=torch.long)
 
 
 def limb_segments(body: BodyModel, camera: Camera, theta: Tensor) -> Tensor:
@@ -61,18 +71,35 @@ class PoseModel:
 
     def __post_init__(self) -> None:
         self.width = self.body.limb_widths()
+        self.partitions: tuple[str, ...] = tuple(getattr(self.space, "partitions", ()))
+        if self.partitions:
+            names = [lb.name for lb in self.body.limbs]
+            self._limb_part = limb_partition(names, self.partitions).to(self.body.device)
 
     def initial_state(self, num_particles: int, generator: torch.Generator) -> dict[str, Tensor]:
         return self.space.initial_state(self.theta0, num_particles)
 
-    def propagate(self, state: dict[str, Tensor], t: int, generator: torch.Generator):
-        return self.space.propagate(state, generator)
+    def propagate(
+        self, state: dict[str, Tensor], t: int, generator: torch.Generator, part: int | None = None
+    ):
+        if part is None:
+            return self.space.propagate(state, generator)
+        return self.space.propagate(state, generator, part=part)
 
     def log_likelihood(
-        self, state: dict[str, Tensor], observation: FrameFeatures, t: int
+        self, state: dict[str, Tensor], observation: FrameFeatures, t: int, part: int | None = None
     ) -> Tensor:
+        """``-E / T`` of every particle ``(P,)``; for partition ``part``, the energy of its limbs
+        plus ``1 / K`` of the background term, so the ``K`` partitions' terms add up to ``E``."""
         seg = limb_segments(self.body, self.camera, state["theta"])
-        return log_likelihood(observation, seg, self.width, self.appearance)
+        terms = energy_terms(observation, seg, self.width, self.appearance)
+        if part is None:
+            e = terms.total
+        else:
+            sel = (self._limb_part == part).to(terms.limbs.dtype)
+            bg = self.appearance.alpha_B * terms.background / len(self.partitions)
+            e = (terms.limbs * sel).sum(-1) + bg
+        return -e / self.appearance.temperature
 
     def estimate(self, state: dict[str, Tensor], weights: Tensor) -> Tensor:
         return self.space.estimate(state, weights)
@@ -85,6 +112,7 @@ class FilterConfig:
     resampler: str = "multinomial"
     ess_threshold: float = 1.0
     estimator: str = "mean"
+    partitioned: bool = False
 
 
 @dataclass
@@ -170,6 +198,7 @@ def track(
         estimator=filter_cfg.estimator,
         generator=gen,
         t0=1,
+        partitioned=filter_cfg.partitioned,
     )
     D = theta0.shape[1]
     theta = np.full((num_frames, D), np.nan)

@@ -504,3 +504,93 @@ def test_state_property_is_a_copy():
     s["x"] = torch.zeros(3)
     del s["id"]
     assert pf.state["x"].shape == (10, 2) and "id" in pf.state
+
+
+# ---------------------------------------------------------------------------------------------
+# Partitioned sampling.
+
+
+class Partitioned(LinearGaussian):
+    """A linear-Gaussian model with independent coordinates, one partition per coordinate.
+
+    ``A``, ``Q``, ``H`` and ``R`` are diagonal, so the likelihood factors over the coordinates.
+    ``parts`` lists the coordinates of each partition.
+    """
+
+    def __init__(self, parts, **kw):
+        super().__init__(**kw)
+        self.parts = parts
+        self.partitions = tuple(f"p{k}" for k in range(len(parts)))
+
+    def _mask(self, part):
+        m = torch.zeros(len(self.m0), dtype=torch.bool)
+        m[list(self.parts[part])] = True
+        return m
+
+    def propagate(self, state, t, generator, part=None):
+        new = super().propagate(state, t, generator)
+        if part is None:
+            return new
+        return {"x": torch.where(self._mask(part), new["x"], state["x"])}
+
+    def log_likelihood(self, state, observation, t, part=None):
+        r = torch.as_tensor(observation, dtype=torch.float64) - state["x"] @ self._H.T
+        rinv = torch.diagonal(self._Rinv)
+        terms = -0.5 * (r * r * rinv - torch.log(rinv / (2 * math.pi)))
+        if part is not None:
+            terms = terms * self._mask(part)
+        return terms.sum(1)
+
+
+def _independent(parts):
+    return Partitioned(
+        parts,
+        A=np.diag([0.7, 0.5, 0.9]),
+        Q=np.diag([0.1, 0.3, 0.05]),
+        H=np.eye(3),
+        R=np.diag([0.5, 0.2, 1.0]),
+        m0=[0.0, 1.0, -1.0],
+        P0=0.5 * np.eye(3),
+    )
+
+
+def test_partitioned_with_one_partition_is_the_joint_filter():
+    model = _independent([(0, 1, 2)])
+    ys = simulate(model, 10, np.random.default_rng(3))
+
+    def run(partitioned):
+        pf = ParticleFilter(
+            model, 500, generator=torch.Generator().manual_seed(4), partitioned=partitioned
+        )
+        return pf.run(ys)
+
+    joint, part = run(False), run(True)
+    for a, b in zip(joint, part):
+        torch.testing.assert_close(a.estimate, b.estimate, rtol=0, atol=0)
+        assert a.ess == b.ess and a.log_evidence == pytest.approx(b.log_evidence, abs=1e-12)
+
+
+def test_partitioned_matches_kalman_filter():
+    """Three partitions of a factorised model: filtered means and variances are the Kalman
+    filter's (the coordinates are resampled at different stages, so the tolerance uses P / 3
+    as the effective sample size)."""
+    model, P, T = _independent([(0,), (1,), (2,)]), 20000, 20
+    ys = simulate(model, T, np.random.default_rng(5))
+    pf = ParticleFilter(model, P, generator=torch.Generator().manual_seed(6), partitioned=True)
+    assert pf.num_stages == 3
+    results = pf.run(ys)
+    means, covs, lls = kalman_filter(model, ys)
+    est = np.stack([r.estimate.numpy() for r in results])
+    kvar = np.diagonal(covs, axis1=1, axis2=2)
+    z = (est[:, :3] - means) / np.sqrt(kvar / (P / 3))
+    assert np.abs(z).max() < Z_MAX and np.sqrt(np.mean(z**2)) < Z_RMS
+    var = np.diagonal(est[:, 3:].reshape(-1, 3, 3), axis1=1, axis2=2) - est[:, :3] ** 2
+    assert np.abs(var / kvar - 1).max() < 0.15
+    # the evidence of a factorised model is the product of the stages' evidences
+    ess = np.array([r.ess for r in results])
+    assert abs(pf.log_evidence - lls.sum()) < Z_MAX * np.sqrt(np.sum((3 * P / ess - 1) / P))
+
+
+def test_partitioned_needs_partitions():
+    with pytest.raises(TypeError, match="partitions"):
+        ParticleFilter(toy_model(), 10, generator=torch.Generator(), partitioned=True)

@@ -151,3 +151,58 @@ def test_bad_space_settings(body):
         EndEffectorSpace(body, estimate_mode="median")
     with pytest.raises(ValueError, match="matches no DOF"):
         EndEffectorSpace(body, stiffness={"tail": 2.0})
+
+
+def test_ee_root_state_carries_the_body(body):
+    """root="state": the filtered root DOFs follow their own dynamics, the IK keeps them, and
+    the head is measured from the pelvis (a pelvis step carries head and hands)."""
+    space = EndEffectorSpace(
+        body,
+        ik=IKConfig(max_iter=10, tol=1e-4),
+        sigma=(0.0, 0.0),
+        root="state",
+        root_sigma=(0.05, 0.0),
+        root_damping=0.0,
+    )
+    th0 = standing(body)
+    P = 4000
+    state = space.initial_state(th0, P)
+    r = body.dof_index(list(space.root_dofs))
+    new = space.propagate(state, torch.Generator().manual_seed(7))
+    d = new["theta"][:, r] - th0[:, r]
+    # translations spread by root_sigma, yaw by 0; IK did not move them
+    assert d[:, :3].std(0).sub(0.05).abs().max() < 0.003
+    assert d[:, 3].abs().max() < 1e-12
+    torch.testing.assert_close(new["root_prev"], state["theta"][:, r])
+    # zero EE noise: the head and hands keep their place relative to the moved pelvis
+    torch.testing.assert_close(new["s"], state["s"], atol=2e-4, rtol=0)
+    pts = body.points(new["theta"])
+    moved = pts[:, body.end_effector_index] - body.points(th0)[:, body.end_effector_index]
+    torch.testing.assert_close(moved, d[:, None, :3].expand_as(moved), atol=2e-4, rtol=0)
+    # the state is the end-effectors relative to the pelvis
+    torch.testing.assert_close(new["s"][:, :3], (pts[:, 3] - pts[:, 0]), atol=1e-9, rtol=0)
+
+
+def test_ee_partitions_move_only_their_coordinates(body):
+    space = EndEffectorSpace(body, ik=IKConfig(max_iter=10, tol=1e-4), sigma=0.02)
+    state = space.initial_state(standing(body), 64)
+    g = torch.Generator().manual_seed(8)
+    for k, name in enumerate(space.partitions):
+        new = space.propagate(state, g, part=k)
+        # median over particles: a head goal straight up is out of reach of a pinned pelvis
+        moved = (new["s"] - state["s"]).reshape(64, 3, 3).norm(dim=-1).median(0).values
+        own = ["torso", "l_arm", "r_arm"].index(name)
+        assert moved[own] > 1e-2
+        assert all(moved[j] < 1e-3 for j in range(3) if j != own), (name, moved)
+        c = slice(3 * own, 3 * own + 3)
+        torch.testing.assert_close(new["s_prev"][:, c], state["s"][:, c])
+
+
+def test_full_pose_partitions(body):
+    space = FullPoseSpace(body, sigma_rot=0.05)
+    th = standing(body, 8)
+    g = torch.Generator().manual_seed(9)
+    names = body.dof_names
+    new = space.propagate({"theta": th, "theta_prev": th.clone()}, g, part=1)  # l_arm
+    changed = (new["theta"] != th).any(0)
+    assert all(changed[i] == n.startswith("l_") for i, n in enumerate(names))

@@ -3,3 +3,5 @@
 path: null
 name: ${basename:${sequence.path}}
 max_frames: null         # track only the first N frames
+background: auto         # auto (the plate if the sequence has one, else median) | plate | median | none
+background_samples: 25   # frames of the temporal median

@@ -8,3 +8,8 @@ estimate_mode: state     # state: IK of the weighted mean state; pose: mean join
 stiffness:               # IK damping weight per DOF-name prefix (larger moves less)
   root: 10000.0
   spine: 10.0
+root: ik                 # ik: the root is solved by the IK (held by its stiffness, the paper);
+                         # state: root_dofs are filtered with their own dynamics, head relative to the pelvis
+root_dofs: [root_tx, root_ty, root_tz, root_yaw]
+root_sigma: [0.02, 0.03] # per-frame noise std of the filtered root: translation (m), rotation (rad)
+root_damping: 0.5        # velocity weight of the root's second-order model

@@ -13,6 +13,16 @@ One :meth:`ParticleFilter.step` for frame ``t`` is
    (``estimator="mean"``), or with the one-hot weights of the heaviest particle (``"max"``);
 4. resample: every frame when ``ess_threshold == 1`` (the paper), otherwise when
    ``ESS < ess_threshold * P``; all tensors of the state are indexed with the same ancestors.
+
+Partitioned sampling (MacCormick & Isard 2000), ``partitioned=True``: for a model whose state
+splits into partitions ``k = 0 .. K-1`` (``model.partitions``) with a likelihood that factors,
+``p(y | x) = prod_k l_k(y | x)``, steps 1-2 become ``K`` stages: propagate partition ``k`` only
+(``model.propagate(state, t, generator, part=k)``), weight by ``l_k``
+(``model.log_likelihood(state, y, t, part=k)``) and, except after the last stage, resample. The
+last stage's weights then go on to steps 3-4. With one partition this is the plain step. The
+log-evidence increment is the sum of the stages' ``log mean`` weights. Resampling between stages
+concentrates the particles where the already-propagated partitions fit, so each partition is
+searched by all ``P`` particles instead of ``P^(1/K)`` per dimension.
 """
 
 from __future__ import annotations
@@ -113,6 +123,7 @@ class ParticleFilter:
         generator: the random generator for propagation and resampling, on the particles'
             device.
         t0: frame index of the first observation.
+        partitioned: partitioned sampling over ``model.partitions`` (see the module docstring).
 
     Example:
         >>> pf = ParticleFilter(model, 500, generator=torch.Generator().manual_seed(0))
@@ -130,6 +141,7 @@ class ParticleFilter:
         *,
         generator: torch.Generator,
         t0: int = 0,
+        partitioned: bool = False,
     ) -> None:
         missing = [m for m in _MODEL_METHODS if not callable(getattr(model, m, None))]
         if missing:
@@ -157,6 +169,10 @@ class ParticleFilter:
         self.estimator = estimator
         self.generator = generator
         self.t0 = int(t0)
+        self.num_stages = len(getattr(model, "partitions", ())) if partitioned else 1
+        if partitioned and self.num_stages < 1:
+            raise TypeError(f"partitioned sampling needs model.partitions; {type(model).__name__}")
+        self.partitioned = bool(partitioned)
         self.reset()
 
     def reset(self) -> None:
@@ -228,19 +244,29 @@ class ParticleFilter:
             ValueError: the model returned tensors of the wrong shape.
         """
         t, P = self._t, self.num_particles
-        state = self._checked(self.model.propagate(self.state, t, self.generator), "propagate")
-        loglik = self.model.log_likelihood(state, observation, t)
-        if not isinstance(loglik, Tensor) or loglik.shape != (P,):
-            shape = tuple(loglik.shape) if isinstance(loglik, Tensor) else type(loglik).__name__
-            raise ValueError(f"model.log_likelihood() must return shape ({P},), got {shape}")
-        lw = loglik if self._uniform else self._lw + loglik
-        try:
-            weights = LogWeights(lw)
-        except DegenerateWeightsError as err:
-            raise DegenerateWeightsError(f"frame {t}: {err}") from err
-        except InvalidWeightsError as err:
-            raise InvalidWeightsError(f"frame {t}: model.log_likelihood(): {err}") from err
-        log_evidence = weights.log_mean if self._uniform else weights.log_sum
+        state, lw_prev, uniform = self.state, self._lw, self._uniform
+        log_evidence = 0.0
+        for k in range(self.num_stages):
+            part = {"part": k} if self.partitioned else {}
+            state = self._checked(
+                self.model.propagate(state, t, self.generator, **part), "propagate"
+            )
+            loglik = self.model.log_likelihood(state, observation, t, **part)
+            if not isinstance(loglik, Tensor) or loglik.shape != (P,):
+                shape = tuple(loglik.shape) if isinstance(loglik, Tensor) else type(loglik).__name__
+                raise ValueError(f"model.log_likelihood() must return shape ({P},), got {shape}")
+            lw = loglik if uniform else lw_prev + loglik
+            try:
+                weights = LogWeights(lw)
+            except DegenerateWeightsError as err:
+                raise DegenerateWeightsError(f"frame {t}: {err}") from err
+            except InvalidWeightsError as err:
+                raise InvalidWeightsError(f"frame {t}: model.log_likelihood(): {err}") from err
+            log_evidence = log_evidence + (weights.log_mean if uniform else weights.log_sum)
+            if k < self.num_stages - 1:  # resample between the stages of partitioned sampling
+                anc = self.resampler(weights.normalized, P, self.generator)
+                state = {n: v.index_select(0, anc.to(v.device)) for n, v in state.items()}
+                uniform = True
         estimate = self.model.estimate(state, ESTIMATORS[self.estimator](weights))
         ess, log_evidence, max_ll = torch.stack(
             [weights.ess, log_evidence, loglik.max().to(weights.lw.dtype)]

@@ -17,6 +17,19 @@ Choices the paper leaves open:
   mean of the particles' joint angles.
 * IK stiffness: a per-DOF weight of the damping term; the default makes the root and
   the spine move less than the limbs for the same end-effector displacement.
+* Root (``root="ik"`` or ``"state"``). With ``"ik"`` (the paper) the root is one more set
+  of joints the IK may move, held back by its stiffness; the subject can then hardly
+  walk, lean or turn. With ``"state"`` the root DOFs named by ``root_dofs`` (default the
+  pelvis position and yaw) are part of the state with their own second-order dynamics
+  and noise ``root_sigma`` (metres, radians per frame); the IK keeps them exactly where
+  the prediction put them, and the head is filtered relative to the pelvis, so
+  ``s = (h - pelvis, l - h, r - h)``: a step of the pelvis carries the whole body.
+
+Partitions (partitioned sampling, MacCormick & Isard 2000; Sec. 3.2 of the paper allows
+treating the end-effectors separately): :attr:`EndEffectorSpace.partitions` names the
+torso (root and head), the left hand and the right hand. ``propagate(state, g, part=k)``
+applies the dynamics to partition ``k`` only and keeps the other coordinates of the state
+where they are (the IK then re-solves the pose for the new goals).
 """
 
 from __future__ import annotations
@@ -30,16 +43,29 @@ from eetorch.body.model import BodyModel
 from eetorch.filter.dynamics import second_order_predict
 from eetorch.ik import IKConfig, IKResult, solve
 
+#: Partitions of the end-effector state: name -> the state coordinates it owns.
+EE_PARTITIONS: dict[str, tuple[int, ...]] = {
+    "torso": (0, 1, 2),
+    "l_arm": (3, 4, 5),
+    "r_arm": (6, 7, 8),
+}
 
-def ee_state_from_points(ee: Tensor) -> Tensor:
-    """End-effector positions ``(P, 3, 3)`` (head, l_wrist, r_wrist) to the state ``(P, 9)``."""
+
+def ee_state_from_points(ee: Tensor, anchor: Tensor | None = None) -> Tensor:
+    """End-effector positions ``(P, 3, 3)`` (head, l_wrist, r_wrist) to the state ``(P, 9)``.
+
+    Args:
+        ee: head, left and right wrist positions.
+        anchor: ``(P, 3)`` the point the head is measured from (the pelvis), or ``None``.
+    """
     h = ee[:, 0]
-    return torch.cat([h, ee[:, 1] - h, ee[:, 2] - h], dim=-1)
+    h0 = h if anchor is None else h - anchor
+    return torch.cat([h0, ee[:, 1] - h, ee[:, 2] - h], dim=-1)
 
 
-def ee_goals_from_state(s: Tensor) -> Tensor:
-    """State ``(P, 9)`` to end-effector goals ``(P, 3, 3)``."""
-    h = s[:, :3]
+def ee_goals_from_state(s: Tensor, anchor: Tensor | None = None) -> Tensor:
+    """State ``(P, 9)`` to end-effector goals ``(P, 3, 3)`` (inverse of :func:`ee_state_from_points`)."""
+    h = s[:, :3] if anchor is None else anchor + s[:, :3]
     return torch.stack([h, h + s[:, 3:6], h + s[:, 6:9]], dim=1)
 
 
@@ -57,6 +83,10 @@ class EndEffectorSpace:
         project_state: replace the state by the reached end-effector positions.
         estimate_mode: ``"state"`` or ``"pose"`` (see the module docstring).
         stiffness: per-DOF-prefix IK damping weights, e.g. ``{"root": 10.0}``.
+        root: ``"ik"`` (the root is solved by IK) or ``"state"`` (see the module docstring).
+        root_dofs: the root DOFs filtered in the state when ``root="state"``.
+        root_sigma: ``(translation m, rotation rad)`` noise std per frame of ``root_dofs``.
+        root_damping: velocity weight of the root's second-order model.
     """
 
     body: BodyModel
@@ -66,12 +96,19 @@ class EndEffectorSpace:
     project_state: bool = True
     estimate_mode: str = "state"
     stiffness: dict[str, float] = field(default_factory=lambda: {"root": 1e4, "spine": 10.0})
+    root: str = "ik"
+    root_dofs: tuple[str, ...] = ("root_tx", "root_ty", "root_tz", "root_yaw")
+    root_sigma: tuple[float, float] = (0.02, 0.03)
+    root_damping: float = 0.5
 
     def __post_init__(self) -> None:
         if self.estimate_mode not in ("state", "pose"):
             raise ValueError(f"estimate_mode must be 'state' or 'pose', got {self.estimate_mode!r}")
+        if self.root not in ("ik", "state"):
+            raise ValueError(f"root must be 'ik' or 'state', got {self.root!r}")
         b = self.body
         self._idx = b.end_effector_index
+        self._pelvis = int(b.point_index(["pelvis"])[0])
         st = torch.ones(b.dof, dtype=b.dtype, device=b.device)
         for prefix, value in self.stiffness.items():
             sel = [i for i, n in enumerate(b.dof_names) if n.startswith(prefix)]
@@ -83,40 +120,122 @@ class EndEffectorSpace:
         if len(sig) != 2:
             raise ValueError(f"sigma must be a number or (head, hands), got {self.sigma!r}")
         self._sigma = torch.tensor([sig[0]] * 3 + [sig[1]] * 6, dtype=b.dtype, device=b.device)
+        unknown = [n for n in self.root_dofs if n not in b.dof_names or not n.startswith("root")]
+        if self.root == "state" and (unknown or not self.root_dofs):
+            raise ValueError(f"root_dofs must be root DOFs of the body, got {list(self.root_dofs)}")
+        self._root = b.dof_index(list(self.root_dofs)) if self.root == "state" else None
+        if self._root is not None:
+            rs = [
+                float(self.root_sigma[0] if n.startswith("root_t") else self.root_sigma[1])
+                for n in self.root_dofs
+            ]
+            self._root_sigma = torch.tensor(rs, dtype=b.dtype, device=b.device)
         self.last_ik: IKResult | None = None
 
+    @property
+    def partitions(self) -> tuple[str, ...]:
+        """Names of the partitions, in sampling order (torso first, see the module docstring)."""
+        return tuple(EE_PARTITIONS)
+
+    def _anchor(self, theta: Tensor) -> Tensor | None:
+        """The pelvis ``(P, 3)`` the head is measured from, or ``None`` (``root="ik"``)."""
+        if self._root is None:
+            return None
+        return self.body.points(theta)[:, self._pelvis]
+
+    def _bounds(self, theta: Tensor) -> tuple[Tensor, Tensor]:
+        """Joint limits ``(D,)``, or ``(P, D)`` with the filtered root DOFs held at ``theta``."""
+        lo, hi = self.body.lower, self.body.upper
+        if self._root is None:
+            return lo, hi
+        lo = lo.expand_as(theta).clone()
+        hi = hi.expand_as(theta).clone()
+        lo[:, self._root] = theta[:, self._root]
+        hi[:, self._root] = theta[:, self._root]
+        return lo, hi
+
     def solve_ik(self, s: Tensor, theta0: Tensor) -> IKResult:
-        """Poses reaching the states ``s (P, 9)``, warm-started from ``theta0 (P, D)``."""
+        """Poses reaching the states ``s (P, 9)``, warm-started from ``theta0 (P, D)``.
+
+        With ``root="state"`` the filtered root DOFs stay at those of ``theta0``.
+        """
         b = self.body
+        theta0 = b.clamp(theta0)
+        lo, hi = self._bounds(theta0)
         return solve(
             lambda th: b.points_and_jacobian(th, self._idx),
             lambda th: b.points(th)[:, self._idx],
-            ee_goals_from_state(s),
+            ee_goals_from_state(s, self._anchor(theta0)),
             theta0,
-            b.lower,
-            b.upper,
+            lo,
+            hi,
             self.ik,
             stiffness=self._stiff,
         )
 
+    def state_of(self, theta: Tensor) -> Tensor:
+        """The end-effector state ``(P, 9)`` of poses ``theta (P, D)``."""
+        pts = self.body.points(theta)
+        anchor = None if self._root is None else pts[:, self._pelvis]
+        return ee_state_from_points(pts[:, self._idx], anchor)
+
     def initial_state(self, theta0: Tensor, num_particles: int) -> dict[str, Tensor]:
         """Every particle at the known initial pose ``theta0 (1, D)``, at rest."""
         th = theta0.expand(num_particles, -1).clone()
-        s = ee_state_from_points(self.body.points(th)[:, self._idx])
-        return {"s": s, "s_prev": s.clone(), "theta": th}
+        s = self.state_of(th)
+        state = {"s": s, "s_prev": s.clone(), "theta": th}
+        if self._root is not None:
+            state["root_prev"] = th[:, self._root].clone()
+        return state
 
-    def propagate(self, state: dict[str, Tensor], generator: torch.Generator) -> dict[str, Tensor]:
-        """Second-order prediction of the state, then IK from each particle's own pose."""
-        s, prev = state["s"], state["s_prev"]
+    def _mask(self, part: int | None) -> Tensor | None:
+        if part is None:
+            return None
+        coords = EE_PARTITIONS[self.partitions[part]]
+        m = torch.zeros(9, dtype=torch.bool, device=self.body.device)
+        m[list(coords)] = True
+        return m
+
+    def propagate(
+        self, state: dict[str, Tensor], generator: torch.Generator, part: int | None = None
+    ) -> dict[str, Tensor]:
+        """Second-order prediction of the state, then IK from each particle's own pose.
+
+        Args:
+            state: the particles.
+            generator: random generator.
+            part: ``None`` (the whole state) or the index of the partition to propagate
+                (the others keep their state coordinates; the root moves with the torso).
+        """
+        s, prev, theta = state["s"], state["s_prev"], state["theta"]
         new = second_order_predict(s, prev, self._sigma, generator, damping=self.damping)
-        res = self.solve_ik(new, state["theta"])
+        mask = self._mask(part)
+        if mask is not None:
+            new = torch.where(mask, new, s)
+            s_prev = torch.where(mask, s, prev)
+        else:
+            s_prev = s
+        out: dict[str, Tensor] = {}
+        if self._root is not None:
+            root, root_prev = theta[:, self._root], state["root_prev"]
+            if part is None or self.partitions[part] == "torso":
+                r = second_order_predict(
+                    root, root_prev, self._root_sigma, generator, damping=self.root_damping
+                )
+                theta = theta.clone()
+                theta[:, self._root] = r
+                out["root_prev"] = root
+            else:
+                out["root_prev"] = root_prev
+        res = self.solve_ik(new, theta)
         self.last_ik = res
         if self.project_state:  # the IK's own evaluation of the reached end-effectors
-            reached = (
-                res.points if res.points is not None else self.body.points(res.theta)[:, self._idx]
-            )
-            new = ee_state_from_points(reached)
-        return {"s": new, "s_prev": s, "theta": res.theta}
+            if self._root is None and res.points is not None:
+                new = ee_state_from_points(res.points)
+            else:
+                new = self.state_of(res.theta)
+        out.update({"s": new, "s_prev": s_prev, "theta": res.theta})
+        return out
 
     def estimate(self, state: dict[str, Tensor], weights: Tensor) -> Tensor:
         """The estimated pose ``(1, D)`` (see the module docstring)."""

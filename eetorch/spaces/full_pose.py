@@ -5,6 +5,10 @@ with one sigma for rotations (radians) and one for the root translation (metres)
 draw is then brought back inside the joint limits, by reflection at the bounds (default:
 keeps the predictive spread near a bound instead of piling particles on it) or by
 clamping.
+
+Partitions (partitioned sampling, as in :mod:`eetorch.spaces.end_effector`): the torso
+(root, spine, neck and head DOFs), the left arm and the right arm (clavicle to wrist);
+``propagate(state, g, part=k)`` draws new angles for partition ``k`` only.
 """
 
 from __future__ import annotations
@@ -52,18 +56,40 @@ class FullPoseSpace:
         self.sigma = torch.full((b.dof,), self.sigma_rot, dtype=b.dtype, device=b.device)
         self.sigma[b.dof_index(["root_tx", "root_ty", "root_tz"])] = self.sigma_trans
 
+    @property
+    def partitions(self) -> tuple[str, ...]:
+        """Names of the partitions in sampling order: ``torso``, ``l_arm``, ``r_arm``."""
+        return ("torso", "l_arm", "r_arm")
+
+    def _mask(self, part: int) -> Tensor:
+        name = self.partitions[part]
+        names = self.body.dof_names
+        if name == "torso":
+            sel = [not (n.startswith("l_") or n.startswith("r_")) for n in names]
+        else:
+            sel = [n.startswith(name[0] + "_") for n in names]
+        return torch.tensor(sel, dtype=torch.bool, device=self.body.device)
+
     def initial_state(self, theta0: Tensor, num_particles: int) -> dict[str, Tensor]:
         """Every particle at the known initial pose ``theta0 (1, D)``, at rest."""
         th = theta0.expand(num_particles, -1).clone()
         return {"theta": th, "theta_prev": th.clone()}
 
-    def propagate(self, state: dict[str, Tensor], generator: torch.Generator) -> dict[str, Tensor]:
-        """Second-order prediction in joint-angle space, then the joint limits."""
+    def propagate(
+        self, state: dict[str, Tensor], generator: torch.Generator, part: int | None = None
+    ) -> dict[str, Tensor]:
+        """Second-order prediction in joint-angle space, then the joint limits.
+
+        ``part``: ``None`` (all DOFs) or the index of the one partition to propagate.
+        """
         th, prev = state["theta"], state["theta_prev"]
         new = second_order_predict(th, prev, self.sigma, generator, damping=self.damping)
         lo, hi = self.body.lower, self.body.upper
         new = reflect(new, lo, hi) if self.limits == "reflect" else self.body.clamp(new)
-        return {"theta": new, "theta_prev": th}
+        if part is None:
+            return {"theta": new, "theta_prev": th}
+        m = self._mask(part)
+        return {"theta": torch.where(m, new, th), "theta_prev": torch.where(m, th, prev)}
 
     def estimate(self, state: dict[str, Tensor], weights: Tensor) -> Tensor:
         """Weighted mean of the particles' joint angles ``(1, D)``."""
