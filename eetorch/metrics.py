@@ -21,6 +21,8 @@ __all__ = [
     "jitter",
     "mpjpe_2d_per_frame",
     "mpjpe_per_frame",
+    "pa_mpjpe_per_frame",
+    "procrustes_align",
     "per_joint_error",
     "project_points",
     "to_jsonable",
@@ -278,3 +280,55 @@ def tracking_metrics(
         if camera is not None:
             out["mpjpe_2d_px"] = _nanmean_or_none(mpjpe_2d_per_frame(est, gt, camera)[1:])
     return to_jsonable(out)
+
+
+def procrustes_align(est: np.ndarray, gt: np.ndarray) -> np.ndarray:
+    """Similarity (scale, rotation, translation) that best maps ``est`` onto ``gt``, applied.
+
+    Least squares over the joints where both are finite (Umeyama 1991): minimises
+    ``sum_j |s R est_j + t - gt_j|^2`` with ``R`` a proper rotation (no reflection).
+
+    Args:
+        est: ``(J, 3)`` estimated joints; gt: ``(J, 3)`` with NaN where unknown.
+
+    Returns:
+        ``(J, 3)`` aligned ``est`` (NaN where ``est`` is NaN); all NaN when fewer than three
+        joints are known in both.
+    """
+    est = np.asarray(est, dtype=np.float64)
+    gt = np.asarray(gt, dtype=np.float64)
+    if est.ndim != 2 or est.shape[-1] != 3 or gt.shape != est.shape:
+        raise ValueError(f"est and gt must both have shape (J, 3), got {est.shape}, {gt.shape}")
+    m = np.all(np.isfinite(est), -1) & np.all(np.isfinite(gt), -1)
+    if m.sum() < 3:
+        return np.full_like(est, np.nan)
+    a, b = est[m], gt[m]
+    mu_a, mu_b = a.mean(0), b.mean(0)
+    A, B = a - mu_a, b - mu_b
+    U, S, Vt = np.linalg.svd(B.T @ A / len(a))  # cross-covariance gt x est
+    D = np.eye(3)
+    D[2, 2] = np.sign(np.linalg.det(U) * np.linalg.det(Vt)) or 1.0
+    R = U @ D @ Vt
+    var_a = (A**2).sum() / len(a)
+    s = float(np.trace(np.diag(S) @ D) / var_a) if var_a > 0 else 1.0
+    return s * (est - mu_a) @ R.T + mu_b
+
+
+def pa_mpjpe_per_frame(est: np.ndarray, gt: np.ndarray) -> np.ndarray:
+    """Procrustes-aligned mean per-joint position error (PA-MPJPE) of every frame.
+
+    Each frame's estimate is first aligned to its ground truth by the least-squares
+    similarity transform of :func:`procrustes_align` (scale, rotation, translation, over the
+    joints known in both), then :func:`mpjpe_per_frame` is taken. It measures the pose's
+    shape alone: global position, orientation and size errors are removed.
+
+    Args:
+        est: ``(T, J, 3)``; gt: ``(T, J, 3)`` with NaN where unknown.
+
+    Returns:
+        ``(T,)`` mean Euclidean distance after alignment (input unit); NaN for frames with
+        fewer than three joints known in both, or with a NaN estimate of a present joint.
+    """
+    est, gt = _check_pair(est, gt)
+    aligned = np.stack([procrustes_align(e, g) for e, g in zip(est, gt)]) if len(est) else est
+    return mpjpe_per_frame(aligned, gt)

@@ -16,7 +16,9 @@ from eetorch.metrics import (
     jitter,
     mpjpe_2d_per_frame,
     mpjpe_per_frame,
+    pa_mpjpe_per_frame,
     per_joint_error,
+    procrustes_align,
     project_points,
     to_jsonable,
     tracking_metrics,
@@ -227,3 +229,47 @@ def test_2d_error_undefined_behind_the_camera():
     est[1, 4, 2] = -4.0  # one joint of frame 1 behind the camera (depth -1 m)
     d = mpjpe_2d_per_frame(est, gt, cam)
     assert d[0] == 0.0 and np.isnan(d[1])
+
+
+def _similarity_fit_scipy(est: np.ndarray, gt: np.ndarray) -> np.ndarray:
+    """Reference: least-squares (log-scale, rotation vector, translation) by scipy."""
+    from scipy.optimize import least_squares
+
+    def apply(p):
+        return np.exp(p[0]) * Rotation.from_rotvec(p[1:4]).apply(est) + p[4:]
+
+    x0 = np.zeros(7)
+    x0[4:] = gt.mean(0) - est.mean(0)
+    res = least_squares(lambda p: (apply(p) - gt).ravel(), x0, xtol=1e-15, ftol=1e-15, gtol=1e-15)
+    return apply(res.x)
+
+
+def test_procrustes_align_matches_least_squares():
+    rng = np.random.default_rng(7)
+    gt = rng.normal(scale=0.3, size=(10, 3))
+    R = Rotation.from_rotvec([0.3, -0.2, 0.5]).as_matrix()
+    est = 0.8 * (gt + rng.normal(scale=0.03, size=gt.shape)) @ R.T + np.array([1.0, 2.0, 0.5])
+    np.testing.assert_allclose(procrustes_align(est, gt), _similarity_fit_scipy(est, gt), atol=1e-7)
+    # an exact similarity of gt aligns to zero error; a mirrored estimate does not (no reflection)
+    exact = 1.3 * gt @ R.T - 0.4
+    np.testing.assert_allclose(procrustes_align(exact, gt), gt, atol=1e-10)
+    mirrored = gt * np.array([-1.0, 1.0, 1.0])
+    assert np.abs(procrustes_align(mirrored, gt) - gt).max() > 1e-3
+
+
+def test_pa_mpjpe_per_frame():
+    rng = np.random.default_rng(8)
+    gt = rng.normal(scale=0.3, size=(4, 10, 3))
+    est = gt + rng.normal(scale=0.02, size=gt.shape)
+    R = Rotation.random(4, random_state=3).as_matrix()
+    moved = 1.2 * np.einsum("fij,flj->fli", R, est) + rng.normal(size=(4, 1, 3))
+    gt[2, 3] = np.nan  # unknown joint: left out of the fit and the mean
+    pa = pa_mpjpe_per_frame(moved, gt)
+    for f in range(4):
+        m = np.isfinite(gt[f]).all(-1)
+        ref = _similarity_fit_scipy(moved[f][m], gt[f][m])
+        np.testing.assert_allclose(pa[f], np.linalg.norm(ref - gt[f][m], axis=-1).mean(), atol=1e-7)
+    assert np.all(pa <= mpjpe_per_frame(moved, gt))  # alignment never hurts here
+    few = np.full_like(gt, np.nan)
+    few[:, :2] = gt[:, :2]
+    assert np.isnan(pa_mpjpe_per_frame(moved, few)).all()  # < 3 joints: undefined
