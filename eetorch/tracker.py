@@ -3,6 +3,15 @@
 :class:`PoseModel` is the :class:`~eetorch.filter.smc.StateSpaceModel` the particle filter
 talks to. :func:`track` runs the bootstrap filter over a sequence, frame by frame, and
 returns the estimated poses; it reads frames lazily and never writes files.
+
+Optional 2-D keypoint term (:class:`KeypointTerm`): detections of the standard joints in every
+frame (MediaPipe Pose, :mod:`eetorch.keypoints`) add
+``-weight * E_kp / 2`` to each particle's log-likelihood, with ``E_kp`` the
+confidence-weighted robust reprojection energy of the particle's projected joints
+(:func:`eetorch.keypoints.keypoint_energy`, noise ``sigma`` as a fraction of the image
+height). Near the detections this is the Gaussian log-density of the detections, so it needs no
+temperature. In partitioned sampling the shoulders and everything on the trunk count for the
+torso, each elbow and wrist for its arm.
 """
 
 from __future__ import annotations
@@ -16,6 +25,7 @@ import torch
 from torch import Tensor
 
 from eetorch.body.model import BodyModel
+from eetorch.body.skeleton import STANDARD_JOINTS
 from eetorch.camera import Camera
 from eetorch.features import FrameFeatures, compute_features
 from eetorch.filter.smc import ParticleFilter
@@ -35,6 +45,39 @@ def limb_partition(limb_names: list[str], partitions: tuple[str, ...]) -> Tensor
         return "l_arm" if name.startswith("l_") else "r_arm" if name.startswith("r_") else "torso"
 
     return torch.tensor([partitions.index(part(n)) for n in limb_names], dtype=torch.long)
+
+
+def joint_partition(joint_names: tuple[str, ...], partitions: tuple[str, ...]) -> Tensor:
+    """Partition index of every standard joint ``(J,)``: elbows and wrists to their arm, the
+    rest (pelvis, thorax, neck, head, shoulders) to ``torso``."""
+
+    def part(name: str) -> str:
+        if name.endswith("_elbow") or name.endswith("_wrist"):
+            return f"{name[0]}_arm"
+        return "torso"
+
+    return torch.tensor([partitions.index(part(n)) for n in joint_names], dtype=torch.long)
+
+
+@dataclass(frozen=True)
+class KeypointTerm:
+    """Detected 2-D standard joints of every frame and the settings of their likelihood term.
+
+    Attributes:
+        uv: ``(T, J, 2)`` detections in pixels (standard-joint order), NaN where none.
+        confidence: ``(T, J)`` weights in ``[0, 1]``.
+        sigma: detection noise, a fraction of the image height.
+        robust: robust loss of :data:`eetorch.keypoints.ROBUST_LOSSES`.
+        weight: factor on the term.
+        seconds_per_frame: the detector's time per frame (reported with the tracking time).
+    """
+
+    uv: np.ndarray
+    confidence: np.ndarray
+    sigma: float = 0.03
+    robust: str = "geman_mcclure"
+    weight: float = 1.0
+    seconds_per_frame: float = 0.0
 
 
 def limb_segments(body: BodyModel, camera: Camera, theta: Tensor) -> Tensor:
@@ -61,6 +104,7 @@ class PoseModel:
         camera: the sequence camera (same device and dtype as the body).
         appearance: per-limb model histograms (from the first frame).
         theta0: the known initial pose ``(1, D)``.
+        keypoints: the optional 2-D keypoint term, indexed by frame ``t``.
     """
 
     space: object
@@ -68,13 +112,24 @@ class PoseModel:
     camera: Camera
     appearance: AppearanceModel
     theta0: Tensor
+    keypoints: KeypointTerm | None = None
 
     def __post_init__(self) -> None:
         self.width = self.body.limb_widths()
         self.partitions: tuple[str, ...] = tuple(getattr(self.space, "partitions", ()))
+        dev = self.body.device
         if self.partitions:
             names = [lb.name for lb in self.body.limbs]
-            self._limb_part = limb_partition(names, self.partitions).to(self.body.device)
+            self._limb_part = limb_partition(names, self.partitions).to(dev)
+            self._joint_part = joint_partition(STANDARD_JOINTS, self.partitions).to(dev)
+        self._li = self.body.limb_index()
+        self._std = self.body.standard_index
+        if self.keypoints is not None:
+            kp = self.keypoints
+            kw = {"dtype": self.body.dtype, "device": dev}
+            self._kp_uv = torch.as_tensor(np.asarray(kp.uv), **kw)
+            self._kp_conf = torch.as_tensor(np.nan_to_num(np.asarray(kp.confidence)), **kw)
+            self._kp_sigma = float(kp.sigma) * float(self.camera.image_size[1])
 
     def initial_state(self, num_particles: int, generator: torch.Generator) -> dict[str, Tensor]:
         return self.space.initial_state(self.theta0, num_particles)
@@ -91,7 +146,8 @@ class PoseModel:
     ) -> Tensor:
         """``-E / T`` of every particle ``(P,)``; for partition ``part``, the energy of its limbs
         plus ``1 / K`` of the background term, so the ``K`` partitions' terms add up to ``E``."""
-        seg = limb_segments(self.body, self.camera, state["theta"])
+        pts = self.body.points(state["theta"])  # (P, J, 3)
+        seg = self.camera.project(pts[:, self._li])  # (P, L, 2, 2)
         terms = energy_terms(observation, seg, self.width, self.appearance)
         if part is None:
             e = terms.total
@@ -99,7 +155,18 @@ class PoseModel:
             sel = (self._limb_part == part).to(terms.limbs.dtype)
             bg = self.appearance.alpha_B * terms.background / len(self.partitions)
             e = (terms.limbs * sel).sum(-1) + bg
-        return -e / self.appearance.temperature
+        ll = -e / self.appearance.temperature
+        if self.keypoints is not None and 0 <= t < self._kp_uv.shape[0]:
+            from eetorch.keypoints import keypoint_energy
+
+            conf = self._kp_conf[t]
+            if part is not None:
+                conf = conf * (self._joint_part == part).to(conf.dtype)
+            uv = self.camera.project(pts[:, self._std])  # (P, 10, 2)
+            kp = self.keypoints
+            e_kp = keypoint_energy(uv, self._kp_uv[t], conf, self._kp_sigma, robust=kp.robust)
+            ll = ll - 0.5 * kp.weight * e_kp
+        return ll
 
     def estimate(self, state: dict[str, Tensor], weights: Tensor) -> Tensor:
         return self.space.estimate(state, weights)
@@ -163,6 +230,7 @@ def track(
     filter_cfg: FilterConfig = FilterConfig(),
     seed: int = 0,
     progress: Callable[[int, float], None] | None = None,
+    keypoints: KeypointTerm | None = None,
 ) -> TrackResult:
     """Track a sequence with the bootstrap particle filter.
 
@@ -179,6 +247,7 @@ def track(
         filter_cfg: resampling and estimator settings.
         seed: seed of the filter's generator.
         progress: called as ``progress(t, seconds)`` after every frame.
+        keypoints: the optional 2-D keypoint term (detections of these frames).
 
     Returns:
         A :class:`TrackResult`.
@@ -188,7 +257,7 @@ def track(
     frame0 = image_to_tensor(next(it), dt, dev)
     bg = None if background is None else image_to_tensor(background, dt, dev)
     appearance = train_first_frame(body, camera, theta0, frame0, bg, likelihood)
-    model = PoseModel(space, body, camera, appearance, theta0)
+    model = PoseModel(space, body, camera, appearance, theta0, keypoints)
     gen = torch.Generator(device=dev).manual_seed(int(seed))
     pf = ParticleFilter(
         model,
