@@ -1,0 +1,45 @@
+"""Exercise analysis for physiotherapy on top of the tracker.
+
+- :mod:`~eetorch.exercise.angles`: clinical joint angles from poses (goniometer definitions).
+- :mod:`~eetorch.exercise.catalogue`: the exercises and the angle that carries each.
+- :mod:`~eetorch.exercise.repetitions`: repetition segmentation, ROM, tempo, symmetry;
+  a streaming counter.
+- :mod:`~eetorch.exercise.prescription`: prescriptions (YAML) and the comparison in words.
+- :mod:`~eetorch.exercise.analysis`: a whole session from poses or a run directory.
+- :mod:`~eetorch.exercise.report`: report.html, angles.csv, repetitions.csv, summary.json.
+- :mod:`~eetorch.exercise.history`: the per-patient progress history.
+- :mod:`~eetorch.exercise.live`: the streaming tracker with live feedback.
+
+Commands: ``python -m eetorch.exercise`` (analyse a sequence or a run),
+``python -m eetorch.exercise.history PATIENT``, ``python -m eetorch.live``. See
+``docs/exercise.md``.
+"""
+
+from eetorch.exercise.angles import ANGLE_NAMES, clinical_angles
+from eetorch.exercise.catalogue import CATALOGUE, Exercise, get_exercise
+from eetorch.exercise.prescription import Prescription, compare, load_prescription
+from eetorch.exercise.repetitions import (
+    ExerciseCounter,
+    ExerciseRepetitions,
+    Repetition,
+    RepetitionCounter,
+    exercise_repetitions,
+    find_repetitions,
+)
+
+__all__ = [
+    "ANGLE_NAMES",
+    "CATALOGUE",
+    "Exercise",
+    "ExerciseCounter",
+    "ExerciseRepetitions",
+    "Prescription",
+    "Repetition",
+    "RepetitionCounter",
+    "clinical_angles",
+    "compare",
+    "exercise_repetitions",
+    "find_repetitions",
+    "get_exercise",
+    "load_prescription",
+]

@@ -1,0 +1,300 @@
+"""Clinical joint angles from poses, defined as a goniometer measures them.
+
+Every angle is computed per frame from the ten standard joints of the sequence format
+(world frame, metres, ``+z`` up) and, for the two axial rotations that the standard joints
+cannot show (the head point lies on the axis of neck rotation, and the standard joints
+carry no pelvis line), from the model's joint angles when they are given. Angles are in
+degrees; an angle that is not observable in a frame is NaN. The definitions follow the
+goniometric conventions of the American Academy of Orthopaedic Surgeons (Greene & Heckman,
+*The Clinical Measurement of Joint Motion*, AAOS 1994; Norkin & White, *Measurement of
+Joint Motion*, 5th ed. 2016) and, for the segment frames and the shoulder's globe
+coordinates, the ISB recommendations (Wu et al., *J. Biomech.* 38:981-992, 2005). The full
+table with each definition is in ``docs/exercise.md``.
+
+Trunk frame ``(x forward, y left, z up)``, per frame: ``z`` is the unit vector from the
+pelvis to the thorax (the ISB thorax's longitudinal axis, approximated by the
+pelvis-thorax chord), ``y`` the shoulder line (right to left shoulder) made orthogonal to
+``z``, ``x = y x z``. The horizontal heading (used by the trunk's angles against gravity)
+is ``y`` projected onto the world's horizontal plane.
+
+Shapes: ``T`` frames, ``D`` joint angles of the model.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from eetorch.joints import STANDARD_JOINTS
+
+SIDES: tuple[str, str] = ("l", "r")
+
+ANGLE_NAMES: tuple[str, ...] = (
+    "l_shoulder_flexion",
+    "r_shoulder_flexion",
+    "l_shoulder_abduction",
+    "r_shoulder_abduction",
+    "l_shoulder_rotation",
+    "r_shoulder_rotation",
+    "l_shoulder_elevation",
+    "r_shoulder_elevation",
+    "l_shoulder_plane",
+    "r_shoulder_plane",
+    "l_elbow_flexion",
+    "r_elbow_flexion",
+    "trunk_flexion",
+    "trunk_lateral_flexion",
+    "trunk_rotation",
+    "neck_flexion",
+    "neck_lateral_flexion",
+    "neck_rotation",
+)
+"""Every clinical angle :func:`clinical_angles` returns, in this order (columns of angles.csv)."""
+
+ANGLE_INFO: dict[str, str] = {
+    "shoulder_flexion": "+ flexion / - extension: humerus against the trunk axis, in the sagittal plane",
+    "shoulder_abduction": "+ abduction / - adduction: humerus against the trunk axis, in the frontal plane",
+    "shoulder_rotation": "+ internal / - external: forearm about the humerus (elbow bent >= 20 deg)",
+    "shoulder_elevation": "ISB thoraco-humeral elevation: humerus against the downward trunk axis",
+    "shoulder_plane": "ISB plane of elevation: 0 frontal (abduction), +90 forward (flexion)",
+    "elbow_flexion": "0 straight, + flexion: forearm against the humerus",
+    "trunk_flexion": "+ forward / - backward: trunk axis against the vertical, sagittal plane",
+    "trunk_lateral_flexion": "+ to the left / - to the right: trunk axis against the vertical",
+    "trunk_rotation": "+ to the left / - to the right: thorax against the pelvis",
+    "neck_flexion": "+ forward / - backward: head segment against the trunk axis",
+    "neck_lateral_flexion": "+ to the left / - to the right: head segment against the trunk axis",
+    "neck_rotation": "+ to the left / - to the right: head against the thorax (model angles only)",
+}
+"""What each angle measures (without its side prefix), for tables and plots."""
+
+MIN_PLANE_FRACTION = 0.5
+"""A planar shoulder angle is reported where the humerus's projection onto its plane is at
+least this fraction of its length (0.5: the arm within 60 degrees of that plane)."""
+
+MIN_ROTATION_ELBOW_DEG = 20.0
+"""Shoulder rotation needs a bent elbow (the forearm shows the humerus's axial rotation)."""
+
+_J = {n: i for i, n in enumerate(STANDARD_JOINTS)}
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return v / n
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.einsum("...i,...i->...", a, b)
+
+
+def _deg(rad: np.ndarray) -> np.ndarray:
+    return np.degrees(rad)
+
+
+def trunk_frame(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The trunk frame's axes ``(x forward, y left, z up)``, each ``(T, 3)`` world frame.
+
+    Args:
+        joints: standard joints ``(T, 10, 3)``.
+    """
+    z = _unit(joints[:, _J["thorax"]] - joints[:, _J["pelvis"]])
+    lat = joints[:, _J["l_shoulder"]] - joints[:, _J["r_shoulder"]]
+    y = _unit(lat - _dot(lat, z)[:, None] * z)
+    x = np.cross(y, z)
+    return x, y, z
+
+
+def _horizontal_heading(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Horizontal forward and left unit vectors ``(T, 3)`` from the shoulder line."""
+    lat = joints[:, _J["l_shoulder"]] - joints[:, _J["r_shoulder"]]
+    lat = lat * np.array([1.0, 1.0, 0.0])
+    left = _unit(lat)
+    fwd = np.cross(left, np.array([0.0, 0.0, 1.0]))
+    return fwd, left
+
+
+def shoulder_angles(joints: np.ndarray, side: str) -> dict[str, np.ndarray]:
+    """Flexion, abduction, rotation, elevation and plane of elevation of one shoulder ``(T,)``.
+
+    The humerus ``h`` (shoulder to elbow) is expressed in the trunk frame with its lateral
+    component ``h_y'`` pointing outwards on either side. Flexion is ``atan2(h_x, -h_z)``
+    (the humerus's projection onto the sagittal plane against the downward trunk axis,
+    AAOS), abduction ``atan2(h_y', -h_z)`` (frontal plane). Each is NaN where the
+    projection is shorter than :data:`MIN_PLANE_FRACTION` of the humerus, and, above
+    shoulder height, where the arm is nearer to the other plane (no goniometer reading
+    exists there). Elevation ``acos(-h_z)`` and plane of elevation ``atan2(h_x, h_y')`` are
+    the ISB globe coordinates (Wu et al. 2005, thorax-humerus Y-X-Y).
+
+    Rotation (+ internal, - external) is the angle about ``h`` from a reference direction
+    to the forearm: the trunk's forward axis carried from the hanging arm to ``h`` by the
+    shortest rotation. With the arm at the side this is the AAOS measurement with the
+    elbow bent 90 (0 = forearm pointing forward); with the arm abducted 90 it is the
+    measurement in abduction (0 = forearm forward, -90 = forearm pointing up). NaN where
+    the elbow is bent less than :data:`MIN_ROTATION_ELBOW_DEG` or the arm points
+    within 18 degrees of straight up.
+
+    Args:
+        joints: standard joints ``(T, 10, 3)``.
+        side: ``"l"`` or ``"r"``.
+    """
+    if side not in SIDES:
+        raise ValueError(f"side must be 'l' or 'r', got {side!r}")
+    s = 1.0 if side == "l" else -1.0
+    x, y, z = trunk_frame(joints)
+    sh, el, wr = (joints[:, _J[f"{side}_{n}"]] for n in ("shoulder", "elbow", "wrist"))
+    h = _unit(el - sh)
+    f = _unit(wr - el)
+    hx, hy, hz = _dot(h, x), s * _dot(h, y), _dot(h, z)
+    flex = _deg(np.arctan2(hx, -hz))
+    abd = _deg(np.arctan2(hy, -hz))
+    sag = np.hypot(hx, hz)
+    fro = np.hypot(hy, hz)
+    flex = np.where(
+        (sag >= MIN_PLANE_FRACTION) & ((hz <= 0) | (np.abs(hx) >= np.abs(hy))), flex, np.nan
+    )
+    abd = np.where(
+        (fro >= MIN_PLANE_FRACTION) & ((hz <= 0) | (np.abs(hy) >= np.abs(hx))), abd, np.nan
+    )
+    elev = _deg(np.arccos(np.clip(-hz, -1.0, 1.0)))
+    plane = _deg(np.arctan2(hx, hy))
+    plane = np.where(elev >= 10.0, plane, np.nan)  # undefined with the arm hanging
+    # rotation: reference r = x transported from -z to h by the shortest rotation
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = x - (hx / (1.0 - hz))[:, None] * (h - z)
+    r = _unit(r - _dot(r, h)[:, None] * h)
+    e = f - _dot(f, h)[:, None] * h
+    elbow = _deg(np.arccos(np.clip(_dot(h, f), -1.0, 1.0)))
+    e = _unit(e)
+    rot = s * _deg(np.arctan2(_dot(np.cross(r, e), h), _dot(r, e)))
+    ok = (elbow >= MIN_ROTATION_ELBOW_DEG) & (1.0 - hz >= 0.05)
+    rot = np.where(ok, rot, np.nan)
+    return {
+        "shoulder_flexion": flex,
+        "shoulder_abduction": abd,
+        "shoulder_rotation": rot,
+        "shoulder_elevation": elev,
+        "shoulder_plane": plane,
+        "elbow_flexion": elbow,
+    }
+
+
+def elbow_flexion(joints: np.ndarray, side: str) -> np.ndarray:
+    """Elbow flexion ``(T,)``: 0 straight, the angle between humerus and forearm (AAOS)."""
+    sh, el, wr = (joints[:, _J[f"{side}_{n}"]] for n in ("shoulder", "elbow", "wrist"))
+    c = _dot(_unit(el - sh), _unit(wr - el))
+    return _deg(np.arccos(np.clip(c, -1.0, 1.0)))
+
+
+def _model_sum(
+    theta: np.ndarray | None, dof_names: Sequence[str] | None, names: Sequence[str]
+) -> np.ndarray | None:
+    if theta is None or dof_names is None:
+        return None
+    idx = [i for i, n in enumerate(dof_names) if n in names]
+    if not idx:
+        return None
+    return _deg(theta[:, idx].sum(axis=1))
+
+
+def spine_dofs(dof_names: Sequence[str], axis: str) -> list[str]:
+    """The model's spine joint names for one axis (``flexion``, ``lateral``, ``rotation``)."""
+    return [n for n in dof_names if n.startswith("spine_") and n.endswith(f"_{axis}")]
+
+
+def clinical_angles(
+    joints: np.ndarray,
+    theta: np.ndarray | None = None,
+    dof_names: Sequence[str] | None = None,
+    heading0: np.ndarray | None = None,
+) -> dict[str, np.ndarray]:
+    """All clinical angles of :data:`ANGLE_NAMES`, each ``(T,)`` degrees (NaN: not observable).
+
+    Trunk flexion and lateral flexion are the trunk axis (pelvis to thorax) against the
+    world's vertical in the body's sagittal and frontal planes (an inclinometer on the
+    spine, AAOS); neck flexion and lateral flexion are the head segment (neck to head)
+    against the trunk axis in the trunk's sagittal and frontal planes. Trunk rotation (the
+    thorax against the pelvis) and neck rotation (the head against the thorax) are the sums
+    of the model's spine, resp. neck and head, rotation angles when ``theta`` is given.
+    Without it, trunk rotation is the horizontal heading of the shoulder line against its
+    heading in the first frame (``heading0``; the subject starts facing the camera in the
+    known initial pose and the pelvis is assumed not to turn) and neck rotation is NaN.
+
+    Args:
+        joints: standard joints ``(T, 10, 3)``, world frame, ``+z`` up.
+        theta: the model's joint angles ``(T, D)`` in radians, or ``None``.
+        dof_names: their names ``(D,)``.
+        heading0: the reference left vector ``(3,)`` of the trunk rotation without
+            ``theta`` (default: the first finite frame's).
+
+    Returns:
+        ``{name: (T,)}`` in the order of :data:`ANGLE_NAMES`.
+
+    Example:
+        >>> a = clinical_angles(joints)
+        >>> a["l_elbow_flexion"].shape
+        (T,)
+    """
+    joints = np.asarray(joints, dtype=np.float64)
+    if joints.ndim != 3 or joints.shape[1:] != (len(STANDARD_JOINTS), 3):
+        raise ValueError(f"joints must be (T, {len(STANDARD_JOINTS)}, 3), got {joints.shape}")
+    if theta is not None:
+        theta = np.asarray(theta, dtype=np.float64)
+        if theta.ndim != 2 or theta.shape[0] != joints.shape[0]:
+            raise ValueError(f"theta must be (T={joints.shape[0]}, D), got {theta.shape}")
+        if dof_names is None or len(dof_names) != theta.shape[1]:
+            raise ValueError("theta needs dof_names of the same length D")
+    out: dict[str, np.ndarray] = {}
+    per_side = {s: shoulder_angles(joints, s) for s in SIDES}
+    for key in ("shoulder_flexion", "shoulder_abduction", "shoulder_rotation"):
+        for s in SIDES:
+            out[f"{s}_{key}"] = per_side[s][key]
+    for key in ("shoulder_elevation", "shoulder_plane", "elbow_flexion"):
+        for s in SIDES:
+            out[f"{s}_{key}"] = per_side[s][key]
+
+    up = np.array([0.0, 0.0, 1.0])
+    fwd_h, left_h = _horizontal_heading(joints)
+    u = _unit(joints[:, _J["thorax"]] - joints[:, _J["pelvis"]])
+    out["trunk_flexion"] = _deg(np.arctan2(_dot(u, fwd_h), u @ up))
+    out["trunk_lateral_flexion"] = _deg(np.arctan2(_dot(u, left_h), u @ up))
+    rot = None
+    if theta is not None:
+        rot = _model_sum(theta, dof_names, spine_dofs(dof_names, "rotation"))
+    if rot is None:
+        if heading0 is None:
+            ok = np.flatnonzero(np.isfinite(left_h).all(axis=1))
+            heading0 = left_h[ok[0]] if ok.size else np.array([0.0, 1.0, 0.0])
+        h0 = np.asarray(heading0, dtype=np.float64)
+        a = np.arctan2(left_h[:, 1], left_h[:, 0]) - np.arctan2(h0[1], h0[0])
+        rot = _deg(np.angle(np.exp(1j * a)))
+    out["trunk_rotation"] = rot
+
+    x, y, z = trunk_frame(joints)
+    n = _unit(joints[:, _J["head"]] - joints[:, _J["neck"]])
+    out["neck_flexion"] = _deg(np.arctan2(_dot(n, x), _dot(n, z)))
+    out["neck_lateral_flexion"] = _deg(np.arctan2(_dot(n, y), _dot(n, z)))
+    neck_rot = None
+    if theta is not None:
+        neck_rot = _model_sum(theta, dof_names, ("neck_rotation", "head_rotation"))
+    out["neck_rotation"] = neck_rot if neck_rot is not None else np.full(joints.shape[0], np.nan)
+    return {k: out[k] for k in ANGLE_NAMES}
+
+
+def angles_table(angles: Mapping[str, np.ndarray]) -> np.ndarray:
+    """The angles as one array ``(T, len(ANGLE_NAMES))`` in :data:`ANGLE_NAMES` order."""
+    return np.stack([np.asarray(angles[k], dtype=np.float64) for k in ANGLE_NAMES], axis=1)
+
+
+__all__ = [
+    "ANGLE_INFO",
+    "ANGLE_NAMES",
+    "MIN_PLANE_FRACTION",
+    "MIN_ROTATION_ELBOW_DEG",
+    "angles_table",
+    "clinical_angles",
+    "elbow_flexion",
+    "shoulder_angles",
+    "spine_dofs",
+    "trunk_frame",
+]

@@ -1,0 +1,408 @@
+"""Repetition segmentation and counting, range of motion, tempo and symmetry.
+
+Offline (:func:`find_repetitions`): the angle curve ``(T,)`` (NaN gaps filled linearly) is
+smoothed with a cubic Savitzky-Golay filter and its peaks are found by
+``scipy.signal.find_peaks`` with a minimum *prominence* ``min_rom``: a peak counts only if
+the angle rose at least ``min_rom`` degrees from the trough before it and falls at least as
+much to the trough after it (or the curve's end). That is a hysteresis: jitter smaller
+than ``min_rom`` never starts or ends a repetition. A movement that never comes back (the
+sequence ends on the way down less than ``min_rom``) is not a repetition; it is reported
+as ``partial``.
+
+Each repetition runs from its onset (the last frame before the peak within 10 % of its
+rise above the trough before it) to its return (the first frame after the peak within 10 %
+of its fall to the trough after it); its range of motion is the peak minus the trough
+before it. Tempo: duration, rise and return times in seconds.
+
+Streaming (:class:`RepetitionCounter`): the same hysteresis, causal and in constant
+memory (a running moving average and two running extremes), for live feedback.
+
+Shapes: ``T`` frames.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from eetorch.exercise.catalogue import Exercise
+
+ONSET_FRACTION = 0.1
+"""A repetition starts (ends) where the angle is within this fraction of its rise (fall)."""
+
+
+@dataclass
+class Repetition:
+    """One repetition of one side (or of the axial angle).
+
+    Angles in degrees, times in seconds from frame 0, frames as indices.
+    """
+
+    index: int
+    side: str
+    start: int
+    peak: int
+    end: int
+    start_angle: float
+    peak_angle: float
+    end_angle: float
+    rom: float
+    duration_s: float
+    rise_s: float
+    return_s: float
+    peak_time_s: float
+    sides: dict[str, dict[str, float]] = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def fill_gaps(x: np.ndarray) -> np.ndarray:
+    """``x (T,)`` with NaN runs linearly interpolated (held constant at the ends)."""
+    x = np.asarray(x, dtype=np.float64).copy()
+    ok = np.isfinite(x)
+    if ok.all() or not ok.any():
+        return x
+    i = np.arange(x.size)
+    x[~ok] = np.interp(i[~ok], i[ok], x[ok])
+    return x
+
+
+def smooth(x: np.ndarray, fps: float, window_s: float) -> np.ndarray:
+    """Robust smoothing of ``x (T,)``: NaN filled, a 5-sample median (removes isolated
+    spikes), then a cubic Savitzky-Golay filter over ``window_s`` seconds."""
+    from scipy.signal import medfilt, savgol_filter
+
+    x = fill_gaps(x)
+    if not np.isfinite(x).any() or x.size < 5 or window_s <= 0:
+        return x
+    x = np.concatenate([x[:2], medfilt(x, 5)[2:-2], x[-2:]])
+    w = int(round(window_s * fps)) | 1  # odd
+    if w < 5:
+        return x
+    w = min(w, x.size if x.size % 2 else x.size - 1)
+    return savgol_filter(x, w, 3, mode="interp")
+
+
+def find_repetitions(
+    angle: np.ndarray,
+    fps: float,
+    min_rom: float,
+    smooth_s: float = 0.3,
+    min_interval_s: float = 0.5,
+    side: str = "",
+    rom: str = "rise",
+) -> tuple[list[Repetition], np.ndarray, list[int]]:
+    """Segment the repetitions of one angle curve (the angle rises at each repetition).
+
+    Args:
+        angle: the carrier angle ``(T,)`` in degrees (NaN where unobservable).
+        fps: frame rate.
+        min_rom: hysteresis, degrees (the prominence a peak needs).
+        smooth_s: Savitzky-Golay window, seconds.
+        min_interval_s: the shortest time between two peaks.
+        side: the side label the repetitions get.
+        rom: ``"rise"``: range of motion is the peak minus the trough before it;
+            ``"swing"``: the smaller of rise and fall (onset and return are then measured
+            from the higher of the two troughs).
+
+    Returns:
+        ``(repetitions, smoothed (T,), partial)``: the repetitions in time order (index from
+        1), the smoothed curve they were measured on, and the peak frames of movements that
+        rose at least ``min_rom`` but had not come back by the end of the curve.
+    """
+    from scipy.signal import find_peaks
+
+    if not fps > 0:
+        raise ValueError(f"fps must be positive, got {fps}")
+    if not min_rom > 0:
+        raise ValueError(f"min_rom must be positive, got {min_rom}")
+    y = smooth(angle, fps, smooth_s)
+    T = y.size
+    if T < 3 or not np.isfinite(y).all():
+        return [], y, []
+    dist = max(1, int(round(min_interval_s * fps)))
+    # pad both ends with the curve's minimum so that a movement cut off by the end of the
+    # curve still shows as a peak; the fall check below then calls it partial
+    lo_pad = float(np.min(y))
+    padded = np.concatenate([[lo_pad], y, [lo_pad]])
+    peaks, _ = find_peaks(padded, prominence=min_rom, distance=dist)
+    peaks = peaks - 1
+    peaks = peaks[(peaks > 0) & (peaks < T - 1)]
+    reps: list[Repetition] = []
+    partial: list[int] = []
+    for k, p in enumerate(peaks):
+        lo = peaks[k - 1] if k > 0 else 0
+        hi = peaks[k + 1] if k + 1 < len(peaks) else T - 1
+        a = lo + int(np.argmin(y[lo : p + 1]))
+        b = p + int(np.argmin(y[p : hi + 1]))
+        rise, fall = y[p] - y[a], y[p] - y[b]
+        if rise < min_rom:
+            continue  # a shoulder on a larger movement
+        if fall < min_rom:
+            partial.append(int(p))
+            continue
+        lo_a, lo_b = y[a], y[b]
+        if rom == "swing":
+            lo_a = lo_b = max(y[a], y[b])
+            rise = fall = y[p] - lo_a
+        seg = y[a : p + 1]
+        start = a + int(np.flatnonzero(seg <= lo_a + ONSET_FRACTION * (y[p] - lo_a))[-1])
+        seg = y[p : b + 1]
+        end = p + int(np.flatnonzero(seg <= lo_b + ONSET_FRACTION * (y[p] - lo_b))[0])
+        reps.append(
+            Repetition(
+                index=len(reps) + 1,
+                side=side,
+                start=int(start),
+                peak=int(p),
+                end=int(end),
+                start_angle=float(lo_a),
+                peak_angle=float(y[p]),
+                end_angle=float(y[b]),
+                rom=float(rise),
+                duration_s=(end - start) / fps,
+                rise_s=(p - start) / fps,
+                return_s=(end - p) / fps,
+                peak_time_s=p / fps,
+            )
+        )
+    return reps, y, partial
+
+
+@dataclass
+class ExerciseRepetitions:
+    """The repetitions of an exercise over all sides.
+
+    Attributes:
+        exercise: the catalogue entry.
+        repetitions: in time order, index from 1; ``side`` is ``"both"`` for bilateral
+            repetitions (with ``sides`` holding each side's figures), ``"l"``/``"r"``
+            otherwise (for axial exercises: the side turned to).
+        curves: the smoothed curves the counting used, by name.
+        partial: peak frames of unfinished movements.
+        fps: the frame rate of the curves.
+    """
+
+    exercise: Exercise
+    repetitions: list[Repetition]
+    curves: dict[str, np.ndarray]
+    partial: list[int]
+    fps: float
+
+    @property
+    def count(self) -> int:
+        return len(self.repetitions)
+
+    def side_roms(self) -> dict[str, list[float]]:
+        """Range of motion per repetition for each side that took part."""
+        out: dict[str, list[float]] = {}
+        for r in self.repetitions:
+            if r.sides:
+                for s, v in r.sides.items():
+                    out.setdefault(s, []).append(v["rom"])
+            else:
+                out.setdefault(r.side, []).append(r.rom)
+        return out
+
+    def symmetry(self) -> dict[str, float | None]:
+        """Left/right comparison: mean ROM per side, difference (l - r), ratio min/max (%)."""
+        roms = self.side_roms()
+        lm = float(np.mean(roms["l"])) if roms.get("l") else None
+        rm = float(np.mean(roms["r"])) if roms.get("r") else None
+        if lm is None or rm is None:
+            return {
+                "left_mean_rom": lm,
+                "right_mean_rom": rm,
+                "difference": None,
+                "ratio_pct": None,
+            }
+        big = max(abs(lm), abs(rm))
+        return {
+            "left_mean_rom": lm,
+            "right_mean_rom": rm,
+            "difference": lm - rm,
+            "ratio_pct": 100.0 * min(abs(lm), abs(rm)) / big if big > 0 else 100.0,
+        }
+
+
+def _side_figures(y: np.ndarray, r: Repetition, lo: int, hi: int, rom: str) -> dict[str, float]:
+    """One side's peak and range of motion within a bilateral repetition.
+
+    The side's peak is its maximum between the repetition's onset and return; its troughs
+    are its minima between the neighbouring repetitions' peaks (``lo``, ``hi``) and it.
+    """
+    p = r.start + int(np.argmax(y[r.start : r.end + 1]))
+    base = float(np.min(y[lo : p + 1]))
+    if rom == "swing":
+        base = max(base, float(np.min(y[p : hi + 1])))
+    return {"peak_angle": float(y[p]), "start_angle": base, "rom": float(y[p] - base), "peak": p}
+
+
+def exercise_repetitions(
+    angles: Mapping[str, np.ndarray], fps: float, exercise: Exercise
+) -> ExerciseRepetitions:
+    """Count and measure the repetitions of ``exercise`` in clinical angle curves.
+
+    Args:
+        angles: ``{name: (T,)}`` (see :func:`eetorch.exercise.angles.clinical_angles`).
+        fps: frame rate.
+        exercise: the catalogue entry (its carrier angles must be in ``angles``).
+    """
+    missing = [c for c in exercise.carriers() if c not in angles]
+    if missing:
+        raise KeyError(f"angles lack the carrier angles {missing} of {exercise.name!r}")
+    kw = dict(
+        fps=fps,
+        min_rom=exercise.min_rom,
+        smooth_s=exercise.smooth_s,
+        min_interval_s=exercise.min_interval_s,
+        rom=exercise.rom,
+    )
+    curves: dict[str, np.ndarray] = {}
+    if exercise.mode == "axial":
+        a = np.asarray(angles[exercise.angle], dtype=np.float64)
+        reps, y, partial = find_repetitions(np.abs(a), **kw)
+        signed = smooth(a, fps, exercise.smooth_s)
+        curves[exercise.angle] = signed
+        for r in reps:
+            r.side = "l" if signed[r.peak] >= 0 else "r"
+    elif exercise.mode == "unilateral":
+        name = exercise.carriers()[0]
+        reps, y, partial = find_repetitions(angles[name], side=exercise.side, **kw)
+        curves[name] = y
+    elif exercise.mode == "alternating":
+        reps, partial = [], []
+        for name, s in zip(exercise.carriers(), ("l", "r")):
+            rs, y, ps = find_repetitions(angles[name], side=s, **kw)
+            reps += rs
+            partial += ps
+            curves[name] = y
+        reps.sort(key=lambda r: r.peak)
+        partial.sort()
+    else:  # bilateral
+        ln, rn = exercise.carriers()
+        both = np.nanmean(np.stack([fill_gaps(angles[ln]), fill_gaps(angles[rn])]), axis=0)
+        reps, _, partial = find_repetitions(both, side="both", **kw)
+        yl = smooth(angles[ln], fps, exercise.smooth_s)
+        yr = smooth(angles[rn], fps, exercise.smooth_s)
+        curves[ln], curves[rn] = yl, yr
+        for k, r in enumerate(reps):
+            lo = reps[k - 1].peak if k > 0 else 0
+            hi = reps[k + 1].peak if k + 1 < len(reps) else len(yl) - 1
+            r.sides = {
+                s: _side_figures(c, r, lo, hi, exercise.rom) for s, c in (("l", yl), ("r", yr))
+            }
+            r.peak_angle = max(r.sides["l"]["peak_angle"], r.sides["r"]["peak_angle"])
+    for i, r in enumerate(reps):
+        r.index = i + 1
+    return ExerciseRepetitions(exercise, reps, curves, partial, float(fps))
+
+
+class RepetitionCounter:
+    """Causal repetition counter in constant memory (the streaming form of the hysteresis).
+
+    The angle is smoothed by a moving average over ``window`` samples; the counter waits
+    at a running minimum until the angle has risen ``min_rom`` above it (a repetition
+    under way), then follows the running maximum until the angle has fallen ``min_rom``
+    below it (the repetition is counted, with its range of motion ``max - min``).
+
+    Args:
+        min_rom: hysteresis in degrees.
+        window: moving-average length in samples (1: none).
+
+    Example:
+        >>> c = RepetitionCounter(20.0)
+        >>> for a in curve: done = c.update(a)
+        >>> c.count
+    """
+
+    def __init__(self, min_rom: float, window: int = 5):
+        if not min_rom > 0:
+            raise ValueError(f"min_rom must be positive, got {min_rom}")
+        self.min_rom = float(min_rom)
+        self._buf: deque[float] = deque(maxlen=max(1, int(window)))
+        self.count = 0
+        self.rising = False
+        self.low = np.inf
+        self.high = -np.inf
+        self.last_rom: float | None = None
+        self.last_peak: float | None = None
+        self.value: float = float("nan")
+
+    def update(self, angle: float) -> bool:
+        """Feed one sample (NaN is skipped); True when this sample completes a repetition."""
+        if not np.isfinite(angle):
+            return False
+        self._buf.append(float(angle))
+        v = sum(self._buf) / len(self._buf)
+        self.value = v
+        if not self.rising:
+            self.low = min(self.low, v)
+            if v >= self.low + self.min_rom:
+                self.rising, self.high = True, v
+            return False
+        self.high = max(self.high, v)
+        if v <= self.high - self.min_rom:
+            self.count += 1
+            self.last_rom, self.last_peak = self.high - self.low, self.high
+            self.rising, self.low = False, v
+            return True
+        return False
+
+
+class ExerciseCounter:
+    """Streaming counter of a catalogue exercise over its carrier angles (constant memory).
+
+    Args:
+        exercise: the catalogue entry.
+        fps: frame rate (sets the smoothing window from ``exercise.smooth_s``; the moving
+            average is half the Savitzky-Golay window, which lags by a quarter of it).
+    """
+
+    def __init__(self, exercise: Exercise, fps: float):
+        self.exercise = exercise
+        w = max(1, int(round(0.5 * exercise.smooth_s * fps)))
+        names = ("both",) if exercise.mode == "bilateral" else exercise.carriers()
+        self.counters = {n: RepetitionCounter(exercise.min_rom, w) for n in names}
+
+    @property
+    def count(self) -> int:
+        return sum(c.count for c in self.counters.values())
+
+    def signal(self, angles: Mapping[str, float]) -> dict[str, float]:
+        """The value each counter is fed from one frame's angles."""
+        e = self.exercise
+        if e.mode == "bilateral":
+            vals = [angles[n] for n in e.carriers() if np.isfinite(angles[n])]
+            return {"both": float(np.mean(vals)) if vals else float("nan")}
+        if e.mode == "axial":
+            return {e.angle: abs(float(angles[e.angle]))}
+        return {n: float(angles[n]) for n in e.carriers()}
+
+    def update(self, angles: Mapping[str, float]) -> bool:
+        """Feed one frame's clinical angles; True when a repetition was completed."""
+        done = False
+        for n, v in self.signal(angles).items():
+            done |= self.counters[n].update(v)
+        return done
+
+    @property
+    def last_peak(self) -> float | None:
+        peaks = [c.last_peak for c in self.counters.values() if c.last_peak is not None]
+        return peaks[-1] if peaks else None
+
+
+__all__ = [
+    "ExerciseCounter",
+    "ExerciseRepetitions",
+    "Repetition",
+    "RepetitionCounter",
+    "exercise_repetitions",
+    "fill_gaps",
+    "find_repetitions",
+    "smooth",
+]
