@@ -74,8 +74,8 @@ class KeypointTerm:
 
     uv: np.ndarray
     confidence: np.ndarray
-    sigma: float = 0.03
-    robust: str = "geman_mcclure"
+    sigma: float = 0.02
+    robust: str = "cauchy"
     weight: float = 1.0
     seconds_per_frame: float = 0.0
 

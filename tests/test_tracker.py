@@ -116,3 +116,94 @@ def test_partial_results_when_frames_run_out(short_sequence):
     )
     assert res.error is not None and "frame 4" in res.error
     assert np.isfinite(res.joints[:4]).all() and np.isnan(res.joints[4:]).all()
+
+
+def _pose_model(seq, keypoints=None, space="ee", dtype=torch.float64):
+    from eetorch.features import compute_features
+    from eetorch.tracker import PoseModel, image_to_tensor, train_first_frame
+
+    body, theta0, _ = fit_subject(seq.initial_joints, dtype=dtype)
+    sp = EndEffectorSpace(body) if space == "ee" else FullPoseSpace(body)
+    cam = seq.camera.to(dtype=dtype)
+    lik = LikelihoodConfig(alpha_B=10.0)
+    bg = image_to_tensor(seq.background, dtype, "cpu")
+    f0 = image_to_tensor(seq.frames[0], dtype, "cpu")
+    app = train_first_frame(body, cam, theta0, f0, bg, lik)
+    feats = compute_features(image_to_tensor(seq.frames[3], dtype, "cpu"), bg, lik.bg_threshold)
+    return PoseModel(sp, body, cam, app, theta0, keypoints), feats
+
+
+@pytest.mark.parametrize("space", ["ee", "fp"])
+@pytest.mark.parametrize("with_keypoints", [False, True])
+def test_partition_log_likelihoods_add_up_to_the_joint_one(short_sequence, space, with_keypoints):
+    from eetorch.metrics import project_points
+    from eetorch.tracker import KeypointTerm
+
+    seq = load_sequence(short_sequence)
+    kp = None
+    if with_keypoints:
+        uv = project_points(seq.camera, seq.gt_joints)
+        conf = np.random.default_rng(0).uniform(0.2, 1.0, uv.shape[:2])
+        kp = KeypointTerm(uv + 3.0, conf, sigma=0.03)
+    model, feats = _pose_model(seq, kp, space)
+    state = model.initial_state(12, torch.Generator())
+    state = model.propagate(state, 3, torch.Generator().manual_seed(0))
+    full = model.log_likelihood(state, feats, 3)
+    parts = sum(model.log_likelihood(state, feats, 3, part=k) for k in range(3))
+    torch.testing.assert_close(parts, full, rtol=1e-10, atol=1e-9)
+
+
+def test_keypoint_term_is_the_gaussian_log_density_near_the_detections(short_sequence):
+    """With an L2 loss the term is -weight/2 sum_j c_j |r_j|^2 / sigma^2 (plain loop)."""
+    from eetorch.tracker import KeypointTerm
+
+    seq = load_sequence(short_sequence)
+    T = seq.num_frames
+    rng = np.random.default_rng(1)
+    uv = rng.uniform(50, 200, (T, 10, 2))
+    conf = rng.uniform(0.0, 1.0, (T, 10))
+    kp = KeypointTerm(uv, conf, sigma=0.05, robust="l2", weight=0.7)
+    with_kp, feats = _pose_model(seq, kp)
+    without, _ = _pose_model(seq)
+    state = with_kp.propagate(with_kp.initial_state(5, torch.Generator()), 3, torch.Generator())
+    diff = (
+        with_kp.log_likelihood(state, feats, 3) - without.log_likelihood(state, feats, 3)
+    ).numpy()
+    body, cam = with_kp.body, with_kp.camera
+    sigma = 0.05 * cam.image_size[1]
+    for p in range(5):
+        pts = body.points(state["theta"][p : p + 1])[0, body.standard_index].numpy()
+        ref = 0.0
+        for j in range(10):
+            xc = cam.R.numpy() @ pts[j] + cam.t.numpy()
+            u = (cam.K.numpy() @ xc)[:2] / xc[2]
+            ref += conf[3, j] * np.sum((u - uv[3, j]) ** 2) / sigma**2
+        assert diff[p] == pytest.approx(-0.5 * 0.7 * ref, rel=1e-9)
+
+
+@pytest.mark.slow
+def test_keypoints_at_the_truth_pull_the_tracker_to_it(short_sequence):
+    """Detections equal to the true projections (no noise, L2 loss) cut the 2-D error of ee10."""
+    from eetorch.metrics import project_points
+    from eetorch.tracker import KeypointTerm
+
+    seq = load_sequence(short_sequence)
+    body, theta0, _ = fit_subject(seq.initial_joints)
+    uv = project_points(seq.camera, seq.gt_joints)
+    errs = []
+    for kp in (None, KeypointTerm(uv, np.ones(uv.shape[:2]), sigma=0.01, robust="l2")):
+        res = track(
+            iter(seq.frames),
+            seq.num_frames,
+            EndEffectorSpace(body, ik=IKConfig(max_iter=5, tol=1e-3)),
+            body,
+            seq.camera.to(dtype=torch.float32),
+            theta0,
+            seq.background,
+            LikelihoodConfig(alpha_B=10.0),
+            10,
+            seed=0,
+            keypoints=kp,
+        )
+        errs.append(mpjpe_2d_per_frame(res.joints, seq.gt_joints, seq.camera)[1:].mean())
+    assert errs[1] < 0.5 * errs[0], errs
