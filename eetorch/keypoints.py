@@ -537,6 +537,7 @@ def keypoint_energy(
     *,
     robust: str = "geman_mcclure",
     normalize: bool = False,
+    lr_symmetric: bool = False,
 ) -> Tensor:
     """Confidence-weighted robust reprojection energy of projected joints against detections.
 
@@ -545,7 +546,11 @@ def keypoint_energy(
     is ``-2 log N(uv_det; uv_model, sigma^2 I) + const``: a likelihood adds ``-E / 2`` to the
     log-weights (scale it by a temperature as the other terms). With ``normalize=True``,
     ``E`` is divided by ``sum_j c_j`` (a confidence-weighted mean per joint, in ``[0, 1]``
-    for ``geman_mcclure``), 0 where no joint counts. Joints whose detection is NaN or whose
+    for ``geman_mcclure``), 0 where no joint counts. With ``lr_symmetric=True`` (ten
+    standard joints only), ``E`` is the smaller of the energies against the detections and
+    against them with every left and right joint exchanged: MediaPipe mistakes front for
+    back now and then (on the synthetic arm raises, with the arms overhead), which swaps the
+    sides. Joints whose detection is NaN or whose
     confidence is 0 or NaN contribute nothing (value and gradient). Differentiable in
     ``uv_model``; device and dtype follow ``uv_model``.
 
@@ -560,6 +565,8 @@ def keypoint_energy(
         sigma_px: detection noise in pixels, a float or ``(J,)`` per joint.
         robust: a name of :data:`ROBUST_LOSSES`.
         normalize: divide by the sum of the counted confidences.
+        lr_symmetric: the minimum over the detections and their left-right mirror
+            (:data:`~eetorch.joints.STANDARD_JOINTS` order, ``J = 10``).
 
     Returns:
         ``(*,)`` energy, e.g. ``(P,)``.
@@ -587,6 +594,28 @@ def keypoint_energy(
     sigma = torch.as_tensor(sigma_px, **kw)
     if sigma.ndim > 1 or (sigma.ndim == 1 and sigma.shape[0] != J) or bool((sigma <= 0).any()):
         raise ValueError(f"sigma_px must be a positive float or ({J},) tensor, got {sigma_px}")
+    if lr_symmetric:
+        if J != len(STANDARD_JOINTS):
+            raise ValueError(
+                f"lr_symmetric needs the {len(STANDARD_JOINTS)} standard joints, J={J}"
+            )
+        e = _energy(uv_model, det, conf, sigma, robust, normalize)
+        sw = list(_LR_SWAP)
+        return torch.minimum(
+            e, _energy(uv_model, det[..., sw, :], conf[..., sw], sigma, robust, normalize)
+        )
+    return _energy(uv_model, det, conf, sigma, robust, normalize)
+
+
+_LR_SWAP = tuple(
+    STANDARD_JOINTS.index(n.replace("l_", "#").replace("r_", "l_").replace("#", "r_"))
+    for n in STANDARD_JOINTS
+)
+"""Index permutation exchanging every ``l_*`` standard joint with its ``r_*`` partner."""
+
+
+def _energy(uv_model, det, conf, sigma, robust, normalize) -> Tensor:
+    kw = {"dtype": uv_model.dtype, "device": uv_model.device}
     valid = torch.isfinite(det).all(-1) & torch.isfinite(conf) & (conf > 0)  # (*, J)
     w = torch.where(valid, conf, torch.zeros((), **kw))
     diff = torch.where(valid[..., None], uv_model - torch.nan_to_num(det, nan=0.0), 0.0)
@@ -611,7 +640,8 @@ class Placement:
         joints3d: ``(T, 10, 3)`` standard joints in the world frame (metres), NaN in frames
             that could not be placed (``fill=None``) or held from the last placed frame.
         landmarks3d: ``(T, 33, 3)`` all landmarks in the world frame.
-        scale: the one factor applied to MediaPipe's metric landmarks (from frame 0's depth).
+        scale: ``(T,)`` factor on MediaPipe's metric landmarks (one value for all frames
+            with ``scale="frame0"``); NaN where not placed.
         R: ``(T, 3, 3)`` rotation landmarks -> camera frame, ``t``: ``(T, 3)`` translation:
             camera coordinates ``x_c = scale * (R @ X_mp + t)``; NaN where not placed.
         placed: ``(T,)`` bool, the frame was placed from its own detection.
@@ -620,7 +650,7 @@ class Placement:
 
     joints3d: np.ndarray
     landmarks3d: np.ndarray
-    scale: float
+    scale: np.ndarray
     R: np.ndarray
     t: np.ndarray
     placed: np.ndarray
@@ -693,14 +723,34 @@ def _place_frame(
     return cv2.Rodrigues(rvec)[0], tvec.reshape(3)
 
 
+_BONES = tuple(
+    (STANDARD_JOINTS.index(a), STANDARD_JOINTS.index(b))
+    for a, b in (
+        ("pelvis", "thorax"),
+        ("l_shoulder", "r_shoulder"),
+        ("l_shoulder", "l_elbow"),
+        ("r_shoulder", "r_elbow"),
+        ("l_elbow", "l_wrist"),
+        ("r_elbow", "r_wrist"),
+    )
+)
+
+
+def _bone_lengths(joints: np.ndarray) -> np.ndarray:
+    """``(..., 10, 3)`` standard joints -> ``(..., 6)`` lengths of :data:`_BONES`."""
+    a, b = zip(*_BONES)
+    return np.linalg.norm(joints[..., list(a), :] - joints[..., list(b), :], axis=-1)
+
+
 def world_from_mediapipe(
     landmarks_world: np.ndarray,
     landmarks_uv: np.ndarray,
     visibility: np.ndarray | None,
     camera: Any,
-    initial_pelvis: np.ndarray,
+    initial_joints: np.ndarray,
     *,
     method: str = "pnp",
+    scale: str = "frame0",
     min_visibility: float = 0.5,
     fill: str | None = "hold",
 ) -> Placement:
@@ -718,9 +768,13 @@ def world_from_mediapipe(
        solution of the projection equations.
     2. The projection fixes ``(R_f, t_f)`` only up to the landmarks' scale (a person twice
        as large twice as far projects alike), so MediaPipe's metric size is trusted up to
-       one factor ``scale = d_0 / z_0``: ``d_0`` the known depth of the pelvis of the
-       sequence's initial pose, ``z_0`` the depth of frame 0's placed pelvis (mid-hips).
-       The first placed frame stands in for frame 0 when frame 0 has no detection.
+       factor. ``scale="frame0"`` (default): one factor for all frames, ``d_0 / z_0``, with
+       ``d_0`` the known depth of the initial pose's pelvis and ``z_0`` the depth of frame 0's
+       placed pelvis (mid-hips); the first placed frame stands in for frame 0 when frame 0
+       has no detection. ``scale="bones"``: a factor per frame, the subject's known
+       length of torso (pelvis-thorax), shoulder width, upper arms and forearms (from
+       ``initial_joints``) over MediaPipe's in that frame (sums of the six lengths): this
+       undoes MediaPipe's frame-to-frame size changes, which otherwise become depth errors.
     3. Camera coordinates ``x_c = scale * (R_f X_mp + t_f)``, world ``X = R^T (x_c - t)``;
        the standard joints follow with :func:`landmarks_to_standard`.
 
@@ -730,8 +784,10 @@ def world_from_mediapipe(
             (``Keypoints.landmarks_px[..., :2]``).
         visibility: ``(T, 33)`` or ``None`` (all used).
         camera: the sequence's camera (:class:`~eetorch.camera.Camera` or dict with K, R, t).
-        initial_pelvis: ``(3,)`` world position of the pelvis in frame 0.
+        initial_joints: ``(10, 3)`` world positions of the standard joints in frame 0 (the
+            sequence's initial pose).
         method: ``"pnp"`` or ``"translation"``.
+        scale: ``"frame0"`` or ``"bones"``.
         min_visibility: landmarks below it are not used for the placement.
         fill: ``"hold"`` repeats the last placed frame where there is no detection (frames
             before the first detection take the first one); ``None`` leaves NaN.
@@ -741,6 +797,8 @@ def world_from_mediapipe(
     """
     if method not in ("pnp", "translation"):
         raise ValueError(f"method must be 'pnp' or 'translation', got {method!r}")
+    if scale not in ("frame0", "bones"):
+        raise ValueError(f"scale must be 'frame0' or 'bones', got {scale!r}")
     if fill not in ("hold", None):
         raise ValueError(f"fill must be 'hold' or None, got {fill!r}")
     Xw = np.asarray(landmarks_world, dtype=np.float64)
@@ -754,6 +812,9 @@ def world_from_mediapipe(
     vis = np.ones((T, n)) if visibility is None else np.asarray(visibility, dtype=np.float64)
     if vis.shape != (T, n):
         raise ValueError(f"visibility must have shape ({T}, {n}), got {vis.shape}")
+    init = np.asarray(initial_joints, dtype=np.float64)
+    if init.shape != (len(STANDARD_JOINTS), 3):
+        raise ValueError(f"initial_joints must have shape (10, 3), got {init.shape}")
     K, Rc, tc, dist = _cam_arrays(camera)
     M = landmark_matrix()
     pelvis_row = M[STANDARD_JOINTS.index("pelvis")]
@@ -775,12 +836,22 @@ def world_from_mediapipe(
 
     f0 = int(np.argmax(placed))
     z0 = (Rs[f0] @ (pelvis_row @ Xw[f0]) + ts[f0])[2]
-    d0 = (Rc @ np.asarray(initial_pelvis, dtype=np.float64).reshape(3) + tc)[2]
-    if not (z0 > 0 and d0 > 0):
-        raise ValueError(f"pelvis depths must be positive (placed {z0}, known {d0})")
-    scale = float(d0 / z0)
+    d0 = (Rc @ init[STANDARD_JOINTS.index("pelvis")] + tc)[2]
+    if scale == "frame0":
+        if not (z0 > 0 and d0 > 0):
+            raise ValueError(f"pelvis depths must be positive (placed {z0}, known {d0})")
+        scales = np.where(placed, d0 / z0, np.nan)
+    else:
+        known = _bone_lengths(init).sum()
+        mine = _bone_lengths(landmarks_to_standard(Xw)[0]).sum(-1)  # (T,)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            scales = np.where(placed & (mine > 0), known / mine, np.nan)
+        placed = placed & np.isfinite(scales)
+        if not placed.any():
+            raise ValueError("no frame has the arm and torso landmarks to scale by bones")
+        f0 = int(np.argmax(placed))
 
-    xc = scale * (np.einsum("fij,flj->fli", Rs, Xw) + ts[:, None, :])
+    xc = scales[:, None, None] * (np.einsum("fij,flj->fli", Rs, Xw) + ts[:, None, :])
     lm3 = (xc - tc) @ Rc  # R^T (x_c - t)
     if fill == "hold":
         last = f0
@@ -799,7 +870,7 @@ def world_from_mediapipe(
     return Placement(
         joints3d=joints,
         landmarks3d=lm3,
-        scale=scale,
+        scale=scales,
         R=Rs,
         t=ts,
         placed=placed,

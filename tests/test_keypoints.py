@@ -5,8 +5,6 @@ from __future__ import annotations
 import math
 import os
 import shutil
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -87,10 +85,20 @@ def test_mapping_by_hand():
     assert all(JOINT_RELIABILITY[n] == 1.0 for n in STANDARD_JOINTS[4:])
 
 
-def test_module_import_is_light():
-    code = "import sys, eetorch.keypoints; print('mediapipe' in sys.modules, 'cv2' in sys.modules)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.split() == ["False", "False"]
+def test_module_top_imports_are_light():
+    """mediapipe and cv2 are imported inside the functions that need them, never at the top."""
+    import ast
+
+    import eetorch.keypoints as kpmod
+
+    tree = ast.parse(open(kpmod.__file__).read())
+    top = set()
+    for node in tree.body:
+        if isinstance(node, ast.Import):
+            top.update(a.name.split(".")[0] for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            top.add((node.module or "").split(".")[0])
+    assert "numpy" in top and not top & {"mediapipe", "cv2", "scipy", "matplotlib"}
 
 
 # --------------------------------------------------------------------------------------
@@ -319,21 +327,24 @@ def _camera(dist: bool) -> dict:
     }
 
 
-def _constructed(method: str, dist: bool, T: int = 4, seed: int = 0):
+def _constructed(method: str, dist: bool, T: int = 4, seed: int = 0, s_true=1.13):
     """Landmarks of a person ~3 m in front of the camera and their MediaPipe-like view."""
     rng = np.random.default_rng(seed)
     cam = _camera(dist)
     base = rng.uniform([-0.3, -0.15, 0.0], [0.3, 0.15, 1.7], size=(33, 3))  # world, z up
-    X = base + rng.normal(scale=0.05, size=(T, 33, 3)) + np.array([0.1, 0.2, 0.0])
+    # the same body (constant bone lengths) turning and moving a little from frame to frame
+    turn = Rotation.from_rotvec(rng.normal(scale=0.2, size=(T, 3))).as_matrix()
+    X = np.einsum("fij,lj->fli", turn, base) + rng.normal(scale=0.1, size=(T, 1, 3))
     xc = X @ cam["R"].T + cam["t"]
-    s_true = 1.13  # MediaPipe's metric size is off by this factor
+    # MediaPipe's metric size is off by this factor (one, or one per frame)
+    s_true = np.broadcast_to(np.asarray(s_true, dtype=float), (T,))
     if method == "pnp":
         Rq = Rotation.from_rotvec(rng.normal(scale=0.3, size=(T, 3))).as_matrix()
     else:
         Rq = np.broadcast_to(np.eye(3), (T, 3, 3))
     tq = rng.normal(scale=0.2, size=(T, 3)) + np.array([0.0, 0.0, 2.5])
     # x_c = s (Rq X_mp + tq)  <=>  X_mp = Rq^T (x_c / s - tq)
-    X_mp = np.einsum("fji,flj->fli", Rq, xc / s_true - tq[:, None, :])
+    X_mp = np.einsum("fji,flj->fli", Rq, xc / s_true[:, None, None] - tq[:, None, :])
     uv = project_points(cam, X)
     return cam, X, X_mp, uv, Rq, tq, s_true
 
@@ -342,10 +353,10 @@ def _constructed(method: str, dist: bool, T: int = 4, seed: int = 0):
 @pytest.mark.parametrize("dist", [False, True])
 def test_world_placement_recovers_known_pose(method, dist):
     cam, X, X_mp, uv, Rq, tq, s_true = _constructed(method, dist)
-    pelvis0, _ = landmarks_to_standard(X[0])
-    pl = world_from_mediapipe(X_mp, uv, None, cam, pelvis0[0], method=method)
+    init, _ = landmarks_to_standard(X[0])
+    pl = world_from_mediapipe(X_mp, uv, None, cam, init, method=method)
     assert pl.placed.all()
-    assert abs(pl.scale - s_true) < 1e-6
+    np.testing.assert_allclose(pl.scale, s_true, atol=1e-6)
     np.testing.assert_allclose(pl.R, Rq, atol=1e-6)
     np.testing.assert_allclose(pl.t, tq, atol=1e-6)
     np.testing.assert_allclose(pl.landmarks3d, X, atol=1e-6)
@@ -363,11 +374,45 @@ def test_world_placement_low_visibility_and_missing_frames():
     X_mp = X_mp.copy()
     X_mp[2] = np.nan  # no person in frame 2
     uv[2] = np.nan
-    pelvis0, _ = landmarks_to_standard(X[0])
-    pl = world_from_mediapipe(X_mp, uv, vis, cam, pelvis0[0])
+    init, _ = landmarks_to_standard(X[0])
+    pl = world_from_mediapipe(X_mp, uv, vis, cam, init)
     np.testing.assert_array_equal(pl.placed, [True, True, False, True])
     np.testing.assert_allclose(pl.landmarks3d[[0, 1, 3]], X[[0, 1, 3]], atol=1e-6)
     np.testing.assert_array_equal(pl.landmarks3d[2], pl.landmarks3d[1])  # held
     assert np.isnan(pl.reprojection_px[2])
-    nan = world_from_mediapipe(X_mp, uv, vis, cam, pelvis0[0], fill=None)
+    nan = world_from_mediapipe(X_mp, uv, vis, cam, init, fill=None)
     assert np.isnan(nan.joints3d[2]).all() and np.isfinite(nan.joints3d[[0, 1, 3]]).all()
+
+
+@pytest.mark.parametrize("method", ["pnp", "translation"])
+def test_world_placement_bone_scale_follows_size_changes(method):
+    """MediaPipe's size drifting per frame: "bones" recovers it, "frame0" turns it into depth."""
+    s_true = np.array([1.13, 1.05, 0.92, 1.2])
+    cam, X, X_mp, uv, Rq, tq, _ = _constructed(method, True, T=4, seed=2, s_true=s_true)
+    init, _ = landmarks_to_standard(X[0])  # the subject's bones: those of the true pose
+    pl = world_from_mediapipe(X_mp, uv, None, cam, init, method=method, scale="bones")
+    np.testing.assert_allclose(pl.scale, s_true, atol=1e-6)
+    np.testing.assert_allclose(pl.landmarks3d, X, atol=1e-6)
+    f0 = world_from_mediapipe(X_mp, uv, None, cam, init, method=method, scale="frame0")
+    np.testing.assert_allclose(f0.scale, np.full(4, s_true[0]), atol=1e-6)
+    np.testing.assert_allclose(f0.landmarks3d[0], X[0], atol=1e-6)
+    err = np.linalg.norm(f0.landmarks3d - X, axis=-1).mean(-1)
+    assert np.all(err[1:] > 0.05)  # 5 cm and more off where the size changed
+    # still on the rays of the detections: the 2-D fit is exact either way
+    assert np.all(f0.reprojection_px < 1e-5)
+
+
+def test_energy_lr_symmetric():
+    model, det, conf = _energy_data(5, P=4)
+    from eetorch.keypoints import _LR_SWAP
+
+    sw = list(_LR_SWAP)
+    x = torch.tensor(model)
+    plain = keypoint_energy(x, det, conf, 4.0)
+    mirrored = keypoint_energy(x, det[sw], conf[sw], 4.0)
+    sym = keypoint_energy(x, det[sw], conf[sw], 4.0, lr_symmetric=True)
+    torch.testing.assert_close(sym, torch.minimum(plain, mirrored))
+    torch.testing.assert_close(sym, plain)  # the model is near the unswapped detections
+    assert torch.all(mirrored > plain)
+    with pytest.raises(ValueError, match="standard joints"):
+        keypoint_energy(x[:, :9], det[:9], conf[:9], lr_symmetric=True)
