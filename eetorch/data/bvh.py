@@ -20,6 +20,19 @@ positions are mapped by the proper rotation :data:`BVH_TO_WORLD` (``+90`` degree
 
 so a CMU subject in its rest pose faces ``-y`` in the world with its left towards ``+x``.
 Units: :data:`CMU_SCALE` (0.056444) converts CMU units to metres (CMU mocap FAQ).
+
+Naming conventions (:func:`bvh_convention`). The CMU conversions come in three namings, each
+with its own units (:func:`bvh_units`):
+
+- ``"3dsmax"`` (cgspeed "3dsMax-friendly": ``LeftHip``, ``lowerneck``, ``LeftCollar`` ->
+  ``LeftShoulder`` (gleno-humeral) -> ``LeftElbow`` -> ``LeftWrist``), CMU units;
+- ``"mb"`` (cgspeed "Motionbuilder-friendly": ``LeftUpLeg``, ``Spine1``, ``Neck1``,
+  ``LeftShoulder`` (the *clavicle*) -> ``LeftArm`` (gleno-humeral) -> ``LeftForeArm`` ->
+  ``LeftHand``), CMU units;
+- ``"daz"`` (cgspeed "Daz-friendly": ``hip``, ``abdomen``, ``chest``, ``neck``, ``head``,
+  ``lCollar`` -> ``lShldr`` (gleno-humeral) -> ``lForeArm`` -> ``lHand``, ``lButtock`` ->
+  ``lThigh`` (hip joint) -> ``lShin`` -> ``lFoot``), centimetres (not stated in the files; a
+  generic figure about 1.6 m tall, standing hip height about 0.84 m, only fits centimetres).
 """
 
 from __future__ import annotations
@@ -37,19 +50,28 @@ from eetorch.data.sequence import STANDARD_JOINTS
 __all__ = [
     "BVH",
     "BVH_TO_WORLD",
+    "BVH_UNITS",
     "CMU_CGSPEED_TO_STANDARD",
     "CMU_SCALE",
     "CMU_TO_STANDARD",
+    "DAZ_SCALE",
+    "DAZ_TO_STANDARD",
+    "STANDARD_MAPPINGS",
     "BVHFormatError",
     "bvh_forward_kinematics",
     "bvh_global_positions",
+    "bvh_convention",
     "bvh_standard_joints",
+    "bvh_units",
     "parse_bvh",
     "resample",
 ]
 
 CMU_SCALE = 0.056444
 """Metres per CMU BVH unit."""
+
+DAZ_SCALE = 0.01
+"""Metres per unit of the Daz-friendly CMU conversion (centimetres)."""
 
 BVH_TO_WORLD = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 """Rotation taking y-up BVH coordinates to the z-up eetorch world: ``X_w = BVH_TO_WORLD @ X_b``."""
@@ -89,6 +111,37 @@ CMU_CGSPEED_TO_STANDARD: dict[str, tuple[str, ...]] = {
     "r_wrist": ("RightHand",),
 }
 """Standard joint -> BVH joints averaged, for the cgspeed naming of CMU BVH files."""
+
+DAZ_TO_STANDARD: dict[str, tuple[str, ...]] = {
+    # The cgspeed "Daz-friendly" conversion: hip (root) -> lButtock -> lThigh (hip joint
+    # centre) -> lShin (knee) -> lFoot (ankle); hip -> abdomen -> chest -> neck (base of the
+    # neck, on the spine a few cm above the shoulders) -> head (base of the skull) ->
+    # leftEye/rightEye (8 cm up and 8 cm forward of it); chest -> lCollar (clavicle) ->
+    # lShldr (gleno-humeral) -> lForeArm (elbow) -> lHand (wrist). The head has no End Site:
+    # its centre is taken halfway between the base of the skull and the point between the
+    # eyes (head listed twice: the mean of head, head, leftEye, rightEye).
+    "pelvis": ("lThigh", "rThigh"),
+    "thorax": ("neck",),
+    "neck": ("head",),
+    "head": ("head", "head", "leftEye", "rightEye"),
+    "l_shoulder": ("lShldr",),
+    "r_shoulder": ("rShldr",),
+    "l_elbow": ("lForeArm",),
+    "r_elbow": ("rForeArm",),
+    "l_wrist": ("lHand",),
+    "r_wrist": ("rHand",),
+}
+"""Standard joint -> BVH joints averaged, for the Daz naming of CMU BVH files."""
+
+STANDARD_MAPPINGS: dict[str, Mapping[str, tuple[str, ...]]] = {
+    "3dsmax": CMU_TO_STANDARD,
+    "mb": CMU_CGSPEED_TO_STANDARD,
+    "daz": DAZ_TO_STANDARD,
+}
+"""Naming convention (:func:`bvh_convention`) -> standard-joint mapping."""
+
+BVH_UNITS: dict[str, float] = {"3dsmax": CMU_SCALE, "mb": CMU_SCALE, "daz": DAZ_SCALE}
+"""Naming convention -> metres per BVH unit."""
 
 _CHANNELS = {
     "xposition": "Xposition",
@@ -402,25 +455,54 @@ def bvh_forward_kinematics(bvh: BVH, scale: float = 1.0) -> tuple[np.ndarray, np
     return R, X
 
 
-def bvh_global_positions(bvh: BVH, scale: float = CMU_SCALE) -> np.ndarray:
+def bvh_global_positions(bvh: BVH, scale: float | None = None) -> np.ndarray:
     """Joint positions in the eetorch world frame (z up, right-handed).
 
     Args:
         bvh: the parsed file.
-        scale: metres per BVH unit (default CMU's 0.056444).
+        scale: metres per BVH unit; ``None``: :func:`bvh_units` (CMU's 0.056444 for the
+            3dsMax and MB namings, 0.01 for Daz; CMU's for an unknown naming).
 
     Returns:
         ``(T, Jb, 3)`` positions in metres, ``X_w = BVH_TO_WORLD @ X_bvh``.
     """
+    if scale is None:
+        scale = bvh_units(bvh) if bvh_convention(bvh) is not None else CMU_SCALE
     _, X = bvh_forward_kinematics(bvh, scale)
     return X @ BVH_TO_WORLD.T
 
 
-def _pick_mapping(bvh: BVH) -> Mapping[str, tuple[str, ...]]:
+def bvh_convention(bvh: BVH) -> str | None:
+    """The naming convention of a skeleton: ``"3dsmax"``, ``"mb"``, ``"daz"`` or ``None``.
+
+    The first convention of :data:`STANDARD_MAPPINGS` whose standard-joint mapping names only
+    joints the skeleton has (the 3dsMax mapping is tried first: its ``LeftShoulder`` is the
+    upper arm, whereas in the MB naming it is the clavicle and ``LeftArm`` the upper arm).
+    """
     have = set(bvh.names)
-    for m in (CMU_TO_STANDARD, CMU_CGSPEED_TO_STANDARD):
+    for name, m in STANDARD_MAPPINGS.items():
         if all(set(src) <= have for src in m.values()):
-            return m
+            return name
+    return None
+
+
+def bvh_units(bvh: BVH) -> float:
+    """Metres per BVH unit for the skeleton's naming convention (:data:`BVH_UNITS`).
+
+    Raises:
+        KeyError: the skeleton follows none of the known conventions.
+    """
+    conv = bvh_convention(bvh)
+    if conv is None:
+        raise KeyError(f"{bvh.path}: unknown naming convention, cannot tell the units; pass scale=")
+    return BVH_UNITS[conv]
+
+
+def _pick_mapping(bvh: BVH) -> Mapping[str, tuple[str, ...]]:
+    conv = bvh_convention(bvh)
+    if conv is not None:
+        return STANDARD_MAPPINGS[conv]
+    have = set(bvh.names)
     missing = sorted({n for src in CMU_TO_STANDARD.values() for n in src} - have)
     raise KeyError(
         f"{bvh.path}: no known joint mapping fits this skeleton (CMU_TO_STANDARD lacks "
@@ -430,17 +512,18 @@ def _pick_mapping(bvh: BVH) -> Mapping[str, tuple[str, ...]]:
 
 def bvh_standard_joints(
     bvh: BVH,
-    scale: float = CMU_SCALE,
+    scale: float | None = None,
     mapping: Mapping[str, tuple[str, ...]] | None = None,
 ) -> np.ndarray:
     """The ten standard joints of a BVH file, in the eetorch world frame.
 
     Args:
         bvh: the parsed file.
-        scale: metres per BVH unit.
+        scale: metres per BVH unit; ``None``: :func:`bvh_units` of the naming convention.
         mapping: standard joint name -> BVH joint names whose positions are averaged; by
-            default :data:`CMU_TO_STANDARD` or :data:`CMU_CGSPEED_TO_STANDARD`, whichever
-            fits the skeleton's names.
+            default that of the skeleton's naming convention (:func:`bvh_convention`:
+            :data:`CMU_TO_STANDARD`, :data:`CMU_CGSPEED_TO_STANDARD` or
+            :data:`DAZ_TO_STANDARD`).
 
     Returns:
         ``(T, 10, 3)`` positions in metres in :data:`STANDARD_JOINTS` order.
@@ -449,6 +532,8 @@ def bvh_standard_joints(
     missing = [n for n in STANDARD_JOINTS if n not in mapping]
     if missing:
         raise KeyError(f"mapping lacks standard joints: {', '.join(missing)}")
+    if scale is None:
+        scale = bvh_units(bvh) if bvh_convention(bvh) is not None else CMU_SCALE
     X = bvh_global_positions(bvh, scale)
     cols = [X[:, [bvh.index(s) for s in mapping[n]]].mean(axis=1) for n in STANDARD_JOINTS]
     return np.stack(cols, axis=1)

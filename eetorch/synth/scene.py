@@ -136,6 +136,79 @@ def default_materials(seed: int = 0) -> dict[int, Material]:
     return {PART_IDS[k]: v for k, v in by_name.items()}
 
 
+CLOTHING: tuple[str, ...] = ("striped", "plain", "low_contrast")
+"""Clothing styles of :func:`wardrobe`."""
+
+
+def wardrobe(
+    seed: int = 0,
+    clothing: str = "striped",
+    skin: int | None = None,
+    reference: tuple[float, float, float] | None = None,
+    part_offset: int = 0,
+) -> dict[int, Material]:
+    """Clothing of the mocap suite's people, deterministic from ``seed``.
+
+    Args:
+        seed: colours, stripe width.
+        clothing: ``"striped"`` (saturated stripes, like :func:`default_materials`),
+            ``"plain"`` (one saturated or muted shirt colour) or ``"low_contrast"`` (shirt and
+            trousers close to ``reference``, e.g. the wall colour behind the person).
+        skin: index into the skin tones (``None``: from the seed).
+        reference: RGB colour for ``"low_contrast"`` (default a beige grey).
+        part_offset: added to every part id of :data:`PART_IDS` (a second person).
+
+    Returns:
+        ``{part id: Material}``.
+    """
+    if clothing not in CLOTHING:
+        raise ValueError(f"clothing must be one of {CLOTHING}, got {clothing!r}")
+    rng = np.random.default_rng([int(seed), 31])
+    skin_c = _SKINS[int(rng.integers(len(_SKINS))) if skin is None else int(skin) % len(_SKINS)]
+    hair = _HAIRS[rng.integers(len(_HAIRS))]
+    shoes = Material(tuple(int(v) for v in rng.integers(20, 70, 3)))
+    if clothing == "striped":
+        base, stripe = _SHIRTS[rng.integers(len(_SHIRTS))]
+        shirt = Material(base, "stripes", stripe, float(rng.uniform(0.035, 0.07)))
+        trousers = Material(_TROUSERS[rng.integers(len(_TROUSERS))])
+    elif clothing == "plain":
+        plain = [(200, 30, 40), (30, 90, 180), (40, 140, 70), (230, 200, 60), (90, 60, 120),
+                 (235, 235, 230), (40, 40, 45), (150, 150, 155)]  # fmt: skip
+        shirt = Material(plain[rng.integers(len(plain))])
+        trousers = Material(_TROUSERS[rng.integers(len(_TROUSERS))])
+    else:
+        ref = np.asarray(reference if reference is not None else (186, 180, 170), float)
+
+        def near(k: float) -> tuple[int, int, int]:
+            c = ref * k + rng.uniform(-10, 10, 3)
+            return tuple(int(v) for v in np.clip(np.rint(c), 0, 255))
+
+        shirt = Material(near(rng.uniform(0.92, 1.05)))
+        trousers = Material(near(rng.uniform(0.75, 0.9)))
+    skin_m = Material(skin_c)
+    sleeve = shirt if rng.uniform() < 0.6 else skin_m  # forearms: long or short sleeves
+    by_name = {
+        "torso": shirt,
+        "shoulders": shirt,
+        "l_upper_arm": shirt,
+        "r_upper_arm": shirt,
+        "neck": skin_m,
+        "head": Material(skin_c, "hair", hair, 0.05),
+        "l_forearm": sleeve,
+        "r_forearm": sleeve,
+        "l_hand": skin_m,
+        "r_hand": skin_m,
+        "pelvis": trousers,
+        "l_thigh": trousers,
+        "r_thigh": trousers,
+        "l_shin": trousers,
+        "r_shin": trousers,
+        "l_foot": shoes,
+        "r_foot": shoes,
+    }
+    return {PART_IDS[k] + part_offset: v for k, v in by_name.items()}
+
+
 def material_arrays(materials: Mapping[int, Material]) -> dict[str, np.ndarray]:
     """Materials as lookup arrays sorted by part id (what the renderer vectorises over).
 
@@ -178,7 +251,7 @@ def _smooth_noise(rng: np.random.Generator, width: int, height: int, cells: tupl
     return cv2.resize(g, (width, height), interpolation=cv2.INTER_CUBIC).astype(np.float64)
 
 
-def make_background(width: int, height: int, seed: int = 0) -> np.ndarray:
+def make_background(width: int, height: int, seed: int = 0, clutter: int = 0) -> np.ndarray:
     """The empty static scene: a textured wall, a plank floor and furniture-like rectangles.
 
     The layout is in relative coordinates, so the same seed gives the same scene at any
@@ -189,6 +262,8 @@ def make_background(width: int, height: int, seed: int = 0) -> np.ndarray:
         width: ``W`` in pixels.
         height: ``H`` in pixels.
         seed: scene seed.
+        clutter: number of extra objects (posters, plants, boxes, a rug, hanging clothes),
+            many of them saturated, drawn over the room; ``0`` gives exactly the plain room.
 
     Returns:
         ``(H, W, 3)`` uint8 RGB.
@@ -264,6 +339,72 @@ def make_background(width: int, height: int, seed: int = 0) -> np.ndarray:
     rect(wx0, 0.04, wx0 + 0.12, 0.2, (205, 212, 216), (150, 150, 148), 2)
     img[int(0.04 * H) : int(0.2 * H), int((wx0 + 0.06) * W)] = (150, 150, 148)
 
+    if clutter > 0:
+        _draw_clutter(img, np.random.default_rng([int(seed), 7919]), int(clutter), fy)
+
     # Fine static surface texture (part of the scene, not sensor noise).
     img += rng.normal(0.0, 2.0, size=(H, W, 1))
     return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+
+_CLUTTER_COLOURS = [
+    (200, 40, 40), (40, 120, 200), (230, 180, 30), (40, 150, 70), (150, 60, 160),
+    (230, 120, 40), (90, 90, 90), (240, 240, 235), (30, 30, 35), (120, 200, 210),
+]  # fmt: skip
+
+
+def _draw_clutter(img: np.ndarray, rng: np.random.Generator, n: int, fy: float) -> None:
+    """Draw ``n`` random objects into ``img`` (float, ``(H, W, 3)``) in place."""
+    H, W = img.shape[:2]
+
+    def col():
+        c = np.asarray(_CLUTTER_COLOURS[rng.integers(len(_CLUTTER_COLOURS))], float)
+        return tuple(float(v) for v in np.clip(c + rng.uniform(-20, 20, 3), 0, 255))
+
+    def px(x, y):
+        return int(round(x * W)), int(round(y * H))
+
+    th = max(1, W // 320)
+    for _ in range(n):
+        kind = rng.integers(5)
+        x0 = rng.uniform(0.0, 0.9)
+        if kind == 0:  # poster with stripes or blocks
+            y0, w, h = rng.uniform(0.05, fy - 0.35), rng.uniform(0.06, 0.14), rng.uniform(0.1, 0.2)
+            cv2.rectangle(img, px(x0, y0), px(x0 + w, y0 + h), col(), -1)
+            for k in range(int(rng.integers(2, 6))):
+                yy = y0 + h * (k + 0.5) / 6
+                cv2.rectangle(img, px(x0 + 0.1 * w, yy), px(x0 + 0.9 * w, yy + h / 14), col(), -1)
+        elif kind == 1:  # potted plant on the floor
+            cx, base = x0 + 0.03, fy + rng.uniform(0.0, 0.08)
+            cv2.rectangle(img, px(cx - 0.02, base - 0.07), px(cx + 0.02, base), col(), -1)
+            for _ in range(9):
+                c = (
+                    float(rng.uniform(20, 70)),
+                    float(rng.uniform(100, 170)),
+                    float(rng.uniform(20, 70)),
+                )
+                r = max(2, int(rng.uniform(0.012, 0.03) * W))
+                cv2.circle(
+                    img, px(cx + rng.uniform(-0.04, 0.04), base - rng.uniform(0.09, 0.25)), r, c, -1
+                )
+        elif kind == 2:  # stacked boxes
+            base, w = fy + rng.uniform(0.0, 0.1), rng.uniform(0.05, 0.1)
+            for _k in range(int(rng.integers(1, 4))):
+                h = rng.uniform(0.05, 0.1)
+                cv2.rectangle(img, px(x0, base - h), px(x0 + w, base), col(), -1)
+                cv2.rectangle(img, px(x0, base - h), px(x0 + w, base), (40.0, 35.0, 30.0), th)
+                base, x0, w = base - h, x0 + rng.uniform(-0.01, 0.01), w * rng.uniform(0.7, 1.0)
+        elif kind == 3:  # rug with a checker pattern on the floor
+            y0 = rng.uniform(fy + 0.02, 0.92)
+            w, h = rng.uniform(0.15, 0.3), rng.uniform(0.04, 0.08)
+            c1, c2 = col(), col()
+            cells = int(rng.integers(4, 9))
+            for k in range(cells):
+                cv2.rectangle(img, px(x0 + w * k / cells, y0), px(x0 + w * (k + 1) / cells, y0 + h),
+                              c1 if k % 2 else c2, -1)  # fmt: skip
+        else:  # clothes hanging on a hook: a dark line and a coloured blob
+            y0 = rng.uniform(0.15, fy - 0.45)
+            cv2.line(img, px(x0, y0), px(x0 + 0.02, y0), (60.0, 50.0, 45.0), 2 * th)
+            pts = np.array([px(x0 - 0.02, y0 + 0.02), px(x0 + 0.04, y0 + 0.02),
+                            px(x0 + 0.05, y0 + rng.uniform(0.15, 0.3)), px(x0 - 0.03, y0 + 0.25)])  # fmt: skip
+            cv2.fillPoly(img, [pts.astype(np.int32)], col())

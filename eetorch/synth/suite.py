@@ -38,7 +38,12 @@ from eetorch.data.sequence import STANDARD_JOINTS, write_sequence
 from eetorch.synth.figure import FigureSequence, FigureShape, build_figure
 from eetorch.synth.motions import EXERCISES, make_motion
 from eetorch.synth.render import RenderResult, render_frame
-from eetorch.synth.scene import default_materials, illumination_gain, make_background
+from eetorch.synth.scene import (
+    DEFAULT_LIGHT_DIR,
+    default_materials,
+    illumination_gain,
+    make_background,
+)
 
 log = logging.getLogger(__name__)
 
@@ -189,6 +194,9 @@ def render_frames(
     illumination_drift: bool = True,
     blur: FigureSequence | None = None,
     blur_samples: int = 1,
+    light_dir: Sequence[float] = DEFAULT_LIGHT_DIR,
+    ambient: float = 0.35,
+    diffuse: float = 0.65,
 ) -> Iterator[RenderResult]:
     """Render a figure frame by frame.
 
@@ -202,6 +210,7 @@ def render_frames(
         illumination_drift: slow global gain drift (``scene.illumination_gain``, +-6 %).
         blur: sub-frame figures ``(T * blur_samples)`` for motion blur, or ``None``.
         blur_samples: sub-frames per frame in ``blur``.
+        light_dir, ambient, diffuse: lighting (see :func:`~eetorch.synth.render.render_frame`).
 
     Yields:
         One :class:`RenderResult` per frame.
@@ -216,7 +225,16 @@ def render_frames(
         else:
             body3d = figure.frame(i)
         yield render_frame(
-            body3d, camera, background, materials, rng, noise_sigma=noise_sigma, gain=gain
+            body3d,
+            camera,
+            background,
+            materials,
+            rng,
+            noise_sigma=noise_sigma,
+            gain=gain,
+            light_dir=light_dir,
+            ambient=ambient,
+            diffuse=diffuse,
         )
 
 

@@ -1,0 +1,665 @@
+"""The motion-capture benchmark: real CMU motion on a figure built from the mocap skeleton.
+
+:func:`write_mocap_suite` renders a development set (to tune on) and a test set (never
+tuned to), split by clip so that no motion appears in both, into ``OUT/dev/<name>/`` and
+``OUT/test/<name>/`` (sequence directories of the shared format), with ``OUT/suite.json``
+listing every sequence, its split and its variant.
+
+Every sequence is one :class:`MocapVariant`: a window of a clip chosen from its most
+active part (:func:`active_window`), played at natural speed or slowed down (0.5x), on the
+spot (horizontal pelvis translation removed) or moving about as captured, on a body shape
+of its own (:func:`~eetorch.synth.mocap_figure.random_shape`), seen by a camera at a
+given height and azimuth from the subject's mean facing, in a room with its own clothing,
+lighting, clutter, sensor noise, JPEG compression, motion blur, with or without a
+background plate, and possibly a second person or moving clutter behind the subject.
+
+Ground truth (``joints3d.npz``) is the mocap skeleton's standard joints
+(:data:`eetorch.data.bvh.STANDARD_MAPPINGS` on the proportion-scaled skeleton), and
+``initial_pose`` is its frame 0. ``mocap.npz`` holds all BVH joint positions.
+
+Everything is deterministic from the suite seed and the sequence names.
+
+Variant tags (``suite.json`` ``tag``): ``slow_on_spot``, ``natural_on_spot``, ``moving``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+import zlib
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from eetorch.data.bvh import BVH, parse_bvh
+from eetorch.data.sequence import STANDARD_JOINTS, write_sequence
+from eetorch.synth.figure import FigureSequence
+from eetorch.synth.mocap_figure import (
+    MocapClip,
+    build_mocap_figure,
+    merge_figures,
+    mocap_clip,
+    random_shape,
+)
+from eetorch.synth.scene import Material, make_background, wardrobe
+from eetorch.synth.suite import _camera, frame_camera
+
+log = logging.getLogger(__name__)
+
+GENERATOR_VERSION = "synth-mocap-1"
+"""Version of the mocap sequence generator."""
+
+TAGS: tuple[str, ...] = ("slow_on_spot", "natural_on_spot", "moving")
+"""Variant tags: playback speed and whether the subject moves about."""
+
+SECOND_PERSON_PART_OFFSET = 100
+"""Part ids of a second person are those of :data:`~eetorch.synth.scene.PART_IDS` plus this."""
+
+CLUTTER_PART = 200
+"""Part id of the moving clutter (``200 + k`` for object ``k``)."""
+
+
+@dataclass(frozen=True)
+class MocapVariant:
+    """One sequence of the mocap suite.
+
+    Attributes:
+        name: sequence name (unique within its split).
+        split: ``"dev"`` or ``"test"``.
+        clip: BVH file stem, e.g. ``"cmu_13_26"``.
+        tag: one of :data:`TAGS`.
+        seconds: length of the rendered sequence, seconds (window ``seconds * speed``).
+        start: window start in the clip, seconds (``None``: :func:`active_window`).
+        size: ``(W, H)``.
+        azimuth: camera azimuth from the subject's mean facing, degrees.
+        camera_height: metres above the floor.
+        camera_distance: metres in front of the subject's nearest pelvis position.
+        plate: write ``background.png``.
+        clutter: ``"none"``, ``"person"`` (a second person, another clip of the same split,
+            further back) or ``"moving"`` (objects moving behind the subject).
+        second_clip: the second person's clip (for ``clutter="person"``).
+        clothing: :data:`~eetorch.synth.scene.CLOTHING`.
+        background_clutter: extra static objects in the room.
+        light: ``(azimuth deg, elevation deg, strength)`` of the light; strength scales
+            the person's shading and the room.
+        noise_sigma: sensor noise, grey levels.
+        jpeg_quality: encode/decode every frame as JPEG at this quality (``None``: off).
+        motion_blur: average sub-frames over half a frame interval (natural speed only).
+        seed: the variant's own seed (shape, clothing, room, noise).
+    """
+
+    name: str
+    split: str
+    clip: str
+    tag: str
+    seconds: float = 5.0
+    start: float | None = None
+    size: tuple[int, int] = (320, 240)
+    azimuth: float = 0.0
+    camera_height: float = 1.3
+    camera_distance: float = 3.2
+    plate: bool = True
+    clutter: str = "none"
+    second_clip: str | None = None
+    clothing: str = "striped"
+    background_clutter: int = 0
+    light: tuple[float, float, float] = (30.0, 50.0, 1.0)
+    noise_sigma: float = 2.0
+    jpeg_quality: int | None = None
+    motion_blur: bool = False
+    seed: int = 0
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def speed(self) -> float:
+        return 0.5 if self.tag == "slow_on_spot" else 1.0
+
+    @property
+    def on_spot(self) -> bool:
+        return self.tag != "moving"
+
+
+# ----------------------------------------------------------------------------- windows
+
+
+def active_window(bvh: BVH, duration: float, on_spot: bool, fps: float = 10.0) -> float:
+    """Start (seconds) of the ``duration``-second window with the most motion.
+
+    Motion is the mean speed of head and wrists relative to the pelvis, plus (when not
+    ``on_spot``) the pelvis's own horizontal speed, on the clip sampled at ``fps``.
+
+    Args:
+        bvh: the clip.
+        duration: window length, source seconds (clipped to the clip's length).
+        on_spot: ignore the translation of the pelvis.
+        fps: sampling rate of the search.
+    """
+    total = (bvh.num_frames - 1) / bvh.fps
+    if duration >= total:
+        return 0.0
+    c = mocap_clip(bvh, 0.0, total, fps=fps, floor=False)
+    S = c.standard
+    idx = [STANDARD_JOINTS.index(n) for n in ("head", "l_wrist", "r_wrist", "l_elbow", "r_elbow")]
+    rel = S[:, idx] - S[:, :1]
+    v = np.linalg.norm(np.diff(rel, axis=0), axis=-1).mean(1)
+    if not on_spot:
+        v = v + 0.5 * np.linalg.norm(np.diff(S[:, 0, :2], axis=0), axis=-1)
+    n = int(round(duration * fps))
+    csum = np.concatenate([[0.0], np.cumsum(v)])
+    score = csum[n:] - csum[:-n]
+    return float(np.argmax(score) / fps)
+
+
+# ----------------------------------------------------------------------------- plan
+
+
+def _sub_seed(seed: int, name: str) -> int:
+    return int(np.random.SeedSequence([int(seed), zlib.crc32(name.encode())]).generate_state(1)[0])
+
+
+# (clip, tag, overrides). The appearance not given here is drawn from the variant's seed.
+_PLAN: dict[str, list[tuple[str, str, dict]]] = {
+    "dev": [
+        ("cmu_13_26", "natural_on_spot", {"motion_blur": True}),
+        ("cmu_13_26", "slow_on_spot", {"size": (640, 480), "azimuth": -15.0}),
+        ("cmu_14_04", "natural_on_spot", {"clothing": "low_contrast", "azimuth": 35.0}),
+        ("cmu_14_12", "natural_on_spot", {"plate": False, "jpeg_quality": 70}),
+        ("cmu_14_12", "slow_on_spot", {"azimuth": 55.0, "camera_height": 1.9}),
+        ("cmu_88_10", "natural_on_spot", {"clutter": "person", "second_clip": "cmu_14_04"}),
+        ("cmu_88_10", "slow_on_spot", {"clutter": "moving", "background_clutter": 8}),
+        ("cmu_14_27", "natural_on_spot", {"clothing": "plain", "camera_height": 0.9}),
+        ("cmu_131_01", "moving", {"azimuth": -45.0}),
+        ("cmu_14_27", "moving", {"size": (640, 480), "jpeg_quality": 80}),
+        ("cmu_88_10", "moving", {"plate": False, "background_clutter": 6}),
+        ("cmu_131_01", "natural_on_spot", {"motion_blur": True, "azimuth": 20.0}),
+    ],
+    "test": [
+        ("cmu_14_07", "natural_on_spot", {"motion_blur": True}),
+        ("cmu_14_07", "slow_on_spot", {"size": (640, 480), "azimuth": 30.0}),
+        ("cmu_88_11", "natural_on_spot", {"clothing": "low_contrast", "azimuth": -40.0}),
+        ("cmu_88_11", "slow_on_spot", {"plate": False, "jpeg_quality": 65}),
+        ("cmu_14_31", "natural_on_spot", {"clutter": "person", "second_clip": "cmu_14_32"}),
+        ("cmu_14_32", "slow_on_spot", {"azimuth": -58.0, "camera_height": 1.95}),
+        ("cmu_01_01", "natural_on_spot", {"clutter": "moving", "background_clutter": 8}),
+        ("cmu_131_03", "moving", {"clothing": "plain", "camera_height": 0.85}),
+        ("cmu_131_02", "moving", {"azimuth": 50.0, "motion_blur": True}),
+        ("cmu_14_21", "moving", {"size": (640, 480), "jpeg_quality": 75}),
+        ("cmu_01_01", "moving", {"plate": False, "background_clutter": 5}),
+        ("cmu_14_32", "moving", {"clutter": "person", "second_clip": "cmu_14_07"}),
+        ("cmu_88_11", "moving", {"azimuth": 15.0}),
+    ],
+}
+
+
+DEV_CLIPS: tuple[str, ...] = tuple(sorted({r[0] for r in _PLAN["dev"]}))
+"""Clips of the development set (the subject's and any second person's)."""
+
+TEST_CLIPS: tuple[str, ...] = tuple(sorted({r[0] for r in _PLAN["test"]}))
+"""Clips of the test set (never tuned to)."""
+
+
+def suite_plan(seed: int = 0) -> list[MocapVariant]:
+    """The variants of the suite: :data:`_PLAN`, the rest of the appearance drawn per variant.
+
+    Drawn (where the plan does not fix it): camera azimuth (``+-30`` degrees), height
+    (0.8-2.0 m), distance (2.8-3.8 m), clothing, light direction and strength, background
+    clutter (0-4 objects), sensor noise (1-4 grey levels), JPEG compression (half of the
+    sequences, quality 60-85), sequence length (4-6 s; slowed sequences 5-6 s).
+    """
+    out = []
+    for split, rows in _PLAN.items():
+        seen: dict[str, int] = {}
+        for clip, tag, over in rows:
+            base = f"{clip}_{tag}"
+            k = seen.get(base, 0)
+            seen[base] = k + 1
+            name = base if k == 0 else f"{base}_{k + 1}"
+            sd = _sub_seed(seed, f"{split}/{name}")
+            rng = np.random.default_rng(sd)
+            draw = {
+                "azimuth": float(rng.uniform(-30.0, 30.0)),
+                "camera_height": float(rng.uniform(0.8, 2.0)),
+                "camera_distance": float(rng.uniform(2.8, 3.8)),
+                "clothing": ("striped", "plain", "striped", "plain", "low_contrast")[
+                    rng.integers(5)
+                ],
+                "light": (
+                    float(rng.uniform(-70, 70)),
+                    float(rng.uniform(20, 70)),
+                    float(rng.uniform(0.75, 1.15)),
+                ),
+                "background_clutter": int(rng.integers(0, 5)),
+                "noise_sigma": float(rng.uniform(1.0, 4.0)),
+                "jpeg_quality": int(rng.integers(60, 86)) if rng.uniform() < 0.5 else None,
+                "seconds": float(
+                    rng.uniform(5.0, 6.0) if tag == "slow_on_spot" else rng.uniform(4.0, 6.0)
+                ),
+            }
+            draw.update(over)
+            other = draw.get("second_clip")
+            if other is not None and other not in {r[0] for r in rows}:
+                raise ValueError(f"{split}/{name}: second person {other} is not a {split} clip")
+            out.append(MocapVariant(name=name, split=split, clip=clip, tag=tag, seed=sd, **draw))
+    return out
+
+
+# ----------------------------------------------------------------------------- rendering
+
+
+def _transform(clip: MocapClip, yaw: float, offset: np.ndarray) -> MocapClip:
+    """The clip rotated by ``yaw`` (radians) about ``z`` through its first pelvis, then moved."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    Rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    p0 = clip.standard[0, 0] * np.array([1.0, 1.0, 0.0])
+    X = (clip.positions - p0) @ Rz.T + p0 + offset
+    St = (clip.standard - p0) @ Rz.T + p0 + offset
+    return replace(clip, positions=X, rotations=Rz @ clip.rotations, standard=St)
+
+
+def _moving_clutter(T: int, fps: float, rng: np.random.Generator, centre, right, back):
+    """Objects moving behind the subject: a rolling ball, a swinging lamp and a bobbing
+    balloon, as a :class:`FigureSequence` with part ids ``CLUTTER_PART + k``."""
+    t = np.arange(T) / fps
+    right, back = np.asarray(right, float), np.asarray(back, float)
+    base = np.asarray(centre, float) * np.array([1.0, 1.0, 0.0])
+    caps_a, caps_b, radii = [], [], []
+    # ball rolling across the floor, 1.5-2.5 m behind the subject
+    span = rng.uniform(1.2, 2.0)
+    ph = rng.uniform(0, 2 * np.pi)
+    x = span * np.sin(2 * np.pi * t / rng.uniform(3.0, 5.0) + ph)
+    r = rng.uniform(0.1, 0.16)
+    p = base + back * rng.uniform(1.5, 2.5) + x[:, None] * right + np.array([0, 0, r])
+    caps_a.append(p)
+    caps_b.append(p)
+    radii.append(r)
+    # lamp swinging on a cord from the ceiling
+    pivot = (
+        base + back * rng.uniform(1.0, 2.0) + right * rng.uniform(-1.2, 1.2) + np.array([0, 0, 2.6])
+    )
+    ang = 0.5 * np.sin(2 * np.pi * t / rng.uniform(1.5, 2.5))
+    bob = pivot + 0.9 * (
+        np.sin(ang)[:, None] * right - np.cos(ang)[:, None] * np.array([0, 0, 1.0])
+    )
+    caps_a.append(np.broadcast_to(pivot, (T, 3)))
+    caps_b.append(bob)
+    radii.append(0.015)
+    caps_a.append(bob)
+    caps_b.append(bob - np.array([0, 0, 0.12]))
+    radii.append(0.09)
+    # a balloon drifting up and down
+    q = base + back * rng.uniform(0.8, 1.6) + right * rng.uniform(-1.5, 1.5)
+    z = 1.2 + 0.35 * np.sin(2 * np.pi * t / rng.uniform(2.0, 4.0) + ph)
+    bal = q + z[:, None] * np.array([0, 0, 1.0])
+    caps_a.append(bal)
+    caps_b.append(bal + np.array([0, 0, 0.05]))
+    radii.append(0.13)
+    n = len(caps_a)
+    a = np.stack([np.broadcast_to(v, (T, 3)) for v in caps_a], 1)
+    b = np.stack([np.broadcast_to(v, (T, 3)) for v in caps_b], 1)
+    return FigureSequence(
+        cap_a=a,
+        cap_b=b,
+        cap_radius=np.array(radii),
+        cap_part=CLUTTER_PART + np.array([0, 1, 2, 3], dtype=np.int64),
+        cap_ref=np.broadcast_to(np.array([1.0, 0.0, 0.0]), (T, n, 3)).copy(),
+        cap_names=("ball", "cord", "lamp", "balloon"),
+        ell_center=np.zeros((T, 0, 3)),
+        ell_rotation=np.zeros((T, 0, 3, 3)),
+        ell_axes=np.zeros((0, 3)),
+        ell_part=np.zeros((0,), dtype=np.int64),
+        ell_names=(),
+    )
+
+
+def _clutter_materials(rng: np.random.Generator) -> dict[int, Material]:
+    cols = [(220, 40, 40), (30, 110, 220), (240, 200, 30), (40, 170, 80), (230, 230, 225)]
+    pick = rng.permutation(len(cols))
+    return {
+        CLUTTER_PART + 0: Material(cols[pick[0]], "stripes", cols[pick[1]], 0.08),
+        CLUTTER_PART + 1: Material((40, 40, 40)),
+        CLUTTER_PART + 2: Material(cols[pick[2]]),
+        CLUTTER_PART + 3: Material(cols[pick[3]]),
+    }
+
+
+def _light(light: Sequence[float], facing: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """World light direction, ambient and diffuse from ``(azimuth, elevation, strength)``;
+    the azimuth is measured from the subject's facing (0: light from the front)."""
+    az, el, strength = (float(v) for v in light)
+    base = np.arctan2(facing[1], facing[0]) + np.radians(az)
+    e = np.radians(el)
+    d = np.array([np.cos(e) * np.cos(base), np.cos(e) * np.sin(base), np.sin(e)])
+    return d, 0.33 * strength, 0.67 * strength
+
+
+def _find(bvh_dir: Path, clip: str) -> Path:
+    p = bvh_dir / f"{clip}.bvh"
+    if not p.is_file():
+        raise FileNotFoundError(f"BVH clip {p} not found")
+    return p
+
+
+def plan_clip(v: MocapVariant, bvh: BVH, fps: float = 25.0) -> tuple[float, float]:
+    """``(start, duration)`` of the variant's window in source seconds."""
+    total = (bvh.num_frames - 1) / bvh.fps
+    duration = min(v.seconds * v.speed, total)
+    start = v.start if v.start is not None else active_window(bvh, duration, v.on_spot)
+    return float(start), float(duration)
+
+
+def render_mocap_sequence(
+    out_dir: str | Path,
+    variant: MocapVariant,
+    bvh_dir: str | Path,
+    *,
+    fps: float = 25.0,
+    max_frames: int | None = None,
+    blur_samples: int = 3,
+    progress: bool = False,
+    overwrite: bool = False,
+) -> dict:
+    """Render one variant into ``out_dir`` (a sequence directory of the shared format).
+
+    Args:
+        out_dir: the sequence directory.
+        variant: what to render.
+        bvh_dir: folder of the BVH clips.
+        fps: frame rate of the sequence.
+        max_frames: cut the sequence to this many frames (quick tests).
+        blur_samples: sub-frames for motion blur.
+        progress: tqdm progress bar.
+        overwrite: replace an existing sequence.
+
+    Returns:
+        The variant's description (as written to ``synth.json``).
+    """
+    v = variant
+    t0 = time.perf_counter()
+    bvh_dir = Path(bvh_dir)
+    bvh = parse_bvh(_find(bvh_dir, v.clip))
+    rng = np.random.default_rng(v.seed)
+    seeds = {
+        k: int(x)
+        for k, x in zip(("shape", "wear", "room", "noise", "other"), rng.integers(0, 2**31, 5))
+    }
+    shape = random_shape(np.random.default_rng(seeds["shape"]))
+    start, duration = plan_clip(v, bvh, fps)
+    clip = mocap_clip(bvh, start, duration, fps=fps, speed=v.speed, on_spot=v.on_spot, shape=shape)
+    if max_frames is not None and len(clip) > max_frames:
+        clip = _cut(clip, max_frames)
+    T = len(clip)
+    figure = build_mocap_figure(clip)
+    blur = None
+    offsets = np.linspace(-0.25, 0.25, blur_samples)
+    if v.motion_blur and blur_samples > 1:
+        sub = mocap_clip(
+            bvh, start, duration, fps=fps, speed=v.speed, on_spot=v.on_spot, shape=shape,
+            subframes=offsets,
+        )  # fmt: skip
+        blur = build_mocap_figure(replace(sub, positions=sub.positions[: T * blur_samples],
+                                          rotations=sub.rotations[: T * blur_samples]))  # fmt: skip
+
+    W, H = v.size
+    facing = clip.facing()
+    az = np.radians(v.azimuth)
+    view = np.array(
+        [
+            np.cos(az) * facing[0] - np.sin(az) * facing[1],
+            np.sin(az) * facing[0] + np.cos(az) * facing[1],
+            0.0,
+        ]
+    )  # from the subject towards the camera
+    pts, radii = figure.bounding_points()
+    cam = frame_camera(
+        pts.reshape(-1, 3), np.tile(radii, T), view, W, H, v.camera_distance, v.camera_height,
+        margin=0.06, anchor=clip.standard[:, 0],
+    )  # fmt: skip
+    camera = _camera(cam, W, H)
+
+    light_dir, ambient, diffuse = _light(v.light, facing)
+    strength = v.light[2]
+    room = make_background(W, H, seeds["room"], clutter=v.background_clutter)
+    room = np.clip(np.rint(room * (0.55 + 0.45 * strength)), 0, 255).astype(np.uint8)
+    wall = tuple(float(c) for c in np.median(room[: H // 2].reshape(-1, 3), axis=0))
+    materials = dict(wardrobe(seeds["wear"], v.clothing, reference=wall))
+
+    scene = figure
+    extra: dict = {}
+    orng = np.random.default_rng(seeds["other"])
+    right = np.cross(view, np.array([0.0, 0.0, 1.0]))  # camera's right, horizontal
+    centre = clip.standard[:, 0].mean(0)
+    if v.clutter == "person":
+        if v.second_clip is None:
+            raise ValueError(f"{v.name}: clutter='person' needs second_clip")
+        b2 = parse_bvh(_find(bvh_dir, v.second_clip))
+        total2 = (b2.num_frames - 1) / b2.fps
+        d2 = min((T - 1) / fps, total2)
+        s2 = active_window(b2, d2, True)
+        c2 = mocap_clip(b2, s2, d2, fps=fps, on_spot=True, shape=random_shape(orng))
+        c2 = _pad(c2, T)
+        # further back, to one side, facing the camera roughly
+        K = np.asarray(cam["K"])
+        depth = float(np.asarray(cam["R"])[2] @ centre + cam["t"][2])
+        back = float(orng.uniform(1.8, 2.6))
+        side = float(orng.choice([-1.0, 1.0])) * 0.32 * W / K[0, 0] * (depth + back)
+        f2 = c2.facing()
+        yaw = np.arctan2(view[1], view[0]) - np.arctan2(f2[1], f2[0]) + orng.uniform(-0.6, 0.6)
+        target = centre - back * view + side * right
+        p0 = c2.standard[0, 0]
+        c2 = _transform(c2, yaw, np.array([target[0] - p0[0], target[1] - p0[1], 0.0]))
+        scene = merge_figures(scene, build_mocap_figure(c2, SECOND_PERSON_PART_OFFSET))
+        if blur is not None:
+            blur = merge_figures(
+                blur, _repeat(build_mocap_figure(c2, SECOND_PERSON_PART_OFFSET), blur_samples)
+            )
+        materials.update(wardrobe(seeds["other"], "striped", part_offset=SECOND_PERSON_PART_OFFSET))
+        extra = {"second_clip": v.second_clip, "second_window": [round(s2, 3), round(d2, 3)],
+                 "second_back_m": round(back, 3), "second_side_m": round(side, 3)}  # fmt: skip
+    elif v.clutter == "moving":
+        mc = _moving_clutter(T, fps, orng, centre, right, -view)
+        scene = merge_figures(scene, mc)
+        if blur is not None:
+            blur = merge_figures(blur, _repeat(mc, blur_samples))
+        materials.update(_clutter_materials(orng))
+    elif v.clutter != "none":
+        raise ValueError(f"{v.name}: clutter must be none, person or moving, got {v.clutter!r}")
+
+    from eetorch.synth.suite import render_frames
+
+    def frames() -> Iterator[np.ndarray]:
+        it = render_frames(
+            scene, camera, room, materials, seed=seeds["noise"], noise_sigma=v.noise_sigma,
+            illumination_drift=True, blur=blur, blur_samples=blur_samples,
+            light_dir=light_dir, ambient=ambient, diffuse=diffuse,
+        )  # fmt: skip
+        if progress:
+            from tqdm.auto import tqdm
+
+            it = tqdm(it, total=T, desc=v.name, unit="frame", leave=False)
+        for res in it:
+            img = res.image
+            if v.jpeg_quality is not None:
+                ok, buf = cv2.imencode(".jpg", cv2.cvtColor(img, cv2.COLOR_RGB2BGR),
+                                       [cv2.IMWRITE_JPEG_QUALITY, int(v.jpeg_quality)])  # fmt: skip
+                if not ok:
+                    raise RuntimeError("JPEG encoding failed")
+                img = cv2.cvtColor(cv2.imdecode(buf, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+            yield img
+
+    out = Path(out_dir)
+    names = np.asarray(clip.bvh.names, dtype=str)
+    write_sequence(
+        out,
+        name=v.name,
+        fps=fps,
+        camera=cam,
+        frames=frames(),
+        background=room if v.plate else None,
+        joints3d=clip.standard,
+        joint_names=STANDARD_JOINTS,
+        initial_joints=clip.standard[0],
+        extra_npz={"mocap.npz": {"positions": clip.positions, "joint_names": names}},
+        overwrite=overwrite,
+    )
+    if not v.plate and (out / "background.png").exists():  # an earlier render's plate
+        (out / "background.png").unlink()
+    info = {
+        "generator": GENERATOR_VERSION,
+        "name": v.name,
+        "split": v.split,
+        "tag": v.tag,
+        "clip": v.clip,
+        "convention": clip.convention,
+        "window_s": [round(start, 3), round(duration, 3)],
+        "speed": v.speed,
+        "motion": "on_spot" if v.on_spot else "moving",
+        "num_frames": T,
+        "fps": fps,
+        "image_size": [int(W), int(H)],
+        "azimuth_deg": round(float(v.azimuth), 2),
+        "camera_height_m": round(float(v.camera_height), 3),
+        "camera_distance_m": round(float(v.camera_distance), 3),
+        "plate": bool(v.plate),
+        "clutter": v.clutter,
+        "background_clutter": int(v.background_clutter),
+        "clothing": v.clothing,
+        "light": [round(float(x), 3) for x in v.light],
+        "noise_sigma": round(float(v.noise_sigma), 3),
+        "jpeg_quality": v.jpeg_quality,
+        "motion_blur": bool(blur is not None),
+        "shape": shape.to_dict(),
+        "seed": int(v.seed),
+        **extra,
+        "render_seconds": round(time.perf_counter() - t0, 3),
+    }
+    (out / "synth.json").write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
+    log.info("%s: %d frames %dx%d in %.1f s", out, T, W, H, info["render_seconds"])
+    return info
+
+
+def _cut(clip: MocapClip, n: int) -> MocapClip:
+    return replace(
+        clip, positions=clip.positions[:n], rotations=clip.rotations[:n], standard=clip.standard[:n]
+    )
+
+
+def _pad(clip: MocapClip, n: int) -> MocapClip:
+    """Exactly ``n`` frames: cut, or hold the last frame."""
+    T = len(clip)
+    if T >= n:
+        return _cut(clip, n)
+    idx = np.minimum(np.arange(n), T - 1)
+    return replace(
+        clip,
+        positions=clip.positions[idx],
+        rotations=clip.rotations[idx],
+        standard=clip.standard[idx],
+    )
+
+
+def _repeat(fig: FigureSequence, s: int) -> FigureSequence:
+    """Every frame ``s`` times (a figure without motion blur among blurred ones)."""
+    r = lambda x: np.repeat(x, s, axis=0)  # noqa: E731
+    return replace(fig, cap_a=r(fig.cap_a), cap_b=r(fig.cap_b), cap_ref=r(fig.cap_ref),
+                   ell_center=r(fig.ell_center), ell_rotation=r(fig.ell_rotation))  # fmt: skip
+
+
+def find_bvh_dir(path: str | Path | None = "auto") -> Path:
+    """The folder of the BVH clips (``"auto"``: ``../shared/data/bvh`` next to the repository)."""
+    if path is not None and str(path) != "auto":
+        p = Path(path).expanduser()
+        if not p.is_dir():
+            raise FileNotFoundError(f"BVH folder {p} not found")
+        return p
+    repo = Path(__file__).resolve().parents[2]
+    for cand in (repo.parent / "shared" / "data" / "bvh", repo / "shared" / "data" / "bvh"):
+        if cand.is_dir():
+            return cand
+    raise FileNotFoundError("no BVH folder found at ../shared/data/bvh; pass bvh_dir")
+
+
+def write_mocap_suite(
+    out_dir: str | Path,
+    seed: int = 0,
+    *,
+    bvh_dir: str | Path | None = "auto",
+    fps: float = 25.0,
+    only: Sequence[str] | None = None,
+    max_frames: int | None = None,
+    blur_samples: int = 3,
+    progress: bool = True,
+    overwrite: bool = False,
+) -> list[Path]:
+    """Render the mocap suite: ``out_dir/dev/<name>/``, ``out_dir/test/<name>/`` and
+    ``out_dir/suite.json``.
+
+    Args:
+        out_dir: the suite directory.
+        seed: the suite seed (every variant's appearance derives from it and its name).
+        bvh_dir: the BVH folder (see :func:`find_bvh_dir`).
+        fps: frame rate of every sequence.
+        only: render only these sequences (names, or ``split/name``); ``suite.json`` still
+            lists only what was rendered.
+        max_frames: cut every sequence to this many frames (quick tests).
+        blur_samples: sub-frames of motion blur.
+        progress: progress bars.
+        overwrite: replace existing sequences.
+
+    Returns:
+        The sequence directories written.
+    """
+    out = Path(out_dir)
+    src = find_bvh_dir(bvh_dir)
+    plan = suite_plan(seed)
+    if only is not None:
+        want = set(only)
+        plan = [v for v in plan if v.name in want or f"{v.split}/{v.name}" in want]
+        if not plan:
+            raise KeyError(f"no sequence of the plan matches only={list(only)}")
+    clips = {s: {v.clip for v in suite_plan(seed) if v.split == s} for s in ("dev", "test")}
+    both = clips["dev"] & clips["test"]
+    if both:
+        raise ValueError(f"clips in both dev and test: {sorted(both)}")
+    written, index = [], []
+    t0 = time.perf_counter()
+    for v in plan:
+        p = out / v.split / v.name
+        info = render_mocap_sequence(
+            p, v, src, fps=fps, max_frames=max_frames, blur_samples=blur_samples,
+            progress=progress, overwrite=overwrite,
+        )  # fmt: skip
+        written.append(p)
+        index.append({"path": f"{v.split}/{v.name}", **{k: info[k] for k in (
+            "name", "split", "tag", "clip", "motion", "speed", "window_s", "num_frames",
+            "image_size", "azimuth_deg", "camera_height_m", "plate", "clutter", "clothing",
+            "jpeg_quality", "motion_blur")}})  # fmt: skip
+    suite = {
+        "generator": GENERATOR_VERSION,
+        "seed": int(seed),
+        "fps": fps,
+        "tags": list(TAGS),
+        "splits": {s: sorted(c) for s, c in clips.items()},
+        "render_seconds": round(time.perf_counter() - t0, 1),
+        "sequences": index,
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "suite.json").write_text(json.dumps(suite, indent=2) + "\n", encoding="utf-8")
+    return written
+
+
+__all__ = [
+    "DEV_CLIPS",
+    "GENERATOR_VERSION",
+    "TAGS",
+    "TEST_CLIPS",
+    "MocapVariant",
+    "active_window",
+    "find_bvh_dir",
+    "render_mocap_sequence",
+    "suite_plan",
+    "write_mocap_suite",
+]
