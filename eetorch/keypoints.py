@@ -417,8 +417,9 @@ def _file_stamps(root: Path, seq: Any) -> list[list]:
         files.extend(getattr(seq.frames, "paths", []))
     out = []
     for f in files:
-        st = Path(f).stat()
-        out.append([str(Path(f).relative_to(root)), st.st_mtime_ns, st.st_size])
+        f = Path(f).resolve()
+        st = f.stat()
+        out.append([os.path.relpath(f, root), st.st_mtime_ns, st.st_size])
     return out
 
 

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 import torch
 
+import eetorch
 from eetorch.background import resolve_background
 from eetorch.body.fit import fit_subject
 from eetorch.body.skeleton import STANDARD_JOINTS, default_limbs
@@ -27,6 +28,14 @@ from eetorch.ik import IKConfig
 from eetorch.likelihood import LikelihoodConfig
 from eetorch.metrics import tracking_metrics
 from eetorch.spaces import EndEffectorSpace, FullPoseSpace
+from eetorch.sweep import (
+    atomic_path,
+    completed_run,
+    config_hash,
+    hashed_config,
+    remove_temporaries,
+    sequence_tags,
+)
 from eetorch.tracker import FilterConfig, TrackResult, track
 
 log = logging.getLogger("eetorch")
@@ -70,6 +79,13 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     """
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
+    chash = config_hash(cfg)
+    if cfg.get("resume", True):
+        done = completed_run(outdir, chash, cfg.get("outputs"))
+        if done is not None:
+            log.info("skipped: %s holds complete results of this config (%s)", outdir, chash)
+            return done
+    remove_temporaries(outdir)  # left by a killed run
     if cfg.get("threads"):
         torch.set_num_threads(int(cfg["threads"]))
     dtype = _DTYPES[cfg.get("dtype", "float32")]
@@ -162,8 +178,15 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     metrics["mean_ess"] = float(np.nanmean(result.ess[1:])) if T > 1 else None
     metrics["background"] = bg_source
     metrics["error"] = result.error
-    write_results(outdir, est, STANDARD_JOINTS, metrics)
-    np.savez(outdir / "angles.npz", theta=result.theta, dof_names=np.array(body.dof_names))
+    metrics["config_hash"] = chash
+    metrics["eetorch_version"] = eetorch.__version__
+    metrics["threads"] = torch.get_num_threads()
+    metrics["sequence_path"] = str(seq.path)
+    metrics["tags"] = sequence_tags(seq.path)
+    metrics["config"] = hashed_config(cfg)
+    with atomic_path(outdir / "angles.npz") as tmp:  # before metrics.json: resume needs both
+        np.savez(tmp, theta=result.theta, dof_names=np.array(body.dof_names))
+    write_results(outdir, est, STANDARD_JOINTS, metrics)  # atomic
     if result.error:
         log.error("tracking stopped early: %s (frames tracked so far are saved)", result.error)
 
@@ -174,12 +197,15 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
 
         if outs.get("plots", True):
             if metrics.get("per_frame_mpjpe_mm") is not None:
-                viz.plot_error(outdir / "error.png", metrics["per_frame_mpjpe_mm"], title)
-            viz.plot_trajectories(outdir / "trajectories.png", est, gt, seq.fps, title)
+                with atomic_path(outdir / "error.png") as tmp:
+                    viz.plot_error(tmp, metrics["per_frame_mpjpe_mm"], title)
+            with atomic_path(outdir / "trajectories.png") as tmp:
+                viz.plot_trajectories(tmp, est, gt, seq.fps, title)
         if outs.get("video", True):
-            viz.write_overlay_video(
-                outdir / "overlay.mp4", islice(iter(seq.frames), T), est, seq.camera, seq.fps, gt
-            )
+            with atomic_path(outdir / "overlay.mp4") as tmp:
+                viz.write_overlay_video(
+                    tmp, islice(iter(seq.frames), T), est, seq.camera, seq.fps, gt
+                )
     except Exception as err:  # the results are already on disk
         log.error("could not write the video or plots: %s", err)
 

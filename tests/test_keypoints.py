@@ -140,7 +140,7 @@ def test_detection_rejects_bad_frames():
         detect_keypoints([np.zeros((24, 32, 3), np.uint8)], model_complexity=3)
 
 
-def test_cache_detects_once_per_setting(default_seq, tmp_path):
+def test_cache_detects_once_per_setting(default_seq, tmp_path, monkeypatch):
     seq_dir = tmp_path / "seq"
     shutil.copytree(default_seq.path, seq_dir)
     cache = tmp_path / "cache"
@@ -158,6 +158,9 @@ def test_cache_detects_once_per_setting(default_seq, tmp_path):
     assert a.settings == b.settings and a.image_size == b.image_size
     assert b.seconds_per_frame == a.seconds_per_frame  # the detection's time is kept
     assert len(list(cache.glob("*.npz"))) == 1 and not list(cache.glob(".*"))
+    monkeypatch.chdir(tmp_path)  # a relative path names the same sequence: a hit
+    sequence_keypoints("seq", num_frames=3, cache_dir=cache, detect=counting)
+    assert len(calls) == 1
 
     sequence_keypoints(
         seq_dir, num_frames=3, cache_dir=cache, detect=counting, min_detection_confidence=0.6
