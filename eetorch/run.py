@@ -5,6 +5,7 @@ A thin Hydra wrapper around :func:`eetorch.pipeline.run_tracking`.
 
 from __future__ import annotations
 
+import logging
 import os
 
 # Busy-waiting OpenMP threads make small tensor work up to 50x slower on a shared CPU;
@@ -16,19 +17,32 @@ from pathlib import Path  # noqa: E402
 import hydra  # noqa: E402
 from omegaconf import DictConfig, OmegaConf  # noqa: E402
 
+from eetorch.sweep import completed_job, prepare_job, register_resolvers  # noqa: E402
+
 OmegaConf.register_new_resolver(
     "basename", lambda p: Path(str(p)).name if p else "default", replace=True
 )
+register_resolvers()
 
 
 @hydra.main(config_path="../conf", config_name="run", version_base="1.3")
 def main(cfg: DictConfig) -> float | None:
     from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
 
-    from eetorch.pipeline import run_tracking
+    hc = HydraConfig.get()
+    job = prepare_job(
+        OmegaConf.to_container(cfg, resolve=True),
+        OmegaConf.to_container(hc.launcher, resolve=True),
+        multirun=hc.mode == RunMode.MULTIRUN,
+    )
+    done = completed_job(job, hc.runtime.output_dir)  # checked before torch loads: cheap
+    if done is not None:
+        logging.getLogger("eetorch").info("skipped: complete results in %s", hc.runtime.output_dir)
+        return done["mpjpe_mm"]
+    from eetorch.pipeline import run_tracking  # also checks, for callers other than this one
 
-    outdir = HydraConfig.get().runtime.output_dir
-    metrics = run_tracking(OmegaConf.to_container(cfg, resolve=True), outdir)
+    metrics = run_tracking(job, hc.runtime.output_dir)
     return metrics["mpjpe_mm"]
 
 
