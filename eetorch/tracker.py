@@ -12,6 +12,15 @@ confidence-weighted robust reprojection energy of the particle's projected joint
 height). Near the detections this is the Gaussian log-density of the detections, so it needs no
 temperature. In partitioned sampling the shoulders and everything on the trunk count for the
 torso, each elbow and wrist for its arm.
+
+Keypoint-guided proposal (end-effector space, ``KeypointTerm.proposal > 0``): the state *is*
+the head and wrist positions, so a detection of them tells the proposal where to look. For a
+fraction ``proposal`` of the particles, each end-effector goal predicted by the dynamics is
+moved, at its own depth, onto the camera ray through its detection (plus image-plane noise
+``sigma``), where the detection's confidence is at least ``min_confidence``; the IK then
+solves the pose. Depth, the part a single camera hardly sees, stays the dynamics'. The weights
+are not corrected for this proposal (as in the annealed particle filter, the filter is then a
+stochastic search rather than an exact posterior).
 """
 
 from __future__ import annotations
@@ -70,6 +79,9 @@ class KeypointTerm:
         robust: robust loss of :data:`eetorch.keypoints.ROBUST_LOSSES`.
         weight: factor on the term.
         seconds_per_frame: the detector's time per frame (reported with the tracking time).
+        proposal: fraction of particles whose end-effectors are moved onto the detection rays
+            (end-effector space only; see the module docstring).
+        min_confidence: detections below this confidence do not guide the proposal.
     """
 
     uv: np.ndarray
@@ -78,6 +90,22 @@ class KeypointTerm:
     robust: str = "cauchy"
     weight: float = 1.0
     seconds_per_frame: float = 0.0
+    proposal: float = 0.0
+    min_confidence: float = 0.5
+
+
+def detection_rays(camera: Camera, uv: np.ndarray) -> np.ndarray:
+    """Normalised, undistorted image coordinates ``(..., 2)`` of pixels ``uv (..., 2)`` (NaN kept)."""
+    import cv2
+
+    pts = np.asarray(uv, dtype=np.float64).reshape(-1, 1, 2)
+    K = camera.K.detach().cpu().double().numpy()
+    dist = camera.dist.detach().cpu().double().numpy()
+    good = np.isfinite(pts).all(-1)[:, 0]
+    out = np.full(pts.shape, np.nan)
+    if good.any():
+        out[good] = cv2.undistortPoints(pts[good], K, dist)
+    return out.reshape(np.shape(uv))
 
 
 def limb_segments(body: BodyModel, camera: Camera, theta: Tensor) -> Tensor:
@@ -130,6 +158,8 @@ class PoseModel:
             self._kp_uv = torch.as_tensor(np.asarray(kp.uv), **kw)
             self._kp_conf = torch.as_tensor(np.nan_to_num(np.asarray(kp.confidence)), **kw)
             self._kp_sigma = float(kp.sigma) * float(self.camera.image_size[1])
+            self._kp_rays = torch.as_tensor(detection_rays(self.camera, np.asarray(kp.uv)), **kw)
+            self._ee_joints = [STANDARD_JOINTS.index(n) for n in ("head", "l_wrist", "r_wrist")]
 
     def initial_state(self, num_particles: int, generator: torch.Generator) -> dict[str, Tensor]:
         return self.space.initial_state(self.theta0, num_particles)
@@ -137,9 +167,31 @@ class PoseModel:
     def propagate(
         self, state: dict[str, Tensor], t: int, generator: torch.Generator, part: int | None = None
     ):
-        if part is None:
-            return self.space.propagate(state, generator)
-        return self.space.propagate(state, generator, part=part)
+        kw: dict = {} if part is None else {"part": part}
+        kp = self.keypoints
+        guided = kp is not None and kp.proposal > 0 and hasattr(self.space, "solve_ik")
+        if guided and 0 <= t < self._kp_uv.shape[0]:
+            kw["adjust"] = lambda goals, part: self._onto_rays(goals, part, t, generator)
+        return self.space.propagate(state, generator, **kw)
+
+    def _onto_rays(self, goals: Tensor, part: int | None, t: int, generator) -> Tensor:
+        """Move a fraction of the end-effector goals ``(P, 3, 3)`` onto the detection rays."""
+        kp, cam = self.keypoints, self.camera
+        P = goals.shape[0]
+        j = self._ee_joints
+        rays, conf = self._kp_rays[t, j], self._kp_conf[t, j]  # (3, 2), (3,)
+        xc = cam.world_to_camera(goals)  # (P, 3, 3)
+        z = xc[..., 2:3].clamp_min(1e-3)
+        sigma_n = self._kp_sigma / float(cam.K[1, 1])
+        noise = torch.randn((P, 3, 2), generator=generator, dtype=goals.dtype, device=goals.device)
+        onto = torch.cat([(rays + sigma_n * noise) * z, z], dim=-1)
+        ok = (conf >= kp.min_confidence) & torch.isfinite(rays).all(-1)  # (3,)
+        if part is not None:
+            ok = ok & (self._joint_part[j] == part)
+        pick = torch.rand((P, 1), generator=generator, dtype=goals.dtype, device=goals.device)
+        sel = (pick < kp.proposal) & ok  # (P, 3)
+        xc = torch.where(sel[..., None], torch.nan_to_num(onto), xc)
+        return (xc - cam.t) @ cam.R  # back to the world: R^T (x_c - t)
 
     def log_likelihood(
         self, state: dict[str, Tensor], observation: FrameFeatures, t: int, part: int | None = None

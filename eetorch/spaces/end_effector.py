@@ -34,6 +34,7 @@ where they are (the IK then re-solves the pose for the new goals).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import torch
@@ -197,7 +198,11 @@ class EndEffectorSpace:
         return m
 
     def propagate(
-        self, state: dict[str, Tensor], generator: torch.Generator, part: int | None = None
+        self,
+        state: dict[str, Tensor],
+        generator: torch.Generator,
+        part: int | None = None,
+        adjust: Callable[[Tensor, int | None], Tensor] | None = None,
     ) -> dict[str, Tensor]:
         """Second-order prediction of the state, then IK from each particle's own pose.
 
@@ -206,6 +211,9 @@ class EndEffectorSpace:
             generator: random generator.
             part: ``None`` (the whole state) or the index of the partition to propagate
                 (the others keep their state coordinates; the root moves with the torso).
+            adjust: an optional change of the predicted end-effector goals before the IK,
+                ``adjust(goals (P, 3, 3), part) -> goals`` (world positions of head, left and
+                right wrist), e.g. a data-driven proposal (:mod:`eetorch.tracker`).
         """
         s, prev, theta = state["s"], state["s_prev"], state["theta"]
         new = second_order_predict(s, prev, self._sigma, generator, damping=self.damping)
@@ -227,6 +235,9 @@ class EndEffectorSpace:
                 out["root_prev"] = root
             else:
                 out["root_prev"] = root_prev
+        if adjust is not None:
+            anchor = self._anchor(self.body.clamp(theta))
+            new = ee_state_from_points(adjust(ee_goals_from_state(new, anchor), part), anchor)
         res = self.solve_ik(new, theta)
         self.last_ik = res
         if self.project_state:  # the IK's own evaluation of the reached end-effectors
