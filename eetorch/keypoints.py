@@ -12,26 +12,19 @@ to the ten standard joints of the sequence format and offers:
 - :func:`world_from_mediapipe`: MediaPipe's world landmarks placed in the sequence's world
   frame (a monocular 3-D baseline).
 
-Landmark mapping (:data:`STANDARD_FROM_MEDIAPIPE`, every standard joint a fixed convex
-combination of landmarks; left and right are the subject's own, as in MediaPipe):
+Landmark mapping (:data:`STANDARD_FROM_MEDIAPIPE`: every standard joint a fixed convex
+combination of landmarks; left and right are the subject's own, as in MediaPipe), with the
+reliability factor of :data:`JOINT_RELIABILITY` (a prior, not fitted):
 
-============== ================================ =========== ==========================
-joint          landmarks                        reliability why
-============== ================================ =========== ==========================
-``pelvis``     mid(left_hip, right_hip)          0.8        the format's definition; but
-                                                            MediaPipe's hips are its least
-                                                            accurate torso points
-``thorax``     mid(left_shoulder, right_shoulder) 0.9       the format's "between the
-                                                            shoulders"; approximation of
-                                                            the spine's top
-``neck``       0.5 mid(shoulders) + 0.5 mid(ears) 0.5       approximation: no landmark at
-                                                            the base of the skull
-``head``       mid(left_ear, right_ear)           0.7       approximation of the head's
-                                                            centre (ears sit at its centre
-                                                            seen from the front)
-shoulders,     the landmark of the same name      1.0       direct
-elbows, wrists
-============== ================================ =========== ==========================
+- ``l/r_shoulder``, ``l/r_elbow``, ``l/r_wrist``: the landmark of the same name (direct; 1.0).
+- ``pelvis`` = mid(left_hip, right_hip): the format's definition (centre of the hip
+  joints), but MediaPipe's hips are its least accurate torso points (0.8).
+- ``thorax`` = mid(left_shoulder, right_shoulder): the format's "between the shoulders";
+  an approximation of the top of the spine (0.9).
+- ``head`` = mid(left_ear, right_ear): approximation of the centre of the head; the ears sit
+  near it seen from the front, the nose would pull it forward (0.7).
+- ``neck`` = mid(mid-shoulders, mid-ears): approximation; no landmark is near the base of
+  the skull (0.5).
 
 A joint's confidence is ``reliability * min(visibility of its landmarks)``; frames without
 a person have confidence 0 and NaN positions. Heavy imports (mediapipe, cv2) happen inside
@@ -551,9 +544,9 @@ def keypoint_energy(
     standard joints only), ``E`` is the smaller of the energies against the detections and
     against them with every left and right joint exchanged: MediaPipe mistakes front for
     back now and then (on the synthetic arm raises, with the arms overhead), which swaps the
-    sides. Joints whose detection is NaN or whose
-    confidence is 0 or NaN contribute nothing (value and gradient). Differentiable in
-    ``uv_model``; device and dtype follow ``uv_model``.
+    sides. Joints whose detection is NaN or whose confidence is 0 or NaN contribute nothing
+    (value and gradient). Differentiable in ``uv_model``; device and dtype follow
+    ``uv_model``; no host-device synchronisation unless ``sigma_px`` is a CPU value.
 
     Args:
         uv_model: ``(*, J, 2)`` projected model joints in pixels, e.g. ``(P, J, 2)`` for P
@@ -593,7 +586,9 @@ def keypoint_energy(
     if conf.ndim < 1 or conf.shape[-1] != J:
         raise ValueError(f"confidence must have shape (*, {J}), got {tuple(conf.shape)}")
     sigma = torch.as_tensor(sigma_px, **kw)
-    if sigma.ndim > 1 or (sigma.ndim == 1 and sigma.shape[0] != J) or bool((sigma <= 0).any()):
+    on_host = not torch.is_tensor(sigma_px) or sigma_px.device.type == "cpu"
+    bad_shape = sigma.ndim > 1 or (sigma.ndim == 1 and sigma.shape[0] != J)
+    if bad_shape or (on_host and bool((sigma <= 0).any())):
         raise ValueError(f"sigma_px must be a positive float or ({J},) tensor, got {sigma_px}")
     if lr_symmetric:
         if J != len(STANDARD_JOINTS):
