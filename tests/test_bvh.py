@@ -366,3 +366,133 @@ def test_malformed_structure(tmp_path):
     p.write_text(text.replace("1.0 2.0 3.0", "1.0 2.0 3.0 x"))
     with pytest.raises(BVHFormatError, match=r"toy\.bvh:4: "):
         parse_bvh(p)
+
+
+# ---------------------------------------------------------------------------------------
+# All clips: naming conventions, units, plausible metric skeletons
+# ---------------------------------------------------------------------------------------
+
+ALL_CLIPS = sorted(p.stem for p in BVH_DIR.glob("*.bvh"))
+CONVENTIONS = {
+    "cmu_131_01": "3dsmax", "cmu_131_02": "3dsmax", "cmu_131_03": "3dsmax",
+    "cmu_13_26": "mb", "cmu_01_01": "mb",
+    "cmu_14_04": "daz", "cmu_14_07": "daz", "cmu_14_12": "daz", "cmu_14_21": "daz",
+    "cmu_14_27": "daz", "cmu_14_31": "daz", "cmu_14_32": "daz", "cmu_88_10": "daz",
+    "cmu_88_11": "daz",
+}  # fmt: skip
+TOES = {"3dsmax": "{}Toe_End", "mb": "{}ToeBase_End", "daz": "{}Foot_End"}
+SIDE = {"3dsmax": ("Left", "Right"), "mb": ("Left", "Right"), "daz": ("l", "r")}
+
+
+@pytest.fixture(scope="module")
+def all_clips():
+    return {c: parse_bvh(BVH_DIR / f"{c}.bvh") for c in ALL_CLIPS}
+
+
+def test_all_fourteen_clips_present():
+    assert sorted(CONVENTIONS) == ALL_CLIPS and len(ALL_CLIPS) == 14
+
+
+@pytest.mark.parametrize("clip", sorted(CONVENTIONS))
+def test_convention_and_units(all_clips, clip):
+    from eetorch.data.bvh import DAZ_SCALE, bvh_convention, bvh_units
+
+    b = all_clips[clip]
+    assert bvh_convention(b) == CONVENTIONS[clip]
+    assert bvh_units(b) == (DAZ_SCALE if CONVENTIONS[clip] == "daz" else CMU_SCALE)
+    # the default scale is the convention's: the same as passing it explicitly
+    np.testing.assert_array_equal(bvh_standard_joints(b), bvh_standard_joints(b, bvh_units(b)))
+
+
+@pytest.mark.parametrize("clip", sorted(CONVENTIONS))
+def test_every_clip_plausible_metric_skeleton(all_clips, clip):
+    b = all_clips[clip]
+    S = bvh_standard_joints(b)
+    X = bvh_global_positions(b)
+    assert np.isfinite(S).all()
+    idx = STANDARD_JOINTS.index
+
+    def length(a, c):
+        d = np.linalg.norm(S[:, idx(a)] - S[:, idx(c)], axis=-1)
+        assert d.std() < 1e-6, (a, c)  # a rigid bone of the skeleton
+        return d.mean()
+
+    for s in ("l", "r"):
+        assert 0.22 < length(f"{s}_shoulder", f"{s}_elbow") < 0.36
+        assert 0.17 < length(f"{s}_elbow", f"{s}_wrist") < 0.3
+    assert 0.03 < length("neck", "head") < 0.1
+    width = np.linalg.norm(S[:, idx("l_shoulder")] - S[:, idx("r_shoulder")], axis=-1)
+    assert 0.2 < width.mean() < 0.45
+    spine = np.linalg.norm(S[:, idx("thorax")] - S[:, idx("pelvis")], axis=-1)
+    assert 0.35 < np.median(spine) < 0.6
+    # standing height: head centre above the lowest point (the feet) of the skeleton
+    stand = S[:, idx("head"), 2] - X[..., 2].min(axis=1)
+    assert 1.3 < np.percentile(stand, 90) < 1.8
+    # feet near the floor most of the time (z up, metres)
+    side = SIDE[CONVENTIONS[clip]]
+    toes = X[:, [b.index(TOES[CONVENTIONS[clip]].format(s)) for s in side], 2].min(axis=1)
+    assert np.percentile(np.abs(toes), 25) < 0.15
+
+
+@pytest.mark.parametrize("clip", sorted(CONVENTIONS))
+def test_every_clip_left_is_left(all_clips, clip):
+    """The facing direction from the shoulder line agrees with the toes, in all namings."""
+    b = all_clips[clip]
+    S = bvh_standard_joints(b)
+    X = bvh_global_positions(b)
+    conv = CONVENTIONS[clip]
+    left = S[:, STANDARD_JOINTS.index("l_shoulder")] - S[:, STANDARD_JOINTS.index("r_shoulder")]
+    facing = np.cross(left, [0.0, 0.0, 1.0])
+    facing /= np.linalg.norm(facing, axis=-1, keepdims=True)
+    ankle = {"3dsmax": "{}Ankle", "mb": "{}Foot", "daz": "{}Foot"}[conv]
+    toe = sum(
+        X[:, b.index(TOES[conv].format(s))] - X[:, b.index(ankle.format(s))] for s in SIDE[conv]
+    )
+    toe[:, 2] = 0.0
+    toe /= np.linalg.norm(toe, axis=-1, keepdims=True)
+    assert np.median(np.sum(facing * toe, axis=-1)) > 0.7
+
+
+def test_daz_mapping_on_real_file(all_clips):
+    from eetorch.data.bvh import DAZ_TO_STANDARD
+
+    b = all_clips["cmu_14_04"]
+    X = bvh_global_positions(b)
+    S = bvh_standard_joints(b)
+    assert bvh_standard_joints(b, mapping=DAZ_TO_STANDARD).tolist() == S.tolist()
+    g = {n: X[:, b.index(n)] for n in b.names}
+    idx = STANDARD_JOINTS.index
+    np.testing.assert_allclose(S[:, idx("pelvis")], (g["lThigh"] + g["rThigh"]) / 2, atol=1e-12)
+    np.testing.assert_allclose(S[:, idx("l_shoulder")], g["lShldr"], atol=1e-12)
+    np.testing.assert_allclose(S[:, idx("l_elbow")], g["lForeArm"], atol=1e-12)
+    np.testing.assert_allclose(S[:, idx("r_wrist")], g["rHand"], atol=1e-12)
+    np.testing.assert_allclose(S[:, idx("thorax")], g["neck"], atol=1e-12)
+    np.testing.assert_allclose(S[:, idx("neck")], g["head"], atol=1e-12)
+    eyes = (g["leftEye"] + g["rightEye"]) / 2
+    np.testing.assert_allclose(S[:, idx("head")], (g["head"] + eyes) / 2, atol=1e-12)
+    # lShldr is the gleno-humeral joint: the elbow hangs one upper arm (lForeArm's OFFSET) away
+    # from it, and the clavicle joint lCollar is nearer the spine
+    ua = np.linalg.norm(g["lForeArm"] - g["lShldr"], axis=-1)
+    np.testing.assert_allclose(ua, 0.01 * np.linalg.norm(b.offsets[b.index("lForeArm")]), rtol=1e-9)
+    th = S[:, idx("thorax")]
+    assert np.all(
+        np.linalg.norm(g["lCollar"] - th, axis=-1) < np.linalg.norm(g["lShldr"] - th, axis=-1)
+    )
+
+
+def test_mb_shoulder_is_the_clavicle(all_clips):
+    """In the MB naming LeftShoulder sits on the spine (the clavicle's root); LeftArm is the
+    gleno-humeral joint that the standard l_shoulder takes."""
+    for clip in ("cmu_13_26", "cmu_01_01"):
+        b = all_clips[clip]
+        X = bvh_global_positions(b)
+        S = bvh_standard_joints(b)
+        np.testing.assert_allclose(
+            X[:, b.index("LeftShoulder")], X[:, b.index("Spine1")], atol=1e-12
+        )
+        np.testing.assert_allclose(
+            S[:, STANDARD_JOINTS.index("l_shoulder")], X[:, b.index("LeftArm")], atol=1e-12
+        )
+        np.testing.assert_allclose(
+            S[:, STANDARD_JOINTS.index("thorax")], X[:, b.index("Neck1")], atol=1e-12
+        )

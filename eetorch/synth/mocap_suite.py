@@ -148,7 +148,7 @@ def active_window(bvh: BVH, duration: float, on_spot: bool, fps: float = 10.0) -
     v = np.linalg.norm(np.diff(rel, axis=0), axis=-1).mean(1)
     if not on_spot:
         v = v + 0.5 * np.linalg.norm(np.diff(S[:, 0, :2], axis=0), axis=-1)
-    n = int(round(duration * fps))
+    n = min(max(1, int(round(duration * fps))), v.shape[0])
     csum = np.concatenate([[0.0], np.cumsum(v)])
     score = csum[n:] - csum[:-n]
     return float(np.argmax(score) / fps)
@@ -260,9 +260,12 @@ def _transform(clip: MocapClip, yaw: float, offset: np.ndarray) -> MocapClip:
     return replace(clip, positions=X, rotations=Rz @ clip.rotations, standard=St)
 
 
-def _moving_clutter(T: int, fps: float, rng: np.random.Generator, centre, right, back):
-    """Objects moving behind the subject: a rolling ball, a swinging lamp and a bobbing
-    balloon, as a :class:`FigureSequence` with part ids ``CLUTTER_PART + k``."""
+def _moving_clutter(
+    T: int, fps: float, rng: np.random.Generator, centre, right, back, reach: float
+):
+    """Objects moving behind the subject (at most ``reach`` metres back along ``back``): a
+    rolling ball, a swinging lamp and a bobbing balloon, as a :class:`FigureSequence` with
+    part ids ``CLUTTER_PART + k``."""
     t = np.arange(T) / fps
     right, back = np.asarray(right, float), np.asarray(back, float)
     base = np.asarray(centre, float) * np.array([1.0, 1.0, 0.0])
@@ -272,13 +275,16 @@ def _moving_clutter(T: int, fps: float, rng: np.random.Generator, centre, right,
     ph = rng.uniform(0, 2 * np.pi)
     x = span * np.sin(2 * np.pi * t / rng.uniform(3.0, 5.0) + ph)
     r = rng.uniform(0.1, 0.16)
-    p = base + back * rng.uniform(1.5, 2.5) + x[:, None] * right + np.array([0, 0, r])
+    p = base + back * min(rng.uniform(1.5, 2.5), reach) + x[:, None] * right + np.array([0, 0, r])
     caps_a.append(p)
     caps_b.append(p)
     radii.append(r)
     # lamp swinging on a cord from the ceiling
     pivot = (
-        base + back * rng.uniform(1.0, 2.0) + right * rng.uniform(-1.2, 1.2) + np.array([0, 0, 2.6])
+        base
+        + back * min(rng.uniform(1.0, 2.0), reach)
+        + right * rng.uniform(-1.2, 1.2)
+        + np.array([0, 0, 2.6])
     )
     ang = 0.5 * np.sin(2 * np.pi * t / rng.uniform(1.5, 2.5))
     bob = pivot + 0.9 * (
@@ -291,7 +297,7 @@ def _moving_clutter(T: int, fps: float, rng: np.random.Generator, centre, right,
     caps_b.append(bob - np.array([0, 0, 0.12]))
     radii.append(0.09)
     # a balloon drifting up and down
-    q = base + back * rng.uniform(0.8, 1.6) + right * rng.uniform(-1.5, 1.5)
+    q = base + back * min(rng.uniform(0.8, 1.6), reach) + right * rng.uniform(-1.5, 1.5)
     z = 1.2 + 0.35 * np.sin(2 * np.pi * t / rng.uniform(2.0, 4.0) + ph)
     bal = q + z[:, None] * np.array([0, 0, 1.0])
     caps_a.append(bal)
@@ -420,18 +426,28 @@ def render_mocap_sequence(
     )  # fmt: skip
     camera = _camera(cam, W, H)
 
+    # the room's back wall stands behind the subject's whole path; the painted floor meets
+    # it where the foot of that wall projects, so that floor, subject and anything further
+    # back (second person, clutter) agree
+    right = np.cross(view, np.array([0.0, 0.0, 1.0]))  # camera's right, horizontal
+    centre = clip.standard[:, 0].mean(0)
+    behind = float(((centre - clip.standard[:, 0]) @ view).max())
+    wall = behind + float(np.random.default_rng(seeds["room"]).uniform(2.4, 3.4))
+    foot = centre - wall * view
+    foot[2] = 0.0
+    xc = np.asarray(cam["R"]) @ foot + np.asarray(cam["t"])
+    floor_row = float((np.asarray(cam["K"])[1] @ xc) / xc[2]) / H
+
     light_dir, ambient, diffuse = _light(v.light, facing)
     strength = v.light[2]
-    room = make_background(W, H, seeds["room"], clutter=v.background_clutter)
+    room = make_background(W, H, seeds["room"], clutter=v.background_clutter, floor_row=floor_row)
     room = np.clip(np.rint(room * (0.55 + 0.45 * strength)), 0, 255).astype(np.uint8)
-    wall = tuple(float(c) for c in np.median(room[: H // 2].reshape(-1, 3), axis=0))
-    materials = dict(wardrobe(seeds["wear"], v.clothing, reference=wall))
+    wall_rgb = tuple(float(c) for c in np.median(room[: H // 2].reshape(-1, 3), axis=0))
+    materials = dict(wardrobe(seeds["wear"], v.clothing, reference=wall_rgb))
 
     scene = figure
     extra: dict = {}
     orng = np.random.default_rng(seeds["other"])
-    right = np.cross(view, np.array([0.0, 0.0, 1.0]))  # camera's right, horizontal
-    centre = clip.standard[:, 0].mean(0)
     if v.clutter == "person":
         if v.second_clip is None:
             raise ValueError(f"{v.name}: clutter='person' needs second_clip")
@@ -441,16 +457,30 @@ def render_mocap_sequence(
         s2 = active_window(b2, d2, True)
         c2 = mocap_clip(b2, s2, d2, fps=fps, on_spot=True, shape=random_shape(orng))
         c2 = _pad(c2, T)
-        # further back, to one side, facing the camera roughly
-        K = np.asarray(cam["K"])
-        depth = float(np.asarray(cam["R"])[2] @ centre + cam["t"][2])
-        back = float(orng.uniform(1.8, 2.6))
-        side = float(orng.choice([-1.0, 1.0])) * 0.32 * W / K[0, 0] * (depth + back)
+        # further back, to one side, facing the camera roughly: of a few candidate places
+        # the one that keeps most of the person in the picture
+        K, Rc, tc = (np.asarray(cam[k], dtype=np.float64) for k in ("K", "R", "t"))
+        depth = float(Rc[2] @ centre + tc[2])
         f2 = c2.facing()
         yaw = np.arctan2(view[1], view[0]) - np.arctan2(f2[1], f2[0]) + orng.uniform(-0.6, 0.6)
-        target = centre - back * view + side * right
         p0 = c2.standard[0, 0]
-        c2 = _transform(c2, yaw, np.array([target[0] - p0[0], target[1] - p0[1], 0.0]))
+        best = None
+        for back in np.linspace(1.2, max(1.3, min(2.6, wall - 0.5)), 4):
+            for frac in (0.25, 0.32, 0.4):
+                for sg in (-1.0, 1.0):
+                    side = sg * frac * W / K[0, 0] * (depth + back)
+                    target = centre - back * view + side * right
+                    cand = _transform(
+                        c2, yaw, np.array([target[0] - p0[0], target[1] - p0[1], 0.0])
+                    )
+                    xc = cand.standard.reshape(-1, 3) @ Rc.T + tc
+                    uv = xc @ K.T
+                    uv = uv[:, :2] / uv[:, 2:3]
+                    inside = (uv[:, 0] > 0) & (uv[:, 0] < W) & (uv[:, 1] > 0) & (uv[:, 1] < H)
+                    score = float(inside.mean()) + 1e-3 * orng.uniform()
+                    if best is None or score > best[0]:
+                        best = (score, cand, float(back), float(side))
+        _, c2, back, side = best
         scene = merge_figures(scene, build_mocap_figure(c2, SECOND_PERSON_PART_OFFSET))
         if blur is not None:
             blur = merge_figures(
@@ -460,7 +490,7 @@ def render_mocap_sequence(
         extra = {"second_clip": v.second_clip, "second_window": [round(s2, 3), round(d2, 3)],
                  "second_back_m": round(back, 3), "second_side_m": round(side, 3)}  # fmt: skip
     elif v.clutter == "moving":
-        mc = _moving_clutter(T, fps, orng, centre, right, -view)
+        mc = _moving_clutter(T, fps, orng, centre, right, -view, wall - 0.3)
         scene = merge_figures(scene, mc)
         if blur is not None:
             blur = merge_figures(blur, _repeat(mc, blur_samples))
@@ -521,6 +551,7 @@ def render_mocap_sequence(
         "fps": fps,
         "image_size": [int(W), int(H)],
         "azimuth_deg": round(float(v.azimuth), 2),
+        "wall_distance_m": round(wall, 3),
         "camera_height_m": round(float(v.camera_height), 3),
         "camera_distance_m": round(float(v.camera_distance), 3),
         "plate": bool(v.plate),

@@ -251,7 +251,9 @@ def _smooth_noise(rng: np.random.Generator, width: int, height: int, cells: tupl
     return cv2.resize(g, (width, height), interpolation=cv2.INTER_CUBIC).astype(np.float64)
 
 
-def make_background(width: int, height: int, seed: int = 0, clutter: int = 0) -> np.ndarray:
+def make_background(
+    width: int, height: int, seed: int = 0, clutter: int = 0, floor_row: float | None = None
+) -> np.ndarray:
     """The empty static scene: a textured wall, a plank floor and furniture-like rectangles.
 
     The layout is in relative coordinates, so the same seed gives the same scene at any
@@ -264,6 +266,9 @@ def make_background(width: int, height: int, seed: int = 0, clutter: int = 0) ->
         seed: scene seed.
         clutter: number of extra objects (posters, plants, boxes, a rug, hanging clothes),
             many of them saturated, drawn over the room; ``0`` gives exactly the plain room.
+        floor_row: where the floor meets the wall, a fraction of the image height (e.g. the
+            projection of the wall's foot for a given camera); ``None``: drawn from the seed
+            (0.70-0.78). Everything else is the same as without it.
 
     Returns:
         ``(H, W, 3)`` uint8 RGB.
@@ -289,6 +294,8 @@ def make_background(width: int, height: int, seed: int = 0, clutter: int = 0) ->
 
     # Floor: planks of slightly varying wood colour with dark seams and grain.
     floor_y = int(round(rng.uniform(0.70, 0.78) * H))
+    if floor_row is not None:
+        floor_y = int(round(float(np.clip(floor_row, 0.05, 0.98)) * H))
     wood = np.asarray([(150, 118, 88), (128, 112, 96), (160, 140, 112)][rng.integers(3)], float)
     n_planks = 9
     plank = np.floor(xs * n_planks + 0.35 * (ys - ys[floor_y]) * n_planks).astype(int)
@@ -369,7 +376,8 @@ def _draw_clutter(img: np.ndarray, rng: np.random.Generator, n: int, fy: float) 
         kind = rng.integers(5)
         x0 = rng.uniform(0.0, 0.9)
         if kind == 0:  # poster with stripes or blocks
-            y0, w, h = rng.uniform(0.05, fy - 0.35), rng.uniform(0.06, 0.14), rng.uniform(0.1, 0.2)
+            y0 = rng.uniform(0.05, max(0.06, fy - 0.35))
+            w, h = rng.uniform(0.06, 0.14), rng.uniform(0.1, 0.2)
             cv2.rectangle(img, px(x0, y0), px(x0 + w, y0 + h), col(), -1)
             for k in range(int(rng.integers(2, 6))):
                 yy = y0 + h * (k + 0.5) / 6
@@ -395,7 +403,7 @@ def _draw_clutter(img: np.ndarray, rng: np.random.Generator, n: int, fy: float) 
                 cv2.rectangle(img, px(x0, base - h), px(x0 + w, base), (40.0, 35.0, 30.0), th)
                 base, x0, w = base - h, x0 + rng.uniform(-0.01, 0.01), w * rng.uniform(0.7, 1.0)
         elif kind == 3:  # rug with a checker pattern on the floor
-            y0 = rng.uniform(fy + 0.02, 0.92)
+            y0 = rng.uniform(min(fy + 0.02, 0.9), 0.92)
             w, h = rng.uniform(0.15, 0.3), rng.uniform(0.04, 0.08)
             c1, c2 = col(), col()
             cells = int(rng.integers(4, 9))
@@ -403,7 +411,7 @@ def _draw_clutter(img: np.ndarray, rng: np.random.Generator, n: int, fy: float) 
                 cv2.rectangle(img, px(x0 + w * k / cells, y0), px(x0 + w * (k + 1) / cells, y0 + h),
                               c1 if k % 2 else c2, -1)  # fmt: skip
         else:  # clothes hanging on a hook: a dark line and a coloured blob
-            y0 = rng.uniform(0.15, fy - 0.45)
+            y0 = rng.uniform(0.15, max(0.16, fy - 0.45))
             cv2.line(img, px(x0, y0), px(x0 + 0.02, y0), (60.0, 50.0, 45.0), 2 * th)
             pts = np.array([px(x0 - 0.02, y0 + 0.02), px(x0 + 0.04, y0 + 0.02),
                             px(x0 + 0.05, y0 + rng.uniform(0.15, 0.3)), px(x0 - 0.03, y0 + 0.25)])  # fmt: skip
