@@ -209,6 +209,37 @@ def test_dataset_sweep_covers_every_sequence_and_config(sweep, dataset):
     assert "JoblibLauncher" in multirun and "n_jobs: 2" in multirun
 
 
+def test_report_over_the_sweep(sweep, tmp_path):
+    """python -m eetorch.report: one row per (sequence, config), numbers from metrics.json."""
+    import csv
+
+    out = tmp_path / "report"
+    r = subprocess.run(
+        [sys.executable, "-m", "eetorch.report", str(sweep["dir"]), "--out", str(out)],
+        cwd=ROOT,
+        env=_env(tmp_path),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    rows = list(csv.DictReader((out / "report.csv").open()))
+    metrics = {}
+    for d in _run_dirs(sweep["dir"]):
+        m = json.loads((d / "metrics.json").read_text())
+        metrics[(m["sequence"], m["space"], m["particles"])] = m
+    assert sorted((r["sequence"], r["space"], int(r["particles"])) for r in rows) == sorted(metrics)
+    for row in rows:
+        m = metrics[(row["sequence"], row["space"], int(row["particles"]))]
+        assert int(row["runs"]) == 1 and row["split"] == m["tags"]["split"]
+        for key in ("mpjpe_mm", "mpjpe_2d_px", "jitter_mm_per_frame2", "seconds_per_frame"):
+            assert float(row[f"{key}_mean"]) == pytest.approx(m[key], rel=1e-9), key
+        assert float(row["lost_frames_mean"]) == m["lost_frames"]
+        assert row["mpjpe_mm_std"] == ""  # one seed: no spread
+    for f in ("report.md", "aggregate.csv", "index.html", "error_vs_particles.png"):
+        assert (out / f).stat().st_size > 0, f
+
+
 def test_submitit_local_runs_a_job(dataset, tmp_path):
     sweep_dir = tmp_path / "submitit"
     r = subprocess.run(

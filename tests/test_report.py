@@ -1,0 +1,230 @@
+"""eetorch.report over real runs: rows, statistics against the runs' metrics.json, groups,
+configuration labels, failed and older runs, plots and the HTML page.
+
+The runs are real (``run_tracking`` in this process) on two tiny rendered sequences:
+3 configurations (ee, ee with ``space.damping=1.0``, fp; 3 particles) x 2 sequences x 2
+seeds, 3 tracked frames each.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import re
+import shutil
+import statistics
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+import eetorch.run  # noqa: F401  (registers the config resolvers)
+from eetorch.pipeline import run_tracking
+from eetorch.report import (
+    load_runs,
+    mean_std,
+    pareto_front,
+    per_frame_curves,
+    write_report,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIGS = {"ee": ["space=ee"], "ee_d1": ["space=ee", "space.damping=1.0"], "fp": ["space=fp"]}
+SEEDS = (0, 1)
+
+
+def _cfg(seq: Path, *overrides: str) -> dict:
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose(
+            "run",
+            overrides=[
+                f"sequence.path={seq}",
+                "sequence.max_frames=3",
+                "particles=3",
+                "outputs.video=false",
+                "outputs.plots=false",
+                "outputs.progress=false",
+                *overrides,
+            ],
+        )
+    return OmegaConf.to_container(cfg, resolve=True)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory) -> Path:
+    """``<root>/runs/<config>_s<seed>_<sequence>/`` for every configuration, seed, sequence."""
+    from eetorch.synth.suite import render_sequence
+
+    tmp = tmp_path_factory.mktemp("report")
+    seqs = []
+    for i, (name, motion, split) in enumerate(
+        [("raise", "shoulder_abduction", "dev"), ("wave", "waving", "test")]
+    ):
+        p = render_sequence(
+            tmp / "data" / name, motion, frames=4, width=96, height=72, progress=False, seed=i
+        )
+        info = json.loads((p / "synth.json").read_text())
+        (p / "synth.json").write_text(json.dumps({**info, "split": split}))
+        seqs.append(p)
+    for cname, ov in CONFIGS.items():
+        for seed in SEEDS:
+            for seq in seqs:
+                run_tracking(
+                    _cfg(seq, *ov, f"seed={seed}"), tmp / "runs" / f"{cname}_s{seed}_{seq.name}"
+                )
+    return tmp / "runs"
+
+
+def _metrics(d: Path) -> list[dict]:
+    return [json.loads(f.read_text()) for f in sorted(d.glob("*/metrics.json"))]
+
+
+def _key(m: dict) -> tuple:
+    """(split, sequence, space, label): ee configs differ in space.damping, named by it."""
+    label = f"space.damping={m['config']['space']['damping']:g}" if m["space"] == "ee" else ""
+    return (m["tags"]["split"], Path(m["sequence_path"]).name, m["space"], label)
+
+
+def test_rows_and_numbers_equal_the_runs_metrics(runs, tmp_path):
+    out = tmp_path / "rep"
+    r = subprocess.run(
+        [sys.executable, "-m", "eetorch.report", str(runs), "--out", str(out)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert r.returncode == 0, r.stderr[-3000:]
+    rows = list(csv.DictReader((out / "report.csv").open()))
+    by_row: dict[tuple, list[dict]] = {}
+    for m in _metrics(runs):
+        by_row.setdefault(_key(m), []).append(m)
+    got = sorted((r["split"], r["sequence"], r["space"], r["config"]) for r in rows)
+    assert got == sorted(by_row)
+    assert len(rows) == len(CONFIGS) * 2
+    for row in rows:
+        ms = by_row[(row["split"], row["sequence"], row["space"], row["config"])]
+        assert int(row["runs"]) == len(SEEDS) and row["seeds"] == "0 1" and row["failed"] == "0"
+        assert row["particles"] == "3"
+        for key in (
+            "mpjpe_mm",
+            "mpjpe_2d_px",
+            "jitter_mm_per_frame2",
+            "lost_frames",
+            "seconds_per_frame",
+            "mean_ess",
+        ):
+            vals = [m[key] for m in ms]
+            assert float(row[f"{key}_mean"]) == pytest.approx(statistics.mean(vals), rel=1e-12)
+            assert float(row[f"{key}_std"]) == pytest.approx(statistics.stdev(vals), rel=1e-9)
+        if all(m.get("pa_mpjpe_mm") is not None for m in ms):
+            pa = statistics.mean(m["pa_mpjpe_mm"] for m in ms)
+            assert float(row["pa_mpjpe_mm_mean"]) == pytest.approx(pa, rel=1e-12)
+        else:
+            assert row["pa_mpjpe_mm_mean"] == ""
+
+    agg = list(csv.DictReader((out / "aggregate.csv").open()))
+    # per split and configuration, plus the pooled "all" split
+    assert sorted((a["split"], a["space"], a["config"]) for a in agg) == sorted(
+        {(s, k[2], k[3]) for k in by_row for s in (k[0], "all")}
+    )
+    for a in agg:
+        cell = [r for r in rows if r["space"] == a["space"] and r["config"] == a["config"]]
+        if a["split"] != "all":
+            cell = [r for r in cell if r["split"] == a["split"]]
+        means = [float(r["mpjpe_mm_mean"]) for r in cell]
+        assert int(a["sequences"]) == len(cell)
+        assert float(a["mpjpe_mm_mean"]) == pytest.approx(statistics.mean(means), rel=1e-12)
+        if len(means) > 1:
+            assert float(a["mpjpe_mm_std"]) == pytest.approx(statistics.stdev(means), rel=1e-9)
+        else:
+            assert a["mpjpe_mm_std"] == ""
+
+    md = (out / "report.md").read_text()
+    assert md.count("| dev | raise | ee | 3 | space.damping=1 | 2 |") == 1
+    page = (out / "index.html").read_text()
+    images = re.findall(r'<img src="([^"]+)"', page)
+    assert "error_vs_particles.png" in images and "error_vs_time.png" in images
+    assert "spf_vs_particles.png" in images
+    assert {"per_frame/raise.png", "per_frame/wave.png"} <= set(images)
+    for rel in images:  # relative links that resolve, real PNGs
+        assert not Path(rel).is_absolute()
+        assert (out / rel).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert "<table>" in page and "http" not in page  # self-contained
+
+
+def test_missing_metric_failed_run_groups_and_duplicates(runs, tmp_path):
+    """pa_mpjpe_mm fills its column where runs have it; a failed run is counted, not averaged;
+    --group-by takes tags and config keys; a run found twice counts once."""
+    from eetorch.metrics import pa_mpjpe_per_frame
+
+    work = tmp_path / "runs"
+    shutil.copytree(runs, work)
+    for d in work.iterdir():
+        m = json.loads((d / "metrics.json").read_text())
+        if m["space"] == "fp":  # like an older run: no PA-MPJPE
+            m.pop("pa_mpjpe_mm", None)
+        elif "pa_mpjpe_mm" not in m:  # what the pipeline will write: mean over frames 1..
+            with np.load(d / "poses.npz") as z:
+                est = z["joints3d"]
+            with np.load(Path(m["sequence_path"]) / "joints3d.npz") as z:
+                gt = z["joints3d"][: len(est)]
+            m["pa_mpjpe_mm"] = float(np.nanmean(pa_mpjpe_per_frame(est, gt)[1:]))
+        (d / "metrics.json").write_text(json.dumps(m))
+    failed = work / "fp_s2_wave"
+    shutil.copytree(work / "fp_s1_wave", failed)
+    m = json.loads((failed / "metrics.json").read_text())
+    (failed / "metrics.json").write_text(
+        json.dumps({**m, "seed": 2, "error": "all weights -inf at frame 2", "mpjpe_mm": 1e9})
+    )
+
+    res = write_report([work, work / "ee_s0_raise"], tmp_path / "rep", group_by="none")
+    assert res["group_by"] == [] and res["runs"] == len(CONFIGS) * 2 * len(SEEDS) + 1
+    rows = {(r["sequence"], r["space"], r["config"]): r for r in res["rows"]}
+    fp_wave = rows[("wave", "fp", "")]
+    assert fp_wave["runs"] == 2 and fp_wave["failed"] == 1 and fp_wave["seeds"] == [0, 1]
+    assert fp_wave["mpjpe_mm"]["mean"] < 1e6  # the failed run is not averaged in
+    assert fp_wave["pa_mpjpe_mm"] == {"mean": None, "std": None, "n": 0}
+    ee = rows[("raise", "ee", "space.damping=0.5")]
+    pa = [
+        json.loads((work / f"ee_s{s}_raise" / "metrics.json").read_text())["pa_mpjpe_mm"]
+        for s in SEEDS
+    ]
+    assert ee["pa_mpjpe_mm"]["mean"] == pytest.approx(statistics.mean(pa), rel=1e-12)
+    assert ee["runs"] == 2  # ee_s0_raise reached twice, counted once
+    assert [f["error"] for f in res["failed"]] == ["all weights -inf at frame 2"]
+    assert "Failed runs" in (tmp_path / "rep" / "report.md").read_text()
+    csv_rows = list(csv.DictReader((tmp_path / "rep" / "report.csv").open()))
+    assert "split" not in csv_rows[0]
+    assert {r["pa_mpjpe_mm_mean"] == "" for r in csv_rows if r["space"] == "fp"} == {True}
+
+    by_motion = load_runs([runs], group_by="motion,space.damping,no.such_key")
+    groups = {(r.sequence, r.metrics["space"], r.group) for r in by_motion}
+    assert ("raise", "ee", ("shoulder_abduction", "1.0", "")) in groups
+    assert ("wave", "fp", ("waving", "0.5", "")) in groups
+    assert len(groups) == 6
+
+
+def test_helpers():
+    assert mean_std([1.0, None, float("nan"), 3.0, "x"]) == (2.0, pytest.approx(2**0.5), 2)
+    assert mean_std([5]) == (5.0, None, 1)
+    assert mean_std([]) == (None, None, 0)
+    pts = [(1.0, 10.0), (2.0, 5.0), (3.0, 7.0), (0.5, 20.0), (4.0, 1.0), (2.0, 4.0)]
+    assert pareto_front(pts) == [3, 0, 5, 4]
+
+
+def test_per_frame_curves_average_seeds(runs):
+    rs = load_runs([runs])
+    curves = per_frame_curves(rs)
+    assert set(curves) == {"raise", "wave"}
+    for r in rs:
+        same = [
+            q.metrics["per_frame_mpjpe_mm"]
+            for q in rs
+            if q.sequence == r.sequence and q.config_id == r.config_id
+        ]
+        np.testing.assert_allclose(curves[r.sequence][r.config_id], np.mean(same, axis=0))
