@@ -1,0 +1,40 @@
+# Exercise analysis: python -m eetorch.exercise sequence.path=DIR exercise=shoulder_abduction [prescription=FILE]
+#                or: python -m eetorch.exercise run=DIR exercise=...   (analyse an existing run, no tracking)
+# Every tracking setting of conf/run.yaml applies (space, particles, sequence, ...); the run's
+# own outputs go into <output dir>/tracking/. See docs/exercise.md.
+defaults:
+  - run
+  - _self_
+
+exercise: shoulder_abduction   # a name of eetorch.exercise.catalogue.CATALOGUE
+prescription: null             # path to a prescription YAML (conf/exercise_prescriptions/ has examples)
+run: null                      # an existing tracking run directory: analyse its poses.npz/angles.npz
+patient: null                  # append the session to this patient's history (null: the prescription's patient, else none)
+history_dir: outputs/exercise/history
+date: null                     # session date for the history (ISO 8601; null = now)
+fps: null                      # frame rate when a run's sequence cannot be found (else the sequence's)
+truth: true                    # also analyse the sequence's ground truth, when it has one, and compare
+
+detection:                     # override the catalogue's detection settings (null = catalogue)
+  min_rom: null                # degrees a repetition must rise and fall (hysteresis)
+  smooth_s: null               # Savitzky-Golay window, seconds
+  min_interval_s: null         # shortest time between two peaks of one side
+  side: null                   # counted side of one-sided exercises (l | r)
+
+report:
+  stills: 4                    # overlay stills in report.html
+  all_angles: true             # small multiples of every clinical angle
+
+outputs:
+  video: false                 # the tracking run's overlay.mp4 (slow); the report has stills
+  plots: false
+  progress: true
+
+hydra:
+  run:
+    dir: outputs/exercise/${now:%Y-%m-%d_%H-%M-%S}_${exercise}
+  sweep:
+    dir: outputs/exercise/multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}_${exercise}
+  job:
+    chdir: false

@@ -1,0 +1,144 @@
+"""``python -m eetorch.exercise sequence.path=DIR exercise=NAME [prescription=FILE] [run=DIR]``.
+
+A thin Hydra wrapper (``conf/exercise.yaml``) around :func:`run_exercise`: track the
+sequence with :func:`eetorch.pipeline.run_tracking` (or read an existing run with
+``run=DIR``), analyse the exercise, compare with the prescription (and with the ground
+truth when the sequence has one), write report.html, angles.csv, repetitions.csv and
+summary.json, and append the session to the patient's history.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # must precede torch (see eetorch.run)
+
+import logging  # noqa: E402
+from collections.abc import Mapping  # noqa: E402
+from pathlib import Path  # noqa: E402
+from typing import Any  # noqa: E402
+
+import hydra  # noqa: E402
+from omegaconf import DictConfig, OmegaConf  # noqa: E402
+
+log = logging.getLogger("eetorch.exercise")
+
+OmegaConf.register_new_resolver(
+    "basename", lambda p: Path(str(p)).name if p else "default", replace=True
+)
+
+
+def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
+    """Analyse one exercise session and write its report (see the module docstring).
+
+    Args:
+        cfg: the resolved configuration (``conf/exercise.yaml``) as plain dicts.
+        outdir: the output directory.
+
+    Returns:
+        The summary (also in ``outdir/summary.json``).
+    """
+    from eetorch.data import load_sequence
+    from eetorch.exercise import history
+    from eetorch.exercise.analysis import analyse, load_run, load_truth, match_truth
+    from eetorch.exercise.catalogue import get_exercise
+    from eetorch.exercise.prescription import load_prescription
+    from eetorch.exercise.report import summary_dict, write_report
+    from eetorch.pipeline import resolve_sequence_path
+
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    det = dict(cfg.get("detection") or {})
+    ex = get_exercise(str(cfg["exercise"]), **det)
+    pres = load_prescription(cfg["prescription"]) if cfg.get("prescription") else None
+
+    if cfg.get("run"):
+        run_dir = Path(cfg["run"]).expanduser()
+        res = load_run(run_dir)
+        seq_path = res["sequence_path"]
+        source = f"Poses from the tracking run {run_dir}."
+    else:
+        from eetorch.pipeline import run_tracking
+
+        run_dir = outdir / "tracking"
+        log.info("tracking into %s", run_dir)
+        run_tracking(cfg, run_dir)
+        import yaml
+
+        seq_cfg = dict(cfg.get("sequence") or {})
+        if seq_cfg.get("path"):
+            seq_cfg["path"] = str(Path(seq_cfg["path"]).expanduser().resolve())
+        (run_dir / "config.yaml").write_text(  # lets run=DIR find the sequence again
+            yaml.safe_dump(dict(cfg, sequence=seq_cfg), sort_keys=False), encoding="utf-8"
+        )
+        res = load_run(run_dir)
+        seq_path = resolve_sequence_path((cfg.get("sequence") or {}).get("path"))
+        source = f"Poses tracked here ({cfg['space']['name']}, {cfg['particles']} particles)."
+    seq = None
+    if seq_path is not None and Path(seq_path).is_dir():
+        seq = load_sequence(seq_path)
+    T = res["joints"].shape[0]
+    fps = float(cfg["fps"]) if cfg.get("fps") else (seq.fps if seq is not None else None)
+    if fps is None:
+        raise ValueError(f"{run_dir}: the run's sequence is not available; give fps=...")
+    meta = {
+        "source": source,
+        "run_dir": str(run_dir),
+        "sequence": None if seq is None else str(seq.path),
+        "date": cfg.get("date"),
+        "patient": cfg.get("patient") or (pres.patient if pres else None),
+        "tracking_metrics": {
+            k: res["metrics"].get(k)
+            for k in ("mpjpe_mm", "frames_per_second", "particles", "space", "lost_frames")
+        },
+    }
+    session = analyse(res["joints"], fps, ex, pres, res["theta"], res["dof_names"], meta=meta)
+    truth = match = None
+    if cfg.get("truth", True) and seq is not None:
+        gt = load_truth(seq, T)
+        if gt is not None:
+            truth = analyse(
+                gt["joints"], fps, ex, session.prescription, gt["theta"], gt["dof_names"]
+            )
+            match = match_truth(session, truth)
+    rcfg = cfg.get("report") or {}
+    paths = write_report(
+        outdir,
+        session,
+        truth,
+        match,
+        frames=None if seq is None else seq.frames,
+        camera=None if seq is None else seq.camera,
+        stills=int(rcfg.get("stills", 4)),
+        all_angles=bool(rcfg.get("all_angles", True)),
+    )
+    summary = summary_dict(session, match)
+    for m in session.comparison.messages:
+        log.info("%s", m)
+    if match is not None:
+        log.info(
+            "against the truth: %d counted, %d true, ROM error mean %s deg",
+            match["count"],
+            match["true_count"],
+            "n/a" if match["rom_abs_error_mean"] is None else f"{match['rom_abs_error_mean']:.1f}",
+        )
+    patient = meta["patient"]
+    if patient:
+        entry = history.entry_from_summary(summary, patient, cfg.get("date"), paths["report"])
+        hf = history.append(cfg.get("history_dir") or history.DEFAULT_DIR, patient, entry)
+        log.info("appended to the history %s", hf)
+    log.info("report: %s", paths["report"])
+    return summary
+
+
+@hydra.main(config_path="../../conf", config_name="exercise", version_base="1.3")
+def main(cfg: DictConfig) -> int:
+    from hydra.core.hydra_config import HydraConfig
+
+    outdir = HydraConfig.get().runtime.output_dir
+    summary = run_exercise(OmegaConf.to_container(cfg, resolve=True), outdir)
+    return summary["count"]
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,249 @@
+"""One exercise session: poses in, clinical angles, repetitions and the prescription out.
+
+:func:`analyse` works on arrays (standard joints, optionally the model's joint angles);
+:func:`load_run` reads a tracking run's outputs (``poses.npz``, ``angles.npz``,
+``metrics.json``, ``.hydra/config.yaml``) and :func:`load_truth` a sequence's ground truth
+(``joints3d.npz`` and, for synthetic sequences, ``angles.npz``). :func:`match_truth`
+pairs tracked repetitions with true ones and gives the errors.
+
+Shapes: ``T`` frames, ``D`` joint angles.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence as SequenceABC
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from eetorch.exercise.angles import clinical_angles
+from eetorch.exercise.catalogue import Exercise, get_exercise
+from eetorch.exercise.prescription import (
+    Comparison,
+    Prescription,
+    compare,
+    default_prescription,
+)
+from eetorch.exercise.repetitions import ExerciseRepetitions, exercise_repetitions
+from eetorch.joints import STANDARD_JOINTS
+
+
+@dataclass
+class Session:
+    """An analysed session.
+
+    Attributes:
+        exercise: the catalogue entry (with any detection overrides).
+        fps: frame rate.
+        joints: the standard joints ``(T, 10, 3)`` it was computed from.
+        angles: the clinical angles ``{name: (T,)}``.
+        reps: the repetitions.
+        prescription: the prescription judged against (the catalogue default if none).
+        comparison: the judgement.
+        meta: where it came from (sequence, run directory, source).
+    """
+
+    exercise: Exercise
+    fps: float
+    joints: np.ndarray
+    angles: dict[str, np.ndarray]
+    reps: ExerciseRepetitions
+    prescription: Prescription
+    comparison: Comparison
+    meta: dict[str, Any] = field(default_factory=dict)
+
+
+def analyse(
+    joints: np.ndarray,
+    fps: float,
+    exercise: str | Exercise,
+    prescription: Prescription | None = None,
+    theta: np.ndarray | None = None,
+    dof_names: SequenceABC[str] | None = None,
+    meta: dict[str, Any] | None = None,
+) -> Session:
+    """Analyse one session.
+
+    Args:
+        joints: standard joints ``(T, 10, 3)``, world frame, ``+z`` up (NaN frames allowed).
+        fps: frame rate.
+        exercise: a catalogue name or entry.
+        prescription: what to compare against (default: the catalogue's typical target).
+        theta: the model's joint angles ``(T, D)`` (radians) or ``None``.
+        dof_names: their names.
+        meta: carried into :attr:`Session.meta`.
+    """
+    ex = get_exercise(exercise) if isinstance(exercise, str) else exercise
+    if prescription is None:
+        prescription = default_prescription(ex.name)
+    elif prescription.exercise != ex.name:
+        raise ValueError(
+            f"the prescription is for {prescription.exercise!r}, the session is {ex.name!r}"
+        )
+    angles = clinical_angles(joints, theta, dof_names)
+    reps = exercise_repetitions(angles, fps, ex)
+    return Session(
+        exercise=ex,
+        fps=float(fps),
+        joints=np.asarray(joints, dtype=np.float64),
+        angles=angles,
+        reps=reps,
+        prescription=prescription,
+        comparison=compare(reps, prescription),
+        meta=dict(meta or {}),
+    )
+
+
+def to_standard(joints3d: np.ndarray, names: SequenceABC[str]) -> np.ndarray:
+    """Reorder ``(T, J, 3)`` named joints into :data:`STANDARD_JOINTS` order (NaN if absent)."""
+    names = [str(n) for n in names]
+    out = np.full((joints3d.shape[0], len(STANDARD_JOINTS), 3), np.nan)
+    for k, n in enumerate(STANDARD_JOINTS):
+        if n in names:
+            out[:, k] = joints3d[:, names.index(n)]
+    return out
+
+
+def _npz(path: Path) -> dict[str, np.ndarray]:
+    with np.load(path, allow_pickle=False) as z:
+        return {k: z[k] for k in z.files}
+
+
+def load_run(run_dir: str | Path) -> dict[str, Any]:
+    """A tracking run's outputs.
+
+    Returns:
+        ``{"joints" (T, 10, 3), "theta" (T, D) or None, "dof_names", "metrics" (dict),
+        "sequence_path" (Path or None)}``. The sequence comes from the run's resolved
+        config: ``.hydra/config.yaml`` (a ``python -m eetorch.run`` run) or ``config.yaml``
+        (written by ``python -m eetorch.exercise`` beside the runs it tracks).
+    """
+    run_dir = Path(run_dir)
+    poses = run_dir / "poses.npz"
+    if not poses.is_file():
+        raise FileNotFoundError(f"{run_dir}: no poses.npz (is this a tracking run directory?)")
+    p = _npz(poses)
+    joints = to_standard(p["joints3d"], p["joint_names"])
+    theta = dof = None
+    if (run_dir / "angles.npz").is_file():
+        a = _npz(run_dir / "angles.npz")
+        theta, dof = a["theta"], [str(n) for n in a["dof_names"]]
+    metrics = {}
+    if (run_dir / "metrics.json").is_file():
+        metrics = json.loads((run_dir / "metrics.json").read_text(encoding="utf-8"))
+    seq_path = None
+    cfg_file = run_dir / ".hydra" / "config.yaml"
+    if not cfg_file.is_file():
+        cfg_file = run_dir / "config.yaml"
+    if cfg_file.is_file():
+        import yaml
+
+        cfg = yaml.safe_load(cfg_file.read_text(encoding="utf-8")) or {}
+        seq = cfg.get("sequence") or {}
+        if seq.get("path"):
+            seq_path = Path(seq["path"]).expanduser()
+        elif "sequence" in cfg:  # the embedded default sequence
+            from eetorch.synth.default import default_sequence
+
+            seq_path = default_sequence()
+    return {
+        "joints": joints,
+        "theta": theta,
+        "dof_names": dof,
+        "metrics": metrics,
+        "sequence_path": seq_path,
+    }
+
+
+def load_truth(seq, num_frames: int | None = None) -> dict[str, Any] | None:
+    """The sequence's ground truth (joints, and the model's angles when the sequence has them).
+
+    Args:
+        seq: a loaded :class:`eetorch.data.Sequence`.
+        num_frames: keep the first frames only.
+    """
+    if seq.gt_joints is None:
+        return None
+    T = num_frames or seq.num_frames
+    theta = dof = None
+    if (seq.path / "angles.npz").is_file():
+        a = seq.load_npz("angles.npz")
+        if "theta" in a and "dof_names" in a:
+            theta, dof = a["theta"][:T], [str(n) for n in a["dof_names"]]
+    return {"joints": seq.gt_joints[:T], "theta": theta, "dof_names": dof}
+
+
+def match_truth(est: Session, truth: Session) -> dict[str, Any]:
+    """Pair each true repetition (and side) with the tracked one nearest in time.
+
+    A true repetition is matched when a tracked one of the same side peaks within its
+    onset-to-return window; the errors are tracked minus true (degrees).
+
+    Returns:
+        ``{"count", "true_count", "count_error", "rows": [{repetition, side, true_rom,
+        est_repetition, rom, rom_error, true_peak, peak, peak_error, matched}],
+        "unmatched", "rom_abs_error_mean",
+        "rom_abs_error_max", "peak_abs_error_mean"}``.
+    """
+
+    def units(s: Session):
+        out = []
+        for r in s.reps.repetitions:
+            if r.sides:
+                for side, v in r.sides.items():
+                    out.append((r, side, v["rom"], v["peak_angle"]))
+            else:
+                out.append((r, r.side, r.rom, abs(r.peak_angle)))
+        return out
+
+    est_units = units(est)
+    rows = []
+    used: set[int] = set()
+    for r, side, rom, peak in units(truth):
+        best, best_d = None, None
+        for i, (er, es, _, _) in enumerate(est_units):
+            if i in used or es != side or not (r.start <= er.peak <= r.end):
+                continue
+            d = abs(er.peak - r.peak)
+            if best_d is None or d < best_d:
+                best, best_d = i, d
+        row = {"repetition": r.index, "side": side, "true_rom": rom, "true_peak": peak}
+        if best is None:
+            row.update(
+                est_repetition=None,
+                rom=None,
+                rom_error=None,
+                peak=None,
+                peak_error=None,
+                matched=False,
+            )
+        else:
+            used.add(best)
+            er, _, erom, epeak = est_units[best]
+            row.update(
+                est_repetition=er.index,
+                rom=erom,
+                rom_error=erom - rom,
+                peak=epeak,
+                peak_error=epeak - peak,
+                matched=True,
+            )
+        rows.append(row)
+    errs = [abs(r["rom_error"]) for r in rows if r["matched"]]
+    perr = [abs(r["peak_error"]) for r in rows if r["matched"]]
+    return {
+        "count": est.reps.count,
+        "true_count": truth.reps.count,
+        "count_error": est.reps.count - truth.reps.count,
+        "rows": rows,
+        "unmatched": sum(not r["matched"] for r in rows),
+        "rom_abs_error_mean": float(np.mean(errs)) if errs else None,
+        "rom_abs_error_max": float(np.max(errs)) if errs else None,
+        "peak_abs_error_mean": float(np.mean(perr)) if perr else None,
+    }
+
+
+__all__ = ["Session", "analyse", "load_run", "load_truth", "match_truth", "to_standard"]

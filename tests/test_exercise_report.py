@@ -1,0 +1,192 @@
+"""The exercise command and its report: tracked short sequence, run=DIR, tables, Chromium."""
+
+import base64
+import csv
+import json
+import re
+import shutil
+import subprocess
+import tempfile
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+import eetorch.exercise.__main__  # noqa: F401  (registers the config resolvers)
+from eetorch.exercise.__main__ import run_exercise
+from eetorch.exercise.analysis import analyse, match_truth
+from eetorch.exercise.angles import ANGLE_NAMES
+from eetorch.exercise.prescription import Prescription
+from eetorch.exercise.report import write_report
+
+CONF = str(Path(__file__).resolve().parents[1] / "conf")
+FPS = 25.0
+
+
+def exercise_cfg(*overrides):
+    with initialize_config_dir(config_dir=CONF, version_base="1.3"):
+        cfg = compose("exercise", overrides=list(overrides))
+    return OmegaConf.to_container(cfg, resolve=True)
+
+
+def assert_self_contained(page: str) -> int:
+    """Every image is an inline PNG and nothing is fetched; returns the number of images."""
+    assert "http://" not in page and "https://" not in page
+    refs = re.findall(r'(?:src|href)="([^"]*)"', page)
+    assert refs and all(r.startswith("data:") for r in refs), refs
+    imgs = re.findall(r'src="data:image/png;base64,([^"]+)"', page)
+    for b in imgs:
+        assert base64.b64decode(b)[:8] == b"\x89PNG\r\n\x1a\n"
+    return len(imgs)
+
+
+@pytest.fixture(scope="module")
+def tracked(short_sequence, tmp_path_factory):
+    out = tmp_path_factory.mktemp("exercise")
+    cfg = exercise_cfg(
+        f"sequence.path={short_sequence}",
+        "sequence.max_frames=10",
+        "particles=10",
+        "outputs.progress=false",
+        "exercise=shoulder_abduction",
+        "patient=anna",
+        f"history_dir={out / 'history'}",
+        "date=2026-01-02T10:00:00",
+        "report.stills=2",
+    )
+    summary = run_exercise(cfg, out / "session")
+    return cfg, out, summary
+
+
+def test_command_tracks_and_writes_every_output(tracked):
+    cfg, out, summary = tracked
+    s = out / "session"
+    for f in ("report.html", "angles.csv", "repetitions.csv", "summary.json"):
+        assert (s / f).is_file(), f
+    assert (s / "tracking" / "poses.npz").is_file()  # run_tracking's own outputs
+    with open(s / "angles.csv") as f:
+        rows = list(csv.reader(f))
+    assert rows[0] == ["frame", "time_s", "repetition", *ANGLE_NAMES]
+    assert len(rows) == 11 and rows[-1][0] == "9"
+    assert float(rows[1][rows[0].index("l_shoulder_abduction")]) == pytest.approx(8.0, abs=0.5)
+    disk = json.loads((s / "summary.json").read_text())
+    assert disk["count"] == summary["count"] and disk["num_frames"] == 10
+    assert disk["truth"]["true_count"] == 0  # 10 frames: the arms are still on the way up
+    page = (s / "report.html").read_text()
+    assert assert_self_contained(page) == 2 + 2  # curve, all angles, two stills
+    assert "Shoulder abduction: exercise report" in page and "Patient: anna" in page
+    hist = (out / "history" / "anna.jsonl").read_text().splitlines()
+    assert len(hist) == 1 and json.loads(hist[0])["date"] == "2026-01-02T10:00:00"
+
+
+def test_run_dir_analyses_without_tracking(tracked):
+    cfg, out, _ = tracked
+    cfg = dict(cfg, run=str(out / "session" / "tracking"), patient=None)
+    cfg["sequence"] = dict(cfg["sequence"], path="/nonexistent/not/used")
+    run_exercise(cfg, out / "again")
+    assert not (out / "again" / "tracking").exists()
+    a = (out / "session" / "angles.csv").read_text()
+    assert (out / "again" / "angles.csv").read_text() == a
+
+
+def full_session(name="shoulder_abduction", amplitude=150.0, prescription=None, seed=0):
+    """A whole exercise from ground-truth poses (FK of the motion, no rendering)."""
+    from eetorch.body import BodyModel
+    from eetorch.synth.motions import make_motion
+
+    body = BodyModel(dtype=torch.float64)
+    th = make_motion(name, body, fps=FPS, amplitude=amplitude, seed=seed)
+    pts = body.points(th)[:, body.standard_index].numpy()
+    return analyse(pts, FPS, name, prescription, th.numpy(), body.dof_names)
+
+
+@pytest.fixture(scope="module")
+def report_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("report")
+    p = Prescription("shoulder_abduction", target_angle=160, repetitions=3, tolerance=5, tempo=3)
+    est = full_session(amplitude=130.0, prescription=p)  # peak 130 + 15 of clavicle elevation
+    truth = full_session(amplitude=150.0, prescription=p)
+    write_report(out, est, truth, match_truth(est, truth), stills=0)
+    return out, est
+
+
+def test_report_tables_match_the_session(report_dir):
+    out, s = report_dir
+    with open(out / "repetitions.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 2 * s.reps.count == 4  # two repetitions, both arms
+    for row, v in zip(rows, s.comparison.verdicts):
+        assert float(row["peak_angle"]) == pytest.approx(v.peak_angle, abs=1e-3)
+        assert row["reached"] == str(v.reached)
+        # amplitude 130 instead of 150: about 20 degrees less range than the truth
+        assert float(row["rom_error"]) == pytest.approx(-20.0, abs=3.0)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["count"] == 2 and summary["truth"]["count_error"] == 0
+    page = (out / "report.html").read_text()
+    assert "Repetition 1 (left arm) reached 145 degrees of 160: 15 degrees short." in page
+    assert "You did 2 of 3 repetitions" in page
+    assert assert_self_contained(page) == 2
+
+
+# ----------------------------------------------------------------------------- Chromium
+
+
+def chromium(page: Path, png: Path) -> list[str]:
+    """Load ``page`` in headless Chromium, screenshot it; returns its console messages."""
+    exe = shutil.which("chromium") or shutil.which("chromium-browser")
+    assert exe, "chromium is not installed (.ci/run installs Debian's chromium)"
+    with tempfile.TemporaryDirectory() as profile:
+        r = subprocess.run(
+            [
+                exe,
+                "--headless",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--disable-background-networking",
+                "--disable-component-update",
+                "--disable-sync",
+                "--no-first-run",
+                f"--user-data-dir={profile}",
+                "--enable-logging=stderr",
+                "--v=0",
+                "--window-size=1200,1600",
+                f"--screenshot={png}",
+                page.resolve().as_uri(),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+    assert png.is_file(), r.stderr[-2000:]
+    return [
+        ln
+        for ln in r.stderr.splitlines()
+        if ":CONSOLE" in ln or "Failed to load resource" in ln or "ERR_FILE_NOT_FOUND" in ln
+    ]
+
+
+def blank(png: Path) -> bool:
+    """A screenshot is blank when (almost) every pixel has the page's background colour."""
+    img = cv2.imread(str(png))
+    bg = np.median(img.reshape(-1, 3), axis=0)
+    differs = np.abs(img.astype(float) - bg).max(axis=2) > 30
+    return differs.mean() < 0.02
+
+
+def test_chromium_loads_the_report_without_console_errors(report_dir, tmp_path):
+    out, _ = report_dir
+    msgs = chromium(out / "report.html", tmp_path / "shot.png")
+    assert msgs == []
+    assert not blank(tmp_path / "shot.png")
+    # the checks can fail: a page with a console error, and a blank page
+    bad = tmp_path / "bad.html"
+    bad.write_text(
+        '<!DOCTYPE html><html><body><script>console.error("boom")</script></body></html>'
+    )
+    msgs = chromium(bad, tmp_path / "bad.png")
+    assert any("boom" in m for m in msgs)
+    assert blank(tmp_path / "bad.png")
