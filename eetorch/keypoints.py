@@ -441,6 +441,17 @@ def keypoint_cache_key(seq: Any, num_frames: int, settings: Mapping[str, Any]) -
     return hashlib.sha1(blob.encode()).hexdigest()[:20]
 
 
+def _detect_defaults() -> dict[str, Any]:
+    """The keyword defaults of :func:`detect_keypoints`."""
+    import inspect
+
+    return {
+        k: p.default
+        for k, p in inspect.signature(detect_keypoints).parameters.items()
+        if p.kind is inspect.Parameter.KEYWORD_ONLY
+    }
+
+
 def sequence_keypoints(
     sequence: str | os.PathLike | Any,
     *,
@@ -453,8 +464,9 @@ def sequence_keypoints(
 
     The cache file is ``<cache_dir>/<key>.npz`` with the key of :func:`keypoint_cache_key`
     (resolved sequence path, ``num_frames``, ``[name, mtime_ns, size]`` of ``sequence.json``
-    and of every frame file or the video, and the settings): editing a frame, changing a
-    setting or the frame count detects anew. Files are written atomically, so concurrent
+    and of every frame file or the video, and the settings with :func:`detect_keypoints`'s
+    defaults filled in): editing a frame, changing a setting or the frame count detects
+    anew. Files are written atomically, so concurrent
     runs at worst detect twice.
 
     Args:
@@ -474,7 +486,9 @@ def sequence_keypoints(
     if not 1 <= T <= len(seq):
         raise ValueError(f"num_frames must be in 1..{len(seq)}, got {num_frames}")
     root = Path(cache_dir).expanduser() if cache_dir is not None else default_keypoint_cache_dir()
-    path = root / f"{keypoint_cache_key(seq, T, settings)}.npz"
+    # defaults filled in: naming a default setting or not is the same detection
+    key_settings = {**_detect_defaults(), **settings}
+    path = root / f"{keypoint_cache_key(seq, T, key_settings)}.npz"
     if path.is_file():
         try:
             return Keypoints.load(path)
@@ -745,7 +759,7 @@ def world_from_mediapipe(
     camera: Any,
     initial_joints: np.ndarray,
     *,
-    method: str = "pnp",
+    method: str = "translation",
     scale: str = "frame0",
     min_visibility: float = 0.5,
     fill: str | None = "hold",
@@ -757,11 +771,14 @@ def world_from_mediapipe(
     1. Per frame ``f``, a rigid ``(R_f, t_f)`` such that ``K (R_f X_mp + t_f)`` projects the
        world landmarks ``X_mp`` onto MediaPipe's own image landmarks, over the landmarks with
        ``visibility >= min_visibility`` (all of them if fewer than 6 pass), undistorted with
-       the camera's ``dist``. ``method="pnp"``: cv2.solvePnP (iterative, started from the
-       translation-only solution) refined with cv2.solvePnPRefineLM, minimising the
-       reprojection error in normalised coordinates. ``method="translation"``: ``R_f = I``
-       (MediaPipe's axes taken as camera-aligned) and ``t_f`` the linear least-squares
-       solution of the projection equations.
+       the camera's ``dist``. ``method="translation"`` (default): ``R_f = I`` (MediaPipe's
+       world axes taken as camera-aligned, which its model predicts them to be) and ``t_f``
+       the linear least-squares solution of the projection equations.
+       ``method="pnp"``: cv2.solvePnP (iterative, started from the translation-only
+       solution) refined with cv2.solvePnPRefineLM, minimising the reprojection error in
+       normalised coordinates. On the synthetic suite the translation-only placement had
+       the smaller 3-D error on all 13 sequences (210 vs 239 mm mean MPJPE): the free
+       rotation fits MediaPipe's 2-D noise at the expense of depth.
     2. The projection fixes ``(R_f, t_f)`` only up to the landmarks' scale (a person twice
        as large twice as far projects alike), so MediaPipe's metric size is trusted up to
        factor. ``scale="frame0"`` (default): one factor for all frames, ``d_0 / z_0``, with
@@ -782,7 +799,7 @@ def world_from_mediapipe(
         camera: the sequence's camera (:class:`~eetorch.camera.Camera` or dict with K, R, t).
         initial_joints: ``(10, 3)`` world positions of the standard joints in frame 0 (the
             sequence's initial pose).
-        method: ``"pnp"`` or ``"translation"``.
+        method: ``"translation"`` or ``"pnp"``.
         scale: ``"frame0"`` or ``"bones"``.
         min_visibility: landmarks below it are not used for the placement.
         fill: ``"hold"`` repeats the last placed frame where there is no detection (frames

@@ -25,7 +25,7 @@ in the cache) plus the placement time of this run. Use ``--fresh`` to detect ane
 timing, under ``taskset -c 0`` for one core).
 
     python experiments/mediapipe_baseline.py SEQ_DIR [SEQ_DIR ...] --out outputs/mediapipe
-    python experiments/mediapipe_baseline.py data/synth/* --out outputs/mediapipe --method translation
+    python experiments/mediapipe_baseline.py data/synth/* --out outputs/mediapipe --method pnp
 """
 
 from __future__ import annotations
@@ -69,7 +69,7 @@ def run_sequence(
     path: str | os.PathLike,
     out: Path,
     *,
-    method: str = "pnp",
+    method: str = "translation",
     scale: str = "frame0",
     model_complexity: int = 1,
     cache_dir: str | os.PathLike | None = None,
@@ -119,6 +119,7 @@ def run_sequence(
         "per_joint_keypoints_2d_px": None,
         "mediapipe_frame0_mpjpe_mm": None,
         "lr_swapped_frames": None,
+        "keypoints_2d_px_lr_best": None,
     }
     if gt is not None:
         pa = 1000.0 * pa_mpjpe_per_frame(est, gt)
@@ -139,8 +140,11 @@ def run_sequence(
         e_id = np.linalg.norm(kp.uv[:, arms] - uv_gt[:, arms], axis=-1).mean(-1)
         e_sw = np.linalg.norm(swapped[:, arms] - uv_gt[:, arms], axis=-1).mean(-1)
         extra["lr_swapped_frames"] = int(np.sum(kp.detected & (e_sw < e_id)))
+        best = np.where((e_sw < e_id)[:, None, None], swapped, kp.uv)
+        extra["keypoints_2d_px_lr_best"] = _mean_or_none(np.linalg.norm(best - uv_gt, axis=-1)[1:])
     metrics.update(to_jsonable(extra))
-    write_results(out / seq.name, est, STANDARD_JOINTS, metrics)
+    # one folder per sequence directory: names repeat across resolutions of one motion
+    write_results(out / Path(path).name, est, STANDARD_JOINTS, metrics)
     seq.close()
     return metrics
 
@@ -153,7 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n", 1)[0])
     p.add_argument("sequences", nargs="+", help="sequence directories (shared format)")
     p.add_argument("--out", required=True, type=Path, help="output folder")
-    p.add_argument("--method", default="pnp", choices=["pnp", "translation"])
+    p.add_argument("--method", default="translation", choices=["translation", "pnp"])
     p.add_argument(
         "--scale",
         default="frame0",
@@ -180,14 +184,16 @@ def main(argv: list[str] | None = None) -> int:
             model_complexity=args.model_complexity,
             cache_dir=cache_dir,
         )
-        rows.append(m)
+        rows.append((Path(s).name, m))
         log.info(
-            "%-28s mpjpe %6s mm  pa %6s mm  2d(proj) %5s px  2d(mp) %5s px  fps %5s  det %d/%d  swaps %s",
-            m["sequence"],
+            "%-32s mpjpe %6s mm  pa %6s mm  2d(proj) %5s px  2d(mp) %5s px  "
+            "2d(mp, lr best) %5s px  fps %5s  det %d/%d  swaps %s",
+            Path(s).name,
             _fmt(m["mpjpe_mm"]),
             _fmt(m["pa_mpjpe_mm"]),
             _fmt(m["mpjpe_2d_px"]),
             _fmt(m["keypoints_2d_px"]),
+            _fmt(m["keypoints_2d_px_lr_best"]),
             _fmt(m["fps"]),
             m["detected_frames"],
             m["num_frames"],
@@ -195,13 +201,22 @@ def main(argv: list[str] | None = None) -> int:
         )
     if tmp is not None:
         tmp.cleanup()
-    keys = ("mpjpe_mm", "pa_mpjpe_mm", "mpjpe_2d_px", "keypoints_2d_px", "fps", "lost_frames")
+    keys = (
+        "mpjpe_mm",
+        "pa_mpjpe_mm",
+        "mpjpe_2d_px",
+        "keypoints_2d_px",
+        "keypoints_2d_px_lr_best",
+        "lr_swapped_frames",
+        "fps",
+        "lost_frames",
+    )
     summary = {
         "method": args.method,
         "scale": args.scale,
         "model_complexity": args.model_complexity,
-        "sequences": {m["sequence"]: {k: m[k] for k in keys} for m in rows},
-        "mean": {k: _mean_or_none(np.array([m[k] for m in rows], dtype=float)) for k in keys},
+        "sequences": {name: {k: m[k] for k in keys} for name, m in rows},
+        "mean": {k: _mean_or_none(np.array([m[k] for _, m in rows], dtype=float)) for k in keys},
     }
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "summary.json").write_text(json.dumps(to_jsonable(summary), indent=2))

@@ -153,6 +153,8 @@ def test_cache_detects_once_per_setting(default_seq, tmp_path, monkeypatch):
     a = sequence_keypoints(seq_dir, num_frames=3, cache_dir=cache, detect=counting)
     b = sequence_keypoints(seq_dir, num_frames=3, cache_dir=cache, detect=counting)
     assert len(calls) == 1
+    sequence_keypoints(seq_dir, num_frames=3, cache_dir=cache, detect=counting, model_complexity=1)
+    assert len(calls) == 1  # the default named: the same detection
     np.testing.assert_array_equal(a.uv, b.uv)
     np.testing.assert_array_equal(a.landmarks_world, b.landmarks_world)
     assert a.settings == b.settings and a.image_size == b.image_size
@@ -378,12 +380,12 @@ def test_world_placement_low_visibility_and_missing_frames():
     X_mp[2] = np.nan  # no person in frame 2
     uv[2] = np.nan
     init, _ = landmarks_to_standard(X[0])
-    pl = world_from_mediapipe(X_mp, uv, vis, cam, init)
+    pl = world_from_mediapipe(X_mp, uv, vis, cam, init, method="pnp")
     np.testing.assert_array_equal(pl.placed, [True, True, False, True])
     np.testing.assert_allclose(pl.landmarks3d[[0, 1, 3]], X[[0, 1, 3]], atol=1e-6)
     np.testing.assert_array_equal(pl.landmarks3d[2], pl.landmarks3d[1])  # held
     assert np.isnan(pl.reprojection_px[2])
-    nan = world_from_mediapipe(X_mp, uv, vis, cam, init, fill=None)
+    nan = world_from_mediapipe(X_mp, uv, vis, cam, init, method="pnp", fill=None)
     assert np.isnan(nan.joints3d[2]).all() and np.isfinite(nan.joints3d[[0, 1, 3]]).all()
 
 
