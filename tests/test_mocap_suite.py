@@ -76,8 +76,8 @@ def test_figure_encloses_ground_truth(bvhs, clip):
     )
     # and the figure is on the floor, not through it
     lowest = np.minimum(fig.cap_a - fig.cap_radius[:, None], fig.cap_b - fig.cap_radius[:, None])
-    assert lowest[..., 2].min() > -0.03
-    assert np.percentile(lowest[..., 2].min(1), 5) == pytest.approx(0.0, abs=0.01)
+    assert lowest[..., 2].min() > -0.04  # the floor is the whole clip's (5th percentile)
+    assert np.percentile(lowest[..., 2].min(1), 5) == pytest.approx(0.0, abs=0.025)
 
 
 def test_ground_truth_is_the_mapped_skeleton(bvhs):
@@ -290,3 +290,33 @@ def test_write_suite_layout(tmp_path):
     assert not (tmp_path / "test/cmu_88_11_slow_on_spot/background.png").exists()  # plan: no plate
     for n in names:
         assert load_sequence(tmp_path / n).num_frames == 2
+
+
+def test_props_support_the_subject():
+    """A stool under the sitting pelvis (seat top at the underside of the thighs) and steps
+    whose tops are where the climbing feet stand."""
+    from eetorch.synth.mocap_suite import prop_primitives
+
+    shape = MocapShape()
+    b = parse_bvh(BVH_DIR / "cmu_14_31.bvh")
+    prims = prop_primitives(b, shape, "stool")
+    seat = next(p for p in prims if p[0] == "ell")
+    top = seat[1][2] + seat[3][2]
+    c = mocap_clip(b, 0.0, (b.num_frames - 1) / b.fps, fps=10.0, shape=shape)
+    pel = c.standard[:, J("pelvis")]
+    sit = pel[:, 2] < 0.6
+    assert sit.sum() > 50  # two long sits
+    under_thighs = np.median(pel[sit, 2]) - shape.thigh_radius * shape.girth
+    assert abs(top - under_thighs) < 0.02
+    assert np.linalg.norm(np.median(pel[sit, :2], axis=0) - seat[1][:2]) < 0.1
+    assert 0.25 < top < 0.5  # a step stool
+    b = parse_bvh(BVH_DIR / "cmu_14_21.bvh")
+    logs = [p for p in prop_primitives(b, shape, "steps") if p[0] == "cap"]
+    columns: dict[tuple, float] = {}
+    for p in logs:  # stacked logs: one column per step, its top the step's tread
+        key = tuple(np.round(p[1][:2], 3))
+        columns[key] = max(columns.get(key, 0.0), p[1][2] + p[3])
+    tops = sorted(columns.values())
+    assert len(tops) == 3  # three steps
+    assert tops[-1] == pytest.approx(0.6, abs=0.05)
+    assert all(0.15 < t1 - t0 < 0.25 for t0, t1 in zip([0.0, *tops[:-1]], tops))

@@ -54,6 +54,7 @@ __all__ = [
     "MocapClip",
     "MocapShape",
     "build_mocap_figure",
+    "floor_offset",
     "merge_figures",
     "mocap_clip",
     "random_shape",
@@ -283,6 +284,9 @@ class MocapClip:
         speed: playback speed (0.5: slowed down twice).
         on_spot: whether the horizontal pelvis translation was removed.
         shape: the body shape.
+        shift: ``(T, 3)`` translation added to the captured positions in each frame (the
+            on-spot correction and the floor offset): a static object of the capture room at
+            ``X`` is at ``X + shift[i]`` in frame ``i``.
     """
 
     bvh: BVH
@@ -296,6 +300,7 @@ class MocapClip:
     speed: float
     on_spot: bool
     shape: MocapShape
+    shift: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.positions.shape[0])
@@ -379,8 +384,8 @@ def mocap_clip(
         on_spot: subtract the pelvis's horizontal displacement from frame 0 (everything else
             as captured).
         shape: body shape (default :class:`MocapShape`).
-        floor: shift vertically so that the lowest sole over the window (5th percentile of
-            the per-frame minimum) is at ``z = 0``.
+        floor: shift vertically so that the floor of the capture is at ``z = 0``
+            (:func:`floor_offset`, from the whole clip).
         subframes: optional frame offsets (fractions of a frame, e.g. ``[-0.25, 0, 0.25]``):
             the clip is then sampled at ``T * S`` times ``i + offsets[k]`` (frame-major), with
             the on-spot and floor corrections of the plain frames (for motion blur).
@@ -411,7 +416,7 @@ def mocap_clip(
         shift[:, :2] = -(p[:, :2] - p[:1, :2])
     X = X + shift[:, None]
     if floor:
-        dz = -np.percentile(_soles(X, R, sk, conv, shape).min(axis=1), 5)
+        dz = floor_offset(sk, shape)
         shift[:, 2] += dz
         X[..., 2] += dz
     if subframes is not None:
@@ -437,7 +442,26 @@ def mocap_clip(
         speed=float(speed),
         on_spot=bool(on_spot),
         shape=shape,
+        shift=shift if subframes is None else np.repeat(shift, len(subframes), axis=0),
     )
+
+
+def floor_offset(bvh: BVH, shape: MocapShape, fps: float = 10.0) -> float:
+    """Vertical shift (metres) that puts the capture's floor at ``z = 0``: minus the 5th
+    percentile over the whole clip (sampled at ``fps``) of the lowest sole in each frame.
+
+    Args:
+        bvh: the already proportion-scaled skeleton (:func:`scale_skeleton`).
+        shape: its body shape (stature, ankle height, foot radius).
+    """
+    conv = _convention(bvh)
+    total = (bvh.num_frames - 1) / bvh.fps
+    m = sample_motion(bvh, 0.0, total, fps) if total > 0 else bvh.motion[:1]
+    R, X = bvh_forward_kinematics(
+        dataclasses.replace(bvh, motion=m), bvh_units(bvh) * shape.stature
+    )
+    soles = _soles(X @ BVH_TO_WORLD.T, BVH_TO_WORLD @ R, bvh, conv, shape)
+    return float(-np.percentile(soles.min(axis=1), 5))
 
 
 def _foot_points(ankle, R_ankle, toe_end, shape: MocapShape):

@@ -129,8 +129,9 @@ class MocapVariant:
 def active_window(bvh: BVH, duration: float, on_spot: bool, fps: float = 10.0) -> float:
     """Start (seconds) of the ``duration``-second window with the most motion.
 
-    Motion is the mean speed of head and wrists relative to the pelvis, plus (when not
-    ``on_spot``) the pelvis's own horizontal speed, on the clip sampled at ``fps``.
+    Motion is the mean speed of head, elbows and wrists relative to the pelvis, plus half
+    the pelvis's own horizontal speed (minus half of it when ``on_spot``: exercises in
+    place are preferred), on the clip sampled at ``fps``.
 
     Args:
         bvh: the clip.
@@ -146,8 +147,8 @@ def active_window(bvh: BVH, duration: float, on_spot: bool, fps: float = 10.0) -
     idx = [STANDARD_JOINTS.index(n) for n in ("head", "l_wrist", "r_wrist", "l_elbow", "r_elbow")]
     rel = S[:, idx] - S[:, :1]
     v = np.linalg.norm(np.diff(rel, axis=0), axis=-1).mean(1)
-    if not on_spot:
-        v = v + 0.5 * np.linalg.norm(np.diff(S[:, 0, :2], axis=0), axis=-1)
+    walk = np.linalg.norm(np.diff(S[:, 0, :2], axis=0), axis=-1)
+    v = v + (-0.5 if on_spot else 0.5) * walk  # on the spot: prefer motion in place
     n = min(max(1, int(round(duration * fps))), v.shape[0])
     csum = np.concatenate([[0.0], np.cumsum(v)])
     score = csum[n:] - csum[:-n]
@@ -321,6 +322,149 @@ def _moving_clutter(
     )
 
 
+PROPS: dict[str, str] = {
+    "cmu_14_27": "stool",
+    "cmu_14_31": "stool",
+    "cmu_14_32": "stool",
+    "cmu_14_21": "steps",
+}
+"""Clips whose subject needs furniture: a stool to sit on (with foot rests where the feet
+are lifted) or steps to climb. Where and how high is found from the motion itself."""
+
+PROP_PART = 300
+"""Part id of props (``300``: wood, ``301``: metal)."""
+
+
+def _contacts(full: MocapClip, fps: float) -> list[tuple[float, np.ndarray]]:
+    """Stationary feet above the floor: ``[(sole height, ankle xy)]`` over the frames."""
+    from eetorch.synth.mocap_figure import _soles
+
+    soles = _soles(full.positions, full.rotations, full.bvh, full.convention, full.shape)
+    out = []
+    for k, side in enumerate(("l", "r")):
+        ank = full.joint("ankle", side)[0]
+        speed = np.linalg.norm(np.gradient(ank, axis=0), axis=-1) * fps
+        z = soles[:, 2 * k : 2 * k + 2].min(1)
+        for i in np.flatnonzero((speed < 0.15) & (z > 0.08)):
+            out.append((float(z[i]), ank[i, :2].copy()))
+    return out
+
+
+def _levels(contacts, gap: float = 0.06, min_count: int = 3) -> list[tuple[float, np.ndarray]]:
+    """Cluster contact heights: ``[(median height, median xy)]`` from low to high."""
+    if not contacts:
+        return []
+    order = sorted(contacts, key=lambda c: c[0])
+    groups, cur = [], [order[0]]
+    for c in order[1:]:
+        if c[0] - cur[-1][0] > gap:
+            groups.append(cur)
+            cur = []
+        cur.append(c)
+    groups.append(cur)
+    return [
+        (float(np.median([c[0] for c in g])), np.median([c[1] for c in g], axis=0))
+        for g in groups
+        if len(g) >= min_count
+    ]
+
+
+def _facing_frames(clip: MocapClip) -> np.ndarray:
+    lh, rh = clip.joint("hip", "l")[0], clip.joint("hip", "r")[0]
+    f = np.cross(lh - rh, np.array([0.0, 0.0, 1.0]))
+    f[:, 2] = 0.0
+    return f / np.maximum(np.linalg.norm(f, axis=-1, keepdims=True), 1e-12)
+
+
+def prop_primitives(bvh: BVH, shape, kind: str, fps: float = 10.0) -> list[tuple]:
+    """Static furniture for a clip in the coordinates of :func:`mocap_clip` (floor at 0,
+    not on the spot): ``[(a (3,), b (3,), radius, part)]`` capsules and
+    ``[(centre, rotation, semi_axes, part)]`` ellipsoids as ``("cap" | "ell", ...)`` tuples.
+
+    ``"stool"``: a round seat under the sitting pelvis (its top at the underside of the
+    thighs), four legs and a foot-rest ring at every height where the feet rest lifted;
+    ``"steps"``: a stair of stacked logs, one column per height the feet stand on.
+    """
+    total = (bvh.num_frames - 1) / bvh.fps
+    full = mocap_clip(bvh, 0.0, total, fps=fps, shape=shape)
+    out: list[tuple] = []
+    wood, metal = PROP_PART, PROP_PART + 1
+    up = np.array([0.0, 0.0, 1.0])
+    if kind == "stool":
+        pel = full.standard[:, 0]
+        stand = float(np.percentile(pel[:, 2], 90))
+        speed = np.linalg.norm(np.gradient(pel[:, :2], axis=0), axis=-1) * fps
+        sit = (pel[:, 2] < stand - 0.1) & (speed < 0.1)
+        if sit.sum() < 5:
+            return out
+        f = _facing_frames(full)[sit].mean(0)
+        f /= max(np.linalg.norm(f), 1e-9)
+        centre = np.median(pel[sit], axis=0)
+        centre[:2] -= 0.06 * f[:2]
+        top = float(np.median(pel[sit, 2]) - shape.thigh_radius * shape.girth + 0.01)
+        rad = 0.17
+        out.append(("ell", np.array([centre[0], centre[1], top - 0.025]), np.eye(3),
+                    np.array([rad, rad, 0.025]), wood))  # fmt: skip
+        legs = []
+        for k in range(4):
+            a = np.pi / 4 + k * np.pi / 2
+            d = np.array([np.cos(a), np.sin(a), 0.0])
+            foot = centre * [1, 1, 0] + (rad + 0.03) * d + 0.02 * up
+            head = centre * [1, 1, 0] + 0.75 * rad * d + (top - 0.05) * up
+            legs.append((foot, head))
+            out.append(("cap", foot, head, 0.02, metal))
+        for z, _ in _levels([c for c in _contacts(full, fps)]):
+            if z > top - 0.1:
+                continue
+            w = (z - 0.02) / max(top - 0.07, 1e-3)
+            ring = [fo + w * (he - fo) - 0.015 * up for fo, he in legs]
+            for k in range(4):
+                out.append(("cap", ring[k], ring[(k + 1) % 4], 0.015, metal))
+    elif kind == "steps":
+        levels = _levels(_contacts(full, fps))
+        if not levels:
+            return out
+        xy = np.array([lv[1] for lv in levels])
+        d = xy[-1] - xy[0] if len(levels) > 1 else _facing_frames(full).mean(0)[:2]
+        d = d / max(np.linalg.norm(d), 1e-9)
+        lat = np.array([-d[1], d[0], 0.0])
+        for z, c in levels:
+            n = max(1, int(round(z / 0.2)))
+            r = z / (2 * n)
+            for i in range(n):
+                mid = np.array([c[0], c[1], (2 * i + 1) * r])
+                out.append(("cap", mid - 0.45 * lat, mid + 0.45 * lat, r, wood))
+    else:
+        raise ValueError(f"unknown prop kind {kind!r}")
+    return out
+
+
+def _prop_figure(prims: list[tuple], shift_xy: np.ndarray) -> FigureSequence:
+    """Props as a :class:`FigureSequence`, moved by the clip's on-spot shift ``(T, 2)``."""
+    T = shift_xy.shape[0]
+    sh = np.concatenate([shift_xy, np.zeros((T, 1))], axis=1)[:, None]  # (T, 1, 3)
+    caps = [p for p in prims if p[0] == "cap"]
+    ells = [p for p in prims if p[0] == "ell"]
+    ca = np.array([p[1] for p in caps]).reshape(-1, 3)
+    cb = np.array([p[2] for p in caps]).reshape(-1, 3)
+    ref = np.broadcast_to(np.array([1.0, 0.0, 0.0]), (T, len(caps), 3)).copy()
+    return FigureSequence(
+        cap_a=ca[None] + sh,
+        cap_b=cb[None] + sh,
+        cap_radius=np.array([p[3] for p in caps], dtype=np.float64),
+        cap_part=np.array([p[4] for p in caps], dtype=np.int64),
+        cap_ref=ref,
+        cap_names=tuple(f"prop_cap{k}" for k in range(len(caps))),
+        ell_center=np.array([p[1] for p in ells]).reshape(-1, 3)[None] + sh,
+        ell_rotation=np.broadcast_to(
+            np.array([p[2] for p in ells]).reshape(-1, 3, 3), (T, len(ells), 3, 3)
+        ).copy(),
+        ell_axes=np.array([p[3] for p in ells], dtype=np.float64).reshape(-1, 3),
+        ell_part=np.array([p[4] for p in ells], dtype=np.int64),
+        ell_names=tuple(f"prop_ell{k}" for k in range(len(ells))),
+    )
+
+
 def _clutter_materials(rng: np.random.Generator) -> dict[int, Material]:
     cols = [(220, 40, 40), (30, 110, 220), (240, 200, 30), (40, 170, 80), (230, 230, 225)]
     pick = rng.permutation(len(cols))
@@ -406,8 +550,7 @@ def render_mocap_sequence(
             bvh, start, duration, fps=fps, speed=v.speed, on_spot=v.on_spot, shape=shape,
             subframes=offsets,
         )  # fmt: skip
-        blur = build_mocap_figure(replace(sub, positions=sub.positions[: T * blur_samples],
-                                          rotations=sub.rotations[: T * blur_samples]))  # fmt: skip
+        blur = build_mocap_figure(_cut(sub, T * blur_samples))
 
     W, H = v.size
     facing = clip.facing()
@@ -447,6 +590,17 @@ def render_mocap_sequence(
 
     scene = figure
     extra: dict = {}
+    kind = PROPS.get(v.clip)
+    if kind is not None:
+        prims = prop_primitives(bvh, shape, kind)
+        if prims:
+            props = _prop_figure(prims, clip.shift[:, :2])
+            scene = merge_figures(scene, props)
+            if blur is not None:
+                blur = merge_figures(blur, _repeat(props, blur_samples))
+            materials[PROP_PART] = Material((150, 108, 70), "stripes", (128, 90, 58), 0.04)
+            materials[PROP_PART + 1] = Material((70, 72, 78))
+            extra["props"] = kind
     orng = np.random.default_rng(seeds["other"])
     if v.clutter == "person":
         if v.second_clip is None:
@@ -487,7 +641,7 @@ def render_mocap_sequence(
                 blur, _repeat(build_mocap_figure(c2, SECOND_PERSON_PART_OFFSET), blur_samples)
             )
         materials.update(wardrobe(seeds["other"], "striped", part_offset=SECOND_PERSON_PART_OFFSET))
-        extra = {"second_clip": v.second_clip, "second_window": [round(s2, 3), round(d2, 3)],
+        extra |= {"second_clip": v.second_clip, "second_window": [round(s2, 3), round(d2, 3)],
                  "second_back_m": round(back, 3), "second_side_m": round(side, 3)}  # fmt: skip
     elif v.clutter == "moving":
         mc = _moving_clutter(T, fps, orng, centre, right, -view, wall - 0.3)
@@ -572,24 +726,24 @@ def render_mocap_sequence(
     return info
 
 
-def _cut(clip: MocapClip, n: int) -> MocapClip:
-    return replace(
-        clip, positions=clip.positions[:n], rotations=clip.rotations[:n], standard=clip.standard[:n]
-    )
-
-
-def _pad(clip: MocapClip, n: int) -> MocapClip:
-    """Exactly ``n`` frames: cut, or hold the last frame."""
-    T = len(clip)
-    if T >= n:
-        return _cut(clip, n)
-    idx = np.minimum(np.arange(n), T - 1)
+def _take(clip: MocapClip, idx: np.ndarray) -> MocapClip:
+    shift = None if clip.shift is None else clip.shift[idx]
     return replace(
         clip,
         positions=clip.positions[idx],
         rotations=clip.rotations[idx],
         standard=clip.standard[idx],
+        shift=shift,
     )
+
+
+def _cut(clip: MocapClip, n: int) -> MocapClip:
+    return _take(clip, np.arange(min(n, len(clip))))
+
+
+def _pad(clip: MocapClip, n: int) -> MocapClip:
+    """Exactly ``n`` frames: cut, or hold the last frame."""
+    return _take(clip, np.minimum(np.arange(n), len(clip) - 1))
 
 
 def _repeat(fig: FigureSequence, s: int) -> FigureSequence:
