@@ -27,7 +27,7 @@ dataset:
   include: ["*"]         # globs on paths relative to root, e.g. ["*_320x240"]; their order
                          # is the sweep's order
   exclude: []            # globs to leave out
-  where: {}              # tag filter, e.g. {split: dev} (tags: suite.json, synth.json,
+  where: null            # tag filter, e.g. dataset.where={split:dev} (tags: suite.json, synth.json,
                          # sequence.json "tags"; eetorch.sweep.sequence_tags)
 
 outputs:

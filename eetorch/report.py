@@ -18,9 +18,9 @@ folders of runs) and writes into ``--out`` (default ``<first DIR>/report``):
 A *configuration* is everything in the run's resolved config (``metrics.json`` ``config``)
 except the seed, the sequence and the output switches; configurations of one space that
 differ in more than the particle count are told apart by the differing keys
-(e.g. ``space.damping=1.0``). Groups come from ``--group-by`` (default: ``split`` when a
-sequence has such a tag): a sequence tag (``eetorch.sweep.sequence_tags``), a metrics key,
-or a dotted config key. Runs that stopped with an error are counted, listed, and left out
+(e.g. ``space.damping=1.0``). Groups come from ``--group-by`` (default: whichever of
+``split``, ``tag``, ``variant`` some sequence has): a sequence tag
+(``eetorch.sweep.sequence_tags``), a metrics key, or a dotted config key. Runs that stopped with an error are counted, listed, and left out
 of the statistics.
 """
 
@@ -57,8 +57,9 @@ METRICS: tuple[tuple[str, str, str], ...] = (
 NOT_CONFIG = ("seed", "sequence", "outputs")
 """Config keys that do not make a configuration (a row's seeds and sequences vary them)."""
 
-AUTO_GROUPS = ("split",)
-"""Tags grouped by when ``--group-by auto`` finds them on some sequence."""
+AUTO_GROUPS = ("split", "tag", "variant")
+"""Tags grouped by when ``--group-by auto`` finds them on some sequence (the synthetic
+suites: ``split`` dev/test, the mocap suite's variant ``tag``)."""
 
 
 # ----------------------------------------------------------------------------- loading
@@ -710,7 +711,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--group-by",
         default="auto",
         help="comma-separated sequence tags, metrics or dotted config keys; "
-        "'auto' (default): split if present; 'none'",
+        "'auto' (default): split, tag, variant where present; 'none'",
     )
     ap.add_argument("--title", default="eetorch runs")
     ap.add_argument("--no-plots", action="store_true", help="tables only")

@@ -37,7 +37,7 @@ data-set root that only generates ``sequence.path``)."""
 SEQUENCE_FILE = "sequence.json"
 
 _TAG_SKIP = frozenset(
-    {"name", "seed", "render_seconds", "num_frames", "generator", "motion_params", "format"}
+    {"name", "path", "seed", "render_seconds", "num_frames", "generator", "motion_params", "format"}
 )
 
 
@@ -203,19 +203,25 @@ def _scalar_tags(d: Any) -> dict[str, Any]:
 def sequence_tags(seq_dir: str | os.PathLike) -> dict[str, Any]:
     """Descriptive tags of a sequence directory, for filtering and grouping runs.
 
-    Merged, later sources winning: the directory's entry in ``../suite.json`` (matched by
-    ``name``), ``synth.json``, and the ``tags`` of ``sequence.json``. From the first two,
+    Merged, later sources winning: the directory's entry in ``../../suite.json`` or
+    ``../suite.json`` (matched by its ``path`` relative to the suite, e.g. ``"dev/walk"``, or
+    else by ``name``), ``synth.json``, and the ``tags`` of ``sequence.json``. From the first two,
     scalar fields are tags (e.g. ``split``, ``variant``, ``motion``, ``noise_sigma``; not
     ``name``, ``seed``, ``num_frames``, ``render_seconds``); a ``tags`` object or list is
     merged in. ``image_size`` becomes ``"WxH"``.
     """
     d = Path(seq_dir)
     tags: dict[str, Any] = {}
-    suite = _read_json(d.parent / "suite.json")
-    entries = suite.get("sequences") if isinstance(suite, dict) else suite
-    if isinstance(entries, list):
+    for up in (d.parent.parent, d.parent):  # the nearer suite.json wins
+        suite = _read_json(up / "suite.json")
+        entries = suite.get("sequences") if isinstance(suite, dict) else suite
+        if not isinstance(entries, list):
+            continue
+        rel = d.relative_to(up).as_posix()
         for e in entries:
-            if isinstance(e, dict) and e.get("name") == d.name:
+            if not isinstance(e, dict):
+                continue
+            if e.get("path") == rel or ("path" not in e and e.get("name") == rel):
                 tags.update(_scalar_tags(e))
     tags.update(_scalar_tags(_read_json(d / "synth.json")))
     seq = _read_json(d / SEQUENCE_FILE)

@@ -328,6 +328,22 @@ def test_sequence_tags_merge_suite_synth_and_sequence_json(tmp_path):
     (d / "sequence.json").write_text(json.dumps({"tags": {"subject": "s1"}}))
     tags = sequence_tags(d)
     assert tags == {"variant": "blur", "split": "dev", "motion": "waving", "subject": "s1"}
+    # the mocap suite's layout: suite.json two levels up, entries matched by their path
+    m = _seq(tmp_path, "mocap/test/walk", split="test")
+    _seq(tmp_path, "mocap/dev/walk", split="dev")
+    (tmp_path / "mocap" / "suite.json").write_text(
+        json.dumps(
+            {
+                "sequences": [
+                    {"path": "dev/walk", "name": "walk", "tag": "slow_on_spot"},
+                    {"path": "test/walk", "name": "walk", "tag": "moving", "split": "x"},
+                ]
+            }
+        )
+    )
+    assert sequence_tags(m) == {"tag": "moving", "split": "test"}
+    got = find_sequences(tmp_path / "mocap", include="dev/*")
+    assert got == [(tmp_path / "mocap" / "dev" / "walk").resolve()]
 
 
 def test_sweep_values_parse_back_to_the_paths(tmp_path):

@@ -1,41 +1,42 @@
 """The paper's experiment: full-pose (100 and 5,000 particles) against end-effector (25).
 
-Renders the synthetic benchmark suite if it is missing, then tracks every selected
-sequence with every configuration of ``conf/experiment`` and every seed, one run per
-directory ``<runs>/<config>/<sequence>/seed<S>/`` (``poses.npz``, ``metrics.json``,
-``angles.npz``, ``run.log``, ``config.json``). A run whose ``metrics.json`` exists is skipped,
-so an interrupted experiment resumes where it stopped. Runs are queued configuration by
-configuration in the order given (cheap ones first), and ``fp5000`` goes through the
-sequences in :data:`PRIORITY` order, so a time-limited run covers the most useful cases.
+A thin wrapper around the generic batch path: it renders the synthetic benchmark suite if
+it is missing, runs one Hydra multirun per configuration of ``conf/experiment`` (``ee25``,
+``fp100``, ``ee25_damping1``, ``fp5000``) over the suite's 320x240 sequences with
+``dataset.root`` and the joblib launcher (``hydra/launcher=parallel``), then writes the
+generic report (``python -m eetorch.report``). Each command is printed before it runs and
+can be run by hand.
+
+Runs land in ``<runs>/<config>/<sequence>/seed<S>/`` (``hydra.sweep.dir=<runs>/<config>``,
+``hydra.sweep.subdir=${sequence.name}/seed${seed}``), the layout ``report.py`` reads for the
+paper-specific tables and Fig. 4. A run whose complete results exist for the same
+configuration (``metrics.json`` ``config_hash``) is skipped, so an interrupted experiment
+resumes where it stopped (runs of the runner before the hash existed are redone).
 
 Usage::
 
     python experiments/paper_comparison/run.py                     # everything, 2 processes
     python experiments/paper_comparison/run.py --configs ee25 fp100 --seeds ee25=5
     python experiments/paper_comparison/run.py --configs fp5000 --sequences arm_circles_320x240
-    python experiments/paper_comparison/run.py --dry-run           # list the queue
+    python experiments/paper_comparison/run.py --dry-run           # print the commands
 
-Then ``python experiments/paper_comparison/report.py`` writes the tables and the figure.
+Then ``python experiments/paper_comparison/report.py`` writes the paper's tables and figure.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import logging
+import shlex
+import subprocess
 import sys
-import time
-import traceback
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from multiprocessing import get_context
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
-CONF = REPO / "conf"
 OUT = REPO / "outputs" / "paper_comparison"
 
 CONFIGS: tuple[str, ...] = ("ee25", "fp100", "ee25_damping1", "fp5000")
-"""Configurations (``conf/experiment/<name>.yaml``) in their default queue order."""
+"""Configurations (``conf/experiment/<name>.yaml``) in their default order (cheap first)."""
 
 DEFAULT_SEEDS = {"ee25": 3, "fp100": 3, "fp5000": 1, "ee25_damping1": 1}
 """Seeds per configuration (seeds ``0..n-1``)."""
@@ -52,18 +53,16 @@ PRIORITY: tuple[str, ...] = (
     "trunk_rotation",
     "head_turn",
 )
-"""Sequence order (by name prefix) of the queue; the figure's sequences come first."""
+"""Sequence order (name prefixes, ``dataset.include`` order): the figure's sequences first."""
 
 DEFAULT_SUBSETS = {"ee25_damping1": ("shoulder_abduction", "arm_circles", "elbow_flexion")}
 """Configurations run on a few sequences only by default (name prefixes)."""
 
+SIZE = "_320x240"
+
 
 def ensure_suite(suite: Path, seed: int = 0) -> None:
-    """Render the benchmark suite into ``suite`` unless its ``suite.json`` exists.
-
-    Only the 320x240 exercises and the BVH sequence are rendered (the experiment does
-    not use the 640x480 versions).
-    """
+    """Render the benchmark suite (320x240 and the BVH clip) unless ``suite.json`` exists."""
     if (suite / "suite.json").exists():
         return
     import torch
@@ -75,83 +74,50 @@ def ensure_suite(suite: Path, seed: int = 0) -> None:
     write_suite(suite, seed, large_exercises=(), progress=False)
 
 
-def suite_sequences(suite: Path) -> list[str]:
-    """The 320x240 sequences of the suite (directory names), in :data:`PRIORITY` order."""
-    index = json.loads((suite / "suite.json").read_text())
-    entries = index["sequences"] if isinstance(index, dict) else index
-    names = [
-        e["name"]
-        for e in entries
-        if tuple(e["image_size"]) == (320, 240) and (suite / e["name"]).is_dir()
+def include_patterns(config: str, sequences: list[str] | None) -> list[str]:
+    """``dataset.include`` globs: the chosen sequences, or the priority order then the rest."""
+    if sequences:
+        return list(sequences)
+    prefixes = DEFAULT_SUBSETS.get(config, PRIORITY)
+    pats = [f"{p}*{SIZE}" for p in prefixes]
+    return pats if config in DEFAULT_SUBSETS else [*pats, f"*{SIZE}"]
+
+
+def sweep_command(
+    config: str,
+    suite: Path,
+    runs: Path,
+    seeds: int,
+    jobs: int,
+    sequences: list[str] | None = None,
+    max_frames: int | None = None,
+    video: bool = False,
+) -> list[str]:
+    """The ``python -m eetorch.run -m ...`` command of one configuration."""
+    quoted = ",".join(
+        "'" + p.replace("'", "\\'") + "'" for p in include_patterns(config, sequences)
+    )
+    cmd = [
+        sys.executable,
+        "-m",
+        "eetorch.run",
+        "-m",
+        f"+experiment={config}",
+        f"dataset.root={suite.resolve()}",
+        f"dataset.include=[{quoted}]",
+        f"seed={','.join(str(s) for s in range(seeds))}",
+        "hydra/launcher=parallel",
+        f"hydra.launcher.n_jobs={jobs}",
+        "threads=1",  # the timings of docs/results.md: one torch thread per run
+        f"hydra.sweep.dir={(runs / config).resolve()}",
+        "hydra.sweep.subdir=${sequence.name}/seed${seed}",
+        f"outputs.video={str(video).lower()}",
+        "outputs.plots=false",
+        "outputs.progress=false",
     ]
-
-    def rank(n: str) -> int:
-        return next((i for i, p in enumerate(PRIORITY) if n.startswith(p)), len(PRIORITY))
-
-    return sorted(names, key=lambda n: (rank(n), n))
-
-
-def run_dir(runs: Path, config: str, sequence: str, seed: int) -> Path:
-    """``<runs>/<config>/<sequence>/seed<S>``."""
-    return runs / config / sequence / f"seed{seed}"
-
-
-def compose_config(config: str, overrides: list[str]) -> dict:
-    """The resolved run configuration ``run.yaml`` + ``+experiment=<config>`` + overrides."""
-    from hydra import compose, initialize_config_dir
-    from omegaconf import OmegaConf
-
-    if not OmegaConf.has_resolver("basename"):  # as registered by eetorch.run
-        OmegaConf.register_new_resolver("basename", lambda p: Path(str(p)).name if p else "default")
-    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        cfg = compose("run", overrides=[f"+experiment={config}", *overrides])
-    return OmegaConf.to_container(cfg, resolve=True)
-
-
-def run_one(
-    config: str, seq_dir: str, seed: int, outdir: str, video: bool, max_frames: int | None = None
-) -> dict:
-    """One tracking run in a worker process; returns a short summary (never raises)."""
-    import torch
-
-    torch.set_num_threads(1)
-    out = Path(outdir)
-    out.mkdir(parents=True, exist_ok=True)
-    logger = logging.getLogger("eetorch")
-    handler = logging.FileHandler(out / "run.log", mode="w")
-    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
-    logger.addHandler(handler)
-    logger.setLevel(logging.INFO)
-    t0 = time.perf_counter()
-    try:
-        overrides = [
-            f"sequence.path={seq_dir}",
-            f"seed={seed}",
-            "threads=1",
-            f"outputs.video={str(video).lower()}",
-            "outputs.plots=false",
-            "outputs.progress=false",
-        ]
-        if max_frames:
-            overrides.append(f"sequence.max_frames={max_frames}")
-        cfg = compose_config(config, overrides)
-        (out / "config.json").write_text(json.dumps({"experiment": config, **cfg}, indent=2))
-        from eetorch.pipeline import run_tracking
-
-        m = run_tracking(cfg, out)
-        return {
-            "ok": not m.get("error"),
-            "mpjpe_mm": m.get("mpjpe_mm"),
-            "spf": m.get("seconds_per_frame"),
-            "error": m.get("error"),
-            "wall_s": time.perf_counter() - t0,
-        }
-    except Exception as err:  # reported by the parent, the queue goes on
-        (out / "failure.txt").write_text(traceback.format_exc())
-        return {"ok": False, "error": repr(err), "wall_s": time.perf_counter() - t0}
-    finally:
-        logger.removeHandler(handler)
-        handler.close()
+    if max_frames:
+        cmd.append(f"sequence.max_frames={max_frames}")
+    return cmd
 
 
 def parse_seeds(items: list[str]) -> dict[str, int]:
@@ -159,7 +125,7 @@ def parse_seeds(items: list[str]) -> dict[str, int]:
     seeds = dict(DEFAULT_SEEDS)
     for it in items:
         name, _, n = it.partition("=")
-        if name not in CONFIGS or not n.isdigit():
+        if name not in CONFIGS or not n.isdigit() or int(n) < 1:
             raise SystemExit(f"--seeds expects CONFIG=N with CONFIG in {CONFIGS}, got {it!r}")
         seeds[name] = int(n)
     return seeds
@@ -177,72 +143,47 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="sequence directory names (default: all 320x240)",
     )
-    ap.add_argument("--jobs", type=int, default=2, help="parallel processes (1 thread each)")
-    ap.add_argument(
-        "--video", nargs="*", default=[], metavar="SEQUENCE", help="write overlay.mp4 for these"
-    )
-    ap.add_argument(
-        "--max-frames", type=int, default=None, help="track only the first N frames (timing runs)"
-    )
-    ap.add_argument("--dry-run", action="store_true", help="print the queue and exit")
+    ap.add_argument("--jobs", type=int, default=2, help="parallel runs (1 torch thread each)")
+    ap.add_argument("--video", action="store_true", help="write overlay.mp4 for every run")
+    ap.add_argument("--max-frames", type=int, default=None, help="track only the first N frames")
+    ap.add_argument("--dry-run", action="store_true", help="print the commands and exit")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s", datefmt="%H:%M:%S")
-
-    ensure_suite(args.suite)
-    available = suite_sequences(args.suite)
-    if args.sequences:
-        missing = [s for s in args.sequences if s not in available]
-        if missing:
-            raise SystemExit(f"unknown sequences {missing}; the suite has {available}")
-        available = [s for s in available if s in args.sequences]
     seeds = parse_seeds(args.seeds)
-
-    queue = []
-    for config in args.configs:
-        subset = DEFAULT_SUBSETS.get(config) if args.sequences is None else None
-        seqs = [s for s in available if subset is None or s.startswith(subset)]
-        # seed 0 of every sequence before seed 1 of any: partial runs stay comparable
-        for seed in range(seeds[config]):
-            for seq in seqs:
-                out = run_dir(args.runs, config, seq, seed)
-                if not (out / "metrics.json").exists():
-                    queue.append((config, seq, seed, out))
-    logging.info("%d runs to do (%d processes)", len(queue), args.jobs)
-    if args.dry_run:
-        for config, seq, seed, _ in queue:
-            print(f"{config:14s} {seq:32s} seed{seed}")
-        return 0
+    if not args.dry_run:
+        ensure_suite(args.suite)
 
     failures = 0
-    t0 = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=args.jobs, mp_context=get_context("spawn")) as pool:
-        futures = {
-            pool.submit(
-                run_one,
-                c,
-                str((args.suite / s).resolve()),
-                seed,
-                str(o),
-                s in args.video,
-                args.max_frames,
-            ): (c, s, seed)
-            for c, s, seed, o in queue
-        }
-        for done, fut in enumerate(as_completed(futures), 1):
-            c, s, seed = futures[fut]
-            r = fut.result()
-            failures += not r["ok"]
-            mm = r.get("mpjpe_mm")
-            logging.info(
-                "[%d/%d %.0fs] %s %s seed%d: %s",
-                done,
-                len(queue),
-                time.perf_counter() - t0,
-                c,
-                s,
-                seed,
-                f"{mm:.1f} mm, {r['spf']:.3f} s/frame" if r["ok"] else f"FAILED {r['error']}",
-            )
+    for config in args.configs:
+        cmd = sweep_command(
+            config,
+            args.suite,
+            args.runs,
+            seeds[config],
+            args.jobs,
+            args.sequences,
+            args.max_frames,
+            args.video,
+        )
+        print(("" if args.dry_run else "+ ") + shlex.join(["python", *cmd[1:]]), flush=True)
+        if not args.dry_run:
+            failures += subprocess.run(cmd, cwd=REPO).returncode != 0
+    done = [str(args.runs / c) for c in args.configs if (args.runs / c).is_dir() or args.dry_run]
+    if not done:
+        return 1
+    report = [
+        sys.executable,
+        "-m",
+        "eetorch.report",
+        *done,
+        "--out",
+        str(args.runs.parent / "report"),
+    ]
+    report += ["--title", "Paper comparison"]
+    print(("" if args.dry_run else "+ ") + shlex.join(["python", *report[1:]]), flush=True)
+    if not args.dry_run:
+        failures += subprocess.run(report, cwd=REPO).returncode != 0
+        print("paper tables and Fig. 4: python experiments/paper_comparison/report.py")
     return 1 if failures else 0
 
 
