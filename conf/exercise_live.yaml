@@ -12,7 +12,8 @@ prescription: null
 max_frames: null         # stop after this many frames (null: the whole source)
 display: auto            # auto: a window when OpenCV has a GUI and a display exists
 record: auto             # auto: record live.mp4 when not displaying
-benchmark: false         # first track the same frames with plain tracking and report both fps
+benchmark: false         # first: plain tracking and the live loop alternately on the same frames, both fps
+rounds: 3                # benchmark rounds (each: plain, then live)
 
 detection:
   min_rom: null

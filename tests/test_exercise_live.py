@@ -98,7 +98,9 @@ def test_live_command_records_headless(short_sequence, tmp_path):
     rep = run_live(cfg, tmp_path)
     assert (tmp_path / "live.mp4").stat().st_size > 1000
     disk = json.loads((tmp_path / "live.json").read_text())
-    assert disk["frames"] == 5 and disk["live_fps"] > 0 and disk["plain_tracking_fps"] > 0
+    assert disk["frames"] == 5 and disk["live_fps"] > 0
+    b = disk["benchmark"]
+    assert b["frames_per_round"] == 4 and b["plain_fps_median"] > 0 and b["live_fps_median"] > 0
     assert rep["count"] == 0 and rep["displayed"] is False
     import cv2
 

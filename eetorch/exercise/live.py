@@ -13,8 +13,9 @@ detections are computed per sequence).
 
 ``python -m eetorch.live source=0|video.mp4|null`` (:func:`run_live`, ``conf/exercise_live.yaml``)
 shows the overlay (current angle, target, count) in a window when OpenCV has a GUI and a
-display is available, otherwise records it to ``live.mp4``; ``benchmark=true`` first tracks
-the same frames with plain :func:`eetorch.tracker.track` and reports both frame rates.
+display is available, otherwise records it to ``live.mp4``; ``benchmark=true`` first runs
+plain :func:`eetorch.tracker.track` and the live loop alternately on the same frames
+(``rounds`` times) and reports both frame rates.
 
 Shapes: ``D`` joint angles, ``(H, W, 3)`` uint8 RGB frames.
 """
@@ -339,8 +340,7 @@ def run_live(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         "torch_threads": torch.get_num_threads(),
     }
     if cfg.get("benchmark"):
-        report["plain_tracking_fps"] = _plain_tracking_fps(cfg, seq, max_frames)
-        log.info("plain tracking: %.1f fps", report["plain_tracking_fps"])
+        report["benchmark"] = _benchmark(cfg, seq, ex, pres, max_frames, int(cfg.get("rounds", 3)))
 
     live = LiveSession(cfg, seq.camera, seq.initial_joints, ex, seq.fps, seq.background, pres)
     frames, n = _open_source(cfg.get("source"), seq)
@@ -384,7 +384,10 @@ def run_live(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         frames=frames_done,
         count=live.counter.count,
         live_fps=(1.0 / float(np.mean(proc))) if proc else None,
+        live_fps_median=(1.0 / float(np.median(proc))) if proc else None,
         live_tracking_only_fps=(1.0 / float(np.mean(track_s))) if track_s else None,
+        live_tracking_only_fps_median=(1.0 / float(np.median(track_s))) if track_s else None,
+        load_average=list(os.getloadavg()),
         encode_ms_per_frame=1e3 * float(np.mean(enc)) if enc else None,
         recorded=str(outdir / "live.mp4") if record else None,
         displayed=bool(show),
@@ -402,8 +405,50 @@ def run_live(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     return report
 
 
-def _plain_tracking_fps(cfg: Mapping[str, Any], seq, max_frames) -> float:
-    """Frames per second of :func:`eetorch.tracker.track` on the same frames (the baseline)."""
+def _benchmark(cfg, seq, ex, pres, max_frames, rounds: int) -> dict[str, Any]:
+    """Plain tracking and the live loop, alternately, ``rounds`` times on the same frames.
+
+    Alternating in one process cancels most of a shared machine's drifting load. Each pass
+    restarts from the first frame (its appearance training is not timed); the live pass
+    times tracking, pose, angles, counter and overlay drawing (no display, no encoding).
+    """
+    from itertools import islice
+
+    plain, live_t, live_track = [], [], []
+    T = seq.num_frames if not max_frames else min(seq.num_frames, int(max_frames))
+    for k in range(rounds):
+        plain += list(_plain_tracking_seconds(cfg, seq, T))
+        live = LiveSession(cfg, seq.camera, seq.initial_joints, ex, seq.fps, seq.background, pres)
+        for frame in islice(iter(seq.frames), T):
+            t0 = time.perf_counter()
+            out = live.push(frame)
+            draw_feedback(frame, out, seq.camera, ex, live.prescription.repetitions)
+            if out.t > 0:
+                live_t.append(time.perf_counter() - t0)
+                live_track.append(out.track_s)
+        log.info("benchmark round %d of %d done", k + 1, rounds)
+    res = {
+        "rounds": rounds,
+        "frames_per_round": T - 1,
+        "plain_fps_median": 1.0 / float(np.median(plain)),
+        "plain_fps_mean": 1.0 / float(np.mean(plain)),
+        "live_fps_median": 1.0 / float(np.median(live_t)),
+        "live_fps_mean": 1.0 / float(np.mean(live_t)),
+        "live_tracking_fps_median": 1.0 / float(np.median(live_track)),
+        "live_overhead_ms_median": 1e3 * (float(np.median(live_t)) - float(np.median(live_track))),
+    }
+    log.info(
+        "benchmark: plain tracking %.1f fps, live %.1f fps (medians over %d x %d frames)",
+        res["plain_fps_median"],
+        res["live_fps_median"],
+        rounds,
+        T - 1,
+    )
+    return res
+
+
+def _plain_tracking_seconds(cfg: Mapping[str, Any], seq, T: int) -> np.ndarray:
+    """Per-frame tracking seconds of :func:`eetorch.tracker.track` on the first ``T`` frames."""
     from itertools import islice
 
     from eetorch.body.fit import fit_subject
@@ -425,7 +470,6 @@ def _plain_tracking_fps(cfg: Mapping[str, Any], seq, max_frames) -> float:
         fk_backend=b.get("fk_backend", "fused"),
     )
     space = build_space(dict(cfg["space"]), body, IKConfig(**dict(cfg["ik"])))
-    T = seq.num_frames if not max_frames else min(seq.num_frames, int(max_frames))
     res = track(
         islice(iter(seq.frames), T),
         T,
@@ -439,7 +483,8 @@ def _plain_tracking_fps(cfg: Mapping[str, Any], seq, max_frames) -> float:
         FilterConfig(**dict(cfg["filter"])),
         seed=int(cfg.get("seed", 0)),
     )
-    return 1.0 / res.seconds_per_frame if res.seconds_per_frame > 0 else float("nan")
+    secs = res.frame_seconds[1:]
+    return secs[np.isfinite(secs)]
 
 
 __all__ = ["LiveFrame", "LiveSession", "draw_feedback", "run_live"]
