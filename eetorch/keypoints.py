@@ -564,7 +564,7 @@ def keypoint_energy(
 
     Args:
         uv_model: ``(*, J, 2)`` projected model joints in pixels, e.g. ``(P, J, 2)`` for P
-            particles (:func:`eetorch.camera.Camera.project` of each particle's joints).
+            particles (:meth:`eetorch.camera.Camera.project` of each particle's joints).
         uv_det: ``(J, 2)`` detected joints in pixels (or broadcastable to ``uv_model``, e.g.
             ``(P, J, 2)``); NaN where unknown. A numpy array is accepted
             (``Keypoints.uv[t]``).
