@@ -461,6 +461,34 @@ def test_default_threads_per_launcher(monkeypatch):
     assert default_threads({"_target_": submitit, "cpus_per_task": 3}, cores=8) == 6
 
 
+@pytest.mark.parametrize(
+    ("launcher", "target", "threads"),
+    [
+        ("parallel", "JoblibLauncher", 1),  # n_jobs=-1: a worker per core
+        ("slurm", "SlurmLauncher", 2),
+        ("slurm_local", "LocalLauncher", 1),
+    ],
+)
+def test_launcher_configs_compose(launcher, target, threads, monkeypatch):
+    """The shipped launcher configs compose onto their plugins (ray_cluster needs the Ray
+    plugin, which is not installed in CI); the thread budget follows from each."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    import eetorch.run  # noqa: F401  (resolvers)
+
+    monkeypatch.delenv("SLURM_CPUS_PER_TASK", raising=False)
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose("run", overrides=[f"hydra/launcher={launcher}"], return_hydra_config=True)
+    lc = OmegaConf.to_container(cfg.hydra.launcher, resolve=False)
+    assert lc["_target_"].endswith(target)
+    assert default_threads(lc, cores=8) == threads
+    if launcher == "slurm":
+        assert lc["submitit_folder"] == "${hydra.sweep.dir}/.submitit/%j"
+        assert lc["timeout_min"] > 0 and lc["mem_gb"] > 0
+
+
 def test_prepare_job_checks_the_dataset_keys(tmp_path):
     cfg = _cfg(dataset={"root": str(tmp_path)}, sequence={"path": str(tmp_path / "a")})
     assert prepare_job(cfg, {"n_jobs": 1}, multirun=True)["threads"] >= 1
