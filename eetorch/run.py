@@ -17,7 +17,12 @@ from pathlib import Path  # noqa: E402
 import hydra  # noqa: E402
 from omegaconf import DictConfig, OmegaConf  # noqa: E402
 
-from eetorch.sweep import completed_job, prepare_job, register_resolvers  # noqa: E402
+from eetorch.sweep import (  # noqa: E402
+    completed_job,
+    launcher_config,
+    prepare_job,
+    register_resolvers,
+)
 
 OmegaConf.register_new_resolver(
     "basename", lambda p: Path(str(p)).name if p else "default", replace=True
@@ -33,7 +38,7 @@ def main(cfg: DictConfig) -> float | None:
     hc = HydraConfig.get()
     job = prepare_job(
         OmegaConf.to_container(cfg, resolve=True),
-        OmegaConf.to_container(hc.launcher, resolve=True),
+        launcher_config(hc.launcher),
         multirun=hc.mode == RunMode.MULTIRUN,
     )
     done = completed_job(job, hc.runtime.output_dir)  # checked before torch loads: cheap

@@ -352,6 +352,23 @@ def available_cores() -> int:
         return os.cpu_count() or 1
 
 
+def _int(v: Any) -> int | None:
+    try:
+        return int(v)
+    except (TypeError, ValueError):  # None, or an interpolation left unresolved
+        return None
+
+
+def launcher_config(node: Any) -> dict[str, Any]:
+    """A Hydra launcher config node as a plain dict, interpolations resolved where they can be."""
+    from omegaconf import OmegaConf
+
+    try:
+        return dict(OmegaConf.to_container(node, resolve=True))
+    except Exception:  # an interpolation that only resolves on the launching side
+        return dict(OmegaConf.to_container(node, resolve=False))
+
+
 def default_threads(launcher: Mapping[str, Any] | None, cores: int | None = None) -> int | None:
     """Torch threads for one run, from the launcher that runs it.
 
@@ -374,14 +391,17 @@ def default_threads(launcher: Mapping[str, Any] | None, cores: int | None = None
     if env and env.isdigit():
         n = int(env)
     elif "n_jobs" in launcher:
-        jobs = int(launcher.get("n_jobs") or 1)
-        workers = cores + 1 + jobs if jobs < 0 else jobs
-        n = max(1, cores // max(1, workers))
+        jobs = _int(launcher.get("n_jobs"))
+        if not jobs:  # unknown: assume the machine is full
+            n = 1
+        else:
+            workers = cores + 1 + jobs if jobs < 0 else jobs
+            n = max(1, cores // max(1, workers))
     elif "submitit" in target or "cpus_per_task" in launcher:
-        n = int(launcher.get("cpus_per_task") or 1)
+        n = _int(launcher.get("cpus_per_task")) or 1
     elif "ray" in target.lower():
         remote = (launcher.get("ray") or {}).get("remote") or {}
-        n = int(remote.get("num_cpus") or 1)
+        n = _int(remote.get("num_cpus")) or 1
     if n is None:
         return None
     cap = os.environ.get("OMP_NUM_THREADS", "")
@@ -432,6 +452,7 @@ __all__ = [
     "default_threads",
     "find_sequences",
     "hashed_config",
+    "launcher_config",
     "prepare_job",
     "register_resolvers",
     "remove_temporaries",

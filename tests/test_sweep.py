@@ -447,6 +447,7 @@ def test_default_threads_per_launcher(monkeypatch):
     assert default_threads({"_target_": joblib, "n_jobs": 16}, cores=8) == 1
     assert default_threads({"_target_": joblib, "n_jobs": -1}, cores=8) == 1  # one per core
     assert default_threads({"_target_": joblib, "n_jobs": -5}, cores=8) == 2  # 4 workers
+    assert default_threads({"_target_": joblib, "n_jobs": "${oc.env:N}"}, cores=8) == 1
     submitit = "hydra_plugins.hydra_submitit_launcher.submitit_launcher.LocalLauncher"
     assert default_threads({"_target_": submitit, "cpus_per_task": 3}, cores=8) == 3
     assert default_threads({"_target_": submitit, "cpus_per_task": None}, cores=8) == 1
