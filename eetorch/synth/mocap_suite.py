@@ -63,6 +63,19 @@ CLUTTER_PART = 200
 """Part id of the moving clutter (``200 + k`` for object ``k``)."""
 
 
+PROPS: dict[str, str] = {
+    "cmu_14_27": "stool",
+    "cmu_14_31": "stool",
+    "cmu_14_32": "stool",
+    "cmu_14_21": "steps",
+}
+"""Clips whose subject needs furniture: a stool to sit on (with foot rests where the feet
+are lifted) or steps to climb. Where and how high is found from the motion itself."""
+
+PROP_PART = 300
+"""Part id of props (``300``: wood, ``301``: metal)."""
+
+
 @dataclass(frozen=True)
 class MocapVariant:
     """One sequence of the mocap suite.
@@ -126,8 +139,14 @@ class MocapVariant:
 # ----------------------------------------------------------------------------- windows
 
 
-def active_window(bvh: BVH, duration: float, on_spot: bool, fps: float = 10.0) -> float:
+def active_window(
+    bvh: BVH, duration: float, on_spot: bool, fps: float = 10.0, max_extent: float = 1.8
+) -> float:
     """Start (seconds) of the ``duration``-second window with the most motion.
+
+    Among windows whose pelvis path fits in a ``max_extent``-metre square (horizontally;
+    the camera frames the whole path, so a longer one shrinks the subject), or the one with
+    the smallest path when none does.
 
     Motion is the mean speed of head, elbows and wrists relative to the pelvis, plus half
     the pelvis's own horizontal speed (minus half of it when ``on_spot``: exercises in
@@ -152,7 +171,12 @@ def active_window(bvh: BVH, duration: float, on_spot: bool, fps: float = 10.0) -
     n = min(max(1, int(round(duration * fps))), v.shape[0])
     csum = np.concatenate([[0.0], np.cumsum(v)])
     score = csum[n:] - csum[:-n]
-    return float(np.argmax(score) / fps)
+    p = S[:, 0, :2]
+    extent = np.array([np.ptp(p[i : i + n + 1], axis=0).max() for i in range(score.shape[0])])
+    ok = extent <= max_extent
+    if not ok.any():
+        ok = extent <= extent.min() + 1e-9
+    return float(np.argmax(np.where(ok, score, -np.inf)) / fps)
 
 
 # ----------------------------------------------------------------------------- plan
@@ -183,7 +207,7 @@ _PLAN: dict[str, list[tuple[str, str, dict]]] = {
         ("cmu_14_07", "slow_on_spot", {"size": (640, 480), "azimuth": 30.0}),
         ("cmu_88_11", "natural_on_spot", {"clothing": "low_contrast", "azimuth": -40.0}),
         ("cmu_88_11", "slow_on_spot", {"plate": False, "jpeg_quality": 65}),
-        ("cmu_14_31", "natural_on_spot", {"clutter": "person", "second_clip": "cmu_14_32"}),
+        ("cmu_14_31", "natural_on_spot", {"clutter": "person", "second_clip": "cmu_88_11"}),
         ("cmu_14_32", "slow_on_spot", {"azimuth": -58.0, "camera_height": 1.95}),
         ("cmu_01_01", "natural_on_spot", {"clutter": "moving", "background_clutter": 8}),
         ("cmu_131_03", "moving", {"clothing": "plain", "camera_height": 0.85}),
@@ -244,6 +268,8 @@ def suite_plan(seed: int = 0) -> list[MocapVariant]:
             other = draw.get("second_clip")
             if other is not None and other not in {r[0] for r in rows}:
                 raise ValueError(f"{split}/{name}: second person {other} is not a {split} clip")
+            if other in PROPS:  # furniture is only built for the subject
+                raise ValueError(f"{split}/{name}: second person {other} needs a {PROPS[other]}")
             out.append(MocapVariant(name=name, split=split, clip=clip, tag=tag, seed=sd, **draw))
     return out
 
@@ -320,19 +346,6 @@ def _moving_clutter(
         ell_part=np.zeros((0,), dtype=np.int64),
         ell_names=(),
     )
-
-
-PROPS: dict[str, str] = {
-    "cmu_14_27": "stool",
-    "cmu_14_31": "stool",
-    "cmu_14_32": "stool",
-    "cmu_14_21": "steps",
-}
-"""Clips whose subject needs furniture: a stool to sit on (with foot rests where the feet
-are lifted) or steps to climb. Where and how high is found from the motion itself."""
-
-PROP_PART = 300
-"""Part id of props (``300``: wood, ``301``: metal)."""
 
 
 def _contacts(full: MocapClip, fps: float) -> list[tuple[float, np.ndarray]]:
