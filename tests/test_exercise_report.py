@@ -2,6 +2,7 @@
 
 import base64
 import csv
+import functools
 import json
 import re
 import shutil
@@ -93,12 +94,18 @@ def test_run_dir_analyses_without_tracking(tracked):
     assert (out / "again" / "angles.csv").read_text() == a
 
 
+@functools.cache
+def body_model():
+    from eetorch.body import BodyModel
+
+    return BodyModel(dtype=torch.float64)
+
+
 def full_session(name="shoulder_abduction", amplitude=150.0, prescription=None, seed=0):
     """A whole exercise from ground-truth poses (FK of the motion, no rendering)."""
-    from eetorch.body import BodyModel
     from eetorch.synth.motions import make_motion
 
-    body = BodyModel(dtype=torch.float64)
+    body = body_model()
     th = make_motion(name, body, fps=FPS, amplitude=amplitude, seed=seed)
     pts = body.points(th)[:, body.standard_index].numpy()
     return analyse(pts, FPS, name, prescription, th.numpy(), body.dof_names)

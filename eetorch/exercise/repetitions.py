@@ -22,6 +22,7 @@ Shapes: ``T`` frames.
 
 from __future__ import annotations
 
+import warnings
 from collections import deque
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
@@ -285,7 +286,9 @@ def exercise_repetitions(
         partial.sort()
     else:  # bilateral
         ln, rn = exercise.carriers()
-        both = np.nanmean(np.stack([fill_gaps(angles[ln]), fill_gaps(angles[rn])]), axis=0)
+        with warnings.catch_warnings():  # frames where neither side is observable stay NaN
+            warnings.simplefilter("ignore", RuntimeWarning)
+            both = np.nanmean(np.stack([fill_gaps(angles[ln]), fill_gaps(angles[rn])]), axis=0)
         reps, _, partial = find_repetitions(both, side="both", **kw)
         yl = smooth(angles[ln], fps, exercise.smooth_s)
         yr = smooth(angles[rn], fps, exercise.smooth_s)
