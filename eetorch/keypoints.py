@@ -829,9 +829,6 @@ def world_from_mediapipe(
     if init.shape != (len(STANDARD_JOINTS), 3):
         raise ValueError(f"initial_joints must have shape (10, 3), got {init.shape}")
     K, Rc, tc, dist = _cam_arrays(camera)
-    M = landmark_matrix()
-    pelvis_row = M[STANDARD_JOINTS.index("pelvis")]
-
     Rs = np.full((T, 3, 3), np.nan)
     ts = np.full((T, 3), np.nan)
     placed = np.zeros(T, dtype=bool)
@@ -848,7 +845,8 @@ def world_from_mediapipe(
         raise ValueError("no frame has a detection to place")
 
     f0 = int(np.argmax(placed))
-    z0 = (Rs[f0] @ (pelvis_row @ Xw[f0]) + ts[f0])[2]
+    pelvis_mp = landmarks_to_standard(Xw[f0])[0][STANDARD_JOINTS.index("pelvis")]  # mid-hips
+    z0 = (Rs[f0] @ pelvis_mp + ts[f0])[2]
     d0 = (Rc @ init[STANDARD_JOINTS.index("pelvis")] + tc)[2]
     if scale == "frame0":
         if not (z0 > 0 and d0 > 0):
