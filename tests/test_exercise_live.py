@@ -1,7 +1,6 @@
 """Streaming API: equals the batch tracker frame by frame, constant memory, headless command."""
 
 import json
-import tracemalloc
 from itertools import islice
 from pathlib import Path
 
@@ -68,22 +67,48 @@ def test_stream_equals_batch_tracking(short_sequence):
     assert img.shape == seq.frames[0].shape and (img != seq.frames[T - 1]).any()
 
 
+def reachable_bytes(obj, seen=None) -> int:
+    """Bytes of every tensor, array and container element reachable from ``obj``."""
+    import collections
+    import types
+
+    seen = set() if seen is None else seen
+    if id(obj) in seen or isinstance(obj, (type, types.ModuleType, types.FunctionType)):
+        return 0
+    seen.add(id(obj))
+    if isinstance(obj, torch.Tensor):
+        return obj.numel() * obj.element_size()
+    if isinstance(obj, np.ndarray):
+        return obj.nbytes
+    if isinstance(obj, (str, bytes, int, float, bool, type(None))):
+        return 8
+    if isinstance(obj, dict):
+        return sum(reachable_bytes(k, seen) + reachable_bytes(v, seen) for k, v in obj.items())
+    if isinstance(obj, (list, tuple, set, frozenset, collections.deque)):
+        return 8 + sum(reachable_bytes(v, seen) for v in obj)
+    d = getattr(obj, "__dict__", None)
+    return 8 + (reachable_bytes(d, seen) if d is not None else 0)
+
+
 def test_stream_memory_is_constant(short_sequence):
     cfg = live_cfg("particles=4")
     seq = load_sequence(short_sequence)
-    live = LiveSession(cfg, seq.camera, seq.initial_joints, "waving", seq.fps, seq.background)
     frames = [seq.frames[t] for t in range(4)]
-    for f in frames:
-        live.push(f)
-    tracemalloc.start()
-    for f in frames * 2:
-        live.push(f)
-    before, _ = tracemalloc.get_traced_memory()
-    for f in frames * 3:
-        live.push(f)
-    after, _ = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
-    assert after - before < 64 * 1024  # 12 more frames: no per-frame state kept
+
+    class Hoarding(LiveSession):  # the negative control: keeps every frame's result
+        def push(self, frame):
+            out = super().push(frame)
+            self.kept = [*getattr(self, "kept", []), out]
+            return out
+
+    for cls, grows in ((LiveSession, False), (Hoarding, True)):
+        live = cls(cfg, seq.camera, seq.initial_joints, "waving", seq.fps, seq.background)
+        for f in frames * 2:
+            live.push(f)
+        before = reachable_bytes(live)
+        for f in frames * 2:
+            live.push(f)
+        assert (reachable_bytes(live) > before) == grows, cls.__name__
 
 
 def test_live_command_records_headless(short_sequence, tmp_path):
