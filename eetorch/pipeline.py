@@ -36,7 +36,7 @@ from eetorch.sweep import (
     remove_temporaries,
     sequence_tags,
 )
-from eetorch.tracker import FilterConfig, TrackResult, track
+from eetorch.tracker import FilterConfig, KeypointTerm, TrackResult, track
 
 log = logging.getLogger("eetorch")
 
@@ -56,6 +56,35 @@ def build_space(space: Mapping[str, Any], body, ik: IKConfig):
     if space["name"] == "fp":
         return FullPoseSpace(body, **kw)
     raise ValueError(f"space.name must be 'ee' or 'fp', got {space['name']!r}")
+
+
+def build_keypoints(kcfg: Mapping[str, Any], seq, num_frames: int) -> KeypointTerm | None:
+    """The 2-D keypoint term of ``conf/keypoints`` (``source: none | mediapipe``), or ``None``."""
+    source = kcfg.get("source", "none")
+    if source in (None, "none"):
+        return None
+    if source != "mediapipe":
+        raise ValueError(f"keypoints.source must be 'none' or 'mediapipe', got {source!r}")
+    from eetorch.keypoints import sequence_keypoints
+
+    kp = sequence_keypoints(
+        seq, num_frames=num_frames, model_complexity=int(kcfg.get("model_complexity", 1))
+    )
+    log.info(
+        "keypoints: MediaPipe found a person in %d of %d frames", int(kp.detected.sum()), len(kp)
+    )
+    spf = float(kp.seconds_per_frame)
+    return KeypointTerm(
+        uv=kp.uv,
+        confidence=kp.confidence,
+        sigma=float(kcfg.get("sigma", 0.02)),
+        robust=str(kcfg.get("robust", "cauchy")),
+        weight=float(kcfg.get("weight", 1.0)),
+        seconds_per_frame=spf if math.isfinite(spf) else 0.0,
+        proposal=float(kcfg.get("proposal", 0.0)),
+        min_confidence=float(kcfg.get("min_confidence", 0.5)),
+        lr_symmetric=bool(kcfg.get("lr_symmetric", False)),
+    )
 
 
 def resolve_sequence_path(path: str | None) -> Path:
@@ -141,6 +170,7 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         int(seq_cfg.get("background_samples", 25)),
     )
     log.info("background: %s", bg_source)
+    keypoints = build_keypoints(dict(cfg.get("keypoints") or {}), seq, T)
 
     result: TrackResult = track(
         islice(iter(seq.frames), T),
@@ -155,6 +185,7 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         filt,
         seed=int(cfg.get("seed", 0)),
         progress=progress,
+        keypoints=keypoints,
     )
     if bar is not None:
         bar.close()
@@ -177,6 +208,12 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     )
     metrics["mean_ess"] = float(np.nanmean(result.ess[1:])) if T > 1 else None
     metrics["background"] = bg_source
+    metrics["keypoints"] = "none" if keypoints is None else "mediapipe"
+    if keypoints is not None:  # the detector is part of the tracking time
+        metrics["tracking_seconds_per_frame"] = result.seconds_per_frame
+        metrics["keypoint_seconds_per_frame"] = keypoints.seconds_per_frame
+        metrics["seconds_per_frame"] = result.seconds_per_frame + keypoints.seconds_per_frame
+        metrics["frames_per_second"] = 1.0 / metrics["seconds_per_frame"]
     metrics["error"] = result.error
     metrics["config_hash"] = chash
     metrics["eetorch_version"] = eetorch.__version__

@@ -82,6 +82,8 @@ class KeypointTerm:
         proposal: fraction of particles whose end-effectors are moved onto the detection rays
             (end-effector space only; see the module docstring).
         min_confidence: detections below this confidence do not guide the proposal.
+        lr_symmetric: score each particle against the detections or their left/right mirror,
+            whichever fits better (detectors confuse a person's front and back).
     """
 
     uv: np.ndarray
@@ -92,6 +94,7 @@ class KeypointTerm:
     seconds_per_frame: float = 0.0
     proposal: float = 0.0
     min_confidence: float = 0.5
+    lr_symmetric: bool = False
 
 
 def detection_rays(camera: Camera, uv: np.ndarray) -> np.ndarray:
@@ -174,6 +177,16 @@ class PoseModel:
             kw["adjust"] = lambda goals, part: self._onto_rays(goals, part, t, generator)
         return self.space.propagate(state, generator, **kw)
 
+    def diffuse(
+        self,
+        state: dict[str, Tensor],
+        t: int,
+        generator: torch.Generator,
+        scale: float,
+        part: int | None = None,
+    ):
+        return self.space.diffuse(state, generator, scale, part)
+
     def _onto_rays(self, goals: Tensor, part: int | None, t: int, generator) -> Tensor:
         """Move a fraction of the end-effector goals ``(P, 3, 3)`` onto the detection rays."""
         kp, cam = self.keypoints, self.camera
@@ -216,7 +229,14 @@ class PoseModel:
                 conf = conf * (self._joint_part == part).to(conf.dtype)
             uv = self.camera.project(pts[:, self._std])  # (P, 10, 2)
             kp = self.keypoints
-            e_kp = keypoint_energy(uv, self._kp_uv[t], conf, self._kp_sigma, robust=kp.robust)
+            e_kp = keypoint_energy(
+                uv,
+                self._kp_uv[t],
+                conf,
+                self._kp_sigma,
+                robust=kp.robust,
+                lr_symmetric=kp.lr_symmetric,
+            )
             ll = ll - 0.5 * kp.weight * e_kp
         return ll
 
@@ -232,6 +252,9 @@ class FilterConfig:
     ess_threshold: float = 1.0
     estimator: str = "mean"
     partitioned: bool = False
+    layers: int = 0
+    beta: float = 0.5
+    shrink: float = 0.5
 
 
 @dataclass
@@ -320,6 +343,9 @@ def track(
         generator=gen,
         t0=1,
         partitioned=filter_cfg.partitioned,
+        layers=filter_cfg.layers,
+        beta=filter_cfg.beta,
+        shrink=filter_cfg.shrink,
     )
     D = theta0.shape[1]
     theta = np.full((num_frames, D), np.nan)

@@ -116,6 +116,9 @@ def run_filter(model: Recording, feats, P, filt, seed):
         generator=torch.Generator().manual_seed(seed),
         t0=1,
         partitioned=bool(filt.get("partitioned", False)),
+        layers=int(filt.get("layers", 0)),
+        beta=float(filt.get("beta", 0.5)),
+        shrink=float(filt.get("shrink", 0.5)),
     )
     thetas, ess = [model.theta0[0]], [float(P)]
     for f in feats[1:]:
@@ -172,7 +175,10 @@ def budget_sequence(path: Path, cfg: dict, frames: int, seed: int, M: int, sigma
         th = [theta0[0]]
         gt_state = space.state_of(gt_theta)
         for t in range(1, T):
-            th.append(space.solve_ik(gt_state[t : t + 1], th[-1][None]).theta[0])
+            start = th[-1][None].clone()
+            if space._root is not None:  # the filtered root is part of the state: the truth's
+                start[:, space._root] = gt_theta[t, space._root]
+            th.append(space.solve_ik(gt_state[t : t + 1], start).theta[0])
         out["ik_only"] = summary(joints(torch.stack(th)), gt, R)
 
     # (a) the likelihood's optimum near the truth
@@ -240,7 +246,14 @@ def budget_sequence(path: Path, cfg: dict, frames: int, seed: int, M: int, sigma
         def around_truth(state, t):
             n = state["s"].shape[0]
             s = gs[t : t + 1] + space._sigma * torch.randn((n, 9), generator=gen, dtype=dt)
-            res = space.solve_ik(s, state["theta"])  # with root="state": each particle's root
+            th = state["theta"]
+            if space._root is not None:  # the filtered root around the truth's as well
+                th = th.clone()
+                r = gt_theta[t, space._root]
+                th[:, space._root] = r + space._root_sigma * torch.randn(
+                    (n, r.shape[0]), generator=gen, dtype=dt
+                )
+            res = space.solve_ik(s, th)
             return {**state, "s": space.state_of(res.theta), "theta": res.theta}
 
         m = Recording(space, body, camera, appearance, theta0)

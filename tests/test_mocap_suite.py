@@ -320,3 +320,18 @@ def test_props_support_the_subject():
     assert len(tops) == 3  # three steps
     assert tops[-1] == pytest.approx(0.6, abs=0.05)
     assert all(0.15 < t1 - t0 < 0.25 for t0, t1 in zip([0.0, *tops[:-1]], tops))
+
+
+def test_windows_skip_the_discontinuous_first_frame():
+    """cmu_14_04's frame 0 is 0.5 m away from frame 1: the chosen window starts after it."""
+    from eetorch.data.bvh import bvh_standard_joints, parse_bvh
+    from eetorch.synth.mocap_suite import active_window, find_bvh_dir
+
+    bvh = parse_bvh(find_bvh_dir() / "cmu_14_04.bvh")
+    j = bvh_standard_joints(bvh)
+    step = np.linalg.norm(np.diff(j, axis=0), axis=-1).max(-1)
+    assert step[0] > 10 * np.median(step)  # the jump is in the data
+    start = active_window(bvh, 5.0, on_spot=True)
+    assert start >= 0.5
+    k = int(round(start * bvh.fps))
+    assert step[k : k + int(5 * bvh.fps)].max() < 5 * np.median(step) + 0.05

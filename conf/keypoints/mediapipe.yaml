@@ -9,3 +9,4 @@ model_complexity: 1      # MediaPipe Pose model: 0 lite, 1 full, 2 heavy
 proposal: 0.0            # end-effector space: fraction of particles whose head/wrist goals are moved
                          # onto the rays through their detections (0 = the dynamics alone)
 min_confidence: 0.5      # detections below this confidence guide no particle
+lr_symmetric: false      # score against the detections or their left/right mirror, whichever fits

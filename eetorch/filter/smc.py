@@ -23,6 +23,16 @@ last stage's weights then go on to steps 3-4. With one partition this is the pla
 log-evidence increment is the sum of the stages' ``log mean`` weights. Resampling between stages
 concentrates the particles where the already-propagated partitions fit, so each partition is
 searched by all ``P`` particles instead of ``P^(1/K)`` per dimension.
+
+Annealing layers (Deutscher, Blake & Reid 2000, the annealed particle filter), ``layers = M > 0``:
+after each propagation (of the whole state or of one partition) the filter ``M`` times weights
+the particles by the tempered likelihood ``l^beta``, resamples, and diffuses them with
+``model.diffuse(state, t, generator, scale, part)`` at ``scale = shrink^m`` of the dynamics'
+noise (``m = 1 .. M``); then the untempered weights follow as usual. It is a stochastic search
+within the frame: more of the particles end near the likelihood's peak, at ``M + 1``
+likelihood evaluations per frame. The weights are not corrected for it, so the particles are
+no longer an exact sample of the filtering distribution (they are not in the paper's
+end-effector space either, whose IK projection has no tractable density).
 """
 
 from __future__ import annotations
@@ -124,6 +134,9 @@ class ParticleFilter:
             device.
         t0: frame index of the first observation.
         partitioned: partitioned sampling over ``model.partitions`` (see the module docstring).
+        layers: annealing layers per propagation (0: none; see the module docstring).
+        beta: likelihood exponent of the annealing layers.
+        shrink: diffusion scale factor per annealing layer.
 
     Example:
         >>> pf = ParticleFilter(model, 500, generator=torch.Generator().manual_seed(0))
@@ -142,6 +155,9 @@ class ParticleFilter:
         generator: torch.Generator,
         t0: int = 0,
         partitioned: bool = False,
+        layers: int = 0,
+        beta: float = 0.5,
+        shrink: float = 0.5,
     ) -> None:
         missing = [m for m in _MODEL_METHODS if not callable(getattr(model, m, None))]
         if missing:
@@ -173,6 +189,13 @@ class ParticleFilter:
         if partitioned and self.num_stages < 1:
             raise TypeError(f"partitioned sampling needs model.partitions; {type(model).__name__}")
         self.partitioned = bool(partitioned)
+        if int(layers) != layers or layers < 0 or not 0 < beta <= 1 or not shrink > 0:
+            raise ValueError(
+                f"need layers >= 0, 0 < beta <= 1, shrink > 0; got {layers, beta, shrink}"
+            )
+        if layers and not callable(getattr(model, "diffuse", None)):
+            raise TypeError(f"annealing layers need model.diffuse; {type(model).__name__} has none")
+        self.layers, self.beta, self.shrink = int(layers), float(beta), float(shrink)
         self.reset()
 
     def reset(self) -> None:
@@ -251,10 +274,17 @@ class ParticleFilter:
             state = self._checked(
                 self.model.propagate(state, t, self.generator, **part), "propagate"
             )
-            loglik = self.model.log_likelihood(state, observation, t, **part)
-            if not isinstance(loglik, Tensor) or loglik.shape != (P,):
-                shape = tuple(loglik.shape) if isinstance(loglik, Tensor) else type(loglik).__name__
-                raise ValueError(f"model.log_likelihood() must return shape ({P},), got {shape}")
+            for m in range(1, self.layers + 1):  # annealing: tempered weights, resample, diffuse
+                ll = self._loglik(state, observation, t, part)
+                lw = self.beta * ll if uniform else lw_prev + self.beta * ll
+                anc = self.resampler(LogWeights(lw).normalized, P, self.generator)
+                state = {n: v.index_select(0, anc.to(v.device)) for n, v in state.items()}
+                uniform = True
+                scale = self.shrink**m
+                state = self._checked(
+                    self.model.diffuse(state, t, self.generator, scale, **part), "diffuse"
+                )
+            loglik = self._loglik(state, observation, t, part)
             lw = loglik if uniform else lw_prev + loglik
             try:
                 weights = LogWeights(lw)
@@ -295,6 +325,14 @@ class ParticleFilter:
             ancestors=ancestors,
             max_log_likelihood=max_ll,
         )
+
+    def _loglik(self, state: State, observation: Any, t: int, part: dict) -> Tensor:
+        P = self.num_particles
+        loglik = self.model.log_likelihood(state, observation, t, **part)
+        if not isinstance(loglik, Tensor) or loglik.shape != (P,):
+            shape = tuple(loglik.shape) if isinstance(loglik, Tensor) else type(loglik).__name__
+            raise ValueError(f"model.log_likelihood() must return shape ({P},), got {shape}")
+        return loglik
 
     def iterate(self, observations: Iterable[Any]) -> Iterator[StepResult]:
         """Yield one :class:`StepResult` per observation, stepping lazily."""

@@ -248,6 +248,34 @@ class EndEffectorSpace:
         out.update({"s": new, "s_prev": s_prev, "theta": res.theta})
         return out
 
+    def diffuse(
+        self,
+        state: dict[str, Tensor],
+        generator: torch.Generator,
+        scale: float,
+        part: int | None = None,
+    ) -> dict[str, Tensor]:
+        """Perturb the state by ``scale`` times the dynamics' noise, then IK (annealing layers).
+
+        The previous states (``s_prev``, ``root_prev``) stay, so the next prediction's velocity
+        includes the correction.
+        """
+        s, theta = state["s"], state["theta"]
+        noise = torch.randn(s.shape, generator=generator, dtype=s.dtype, device=s.device)
+        step = noise * (self._sigma * scale)
+        mask = self._mask(part)
+        new = s + (step if mask is None else step * mask)
+        if self._root is not None and (part is None or self.partitions[part] == "torso"):
+            r = theta[:, self._root]
+            z = torch.randn(r.shape, generator=generator, dtype=r.dtype, device=r.device)
+            theta = theta.clone()
+            theta[:, self._root] = r + z * (self._root_sigma * scale)
+        res = self.solve_ik(new, theta)
+        self.last_ik = res
+        if self.project_state:
+            new = self.state_of(res.theta)
+        return {**state, "s": new, "theta": res.theta}
+
     def estimate(self, state: dict[str, Tensor], weights: Tensor) -> Tensor:
         """The estimated pose ``(1, D)`` (see the module docstring)."""
         mean_theta = (weights[:, None] * state["theta"]).sum(0, keepdim=True)

@@ -91,6 +91,24 @@ class FullPoseSpace:
         m = self._mask(part)
         return {"theta": torch.where(m, new, th), "theta_prev": torch.where(m, th, prev)}
 
+    def diffuse(
+        self,
+        state: dict[str, Tensor],
+        generator: torch.Generator,
+        scale: float,
+        part: int | None = None,
+    ) -> dict[str, Tensor]:
+        """Perturb the angles by ``scale`` times the dynamics' noise (annealing layers)."""
+        th = state["theta"]
+        z = torch.randn(th.shape, generator=generator, dtype=th.dtype, device=th.device)
+        step = z * (self.sigma * scale)
+        if part is not None:
+            step = step * self._mask(part)
+        new = th + step
+        lo, hi = self.body.lower, self.body.upper
+        new = reflect(new, lo, hi) if self.limits == "reflect" else self.body.clamp(new)
+        return {**state, "theta": new}
+
     def estimate(self, state: dict[str, Tensor], weights: Tensor) -> Tensor:
         """Weighted mean of the particles' joint angles ``(1, D)``."""
         return (weights[:, None] * state["theta"]).sum(0, keepdim=True)

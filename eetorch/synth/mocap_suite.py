@@ -140,7 +140,12 @@ class MocapVariant:
 
 
 def active_window(
-    bvh: BVH, duration: float, on_spot: bool, fps: float = 10.0, max_extent: float = 1.8
+    bvh: BVH,
+    duration: float,
+    on_spot: bool,
+    fps: float = 10.0,
+    max_extent: float = 1.8,
+    lead_in: float = 0.5,
 ) -> float:
     """Start (seconds) of the ``duration``-second window with the most motion.
 
@@ -157,10 +162,13 @@ def active_window(
         duration: window length, source seconds (clipped to the clip's length).
         on_spot: ignore the translation of the pelvis.
         fps: sampling rate of the search.
+        lead_in: windows start at least this many seconds into the clip: the first frame of
+            some clips is not continuous with the next (cmu_14_04, cmu_14_31: the joints jump
+            0.5 m between frames 0 and 1), and that jump would count as the most motion.
     """
     total = (bvh.num_frames - 1) / bvh.fps
-    if duration >= total:
-        return 0.0
+    if duration >= total - lead_in:
+        return min(lead_in, max(0.0, total - duration))
     c = mocap_clip(bvh, 0.0, total, fps=fps, floor=False)
     S = c.standard
     idx = [STANDARD_JOINTS.index(n) for n in ("head", "l_wrist", "r_wrist", "l_elbow", "r_elbow")]
@@ -173,9 +181,10 @@ def active_window(
     score = csum[n:] - csum[:-n]
     p = S[:, 0, :2]
     extent = np.array([np.ptp(p[i : i + n + 1], axis=0).max() for i in range(score.shape[0])])
-    ok = extent <= max_extent
+    early = np.arange(score.shape[0]) < lead_in * fps
+    ok = (extent <= max_extent) & ~early
     if not ok.any():
-        ok = extent <= extent.min() + 1e-9
+        ok = (extent <= extent[~early].min() + 1e-9) & ~early
     return float(np.argmax(np.where(ok, score, -np.inf)) / fps)
 
 
