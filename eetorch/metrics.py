@@ -18,7 +18,10 @@ from eetorch.camera import Camera
 from eetorch.data.sequence import STANDARD_JOINTS
 
 __all__ = [
+    "ARM_JOINTS",
+    "depth_plane_error",
     "jitter",
+    "pelvis_aligned_per_frame",
     "mpjpe_2d_per_frame",
     "mpjpe_per_frame",
     "pa_mpjpe_per_frame",
@@ -172,6 +175,57 @@ def _depth(camera: Camera | Mapping[str, Any], X: np.ndarray) -> np.ndarray:
     return np.nan_to_num(X, nan=0.0) @ R[2] + t[2]
 
 
+ARM_JOINTS: tuple[str, ...] = (
+    "l_shoulder",
+    "r_shoulder",
+    "l_elbow",
+    "r_elbow",
+    "l_wrist",
+    "r_wrist",
+)
+"""The joints of the pelvis-aligned arm error."""
+
+
+def pelvis_aligned_per_frame(
+    est: np.ndarray,
+    gt: np.ndarray,
+    joints: Sequence[str] = ARM_JOINTS,
+    joint_names: Sequence[str] = STANDARD_JOINTS,
+) -> np.ndarray:
+    """Mean error of ``joints`` after moving each frame's estimate so its pelvis is the truth's.
+
+    Args:
+        est, gt: ``(T, J, 3)``, ``joint_names`` order (``gt`` NaN where unknown).
+
+    Returns:
+        ``(T,)`` metres; NaN where the pelvis or every selected joint is unknown.
+    """
+    est, gt = _check_pair(est, gt)
+    p = list(joint_names).index("pelvis")
+    sel = [list(joint_names).index(n) for n in joints]
+    shifted = est[:, sel] - est[:, p : p + 1] + gt[:, p : p + 1]
+    return mpjpe_per_frame(shifted, gt[:, sel])
+
+
+def depth_plane_error(
+    camera: Camera | Mapping[str, Any], est: np.ndarray, gt: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per-joint error split along the camera's optical axis and across it.
+
+    Args:
+        camera: the sequence camera (its rotation ``R`` defines the axes).
+        est, gt: ``(T, J, 3)`` world metres.
+
+    Returns:
+        ``(depth, plane)``, each ``(T, J)`` metres: ``|d_z|`` and ``|(d_x, d_y)|`` of the error
+        vector ``d = R (est - gt)`` in camera axes (NaN where ``gt`` is unknown).
+    """
+    est, gt = _check_pair(est, gt)
+    R = _camera_arrays(camera)[1]
+    d = (est - gt) @ R.T
+    return np.abs(d[..., 2]), np.linalg.norm(d[..., :2], axis=-1)
+
+
 def jitter(est: np.ndarray) -> float:
     """Mean joint acceleration: mean norm of the second difference of the joints over time.
 
@@ -277,8 +331,15 @@ def tracking_metrics(
         out["lost_frames"] = int(np.sum(np.isfinite(later) & (later > lost_threshold_mm)))
         pj = 1000.0 * per_joint_error(est, gt)
         out["per_joint_mpjpe_mm"] = {str(n): pj[j] for j, n in enumerate(joint_names)}
+        out["pa_mpjpe_mm"] = _nanmean_or_none(1000.0 * pa_mpjpe_per_frame(est, gt)[1:])
+        if "pelvis" in joint_names and all(n in joint_names for n in ARM_JOINTS):
+            arms = 1000.0 * pelvis_aligned_per_frame(est, gt, ARM_JOINTS, joint_names)
+            out["arm_pelvis_aligned_mm"] = _nanmean_or_none(arms[1:])
         if camera is not None:
             out["mpjpe_2d_px"] = _nanmean_or_none(mpjpe_2d_per_frame(est, gt, camera)[1:])
+            depth, plane = depth_plane_error(camera, est, gt)
+            out["depth_error_mm"] = _nanmean_or_none(1000.0 * depth[1:].ravel())
+            out["plane_error_mm"] = _nanmean_or_none(1000.0 * plane[1:].ravel())
     return to_jsonable(out)
 
 

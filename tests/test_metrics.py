@@ -273,3 +273,50 @@ def test_pa_mpjpe_per_frame():
     few = np.full_like(gt, np.nan)
     few[:, :2] = gt[:, :2]
     assert np.isnan(pa_mpjpe_per_frame(moved, few)).all()  # < 3 joints: undefined
+
+
+def test_pelvis_aligned_arm_error_ignores_a_global_shift():
+    from eetorch.metrics import ARM_JOINTS, pelvis_aligned_per_frame
+
+    rng = np.random.default_rng(0)
+    gt = rng.normal(size=(5, 10, 3))
+    est = gt + np.array([0.3, -0.2, 0.1])  # the whole body displaced
+    np.testing.assert_allclose(pelvis_aligned_per_frame(est, gt), 0.0, atol=1e-12)
+    est2 = est.copy()
+    est2[:, STANDARD_JOINTS.index("l_wrist")] += [0.0, 0.0, 0.06]  # one arm joint off by 6 cm
+    ref = [np.mean([0.06 if n == "l_wrist" else 0.0 for n in ARM_JOINTS])] * 5
+    np.testing.assert_allclose(pelvis_aligned_per_frame(est2, gt), ref, atol=1e-12)
+
+
+def test_depth_plane_split_is_in_camera_axes():
+    from eetorch.metrics import depth_plane_error
+
+    a = np.deg2rad(30.0)
+    R = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1.0]]) @ np.array(
+        [[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]
+    )
+    cam = {"K": np.eye(3), "R": R, "t": np.zeros(3)}
+    gt = np.zeros((1, 10, 3))
+    d_cam = np.array([0.03, -0.04, 0.12])  # in camera axes
+    est = gt + R.T @ d_cam
+    depth, plane = depth_plane_error(cam, est, gt)
+    np.testing.assert_allclose(depth, 0.12, atol=1e-12)
+    np.testing.assert_allclose(plane, 0.05, atol=1e-12)
+
+
+def test_tracking_metrics_report_the_new_errors():
+    rng = np.random.default_rng(1)
+    gt = rng.normal(size=(6, 10, 3)) + [0, 0, 5.0]
+    est = gt + rng.normal(scale=0.02, size=gt.shape)
+    cam = {"K": [[300, 0, 160], [0, 300, 120], [0, 0, 1]], "R": np.eye(3), "t": [0, 0, 0]}
+    m = tracking_metrics(
+        est, gt, cam, sequence="s", space="ee", particles=1, seed=0, seconds_per_frame=0.1
+    )
+    from eetorch.metrics import pa_mpjpe_per_frame
+
+    assert m["pa_mpjpe_mm"] == pytest.approx(1000 * pa_mpjpe_per_frame(est, gt)[1:].mean())
+    assert m["pa_mpjpe_mm"] < m["mpjpe_mm"]
+    d = est - gt
+    assert m["depth_error_mm"] == pytest.approx(1000 * np.abs(d[1:, :, 2]).mean())
+    assert m["plane_error_mm"] == pytest.approx(1000 * np.linalg.norm(d[1:, :, :2], axis=-1).mean())
+    assert 0 < m["arm_pelvis_aligned_mm"] < 100
