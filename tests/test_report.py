@@ -13,8 +13,6 @@ import json
 import re
 import shutil
 import statistics
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -31,6 +29,7 @@ from eetorch.report import (
     per_frame_curves,
     write_report,
 )
+from eetorch.report import main as report_main
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = {"ee": ["space=ee"], "ee_d1": ["space=ee", "space.damping=1.0"], "fp": ["space=fp"]}
@@ -91,14 +90,7 @@ def _key(m: dict) -> tuple:
 
 def test_rows_and_numbers_equal_the_runs_metrics(runs, tmp_path):
     out = tmp_path / "rep"
-    r = subprocess.run(
-        [sys.executable, "-m", "eetorch.report", str(runs), "--out", str(out)],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
-    assert r.returncode == 0, r.stderr[-3000:]
+    assert report_main([str(runs), "--out", str(out)]) == 0  # the command line, in-process
     rows = list(csv.DictReader((out / "report.csv").open()))
     by_row: dict[tuple, list[dict]] = {}
     for m in _metrics(runs):
