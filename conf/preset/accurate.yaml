@@ -1,0 +1,16 @@
+# @package _global_
+# The accurate preset (python -m eetorch.run +preset=accurate ...): the end-effector filter with
+# MediaPipe Pose keypoints as one more likelihood term and as a proposal for the head and wrists
+# (pip install -e ".[keypoints]"), one annealing layer, and a head noise that follows a bending
+# trunk. Slower than the real-time default (docs/benchmarks.md says by how much); chosen on the
+# development split of the mocap benchmark (docs/results.md).
+defaults:
+  - override /keypoints: mediapipe
+
+space:
+  sigma: [0.015, 0.03]
+filter:
+  layers: 1
+keypoints:
+  proposal: 0.5
+  robust: huber
