@@ -86,11 +86,15 @@ def run_sequence(
     scale: str = "frame0",
     model_complexity: int = 1,
     cache_dir: str | os.PathLike | None = None,
+    max_frames: int | None = None,
 ) -> dict[str, Any]:
-    """Run the baseline on one sequence; write its results; return its metrics."""
+    """Run the baseline on one sequence (its first ``max_frames`` frames); write its results;
+    return its metrics."""
     seq = load_sequence(path)
-    T = len(seq)
-    kp = sequence_keypoints(seq, cache_dir=cache_dir, model_complexity=model_complexity)
+    T = len(seq) if not max_frames else min(len(seq), int(max_frames))
+    kp = sequence_keypoints(
+        seq, num_frames=T, cache_dir=cache_dir, model_complexity=model_complexity
+    )
     t0 = time.perf_counter()
     pl = world_from_mediapipe(
         kp.landmarks_world,
@@ -106,7 +110,7 @@ def run_sequence(
     mp_frame0 = est[0].copy()
     est[0] = seq.initial_joints  # the contract: frame 0 is the known initial pose
     spf = kp.seconds_per_frame + place_s
-    gt = seq.gt_joints
+    gt = None if seq.gt_joints is None else seq.gt_joints[:T]
     metrics = tracking_metrics(
         est,
         gt,
@@ -180,6 +184,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--model-complexity", type=int, default=1, choices=[0, 1, 2])
     p.add_argument("--cache-dir", default=None, help="keypoint cache (default ~/.cache/eetorch)")
     p.add_argument("--fresh", action="store_true", help="detect anew (a throw-away cache)")
+    p.add_argument("--max-frames", type=int, default=None, help="only the first N frames")
     args = p.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(message)s")
     tmp = tempfile.TemporaryDirectory() if args.fresh else None
@@ -196,6 +201,7 @@ def main(argv: list[str] | None = None) -> int:
             scale=args.scale,
             model_complexity=args.model_complexity,
             cache_dir=cache_dir,
+            max_frames=args.max_frames,
         )
         rows.append((Path(s).name, m))
         log.info(
