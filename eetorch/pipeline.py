@@ -58,6 +58,25 @@ def build_space(space: Mapping[str, Any], body, ik: IKConfig):
     raise ValueError(f"space.name must be 'ee' or 'fp', got {space['name']!r}")
 
 
+def build_subject(cfg: Mapping[str, Any], initial_joints: np.ndarray):
+    """The subject's body model and initial pose from ``conf/body`` (``dtype``, ``device``).
+
+    Returns:
+        ``(body, theta0 (1, D), fit)`` of :func:`eetorch.body.fit.fit_subject`.
+    """
+    b = cfg["body"]
+    return fit_subject(
+        np.asarray(initial_joints, dtype=np.float64),
+        spine_segments=int(b["spine_segments"]),
+        limbs=default_limbs(dict(b.get("limb_widths") or {})),
+        hand_ratio=float(b["hand_ratio"]),
+        head_top_ratio=float(b["head_top_ratio"]),
+        dtype=_DTYPES[cfg.get("dtype", "float32")],
+        device=torch.device(cfg.get("device", "cpu")),
+        fk_backend=b.get("fk_backend", "fused"),
+    )
+
+
 def build_keypoints(kcfg: Mapping[str, Any], seq, num_frames: int) -> KeypointTerm | None:
     """The 2-D keypoint term of ``conf/keypoints`` (``source: none | mediapipe``), or ``None``."""
     source = kcfg.get("source", "none")
@@ -128,17 +147,7 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     )
     log.info("sequence %s: %d frames %dx%d at %s fps", seq.path, T, *seq.image_size, seq.fps)
 
-    bcfg = cfg["body"]
-    body, theta0, fit = fit_subject(
-        seq.initial_joints,
-        spine_segments=int(bcfg["spine_segments"]),
-        limbs=default_limbs(dict(bcfg.get("limb_widths") or {})),
-        hand_ratio=float(bcfg["hand_ratio"]),
-        head_top_ratio=float(bcfg["head_top_ratio"]),
-        dtype=dtype,
-        device=device,
-        fk_backend=bcfg.get("fk_backend", "fused"),
-    )
+    body, theta0, fit = build_subject(cfg, seq.initial_joints)
     log.info(
         "subject fitted: %d DOF, initial-pose residual %.1f mm",
         body.dof,

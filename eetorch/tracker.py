@@ -292,6 +292,96 @@ def train_first_frame(
     return train_appearance(f0, seg0, body.limb_widths(), cfg)
 
 
+@dataclass(frozen=True)
+class TrackStep:
+    """One frame of :class:`Tracker`.
+
+    Attributes:
+        t: frame index.
+        theta: the estimated pose ``(1, D)``.
+        ess: effective sample size of the frame's weights.
+        seconds: tracking time of the frame (features + filter step).
+    """
+
+    t: int
+    theta: Tensor
+    ess: float
+    seconds: float
+
+
+class Tracker:
+    """The particle filter over a stream of frames: :meth:`start` with frame 0, then :meth:`step`.
+
+    :func:`track` runs it over a whole sequence; a live session pushes camera frames one by
+    one. Memory is constant in the number of frames.
+
+    Args:
+        space, body, camera, theta0, background, likelihood, num_particles, filter_cfg, seed,
+        keypoints: as in :func:`track` (``background`` ``(H, W, 3)`` uint8 or ``None``).
+    """
+
+    def __init__(
+        self,
+        space,
+        body: BodyModel,
+        camera: Camera,
+        theta0: Tensor,
+        background: np.ndarray | None,
+        likelihood: LikelihoodConfig,
+        num_particles: int,
+        filter_cfg: FilterConfig = FilterConfig(),
+        seed: int = 0,
+        keypoints: KeypointTerm | None = None,
+    ) -> None:
+        self.space, self.body, self.camera, self.theta0 = space, body, camera, theta0
+        self.likelihood, self.num_particles = likelihood, int(num_particles)
+        self.filter_cfg, self.seed, self.keypoints = filter_cfg, int(seed), keypoints
+        dt, dev = body.dtype, body.device
+        self._bg = None if background is None else image_to_tensor(background, dt, dev)
+        self.model: PoseModel | None = None
+        self.pf: ParticleFilter | None = None
+
+    @property
+    def t(self) -> int:
+        """Index of the next frame (0 before :meth:`start`)."""
+        return 0 if self.pf is None else self.pf.t
+
+    def start(self, frame0: np.ndarray) -> Tensor:
+        """Learn the appearance in frame 0 at the known pose; returns that pose ``(1, D)``."""
+        b, lk, fc = self.body, self.likelihood, self.filter_cfg
+        img = image_to_tensor(frame0, b.dtype, b.device)
+        appearance = train_first_frame(b, self.camera, self.theta0, img, self._bg, lk)
+        self.model = PoseModel(self.space, b, self.camera, appearance, self.theta0, self.keypoints)
+        self.pf = ParticleFilter(
+            self.model,
+            self.num_particles,
+            resampler=fc.resampler,
+            ess_threshold=fc.ess_threshold,
+            estimator=fc.estimator,
+            generator=torch.Generator(device=b.device).manual_seed(self.seed),
+            t0=1,
+            partitioned=fc.partitioned,
+            layers=fc.layers,
+            beta=fc.beta,
+            shrink=fc.shrink,
+        )
+        return self.theta0
+
+    @torch.no_grad()
+    def step(self, frame: np.ndarray) -> TrackStep:
+        """Track the next frame (uint8 RGB ``(H, W, 3)``)."""
+        if self.pf is None:
+            raise RuntimeError("Tracker.step before Tracker.start(frame0)")
+        lk, b = self.likelihood, self.body
+        img = image_to_tensor(frame, b.dtype, b.device)
+        begin = time.perf_counter()
+        feats = compute_features(img, self._bg, lk.bg_threshold, lk.bg_scale, lk.gradient)
+        t = self.pf.t
+        res = self.pf.step(feats)
+        theta = res.estimate.detach()
+        return TrackStep(t, theta, res.ess, time.perf_counter() - begin)
+
+
 def track(
     frames: Iterable[np.ndarray],
     num_frames: int,
@@ -327,26 +417,12 @@ def track(
     Returns:
         A :class:`TrackResult`.
     """
-    dt, dev = body.dtype, body.device
     it = iter(frames)
-    frame0 = image_to_tensor(next(it), dt, dev)
-    bg = None if background is None else image_to_tensor(background, dt, dev)
-    appearance = train_first_frame(body, camera, theta0, frame0, bg, likelihood)
-    model = PoseModel(space, body, camera, appearance, theta0, keypoints)
-    gen = torch.Generator(device=dev).manual_seed(int(seed))
-    pf = ParticleFilter(
-        model,
-        num_particles,
-        resampler=filter_cfg.resampler,
-        ess_threshold=filter_cfg.ess_threshold,
-        estimator=filter_cfg.estimator,
-        generator=gen,
-        t0=1,
-        partitioned=filter_cfg.partitioned,
-        layers=filter_cfg.layers,
-        beta=filter_cfg.beta,
-        shrink=filter_cfg.shrink,
-    )
+    tracker = Tracker(
+        space, body, camera, theta0, background, likelihood, num_particles, filter_cfg, seed,
+        keypoints,
+    )  # fmt: skip
+    tracker.start(next(it))
     D = theta0.shape[1]
     theta = np.full((num_frames, D), np.nan)
     theta[0] = theta0.detach().cpu().double().numpy()[0]
@@ -355,30 +431,23 @@ def track(
     secs = np.full(num_frames, np.nan)
     secs[0] = 0.0
     error = None
-    with torch.no_grad():
-        for t in range(1, num_frames):
-            try:
-                raw = next(it)
-            except StopIteration:
-                error = f"sequence ended at frame {t}, expected {num_frames} frames"
-                break
-            try:
-                img = image_to_tensor(raw, dt, dev)
-                start = time.perf_counter()
-                feats = compute_features(
-                    img, bg, likelihood.bg_threshold, likelihood.bg_scale, likelihood.gradient
-                )
-                res = pf.step(feats)
-                est = res.estimate.detach()
-                elapsed = time.perf_counter() - start
-            except Exception as err:  # keep what was tracked so far
-                error = f"frame {t}: {type(err).__name__}: {err}"
-                break
-            theta[t] = est.cpu().double().numpy()[0]
-            ess[t] = res.ess
-            secs[t] = elapsed
-            if progress is not None:
-                progress(t, elapsed)
+    for t in range(1, num_frames):
+        try:
+            raw = next(it)
+        except StopIteration:
+            error = f"sequence ended at frame {t}, expected {num_frames} frames"
+            break
+        try:
+            res = tracker.step(raw)
+        except Exception as err:  # keep what was tracked so far
+            error = f"frame {t}: {type(err).__name__}: {err}"
+            break
+        theta[t] = res.theta.cpu().double().numpy()[0]
+        ess[t] = res.ess
+        secs[t] = res.seconds
+        if progress is not None:
+            progress(t, res.seconds)
+    dt, dev = body.dtype, body.device
     done = np.isfinite(theta).all(axis=1)
     joints = np.full((num_frames, 10, 3), np.nan)
     th = torch.as_tensor(theta[done], dtype=dt, device=dev)

@@ -105,80 +105,42 @@ class LiveSession:
         background: np.ndarray | None = None,
         prescription: Prescription | None = None,
     ):
-        from eetorch.body.fit import fit_subject
-        from eetorch.body.skeleton import default_limbs
         from eetorch.ik import IKConfig
         from eetorch.likelihood import LikelihoodConfig
-        from eetorch.pipeline import build_space
-        from eetorch.tracker import FilterConfig
+        from eetorch.pipeline import build_space, build_subject
+        from eetorch.tracker import FilterConfig, Tracker
 
         self.exercise = get_exercise(exercise) if isinstance(exercise, str) else exercise
         self.prescription = prescription or default_prescription(self.exercise.name)
         self.fps = float(fps)
-        dtype = _DTYPES[cfg.get("dtype", "float32")]
-        device = torch.device(cfg.get("device", "cpu"))
-        b = cfg["body"]
-        self.body, self.theta0, _ = fit_subject(
-            np.asarray(initial_joints, dtype=np.float64),
-            spine_segments=int(b["spine_segments"]),
-            limbs=default_limbs(dict(b.get("limb_widths") or {})),
-            hand_ratio=float(b["hand_ratio"]),
-            head_top_ratio=float(b["head_top_ratio"]),
-            dtype=dtype,
-            device=device,
-            fk_backend=b.get("fk_backend", "fused"),
-        )
+        self.body, self.theta0, _ = build_subject(cfg, initial_joints)
         self.space = build_space(dict(cfg["space"]), self.body, IKConfig(**dict(cfg["ik"])))
-        self.likelihood = LikelihoodConfig(**dict(cfg["likelihood"]))
-        self.filter_cfg = FilterConfig(**dict(cfg["filter"]))
-        self.camera = camera.to(device=device, dtype=dtype)
+        self.camera = camera.to(device=self.body.device, dtype=self.body.dtype)
         self.num_particles = int(cfg["particles"])
         self.seed = int(cfg.get("seed", 0))
-        self._bg_np = background
-        self._bg = None
-        self.pf = None
+        self.tracker = Tracker(
+            self.space,
+            self.body,
+            self.camera,
+            self.theta0,
+            background,
+            LikelihoodConfig(**dict(cfg["likelihood"])),
+            self.num_particles,
+            FilterConfig(**dict(cfg["filter"])),
+            self.seed,
+        )
         self.t = 0
         self.counter = ExerciseCounter(self.exercise, self.fps)
         self.dof_names = list(self.body.dof_names)
 
-    def _start(self, frame: np.ndarray) -> None:
-        from eetorch.filter.smc import ParticleFilter
-        from eetorch.tracker import PoseModel, image_to_tensor, train_first_frame
-
-        dt, dev = self.body.dtype, self.body.device
-        f0 = image_to_tensor(frame, dt, dev)
-        self._bg = None if self._bg_np is None else image_to_tensor(self._bg_np, dt, dev)
-        appearance = train_first_frame(
-            self.body, self.camera, self.theta0, f0, self._bg, self.likelihood
-        )
-        model = PoseModel(self.space, self.body, self.camera, appearance, self.theta0)
-        gen = torch.Generator(device=dev).manual_seed(self.seed)
-        self.pf = ParticleFilter(
-            model,
-            self.num_particles,
-            resampler=self.filter_cfg.resampler,
-            ess_threshold=self.filter_cfg.ess_threshold,
-            estimator=self.filter_cfg.estimator,
-            generator=gen,
-            t0=1,
-            partitioned=getattr(self.filter_cfg, "partitioned", False),
-        )
-
     @torch.no_grad()
     def push(self, frame: np.ndarray) -> LiveFrame:
         """Track one frame (the first trains the appearance model at the initial pose)."""
-        from eetorch.features import compute_features
-        from eetorch.tracker import image_to_tensor
-
         start = time.perf_counter()
-        if self.pf is None:
-            self._start(frame)
-            theta = self.theta0
+        if self.t == 0:
+            theta = self.tracker.start(frame)
         else:
-            lk = self.likelihood
-            img = image_to_tensor(frame, self.body.dtype, self.body.device)
-            feats = compute_features(img, self._bg, lk.bg_threshold, lk.bg_scale, lk.gradient)
-            theta = self.pf.step(feats).estimate.detach()
+            theta = self.tracker.step(frame).theta
         t_track = time.perf_counter()
         joints = self.body.points(theta)[:, self.body.standard_index].double().cpu().numpy()
         th = theta.double().cpu().numpy()
