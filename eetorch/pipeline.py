@@ -103,6 +103,7 @@ def build_keypoints(kcfg: Mapping[str, Any], seq, num_frames: int) -> KeypointTe
         proposal=float(kcfg.get("proposal", 0.0)),
         min_confidence=float(kcfg.get("min_confidence", 0.5)),
         lr_symmetric=bool(kcfg.get("lr_symmetric", False)),
+        gate=float(kcfg.get("gate", 0.15)),
     )
 
 

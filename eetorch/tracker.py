@@ -11,7 +11,9 @@ confidence-weighted robust reprojection energy of the particle's projected joint
 (:func:`eetorch.keypoints.keypoint_energy`, noise ``sigma`` as a fraction of the image
 height). Near the detections this is the Gaussian log-density of the detections, so it needs no
 temperature. In partitioned sampling the shoulders and everything on the trunk count for the
-torso, each elbow and wrist for its arm.
+torso, each elbow and wrist for its arm. A gate drops detections far from where the particles
+put their joints (``KeypointTerm.gate``): a single-person detector may follow a second person
+in the room, and without the gate the term drags the tracker after them.
 
 Keypoint-guided proposal (end-effector space, ``KeypointTerm.proposal > 0``): the state *is*
 the head and wrist positions, so a detection of them tells the proposal where to look. For a
@@ -84,6 +86,9 @@ class KeypointTerm:
         min_confidence: detections below this confidence do not guide the proposal.
         lr_symmetric: score each particle against the detections or their left/right mirror,
             whichever fits better (detectors confuse a person's front and back).
+        gate: a detection farther than this (a fraction of the image height) from where the
+            particles put its joint on average counts for nothing (another person, a swap);
+            0 turns the gate off.
     """
 
     uv: np.ndarray
@@ -95,6 +100,7 @@ class KeypointTerm:
     proposal: float = 0.0
     min_confidence: float = 0.5
     lr_symmetric: bool = False
+    gate: float = 0.15
 
 
 def detection_rays(camera: Camera, uv: np.ndarray) -> np.ndarray:
@@ -177,6 +183,15 @@ class PoseModel:
             kw["adjust"] = lambda goals, part: self._onto_rays(goals, part, t, generator)
         return self.space.propagate(state, generator, **kw)
 
+    def _gated(self, uv_mean: Tensor, uv_det: Tensor) -> Tensor:
+        """``1`` where a detection ``(J, 2)`` lies within the gate of the particles' mean
+        projection ``(J, 2)``, else ``0`` (NaN detections: 0)."""
+        gate = self.keypoints.gate * float(self.camera.image_size[1])
+        if gate <= 0:
+            return torch.ones_like(uv_det[:, 0])
+        d = (uv_det - uv_mean).norm(dim=-1)
+        return (d <= gate).to(uv_det.dtype)
+
     def diffuse(
         self,
         state: dict[str, Tensor],
@@ -193,6 +208,7 @@ class PoseModel:
         P = goals.shape[0]
         j = self._ee_joints
         rays, conf = self._kp_rays[t, j], self._kp_conf[t, j]  # (3, 2), (3,)
+        conf = conf * self._gated(cam.project(goals).mean(0), self._kp_uv[t, j])
         xc = cam.world_to_camera(goals)  # (P, 3, 3)
         z = xc[..., 2:3].clamp_min(1e-3)
         sigma_n = self._kp_sigma / float(cam.K[1, 1])
@@ -224,11 +240,11 @@ class PoseModel:
         if self.keypoints is not None and 0 <= t < self._kp_uv.shape[0]:
             from eetorch.keypoints import keypoint_energy
 
-            conf = self._kp_conf[t]
-            if part is not None:
-                conf = conf * (self._joint_part == part).to(conf.dtype)
             uv = self.camera.project(pts[:, self._std])  # (P, 10, 2)
             kp = self.keypoints
+            conf = self._kp_conf[t] * self._gated(uv.mean(0), self._kp_uv[t])
+            if part is not None:
+                conf = conf * (self._joint_part == part).to(conf.dtype)
             e_kp = keypoint_energy(
                 uv,
                 self._kp_uv[t],

@@ -144,7 +144,7 @@ def test_partition_log_likelihoods_add_up_to_the_joint_one(short_sequence, space
     if with_keypoints:
         uv = project_points(seq.camera, seq.gt_joints)
         conf = np.random.default_rng(0).uniform(0.2, 1.0, uv.shape[:2])
-        kp = KeypointTerm(uv + 3.0, conf, sigma=0.03)
+        kp = KeypointTerm(uv + 3.0, conf, sigma=0.03, gate=0.0)
     model, feats = _pose_model(seq, kp, space)
     state = model.initial_state(12, torch.Generator())
     state = model.propagate(state, 3, torch.Generator().manual_seed(0))
@@ -162,7 +162,7 @@ def test_keypoint_term_is_the_gaussian_log_density_near_the_detections(short_seq
     rng = np.random.default_rng(1)
     uv = rng.uniform(50, 200, (T, 10, 2))
     conf = rng.uniform(0.0, 1.0, (T, 10))
-    kp = KeypointTerm(uv, conf, sigma=0.05, robust="l2", weight=0.7)
+    kp = KeypointTerm(uv, conf, sigma=0.05, robust="l2", weight=0.7, gate=0.0)
     with_kp, feats = _pose_model(seq, kp)
     without, _ = _pose_model(seq)
     state = with_kp.propagate(with_kp.initial_state(5, torch.Generator()), 3, torch.Generator())
@@ -207,3 +207,21 @@ def test_keypoints_at_the_truth_pull_the_tracker_to_it(short_sequence):
         )
         errs.append(mpjpe_2d_per_frame(res.joints, seq.gt_joints, seq.camera)[1:].mean())
     assert errs[1] < 0.5 * errs[0], errs
+
+
+def test_keypoint_gate_ignores_a_second_person(short_sequence):
+    """Detections 100 px away from every particle (another person) change no weight; the same
+    detections 3 px away do."""
+    from eetorch.metrics import project_points
+    from eetorch.tracker import KeypointTerm
+
+    seq = load_sequence(short_sequence)
+    uv = project_points(seq.camera, seq.gt_joints)
+    conf = np.ones(uv.shape[:2])
+    without, feats = _pose_model(seq)
+    state = without.propagate(without.initial_state(8, torch.Generator()), 3, torch.Generator())
+    base = without.log_likelihood(state, feats, 3)
+    far, _ = _pose_model(seq, KeypointTerm(uv + [100.0, 0.0], conf, gate=0.15))
+    near, _ = _pose_model(seq, KeypointTerm(uv + [3.0, 0.0], conf, gate=0.15))
+    torch.testing.assert_close(far.log_likelihood(state, feats, 3), base)
+    assert (near.log_likelihood(state, feats, 3) < base - 1e-3).all()

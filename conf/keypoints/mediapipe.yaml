@@ -10,3 +10,5 @@ proposal: 0.0            # end-effector space: fraction of particles whose head/
                          # onto the rays through their detections (0 = the dynamics alone)
 min_confidence: 0.5      # detections below this confidence guide no particle
 lr_symmetric: false      # score against the detections or their left/right mirror, whichever fits
+gate: 0.15               # detections farther than this (fraction of the image height) from where
+                         # the particles put the joint are ignored (a second person); 0 = off
