@@ -168,7 +168,8 @@ class PoseModel:
             self._kp_conf = torch.as_tensor(np.nan_to_num(np.asarray(kp.confidence)), **kw)
             self._kp_sigma = float(kp.sigma) * float(self.camera.image_size[1])
             self._kp_rays = torch.as_tensor(detection_rays(self.camera, np.asarray(kp.uv)), **kw)
-            self._ee_joints = [STANDARD_JOINTS.index(n) for n in ("head", "l_wrist", "r_wrist")]
+            ees = getattr(self.space, "end_effectors", ("head", "l_wrist", "r_wrist"))
+            self._ee_joints = [STANDARD_JOINTS.index(n) for n in ees]
 
     def initial_state(self, num_particles: int, generator: torch.Generator) -> dict[str, Tensor]:
         return self.space.initial_state(self.theta0, num_particles)
@@ -203,22 +204,24 @@ class PoseModel:
         return self.space.diffuse(state, generator, scale, part)
 
     def _onto_rays(self, goals: Tensor, part: int | None, t: int, generator) -> Tensor:
-        """Move a fraction of the end-effector goals ``(P, 3, 3)`` onto the detection rays."""
+        """Move a fraction of the end-effector goals ``(P, K, 3)`` onto the detection rays."""
         kp, cam = self.keypoints, self.camera
         P = goals.shape[0]
         j = self._ee_joints
-        rays, conf = self._kp_rays[t, j], self._kp_conf[t, j]  # (3, 2), (3,)
+        rays, conf = self._kp_rays[t, j], self._kp_conf[t, j]  # (K, 2), (K,)
         conf = conf * self._gated(cam.project(goals).mean(0), self._kp_uv[t, j])
         xc = cam.world_to_camera(goals)  # (P, 3, 3)
         z = xc[..., 2:3].clamp_min(1e-3)
         sigma_n = self._kp_sigma / float(cam.K[1, 1])
-        noise = torch.randn((P, 3, 2), generator=generator, dtype=goals.dtype, device=goals.device)
+        noise = torch.randn(
+            (P, len(j), 2), generator=generator, dtype=goals.dtype, device=goals.device
+        )
         onto = torch.cat([(rays + sigma_n * noise) * z, z], dim=-1)
-        ok = (conf >= kp.min_confidence) & torch.isfinite(rays).all(-1)  # (3,)
+        ok = (conf >= kp.min_confidence) & torch.isfinite(rays).all(-1)  # (K,)
         if part is not None:
             ok = ok & (self._joint_part[j] == part)
         pick = torch.rand((P, 1), generator=generator, dtype=goals.dtype, device=goals.device)
-        sel = (pick < kp.proposal) & ok  # (P, 3)
+        sel = (pick < kp.proposal) & ok  # (P, K)
         xc = torch.where(sel[..., None], torch.nan_to_num(onto), xc)
         return (xc - cam.t) @ cam.R  # back to the world: R^T (x_c - t)
 

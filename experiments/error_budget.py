@@ -245,7 +245,7 @@ def budget_sequence(path: Path, cfg: dict, frames: int, seed: int, M: int, sigma
 
         def around_truth(state, t):
             n = state["s"].shape[0]
-            s = gs[t : t + 1] + space._sigma * torch.randn((n, 9), generator=gen, dtype=dt)
+            s = gs[t : t + 1] + space._sigma * torch.randn((n, space.dim), generator=gen, dtype=dt)
             th = state["theta"]
             if space._root is not None:  # the filtered root around the truth's as well
                 th = th.clone()

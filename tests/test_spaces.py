@@ -206,3 +206,24 @@ def test_full_pose_partitions(body):
     new = space.propagate({"theta": th, "theta_prev": th.clone()}, g, part=1)  # l_arm
     changed = (new["theta"] != th).any(0)
     assert all(changed[i] == n.startswith("l_") for i, n in enumerate(names))
+
+
+def test_ee_thorax_end_effector(body):
+    """thorax=True: a 12-D state whose fourth point is the thorax relative to the head; moving
+    only the thorax goal leans the trunk while head and hands stay."""
+    space = EndEffectorSpace(
+        body, ik=IKConfig(max_iter=20, tol=1e-4), sigma=(0.0, 0.0, 0.01), thorax=True
+    )
+    assert space.end_effectors == ("head", "l_wrist", "r_wrist", "thorax") and space.dim == 12
+    th0 = standing(body)
+    state = space.initial_state(th0, 200)
+    pts = body.points(th0)
+    names = body.point_names
+    torch.testing.assert_close(
+        state["s"][0, 9:], pts[0, names.index("thorax")] - pts[0, names.index("head")]
+    )
+    new = space.propagate(state, torch.Generator().manual_seed(10))
+    d = (new["s"] - state["s"]).reshape(200, 4, 3).norm(dim=-1).median(0).values
+    assert d[3] > 5e-3 and d[:3].max() < 0.3 * d[3], d
+    ee = ee_state_from_points(torch.randn(5, 4, 3, dtype=torch.float64))
+    torch.testing.assert_close(ee_state_from_points(ee_goals_from_state(ee)), ee)

@@ -1,6 +1,6 @@
 # End-effector space, eq. (10)-(11): head + both hands relative to the head, poses by IK.
 name: ee
-sigma: [0.005, 0.03]     # per-frame noise std (m): head, hands
+sigma: [0.005, 0.03]     # per-frame noise std (m): head, hands[, thorax] (thorax: default the head's)
 damping: 0.5             # velocity weight of the second-order model (1 = the paper's eq. (11);
                          # it diverges on the synthetic benchmark, see docs/results.md)
 project_state: true      # state := end-effector positions the IK pose reaches
@@ -13,3 +13,5 @@ root: ik                 # ik: the root is solved by the IK (held by its stiffne
 root_dofs: [root_tx, root_ty, root_tz, root_yaw]
 root_sigma: [0.02, 0.03] # per-frame noise std of the filtered root: translation (m), rotation (rad)
 root_damping: 0.5        # velocity weight of the root's second-order model
+thorax: false            # the thorax as a fourth end-effector (relative to the head): the filter
+                         # then chooses the trunk's lean instead of the IK's stiffness

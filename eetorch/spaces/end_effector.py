@@ -1,6 +1,7 @@
 """End-effector state space, eq. (10): head position and both hands relative to the head.
 
-The state ``s = (h, l - h, r - h)`` in R^9 follows the second-order model of eq. (11);
+The state ``s = (h, l - h, r - h)`` in R^9 follows the second-order model of eq. (11)
+(with ``thorax=True`` also ``t - h``, the top of the spine, in R^12);
 each particle's full pose comes from the box-constrained IK of :mod:`eetorch.ik`,
 warm-started from that particle's own previous joint angles (carried in the state, so
 resampling carries them along). The likelihood then measures that pose exactly as in
@@ -44,30 +45,34 @@ from eetorch.body.model import BodyModel
 from eetorch.filter.dynamics import second_order_predict
 from eetorch.ik import IKConfig, IKResult, solve
 
-#: Partitions of the end-effector state: name -> the state coordinates it owns.
-EE_PARTITIONS: dict[str, tuple[int, ...]] = {
-    "torso": (0, 1, 2),
-    "l_arm": (3, 4, 5),
-    "r_arm": (6, 7, 8),
+#: Partitions of the end-effector state: name -> the end-effectors it owns (``torso`` also
+#: owns the optional thorax end-effector).
+EE_PARTITIONS: dict[str, tuple[str, ...]] = {
+    "torso": ("head", "thorax"),
+    "l_arm": ("l_wrist",),
+    "r_arm": ("r_wrist",),
 }
 
 
 def ee_state_from_points(ee: Tensor, anchor: Tensor | None = None) -> Tensor:
-    """End-effector positions ``(P, 3, 3)`` (head, l_wrist, r_wrist) to the state ``(P, 9)``.
+    """End-effector positions ``(P, K, 3)`` (head first) to the state ``(P, 3K)``.
+
+    The state is the head, then every other end-effector relative to the head.
 
     Args:
-        ee: head, left and right wrist positions.
+        ee: head, left and right wrist (and optionally thorax) positions.
         anchor: ``(P, 3)`` the point the head is measured from (the pelvis), or ``None``.
     """
     h = ee[:, 0]
     h0 = h if anchor is None else h - anchor
-    return torch.cat([h0, ee[:, 1] - h, ee[:, 2] - h], dim=-1)
+    return torch.cat([h0, *(ee[:, k] - h for k in range(1, ee.shape[1]))], dim=-1)
 
 
 def ee_goals_from_state(s: Tensor, anchor: Tensor | None = None) -> Tensor:
-    """State ``(P, 9)`` to end-effector goals ``(P, 3, 3)`` (inverse of :func:`ee_state_from_points`)."""
+    """State ``(P, 3K)`` to end-effector goals ``(P, K, 3)`` (inverse of :func:`ee_state_from_points`)."""
     h = s[:, :3] if anchor is None else anchor + s[:, :3]
-    return torch.stack([h, h + s[:, 3:6], h + s[:, 6:9]], dim=1)
+    K = s.shape[1] // 3
+    return torch.stack([h, *(h + s[:, 3 * k : 3 * k + 3] for k in range(1, K))], dim=1)
 
 
 @dataclass
@@ -88,6 +93,10 @@ class EndEffectorSpace:
         root_dofs: the root DOFs filtered in the state when ``root="state"``.
         root_sigma: ``(translation m, rotation rad)`` noise std per frame of ``root_dofs``.
         root_damping: velocity weight of the root's second-order model.
+        thorax: add the thorax (top of the spine) as a fourth end-effector, relative to the
+            head, with noise ``sigma[2]``: the filter then chooses how the trunk leans, which
+            the IK alone leaves to its stiffness (a bent neck and a leaning trunk put the head
+            in the same place).
     """
 
     body: BodyModel
@@ -101,6 +110,7 @@ class EndEffectorSpace:
     root_dofs: tuple[str, ...] = ("root_tx", "root_ty", "root_tz", "root_yaw")
     root_sigma: tuple[float, float] = (0.02, 0.03)
     root_damping: float = 0.5
+    thorax: bool = False
 
     def __post_init__(self) -> None:
         if self.estimate_mode not in ("state", "pose"):
@@ -108,7 +118,10 @@ class EndEffectorSpace:
         if self.root not in ("ik", "state"):
             raise ValueError(f"root must be 'ik' or 'state', got {self.root!r}")
         b = self.body
-        self._idx = b.end_effector_index
+        self.end_effectors: tuple[str, ...] = ("head", "l_wrist", "r_wrist") + (
+            ("thorax",) if self.thorax else ()
+        )
+        self._idx = b.point_index(list(self.end_effectors))
         self._pelvis = int(b.point_index(["pelvis"])[0])
         st = torch.ones(b.dof, dtype=b.dtype, device=b.device)
         for prefix, value in self.stiffness.items():
@@ -117,10 +130,17 @@ class EndEffectorSpace:
                 raise ValueError(f"stiffness prefix {prefix!r} matches no DOF of the body")
             st[sel] = float(value)
         self._stiff = st
-        sig = (self.sigma, self.sigma) if isinstance(self.sigma, (int, float)) else self.sigma
-        if len(sig) != 2:
-            raise ValueError(f"sigma must be a number or (head, hands), got {self.sigma!r}")
-        self._sigma = torch.tensor([sig[0]] * 3 + [sig[1]] * 6, dtype=b.dtype, device=b.device)
+        sig = (self.sigma,) * 3 if isinstance(self.sigma, (int, float)) else tuple(self.sigma)
+        if len(sig) == 2:
+            sig = (*sig, sig[0])  # the thorax moves like the head unless told otherwise
+        if len(sig) != 3:
+            raise ValueError(
+                f"sigma must be a number, (head, hands) or (head, hands, thorax); got {self.sigma!r}"
+            )
+        per = {"head": sig[0], "l_wrist": sig[1], "r_wrist": sig[1], "thorax": sig[2]}
+        self._sigma = torch.tensor(
+            [per[n] for n in self.end_effectors for _ in range(3)], dtype=b.dtype, device=b.device
+        )
         unknown = [n for n in self.root_dofs if n not in b.dof_names or not n.startswith("root")]
         if self.root == "state" and (unknown or not self.root_dofs):
             raise ValueError(f"root_dofs must be root DOFs of the body, got {list(self.root_dofs)}")
@@ -156,7 +176,7 @@ class EndEffectorSpace:
         return lo, hi
 
     def solve_ik(self, s: Tensor, theta0: Tensor) -> IKResult:
-        """Poses reaching the states ``s (P, 9)``, warm-started from ``theta0 (P, D)``.
+        """Poses reaching the states ``s (P, 3K)``, warm-started from ``theta0 (P, D)``.
 
         With ``root="state"`` the filtered root DOFs stay at those of ``theta0``.
         """
@@ -175,7 +195,7 @@ class EndEffectorSpace:
         )
 
     def state_of(self, theta: Tensor) -> Tensor:
-        """The end-effector state ``(P, 9)`` of poses ``theta (P, D)``."""
+        """The end-effector state ``(P, 3K)`` of poses ``theta (P, D)``."""
         pts = self.body.points(theta)
         anchor = None if self._root is None else pts[:, self._pelvis]
         return ee_state_from_points(pts[:, self._idx], anchor)
@@ -189,13 +209,17 @@ class EndEffectorSpace:
             state["root_prev"] = th[:, self._root].clone()
         return state
 
+    @property
+    def dim(self) -> int:
+        """Dimension of the state (9, or 12 with the thorax)."""
+        return 3 * len(self.end_effectors)
+
     def _mask(self, part: int | None) -> Tensor | None:
         if part is None:
             return None
-        coords = EE_PARTITIONS[self.partitions[part]]
-        m = torch.zeros(9, dtype=torch.bool, device=self.body.device)
-        m[list(coords)] = True
-        return m
+        own = EE_PARTITIONS[self.partitions[part]]
+        sel = [n in own for n in self.end_effectors for _ in range(3)]
+        return torch.tensor(sel, dtype=torch.bool, device=self.body.device)
 
     def propagate(
         self,
@@ -212,8 +236,8 @@ class EndEffectorSpace:
             part: ``None`` (the whole state) or the index of the partition to propagate
                 (the others keep their state coordinates; the root moves with the torso).
             adjust: an optional change of the predicted end-effector goals before the IK,
-                ``adjust(goals (P, 3, 3), part) -> goals`` (world positions of head, left and
-                right wrist), e.g. a data-driven proposal (:mod:`eetorch.tracker`).
+                ``adjust(goals (P, K, 3), part) -> goals`` (world positions of
+                :attr:`end_effectors`), e.g. a data-driven proposal (:mod:`eetorch.tracker`).
         """
         s, prev, theta = state["s"], state["s_prev"], state["theta"]
         new = second_order_predict(s, prev, self._sigma, generator, damping=self.damping)
