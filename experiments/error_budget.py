@@ -9,6 +9,9 @@ configuration (``conf/``, overridable with Hydra-style ``key=value`` arguments):
 * ``ik_only``: the end-effectors given exactly (the ground truth's head and wrists), the rest
   of the pose by the tracker's IK warm-started from the previous frame: the posture ambiguity of
   end-effector space (elbows, shoulders, torso) without any image.
+With ``keypoints=mediapipe`` (or ``+preset=accurate``) the filters use the keypoint term too; the
+``likelihood`` probe is the image term alone.
+
 * ``likelihood``: (a) the likelihood's bias. Around the ground-truth pose, ``M`` poses are drawn
   (end-effectors ``N(truth, sigma_a^2)``, IK from the true pose) and the energy picks the best;
   its error is what a perfect search would converge to. Also reported: the energy at the truth
@@ -56,7 +59,7 @@ from eetorch.features import compute_features  # noqa: E402
 from eetorch.filter.smc import ParticleFilter  # noqa: E402
 from eetorch.ik import IKConfig  # noqa: E402
 from eetorch.likelihood import LikelihoodConfig, energy  # noqa: E402
-from eetorch.pipeline import build_space  # noqa: E402
+from eetorch.pipeline import build_keypoints, build_space  # noqa: E402
 from eetorch.spaces.end_effector import EndEffectorSpace  # noqa: E402
 from eetorch.tracker import PoseModel, image_to_tensor, limb_segments, train_first_frame  # noqa: E402
 
@@ -167,6 +170,8 @@ def budget_sequence(path: Path, cfg: dict, frames: int, seed: int, M: int, sigma
         compute_features(im, bgt, lcfg.bg_threshold, lcfg.bg_scale, lcfg.gradient) for im in imgs
     ]
     appearance = train_first_frame(body, camera, theta0, imgs[0], bgt, lcfg)
+    kp = build_keypoints(dict(cfg.get("keypoints") or {}), seq, T)
+    out["keypoints"] = "none" if kp is None else "mediapipe"
     P = int(cfg["particles"])
     filt = dict(cfg["filter"])
 
@@ -227,7 +232,7 @@ def budget_sequence(path: Path, cfg: dict, frames: int, seed: int, M: int, sigma
 
     # the tracker as configured, with its weights
     t0 = time.perf_counter()
-    m = tracked(Recording(space, body, camera, appearance, theta0), "filter")
+    m = tracked(Recording(space, body, camera, appearance, theta0, kp), "filter")
     out["filter"]["seconds"] = time.perf_counter() - t0
     top, ranks = [], []
     for t, (th, ll) in sorted(m.records.items()):
@@ -256,7 +261,7 @@ def budget_sequence(path: Path, cfg: dict, frames: int, seed: int, M: int, sigma
             res = space.solve_ik(s, th)
             return {**state, "s": space.state_of(res.theta), "theta": res.theta}
 
-        m = Recording(space, body, camera, appearance, theta0)
+        m = Recording(space, body, camera, appearance, theta0, kp)
         m.override = around_truth
         tracked(m, "proposal")
 
@@ -286,7 +291,7 @@ def budget_sequence(path: Path, cfg: dict, frames: int, seed: int, M: int, sigma
             th[:, ridx] = gt_theta[t, ridx]
             return {**state, "theta": th}
 
-    m = Recording(rspace, body, camera, appearance, theta0)
+    m = Recording(rspace, body, camera, appearance, theta0, kp)
     m.override = true_root
     tracked(m, "root_given")
     return out
