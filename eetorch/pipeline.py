@@ -92,6 +92,12 @@ def build_keypoints(kcfg: Mapping[str, Any], seq, num_frames: int) -> KeypointTe
     log.info(
         "keypoints: MediaPipe found a person in %d of %d frames", int(kp.detected.sum()), len(kp)
     )
+    return keypoint_term(kcfg, kp)
+
+
+def keypoint_term(kcfg: Mapping[str, Any], kp) -> KeypointTerm:
+    """The tracker's :class:`KeypointTerm` from ``conf/keypoints`` and detections ``kp``
+    (:class:`eetorch.keypoints.Keypoints`)."""
     spf = float(kp.seconds_per_frame)
     return KeypointTerm(
         uv=kp.uv,
