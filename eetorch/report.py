@@ -46,6 +46,9 @@ from eetorch.sweep import atomic_path
 METRICS: tuple[tuple[str, str, str], ...] = (
     ("mpjpe_mm", "3-D error (mm)", "{:.1f}"),
     ("pa_mpjpe_mm", "PA-MPJPE (mm)", "{:.1f}"),
+    ("arm_pelvis_aligned_mm", "arms, pelvis-aligned (mm)", "{:.1f}"),
+    ("depth_error_mm", "depth part (mm)", "{:.1f}"),
+    ("plane_error_mm", "image-plane part (mm)", "{:.1f}"),
     ("mpjpe_2d_px", "2-D error (px)", "{:.2f}"),
     ("jitter_mm_per_frame2", "jitter (mm/frame²)", "{:.1f}"),
     ("lost_frames", "lost frames", "{:.1f}"),
