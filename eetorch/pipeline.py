@@ -92,12 +92,28 @@ def build_keypoints(kcfg: Mapping[str, Any], seq, num_frames: int) -> KeypointTe
     log.info(
         "keypoints: MediaPipe found a person in %d of %d frames", int(kp.detected.sum()), len(kp)
     )
-    return keypoint_term(kcfg, kp)
+    return keypoint_term(kcfg, kp, seq)
 
 
-def keypoint_term(kcfg: Mapping[str, Any], kp) -> KeypointTerm:
+def keypoint_term(kcfg: Mapping[str, Any], kp, seq=None) -> KeypointTerm:
     """The tracker's :class:`KeypointTerm` from ``conf/keypoints`` and detections ``kp``
-    (:class:`eetorch.keypoints.Keypoints`)."""
+    (:class:`eetorch.keypoints.Keypoints`); ``seq`` (camera, initial pose) places the
+    detector's 3-D joints when ``world_weight > 0``."""
+    world = None
+    if float(kcfg.get("world_weight", 0.0)) > 0 and seq is not None:
+        from eetorch.keypoints import world_from_mediapipe
+
+        pl = world_from_mediapipe(
+            kp.landmarks_world,
+            kp.landmarks_px[..., :2],
+            kp.visibility,
+            seq.camera,
+            seq.initial_joints,
+            scale=str(kcfg.get("world_scale", "bones")),
+        )
+        p = STANDARD_JOINTS.index("pelvis")
+        world = pl.joints3d - pl.joints3d[:, p : p + 1]
+        world[~pl.placed] = np.nan  # held frames are not observations
     spf = float(kp.seconds_per_frame)
     return KeypointTerm(
         uv=kp.uv,
@@ -110,6 +126,9 @@ def keypoint_term(kcfg: Mapping[str, Any], kp) -> KeypointTerm:
         min_confidence=float(kcfg.get("min_confidence", 0.5)),
         lr_symmetric=bool(kcfg.get("lr_symmetric", False)),
         gate=float(kcfg.get("gate", 0.15)),
+        world=world,
+        world_sigma=float(kcfg.get("world_sigma", 0.08)),
+        world_weight=float(kcfg.get("world_weight", 0.0)),
     )
 
 

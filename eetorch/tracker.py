@@ -15,6 +15,14 @@ torso, each elbow and wrist for its arm. A gate drops detections far from where 
 put their joints (``KeypointTerm.gate``): a single-person detector may follow a second person
 in the room, and without the gate the term drags the tracker after them.
 
+3-D pose term (``KeypointTerm.world_weight > 0``): MediaPipe also predicts each joint's 3-D
+position relative to the hips (its "world" landmarks), learnt from people, so it knows which
+way an arm points in depth, which the image terms hardly tell. Its absolute placement is poor
+(its size changes from frame to frame) but its shape is good, so the term compares shapes: the
+particle's joints relative to its pelvis against the detector's joints relative to its pelvis,
+``-world_weight/2 sum_j c_j rho(|(X_j - X_pelvis) - W_j|^2 / world_sigma^2)`` with the same
+confidences, gate and robust loss as the 2-D term.
+
 Keypoint-guided proposal (end-effector space, ``KeypointTerm.proposal > 0``): the state *is*
 the head and wrist positions, so a detection of them tells the proposal where to look. For a
 fraction ``proposal`` of the particles, each end-effector goal predicted by the dynamics is
@@ -89,6 +97,11 @@ class KeypointTerm:
         gate: a detection farther than this (a fraction of the image height) from where the
             particles put its joint on average counts for nothing (another person, a swap);
             0 turns the gate off.
+        world: ``(T, J, 3)`` the detector's own 3-D joints relative to its pelvis, in the world
+            frame's axes (metres; MediaPipe's world landmarks placed by
+            :func:`eetorch.keypoints.world_from_mediapipe`), or ``None``.
+        world_sigma: noise (metres) of those relative positions.
+        world_weight: factor on the 3-D term (0: off).
     """
 
     uv: np.ndarray
@@ -101,6 +114,9 @@ class KeypointTerm:
     min_confidence: float = 0.5
     lr_symmetric: bool = False
     gate: float = 0.15
+    world: np.ndarray | None = None
+    world_sigma: float = 0.08
+    world_weight: float = 0.0
 
 
 def detection_rays(camera: Camera, uv: np.ndarray) -> np.ndarray:
@@ -168,6 +184,9 @@ class PoseModel:
             self._kp_conf = torch.as_tensor(np.nan_to_num(np.asarray(kp.confidence)), **kw)
             self._kp_sigma = float(kp.sigma) * float(self.camera.image_size[1])
             self._kp_rays = torch.as_tensor(detection_rays(self.camera, np.asarray(kp.uv)), **kw)
+            use3 = kp.world is not None and kp.world_weight > 0
+            self._kp_world = torch.as_tensor(np.asarray(kp.world), **kw) if use3 else None
+            self._pelvis = STANDARD_JOINTS.index("pelvis")
             ees = getattr(self.space, "end_effectors", ("head", "l_wrist", "r_wrist"))
             self._ee_joints = [STANDARD_JOINTS.index(n) for n in ees]
 
@@ -257,6 +276,17 @@ class PoseModel:
                 lr_symmetric=kp.lr_symmetric,
             )
             ll = ll - 0.5 * kp.weight * e_kp
+            if self._kp_world is not None:
+                from eetorch.keypoints import ROBUST_LOSSES
+
+                X = pts[:, self._std]
+                rel = X - X[:, self._pelvis : self._pelvis + 1]  # (P, 10, 3)
+                w = self._kp_world[t]  # (10, 3)
+                ok = torch.isfinite(w).all(-1)
+                r2 = (rel - torch.nan_to_num(w)).square().sum(-1) / kp.world_sigma**2
+                c3 = torch.where(ok, conf, torch.zeros_like(conf))
+                e3 = (c3 * ROBUST_LOSSES[kp.robust](r2)).sum(-1)
+                ll = ll - 0.5 * kp.world_weight * e3
         return ll
 
     def estimate(self, state: dict[str, Tensor], weights: Tensor) -> Tensor:

@@ -225,3 +225,30 @@ def test_keypoint_gate_ignores_a_second_person(short_sequence):
     near, _ = _pose_model(seq, KeypointTerm(uv + [3.0, 0.0], conf, gate=0.15))
     torch.testing.assert_close(far.log_likelihood(state, feats, 3), base)
     assert (near.log_likelihood(state, feats, 3) < base - 1e-3).all()
+
+
+def test_world_term_against_a_plain_loop(short_sequence):
+    """The 3-D pose term: -w/2 sum_j c_j |(X_j - X_pelvis) - W_j|^2 / s^2 with an L2 loss."""
+    from dataclasses import replace
+
+    from eetorch.metrics import project_points
+    from eetorch.tracker import KeypointTerm
+
+    seq = load_sequence(short_sequence)
+    T = seq.num_frames
+    rng = np.random.default_rng(2)
+    uv = project_points(seq.camera, seq.gt_joints)
+    conf = rng.uniform(0.1, 1.0, (T, 10))
+    world = rng.normal(scale=0.3, size=(T, 10, 3))
+    base = KeypointTerm(uv, conf, robust="l2", gate=0.0, world=world, world_sigma=0.07)
+    m0, feats = _pose_model(seq, base)
+    m1, _ = _pose_model(seq, replace(base, world_weight=0.6))
+    state = m0.propagate(m0.initial_state(4, torch.Generator()), 3, torch.Generator())
+    diff = (m1.log_likelihood(state, feats, 3) - m0.log_likelihood(state, feats, 3)).numpy()
+    body = m0.body
+    for p in range(4):
+        X = body.points(state["theta"][p : p + 1])[0, body.standard_index].numpy()
+        ref = sum(
+            conf[3, j] * np.sum((X[j] - X[0] - world[3, j]) ** 2) / 0.07**2 for j in range(10)
+        )
+        assert diff[p] == pytest.approx(-0.5 * 0.6 * ref, rel=1e-9)
