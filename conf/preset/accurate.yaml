@@ -1,8 +1,8 @@
 # @package _global_
 # The accurate preset (python -m eetorch.run +preset=accurate ...): the end-effector filter with
-# MediaPipe Pose keypoints as one more likelihood term and as a proposal for the head and wrists
-# (pip install -e ".[keypoints]"), one annealing layer, and a head noise that follows a bending
-# trunk. Slower than the real-time default (docs/benchmarks.md says by how much); chosen on the
+# MediaPipe Pose keypoints as one more likelihood term (2-D joints and their 3-D shape relative to
+# the pelvis) and as a proposal for the head and wrists (pip install -e ".[keypoints]"), one
+# annealing layer, and a head noise that follows a bending trunk. Slower than the real-time default (docs/benchmarks.md says by how much); chosen on the
 # development split of the mocap benchmark (docs/results.md).
 defaults:
   - override /keypoints: mediapipe
@@ -14,3 +14,4 @@ filter:
 keypoints:
   proposal: 0.5
   robust: huber
+  world_weight: 1.0
