@@ -99,8 +99,9 @@ def keypoint_term(kcfg: Mapping[str, Any], kp, seq=None) -> KeypointTerm:
     """The tracker's :class:`KeypointTerm` from ``conf/keypoints`` and detections ``kp``
     (:class:`eetorch.keypoints.Keypoints`); ``seq`` (camera, initial pose) places the
     detector's 3-D joints when ``world_weight > 0``."""
-    world = None
-    if float(kcfg.get("world_weight", 0.0)) > 0 and seq is not None:
+    world = pelvis = None
+    need = float(kcfg.get("world_weight", 0.0)) > 0 or float(kcfg.get("depth_sigma", 0.0)) > 0
+    if need and seq is not None:
         from eetorch.keypoints import world_from_mediapipe
 
         pl = world_from_mediapipe(
@@ -114,6 +115,8 @@ def keypoint_term(kcfg: Mapping[str, Any], kp, seq=None) -> KeypointTerm:
         p = STANDARD_JOINTS.index("pelvis")
         world = pl.joints3d - pl.joints3d[:, p : p + 1]
         world[~pl.placed] = np.nan  # held frames are not observations
+        pelvis = pl.joints3d[:, p].copy()
+        pelvis[~pl.placed] = np.nan
     spf = float(kp.seconds_per_frame)
     return KeypointTerm(
         uv=kp.uv,
@@ -129,6 +132,8 @@ def keypoint_term(kcfg: Mapping[str, Any], kp, seq=None) -> KeypointTerm:
         world=world,
         world_sigma=float(kcfg.get("world_sigma", 0.08)),
         world_weight=float(kcfg.get("world_weight", 0.0)),
+        pelvis=pelvis,
+        depth_sigma=float(kcfg.get("depth_sigma", 0.0)),
     )
 
 

@@ -102,6 +102,10 @@ class KeypointTerm:
             :func:`eetorch.keypoints.world_from_mediapipe`), or ``None``.
         world_sigma: noise (metres) of those relative positions.
         world_weight: factor on the 3-D term (0: off).
+        pelvis: ``(T, 3)`` the detector's placed pelvis in the world frame, or ``None``.
+        depth_sigma: noise (metres) of its depth along the camera axis; ``> 0`` adds the
+            term ``-rho(((z_pelvis - z_det) / depth_sigma)^2) / 2`` that anchors the body's
+            distance to the camera (with ``space.root=state``, so that the root can follow).
     """
 
     uv: np.ndarray
@@ -117,6 +121,8 @@ class KeypointTerm:
     world: np.ndarray | None = None
     world_sigma: float = 0.08
     world_weight: float = 0.0
+    pelvis: np.ndarray | None = None
+    depth_sigma: float = 0.0
 
 
 def detection_rays(camera: Camera, uv: np.ndarray) -> np.ndarray:
@@ -187,6 +193,8 @@ class PoseModel:
             use3 = kp.world is not None and kp.world_weight > 0
             self._kp_world = torch.as_tensor(np.asarray(kp.world), **kw) if use3 else None
             self._pelvis = STANDARD_JOINTS.index("pelvis")
+            use_z = kp.pelvis is not None and kp.depth_sigma > 0
+            self._kp_pelvis = torch.as_tensor(np.asarray(kp.pelvis), **kw) if use_z else None
             ees = getattr(self.space, "end_effectors", ("head", "l_wrist", "r_wrist"))
             self._ee_joints = [STANDARD_JOINTS.index(n) for n in ees]
 
@@ -287,6 +295,14 @@ class PoseModel:
                 c3 = torch.where(ok, conf, torch.zeros_like(conf))
                 e3 = (c3 * ROBUST_LOSSES[kp.robust](r2)).sum(-1)
                 ll = ll - 0.5 * kp.world_weight * e3
+            if self._kp_pelvis is not None:
+                from eetorch.keypoints import ROBUST_LOSSES
+
+                zd = self.camera.depth(self._kp_pelvis[t])
+                if bool(torch.isfinite(zd)) and (part is None or part == 0):
+                    z = self.camera.depth(pts[:, self._std[self._pelvis]])
+                    r2 = ((z - zd) / kp.depth_sigma).square()
+                    ll = ll - 0.5 * conf[self._pelvis].clamp(max=1) * ROBUST_LOSSES[kp.robust](r2)
         return ll
 
     def estimate(self, state: dict[str, Tensor], weights: Tensor) -> Tensor:

@@ -252,3 +252,26 @@ def test_world_term_against_a_plain_loop(short_sequence):
             conf[3, j] * np.sum((X[j] - X[0] - world[3, j]) ** 2) / 0.07**2 for j in range(10)
         )
         assert diff[p] == pytest.approx(-0.5 * 0.6 * ref, rel=1e-9)
+
+
+def test_pelvis_depth_term_against_a_plain_loop(short_sequence):
+    """-c/2 ((z_pelvis - z_det) / s)^2 with an L2 loss, z along the camera's optical axis."""
+    from dataclasses import replace
+
+    from eetorch.metrics import project_points
+    from eetorch.tracker import KeypointTerm
+
+    seq = load_sequence(short_sequence)
+    uv = project_points(seq.camera, seq.gt_joints)
+    conf = np.full(uv.shape[:2], 0.8)
+    pelvis = seq.gt_joints[:, 0] + [0.0, 0.3, 0.0]
+    base = KeypointTerm(uv, conf, robust="l2", gate=0.0, pelvis=pelvis)
+    m0, feats = _pose_model(seq, base)
+    m1, _ = _pose_model(seq, replace(base, depth_sigma=0.1))
+    state = m0.propagate(m0.initial_state(4, torch.Generator()), 3, torch.Generator())
+    diff = (m1.log_likelihood(state, feats, 3) - m0.log_likelihood(state, feats, 3)).numpy()
+    R, t = m0.camera.R.numpy(), m0.camera.t.numpy()
+    for p in range(4):
+        X = m0.body.points(state["theta"][p : p + 1])[0, m0.body.standard_index[0]].numpy()
+        z, zd = (R @ X + t)[2], (R @ pelvis[3] + t)[2]
+        assert diff[p] == pytest.approx(-0.5 * 0.8 * ((z - zd) / 0.1) ** 2, rel=1e-9)

@@ -15,3 +15,5 @@ gate: 0.15               # detections farther than this (fraction of the image h
 world_weight: 0.0        # MediaPipe's 3-D joints relative to its pelvis as a pose-shape term (0 = off)
 world_sigma: 0.08        # their noise, metres
 world_scale: bones       # their per-frame size: bones (the subject's known bone lengths) | frame0
+depth_sigma: 0.0         # > 0: MediaPipe's placed pelvis depth (scale from frame 0) anchors the body's
+                         # distance to the camera with this noise (m); use with space.root=state
