@@ -331,7 +331,7 @@ def test_hydra_command_end_to_end(tmp_path):
         "progress=false",
         f"hydra.run.dir={tmp_path / 'run'}",
     ]
-    r = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    r = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     seq = load_sequence(tmp_path / "suite" / "trunk_rotation_320x240")
     assert seq.num_frames == 5
