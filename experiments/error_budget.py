@@ -51,15 +51,14 @@ from hydra import compose, initialize_config_dir  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
 from eetorch.background import resolve_background  # noqa: E402
-from eetorch.body.fit import fit_subject  # noqa: E402
-from eetorch.body.skeleton import STANDARD_JOINTS, default_limbs  # noqa: E402
+from eetorch.body.skeleton import STANDARD_JOINTS  # noqa: E402
 from eetorch.data import load_sequence  # noqa: E402
 from eetorch.data.retarget import retarget_joints  # noqa: E402
 from eetorch.features import compute_features  # noqa: E402
 from eetorch.filter.smc import ParticleFilter  # noqa: E402
 from eetorch.ik import IKConfig  # noqa: E402
 from eetorch.likelihood import LikelihoodConfig, energy  # noqa: E402
-from eetorch.pipeline import build_keypoints, build_space  # noqa: E402
+from eetorch.pipeline import build_keypoints, build_space, build_subject  # noqa: E402
 from eetorch.spaces.end_effector import EndEffectorSpace  # noqa: E402
 from eetorch.tracker import PoseModel, image_to_tensor, limb_segments, train_first_frame  # noqa: E402
 
@@ -137,14 +136,8 @@ def budget_sequence(path: Path, cfg: dict, frames: int, seed: int, M: int, sigma
     gt = seq.gt_joints[:T]
     R = seq.camera.R.detach().cpu().double().numpy()
     dt = torch.float64
-    b = cfg["body"]
-    body, theta0, _ = fit_subject(
-        seq.initial_joints,
-        spine_segments=int(b["spine_segments"]),
-        limbs=default_limbs(dict(b.get("limb_widths") or {})),
-        hand_ratio=float(b["hand_ratio"]),
-        head_top_ratio=float(b["head_top_ratio"]),
-        dtype=dt,
+    body, theta0, _ = build_subject(
+        {**cfg, "dtype": "float64", "device": "cpu"}, seq.initial_joints
     )
     std = body.standard_index
 

@@ -40,8 +40,6 @@ from eetorch.exercise.repetitions import ExerciseCounter
 
 log = logging.getLogger("eetorch.live")
 
-_DTYPES = {"float32": torch.float32, "float64": torch.float64}
-
 
 @dataclass
 class LiveFrame:
@@ -413,31 +411,19 @@ def _plain_tracking_seconds(cfg: Mapping[str, Any], seq, T: int) -> np.ndarray:
     """Per-frame tracking seconds of :func:`eetorch.tracker.track` on the first ``T`` frames."""
     from itertools import islice
 
-    from eetorch.body.fit import fit_subject
-    from eetorch.body.skeleton import default_limbs
     from eetorch.ik import IKConfig
     from eetorch.likelihood import LikelihoodConfig
-    from eetorch.pipeline import build_space
+    from eetorch.pipeline import build_space, build_subject
     from eetorch.tracker import FilterConfig, track
 
-    dtype = _DTYPES[cfg.get("dtype", "float32")]
-    b = cfg["body"]
-    body, theta0, _ = fit_subject(
-        seq.initial_joints,
-        spine_segments=int(b["spine_segments"]),
-        limbs=default_limbs(dict(b.get("limb_widths") or {})),
-        hand_ratio=float(b["hand_ratio"]),
-        head_top_ratio=float(b["head_top_ratio"]),
-        dtype=dtype,
-        fk_backend=b.get("fk_backend", "fused"),
-    )
+    body, theta0, _ = build_subject(cfg, seq.initial_joints)
     space = build_space(dict(cfg["space"]), body, IKConfig(**dict(cfg["ik"])))
     res = track(
         islice(iter(seq.frames), T),
         T,
         space,
         body,
-        seq.camera.to(dtype=dtype),
+        seq.camera.to(device=body.device, dtype=body.dtype),
         theta0,
         seq.background,
         LikelihoodConfig(**dict(cfg["likelihood"])),
