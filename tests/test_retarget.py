@@ -88,3 +88,13 @@ def test_bad_inputs():
         retarget_joints(j, 25.0)
     with pytest.raises(ValueError, match="max_frames"):
         retarget_bvh(BVH, max_frames=0)
+
+
+def test_retarget_a_daz_clip_in_metres():
+    """The Daz clips are in centimetres: the retarget takes the file's own unit by default."""
+    from eetorch.data.retarget import retarget_bvh
+    from eetorch.synth.mocap_suite import find_bvh_dir
+
+    r = retarget_bvh(find_bvh_dir() / "cmu_14_04.bvh", max_frames=2)
+    assert 1.3 < r.joints[0, 3, 2] < 2.0  # head height, metres
+    assert r.max_mm < 60.0

@@ -25,7 +25,7 @@ from torch import Tensor
 
 from eetorch.body.fit import fit_subject
 from eetorch.body.model import BodyModel
-from eetorch.data.bvh import CMU_SCALE, bvh_standard_joints, parse_bvh, resample
+from eetorch.data.bvh import bvh_standard_joints, parse_bvh, resample
 from eetorch.ik import IKConfig, solve
 
 
@@ -127,7 +127,7 @@ def retarget_bvh(
     path: str | os.PathLike,
     fps: float = 25.0,
     max_frames: int | None = None,
-    scale: float = CMU_SCALE,
+    scale: float | None = None,
     ik: IKConfig | None = None,
     spine_segments: int = 5,
 ) -> Retargeted:
@@ -138,7 +138,8 @@ def retarget_bvh(
             knows, e.g. the CMU conversions).
         fps: target frame rate (the clip is resampled linearly in time).
         max_frames: keep only the first ``max_frames`` frames at ``fps``.
-        scale: metres per BVH unit.
+        scale: metres per BVH unit (``None``: the unit of the file's naming convention,
+            :func:`~eetorch.data.bvh.bvh_standard_joints`).
         ik: per-frame IK settings (see :func:`retarget_joints`).
         spine_segments: spine segments of the model.
 
