@@ -48,6 +48,7 @@ from eetorch.body.skeleton import STANDARD_JOINTS
 from eetorch.camera import Camera
 from eetorch.features import FrameFeatures, compute_features
 from eetorch.filter.smc import ParticleFilter
+from eetorch.keypoints import ROBUST_LOSSES, keypoint_energy
 from eetorch.likelihood import (
     AppearanceModel,
     LikelihoodConfig,
@@ -268,8 +269,6 @@ class PoseModel:
             e = (terms.limbs * sel).sum(-1) + bg
         ll = -e / self.appearance.temperature
         if self.keypoints is not None and 0 <= t < self._kp_uv.shape[0]:
-            from eetorch.keypoints import keypoint_energy
-
             uv = self.camera.project(pts[:, self._std])  # (P, 10, 2)
             kp = self.keypoints
             conf = self._kp_conf[t] * self._gated(uv.mean(0), self._kp_uv[t])
@@ -285,8 +284,6 @@ class PoseModel:
             )
             ll = ll - 0.5 * kp.weight * e_kp
             if self._kp_world is not None:
-                from eetorch.keypoints import ROBUST_LOSSES
-
                 X = pts[:, self._std]
                 rel = X - X[:, self._pelvis : self._pelvis + 1]  # (P, 10, 3)
                 w = self._kp_world[t]  # (10, 3)
@@ -296,8 +293,6 @@ class PoseModel:
                 e3 = (c3 * ROBUST_LOSSES[kp.robust](r2)).sum(-1)
                 ll = ll - 0.5 * kp.world_weight * e3
             if self._kp_pelvis is not None:
-                from eetorch.keypoints import ROBUST_LOSSES
-
                 zd = self.camera.depth(self._kp_pelvis[t])
                 if bool(torch.isfinite(zd)) and (part is None or part == 0):
                     z = self.camera.depth(pts[:, self._std[self._pelvis]])
