@@ -4,7 +4,8 @@ sigma: [0.005, 0.03]     # per-frame noise std (m): head, hands[, thorax] (thora
 damping: 0.5             # velocity weight of the second-order model (1 = the paper's eq. (11);
                          # it diverges on the synthetic benchmark, see docs/results.md)
 project_state: true      # state := end-effector positions the IK pose reaches
-estimate_mode: state     # state: IK of the weighted mean state; pose: mean joint angles
+estimate_mode: pose      # pose: weighted mean joint angles (as accurate as state on the mocap dev
+                         # and test sets, without its IK solve per frame); state: IK of the mean state
 stiffness:               # IK damping weight per DOF-name prefix (larger moves less)
   root: 10000.0
   spine: 10.0
