@@ -594,3 +594,51 @@ def test_partitioned_matches_kalman_filter():
 def test_partitioned_needs_partitions():
     with pytest.raises(TypeError, match="partitions"):
         ParticleFilter(toy_model(), 10, generator=torch.Generator(), partitioned=True)
+
+
+# ---------------------------------------------------------------------------------------------
+# Annealing layers.
+
+
+class Diffusing(RandomWalk):
+    """The random walk with a diffusion move (``scale`` x the dynamics' unit noise)."""
+
+    def __init__(self, **kw):
+        super().__init__(**kw)
+        self.scales = []
+
+    def diffuse(self, state, t, generator, scale):
+        self.scales.append(scale)
+        x = state["x"]
+        return dict(state, x=x + scale * torch.randn(x.shape, generator=generator, dtype=x.dtype))
+
+
+def test_annealing_layers_concentrate_particles_on_the_peak():
+    """A sharp likelihood (obs sd 0.05 against unit dynamics noise): two annealing layers leave
+    more particles near the observation, so the final weights are less degenerate, and the
+    diffusion scales follow shrink^m."""
+    ys = walk_observations(8)
+
+    def run(layers):
+        model = Diffusing(obs_sd=0.05)
+        pf = ParticleFilter(
+            model, 400, generator=torch.Generator().manual_seed(11), layers=layers, shrink=0.4
+        )
+        return model, pf.run(ys)
+
+    plain_model, plain = run(0)
+    model, annealed = run(2)
+    assert model.scales == [0.4, 0.4**2] * len(ys)
+    assert not plain_model.scales
+    ess = lambda rs: np.mean([r.ess for r in rs])  # noqa: E731
+    assert ess(annealed) > 10 * ess(plain)  # measured: 58-63 against 1.6-2.0 (seeds 11-13)
+    # and the estimates stay on the observations
+    err = np.abs(np.stack([r.estimate.numpy() for r in annealed]) - np.asarray(ys)).max()
+    assert err < 0.05  # measured 0.008-0.016; without annealing 0.15-0.37
+
+
+def test_annealing_needs_diffuse_and_valid_settings():
+    with pytest.raises(TypeError, match="diffuse"):
+        ParticleFilter(RandomWalk(), 10, generator=torch.Generator(), layers=1)
+    with pytest.raises(ValueError, match="beta"):
+        ParticleFilter(Diffusing(), 10, generator=torch.Generator(), layers=1, beta=0.0)

@@ -98,6 +98,11 @@ class StepResult:
     max_log_likelihood: float
 
 
+def _select(state: State, ancestors: Tensor) -> State:
+    """Every state tensor indexed with the same ancestors ``(P,)`` along the particle axis."""
+    return {k: v.index_select(0, ancestors.to(v.device)) for k, v in state.items()}
+
+
 def _mean_weights(weights: LogWeights) -> Tensor:
     return weights.normalized
 
@@ -278,8 +283,7 @@ class ParticleFilter:
                 ll = self._loglik(state, observation, t, part)
                 lw = self.beta * ll if uniform else lw_prev + self.beta * ll
                 anc = self.resampler(LogWeights(lw).normalized, P, self.generator)
-                state = {n: v.index_select(0, anc.to(v.device)) for n, v in state.items()}
-                uniform = True
+                state, uniform = _select(state, anc), True
                 scale = self.shrink**m
                 state = self._checked(
                     self.model.diffuse(state, t, self.generator, scale, **part), "diffuse"
@@ -295,8 +299,7 @@ class ParticleFilter:
             log_evidence = log_evidence + (weights.log_mean if uniform else weights.log_sum)
             if k < self.num_stages - 1:  # resample between the stages of partitioned sampling
                 anc = self.resampler(weights.normalized, P, self.generator)
-                state = {n: v.index_select(0, anc.to(v.device)) for n, v in state.items()}
-                uniform = True
+                state, uniform = _select(state, anc), True
         estimate = self.model.estimate(state, ESTIMATORS[self.estimator](weights))
         ess, log_evidence, max_ll = torch.stack(
             [weights.ess, log_evidence, loglik.max().to(weights.lw.dtype)]
@@ -308,7 +311,7 @@ class ParticleFilter:
             ancestors = self.resampler(weights.normalized, P, self.generator)
             if not isinstance(ancestors, Tensor) or ancestors.shape != (P,):
                 raise ValueError(f"resampler must return indices of shape ({P},)")
-            state = {k: v.index_select(0, ancestors.to(v.device)) for k, v in state.items()}
+            state = _select(state, ancestors)
             new_lw = torch.full_like(weights.lw, -math.log(P))
         else:
             new_lw = weights.log_normalized
