@@ -227,3 +227,29 @@ def test_ee_thorax_end_effector(body):
     assert d[3] > 5e-3 and d[:3].max() < 0.3 * d[3], d
     ee = ee_state_from_points(torch.randn(5, 4, 3, dtype=torch.float64))
     torch.testing.assert_close(ee_state_from_points(ee_goals_from_state(ee)), ee)
+
+
+def test_ee_diffuse_moves_the_state_and_keeps_the_previous_one(body):
+    """diffuse: the state spreads by scale x sigma, s_prev stays (the next velocity includes the
+    correction), and the pose reaches the diffused state."""
+    space = EndEffectorSpace(body, ik=IKConfig(max_iter=20, tol=1e-5), sigma=(0.0, 0.02))
+    state = space.initial_state(standing(body), 3000)
+    new = space.diffuse(state, torch.Generator().manual_seed(12), 0.5)
+    d = new["s"] - state["s"]
+    assert d[:, :3].abs().max() < 1e-3  # head noise 0
+    assert d[:, 3:].std(0).sub(0.01).abs().max() < 0.002  # 0.5 x 0.02
+    torch.testing.assert_close(new["s_prev"], state["s_prev"])
+    torch.testing.assert_close(new["s"], space.state_of(new["theta"]))
+    part = space.diffuse(state, torch.Generator().manual_seed(13), 1.0, part=1)  # l_arm only
+    moved = (part["s"] - state["s"]).reshape(3000, 3, 3).norm(dim=-1).median(0).values
+    assert moved[1] > 0.01 and moved[0] < 1e-3 and moved[2] < 1e-3
+
+
+def test_full_pose_diffuse_stays_in_the_limits_and_in_its_partition(body):
+    space = FullPoseSpace(body, sigma_rot=0.2)
+    th = standing(body, 500)
+    new = space.diffuse({"theta": th, "theta_prev": th.clone()}, torch.Generator(), 0.5, part=2)
+    assert torch.all(new["theta"] >= body.lower) and torch.all(new["theta"] <= body.upper)
+    changed = (new["theta"] != th).any(0)
+    assert all(changed[i] == n.startswith("r_") for i, n in enumerate(body.dof_names))
+    torch.testing.assert_close(new["theta_prev"], th)

@@ -101,12 +101,11 @@ class FullPoseSpace:
         """Perturb the angles by ``scale`` times the dynamics' noise (annealing layers)."""
         th = state["theta"]
         z = torch.randn(th.shape, generator=generator, dtype=th.dtype, device=th.device)
-        step = z * (self.sigma * scale)
-        if part is not None:
-            step = step * self._mask(part)
-        new = th + step
+        new = th + z * (self.sigma * scale)
         lo, hi = self.body.lower, self.body.upper
         new = reflect(new, lo, hi) if self.limits == "reflect" else self.body.clamp(new)
+        if part is not None:  # the other partitions keep their angles exactly
+            new = torch.where(self._mask(part), new, th)
         return {**state, "theta": new}
 
     def estimate(self, state: dict[str, Tensor], weights: Tensor) -> Tensor:
