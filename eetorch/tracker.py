@@ -269,7 +269,8 @@ class PoseModel:
             e = (terms.limbs * sel).sum(-1) + bg
         ll = -e / self.appearance.temperature
         if self.keypoints is not None and 0 <= t < self._kp_uv.shape[0]:
-            uv = self.camera.project(pts[:, self._std])  # (P, 10, 2)
+            X = pts[:, self._std]  # (P, 10, 3)
+            uv = self.camera.project(X)  # (P, 10, 2)
             kp = self.keypoints
             conf = self._kp_conf[t] * self._gated(uv.mean(0), self._kp_uv[t])
             if part is not None:
@@ -284,7 +285,6 @@ class PoseModel:
             )
             ll = ll - 0.5 * kp.weight * e_kp
             if self._kp_world is not None:
-                X = pts[:, self._std]
                 rel = X - X[:, self._pelvis : self._pelvis + 1]  # (P, 10, 3)
                 w = self._kp_world[t]  # (10, 3)
                 ok = torch.isfinite(w).all(-1)
@@ -292,12 +292,11 @@ class PoseModel:
                 c3 = torch.where(ok, conf, torch.zeros_like(conf))
                 e3 = (c3 * ROBUST_LOSSES[kp.robust](r2)).sum(-1)
                 ll = ll - 0.5 * kp.world_weight * e3
-            if self._kp_pelvis is not None:
+            if self._kp_pelvis is not None:  # conf is 0 outside the torso's partition
                 zd = self.camera.depth(self._kp_pelvis[t])
-                if bool(torch.isfinite(zd)) and (part is None or part == 0):
-                    z = self.camera.depth(pts[:, self._std[self._pelvis]])
-                    r2 = ((z - zd) / kp.depth_sigma).square()
-                    ll = ll - 0.5 * conf[self._pelvis].clamp(max=1) * ROBUST_LOSSES[kp.robust](r2)
+                if bool(torch.isfinite(zd)):
+                    r2 = ((self.camera.depth(X[:, self._pelvis]) - zd) / kp.depth_sigma).square()
+                    ll = ll - 0.5 * conf[self._pelvis] * ROBUST_LOSSES[kp.robust](r2)
         return ll
 
     def estimate(self, state: dict[str, Tensor], weights: Tensor) -> Tensor:
