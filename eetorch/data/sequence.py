@@ -38,6 +38,7 @@ import numpy as np
 import torch
 
 from eetorch.camera import Camera
+from eetorch.errors import InputError
 from eetorch.joints import STANDARD_JOINTS
 
 __all__ = [
@@ -75,7 +76,7 @@ _FRAME_RE = re.compile(r"^(\d{6})\.(png|jpg|jpeg)$", re.IGNORECASE)
 _ROTATION_TOL = 1e-6
 
 
-class SequenceFormatError(ValueError):
+class SequenceFormatError(InputError):
     """A sequence directory does not follow the format; the message names file and field."""
 
 
