@@ -1,4 +1,5 @@
-"""Data layer: the shared sequence format (read, write, validate) and BVH motion capture."""
+"""Data layer: the shared sequence format (read, write, validate), BVH motion capture and
+camera calibration files."""
 
 from eetorch.data.bvh import (
     BVH,
@@ -12,6 +13,14 @@ from eetorch.data.bvh import (
     bvh_standard_joints,
     parse_bvh,
     resample,
+)
+from eetorch.data.calibration import (
+    Calibration,
+    CalibrationError,
+    read_calibration,
+    read_calibrations,
+    read_camera,
+    read_cameras,
 )
 from eetorch.data.sequence import (
     FORMAT_VERSION,
@@ -37,6 +46,8 @@ __all__ = [
     "REQUIRED_METRIC_KEYS",
     "STANDARD_JOINTS",
     "BVHFormatError",
+    "Calibration",
+    "CalibrationError",
     "FrameSource",
     "ImageFolderFrames",
     "Sequence",
@@ -47,6 +58,10 @@ __all__ = [
     "bvh_standard_joints",
     "load_sequence",
     "parse_bvh",
+    "read_calibration",
+    "read_calibrations",
+    "read_camera",
+    "read_cameras",
     "resample",
     "write_results",
     "write_sequence",
