@@ -19,6 +19,8 @@ threads: null            # torch intra-op threads; null = the run's share of the
                          # torch's default under the basic launcher (eetorch.sweep.default_threads)
 resume: true             # skip the run if its directory holds complete results of the same
                          # config (metrics.json config_hash); resume=false always re-runs
+verbose: false           # bad input (a sequence, a setting) is one line `eetorch: error: ...`
+                         # (exit status 2); true raises it with the full traceback instead
 
 # Data-set sweeps: python -m eetorch.run -m dataset.root=DIR space=ee,fp seed=0,1,2 runs
 # every sequence directory (one with a sequence.json) under DIR, via hydra.sweeper.params.

@@ -37,6 +37,7 @@ from eetorch.sweep import (
     sequence_tags,
 )
 from eetorch.tracker import FilterConfig, KeypointTerm, TrackResult, track
+from eetorch.validate import check_run_config
 
 log = logging.getLogger("eetorch")
 
@@ -158,6 +159,7 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     """
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
+    check_run_config(cfg)  # ConfigError naming the key, before anything is built or read
     chash = config_hash(cfg)
     if cfg.get("resume", True):
         done = completed_run(outdir, chash, cfg.get("outputs"))

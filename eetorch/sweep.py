@@ -29,10 +29,10 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-HASH_EXCLUDE: tuple[str, ...] = ("threads", "outputs.progress", "resume", "dataset")
+HASH_EXCLUDE: tuple[str, ...] = ("threads", "outputs.progress", "resume", "dataset", "verbose")
 """Configuration keys that do not enter :func:`config_hash`: they change neither the
-results nor the files written (thread count, progress bar, the resume switch, and the
-data-set root that only generates ``sequence.path``)."""
+results nor the files written (thread count, progress bar, the resume switch, the
+data-set root that only generates ``sequence.path``, and how errors are reported)."""
 
 SEQUENCE_FILE = "sequence.json"
 

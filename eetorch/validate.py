@@ -1,0 +1,228 @@
+"""Checks of a run's configuration before anything is built or read.
+
+:func:`check_run_config` looks at the settings of ``conf/run.yaml`` (as the plain dict that
+:func:`eetorch.pipeline.run_tracking` takes) and raises :class:`~eetorch.errors.ConfigError`
+for the first one that cannot work, naming the key, its value and what is allowed, so that
+``particles=0`` or ``device=cuda`` on a machine without a GPU fails at once with one line
+instead of deep inside the filter. Only cheap checks are made: types, ranges, names of the
+registries (resamplers, estimators, robust losses) and the existence of ``sequence.path``;
+the sequence itself is checked by :func:`eetorch.data.load_sequence`.
+
+Torch is imported only for registry names and for a device other than the CPU, so the
+scalar settings are checked before the entry point loads torch.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Collection, Mapping
+from pathlib import Path
+from typing import Any
+
+from eetorch.background import BACKGROUND_SOURCES
+from eetorch.errors import ConfigError
+
+__all__ = ["DTYPES", "SPACES", "check_run_config"]
+
+SPACES = ("ee", "fp")
+"""``space.name`` values (``conf/space/*.yaml``): end-effector and full-pose space."""
+
+DTYPES = ("float32", "float64")
+"""``dtype`` values."""
+
+_MISSING = object()
+
+
+def _show(value: Any) -> str:
+    """A value as it is written on the command line (``null``, ``true``, plain strings)."""
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return str(value)
+
+
+def _get(cfg: Mapping[str, Any], key: str) -> Any:
+    """``cfg["a"]["b"]`` for ``key == "a.b"``, or ``_MISSING`` where a level is absent."""
+    node: Any = cfg
+    for part in key.split("."):
+        if not isinstance(node, Mapping) or part not in node:
+            return _MISSING
+        node = node[part]
+    return node
+
+
+def _bad(key: str, value: Any, allowed: str) -> ConfigError:
+    return ConfigError(f"{key}={_show(value)} is invalid: {allowed}")
+
+
+def _is_int(v: Any) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def _is_number(v: Any) -> bool:
+    return (isinstance(v, (int, float)) and not isinstance(v, bool)) and math.isfinite(v)
+
+
+def _int(cfg: Mapping[str, Any], key: str, low: int, high: int | None = None, *, null=False):
+    v = _get(cfg, key)
+    if v is _MISSING or (null and v is None):
+        return
+    if not _is_int(v) or v < low or (high is not None and v > high):
+        where = f">= {low}" if high is None else f"in {low}..{high}"
+        raise _bad(key, v, f"must be an integer {where}" + (" or null" if null else ""))
+
+
+def _number(
+    cfg: Mapping[str, Any],
+    key: str,
+    low: float,
+    high: float = math.inf,
+    *,
+    open_low: bool = False,
+) -> None:
+    """A finite number in ``[low, high]`` (``(low, high]`` with ``open_low``), or a list of them."""
+    v = _get(cfg, key)
+    if v is _MISSING:
+        return
+    values = list(v) if isinstance(v, (list, tuple)) else [v]
+    ok = bool(values) and all(
+        _is_number(x) and (x > low if open_low else x >= low) and x <= high for x in values
+    )
+    if not ok:
+        lo = f"> {low:g}" if open_low else f">= {low:g}"
+        rng = lo if high == math.inf else f"in {'(' if open_low else '['}{low:g}, {high:g}]"
+        what = "numbers" if isinstance(v, (list, tuple)) else "a number"
+        raise _bad(key, v, f"must be {what} {rng}")
+
+
+def _choice(cfg: Mapping[str, Any], key: str, allowed: Collection[str], where: str = "") -> None:
+    v = _get(cfg, key)
+    if v is _MISSING or v in allowed:
+        return
+    raise _bad(key, v, f"must be one of {', '.join(map(str, allowed))}{where}")
+
+
+def _check_device(cfg: Mapping[str, Any]) -> None:
+    v = _get(cfg, "device")
+    if v is _MISSING or v == "cpu":
+        return
+    import torch
+
+    try:
+        dev = torch.device(str(v))
+    except (RuntimeError, TypeError):
+        raise _bad("device", v, "not a torch device (cpu, cuda, cuda:N, mps)") from None
+    if dev.type == "cuda":
+        n = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if n == 0:
+            raise _bad("device", v, "no CUDA GPU is available here (use device=cpu)")
+        if dev.index is not None and dev.index >= n:
+            raise _bad("device", v, f"this machine has {n} CUDA GPU(s), cuda:0..cuda:{n - 1}")
+    elif dev.type == "mps" and not torch.backends.mps.is_available():
+        raise _bad("device", v, "MPS is not available here (use device=cpu)")
+    elif dev.type not in ("cpu", "cuda", "mps"):
+        raise _bad("device", v, "must be cpu, cuda, cuda:N or mps")
+
+
+def _check_sequence(cfg: Mapping[str, Any]) -> None:
+    _int(cfg, "sequence.max_frames", 1, null=True)
+    _int(cfg, "sequence.background_samples", 1)
+    _choice(cfg, "sequence.background", BACKGROUND_SOURCES)
+    path = _get(cfg, "sequence.path")
+    if path is _MISSING or path in (None, ""):
+        return
+    p = Path(str(path)).expanduser()
+    if not p.exists():
+        raise _bad("sequence.path", path, "no such directory")
+    if not p.is_dir():
+        raise _bad(
+            "sequence.path", path, "not a directory (a sequence directory holds sequence.json)"
+        )
+
+
+def _check_space(cfg: Mapping[str, Any]) -> None:
+    _choice(cfg, "space.name", SPACES, " (conf/space/*.yaml)")
+    name = _get(cfg, "space.name")
+    _number(cfg, "space.damping", 0.0)
+    _choice(cfg, "space.estimate_mode", ("pose", "state"))
+    if name == "ee":
+        _number(cfg, "space.sigma", 0.0)
+        _number(cfg, "space.root_sigma", 0.0)
+        _number(cfg, "space.root_damping", 0.0)
+        _choice(cfg, "space.root", ("ik", "state"))
+    elif name == "fp":
+        _number(cfg, "space.sigma_rot", 0.0)
+        _number(cfg, "space.sigma_trans", 0.0)
+        _choice(cfg, "space.limits", ("reflect", "clamp"))
+
+
+def _check_filter(cfg: Mapping[str, Any]) -> None:
+    _number(cfg, "filter.ess_threshold", 0.0, 1.0)
+    _int(cfg, "filter.layers", 0)
+    _number(cfg, "filter.beta", 0.0, 1.0, open_low=True)
+    _number(cfg, "filter.shrink", 0.0, 1.0, open_low=True)
+    if _get(cfg, "filter") is _MISSING:
+        return
+    from eetorch.filter import RESAMPLERS
+    from eetorch.filter.smc import ESTIMATORS
+
+    _choice(cfg, "filter.resampler", sorted(RESAMPLERS))
+    _choice(cfg, "filter.estimator", sorted(ESTIMATORS))
+
+
+def _check_likelihood(cfg: Mapping[str, Any]) -> None:
+    _int(cfg, "likelihood.bins", 2)
+    _int(cfg, "likelihood.patch", 2)
+    _int(cfg, "likelihood.chunk", 1)
+    for key in ("bandwidth", "temperature", "bg_softness"):
+        _number(cfg, f"likelihood.{key}", 0.0, open_low=True)
+    for key in ("min_length", "bg_threshold", "bg_scale", "bg_mahalanobis", "alpha_B"):
+        _number(cfg, f"likelihood.{key}", 0.0)
+    _choice(cfg, "likelihood.gradient", ("direct", "kornia"))
+
+
+def _check_keypoints(cfg: Mapping[str, Any]) -> None:
+    _choice(cfg, "keypoints.source", ("none", "mediapipe"), " (conf/keypoints/*.yaml)")
+    if _get(cfg, "keypoints.source") != "mediapipe":
+        return
+    for key in ("sigma", "world_sigma"):
+        _number(cfg, f"keypoints.{key}", 0.0, open_low=True)
+    for key in ("weight", "gate", "world_weight", "depth_sigma"):
+        _number(cfg, f"keypoints.{key}", 0.0)
+    for key in ("proposal", "min_confidence"):
+        _number(cfg, f"keypoints.{key}", 0.0, 1.0)
+    _int(cfg, "keypoints.model_complexity", 0, 2)
+    _choice(cfg, "keypoints.world_scale", ("bones", "frame0"))
+    from eetorch.keypoints import ROBUST_LOSSES
+
+    _choice(cfg, "keypoints.robust", sorted(ROBUST_LOSSES))
+
+
+def check_run_config(cfg: Mapping[str, Any]) -> None:
+    """Raise :class:`~eetorch.errors.ConfigError` for the first setting that cannot work.
+
+    Args:
+        cfg: the resolved run configuration (``conf/run.yaml``) as plain dicts; absent keys
+            are not checked (their defaults apply).
+
+    Raises:
+        ConfigError: naming the key, its value and what is allowed, e.g.
+            ``particles=0 is invalid: must be an integer >= 1``.
+
+    Example:
+        >>> check_run_config({"particles": 0})
+        Traceback (most recent call last):
+        ...
+        eetorch.errors.ConfigError: particles=0 is invalid: must be an integer >= 1
+    """
+    _int(cfg, "particles", 1)
+    _int(cfg, "seed", 0)
+    _int(cfg, "threads", 1, null=True)
+    _choice(cfg, "dtype", DTYPES)
+    _check_space(cfg)
+    _check_sequence(cfg)
+    _check_filter(cfg)
+    _check_likelihood(cfg)
+    _check_keypoints(cfg)
+    _check_device(cfg)
