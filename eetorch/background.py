@@ -15,13 +15,18 @@ them much); a walking subject is removed almost entirely.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Sequence
 
 import numpy as np
 
+from eetorch.errors import ConfigError, InputError
+
 __all__ = ["BACKGROUND_SOURCES", "median_background", "resolve_background"]
 
 BACKGROUND_SOURCES = ("auto", "plate", "median", "none")
+
+log = logging.getLogger(__name__)
 
 
 def median_background(frames: Sequence[np.ndarray], samples: int = 25) -> np.ndarray:
@@ -29,17 +34,32 @@ def median_background(frames: Sequence[np.ndarray], samples: int = 25) -> np.nda
 
     Args:
         frames: indexable uint8 RGB frames ``(H, W, 3)`` (e.g. a sequence's ``FrameSource``).
-        samples: frames used (all of them if there are fewer).
+        samples: frames used (all of them if there are fewer). Unreadable ones (an
+            :class:`~eetorch.errors.InputError` of the frame source) are skipped with a warning.
 
     Returns:
         ``(H, W, 3)`` uint8.
+
+    Raises:
+        InputError: none of the sampled frames is readable.
     """
     n = len(frames)
     if n < 1:
         raise ValueError("median_background needs at least one frame")
     idx = np.unique(np.linspace(0, n - 1, min(int(samples), n)).round().astype(int))
-    stack = np.stack([np.asarray(frames[int(i)]) for i in idx])
-    return np.median(stack, axis=0).round().astype(np.uint8)
+    stack, errors = [], []
+    for i in idx:
+        try:
+            stack.append(np.asarray(frames[int(i)]))
+        except InputError as err:  # an unreadable frame: the median of the others
+            log.warning("background median: skipping an unreadable frame (%s)", err)
+            errors.append(err)
+    if not stack:
+        raise InputError(
+            f"no background median: none of the {len(idx)} sampled frames is readable "
+            f"(first: {errors[0]})"
+        )
+    return np.median(np.stack(stack), axis=0).round().astype(np.uint8)
 
 
 def resolve_background(
@@ -60,11 +80,13 @@ def resolve_background(
         ``(image or None, "plate" | "median" | "none")``.
     """
     if source not in BACKGROUND_SOURCES:
-        raise ValueError(f"sequence.background must be one of {BACKGROUND_SOURCES}, got {source!r}")
+        raise ConfigError(
+            f"sequence.background must be one of {BACKGROUND_SOURCES}, got {source!r}"
+        )
     if source == "none":
         return None, "none"
     if source == "plate" or (source == "auto" and plate is not None):
         if plate is None:
-            raise ValueError("sequence.background=plate, but the sequence has no background.png")
+            raise ConfigError("sequence.background=plate, but the sequence has no background.png")
         return plate, "plate"
     return median_background(frames, samples), "median"

@@ -40,7 +40,7 @@ import os
 import tempfile
 import time
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -48,6 +48,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from eetorch.errors import InputError
 from eetorch.joints import STANDARD_JOINTS
 
 log = logging.getLogger(__name__)
@@ -477,7 +478,9 @@ def sequence_keypoints(
         **settings: keywords of :func:`detect_keypoints` (e.g. ``model_complexity=1``).
 
     Returns:
-        :class:`Keypoints` of the first ``num_frames`` frames.
+        :class:`Keypoints` of the first ``num_frames`` frames. Detection stops at a frame that
+        cannot be read (an :class:`~eetorch.errors.InputError` of the frame source, after
+        frame 0): the frames from there on count as without a person, and nothing is cached.
     """
     from eetorch.data import load_sequence
 
@@ -495,9 +498,43 @@ def sequence_keypoints(
         except Exception as e:  # a corrupt file: detect again and overwrite it
             log.warning("ignoring unreadable keypoint cache %s (%s)", path, e)
     log.info("detecting MediaPipe keypoints of %s (%d frames)", seq.path, T)
-    kp = detect((seq.frames[i] for i in range(T)), **settings)
+    unreadable: list[InputError] = []
+
+    def frames():
+        for i in range(T):
+            try:
+                img = seq.frames[i]
+            except InputError as err:  # detections stop here; tracking stops here too
+                if i == 0:
+                    raise
+                log.warning("keypoints: detections stop at an unreadable frame (%s)", err)
+                unreadable.append(err)
+                return
+            yield img
+
+    kp = detect(frames(), **settings)
+    if unreadable:  # not cached: frames after it count as without a person
+        return _padded(kp, T)
     kp.save(path)
     return kp
+
+
+def _padded(kp: Keypoints, T: int) -> Keypoints:
+    """``kp`` extended to ``T`` frames without a person (NaN positions, zero confidence)."""
+    n = T - len(kp)
+
+    def pad(a: np.ndarray, value) -> np.ndarray:
+        return np.concatenate([a, np.full((n, *a.shape[1:]), value, dtype=a.dtype)])
+
+    return replace(
+        kp,
+        uv=pad(kp.uv, np.nan),
+        confidence=pad(kp.confidence, 0),
+        detected=pad(kp.detected, False),
+        landmarks_px=pad(kp.landmarks_px, np.nan),
+        visibility=pad(kp.visibility, 0),
+        landmarks_world=pad(kp.landmarks_world, np.nan),
+    )
 
 
 # --------------------------------------------------------------------------------------

@@ -35,6 +35,7 @@ stochastic search rather than an exact posterior).
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -46,6 +47,7 @@ from torch import Tensor
 from eetorch.body.model import BodyModel
 from eetorch.body.skeleton import STANDARD_JOINTS
 from eetorch.camera import Camera
+from eetorch.errors import InputError
 from eetorch.features import FrameFeatures, compute_features
 from eetorch.filter.smc import ParticleFilter
 from eetorch.keypoints import ROBUST_LOSSES, keypoint_energy
@@ -491,14 +493,16 @@ def track(
     secs[0] = 0.0
     error = None
     for t in range(1, num_frames):
-        try:
-            raw = next(it)
+        try:  # decoding is guarded too: an unreadable frame ends tracking, keeping the frames before
+            res = tracker.step(next(it))
         except StopIteration:
             error = f"sequence ended at frame {t}, expected {num_frames} frames"
             break
-        try:
-            res = tracker.step(raw)
-        except Exception as err:  # keep what was tracked so far
+        except InputError as err:  # an unreadable frame: the message names its file and frame
+            error = str(err)
+            break
+        except Exception as err:  # keep what was tracked so far, and the traceback in the log
+            logging.getLogger(__name__).error("tracking failed at frame %d", t, exc_info=True)
             error = f"frame {t}: {type(err).__name__}: {err}"
             break
         theta[t] = res.theta.cpu().double().numpy()[0]

@@ -6,6 +6,7 @@ Only this module and :mod:`eetorch.data` touch files; matplotlib is imported laz
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Iterable
 from pathlib import Path
 
@@ -14,6 +15,9 @@ import numpy as np
 
 from eetorch.body.skeleton import STANDARD_JOINTS
 from eetorch.camera import Camera
+from eetorch.errors import InputError
+
+log = logging.getLogger(__name__)
 
 BONES = [
     ("pelvis", "thorax"),
@@ -67,14 +71,23 @@ def write_overlay_video(
         camera: the sequence camera.
         fps: frame rate.
         gt: ground-truth joints ``(T, 10, 3)`` or ``None``.
+
+    A frame that cannot be read (an :class:`~eetorch.errors.InputError` of the frame source)
+    ends the video there, with a warning.
     """
     path = Path(path)
     uv_est = project_numpy(camera, est)
     uv_gt = None if gt is None else project_numpy(camera, gt)
     writer = None
+    it = iter(frames)
     try:
-        for t, frame in enumerate(frames):
-            if t >= len(est):
+        for t in range(len(est)):
+            try:
+                frame = next(it)
+            except StopIteration:
+                break
+            except InputError as err:  # the video ends at an unreadable frame
+                log.warning("overlay video stops at frame %d: %s", t, err)
                 break
             left = draw_skeleton(frame.copy(), uv_est[t], (0, 255, 0))
             cv2.putText(
