@@ -183,15 +183,16 @@ class VideoFrames(FrameSource):
         self._pos = 0  # index of the frame the open capture will return next
 
     def _open(self) -> cv2.VideoCapture:
-        cap = cv2.VideoCapture(str(self.path))
-        if not cap.isOpened():
-            raise _fail(self.path, "unreadable video (OpenCV cannot open it)")
-        return cap
+        return _open_video(self.path)
 
     def _decode(self, cap: cv2.VideoCapture, i: int) -> np.ndarray:
         ok, img = cap.read()
         if not ok or img is None:
-            raise _fail(self.path, f"cannot decode video frame {i} of {self._n}")
+            raise _fail(
+                self.path,
+                f"frame {i} cannot be decoded ({self._n} frames expected): the video is "
+                "truncated or corrupt there",
+            )
         return self._check_size(cv2.cvtColor(img, cv2.COLOR_BGR2RGB), f"{self.path} frame {i}")
 
     def __getitem__(self, i: int) -> np.ndarray:
@@ -452,26 +453,58 @@ def _image_frames(root: Path, jf: Path, n: int, size: tuple[int, int]) -> ImageF
     return src
 
 
+def _open_video(path: Path) -> cv2.VideoCapture:
+    """An open capture of ``path``, or :class:`SequenceFormatError` saying why not."""
+    if not path.is_file():
+        raise _fail(path, "video file not found")
+    if path.stat().st_size == 0:
+        raise _fail(path, "video file is empty (0 bytes)")
+    cap = cv2.VideoCapture(str(path))
+    if not cap.isOpened():
+        raise _fail(
+            path,
+            "unreadable video: OpenCV cannot open it (not a video file, a codec this OpenCV "
+            "build lacks, or a truncated file: an MP4 cut short loses its index)",
+        )
+    return cap
+
+
 def _video_frames(root: Path, jf: Path, video: str, n: int, size: tuple[int, int]) -> VideoFrames:
+    """The video's frames after checking, cheaply, that all ``n`` of them can be decoded.
+
+    The container's frame count can lie (a truncated AVI keeps the count of its header), so
+    besides frame 0 the last frame is decoded too; a frame that still fails mid-run ends
+    tracking there (:func:`eetorch.tracker.track` keeps the frames before).
+    """
     vpath = root / video
     if not vpath.is_file():
         raise _fail(jf, f"video file {vpath} not found")
-    cap = cv2.VideoCapture(str(vpath))
+    cap = _open_video(vpath)
     try:
-        if not cap.isOpened():
-            raise _fail(vpath, "unreadable video (OpenCV cannot open it)")
         count = int(round(cap.get(cv2.CAP_PROP_FRAME_COUNT)))
         ok, img = cap.read()
         if not ok or img is None:
-            raise _fail(vpath, "unreadable video (OpenCV cannot decode its first frame)")
+            if count == 0:
+                raise _fail(vpath, "the video has no frames")
+            raise _fail(
+                vpath, "OpenCV cannot decode its first frame (corrupt, or a codec it lacks)"
+            )
         if count <= 0:  # container without a frame count: count by grabbing (no decoding)
             count = 1
             while cap.grab():
                 count += 1
+        if count != n:
+            raise _fail(jf, f"num_frames is {n}, but video {vpath.name} has {count} frames")
+        if n > 1:
+            cap.set(cv2.CAP_PROP_POS_FRAMES, float(n - 1))
+            if not cap.read()[0]:
+                raise _fail(
+                    vpath,
+                    f"frame {n - 1}, the last of the {n} its header declares, cannot be decoded: "
+                    "the file is truncated or corrupt",
+                )
     finally:
         cap.release()
-    if count != n:
-        raise _fail(jf, f"num_frames is {n}, but video {vpath.name} has {count} frames")
     src = VideoFrames(vpath, n, size)
     src._check_size(cv2.cvtColor(img, cv2.COLOR_BGR2RGB), f"{vpath} frame 0")
     return src
