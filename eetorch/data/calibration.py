@@ -114,6 +114,16 @@ class Calibration:
         c = self.camera
         return {k: getattr(c, k).tolist() for k in ("K", "R", "t", "dist")}
 
+    def for_image_size(self, image_size: tuple[int, int] | None) -> Camera:
+        """The camera for images of ``image_size`` ``(width, height)``: scaled
+        (:meth:`Camera.scaled`) when the file states another size of the same aspect ratio
+        (calibrated at full resolution, a video at half); ``None``: :attr:`camera`.
+
+        Raises:
+            CalibrationError: the file states a size of another aspect ratio.
+        """
+        return _fit_size(self, image_size)
+
 
 # --------------------------------------------------------------------------------------
 # Reading files into plain Python

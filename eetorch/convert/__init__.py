@@ -1,0 +1,49 @@
+"""Converters of lab data sets and motion capture to sequences of the shared format.
+
+``python -m eetorch.convert FORMAT SRC OUT`` (:mod:`eetorch.convert.cli`), formats:
+
+- ``pose2sim`` (:mod:`~eetorch.convert.pose2sim`): a Pose2Sim trial (calibration TOML,
+  ``videos/``, ``pose-3d/*.trc``) -> one sequence per camera;
+- ``c3d`` (:mod:`~eetorch.convert.c3d`): C3D markers with a marker-to-joint mapping, a video
+  and its calibration -> one sequence;
+- ``bvh`` (:mod:`~eetorch.convert.bvh`): a BVH clip rendered by the mocap benchmark's
+  renderer -> one sequence.
+
+Shared parts: :mod:`~eetorch.convert.trc` (OpenSim marker files),
+:mod:`~eetorch.convert.keypoint_sets` (HALPE_26, COCO_17, BODY_25, BlazePose-33 -> the
+standard joints), :mod:`~eetorch.convert.lab` (up axis, time alignment, frames, writing).
+See ``docs/data.md``.
+"""
+
+from eetorch.convert.bvh import convert_bvh
+from eetorch.convert.c3d import convert_c3d, read_c3d, read_marker_mapping
+from eetorch.convert.keypoint_sets import (
+    KEYPOINT_SETS,
+    STANDARD_FROM_KEYPOINTS,
+    detect_keypoint_set,
+    keypoints_to_standard,
+    resolve_mapping,
+)
+from eetorch.convert.lab import align_to_frames, detect_up, up_rotation
+from eetorch.convert.pose2sim import TRC_TO_CALIBRATION, convert_pose2sim
+from eetorch.convert.trc import TRC, TRCFormatError, read_trc
+
+__all__ = [
+    "KEYPOINT_SETS",
+    "STANDARD_FROM_KEYPOINTS",
+    "TRC",
+    "TRC_TO_CALIBRATION",
+    "TRCFormatError",
+    "align_to_frames",
+    "convert_bvh",
+    "convert_c3d",
+    "convert_pose2sim",
+    "detect_keypoint_set",
+    "detect_up",
+    "keypoints_to_standard",
+    "read_c3d",
+    "read_marker_mapping",
+    "read_trc",
+    "resolve_mapping",
+    "up_rotation",
+]

@@ -1,0 +1,153 @@
+"""Command line of the converters: ``python -m eetorch.convert FORMAT SRC OUT [options]``.
+
+::
+
+    python -m eetorch.convert pose2sim S00_Demo_Session/S00_P00_Participant/S00_P00_T01_Trial data/lab
+    python -m eetorch.convert c3d trial.c3d data/lab/trial_cam1 --mapping markers.yaml \\
+        --video cam1.mp4 --calibration cam1.yml
+    python -m eetorch.convert bvh ../shared/data/bvh/cmu_14_04.bvh data/bvh/cmu_14_04
+
+Bad input (a missing file, a malformed calibration, a TRC without the markers a keypoint
+set needs ...) is printed as one line, ``eetorch.convert: error: <message>``, with exit
+status 2 (``--verbose``: the traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import traceback
+from collections.abc import Sequence
+
+from eetorch.convert.keypoint_sets import KEYPOINT_SETS
+from eetorch.convert.lab import UP_AXES
+from eetorch.errors import InputError
+
+__all__ = ["EXIT_INPUT", "build_parser", "main"]
+
+EXIT_INPUT = 2
+"""Exit status for bad input."""
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"size must be WIDTHxHEIGHT, got {text!r}") from None
+    return w, h
+
+
+def _lab_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--up",
+        choices=UP_AXES,
+        default="auto",
+        help="up axis of the lab / calibration world (auto: from the data)",
+    )
+    p.add_argument(
+        "--time-offset",
+        type=float,
+        default=0.0,
+        help="seconds added to the 3-D sample times to put them on the video clock",
+    )
+    p.add_argument(
+        "--fps", type=float, default=None, help="video frame rate (default: the container's)"
+    )
+    p.add_argument("--max-frames", type=int, default=None, help="keep at most this many frames")
+    p.add_argument("--frames", choices=("jpg", "png", "mp4"), default="jpg",
+                   help="how frames are stored (mp4: re-encoded, lossy)")  # fmt: skip
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``python -m eetorch.convert``."""
+    ap = argparse.ArgumentParser(
+        prog="python -m eetorch.convert",
+        description="Convert lab data sets and motion capture to eetorch sequences.",
+    )
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--verbose", action="store_true", help="print tracebacks of input errors")
+    common.add_argument("--overwrite", action="store_true", help="replace existing sequences")
+    sub = ap.add_subparsers(dest="format", required=True, metavar="FORMAT")
+
+    p = sub.add_parser(
+        "pose2sim", parents=[common], help="a Pose2Sim trial folder -> one sequence per camera"
+    )
+    p.add_argument("src", help="the trial folder (videos/, pose-3d/)")
+    p.add_argument("out", help="output folder (sequences OUT/<trial>_<camera>/)")
+    p.add_argument("--calibration", help="calibration TOML (default: the session's calib folder)")
+    p.add_argument("--trc", help="TRC file (default: the only one in pose-3d/)")
+    p.add_argument("--keypoints", default="auto", choices=("auto", *KEYPOINT_SETS),
+                   help="keypoint set of the TRC markers")  # fmt: skip
+    p.add_argument("--cameras", nargs="+", help="video stems to convert (default: all)")
+    _lab_options(p)
+
+    p = sub.add_parser(
+        "c3d", parents=[common], help="C3D markers + one camera's video -> one sequence"
+    )
+    p.add_argument("src", help="the .c3d file")
+    p.add_argument("out", help="the sequence directory")
+    p.add_argument("--mapping", required=True, help="marker-to-joint mapping (YAML or JSON)")
+    p.add_argument("--video", required=True, help="the camera's video")
+    p.add_argument("--calibration", required=True, help="the camera's calibration file")
+    p.add_argument("--camera", help="camera name in a multi-camera calibration file")
+    _lab_options(p)
+
+    p = sub.add_parser("bvh", parents=[common], help="render a BVH clip to a sequence")
+    p.add_argument("src", help="the .bvh file")
+    p.add_argument("out", help="the sequence directory")
+    p.add_argument("--fps", type=float, default=25.0)
+    p.add_argument("--seconds", type=float, help="window of the clip, seconds (default: all)")
+    p.add_argument("--start", type=float, help="window start, seconds")
+    p.add_argument("--motion", choices=("on_spot", "moving", "slow"), default="on_spot")
+    p.add_argument("--size", type=_size, default=(320, 240), help="WIDTHxHEIGHT")
+    p.add_argument("--azimuth", type=float, default=0.0, help="degrees from the subject's facing")
+    p.add_argument("--camera-height", type=float, default=1.3, help="metres")
+    p.add_argument("--camera-distance", type=float, default=3.2, help="metres")
+    p.add_argument("--no-plate", action="store_true", help="no background.png")
+    p.add_argument("--seed", type=int, default=0, help="appearance seed")
+    p.add_argument("--max-frames", type=int, default=None)
+    return ap
+
+
+def _run(a: argparse.Namespace) -> list:
+    if a.format == "pose2sim":
+        from eetorch.convert.pose2sim import convert_pose2sim
+
+        return convert_pose2sim(
+            a.src, a.out, calibration=a.calibration, trc=a.trc, keypoint_set=a.keypoints,
+            up=a.up, time_offset=a.time_offset, fps=a.fps, cameras=a.cameras,
+            max_frames=a.max_frames, frames=a.frames, overwrite=a.overwrite,
+        )  # fmt: skip
+    if a.format == "c3d":
+        from eetorch.convert.c3d import convert_c3d
+
+        return [convert_c3d(
+            a.src, a.out, mapping=a.mapping, video=a.video, calibration=a.calibration,
+            camera=a.camera, up=a.up, time_offset=a.time_offset, fps=a.fps,
+            max_frames=a.max_frames, frames=a.frames, overwrite=a.overwrite,
+        )]  # fmt: skip
+    from eetorch.convert.bvh import convert_bvh
+
+    return [convert_bvh(
+        a.src, a.out, fps=a.fps, seconds=a.seconds, start=a.start, motion=a.motion,
+        size=a.size, azimuth=a.azimuth, camera_height=a.camera_height,
+        camera_distance=a.camera_distance, plate=not a.no_plate, seed=a.seed,
+        max_frames=a.max_frames, overwrite=a.overwrite,
+    )]  # fmt: skip
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the converter; returns the exit status (0, or :data:`EXIT_INPUT` on bad input)."""
+    a = build_parser().parse_args(argv)
+    try:
+        written = _run(a)
+    except (InputError, FileExistsError) as err:
+        if a.verbose:
+            traceback.print_exc()
+        else:
+            msg = "; ".join(str(err).splitlines())
+            print(f"eetorch.convert: error: {msg}", file=sys.stderr)
+        return EXIT_INPUT
+    for p in written:
+        print(p)
+    return 0

@@ -1,0 +1,158 @@
+"""OpenSim marker files (``.trc``): the reader.
+
+The layout (tab-separated, as OpenSim and Pose2Sim write it)::
+
+    PathFileType  4  (X/Y/Z)  trial.trc
+    DataRate  CameraRate  NumFrames  NumMarkers  Units  OrigDataRate  OrigDataStartFrame  OrigNumFrames
+    30        30          100        22          m      30            0                   100
+    Frame#  Time  Hip        RHip  ...
+                  X1  Y1  Z1  X2  Y2  Z2  ...
+    0       0.0   0.01 0.93 0.02  ...
+
+Five header lines, then one row per sample: the frame number, the time in seconds and
+three coordinates per marker in the header's ``Units`` (``mm``, ``cm`` or ``m``). Missing
+coordinates are empty fields or ``nan``; a marker exactly at ``(0, 0, 0)`` is also taken as
+missing (Pose2Sim's ``fill_large_gaps_with = "zeros"``). Coordinates are returned as
+written (no axis change: Pose2Sim writes y-up, see :mod:`eetorch.convert.pose2sim`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from eetorch.errors import InputError
+
+__all__ = ["TRC", "TRCFormatError", "UNITS", "read_trc"]
+
+UNITS: dict[str, float] = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+"""Metres per unit of the ``Units`` header field (case-insensitive)."""
+
+
+class TRCFormatError(InputError):
+    """A ``.trc`` file does not follow the layout; the message names file, line and field."""
+
+
+@dataclass(frozen=True)
+class TRC:
+    """The contents of a ``.trc`` file.
+
+    Attributes:
+        path: the file.
+        marker_names: ``(M,)`` marker names in column order.
+        frames: ``(N,)`` the ``Frame#`` column.
+        times: ``(N,)`` the ``Time`` column, seconds.
+        positions: ``(N, M, 3)`` float64 metres, NaN where missing, axes as in the file.
+        rate: ``DataRate``, samples per second.
+        units: the ``Units`` field as written.
+    """
+
+    path: Path
+    marker_names: tuple[str, ...]
+    frames: np.ndarray
+    times: np.ndarray
+    positions: np.ndarray
+    rate: float
+    units: str
+
+    def __len__(self) -> int:
+        return int(self.times.shape[0])
+
+
+def _split(line: str) -> list[str]:
+    line = line.rstrip("\r\n")
+    return [f.strip() for f in line.split("\t")] if "\t" in line else line.split()
+
+
+def _float(s: str, path: Path, lineno: int, what: str) -> float:
+    if s == "":
+        return math.nan
+    try:
+        return float(s)
+    except ValueError:
+        raise TRCFormatError(f"{path}: line {lineno}: {what} must be a number, got {s!r}") from None
+
+
+def read_trc(path: str | os.PathLike) -> TRC:
+    """Read a ``.trc`` marker file.
+
+    Raises:
+        TRCFormatError: the file is missing, unreadable or malformed (the message names the
+            file, the line and the field).
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise TRCFormatError(f"{p}: TRC file not found")
+    try:
+        lines = p.read_text(encoding="utf-8", errors="strict").splitlines()
+    except (OSError, UnicodeDecodeError) as e:
+        raise TRCFormatError(f"{p}: cannot read the file as text ({e})") from None
+    if len(lines) < 5 or not lines[0].startswith("PathFileType"):
+        raise TRCFormatError(f"{p}: not a TRC file (line 1 must start with PathFileType)")
+    keys, values = _split(lines[1]), _split(lines[2])
+    header = dict(zip(keys, values))
+    for k in ("DataRate", "NumMarkers", "Units"):
+        if k not in header or header[k] == "":
+            raise TRCFormatError(f"{p}: line 2-3: missing header field {k}")
+    rate = _float(header["DataRate"], p, 3, "DataRate")
+    if not (rate > 0 and math.isfinite(rate)):
+        raise TRCFormatError(f"{p}: line 3: DataRate must be positive, got {header['DataRate']}")
+    units = header["Units"]
+    if units.lower() not in UNITS:
+        raise TRCFormatError(f"{p}: line 3: Units must be one of m, cm, mm, got {units!r}")
+    scale = UNITS[units.lower()]
+    names_row = _split(lines[3])
+    if len(names_row) < 2 or names_row[0] != "Frame#":
+        raise TRCFormatError(f"{p}: line 4 must start with Frame# and Time")
+    names = tuple(n for n in names_row[2:] if n)
+    try:
+        num_markers = int(float(header["NumMarkers"]))
+    except ValueError:
+        raise TRCFormatError(
+            f"{p}: line 3: NumMarkers must be an integer, got {header['NumMarkers']!r}"
+        ) from None
+    if num_markers != len(names):
+        raise TRCFormatError(
+            f"{p}: line 4 names {len(names)} markers, the header NumMarkers says {num_markers}"
+        )
+    if len(set(names)) != len(names):
+        raise TRCFormatError(f"{p}: line 4: marker names repeat ({', '.join(names)})")
+    M = len(names)
+    frames, times, rows = [], [], []
+    for lineno, line in enumerate(lines[5:], start=6):
+        f = _split(line)
+        if not f or all(x == "" for x in f):
+            continue
+        if len(f) > 2 + 3 * M and any(x != "" for x in f[2 + 3 * M :]):
+            raise TRCFormatError(
+                f"{p}: line {lineno}: {len(f) - 2} coordinates, {M} markers need {3 * M}"
+            )
+        if len(f) < 2:
+            raise TRCFormatError(f"{p}: line {lineno}: needs Frame# and Time")
+        f = f + [""] * (2 + 3 * M - len(f))
+        frames.append(_float(f[0], p, lineno, "Frame#"))
+        times.append(_float(f[1], p, lineno, "Time"))
+        rows.append(
+            [_float(x, p, lineno, f"coordinate {i + 1}") for i, x in enumerate(f[2 : 2 + 3 * M])]
+        )
+    if not rows:
+        raise TRCFormatError(f"{p}: no data rows after the 5 header lines")
+    pos = np.asarray(rows, dtype=np.float64).reshape(len(rows), M, 3) * scale
+    pos[np.all(pos == 0.0, axis=-1)] = np.nan
+    fr = np.asarray(frames, dtype=np.float64)
+    t = np.asarray(times, dtype=np.float64)
+    missing_t = ~np.isfinite(t)
+    if missing_t.any():
+        if not np.all(np.isfinite(fr[missing_t])):
+            raise TRCFormatError(f"{p}: rows without Time and without Frame#")
+        t[missing_t] = fr[missing_t] / rate
+    if np.any(np.diff(t) <= 0):
+        k = int(np.argmax(np.diff(t) <= 0))
+        raise TRCFormatError(
+            f"{p}: Time must increase (row {k + 2} at {t[k + 1]} s, row {k + 1} at {t[k]} s)"
+        )
+    return TRC(p, names, fr, t, pos, float(rate), units)

@@ -1,0 +1,413 @@
+"""Lab data-set converters (eetorch.convert): Pose2Sim trials and C3D captures.
+
+Every test builds its own small data set: a subject whose joints move along a known path in
+a z-up world, videos drawn with OpenCV's VideoWriter (a white dot where cv2.projectPoints
+puts each standard joint), the 3-D keypoints as Pose2Sim writes them (a y-up TRC) or as a
+C3D through ezc3d, the cameras as a Pose2Sim TOML or an OpenCV YAML. After conversion, the
+ground truth reprojected through the converted camera must land within 1 px of the dots
+found in the converted frames, and the frames must pair with the right 3-D samples.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from test_calibration import write_pose2sim_toml
+
+from eetorch.convert import (
+    TRC_TO_CALIBRATION,
+    align_to_frames,
+    convert_c3d,
+    convert_pose2sim,
+    detect_keypoint_set,
+    read_trc,
+    up_rotation,
+)
+from eetorch.convert.cli import main as cli_main
+from eetorch.data import STANDARD_JOINTS, load_sequence
+from eetorch.errors import InputError
+
+W, H = 320, 240
+VIDEO_FPS = 10.0
+N_FRAMES = 20
+K = np.array([[400.0, 0.0, 160.0], [0.0, 400.0, 120.0], [0.0, 0.0, 1.0]])
+I3 = np.eye(3)
+
+
+def _look_at(centre, target):
+    """OpenCV world-to-camera ``(rvec, t)`` of a camera at ``centre`` looking at ``target``
+    (z-up world, image y down)."""
+    f = np.asarray(target, float) - centre
+    f /= np.linalg.norm(f)
+    r = np.cross(f, [0.0, 0.0, 1.0])
+    r /= np.linalg.norm(r)
+    d = np.cross(f, r)
+    R = np.stack([r, d, f])
+    return cv2.Rodrigues(R)[0].ravel(), -R @ centre
+
+
+CAMS = {  # name -> (rvec, t, dist): 3 m in front, and 30 degrees round, of the path's middle
+    "cam_01": (*_look_at(np.array([0.0, -3.0, 1.3]), [0.0, 0.0, 1.25]), np.array([-0.05, 0.01, 0.0, 0.0])),
+    "cam_02": (*_look_at(np.array([1.5, -2.6, 1.5]), [0.0, 0.0, 1.2]), np.zeros(4)),
+}  # fmt: skip
+
+
+def markers_at(t: float) -> dict[str, np.ndarray]:
+    """HALPE_26 keypoints as Pose2Sim's skeleton keeps them (no eyes or ears), z-up world,
+    metres, at time ``t`` seconds: the subject walks along +x and raises the left arm."""
+    x = -0.35 + 0.3 * t
+    lift = 0.12 * t
+    p = {
+        "Hip": [x, 0.0, 1.0], "RHip": [x - 0.1, 0.0, 1.0], "LHip": [x + 0.1, 0.0, 1.0],
+        "RKnee": [x - 0.1, 0.0, 0.55], "LKnee": [x + 0.1, 0.0, 0.55],
+        "RAnkle": [x - 0.1, 0.0, 0.1], "LAnkle": [x + 0.1, 0.0, 0.1],
+        "RBigToe": [x - 0.1, -0.15, 0.02], "LBigToe": [x + 0.1, -0.15, 0.02],
+        "RSmallToe": [x - 0.14, -0.12, 0.02], "LSmallToe": [x + 0.14, -0.12, 0.02],
+        "RHeel": [x - 0.1, 0.05, 0.02], "LHeel": [x + 0.1, 0.05, 0.02],
+        "Neck": [x, 0.0, 1.45], "Head": [x, 0.0, 1.75], "Nose": [x, -0.1, 1.62],
+        "RShoulder": [x - 0.18, 0.0, 1.45], "LShoulder": [x + 0.18, 0.0, 1.45],
+        "RElbow": [x - 0.24, 0.0, 1.17], "LElbow": [x + 0.24 + lift, 0.0, 1.17 + lift],
+        "RWrist": [x - 0.26, -0.05, 0.92], "LWrist": [x + 0.28 + 2 * lift, -0.05, 0.92 + 2 * lift],
+    }  # fmt: skip
+    return {k: np.asarray(v, dtype=float) for k, v in p.items()}
+
+
+def standard_at(t: float) -> np.ndarray:
+    """The ten standard joints ``(10, 3)`` the documented HALPE_26 mapping gives (Pose2Sim's
+    HALPE_26 has no ears: neck = mid(mid-shoulders, Nose), head = mid(Head, Nose))."""
+    m = markers_at(t)
+    mid_sh = (m["LShoulder"] + m["RShoulder"]) / 2
+    j = {
+        "pelvis": (m["LHip"] + m["RHip"]) / 2,
+        "thorax": mid_sh,
+        "neck": (mid_sh + m["Nose"]) / 2,
+        "head": (m["Head"] + m["Nose"]) / 2,
+        "l_shoulder": m["LShoulder"], "r_shoulder": m["RShoulder"],
+        "l_elbow": m["LElbow"], "r_elbow": m["RElbow"],
+        "l_wrist": m["LWrist"], "r_wrist": m["RWrist"],
+    }  # fmt: skip
+    return np.stack([j[n] for n in STANDARD_JOINTS])
+
+
+def project(X, cam, Q=I3):
+    """cv2.projectPoints of z-up world points through camera ``cam`` of :data:`CAMS` (after
+    the world is turned by ``Q``: points ``Q X``, cameras ``R Q^T``)."""
+    rvec, t, dist = CAMS[cam]
+    R = cv2.Rodrigues(rvec)[0] @ Q.T
+    uv, _ = cv2.projectPoints(
+        (np.asarray(X) @ Q.T).reshape(-1, 1, 3), cv2.Rodrigues(R)[0], t, K, dist
+    )
+    return uv.reshape(-1, 2)
+
+
+def write_dot_video(path, cam, fps=VIDEO_FPS, n=N_FRAMES):
+    """An mp4 with a white dot where each standard joint projects at ``i / fps``."""
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (W, H))
+    assert vw.isOpened()
+    for i in range(n):
+        img = np.zeros((H, W, 3), np.uint8)
+        for u, v in project(standard_at(i / fps), cam):
+            cv2.circle(
+                img, (round(u * 16), round(v * 16)), 3 * 16, (255, 255, 255), -1, cv2.LINE_AA, 4
+            )
+        vw.write(img)
+    vw.release()
+    return path
+
+
+def dot_centres(img: np.ndarray, near: np.ndarray, r: int = 5) -> np.ndarray:
+    """Intensity-weighted centroid of the dot within ``r`` px of each point ``(J, 2)``."""
+    g = img.astype(float).mean(axis=2)
+    out = []
+    for u, v in near:
+        u0, v0 = int(round(u)), int(round(v))
+        win = g[v0 - r : v0 + r + 1, u0 - r : u0 + r + 1]
+        win = np.where(win > 40, win, 0.0)
+        vv, uu = np.mgrid[v0 - r : v0 + r + 1, u0 - r : u0 + r + 1]
+        out.append([(win * uu).sum() / win.sum(), (win * vv).sum() / win.sum()])
+    return np.asarray(out)
+
+
+def write_trc_file(path, times, frames, units="m", Q=I3, drop=()):
+    """The TRC as Pose2Sim's ``make_trc`` writes it: y-up (``zup2yup``: (X, Y, Z) = (y, z, x)
+    of the calibration world), tab-separated, ``drop``: (sample, marker) pairs left empty."""
+    names = list(markers_at(0.0))
+    scale = {"m": 1.0, "mm": 1000.0}[units]
+    lines = [
+        f"PathFileType\t4\t(X/Y/Z)\t{path.name}",
+        "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames",
+        f"{1 / np.diff(times)[0]:g}\t30\t{len(times)}\t{len(names)}\t{units}\t30\t{frames[0]}\t{len(times)}",
+        "Frame#\tTime\t" + "\t\t\t".join(names) + "\t\t\t",
+        "\t\t" + "\t".join(f"X{i + 1}\tY{i + 1}\tZ{i + 1}" for i in range(len(names))) + "\t",
+    ]
+    for k, (f, t) in enumerate(zip(frames, times)):
+        m = markers_at(t)
+        vals = []
+        for name in names:
+            x, y, z = Q @ m[name]  # the calibration world
+            xyz = ["", "", ""] if (k, name) in drop else [f"{c * scale:.9f}" for c in (y, z, x)]
+            vals += xyz
+        lines.append("\t".join([str(f), f"{t:.6f}", *vals]))
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def make_trial(
+    root, trc_rate=VIDEO_FPS, t0=0.0, t1=(N_FRAMES - 1) / VIDEO_FPS, units="m", Q=I3, drop=()
+):
+    """A Pose2Sim session ``root/S00/`` with one trial; returns the trial folder."""
+    session = root / "S00_Session"
+    (session / "calibration").mkdir(parents=True)
+    cams = []
+    for name, (rvec, t, dist) in CAMS.items():
+        R = cv2.Rodrigues(rvec)[0] @ Q.T
+        cams.append((name, (W, H), K, dist, cv2.Rodrigues(R)[0].ravel(), t))
+    write_pose2sim_toml(session / "calibration" / "Calib_scene.toml", cams)
+    trial = session / "S00_P00" / "S00_P00_T01_Walk"
+    (trial / "videos").mkdir(parents=True)
+    (trial / "pose-3d").mkdir()
+    for cam in CAMS:
+        write_dot_video(trial / "videos" / f"{cam.replace('_', '')}.mp4", cam)
+    k0, k1 = round(t0 * trc_rate), round(t1 * trc_rate)
+    frames = np.arange(k0, k1 + 1)
+    write_trc_file(
+        trial / "pose-3d" / f"Walk_{k0}-{k1}.trc", frames / trc_rate, frames, units, Q, drop
+    )
+    return trial
+
+
+def _check_reprojection(seq, cam, first_frame):
+    """Ground truth through the converted camera vs the test's projections and the dots."""
+    gt = seq.gt_joints
+    worst_dot = 0.0
+    for i in range(len(seq)):
+        if not np.all(np.isfinite(gt[i])):
+            continue
+        ours = seq.camera.project(torch.as_tensor(gt[i])).numpy()
+        want = project(standard_at((first_frame + i) / VIDEO_FPS), cam)
+        assert np.abs(ours - want).max() < 1e-3, (i, ours, want)
+        dots = dot_centres(seq.frames[i], want)
+        worst_dot = max(worst_dot, float(np.abs(ours - dots).max()))
+    assert worst_dot < 1.0, worst_dot
+    return worst_dot
+
+
+def test_pose2sim_trial_one_sequence_per_camera_reprojects_onto_the_dots(tmp_path):
+    trial = make_trial(tmp_path, units="mm")
+    out = tmp_path / "out"
+    written = convert_pose2sim(trial, out)
+    assert [p.name for p in written] == ["S00_P00_T01_Walk_cam01", "S00_P00_T01_Walk_cam02"]
+    for p, cam in zip(written, CAMS):
+        seq = load_sequence(p)
+        assert len(seq) == N_FRAMES and seq.fps == VIDEO_FPS and seq.image_size == (W, H)
+        np.testing.assert_allclose(seq.initial_joints, standard_at(0.0), atol=1e-6)
+        np.testing.assert_allclose(seq.gt_joints, np.stack([standard_at(i / VIDEO_FPS) for i in range(N_FRAMES)]), atol=1e-6)  # fmt: skip
+        _check_reprojection(seq, cam, 0)
+        src = json.loads((p / "source.json").read_text())
+        assert src["keypoint_set"] == "HALPE_26" and src["up"] == "z" and src["camera"] == cam
+        assert src["mapping"]["head"] == {"Head": 0.5, "Nose": 0.5}
+        seq.close()
+
+
+def test_trc_axes_are_pose2sims_zup2yup_inverse(tmp_path):
+    p = write_trc_file(tmp_path / "a.trc", np.array([0.0, 0.1]), np.array([0, 1]), "mm")
+    trc = read_trc(p)
+    assert trc.units == "mm" and trc.rate == pytest.approx(10.0)
+    assert trc.marker_names[:3] == ("Hip", "RHip", "LHip")
+    lw = trc.marker_names.index("LWrist")
+    X = trc.positions[1, lw]
+    want = markers_at(0.1)["LWrist"]
+    np.testing.assert_allclose(X, [want[1], want[2], want[0]], atol=1e-9)  # y-up in the file
+    np.testing.assert_allclose(TRC_TO_CALIBRATION @ X, want, atol=1e-9)
+    assert np.isclose(np.linalg.det(TRC_TO_CALIBRATION), 1.0)
+
+
+def test_different_rates_aligned_by_time_nan_without_3d(tmp_path):
+    # 3-D at 5 Hz from 0.4 s to 1.6 s, video at 10 fps for 2 s: the sequence starts at video
+    # frame 4 (the first with 3-D); every other frame has 3-D, none after 1.6 s
+    trial = make_trial(tmp_path, trc_rate=5.0, t0=0.4, t1=1.6, drop={(3, "RElbow")})
+    (p, _) = convert_pose2sim(trial, tmp_path / "out")
+    seq = load_sequence(p)
+    assert len(seq) == N_FRAMES - 4
+    have = np.all(np.isfinite(seq.gt_joints), axis=2)  # (T, 10)
+    want = np.zeros((len(seq), 10), bool)
+    want[0:13:2] = True
+    want[6, STANDARD_JOINTS.index("r_elbow")] = False  # sample 3 (1.0 s) lost its RElbow
+    np.testing.assert_array_equal(have, want)
+    _check_reprojection(seq, "cam_01", first_frame=4)
+    src = json.loads((p / "source.json").read_text())
+    assert src["first_video_frame"] == 4 and src["sample_of_frame"][:3] == [0, -1, 1]
+
+
+@pytest.mark.parametrize("lab_up", ["y", "-x"])
+def test_lab_not_z_up_is_rotated_and_still_reprojects(tmp_path, lab_up):
+    # the calibration world of the lab has its up axis along lab_up: points and cameras
+    # are in that frame; auto-detection must rotate both to z-up
+    Q = up_rotation(lab_up).T  # z-up world -> lab
+    trial = make_trial(tmp_path, Q=Q)
+    written = convert_pose2sim(trial, tmp_path / "out", cameras=["cam02"])
+    seq = load_sequence(written[0])
+    src = json.loads((written[0] / "source.json").read_text())
+    assert src["up"] == lab_up
+    np.testing.assert_allclose(seq.gt_joints[0], standard_at(0.0), atol=1e-6)  # back in z-up
+    _check_reprojection(seq, "cam_02", 0)
+
+
+def test_align_to_frames_against_a_plain_loop():
+    rng = np.random.default_rng(3)
+    st = np.sort(rng.uniform(0, 2, 23))
+    vals = rng.normal(size=(23, 2))
+    ft = np.arange(30) / 15.0
+    got, idx = align_to_frames(st, vals, ft, 0.5 / 15.0)
+    for i, t in enumerate(ft):
+        k = int(np.argmin(np.abs(st - t)))
+        if abs(st[k] - t) <= 0.5 / 15.0:
+            assert idx[i] == k and np.array_equal(got[i], vals[k])
+        else:
+            assert idx[i] == -1 and np.all(np.isnan(got[i]))
+
+
+def test_keypoint_sets_detected_from_marker_names():
+    from eetorch.keypoints import MEDIAPIPE_LANDMARKS
+
+    assert detect_keypoint_set(list(markers_at(0.0))) == "HALPE_26"
+    coco = ["Nose", "LEye", "REye", "LEar", "REar", "LShoulder", "RShoulder", "LElbow",
+            "RElbow", "LWrist", "RWrist", "LHip", "RHip", "LKnee", "RKnee", "LAnkle", "RAnkle"]  # fmt: skip
+    assert detect_keypoint_set(coco) == "COCO_17"
+    body25 = ["CHip", "RHip", "RKnee", "RAnkle", "RBigToe", "RSmallToe", "RHeel", "LHip",
+              "LKnee", "LAnkle", "LBigToe", "LSmallToe", "LHeel", "Neck", "Nose",
+              "RShoulder", "RElbow", "RWrist", "LShoulder", "LElbow", "LWrist"]  # fmt: skip
+    assert detect_keypoint_set(body25) == "BODY_25"
+    assert detect_keypoint_set(list(MEDIAPIPE_LANDMARKS)) == "BLAZEPOSE_33"
+    with pytest.raises(InputError, match="fit none of the keypoint sets"):
+        detect_keypoint_set(["Nose", "LShoulder"])
+
+
+# ----------------------------------------------------------------------------- C3D
+
+
+def _c3d_markers(t):
+    """Two markers per standard joint, 4 cm either side of it: their mean is the joint."""
+    J = standard_at(t)
+    off = np.array([0.04, 0.0, 0.0])
+    return {
+        f"{n}_{s}": J[k] + sg * off
+        for k, n in enumerate(STANDARD_JOINTS)
+        for s, sg in (("A", 1), ("B", -1))
+    }
+
+
+def write_c3d(path, rate, n, units="mm", Q=I3):
+    import ezc3d
+
+    names = list(_c3d_markers(0.0))
+    scale = {"mm": 1000.0, "m": 1.0}[units]
+    pts = np.ones((4, len(names), n))
+    for k in range(n):
+        m = _c3d_markers(k / rate)
+        pts[:3, :, k] = np.stack([Q @ m[nm] for nm in names], axis=1) * scale
+    c = ezc3d.c3d()
+    c["parameters"]["POINT"]["RATE"]["value"] = np.array([float(rate)])
+    c["parameters"]["POINT"]["LABELS"]["value"] = tuple(names)
+    c["parameters"]["POINT"]["UNITS"]["value"] = [units]
+    c["data"]["points"] = pts
+    c.write(str(path))
+    return path
+
+
+def write_opencv_calibration(path, cam, Q=I3):
+    rvec, t, dist = CAMS[cam]
+    R = cv2.Rodrigues(rvec)[0] @ Q.T
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    fs.write("image_width", W)
+    fs.write("image_height", H)
+    fs.write("camera_matrix", K)
+    fs.write("distortion_coefficients", np.r_[dist, 0.0].reshape(5, 1))
+    fs.write("rvec", cv2.Rodrigues(R)[0])
+    fs.write("tvec", t.reshape(3, 1))
+    fs.release()
+    return path
+
+
+def _c3d_case(tmp_path, rate=50.0, lab_up="z"):
+    Q = up_rotation(lab_up).T
+    c3d = write_c3d(tmp_path / "walk.c3d", rate, int(2.0 * rate), Q=Q)
+    mapping = tmp_path / "markers.yaml"
+    mapping.write_text("".join(f"{n}: [{n}_A, {n}_B]\n" for n in STANDARD_JOINTS))
+    video = write_dot_video(tmp_path / "cam1.mp4", "cam_01")
+    calib = write_opencv_calibration(tmp_path / "cam1.yml", "cam_01", Q=Q)
+    return c3d, mapping, video, calib
+
+
+@pytest.mark.parametrize("lab_up", ["z", "y"])
+def test_c3d_with_mapping_reprojects_onto_the_dots(tmp_path, lab_up):
+    c3d, mapping, video, calib = _c3d_case(tmp_path, lab_up=lab_up)
+    out = convert_c3d(c3d, tmp_path / "seq", mapping=mapping, video=video, calibration=calib)
+    seq = load_sequence(out)
+    assert len(seq) == N_FRAMES and seq.name == "seq"
+    np.testing.assert_allclose(seq.gt_joints, np.stack([standard_at(i / VIDEO_FPS) for i in range(N_FRAMES)]), atol=1e-4)  # fmt: skip
+    _check_reprojection(seq, "cam_01", 0)
+    src = json.loads((out / "source.json").read_text())
+    assert src["units"] == "mm" and src["up"] == lab_up and src["sample_of_frame"][:3] == [0, 5, 10]
+
+
+def test_c3d_cli_and_bad_inputs_print_one_line(tmp_path, capsys):
+    c3d, mapping, video, calib = _c3d_case(tmp_path, rate=20.0)
+    args = ["c3d", str(c3d), str(tmp_path / "seq"), "--mapping", str(mapping), "--video",
+            str(video), "--calibration", str(calib), "--max-frames", "5", "--frames", "png"]  # fmt: skip
+    assert cli_main(args) == 0
+    seq = load_sequence(tmp_path / "seq")
+    assert len(seq) == 5 and (tmp_path / "seq" / "frames" / "000004.png").is_file()
+    capsys.readouterr()
+    assert cli_main(args) == 2  # exists already
+    assert "already holds a sequence" in capsys.readouterr().err
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("".join(f"{n}: [{n}_A]\n" for n in STANDARD_JOINTS if n != "neck"))
+    assert cli_main([*args[:4], str(bad), *args[5:], "--overwrite"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "bad.yaml: missing joint(s) neck" in err
+    bad.write_text("".join(f"{n}: [{n}_A, C7]\n" for n in STANDARD_JOINTS))
+    assert cli_main([*args[:4], str(bad), *args[5:], "--overwrite"]) == 2
+    assert "marker(s) C7 not in" in capsys.readouterr().err
+
+
+def test_pose2sim_bad_inputs(tmp_path):
+    trial = make_trial(tmp_path)
+    trc = next((trial / "pose-3d").glob("*.trc"))
+    text = trc.read_text()
+    trc.write_text(text.replace("\tm\t", "\tinch\t", 1))
+    with pytest.raises(InputError, match=r"Walk_0-19\.trc: line 3: Units must be one of"):
+        convert_pose2sim(trial, tmp_path / "o")
+    trc.write_text(text.replace("LShoulder", "LShoulderX"))
+    with pytest.raises(InputError, match="fit none of the keypoint sets"):
+        convert_pose2sim(trial, tmp_path / "o")
+    trc.write_text(text)
+    (trial / "pose-3d" / "copy.trc").write_text(text)
+    with pytest.raises(InputError, match=r"several \.trc files .*; pass --trc"):
+        convert_pose2sim(trial, tmp_path / "o")
+    with pytest.raises(InputError, match="no video cam09"):
+        convert_pose2sim(trial, tmp_path / "o", trc=trc, cameras=["cam09"])
+    (trial / "videos" / "cam01.mp4").write_bytes(b"not a video")
+    with pytest.raises(InputError, match=r"cam01\.mp4: unreadable video"):
+        convert_pose2sim(trial, tmp_path / "o", trc=trc, cameras=["cam01"])
+    # 3-D only after the video ends: no frame to start from
+    with pytest.raises(InputError, match="no video frame has 3-D for all ten"):
+        convert_pose2sim(trial, tmp_path / "o", trc=trc, cameras=["cam02"], time_offset=5.0)
+
+
+def test_cli_runs_as_a_module(tmp_path):
+    r = subprocess.run(
+        [sys.executable, "-m", "eetorch.convert", "pose2sim", str(tmp_path / "nowhere"), str(tmp_path / "o")],
+        capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert r.returncode == 2
+    assert (
+        r.stderr.strip()
+        == f"eetorch.convert: error: {tmp_path / 'nowhere'}: trial folder not found"
+    )
