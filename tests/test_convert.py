@@ -411,3 +411,45 @@ def test_cli_runs_as_a_module(tmp_path):
         r.stderr.strip()
         == f"eetorch.convert: error: {tmp_path / 'nowhere'}: trial folder not found"
     )
+
+
+# ----------------------------------------------------------------------------- BVH
+
+
+@pytest.mark.parametrize(
+    "clip, convention", [("cmu_131_01", "3dsmax"), ("cmu_13_26", "mb"), ("cmu_14_04", "daz")]
+)
+def test_bvh_clip_of_each_cmu_naming_renders_where_its_ground_truth_projects(
+    tmp_path, clip, convention
+):
+    from eetorch.convert import convert_bvh
+    from eetorch.synth.mocap_suite import find_bvh_dir
+
+    out = convert_bvh(find_bvh_dir() / f"{clip}.bvh", tmp_path / clip, seconds=0.5,
+                      max_frames=2, size=(96, 72))  # fmt: skip
+    seq = load_sequence(out)
+    info = json.loads((out / "synth.json").read_text())
+    assert info["convention"] == convention and info["clip"] == clip and len(seq) == 2
+    assert np.all(np.isfinite(seq.gt_joints))
+    np.testing.assert_allclose(seq.initial_joints, seq.gt_joints[0])
+    assert seq.gt_joints[0, STANDARD_JOINTS.index("head"), 2] > seq.gt_joints[0, 0, 2] + 0.3
+    # the figure covers the pixels where its pelvis and thorax project (not the plate)
+    uv = seq.camera.project(torch.as_tensor(seq.gt_joints[1, :2])).numpy().round().astype(int)
+    img, plate = seq.frames[1].astype(int), seq.background.astype(int)
+    for u, v in uv:
+        assert 0 <= u < 96 and 0 <= v < 72
+        assert np.abs(img[v, u] - plate[v, u]).sum() > 30
+
+
+def test_bvh_bad_inputs(tmp_path):
+    from eetorch.convert import convert_bvh
+
+    with pytest.raises(InputError, match=r"nothere\.bvh: BVH file not found"):
+        convert_bvh(tmp_path / "nothere.bvh", tmp_path / "o")
+    p = tmp_path / "odd.bvh"
+    p.write_text("HIERARCHY\nROOT Pelvis\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n"
+                 " End Site\n {\n  OFFSET 0 1 0\n }\n}\nMOTION\nFrames: 2\nFrame Time: 0.04\n0 0 0\n0 0 0\n")  # fmt: skip
+    with pytest.raises(InputError, match="none of the CMU namings"):
+        convert_bvh(p, tmp_path / "o")
+    with pytest.raises(InputError, match="motion must be one of"):
+        convert_bvh(p, tmp_path / "o", motion="dance")
