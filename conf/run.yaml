@@ -22,6 +22,40 @@ resume: true             # skip the run if its directory holds complete results 
 verbose: false           # bad input (a sequence, a setting) is one line `eetorch: error: ...`
                          # (exit status 2); true raises it with the full traceback instead
 
+# A user's own recording (docs/video.md): python -m eetorch.run video=clip.mp4 [camera.file=calib.yml]
+# No plate, calibration, start pose or sequence.json: the camera is assumed (camera.*), the
+# subject's bone lengths come from subject.height, and the start pose is found in frame 0 (init).
+video: null              # a video file OpenCV reads, or a folder of frames (sorted by name);
+                         # null = track sequence.path
+video_fps: null          # frames per second: null = the video's own (25 for a frame folder)
+camera:                  # used with video= only; Hydra cannot hold a file and settings in one
+                         # key, so a calibration file goes in camera.file (not camera=FILE)
+  file: null             # calibration file for K and distortion (OpenCV YAML/XML/JSON,
+                         # Pose2Sim/anipose TOML; eetorch.data.calibration); its extrinsics are
+                         # not used. null = K from hfov_deg, principal point at the centre
+  name: null             # the camera to use in a file holding several
+  hfov_deg: 60           # horizontal field of view (degrees) without a file; a typical webcam
+  height: 1.2            # optical centre above the floor (m), e.g. a camera on a table/tripod
+  pitch_deg: null        # tilt of the optical axis (degrees, + up, no roll); null = found by
+                         # the initialisation (the subject stands upright on the floor)
+subject:
+  height: 1.70           # body height (m) -> bone lengths (Winter's proportions,
+                         # eetorch.body.anthropometry); default about the adult mean
+init: neutral            # start posture: neutral (standing, arms at the sides) | tpose (arms
+                         # out sideways) -- found by a silhouette search -- | keypoints
+                         # (MediaPipe Pose on frame 0, pip install -e ".[keypoints]")
+init_search:             # the initialisation (eetorch.init.InitConfig)
+  yaw_range_deg: 90      # yaw searched within +- this of facing the camera (a silhouette does
+                         # not tell front from back)
+  pitch_range_deg: [-30, 15]   # camera pitch searched when camera.pitch_deg is null
+  max_distance: 12.0     # farthest subject distance searched (m)
+  levels: 8              # refinements of the coarse grid (each halves the step)
+  legs: true             # the silhouette has legs (false when a desk or the frame hides them)
+  min_height_px: 40      # refuse to track a person shorter than this in frame 0 (pixels)
+  max_error: 0.15        # refuse when the reprojection error exceeds this fraction of the
+                         # person's image height
+  min_iou: 0.3           # refuse when the fitted silhouette overlaps the foreground less
+
 # Data-set sweeps: python -m eetorch.run -m dataset.root=DIR space=ee,fp seed=0,1,2 runs
 # every sequence directory (one with a sequence.json) under DIR, via hydra.sweeper.params.
 dataset:

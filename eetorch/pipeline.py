@@ -147,6 +147,37 @@ def resolve_sequence_path(path: str | None) -> Path:
     return default_sequence()
 
 
+def load_input(cfg: Mapping[str, Any]):
+    """The sequence to track: ``video`` (a user's recording, :mod:`eetorch.data.video`) or
+    ``sequence.path`` (a sequence directory, or the embedded default).
+
+    Returns:
+        ``(sequence, initialisation)``; the :class:`eetorch.init.Initialisation` of a video
+        (``None`` for a sequence directory, whose ``initial_pose`` is known).
+    """
+    seq_cfg = cfg["sequence"]
+    if not cfg.get("video"):
+        return load_sequence(resolve_sequence_path(seq_cfg.get("path"))), None
+    from eetorch.data.video import video_sequence
+    from eetorch.init import InitConfig
+
+    search = dict(cfg.get("init_search") or {})
+    if "pitch_range_deg" in search:
+        search["pitch_range_deg"] = tuple(float(v) for v in search["pitch_range_deg"])
+    seq, init = video_sequence(
+        cfg["video"],
+        dict(cfg.get("camera") or {}),
+        dict(cfg.get("subject") or {}),
+        InitConfig(method=str(cfg.get("init", "neutral")), **search),
+        lambda joints: build_subject(cfg, joints),
+        background=str(seq_cfg.get("background", "auto")),
+        background_samples=int(seq_cfg.get("background_samples", 25)),
+        likelihood=LikelihoodConfig(**dict(cfg["likelihood"])),
+        fps=cfg.get("video_fps"),
+    )
+    return seq, init
+
+
 def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     """Track one sequence and write the run's outputs.
 
@@ -172,7 +203,7 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     dtype = _DTYPES[cfg.get("dtype", "float32")]
     device = torch.device(cfg.get("device", "cpu"))
     seq_cfg = cfg["sequence"]
-    seq = load_sequence(resolve_sequence_path(seq_cfg.get("path")))
+    seq, init = load_input(cfg)
     T = (
         seq.num_frames
         if not seq_cfg.get("max_frames")
@@ -250,6 +281,8 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     )
     metrics["mean_ess"] = float(np.nanmean(result.ess[1:])) if T > 1 else None
     metrics["background"] = bg_source
+    if init is not None:  # a video without a known start pose: how frame 0 was found
+        metrics["init"] = init.summary()
     metrics["keypoints"] = "none" if keypoints is None else "mediapipe"
     if keypoints is not None:  # the detector is part of the tracking time
         metrics["tracking_seconds_per_frame"] = result.seconds_per_frame

@@ -1,0 +1,720 @@
+"""Initialisation without a known start pose: where the subject stands in the first frame.
+
+A user's video has no ``initial_pose``: the subject is assumed to start standing on the floor
+in a stated posture (:mod:`eetorch.body.anthropometry`), and this module finds where.
+
+Scene assumption (:func:`scene_camera`): world frame z-up in metres, floor ``z = 0``; the
+camera's optical centre at ``(0, 0, camera_height)``, its optical axis along world ``+y``
+tilted by ``pitch`` (positive looks up), no roll; world ``x`` is the camera's right. Without a
+calibration file the intrinsics come from a horizontal field of view
+(:func:`intrinsics_from_hfov`: principal point at the image centre, square pixels, no
+distortion).
+
+Two methods:
+
+- **silhouette** (postures ``neutral`` and ``tpose``): the foreground mask of frame 0 (the
+  likelihood's background subtraction, :func:`eetorch.features.compute_features`, against an
+  estimated empty scene) against the silhouette of the posture's limbs (the likelihood's
+  Gaussian apertures, plus two straight legs from the same table: the model has none), scored
+  by :func:`eetorch.likelihood.background_distance` (exact XOR pixel count) for all candidates
+  at once. A coarse-to-fine grid search runs over the subject's bearing (the ray through the
+  pelvis, starting at the column of the largest foreground blob), ground distance, yaw
+  (``+-yaw_range_deg`` about facing the camera: a silhouette does not tell front from back)
+  and, when not given, the camera pitch. The appearance model is learnt at the found pose,
+  so nothing here may use it.
+- **keypoints**: MediaPipe Pose on frame 0 (:mod:`eetorch.keypoints`, optional extra
+  ``[keypoints]``), its metric landmarks placed through the camera at the subject's
+  anthropometric bone lengths (:func:`eetorch.keypoints.world_from_mediapipe`,
+  ``scale="bones"``); the camera pitch, when not given, is the one that makes the placed trunk
+  (pelvis -> neck) vertical; the body model (anthropometric bones) is then fitted to the placed
+  joints by IK, so the posture is the detected one.
+
+Each result carries its own reprojection error (:class:`Initialisation`) and
+:func:`check_plausible` refuses implausible ones with :class:`InitialisationError`.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import cv2
+import numpy as np
+import torch
+
+from eetorch.body.anthropometry import POSTURES, leg_points, posture_joints
+from eetorch.camera import Camera
+from eetorch.errors import ConfigError, InputError
+from eetorch.joints import STANDARD_JOINTS
+from eetorch.likelihood import LikelihoodConfig
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "INIT_METHODS",
+    "InitConfig",
+    "Initialisation",
+    "InitialisationError",
+    "check_plausible",
+    "initialise",
+    "intrinsics_from_hfov",
+    "keypoint_init",
+    "scene_camera",
+    "silhouette_init",
+]
+
+INIT_METHODS: tuple[str, ...] = (*POSTURES, "keypoints")
+
+_TORSO = ("pelvis", "thorax", "l_shoulder", "r_shoulder", "neck")
+
+# A fitted subject: joints (10, 3) -> (body, theta (1, D), fit result), as pipeline.build_subject.
+SubjectFit = Callable[[np.ndarray], tuple[Any, torch.Tensor, Any]]
+
+
+class InitialisationError(InputError):
+    """The subject could not be placed in the first frame (not found, too small, poor fit)."""
+
+
+@dataclass(frozen=True)
+class InitConfig:
+    """Settings of the initialisation (``init*`` keys of ``conf/run.yaml``).
+
+    Attributes:
+        method: ``neutral`` | ``tpose`` (silhouette search in that posture) | ``keypoints``.
+        yaw_range_deg: yaw searched within ``+-`` this about facing the camera.
+        pitch_range_deg: ``(low, high)`` camera pitch searched when the pitch is not given.
+        max_distance: farthest ground distance searched (m).
+        levels: grid refinements after the coarse grid.
+        legs: add straight legs to the silhouette (turn off when the legs are hidden).
+        min_height_px: refuse a person shorter than this in the image.
+        max_error: refuse a fit whose reprojection error exceeds this fraction of the
+            person's image height.
+        min_iou: refuse a silhouette fit overlapping the foreground less than this.
+    """
+
+    method: str = "neutral"
+    yaw_range_deg: float = 90.0
+    pitch_range_deg: tuple[float, float] = (-30.0, 15.0)
+    max_distance: float = 12.0
+    levels: int = 8
+    legs: bool = True
+    min_height_px: float = 40.0
+    max_error: float = 0.15
+    min_iou: float = 0.3
+
+    def __post_init__(self) -> None:
+        if self.method not in INIT_METHODS:
+            raise ConfigError(f"init must be one of {', '.join(INIT_METHODS)}, got {self.method!r}")
+        lo, hi = self.pitch_range_deg
+        if not (-89.0 < lo <= hi < 89.0):
+            raise ConfigError(
+                f"init_search.pitch_range_deg must be low <= high in (-89, 89), got {lo}, {hi}"
+            )
+        if self.levels < 0 or self.max_distance <= 0.5 or self.yaw_range_deg < 0:
+            raise ConfigError(
+                "init_search: levels >= 0, max_distance > 0.5 m and yaw_range_deg >= 0 needed, "
+                f"got {self.levels}, {self.max_distance}, {self.yaw_range_deg}"
+            )
+
+
+@dataclass
+class Initialisation:
+    """Where the subject stands in frame 0.
+
+    Attributes:
+        joints: ``(10, 3)`` world standard joints of frame 0 (float64).
+        camera: the scene camera (float64), with the found pitch.
+        method: ``silhouette`` or ``keypoints``.
+        posture: ``neutral``, ``tpose`` or ``detected``.
+        reprojection_px: the method's own error in pixels: silhouette, the symmetric chamfer
+            distance between the fitted silhouette and the foreground blob; keypoints, the
+            confidence-weighted mean distance of the fitted joints to the detections.
+        height_px: the person's height in the image (pixels).
+        pitch_deg, yaw_deg, distance_m, lateral_m: the found camera pitch, the subject's yaw
+            (0 = facing the camera, positive turns to the subject's left), ground distance
+            and lateral offset (world ``x``) of the pelvis.
+        details: method-specific numbers (IoU, candidates scored, ...).
+    """
+
+    joints: np.ndarray
+    camera: Camera
+    method: str
+    posture: str
+    reprojection_px: float
+    height_px: float
+    pitch_deg: float
+    yaw_deg: float
+    distance_m: float
+    lateral_m: float
+    details: dict[str, Any] = field(default_factory=dict)
+
+    def summary(self) -> dict[str, Any]:
+        """JSON-ready numbers for ``metrics.json`` (``init``)."""
+        d = {k: v for k, v in asdict(self).items() if k not in ("joints", "camera", "details")}
+        d.update(self.details)
+        d["reprojection_rel"] = self.reprojection_px / max(self.height_px, 1e-9)
+        return d
+
+
+# --------------------------------------------------------------------------------------
+# The scene camera
+# --------------------------------------------------------------------------------------
+
+
+def intrinsics_from_hfov(image_size: tuple[int, int], hfov_deg: float) -> np.ndarray:
+    """``K (3, 3)`` of a pinhole with horizontal field of view ``hfov_deg`` over the width.
+
+    Principal point at the image centre ``((W - 1) / 2, (H - 1) / 2)`` (pixel centres at
+    integers), square pixels: ``f = (W / 2) / tan(hfov / 2)``.
+    """
+    if not 1.0 <= float(hfov_deg) <= 170.0:
+        raise ConfigError(f"camera.hfov_deg must be in [1, 170] degrees, got {hfov_deg!r}")
+    w, h = image_size
+    f = 0.5 * w / math.tan(math.radians(float(hfov_deg)) / 2.0)
+    return np.array([[f, 0.0, (w - 1) / 2.0], [0.0, f, (h - 1) / 2.0], [0.0, 0.0, 1.0]])
+
+
+def _level_rotation(pitch_rad: float) -> np.ndarray:
+    """World-to-camera rotation of a camera looking along world ``+y`` pitched up by ``pitch``."""
+    s, c = math.sin(pitch_rad), math.cos(pitch_rad)
+    return np.array([[1.0, 0.0, 0.0], [0.0, s, -c], [0.0, c, s]])
+
+
+def scene_camera(
+    K: np.ndarray,
+    image_size: tuple[int, int],
+    height: float,
+    pitch_deg: float = 0.0,
+    dist: np.ndarray | None = None,
+) -> Camera:
+    """The camera of the scene assumption (module docstring), float64 on the CPU.
+
+    Args:
+        K: ``(3, 3)`` intrinsics.
+        image_size: ``(width, height)`` pixels.
+        height: optical centre above the floor (m).
+        pitch_deg: tilt of the optical axis, positive up.
+        dist: ``(5,)`` OpenCV distortion or ``None``.
+    """
+    if not 0.05 <= float(height) <= 20.0:
+        raise ConfigError(
+            f"camera.height must be in metres above the floor (0.05-20), got {height!r}"
+        )
+    R = _level_rotation(math.radians(float(pitch_deg)))
+    C = np.array([0.0, 0.0, float(height)])
+    return Camera.from_arrays(K, R, -R @ C, dist, tuple(image_size), dtype=torch.float64)
+
+
+def _camera_height(camera: Camera) -> float:
+    return float(camera.center[2])
+
+
+# --------------------------------------------------------------------------------------
+# Silhouette search
+# --------------------------------------------------------------------------------------
+
+
+def _yaw_matrix(yaw: torch.Tensor) -> torch.Tensor:
+    """``(N,)`` angles -> ``(N, 3, 3)`` rotations about world z."""
+    c, s = torch.cos(yaw), torch.sin(yaw)
+    z, o = torch.zeros_like(yaw), torch.ones_like(yaw)
+    return torch.stack([c, -s, z, s, c, z, z, z, o], -1).reshape(-1, 3, 3)
+
+
+def _pitch_matrix(pitch: torch.Tensor) -> torch.Tensor:
+    """``(N,)`` angles -> ``(N, 3, 3)`` ``M = R_level^T R(pitch)`` (a rotation about world x).
+
+    Points moved by ``M`` about the camera centre ``C`` look to the level camera as the
+    unmoved points look to the pitched one: ``R_level M (X - C) = R(pitch) (X - C)``.
+    """
+    c, s = torch.cos(pitch), torch.sin(pitch)
+    z, o = torch.zeros_like(pitch), torch.ones_like(pitch)
+    return torch.stack([o, z, z, z, c, s, z, -s, c], -1).reshape(-1, 3, 3)
+
+
+# Capsule radii as fractions of body height H (the silhouette of the search; the body model's
+# apertures are a likelihood, not a shape). Torso: half of Winter's chest width 0.174 H; the
+# rest are typical adult breadths (head 0.09 H, upper arm 0.05 H, forearm and hand 0.04 H,
+# thigh 0.08 H, shank 0.054 H, neck and shoulder girdle 0.06-0.07 H, pelvis 0.12 H deep).
+_CAPSULES: tuple[tuple[str, str, float], ...] = (
+    ("l_waist", "l_chest", 0.055),  # the torso as two capsules side by side, 0.11 H deep
+    ("r_waist", "r_chest", 0.055),  # (a silhouette that changes with yaw)
+    ("l_shoulder", "r_shoulder", 0.035),
+    ("thorax", "neck", 0.03),
+    ("neck", "head_top", 0.045),
+    ("l_shoulder", "l_elbow", 0.025),
+    ("r_shoulder", "r_elbow", 0.025),
+    ("l_elbow", "l_wrist", 0.02),
+    ("r_elbow", "r_wrist", 0.02),
+    ("l_wrist", "l_hand", 0.02),
+    ("r_wrist", "r_hand", 0.02),
+)
+_LEG_CAPSULES: tuple[tuple[str, str, float], ...] = (
+    ("l_hip", "r_hip", 0.06),
+    ("l_hip", "l_knee", 0.04),
+    ("r_hip", "r_knee", 0.04),
+    ("l_knee", "l_ankle", 0.027),
+    ("r_knee", "r_ankle", 0.027),
+)
+_LEG_POINTS = ("l_hip", "l_knee", "l_ankle", "r_hip", "r_knee", "r_ankle")
+_TORSO_OFFSET = (0.03, 0.045)  # lateral offsets (fractions of H) of the two torso capsules'
+# axes at the waist and the chest: outer edges at 0.085 H and 0.10 H (chest 0.2 H wide)
+_LEG_INSET = 0.04  # leg axes this far (fraction of H) inside Winter's hip width: the thighs'
+# outer edges span the 0.191 H
+_COARSE_ROWS = 40  # ... and the coarse grid at no more than this
+_SEARCH_ROWS = 120  # the foreground mask is scored at no more rows than this
+_MASK_SCALE = 0.5  # resolution of the foreground mask before that
+
+
+@dataclass(frozen=True)
+class _Figure:
+    """Body-frame points (pelvis above the origin, facing +x) and the silhouette's capsules."""
+
+    points: torch.Tensor  # (Q, 3)
+    caps: torch.Tensor  # (C, 2) indices into points
+    radii: torch.Tensor  # (C,) metres
+    standard: torch.Tensor  # (10,) indices of the standard joints
+
+
+def _figure(joints: np.ndarray, fit: SubjectFit, height: float, legs: bool) -> _Figure:
+    """The posture's body-model points (fitted as the tracker fits them), legs, capsules."""
+    body, theta, _ = fit(joints)
+    pts = body.points(theta)[0].detach().to(torch.float64).cpu()  # (J, 3)
+    names = list(body.point_names)
+    ow, oc = (torch.tensor([0.0, o * height, 0.0], dtype=torch.float64) for o in _TORSO_OFFSET)
+    p, t = pts[names.index("pelvis")], pts[names.index("thorax")]
+    pts = torch.cat([pts, torch.stack([p + ow, t + oc, p - ow, t - oc])])  # body y: left
+    names += ["l_waist", "l_chest", "r_waist", "r_chest"]
+    caps = list(_CAPSULES)
+    if legs:
+        legs_ = leg_points(height)
+        legs_[..., 1] -= np.sign(legs_[..., 1]) * _LEG_INSET * height
+        pts = torch.cat([pts, torch.as_tensor(legs_).reshape(6, 3)])
+        names += list(_LEG_POINTS)
+        caps += list(_LEG_CAPSULES)
+    idx = torch.tensor([(names.index(a), names.index(b)) for a, b, _ in caps])
+    radii = torch.tensor([r * height for _, _, r in caps], dtype=torch.float64)
+    return _Figure(pts, idx, radii, body.standard_index.cpu())
+
+
+def _place(fig_points: torch.Tensor, q: torch.Tensor, cam_height: float) -> torch.Tensor:
+    """Candidate world points ``(N, Q, 3)`` seen by the level camera (pitch folded in).
+
+    ``q (N, 4)``: bearing (rad, about the optical axis, positive right), ground distance (m),
+    yaw relative to facing the camera (rad), camera pitch (rad).
+    """
+    X = _world_points(fig_points, q)
+    C = X.new_tensor([0.0, 0.0, cam_height])
+    return C + (X - C) @ _pitch_matrix(q[:, 3]).transpose(1, 2)
+
+
+def _world_points(fig_points: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+    """The candidates' points in the world of the scene assumption, ``(N, Q, 3)``."""
+    bearing, dist, yaw, _ = q.unbind(-1)
+    R = _yaw_matrix(yaw - math.pi / 2)  # body +x towards world -y: facing the camera
+    pos = torch.stack([dist * torch.tan(bearing), dist, torch.zeros_like(dist)], -1)
+    return fig_points @ R.transpose(1, 2) + pos[:, None, :]
+
+
+def _foreground(frame: np.ndarray, background: np.ndarray, lk: LikelihoodConfig) -> np.ndarray:
+    """The likelihood's 0/1 foreground mask ``(h, w)`` of ``frame`` against ``background``
+    (its threshold, at half resolution)."""
+    from eetorch.features import compute_features
+    from eetorch.tracker import image_to_tensor
+
+    img = image_to_tensor(frame, torch.float32, "cpu")
+    bg = image_to_tensor(background, torch.float32, "cpu")
+    f = compute_features(img, bg, lk.bg_threshold, _MASK_SCALE, lk.gradient)
+    return f.foreground.numpy() > 0
+
+
+def _largest_blob(mask: np.ndarray) -> tuple[np.ndarray, tuple[int, int, int, int]] | None:
+    """The largest 8-connected component of a 0/1 mask: ``(blob mask, (x, y, w, h))``."""
+    m = (mask > 0).astype(np.uint8)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+    if n < 2:
+        return None
+    k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    x, y, w, h = (int(stats[k, i]) for i in range(4))
+    return labels == k, (x, y, w, h)
+
+
+def _capsule_masks(
+    uv: torch.Tensor, rad: torch.Tensor, caps: torch.Tensor, grid: torch.Tensor
+) -> torch.Tensor:
+    """Silhouettes ``(N, G)`` (bool) of projected capsules at pixel centres ``grid (G, 2)``.
+
+    ``uv (N, Q, 2)`` projected points, ``rad (N, Q)`` the capsules' radius in pixels at each
+    point's depth (per capsule, the endpoints' radii interpolated along the segment),
+    ``caps (C, 2)`` point indices. Memory ``O(N C G)``: callers chunk ``N``.
+    """
+    gx, gy = grid[:, 0], grid[:, 1]
+    inside = None
+    for c in range(caps.shape[0]):
+        i, j = int(caps[c, 0]), int(caps[c, 1])
+        ax, ay = uv[:, i, 0, None], uv[:, i, 1, None]  # (N, 1)
+        bx, by = uv[:, j, 0, None] - ax, uv[:, j, 1, None] - ay
+        ra, rb = rad[:, i, c, None], rad[:, j, c, None]
+        px, py = gx - ax, gy - ay  # (N, G)
+        t = ((px * bx + py * by) / (bx * bx + by * by).clamp_min(1e-12)).clamp_(0.0, 1.0)
+        dx, dy = px.sub_(t * bx), py.sub_(t * by)
+        r = (rb - ra).mul(t).add_(ra)
+        hit = dx.mul_(dx).add_(dy.mul_(dy)) <= r.mul_(r)
+        inside = hit if inside is None else inside.logical_or_(hit)
+    return inside
+
+
+def _silhouettes(fig: _Figure, q: torch.Tensor, cam: Camera, cam_h: float, grid) -> torch.Tensor:
+    """``(N, G)`` capsule silhouettes of candidates ``q (N, 4)`` seen by the level camera."""
+    pts = _place(fig.points, q, cam_h)  # (N, Q, 3)
+    uv = cam.project(pts)
+    z = cam.depth(pts).clamp_min(1e-3)  # (N, Q)
+    f = float(cam.K[0, 0])
+    rad = f * fig.radii[None, None, :] / z[..., None]  # (N, Q, C): capsule c's radius at point q
+    return _capsule_masks(uv.to(grid.dtype), rad.to(grid.dtype), fig.caps, grid)
+
+
+def _mask_level(fg: np.ndarray, rows: int, image_size: tuple[int, int]):
+    """The foreground at no more than ``rows`` rows (area-averaged, then >= 0.5).
+
+    Returns:
+        ``(mask (h, w) bool, pixel centres (h w, 2) in full-resolution pixels, mask (h w,)
+        tensor, (sx, sy) mask / full-resolution scale)``.
+    """
+    if fg.shape[0] > rows:
+        k = rows / fg.shape[0]
+        size = (max(1, round(fg.shape[1] * k)), rows)
+        fg = cv2.resize(fg.astype(np.float32), size, interpolation=cv2.INTER_AREA) >= 0.5
+    h, w = fg.shape
+    sx, sy = w / image_size[0], h / image_size[1]
+    ys, xs = torch.meshgrid(
+        torch.arange(h, dtype=torch.float64), torch.arange(w, dtype=torch.float64), indexing="ij"
+    )
+    grid = torch.stack([(xs + 0.5) / sx - 0.5, (ys + 0.5) / sy - 0.5], -1).reshape(-1, 2)
+    return fg, grid.float(), torch.from_numpy(fg.reshape(-1)), (sx, sy)
+
+
+def _chamfer_px(a: np.ndarray, b: np.ndarray, scale: float) -> float:
+    """Symmetric mean distance between the outlines of masks ``a`` and ``b`` (full-res px)."""
+    if not a.any() or not b.any():
+        return float("inf")
+    kernel = np.ones((3, 3), np.uint8)
+
+    def outline(m):
+        m = m.astype(np.uint8)
+        return (m - cv2.erode(m, kernel, borderType=cv2.BORDER_CONSTANT, borderValue=0)) > 0
+
+    oa, ob = outline(a), outline(b)
+
+    def one_way(src, dst):
+        dt = cv2.distanceTransform((~dst).astype(np.uint8), cv2.DIST_L2, 5)
+        return float(dt[src].mean())
+
+    return 0.5 * (one_way(oa, ob) + one_way(ob, oa)) / scale
+
+
+def _grid(lo: torch.Tensor, hi: torch.Tensor, steps: tuple[int, ...]) -> torch.Tensor:
+    axes = [torch.linspace(float(a), float(b), n, dtype=torch.float64) if n > 1 else
+            torch.tensor([(float(a) + float(b)) / 2], dtype=torch.float64)
+            for a, b, n in zip(lo, hi, steps)]  # fmt: skip
+    return torch.cartesian_prod(*axes).reshape(-1, len(steps))
+
+
+def silhouette_init(
+    frame: np.ndarray,
+    background: np.ndarray,
+    camera: Camera,
+    height: float,
+    fit: SubjectFit,
+    cfg: InitConfig,
+    pitch_deg: float | None = None,
+    likelihood: LikelihoodConfig | None = None,
+) -> Initialisation:
+    """Place the posture ``cfg.method`` in frame 0 by fitting its silhouette (module docstring).
+
+    Args:
+        frame: ``(H, W, 3)`` uint8 RGB, frame 0.
+        background: ``(H, W, 3)`` uint8 RGB estimate of the empty scene.
+        camera: the scene camera (:func:`scene_camera`; its pitch is replaced when searched).
+        height: subject height (m).
+        fit: builds the body model from standard joints (``pipeline.build_subject``).
+        cfg: search settings.
+        pitch_deg: the camera pitch if known, else ``None`` (searched).
+        likelihood: background-subtraction settings (threshold, mask scale).
+
+    Returns:
+        :class:`Initialisation` (``method="silhouette"``).
+
+    Raises:
+        InitialisationError: no foreground blob (no person found).
+    """
+    lk = likelihood or LikelihoodConfig()
+    fg_full = _foreground(frame, background, lk)
+    W, H = camera.image_size
+    fine_level, coarse_level = (
+        _mask_level(fg_full, r, (W, H)) for r in (_SEARCH_ROWS, _COARSE_ROWS)
+    )
+    fg_np, grid, fg_t, (sx, sy) = fine_level
+    h, w = fg_np.shape
+    blob = _largest_blob(fg_np)
+    if blob is None or blob[0].sum() < 4:
+        raise InitialisationError("no person found in frame 0: the foreground mask is empty")
+    blob_mask, (bx, _, bw, _) = blob
+    cam_h = _camera_height(camera)
+    base = replace_pitch(camera, 0.0)
+    K = base.K.numpy()
+    fig = _figure(posture_joints(height, cfg.method), fit, height, cfg.legs)
+    # bearing of the blob's centre column (positive right)
+    u_c = (bx + 0.5 * bw + 0.5) / sx - 0.5
+    b0 = math.atan2(u_c - K[0, 2], K[0, 0])
+    half_fov = math.atan2(0.5 * W, K[0, 0])
+    deg = math.pi / 180.0
+    yr = cfg.yaw_range_deg * deg
+    if pitch_deg is None:
+        plo, phi = (v * deg for v in cfg.pitch_range_deg)
+        p_steps = max(2, int(round((phi - plo) / (5 * deg))) + 1)
+    else:
+        plo = phi = float(pitch_deg) * deg
+        p_steps = 1
+    lo = torch.tensor([b0 - 0.25 * half_fov, math.log(0.5), -yr, plo], dtype=torch.float64)
+    hi = torch.tensor(
+        [b0 + 0.25 * half_fov, math.log(cfg.max_distance), yr, phi], dtype=torch.float64
+    )
+    steps = (3, 12, 3 if yr > 0 else 1, p_steps)
+
+    def score(q: torch.Tensor, level) -> torch.Tensor:
+        """XOR fraction of silhouette and foreground, ``(N,)``."""
+        _, g, f, _ = level
+        chunk = max(1, 2_000_000 // (fig.caps.shape[0] * g.shape[0]))
+        qq = q.clone()
+        qq[:, 1] = q[:, 1].exp()
+        out = []
+        for i in range(0, qq.shape[0], chunk):
+            sil = _silhouettes(fig, qq[i : i + chunk], base, cam_h, g)
+            out.append((sil != f).to(torch.float64).mean(-1))
+        return torch.cat(out)
+
+    q = _grid(lo, hi, steps)
+    d = score(q, coarse_level)
+    n_scored = q.shape[0]
+    best = q[int(torch.argmin(d))]
+    span = (hi - lo) / torch.tensor([max(s - 1, 1) for s in steps], dtype=torch.float64)
+    fine = (3, 3, 3 if yr > 0 else 1, 3 if pitch_deg is None else 1)
+    d = score(best[None], fine_level)
+    for _ in range(cfg.levels):
+        q = torch.cat([_grid(best - span, best + span, fine), best[None]])
+        d = score(q, fine_level)
+        n_scored += q.shape[0]
+        best = q[int(torch.argmin(d))]
+        span = span * 0.5
+    d_best = float(d.min())
+    qb = best.clone()
+    qb[1] = best[1].exp()
+    sil = _silhouettes(fig, qb[None], base, cam_h, grid)[0].numpy().reshape(h, w)
+    uv = base.project(_place(fig.points, qb[None], cam_h))[0].numpy()
+    height_px = float(uv[:, 1].max() - uv[:, 1].min())
+    union = float((sil | fg_np).sum())
+    world = _world_points(fig.points, qb[None])[0]
+    bearing, dist, yaw, pitch = (float(v) for v in qb)
+    return Initialisation(
+        joints=world[fig.standard].numpy().copy(),
+        camera=replace_pitch(camera, math.degrees(pitch)),
+        method="silhouette",
+        posture=cfg.method,
+        reprojection_px=_chamfer_px(sil, blob_mask, 0.5 * (sx + sy)),
+        height_px=height_px,
+        pitch_deg=math.degrees(pitch),
+        yaw_deg=math.degrees(yaw),
+        distance_m=dist,
+        lateral_m=dist * math.tan(bearing),
+        details={
+            "iou": float((sil & fg_np).sum()) / union if union > 0 else 0.0,
+            "silhouette_xor": d_best,
+            "candidates": n_scored,
+            "foreground_fraction": float(fg_np.mean()),
+        },
+    )
+
+
+def replace_pitch(camera: Camera, pitch_deg: float) -> Camera:
+    """The same camera (intrinsics, optical centre) with another pitch (float64, CPU)."""
+    c = camera.to(dtype=torch.float64, device="cpu")
+    return scene_camera(c.K.numpy(), c.image_size, _camera_height(c), pitch_deg, c.dist.numpy())
+
+
+# --------------------------------------------------------------------------------------
+# Keypoints
+# --------------------------------------------------------------------------------------
+
+
+def keypoint_init(
+    frames,
+    camera: Camera,
+    height: float,
+    fit: SubjectFit,
+    pitch_deg: float | None = None,
+    model_complexity: int = 1,
+    num_frames: int = 1,
+) -> Initialisation:
+    """Place and pose the subject from MediaPipe Pose on the first frame(s) (module docstring).
+
+    Args:
+        frames: the sequence's frames (indexable ``(H, W, 3)`` uint8 RGB).
+        camera: the scene camera; its pitch is replaced unless ``pitch_deg`` is given.
+        height: subject height (m), for the bone lengths.
+        fit: builds the body model from standard joints (``pipeline.build_subject``).
+        pitch_deg: the camera pitch if known, else ``None`` (trunk made vertical).
+        model_complexity: MediaPipe's model.
+        num_frames: frames given to MediaPipe (its video mode settles over a few frames);
+            the placement uses the first with a detection.
+
+    Raises:
+        InitialisationError: MediaPipe finds no person.
+    """
+    from eetorch.body.fit import rigid_initial_guess
+    from eetorch.body.model import BodyModel
+    from eetorch.ik import IKConfig, solve
+    from eetorch.keypoints import detect_keypoints, world_from_mediapipe
+
+    n = max(1, min(int(num_frames), len(frames)))
+    kp = detect_keypoints((frames[i] for i in range(n)), model_complexity=model_complexity)
+    if not kp.detected.any():
+        raise InitialisationError(f"no person found in the first {n} frame(s) by MediaPipe Pose")
+    f = int(np.argmax(kp.detected))
+    neutral = posture_joints(height, "neutral")
+    cam0 = replace_pitch(camera, 0.0 if pitch_deg is None else float(pitch_deg))
+    pl = world_from_mediapipe(
+        kp.landmarks_world[f : f + 1], kp.landmarks_px[f : f + 1, :, :2],
+        kp.visibility[f : f + 1], cam0, neutral, scale="bones", fill=None,
+    )  # fmt: skip
+    joints = pl.joints3d[0]
+    cam = cam0
+    if pitch_deg is None:  # the pitch that makes the trunk upright
+        # world points of a camera pitched by p: C + M(p)^T (X_level - C); the trunk u is
+        # vertical there when c u_y - s u_z = 0, i.e. p = atan2(u_y, u_z)
+        C = cam0.center.numpy()
+        up = joints[STANDARD_JOINTS.index("neck")] - joints[STANDARD_JOINTS.index("pelvis")]
+        p = math.atan2(up[1], up[2])
+        M = _pitch_matrix(torch.tensor([p], dtype=torch.float64))[0].numpy()
+        joints = C + (joints - C) @ M
+        cam = replace_pitch(cam0, math.degrees(p))
+    body0, _, _ = fit(neutral)
+    body = BodyModel(body0.bones, body0.spine_segments, body0.limbs, torch.float64)
+    theta0 = rigid_initial_guess(body, joints)
+    goals = torch.as_tensor(joints, dtype=torch.float64)[None]
+    idx = body.standard_index
+    res = solve(
+        lambda th: body.points_and_jacobian(th, idx),
+        lambda th: body.points(th)[:, idx],
+        goals, theta0, body.lower, body.upper, IKConfig(method="lm", max_iter=100, tol=1e-4),
+    )  # fmt: skip
+    fitted = body.points(res.theta)[0, idx].detach().numpy()
+    uv = cam.project(torch.as_tensor(fitted)).numpy()
+    conf = kp.confidence[f]
+    ok = (conf >= 0.5) & np.isfinite(kp.uv[f]).all(-1)
+    if not ok.any():
+        ok = np.isfinite(kp.uv[f]).all(-1)
+    err = np.linalg.norm(uv - kp.uv[f], axis=-1)
+    rep = float(np.sum(err[ok] * conf[ok]) / max(np.sum(conf[ok]), 1e-9))
+    lm = kp.landmarks_px[f, :, :2]
+    vis = kp.visibility[f] >= 0.5
+    ys = lm[vis, 1] if vis.sum() >= 2 else lm[:, 1]
+    p = fitted[STANDARD_JOINTS.index("pelvis")]
+    left = fitted[STANDARD_JOINTS.index("l_shoulder")] - fitted[STANDARD_JOINTS.index("r_shoulder")]
+    yaw = math.atan2(-left[0], left[1]) + math.pi / 2  # body +x is "left" turned by -90 deg
+    return Initialisation(
+        joints=fitted,
+        camera=cam,
+        method="keypoints",
+        posture="detected",
+        reprojection_px=rep,
+        height_px=float(np.nanmax(ys) - np.nanmin(ys)),
+        pitch_deg=float(cam_pitch_deg(cam)),
+        yaw_deg=math.degrees(math.atan2(math.sin(yaw), math.cos(yaw))),
+        distance_m=float(p[1]),
+        lateral_m=float(p[0]),
+        details={
+            "frame": f,
+            "ik_error_mm": 1e3 * float(res.error.max()),
+            "detected_joints": int(ok.sum()),
+        },
+    )
+
+
+def cam_pitch_deg(camera: Camera) -> float:
+    """Pitch (degrees, positive up) of a scene camera's optical axis."""
+    z = camera.R[2].detach().cpu().double().numpy()  # optical axis in world coordinates
+    return math.degrees(math.asin(max(-1.0, min(1.0, float(z[2])))))
+
+
+# --------------------------------------------------------------------------------------
+# Entry
+# --------------------------------------------------------------------------------------
+
+
+def check_plausible(init: Initialisation, cfg: InitConfig, where: str) -> None:
+    """Refuse an implausible initialisation with one clear line naming ``where`` (the video).
+
+    Raises:
+        InitialisationError: person smaller than ``cfg.min_height_px``, reprojection error
+            above ``cfg.max_error`` of the person's height, or silhouette IoU below
+            ``cfg.min_iou``.
+    """
+    if init.height_px < cfg.min_height_px:
+        raise InitialisationError(
+            f"{where}: the person is {init.height_px:.0f} px tall in frame 0, too small to track "
+            f"(init_search.min_height_px={cfg.min_height_px:g}); move the camera closer"
+        )
+    rel = init.reprojection_px / init.height_px
+    if not rel <= cfg.max_error:
+        raise InitialisationError(
+            f"{where}: the {init.method} initialisation does not fit frame 0 (reprojection "
+            f"error {init.reprojection_px:.1f} px = {rel:.2f} of the person's height, above "
+            f"init_search.max_error={cfg.max_error:g}); check init (the starting posture) "
+            "and camera settings"
+        )
+    iou = init.details.get("iou")
+    if iou is not None and iou < cfg.min_iou:
+        raise InitialisationError(
+            f"{where}: no person-shaped foreground in frame 0 (silhouette overlap IoU "
+            f"{iou:.2f} < init_search.min_iou={cfg.min_iou:g})"
+        )
+
+
+def initialise(
+    frames,
+    cfg: InitConfig,
+    camera: Camera,
+    height: float,
+    fit: SubjectFit,
+    *,
+    background: np.ndarray | None = None,
+    pitch_deg: float | None = None,
+    likelihood: LikelihoodConfig | None = None,
+    where: str = "video",
+) -> Initialisation:
+    """Run the configured method on the first frame(s) and check the result.
+
+    ``background`` is needed by the silhouette methods (the empty-scene estimate).
+    """
+    if cfg.method == "keypoints":
+        init = keypoint_init(frames, camera, height, fit, pitch_deg)
+    else:
+        if background is None:
+            raise ConfigError(
+                f"init={cfg.method} needs a background estimate (sequence.background)"
+            )
+        init = silhouette_init(
+            frames[0], background, camera, height, fit, cfg, pitch_deg, likelihood
+        )
+    log.info(
+        "initialisation (%s, %s): reprojection %.1f px (%.2f of the person's %.0f px), "
+        "pitch %.1f deg, yaw %.0f deg, distance %.2f m, lateral %.2f m",
+        init.method, init.posture, init.reprojection_px, init.reprojection_px / max(init.height_px, 1e-9),
+        init.height_px, init.pitch_deg, init.yaw_deg, init.distance_m, init.lateral_m,
+    )  # fmt: skip
+    check_plausible(init, cfg, where)
+    return init
