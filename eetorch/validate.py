@@ -199,6 +199,23 @@ def _check_keypoints(cfg: Mapping[str, Any]) -> None:
     _choice(cfg, "keypoints.robust", sorted(ROBUST_LOSSES))
 
 
+def _check_body_and_ik(cfg: Mapping[str, Any]) -> None:
+    _choice(cfg, "ik.method", ("lm", "gp"), " (conf/ik/*.yaml)")
+    _int(cfg, "ik.max_iter", 1)
+    _number(cfg, "ik.tol", 0.0)
+    _number(cfg, "ik.damping", 0.0)
+    _int(cfg, "body.spine_segments", 1)
+    for key in ("hand_ratio", "head_top_ratio"):
+        _number(cfg, f"body.{key}", 0.0, open_low=True)
+    if _get(cfg, "body.limb_widths") is not _MISSING:
+        for limb in _get(cfg, "body.limb_widths") or {}:
+            _number(cfg, f"body.limb_widths.{limb}", 0.0, open_low=True)
+    if _get(cfg, "body.fk_backend") is not _MISSING:
+        from eetorch.body.model import FK_BACKENDS
+
+        _choice(cfg, "body.fk_backend", FK_BACKENDS)
+
+
 def check_run_config(cfg: Mapping[str, Any]) -> None:
     """Raise :class:`~eetorch.errors.ConfigError` for the first setting that cannot work.
 
@@ -225,4 +242,5 @@ def check_run_config(cfg: Mapping[str, Any]) -> None:
     _check_filter(cfg)
     _check_likelihood(cfg)
     _check_keypoints(cfg)
+    _check_body_and_ik(cfg)
     _check_device(cfg)

@@ -1,0 +1,337 @@
+"""Bad input through the real entry point: one line naming the file or setting, exit status 2,
+no traceback; a frame that cannot be read mid-run keeps the frames tracked before it.
+
+Each case that reaches the sequence runs ``python -m eetorch.run`` in a subprocess; the cases
+that fail at load share one sweep (``-m``, one interpreter start), in which every failed job
+logs its own line and the sweep goes on.
+"""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+import eetorch.run  # noqa: F401  (registers the config resolvers)
+from eetorch.background import median_background
+from eetorch.data import ImageFolderFrames, load_sequence, write_sequence
+from eetorch.errors import ConfigError, InputError
+from eetorch.validate import check_run_config
+
+ROOT = Path(__file__).resolve().parents[1]
+QUIET = ["outputs.video=false", "outputs.plots=false", "outputs.progress=false", "particles=4"]
+T = 8  # frames of the small sequence
+
+
+def _eetorch(tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
+    env = dict(os.environ, EETORCH_CACHE=str(tmp_path / "cache"), OMP_NUM_THREADS="1")
+    env.pop("HYDRA_FULL_ERROR", None)
+    return subprocess.run(
+        [sys.executable, "-m", "eetorch.run", *args],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,  # a guard against a hang, not a speed test
+    )
+
+
+def _error_line(proc: subprocess.CompletedProcess, *needles: str) -> str:
+    """The one ``eetorch: error:`` line of a run that failed on bad input, holding ``needles``."""
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 2, out[-3000:]
+    assert "Traceback" not in out, out[-3000:]
+    lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("eetorch: error: ")]
+    assert len(lines) == 1, proc.stderr[-3000:]
+    for n in needles:
+        assert n in lines[0], (n, lines[0])
+    return lines[0]
+
+
+# --------------------------------------------------------------------------------------
+# Sequences the tests break
+# --------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def small_sequence(short_sequence, tmp_path_factory):
+    """The first 8 frames of the rendered lateral raise, as PNG frames with a plate."""
+    seq = load_sequence(short_sequence)
+    return write_sequence(
+        tmp_path_factory.mktemp("bad_input") / "small",
+        name="small",
+        fps=seq.fps,
+        camera=seq.camera_dict,
+        frames=[seq.frames[i] for i in range(T)],
+        background=seq.background,
+        joints3d=seq.gt_joints[:T],
+        initial_joints=seq.initial_joints,
+    )
+
+
+def _copy(src: Path, dst: Path, edit=None) -> Path:
+    """A copy of sequence ``src`` in ``dst``; ``edit(meta)`` changes its sequence.json."""
+    shutil.copytree(src, dst)
+    if edit is not None:
+        meta = json.loads((dst / "sequence.json").read_text())
+        edit(meta)
+        (dst / "sequence.json").write_text(json.dumps(meta))
+    return dst
+
+
+def _write_video(path: Path, frames, fourcc: str) -> Path:
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), 25.0, (320, 240))
+    assert writer.isOpened(), f"this OpenCV build cannot write {fourcc}"
+    for f in frames:
+        writer.write(cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
+    writer.release()
+    return path
+
+
+def _video_sequence(src: Path, dst: Path, name: str, fourcc: str, frames=None) -> Path:
+    """``src`` with its frames as one video ``name`` (``frames/`` removed)."""
+    seq = load_sequence(src)
+    _copy(src, dst, edit=lambda m: m.update(video=name))
+    shutil.rmtree(dst / "frames")
+    frames = [seq.frames[i] for i in range(len(seq))] if frames is None else frames
+    return _write_video(dst / name, frames, fourcc)
+
+
+def _cut(path: Path, fraction: float = 0.5) -> None:
+    data = path.read_bytes()
+    path.write_bytes(data[: int(len(data) * fraction)])
+
+
+def _zero_mjpeg_frame(path: Path, index: int) -> None:
+    """Overwrite the JPEG data of frame ``index`` of an MJPG AVI with zeros (undecodable)."""
+    data = bytearray(path.read_bytes())
+    soi = [i for i in range(len(data) - 2) if data[i : i + 3] == b"\xff\xd8\xff"]
+    a, b = soi[index], soi[index + 1]
+    data[a : b - 8] = bytes(b - 8 - a)  # keep the next chunk's header
+    path.write_bytes(bytes(data))
+
+
+# --------------------------------------------------------------------------------------
+# Settings: rejected before the sequence is read (and before torch loads)
+# --------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("override", "needles"),
+    [
+        ("particles=0", ["particles=0", "integer >= 1"]),
+        ("space=xyz", ["space=xyz", "choose one of: ee, fp"]),
+        ("particles=abc=", ["cannot parse the override 'particles=abc='"]),
+        ("filter.ess_threshold=1.5", ["filter.ess_threshold=1.5", "[0, 1]"]),
+    ],
+)
+def test_bad_setting_is_one_line(small_sequence, tmp_path, override, needles):
+    proc = _eetorch(
+        tmp_path, f"sequence.path={small_sequence}", *QUIET, override, f"hydra.run.dir={tmp_path}/r"
+    )
+    _error_line(proc, *needles)
+    assert not (tmp_path / "r" / "metrics.json").exists()
+
+
+def test_missing_directory_is_one_line(tmp_path):
+    proc = _eetorch(tmp_path, f"sequence.path={tmp_path}/nope", *QUIET, f"hydra.run.dir={tmp_path}")
+    _error_line(proc, f"sequence.path={tmp_path}/nope", "no such directory")
+
+
+def test_verbose_keeps_the_traceback(small_sequence, tmp_path):
+    proc = _eetorch(
+        tmp_path, f"sequence.path={small_sequence}", "particles=0", "verbose=true",
+        f"hydra.run.dir={tmp_path}",
+    )  # fmt: skip
+    assert proc.returncode == 2
+    assert "Traceback" in proc.stderr and "ConfigError: particles=0 is invalid" in proc.stderr
+
+
+# --------------------------------------------------------------------------------------
+# Sequences: one line naming the file and the field
+# --------------------------------------------------------------------------------------
+
+
+def test_corrupt_png_mid_sequence_keeps_the_frames_before(small_sequence, tmp_path):
+    seq = _copy(small_sequence, tmp_path / "seq")
+    bad = seq / "frames" / "000004.png"
+    bad.write_bytes(bad.read_bytes()[:100])  # a PNG cut short
+    out = tmp_path / "r"
+    proc = _eetorch(
+        tmp_path, f"sequence.path={seq}", *QUIET, "outputs.video=true",
+        "sequence.background=median", f"hydra.run.dir={out}",
+    )  # fmt: skip
+    line = _error_line(proc, str(bad), "frame 4", str(out))
+    assert "background median: skipping" in proc.stdout + proc.stderr  # frame 4 is a sample
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert str(bad) in metrics["error"] and "frame 4" in metrics["error"]
+    assert metrics["error"] in line and metrics["background"] == "median"
+    with np.load(out / "poses.npz") as z:
+        j = z["joints3d"]
+    assert j.shape == (T, 10, 3)
+    assert np.isfinite(j[:4]).all() and np.isnan(j[4:]).all()
+    assert metrics["per_frame_mpjpe_mm"][3] is not None and metrics["per_frame_mpjpe_mm"][4] is None
+    cap = cv2.VideoCapture(str(out / "overlay.mp4"))  # the overlay stops at the bad frame
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 4
+    cap.release()
+
+
+def test_every_bad_sequence_in_one_sweep(small_sequence, tmp_path):
+    """Each case is a job of one sweep: each logs its line, the sweep goes on, exit status 2."""
+    src = small_sequence
+    frames = [load_sequence(src).frames[i] for i in range(T)]
+    K2 = [[300.0, 0.0], [0.0, 300.0]]
+    cases: dict[str, tuple[Path, list[str]]] = {}
+
+    def case(name, seq, *needles):
+        cases[name] = (seq, list(needles))
+
+    seq = _copy(src, tmp_path / "malformed_json")
+    (seq / "sequence.json").write_text('{"format": "eetorch-sequence/1", "name": ')
+    case("malformed_json", seq, "sequence.json", "invalid JSON")
+    seq = _copy(src, tmp_path / "camera_2x2", edit=lambda m: m["camera"].update(K=K2))
+    case("camera_2x2", seq, "sequence.json", "camera.K must be 3x3, got 2x2")
+    seq = _copy(
+        src, tmp_path / "missing_joint", edit=lambda m: m["initial_pose"]["joints3d"].pop("l_wrist")
+    )
+    case("missing_joint", seq, "sequence.json", "initial_pose.joints3d.l_wrist missing")
+
+    seq = _video_sequence(src, tmp_path / "video_missing", "v.avi", "MJPG", frames).parent
+    (seq / "v.avi").unlink()
+    case("video_missing", seq, "sequence.json", "video file", "v.avi not found")
+    seq = _video_sequence(src, tmp_path / "video_empty", "v.avi", "MJPG", frames).parent
+    (seq / "v.avi").write_bytes(b"")
+    case("video_empty", seq, "v.avi", "empty (0 bytes)")
+    _cut(_video_sequence(src, tmp_path / "video_cut_mp4", "v.mp4", "mp4v", frames))
+    case("video_cut_mp4", tmp_path / "video_cut_mp4", "v.mp4", "unreadable video")
+    # an AVI cut in half still opens and declares all 8 frames: the last one fails to decode
+    _cut(_video_sequence(src, tmp_path / "video_cut_avi", "v.avi", "MJPG", frames))
+    case("video_cut_avi", tmp_path / "video_cut_avi", "v.avi", "frame 7", "truncated or corrupt")
+    _video_sequence(src, tmp_path / "video_no_frames", "v.avi", "MJPG", frames=[])
+    case("video_no_frames", tmp_path / "video_no_frames", "v.avi", "no frames")
+    seq = _video_sequence(src, tmp_path / "video_garbage", "v.avi", "MJPG", frames).parent
+    (seq / "v.avi").write_bytes(np.random.default_rng(0).bytes(20000))
+    case("video_garbage", seq, "v.avi", "unreadable video")
+    # a frame that cannot be decoded mid-video: loads, tracks frames 0-4, keeps them
+    _zero_mjpeg_frame(
+        _video_sequence(src, tmp_path / "video_bad_frame", "v.avi", "MJPG", frames), 5
+    )
+    case("video_bad_frame", tmp_path / "video_bad_frame", "v.avi", "frame 5 cannot be decoded")
+
+    paths = ",".join(str(seq) for seq, _ in cases.values())
+    sweep = tmp_path / "sweep"
+    proc = _eetorch(tmp_path, "-m", f"sequence.path={paths}", *QUIET, f"hydra.sweep.dir={sweep}")
+    _error_line(proc, f"{len(cases)} jobs of the sweep failed")
+    logged = (proc.stdout + proc.stderr).splitlines()
+    for name, (seq, needles) in cases.items():
+        hits = [ln for ln in logged if f"{seq}/" in ln and all(n in ln for n in needles)]
+        assert hits, (name, needles, proc.stdout[-4000:])
+
+    [metrics_file] = [
+        p for p in sweep.glob("*/metrics.json") if "video_bad_frame" in p.read_text()
+    ]  # the only job that tracked
+    metrics = json.loads(metrics_file.read_text())
+    assert "v.avi" in metrics["error"] and "frame 5" in metrics["error"]
+    with np.load(metrics_file.parent / "poses.npz") as z:
+        j = z["joints3d"]
+    assert np.isfinite(j[:5]).all() and np.isnan(j[5:]).all()
+    assert len(list(sweep.glob("*/metrics.json"))) == 1
+
+
+# --------------------------------------------------------------------------------------
+# The parts, in process
+# --------------------------------------------------------------------------------------
+
+
+def _cfg(*overrides: str) -> dict:
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose("run", overrides=list(overrides))
+    return OmegaConf.to_container(cfg, resolve=True)
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [[], ["space=fp"], ["ik=gp"], ["keypoints=mediapipe"], ["+preset=accurate"]]
+    + [[f"+experiment={p.stem}"] for p in sorted((ROOT / "conf" / "experiment").glob("*.yaml"))],
+    ids=str,
+)
+def test_shipped_configs_pass(overrides):
+    check_run_config(_cfg(*overrides))
+
+
+@pytest.mark.parametrize(
+    ("override", "value", "allowed"),
+    [
+        ("particles=2.5", "particles=2.5", "integer >= 1"),
+        ("particles=true", "particles=true", "integer >= 1"),
+        ("seed=-1", "seed=-1", "integer >= 0"),
+        ("dtype=float16", "dtype=float16", "float32, float64"),
+        ("device=cuda:99", "device=cuda:99", "GPU"),
+        ("device=tpu", "device=tpu", "torch device"),
+        ("sequence.max_frames=0", "sequence.max_frames=0", ">= 1 or null"),
+        ("sequence.background=mog", "sequence.background=mog", "auto, plate, median, none"),
+        ("space.sigma=[0.01,-0.1]", "space.sigma=[0.01, -0.1]", "numbers >= 0"),
+        ("filter.ess_threshold=-0.1", "filter.ess_threshold=-0.1", "[0, 1]"),
+        ("filter.resampler=best", "filter.resampler=best", "multinomial, residual"),
+        ("filter.beta=0", "filter.beta=0", "(0, 1]"),
+        ("likelihood.temperature=0", "likelihood.temperature=0", "> 0"),
+        ("likelihood.bins=1", "likelihood.bins=1", ">= 2"),
+        ("ik.method=newton", "ik.method=newton", "lm, gp"),
+        ("body.fk_backend=gpu", "body.fk_backend=gpu", "fused, fused_balls, pk"),
+        ("keypoints.proposal=2", "keypoints.proposal=2", "[0, 1]"),
+    ],
+)
+def test_check_run_config_names_key_value_and_range(override, value, allowed):
+    extra = ["keypoints=mediapipe"] if override.startswith("keypoints.") else []
+    with pytest.raises(ConfigError) as info:
+        check_run_config(_cfg(*extra, override))
+    msg = str(info.value)
+    assert msg.startswith(f"{value} is invalid: ") and allowed in msg, msg
+
+
+def test_fp_space_settings_are_checked():
+    with pytest.raises(ConfigError, match=r"space.limits=wrap is invalid: .*reflect, clamp"):
+        check_run_config(_cfg("space=fp", "space.limits=wrap"))
+    with pytest.raises(ConfigError, match=r"space.sigma_rot=-1 is invalid: must be a number >= 0"):
+        check_run_config(_cfg("space=fp", "space.sigma_rot=-1"))
+
+
+def test_run_tracking_checks_the_config_first(tmp_path):
+    from eetorch.pipeline import run_tracking
+
+    with pytest.raises(ConfigError, match="particles=0"):
+        run_tracking(_cfg("particles=0", f"sequence.path={tmp_path}/nope"), tmp_path / "out")
+
+
+def test_median_background_skips_unreadable_frames(small_sequence, tmp_path):
+    seq = _copy(small_sequence, tmp_path / "seq")
+    frames = load_sequence(seq).frames
+    paths = [seq / "frames" / f"{i:06d}.png" for i in range(T)]
+    good = [frames[i] for i in range(T)]
+    paths[2].write_bytes(b"not a png")
+    src = ImageFolderFrames(paths, (320, 240))
+    ref = np.median(np.stack([good[i] for i in range(T) if i != 2]), axis=0).round()
+    np.testing.assert_array_equal(median_background(src, samples=T), ref.astype(np.uint8))
+    for p in paths:
+        p.write_bytes(b"")
+    with pytest.raises(InputError, match=r"none of the 8 sampled frames is readable.*000000.png"):
+        median_background(src, samples=T)
+
+
+def test_keypoint_detections_stop_at_an_unreadable_frame(small_sequence, tmp_path):
+    from eetorch.keypoints import sequence_keypoints
+
+    seq = _copy(small_sequence, tmp_path / "seq")
+    (seq / "frames" / "000003.png").write_bytes(b"")
+    kp = sequence_keypoints(seq, num_frames=5, cache_dir=tmp_path / "kp", model_complexity=1)
+    assert len(kp) == 5 and kp.detected[:3].all() and not kp.detected[3:].any()
+    assert np.isfinite(kp.uv[:3]).all() and np.isnan(kp.uv[3:]).all()
+    assert (kp.confidence[3:] == 0).all()
+    assert not list((tmp_path / "kp").glob("*.npz"))  # a partial detection is not cached
