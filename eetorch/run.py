@@ -59,6 +59,7 @@ EXIT_INPUT = 2
 _VERBOSE_OVERRIDE = re.compile(r"^\+{0,2}verbose=(true|yes|on|1)$", re.IGNORECASE)
 _verbose = False  # the composed config's ``verbose``, set by main()
 _failure: Exception | None = None  # a single run's input error, reported by cli()
+_failed_jobs: list[str] = []  # errors of a sweep's jobs run in this process (basic launcher)
 
 
 class StoppedEarlyError(Exception):
@@ -102,7 +103,8 @@ def main(cfg: DictConfig) -> float | None:
         return _job(cfg)
     except (InputError, StoppedEarlyError) as err:
         if HydraConfig.get().mode == RunMode.MULTIRUN:  # the sweep goes on: name this job's error
-            log.error("%s", one_line(err))
+            _failed_jobs.append(one_line(err))
+            log.error("%s", _failed_jobs[-1])
         elif not _verbose:  # cli() prints it as one line (Hydra would add its own report)
             _failure = err
             return None
@@ -159,6 +161,12 @@ def cli() -> int:
     except (InputError, StoppedEarlyError, CompactHydraException) as err:
         if full or _verbose:
             traceback.print_exc()
+        elif len(_failed_jobs) > 1:
+            print(
+                f"eetorch: error: {len(_failed_jobs)} jobs of the sweep failed (each one logged "
+                f"above); the first: {one_line(err)}",
+                file=sys.stderr,
+            )
         else:
             print(f"eetorch: error: {one_line(err)}", file=sys.stderr)
         return EXIT_INPUT
