@@ -118,6 +118,11 @@ def keypoint_term(kcfg: Mapping[str, Any], kp, seq=None) -> KeypointTerm:
         world[~pl.placed] = np.nan  # held frames are not observations
         pelvis = pl.joints3d[:, p].copy()
         pelvis[~pl.placed] = np.nan
+    root = None
+    if str(kcfg.get("root", "fixed")) == "follow" and seq is not None:
+        root = follow_keypoint_root(kcfg, kp, seq)
+    elif str(kcfg.get("root", "fixed")) not in ("fixed", "follow"):
+        raise ValueError(f"keypoints.root must be 'fixed' or 'follow', got {kcfg.get('root')!r}")
     spf = float(kp.seconds_per_frame)
     return KeypointTerm(
         uv=kp.uv,
@@ -135,7 +140,38 @@ def keypoint_term(kcfg: Mapping[str, Any], kp, seq=None) -> KeypointTerm:
         world_weight=float(kcfg.get("world_weight", 0.0)),
         pelvis=pelvis,
         depth_sigma=float(kcfg.get("depth_sigma", 0.0)),
+        root=root,
     )
+
+
+def follow_keypoint_root(kcfg: Mapping[str, Any], kp, seq) -> np.ndarray:
+    """The latched root ``(T, 3)`` of :mod:`eetorch.root` from the detector's placed pelvis
+    (one scale from the known depth of frame 0) and the settings ``keypoints.root_*``."""
+    from eetorch.keypoints import world_from_mediapipe
+    from eetorch.root import RootFollowConfig, follow_root
+
+    pl = world_from_mediapipe(
+        kp.landmarks_world,
+        kp.landmarks_px[..., :2],
+        kp.visibility,
+        seq.camera,
+        seq.initial_joints,
+        scale="frame0",
+        fill=None,
+    )
+    p = STANDARD_JOINTS.index("pelvis")
+    cfg = RootFollowConfig(
+        threshold=float(kcfg.get("root_threshold", 0.3)),
+        window=int(kcfg.get("root_window", 5)),
+        ramp=int(kcfg.get("root_ramp", 5)),
+        identity=float(kcfg.get("root_identity", 0.3)),
+    )
+    root, latched = follow_root(pl.joints3d[:, p], seq.initial_joints[p], cfg)
+    log.info(
+        "root: %s",
+        "stays at the initial pelvis" if latched is None else f"follows the subject from frame {latched}",
+    )
+    return root
 
 
 def resolve_sequence_path(path: str | None) -> Path:

@@ -109,6 +109,9 @@ class KeypointTerm:
         depth_sigma: noise (metres) of its depth along the camera axis; ``> 0`` adds the
             term ``-rho(((z_pelvis - z_det) / depth_sigma)^2) / 2`` that anchors the body's
             distance to the camera (with ``space.root=state``, so that the root can follow).
+        root: ``(T, 3)`` a given pelvis position per frame (world, metres; the latched root
+            of :func:`eetorch.root.follow_root`), NaN where the root keeps its own dynamics,
+            or ``None``.
     """
 
     uv: np.ndarray
@@ -126,6 +129,7 @@ class KeypointTerm:
     world_weight: float = 0.0
     pelvis: np.ndarray | None = None
     depth_sigma: float = 0.0
+    root: np.ndarray | None = None
 
 
 def detection_rays(camera: Camera, uv: np.ndarray) -> np.ndarray:
@@ -198,6 +202,7 @@ class PoseModel:
             self._pelvis = STANDARD_JOINTS.index("pelvis")
             use_z = kp.pelvis is not None and kp.depth_sigma > 0
             self._kp_pelvis = torch.as_tensor(np.asarray(kp.pelvis), **kw) if use_z else None
+            self._kp_root = None if kp.root is None else torch.as_tensor(np.asarray(kp.root), **kw)
             ees = getattr(self.space, "end_effectors", ("head", "l_wrist", "r_wrist"))
             self._ee_joints = [STANDARD_JOINTS.index(n) for n in ees]
 
@@ -212,7 +217,17 @@ class PoseModel:
         guided = kp is not None and kp.proposal > 0 and hasattr(self.space, "solve_ik")
         if guided and 0 <= t < self._kp_uv.shape[0]:
             kw["adjust"] = lambda goals, part: self._onto_rays(goals, part, t, generator)
+        root = self._root_at(t)
+        if root is not None:
+            kw["root_position"] = root
         return self.space.propagate(state, generator, **kw)
+
+    def _root_at(self, t: int) -> Tensor | None:
+        """The given pelvis position ``(3,)`` of frame ``t``, or ``None``."""
+        r = getattr(self, "_kp_root", None)
+        if r is None or not 0 <= t < r.shape[0] or not bool(torch.isfinite(r[t]).all()):
+            return None
+        return r[t]
 
     def _gated(self, uv_mean: Tensor, uv_det: Tensor) -> Tensor:
         """``1`` where a detection ``(J, 2)`` lies within the gate of the particles' mean
@@ -231,7 +246,10 @@ class PoseModel:
         scale: float,
         part: int | None = None,
     ):
-        return self.space.diffuse(state, generator, scale, part)
+        root = self._root_at(t)
+        if root is None:
+            return self.space.diffuse(state, generator, scale, part)
+        return self.space.diffuse(state, generator, scale, part, root_position=root)
 
     def _onto_rays(self, goals: Tensor, part: int | None, t: int, generator) -> Tensor:
         """Move a fraction of the end-effector goals ``(P, K, 3)`` onto the detection rays."""

@@ -17,3 +17,11 @@ world_sigma: 0.08        # their noise, metres
 world_scale: bones       # their per-frame size: bones (the subject's known bone lengths) | frame0
 depth_sigma: 0.0         # > 0: MediaPipe's placed pelvis depth (scale from frame 0) anchors the body's
                          # distance to the camera with this noise (m); use with space.root=state
+root: fixed              # fixed: the root is the space's own (held by the IK's stiffness); follow: the
+                         # pelvis follows the detector's placed pelvis once its causal median has left
+                         # the initial one by root_threshold (a subject who walks; eetorch.root)
+root_threshold: 0.3      # metres the median of the recent detected pelvis positions must move to latch
+root_window: 5           # detections in the causal median (latch) and the line it follows
+root_ramp: 5             # frames over which the root blends into the detected pelvis
+root_identity: 0.3       # frame 0's detected pelvis farther than this (m) from the known one: another
+                         # person; the root never follows

@@ -145,6 +145,7 @@ class EndEffectorSpace:
         if self.root == "state" and (unknown or not self.root_dofs):
             raise ValueError(f"root_dofs must be root DOFs of the body, got {list(self.root_dofs)}")
         self._root = b.dof_index(list(self.root_dofs)) if self.root == "state" else None
+        self._trans = b.dof_index(["root_tx", "root_ty", "root_tz"])
         if self._root is not None:
             rs = [
                 float(self.root_sigma[0] if n.startswith("root_t") else self.root_sigma[1])
@@ -164,25 +165,30 @@ class EndEffectorSpace:
             return None
         return self.body.points(theta)[:, self._pelvis]
 
-    def _bounds(self, theta: Tensor) -> tuple[Tensor, Tensor]:
-        """Joint limits ``(D,)``, or ``(P, D)`` with the filtered root DOFs held at ``theta``."""
+    def _bounds(self, theta: Tensor, hold_position: bool = False) -> tuple[Tensor, Tensor]:
+        """Joint limits ``(D,)``, or ``(P, D)`` with the filtered root DOFs (and with
+        ``hold_position`` the root's translation) held at ``theta``."""
         lo, hi = self.body.lower, self.body.upper
-        if self._root is None:
+        held = [] if self._root is None else self._root.tolist()
+        if hold_position:
+            held = sorted(set(held) | set(self._trans.tolist()))
+        if not held:
             return lo, hi
         lo = lo.expand_as(theta).clone()
         hi = hi.expand_as(theta).clone()
-        lo[:, self._root] = theta[:, self._root]
-        hi[:, self._root] = theta[:, self._root]
+        lo[:, held] = theta[:, held]
+        hi[:, held] = theta[:, held]
         return lo, hi
 
-    def solve_ik(self, s: Tensor, theta0: Tensor) -> IKResult:
+    def solve_ik(self, s: Tensor, theta0: Tensor, hold_position: bool = False) -> IKResult:
         """Poses reaching the states ``s (P, 3K)``, warm-started from ``theta0 (P, D)``.
 
-        With ``root="state"`` the filtered root DOFs stay at those of ``theta0``.
+        With ``root="state"`` the filtered root DOFs stay at those of ``theta0``; with
+        ``hold_position`` the root's translation does too (a given root position).
         """
         b = self.body
         theta0 = b.clamp(theta0)
-        lo, hi = self._bounds(theta0)
+        lo, hi = self._bounds(theta0, hold_position)
         return solve(
             lambda th: b.points_and_jacobian(th, self._idx),
             lambda th: b.points(th)[:, self._idx],
@@ -227,6 +233,7 @@ class EndEffectorSpace:
         generator: torch.Generator,
         part: int | None = None,
         adjust: Callable[[Tensor, int | None], Tensor] | None = None,
+        root_position: Tensor | None = None,
     ) -> dict[str, Tensor]:
         """Second-order prediction of the state, then IK from each particle's own pose.
 
@@ -238,6 +245,9 @@ class EndEffectorSpace:
             adjust: an optional change of the predicted end-effector goals before the IK,
                 ``adjust(goals (P, K, 3), part) -> goals`` (world positions of
                 :attr:`end_effectors`), e.g. a data-driven proposal (:mod:`eetorch.tracker`).
+            root_position: ``(3,)`` the pelvis position of this frame, given (e.g. by
+                :mod:`eetorch.root`): it replaces the root translation's own dynamics and the
+                IK holds it; with ``root="ik"`` the head moves with it.
         """
         s, prev, theta = state["s"], state["s_prev"], state["theta"]
         new = second_order_predict(s, prev, self._sigma, generator, damping=self.damping)
@@ -259,10 +269,12 @@ class EndEffectorSpace:
                 out["root_prev"] = root
             else:
                 out["root_prev"] = root_prev
+        if root_position is not None:
+            theta, new = self._place_root(theta, new, root_position)
         if adjust is not None:
             anchor = self._anchor(self.body.clamp(theta))
             new = ee_state_from_points(adjust(ee_goals_from_state(new, anchor), part), anchor)
-        res = self.solve_ik(new, theta)
+        res = self.solve_ik(new, theta, hold_position=root_position is not None)
         self.last_ik = res
         if self.project_state:  # the IK's own evaluation of the reached end-effectors
             if self._root is None and res.points is not None:
@@ -278,11 +290,12 @@ class EndEffectorSpace:
         generator: torch.Generator,
         scale: float,
         part: int | None = None,
+        root_position: Tensor | None = None,
     ) -> dict[str, Tensor]:
         """Perturb the state by ``scale`` times the dynamics' noise, then IK (annealing layers).
 
         The previous states (``s_prev``, ``root_prev``) stay, so the next prediction's velocity
-        includes the correction.
+        includes the correction. A given ``root_position`` ``(3,)`` stays where it is.
         """
         s, theta = state["s"], state["theta"]
         noise = torch.randn(s.shape, generator=generator, dtype=s.dtype, device=s.device)
@@ -294,11 +307,24 @@ class EndEffectorSpace:
             z = torch.randn(r.shape, generator=generator, dtype=r.dtype, device=r.device)
             theta = theta.clone()
             theta[:, self._root] = r + z * (self._root_sigma * scale)
-        res = self.solve_ik(new, theta)
+        if root_position is not None:
+            theta, new = self._place_root(theta, new, root_position)
+        res = self.solve_ik(new, theta, hold_position=root_position is not None)
         self.last_ik = res
         if self.project_state:
             new = self.state_of(res.theta)
         return {**state, "s": new, "theta": res.theta}
+
+    def _place_root(self, theta: Tensor, s: Tensor, position: Tensor) -> tuple[Tensor, Tensor]:
+        """Poses ``theta (P, D)`` with the root translation at ``position (3,)``, and the
+        state ``s (P, 3K)`` with the head carried along when it is absolute (``root="ik"``)."""
+        theta = theta.clone()
+        old = theta[:, self._trans]
+        theta[:, self._trans] = position.to(theta)
+        if self._root is None:
+            s = s.clone()
+            s[:, :3] = s[:, :3] + (theta[:, self._trans] - old)
+        return theta, s
 
     def estimate(self, state: dict[str, Tensor], weights: Tensor) -> Tensor:
         """The estimated pose ``(1, D)`` (see the module docstring)."""

@@ -54,7 +54,8 @@ class FullPoseSpace:
             raise ValueError(f"limits must be 'reflect' or 'clamp', got {self.limits!r}")
         b = self.body
         self.sigma = torch.full((b.dof,), self.sigma_rot, dtype=b.dtype, device=b.device)
-        self.sigma[b.dof_index(["root_tx", "root_ty", "root_tz"])] = self.sigma_trans
+        self._trans = b.dof_index(["root_tx", "root_ty", "root_tz"])
+        self.sigma[self._trans] = self.sigma_trans
 
     @property
     def partitions(self) -> tuple[str, ...]:
@@ -76,16 +77,24 @@ class FullPoseSpace:
         return {"theta": th, "theta_prev": th.clone()}
 
     def propagate(
-        self, state: dict[str, Tensor], generator: torch.Generator, part: int | None = None
+        self,
+        state: dict[str, Tensor],
+        generator: torch.Generator,
+        part: int | None = None,
+        root_position: Tensor | None = None,
     ) -> dict[str, Tensor]:
         """Second-order prediction in joint-angle space, then the joint limits.
 
         ``part``: ``None`` (all DOFs) or the index of the one partition to propagate.
+        ``root_position``: ``(3,)`` a given pelvis position of this frame (e.g. by
+        :mod:`eetorch.root`), which replaces the root translation's dynamics.
         """
         th, prev = state["theta"], state["theta_prev"]
         new = second_order_predict(th, prev, self.sigma, generator, damping=self.damping)
         lo, hi = self.body.lower, self.body.upper
         new = reflect(new, lo, hi) if self.limits == "reflect" else self.body.clamp(new)
+        if root_position is not None:
+            new[:, self._trans] = root_position.to(new)
         if part is None:
             return {"theta": new, "theta_prev": th}
         m = self._mask(part)
@@ -97,13 +106,17 @@ class FullPoseSpace:
         generator: torch.Generator,
         scale: float,
         part: int | None = None,
+        root_position: Tensor | None = None,
     ) -> dict[str, Tensor]:
-        """Perturb the angles by ``scale`` times the dynamics' noise (annealing layers)."""
+        """Perturb the angles by ``scale`` times the dynamics' noise (annealing layers); a
+        given ``root_position`` ``(3,)`` stays."""
         th = state["theta"]
         z = torch.randn(th.shape, generator=generator, dtype=th.dtype, device=th.device)
         new = th + z * (self.sigma * scale)
         lo, hi = self.body.lower, self.body.upper
         new = reflect(new, lo, hi) if self.limits == "reflect" else self.body.clamp(new)
+        if root_position is not None:
+            new[:, self._trans] = root_position.to(new)
         if part is not None:  # the other partitions keep their angles exactly
             new = torch.where(self._mask(part), new, th)
         return {**state, "theta": new}

@@ -1,0 +1,135 @@
+"""A root that follows a subject who walks: the pelvis position from a detector, latched.
+
+The end-effector filter holds the pelvis near where it started (the IK's root stiffness),
+which is right for exercises on the spot and wrong for a subject who walks: the estimate
+then slides along the viewing rays and ends far from the body (docs/results.md). A
+monocular detector's placed pelvis (:func:`eetorch.keypoints.world_from_mediapipe`, one
+scale from the known depth of frame 0) follows a walking subject, but its depth is noisy:
+on the development set of the mocap benchmark its error is 40-180 mm (standard deviation
+over frames, 50 mm bias), far more than a subject on the spot moves. Hence a latch:
+
+1. *Identity.* If frame 0's detection places the pelvis more than ``identity`` metres from
+   the known initial pelvis, the detector is on someone else (a second person): never
+   follow.
+2. *Latch.* The root stays at the initial pelvis until the causal median of the last
+   ``window`` placed pelvis positions departs from it by more than ``threshold`` metres.
+3. *Follow.* From then on the root is the least-squares line through the last ``window``
+   placed positions, evaluated at the current frame (a causal estimate without the lag
+   of a median at walking speed), blended in over ``ramp`` frames. Frames without a
+   detection hold the last value.
+
+Everything is causal (a live session can run it frame by frame with :class:`RootFollower`);
+:func:`follow_root` runs it over a whole sequence.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["RootFollowConfig", "RootFollower", "follow_root"]
+
+
+@dataclass(frozen=True)
+class RootFollowConfig:
+    """Settings of the latched root (``conf/keypoints``: ``root_*``).
+
+    Attributes:
+        threshold: metres the median detected pelvis must leave the initial one by to latch.
+        window: detections of the causal median (latch) and line (follow).
+        ramp: frames over which the root blends from the initial pelvis into the line.
+        identity: frame 0's detected pelvis farther than this (metres) from the known one
+            means the detector is on another person: the root never follows.
+    """
+
+    threshold: float = 0.3
+    window: int = 5
+    ramp: int = 5
+    identity: float = 0.3
+
+    def __post_init__(self) -> None:
+        if not self.threshold > 0:
+            raise ValueError(f"root threshold must be > 0, got {self.threshold}")
+        if int(self.window) < 1 or int(self.ramp) < 1:
+            raise ValueError(f"root window and ramp must be >= 1, got {self.window}, {self.ramp}")
+        if not self.identity > 0:
+            raise ValueError(f"root identity must be > 0, got {self.identity}")
+
+
+class RootFollower:
+    """The latched root, one frame at a time.
+
+    Args:
+        initial: ``(3,)`` the known pelvis of frame 0 (world, metres).
+        cfg: the settings.
+        first: ``(3,)`` the detector's placed pelvis in frame 0, or ``None`` if frame 0 has
+            no detection (the identity check is then skipped).
+    """
+
+    def __init__(
+        self, initial: np.ndarray, cfg: RootFollowConfig = RootFollowConfig(), first=None
+    ) -> None:
+        self.initial = np.asarray(initial, dtype=np.float64).reshape(3)
+        self.cfg = cfg
+        self._recent: deque[tuple[int, np.ndarray]] = deque(maxlen=int(cfg.window))
+        self.latched_at: int | None = None
+        self._t = 0
+        self._last = self.initial.copy()
+        self.identity_ok = True
+        if first is not None and np.all(np.isfinite(first)):
+            gap = float(np.linalg.norm(np.asarray(first, dtype=np.float64) - self.initial))
+            self.identity_ok = gap <= cfg.identity
+
+    def update(self, observed: np.ndarray | None) -> np.ndarray:
+        """Take the next frame's placed pelvis ``(3,)`` (NaN or ``None``: no detection) and
+        return the root ``(3,)`` for that frame."""
+        t = self._t
+        self._t += 1
+        if observed is not None and np.all(np.isfinite(observed)) and self.identity_ok:
+            self._recent.append((t, np.asarray(observed, dtype=np.float64).reshape(3)))
+        if not self._recent or self._recent[-1][0] != t:
+            return self._last.copy()  # no detection now: hold
+        X = np.stack([x for _, x in self._recent])  # (n, 3)
+        if self.latched_at is None:
+            if np.linalg.norm(np.median(X, axis=0) - self.initial) > self.cfg.threshold:
+                self.latched_at = t
+            else:
+                return self.initial.copy()
+        now = X[-1]
+        if len(X) >= 3:  # the line through the recent detections, at frame t
+            dt = np.array([s - t for s, _ in self._recent], dtype=np.float64)
+            A = np.stack([np.ones_like(dt), dt], axis=1)
+            now = np.linalg.lstsq(A, X, rcond=None)[0][0]
+        a = min(1.0, (t - self.latched_at + 1) / float(self.cfg.ramp))
+        self._last = (1.0 - a) * self.initial + a * now
+        return self._last.copy()
+
+
+def follow_root(
+    observed: np.ndarray, initial: np.ndarray, cfg: RootFollowConfig = RootFollowConfig()
+) -> tuple[np.ndarray, int | None]:
+    """The latched root of a whole sequence.
+
+    Args:
+        observed: ``(T, 3)`` the detector's placed pelvis per frame (world, metres), NaN
+            where there is no detection; row 0 is frame 0's detection (identity check).
+        initial: ``(3,)`` the known pelvis of frame 0.
+        cfg: the settings.
+
+    Returns:
+        ``(root (T, 3), latched_at)``: row 0 is ``initial``; ``latched_at`` is the first frame
+        that follows the detector, or ``None`` if the root never left the initial pelvis.
+    """
+    obs = np.asarray(observed, dtype=np.float64)
+    if obs.ndim != 2 or obs.shape[1] != 3:
+        raise ValueError(f"observed must have shape (T, 3), got {obs.shape}")
+    f = RootFollower(initial, cfg, first=obs[0] if len(obs) else None)
+    out = np.empty_like(obs)
+    if len(obs):
+        out[0] = f.initial
+        f.update(None)  # frame 0 is the known pose
+    for t in range(1, len(obs)):
+        out[t] = f.update(obs[t])
+    return out, f.latched_at

@@ -1,0 +1,106 @@
+"""The latched root (eetorch.root) and a given root position in both state spaces."""
+
+import numpy as np
+import pytest
+import torch
+
+from eetorch.body import BodyModel
+from eetorch.ik import IKConfig
+from eetorch.joints import STANDARD_JOINTS
+from eetorch.root import RootFollowConfig, RootFollower, follow_root
+from eetorch.spaces import EndEffectorSpace, FullPoseSpace
+
+X0 = np.array([0.1, 0.2, 0.95])
+
+
+def test_stays_at_the_initial_pelvis_while_detections_stay_within_the_threshold():
+    rng = np.random.default_rng(0)
+    obs = X0 + rng.normal(0.0, 0.05, size=(80, 3)).clip(-0.12, 0.12)  # |noise| < 0.21 m
+    root, latched = follow_root(obs, X0, RootFollowConfig(threshold=0.3))
+    assert latched is None
+    np.testing.assert_array_equal(root, np.broadcast_to(X0, root.shape))
+
+
+def test_follows_a_walk_with_the_line_through_the_recent_detections():
+    T, w = 60, 5
+    t = np.arange(T, dtype=np.float64)
+    walk = X0 + np.outer(t, [0.0, 0.03, 0.0])  # 3 cm per frame away from the start
+    rng = np.random.default_rng(1)
+    obs = walk + rng.normal(0.0, 0.01, size=walk.shape)
+    obs[0] = X0  # frame 0's detection agrees with the known pose
+    cfg = RootFollowConfig(threshold=0.3, window=w, ramp=1)
+    root, latched = follow_root(obs, X0, cfg)
+    assert latched is not None and 10 <= latched <= 16  # the median of 5 passes 0.3 m at ~12
+    for f in range(latched, T):  # plain reference: numpy's degree-1 fit at frame f
+        ts = np.arange(max(1, f - w + 1), f + 1)
+        ref = np.array([np.polyval(np.polyfit(ts, obs[ts, k], 1), f) for k in range(3)])
+        np.testing.assert_allclose(root[f], ref, atol=1e-9)
+    assert np.abs(root[latched + 5 :] - walk[latched + 5 :]).max() < 0.05
+
+
+def test_another_person_in_frame_zero_is_never_followed():
+    obs = np.repeat((X0 + [1.0, 0.0, 0.0])[None], 30, axis=0)  # 1 m away throughout
+    root, latched = follow_root(obs, X0, RootFollowConfig(identity=0.3))
+    assert latched is None
+    np.testing.assert_array_equal(root, np.broadcast_to(X0, root.shape))
+
+
+def test_frames_without_a_detection_hold_the_last_root():
+    f = RootFollower(X0, RootFollowConfig(threshold=0.1, window=1, ramp=1), first=X0)
+    f.update(None)  # frame 0
+    a = f.update(X0 + [0.0, 0.5, 0.0])
+    assert np.allclose(a, X0 + [0.0, 0.5, 0.0])
+    b = f.update(np.full(3, np.nan))
+    np.testing.assert_array_equal(a, b)
+
+
+def test_config_rejects_bad_settings():
+    with pytest.raises(ValueError, match="threshold"):
+        RootFollowConfig(threshold=0.0)
+    with pytest.raises(ValueError, match="window"):
+        RootFollowConfig(window=0)
+
+
+@pytest.fixture(scope="module")
+def body():
+    return BodyModel(dtype=torch.float64)
+
+
+def standing(body, P):
+    th = body.zero_pose(P)
+    th[:, body.dof_index(["root_tz"])] = 1.0
+    th[:, body.dof_index(["l_elbow_flexion", "r_elbow_flexion"])] = 0.5
+    return body.clamp(th)
+
+
+@pytest.mark.parametrize("root", ["ik", "state"])
+def test_end_effector_space_places_a_given_root_and_carries_the_body(body, root):
+    space = EndEffectorSpace(body, ik=IKConfig(max_iter=30), sigma=(0.002, 0.002), root=root)
+    P = 8
+    state = space.initial_state(standing(body, 1), P)
+    trans = body.dof_index(["root_tx", "root_ty", "root_tz"])
+    given = state["theta"][0, trans] + torch.tensor([0.3, -0.2, 0.05], dtype=torch.float64)
+    out = space.propagate(state, torch.Generator().manual_seed(0), root_position=given)
+    torch.testing.assert_close(out["theta"][:, trans], given.expand(P, -1))
+    # the head follows the pelvis (small noise only), instead of the spine bending to stay
+    head = body.points(out["theta"])[:, body.standard_index][:, STANDARD_JOINTS.index("head")]
+    head0 = body.points(state["theta"])[:, body.standard_index][:, STANDARD_JOINTS.index("head")]
+    moved = (head - head0 - (given - state["theta"][0, trans])).norm(dim=-1)
+    assert moved.max().item() < 0.03
+    d = space.diffuse(out, torch.Generator().manual_seed(1), 1.0, root_position=given)
+    torch.testing.assert_close(d["theta"][:, trans], given.expand(P, -1))
+
+
+def test_full_pose_space_places_a_given_root(body):
+    space = FullPoseSpace(body, sigma_rot=0.01, sigma_trans=0.05)
+    P = 16
+    th = standing(body, P)
+    state = {"theta": th, "theta_prev": th.clone()}
+    trans = body.dof_index(["root_tx", "root_ty", "root_tz"])
+    given = torch.tensor([0.5, 0.5, 1.0], dtype=torch.float64)
+    out = space.propagate(state, torch.Generator().manual_seed(0), root_position=given)
+    torch.testing.assert_close(out["theta"][:, trans], given.expand(P, -1))
+    other = [i for i in range(body.dof) if i not in trans.tolist()]
+    assert out["theta"][:, other].std(0).max().item() > 1e-3  # the rest keeps its dynamics
+    d = space.diffuse(out, torch.Generator().manual_seed(1), 1.0, root_position=given)
+    torch.testing.assert_close(d["theta"][:, trans], given.expand(P, -1))
