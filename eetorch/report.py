@@ -10,6 +10,9 @@ folders of runs) and writes into ``--out`` (default ``<first DIR>/report``):
   every error without ground truth) is left empty.
 - ``aggregate.csv`` / the aggregate table: per (group, configuration), the mean over
   sequences of the per-sequence means and their standard deviation across sequences.
+- the same statistics of the per-joint errors of shoulders, elbows and wrists
+  (:data:`JOINT_METRICS`, from ``per_joint_mpjpe_mm``) in two tables of their own, and as
+  ``per_joint_mpjpe_mm.<joint>_mean`` ... columns of the CSVs.
 - ``error_vs_particles.png``, ``spf_vs_particles.png``, ``error_vs_time.png`` (the
   configurations on the cheaper-and-better front are joined), ``per_frame/<sequence>.png``.
 - ``index.html``: the tables and plots on one self-contained page (relative image links);
@@ -56,6 +59,18 @@ METRICS: tuple[tuple[str, str, str], ...] = (
     ("mean_ess", "ESS", "{:.1f}"),
 )
 """(metrics.json key, column title, number format) of the tables."""
+
+JOINT_METRICS: tuple[tuple[str, str, str], ...] = tuple(
+    (f"per_joint_mpjpe_mm.{side}_{joint}", f"{side}_{joint} (mm)", "{:.1f}")
+    for joint in ("shoulder", "elbow", "wrist")
+    for side in ("l", "r")
+)
+"""Per-joint 3-D errors of the arm joints (``metrics.json`` ``per_joint_mpjpe_mm``), listed in
+tables of their own: the keypoint sets of converted data sets give shoulders, elbows and
+wrists directly, head and neck only approximately (``docs/data.md``)."""
+
+ALL_METRICS = METRICS + JOINT_METRICS
+"""Every column of the CSV and JSON outputs."""
 
 NOT_CONFIG = ("seed", "sequence", "outputs")
 """Config keys that do not make a configuration (a row's seeds and sequences vary them)."""
@@ -144,7 +159,11 @@ def lookup(run: Run, key: str) -> Any:
         return tags[key]
     if key in run.metrics and not isinstance(run.metrics[key], (dict, list)):
         return run.metrics[key]
-    node: Any = run.metrics.get("config") or {}
+    return _walk(run.metrics.get("config") or {}, key)
+
+
+def _walk(node: Any, key: str) -> Any:
+    """The value at dotted ``key`` in nested mappings, ``None`` where absent."""
     for part in key.split("."):
         if not isinstance(node, Mapping) or part not in node:
             return None
@@ -308,7 +327,9 @@ def summarise(runs: Sequence[Run]) -> tuple[list[Row], list[Row], dict[str, str]
                 runs=len(ok),
                 failed=len(rs) - len(ok),
                 seeds=[r.seed for r in ok],
-                stats={k: mean_std(r.metrics.get(k) for r in ok) for k, _, _ in METRICS},
+                stats={
+                    k: mean_std(metric_value(r.metrics, k) for r in ok) for k, _, _ in ALL_METRICS
+                },
             )
         )
     rows.sort(key=_row_order)
@@ -332,12 +353,18 @@ def summarise(runs: Sequence[Run]) -> tuple[list[Row], list[Row], dict[str, str]
                 runs=sum(r.runs for r in rs),
                 failed=sum(r.failed for r in rs),
                 seeds=sorted({s for r in rs for s in r.seeds}),
-                stats={k: mean_std(r.stats[k][0] for r in rs) for k, _, _ in METRICS},
+                stats={k: mean_std(r.stats[k][0] for r in rs) for k, _, _ in ALL_METRICS},
                 sequences=len({r.sequence for r in rs}),
             )
         )
     agg.sort(key=lambda r: (r.group == ("all",) * len(r.group) and bool(r.group), *_row_order(r)))
     return rows, agg, labels
+
+
+def metric_value(metrics: Mapping[str, Any], key: str) -> Any:
+    """``metrics[key]``, or for a dotted key (``per_joint_mpjpe_mm.l_wrist``) the nested value;
+    ``None`` where absent."""
+    return metrics[key] if key in metrics else _walk(metrics, key)
 
 
 def _row_order(r: Row) -> tuple:
@@ -365,16 +392,20 @@ def _headers(group_keys: Sequence[str], per_sequence: bool) -> list[str]:
 
 
 def table_rows(
-    rows: Sequence[Row], group_keys: Sequence[str], per_sequence: bool
+    rows: Sequence[Row],
+    group_keys: Sequence[str],
+    per_sequence: bool,
+    metrics: Sequence[tuple[str, str, str]] = METRICS,
 ) -> list[list[str]]:
-    """Display cells (``mean ± std``) of ``rows``, one list per row, header first."""
-    head = _headers(group_keys, per_sequence) + [t for _, t, _ in METRICS] + ["failed"]
+    """Display cells (``mean ± std``) of ``rows``, one list per row, header first, with the
+    columns of ``metrics`` (:data:`METRICS`, or :data:`JOINT_METRICS`)."""
+    head = _headers(group_keys, per_sequence) + [t for _, t, _ in metrics] + ["failed"]
     out = [head]
     for r in rows:
         cells = list(r.group) + ([r.sequence or ""] if per_sequence else [])
         cells += [r.space, "" if r.particles is None else str(r.particles), r.label]
         cells.append(str(r.runs if per_sequence else r.sequences))
-        cells += [_cell(r.stats[k], f) for k, _, f in METRICS]
+        cells += [_cell(r.stats[k], f) for k, _, f in metrics]
         cells.append(str(r.failed) if r.failed else "")
         out.append(cells)
     return out
@@ -402,7 +433,7 @@ def write_csv(
     """Machine-readable table: ``<metric>_mean``, ``<metric>_std``, ``<metric>_n`` columns."""
     head = list(group_keys) + (["sequence"] if per_sequence else ["sequences"])
     head += ["space", "particles", "config", "config_id", "runs", "failed", "seeds"]
-    for k, _, _ in METRICS:
+    for k, _, _ in ALL_METRICS:
         head += [f"{k}_mean", f"{k}_std", f"{k}_n"]
     with atomic_path(path) as tmp, open(tmp, "w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
@@ -411,7 +442,7 @@ def write_csv(
             line = list(r.group) + [r.sequence if per_sequence else r.sequences]
             line += [r.space, r.particles, r.label, r.config_id, r.runs, r.failed]
             line.append(" ".join(map(str, r.seeds)))
-            for k, _, _ in METRICS:
+            for k, _, _ in ALL_METRICS:
                 mean, std, n = r.stats[k]
                 line += ["" if mean is None else repr(mean), "" if std is None else repr(std), n]
             w.writerow(line)
@@ -630,6 +661,12 @@ def write_report(
     )
     md = [f"# {title}", "", note, "", "## Aggregate over sequences", "", markdown_table(agg_cells)]
     md += ["", "## Per sequence", "", markdown_table(seq_cells)]
+    joints = any(r.stats[k][0] is not None for r in rows for k, _, _ in JOINT_METRICS)
+    if joints:
+        joint_agg = table_rows(agg, keys, per_sequence=False, metrics=JOINT_METRICS)
+        joint_seq = table_rows(rows, keys, per_sequence=True, metrics=JOINT_METRICS)
+        md += ["", "## Arm joints, aggregate over sequences", "", markdown_table(joint_agg)]
+        md += ["", "## Arm joints, per sequence", "", markdown_table(joint_seq)]
     if failed:
         md += ["", "## Failed runs", ""] + [
             f"- `{r.dir}`: {r.metrics.get('error')}" for r in failed
@@ -642,6 +679,9 @@ def write_report(
     body = [f"<h1>{html.escape(title)}</h1>", f"<p>{html.escape(note)}</p>"]
     body += ["<h2>Aggregate over sequences</h2>", html_table(agg_cells)]
     body += ["<h2>Per sequence</h2>", html_table(seq_cells)]
+    if joints:
+        body += ["<h2>Arm joints, aggregate over sequences</h2>", html_table(joint_agg)]
+        body += ["<h2>Arm joints, per sequence</h2>", html_table(joint_seq)]
     if failed:
         body += ["<h2>Failed runs</h2><ul>"]
         body += [
@@ -682,7 +722,7 @@ def write_report(
             "seeds": r.seeds,
             "sequences": r.sequences,
         }
-        for k, _, _ in METRICS:
+        for k, _, _ in ALL_METRICS:
             mean, std, n = r.stats[k]
             d[k] = {"mean": mean, "std": std, "n": n}
         return d

@@ -137,7 +137,8 @@ def test_rows_and_numbers_equal_the_runs_metrics(runs, tmp_path):
             assert a["mpjpe_mm_std"] == ""
 
     md = (out / "report.md").read_text()
-    assert md.count("| dev | raise | ee | 3 | space.damping=1 | 2 |") == 1
+    main_tables = md.split("## Arm joints")[0]  # the arm-joint tables repeat the rows
+    assert main_tables.count("| dev | raise | ee | 3 | space.damping=1 | 2 |") == 1
     page = (out / "index.html").read_text()
     images = re.findall(r'<img src="([^"]+)"', page)
     assert "error_vs_particles.png" in images and "error_vs_time.png" in images
@@ -220,3 +221,48 @@ def test_per_frame_curves_average_seeds(runs):
             if q.sequence == r.sequence and q.config_id == r.config_id
         ]
         np.testing.assert_allclose(curves[r.sequence][r.config_id], np.mean(same, axis=0))
+
+
+def test_arm_joint_errors_tabulated_separately_against_a_plain_loop(tmp_path):
+    # metrics.json of 2 sequences x 3 seeds with per-joint errors (one run lacks l_wrist)
+    rng = np.random.default_rng(0)
+    arm = [f"{s}_{j}" for j in ("shoulder", "elbow", "wrist") for s in ("l", "r")]
+    written = []
+    for seq in ("lab_cam01", "lab_cam02"):
+        for seed in range(3):
+            pj = {n: float(rng.uniform(20, 200)) for n in (*arm, "head", "neck")}
+            if (seq, seed) == ("lab_cam02", 1):
+                pj["l_wrist"] = None
+            m = {"sequence": seq, "space": "ee", "particles": 5, "seed": seed, "mpjpe_mm": 1.0,
+                 "per_joint_mpjpe_mm": pj, "config": {"space": {"name": "ee"}, "particles": 5}}  # fmt: skip
+            d = tmp_path / "runs" / f"{seq}_s{seed}"
+            d.mkdir(parents=True)
+            (d / "metrics.json").write_text(json.dumps(m))
+            written.append(m)
+    out = tmp_path / "rep"
+    write_report([tmp_path / "runs"], out, plots=False)
+    rows = {r["sequence"]: r for r in csv.DictReader((out / "report.csv").open())}
+    seq_means = {}
+    for seq, row in rows.items():
+        for n in arm:
+            vals = []
+            for m in written:
+                v = m["per_joint_mpjpe_mm"][n]
+                if m["sequence"] == seq and v is not None:
+                    vals.append(v)
+            seq_means[(seq, n)] = sum(vals) / len(vals)
+            assert float(row[f"per_joint_mpjpe_mm.{n}_mean"]) == pytest.approx(seq_means[(seq, n)])
+            assert int(row[f"per_joint_mpjpe_mm.{n}_n"]) == len(vals)
+    assert rows["lab_cam02"]["per_joint_mpjpe_mm.l_wrist_n"] == "2"
+    (agg,) = list(csv.DictReader((out / "aggregate.csv").open()))
+    for n in arm:
+        want = (seq_means[("lab_cam01", n)] + seq_means[("lab_cam02", n)]) / 2
+        assert float(agg[f"per_joint_mpjpe_mm.{n}_mean"]) == pytest.approx(want)
+    md = (out / "report.md").read_text()
+    assert "## Arm joints, aggregate over sequences" in md and "## Arm joints, per sequence" in md
+    head_line = next(line for line in md.splitlines() if "l_shoulder (mm)" in line)
+    assert "r_wrist (mm)" in head_line and "head" not in head_line
+    assert f"{seq_means[('lab_cam01', 'r_elbow')]:.1f} ± " in md
+    assert "Arm joints" in (out / "index.html").read_text()
+    data = json.loads((out / "report.json").read_text())
+    assert data["aggregate"][0]["per_joint_mpjpe_mm.r_wrist"]["n"] == 2
