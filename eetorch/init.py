@@ -462,7 +462,13 @@ def silhouette_init(
     blob = _largest_blob(fg_np)
     if blob is None or blob[0].sum() < 4:
         raise InitialisationError("no person found in frame 0: the foreground mask is empty")
-    blob_mask, (bx, _, bw, _) = blob
+    blob_mask, (bx, _, bw, bh) = blob
+    if bh / sy < cfg.min_height_px:
+        raise InitialisationError(
+            f"the person is {bh / sy:.0f} px tall in frame 0 (largest foreground blob), too "
+            f"small to track (init_search.min_height_px={cfg.min_height_px:g}); move the "
+            "camera closer or use a higher resolution"
+        )
     cam_h = _camera_height(camera)
     base = replace_pitch(camera, 0.0)
     K = base.K.numpy()
@@ -700,16 +706,17 @@ def initialise(
 
     ``background`` is needed by the silhouette methods (the empty-scene estimate).
     """
-    if cfg.method == "keypoints":
-        init = keypoint_init(frames, camera, height, fit, pitch_deg)
-    else:
-        if background is None:
-            raise ConfigError(
-                f"init={cfg.method} needs a background estimate (sequence.background)"
+    try:
+        if cfg.method == "keypoints":
+            init = keypoint_init(frames, camera, height, fit, pitch_deg)
+        else:
+            if background is None:
+                raise ConfigError(f"init={cfg.method} needs a background estimate")
+            init = silhouette_init(
+                frames[0], background, camera, height, fit, cfg, pitch_deg, likelihood
             )
-        init = silhouette_init(
-            frames[0], background, camera, height, fit, cfg, pitch_deg, likelihood
-        )
+    except InitialisationError as err:
+        raise InitialisationError(f"{where}: {err}") from None
     log.info(
         "initialisation (%s, %s): reprojection %.1f px (%.2f of the person's %.0f px), "
         "pitch %.1f deg, yaw %.0f deg, distance %.2f m, lateral %.2f m",

@@ -1,0 +1,251 @@
+"""A user's video without plate, calibration or start pose: eetorch.data.video and eetorch.init.
+
+The figure is rendered by eetorch.synth (solid capsules, a different shape model from the
+initialisation's) at a known camera, position and yaw; the initialisation must find them.
+"""
+
+import json
+import math
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from eetorch.body.anthropometry import posture_joints
+from eetorch.body.fit import fit_subject
+from eetorch.data.video import VideoInputError, camera_from_config, open_frames, video_sequence
+from eetorch.init import (
+    InitConfig,
+    InitialisationError,
+    _pitch_matrix,
+    initialise,
+    intrinsics_from_hfov,
+    scene_camera,
+    silhouette_init,
+)
+from eetorch.joints import STANDARD_JOINTS
+from eetorch.synth.figure import build_figure
+from eetorch.synth.scene import default_materials, make_background
+from eetorch.synth.suite import look_at, render_frames
+
+W, H = 320, 240
+PELVIS = STANDARD_JOINTS.index("pelvis")
+
+
+def fit(joints):
+    return fit_subject(joints, dtype=torch.float64)
+
+
+def render(x, distance, yaw_deg, pitch_deg, *, height=1.70, hfov=60.0, cam_h=1.2, bg_seed=3):
+    """Frames of a neutral-posture figure at pelvis ``(x[t], distance)``, ``yaw_deg`` from facing
+    the camera, seen by the scene camera; returns ``(frames, background, camera, theta)``."""
+    x = np.atleast_1d(np.asarray(x, dtype=np.float64))
+    body, theta, _ = fit(posture_joints(height, "neutral"))
+    th = theta.repeat(len(x), 1)
+    i = body.dof_index(["root_tx", "root_ty", "root_yaw"])
+    th[:, i[0]] += torch.as_tensor(x)
+    th[:, i[1]] += distance
+    th[:, i[2]] += math.radians(yaw_deg - 90.0)
+    cam = scene_camera(intrinsics_from_hfov((W, H), hfov), (W, H), cam_h, pitch_deg)
+    bg = make_background(W, H, seed=bg_seed)
+    frames = [r.image for r in render_frames(build_figure(body, th), cam, bg, default_materials(0))]
+    return frames, bg, cam, th
+
+
+def write_video(path, frames, fps=25.0):
+    wr = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (W, H))
+    assert wr.isOpened()
+    for f in frames:
+        wr.write(cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
+    wr.release()
+
+
+@pytest.fixture(scope="module")
+def walk(tmp_path_factory):
+    """12 frames of the figure stepping sideways (so the temporal median is the empty scene)."""
+    x = np.linspace(-0.2, 1.0, 12)
+    frames, bg, cam, _ = render(x, 3.0, 10.0, -5.0)
+    path = tmp_path_factory.mktemp("video") / "walk.mp4"
+    write_video(path, frames)
+    return {"path": path, "frames": frames, "x": x, "distance": 3.0, "yaw": 10.0, "pitch": -5.0}
+
+
+# --------------------------------------------------------------------------------------
+# The scene camera
+# --------------------------------------------------------------------------------------
+
+
+def test_intrinsics_from_hfov():
+    K = intrinsics_from_hfov((640, 480), 60.0)
+    f = K[0, 0]
+    # rays at half the field of view land on the image's edges, pixel centres at integers:
+    # the right edge of pixel 639 is x = 639.5, the left edge of pixel 0 is x = -0.5
+    assert K[0, 2] + f * math.tan(math.radians(30.0)) == pytest.approx(639.5)
+    assert K[0, 2] - f * math.tan(math.radians(30.0)) == pytest.approx(-0.5)
+    assert (K[1, 1], K[0, 2], K[1, 2]) == (f, 319.5, 239.5)
+
+
+@pytest.mark.parametrize("pitch", [-20.0, 0.0, 12.0])
+def test_scene_camera_matches_look_at(pitch):
+    cam = scene_camera(intrinsics_from_hfov((W, H), 50.0), (W, H), 1.3, pitch)
+    eye = np.array([0.0, 0.0, 1.3])
+    target = eye + [0.0, math.cos(math.radians(pitch)), math.sin(math.radians(pitch))]
+    R, t = look_at(eye, target)
+    np.testing.assert_allclose(cam.R.numpy(), R, atol=1e-12)
+    np.testing.assert_allclose(cam.t.numpy(), t, atol=1e-12)
+    np.testing.assert_allclose(cam.center.numpy(), eye, atol=1e-12)
+
+
+def test_pitch_matrix_moves_points_into_the_level_camera():
+    rng = np.random.default_rng(0)
+    X = torch.as_tensor(rng.normal(size=(20, 3)) + [0.0, 4.0, 1.0])
+    level = scene_camera(intrinsics_from_hfov((W, H), 60.0), (W, H), 1.2, 0.0)
+    for p in (-25.0, 7.0):
+        pitched = scene_camera(intrinsics_from_hfov((W, H), 60.0), (W, H), 1.2, p)
+        M = _pitch_matrix(torch.tensor([math.radians(p)], dtype=torch.float64))[0]
+        C = level.center
+        moved = C + (X - C) @ M.T
+        np.testing.assert_allclose(level.project(moved), pitched.project(X), atol=1e-9)
+
+
+# --------------------------------------------------------------------------------------
+# The initialisation recovers a known placement
+# --------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    "x, distance, yaw, pitch", [(0.4, 3.2, 20.0, -8.0), (-0.3, 4.0, -30.0, 0.0)]
+)
+def test_silhouette_init_recovers_position(x, distance, yaw, pitch):
+    frames, bg, cam, th = render([x], distance, yaw, pitch, height=1.70)
+    level = scene_camera(cam.K.numpy(), (W, H), 1.2, 0.0)  # the pitch is not known
+    res = silhouette_init(frames[0], bg, level, 1.70, fit, InitConfig())
+    assert abs(res.lateral_m - x) < 0.10
+    assert abs(res.distance_m / distance - 1.0) < 0.15
+    # a left-right symmetric posture's silhouette at yaw -a is the mirror image of the one
+    # at +a: the silhouette fixes the amount of turn, not its sign
+    assert abs(abs(res.yaw_deg) - abs(yaw)) < 15.0
+    assert abs(res.pitch_deg - pitch) < 3.0
+    # the found world joints: pelvis on the found spot, at the table's height
+    np.testing.assert_allclose(res.joints[PELVIS], [res.lateral_m, res.distance_m, 0.53 * 1.7])
+    assert res.details["iou"] > 0.6
+    assert res.reprojection_px < 0.05 * res.height_px
+
+
+def test_video_sequence_median_background(walk):
+    seq, init = video_sequence(
+        walk["path"], {"hfov_deg": 60.0, "height": 1.2}, {"height": 1.70}, InitConfig(), fit
+    )
+    assert (seq.num_frames, seq.fps, seq.image_size) == (12, 25.0, (W, H))
+    assert seq.background is None and seq.gt_joints is None and seq.name == "walk"
+    assert abs(init.lateral_m - walk["x"][0]) < 0.10
+    assert abs(init.distance_m / walk["distance"] - 1.0) < 0.15
+    assert abs(abs(init.yaw_deg) - walk["yaw"]) < 15.0
+    np.testing.assert_allclose(seq.initial_joints, init.joints)
+    # the sequence's camera is the one with the found pitch
+    assert seq.camera.center[2].item() == pytest.approx(1.2)
+    summary = init.summary()
+    assert summary["method"] == "silhouette" and summary["camera"] == "hfov"
+    json.dumps(summary)  # metrics.json-ready
+
+
+def test_keypoint_init(walk):
+    cam, _ = camera_from_config({"hfov_deg": 60.0, "height": 1.2}, (W, H))
+    res = initialise(walk["frames"], InitConfig(method="keypoints"), cam, 1.70, fit)
+    assert res.method == "keypoints"
+    assert abs(res.lateral_m - walk["x"][0]) < 0.15
+    assert abs(res.distance_m / walk["distance"] - 1.0) < 0.2
+    assert res.reprojection_px < 0.05 * res.height_px
+
+
+# --------------------------------------------------------------------------------------
+# Refusals and bad input
+# --------------------------------------------------------------------------------------
+
+
+def test_empty_scene_is_refused():
+    bg = make_background(W, H, seed=3)
+    cam = scene_camera(intrinsics_from_hfov((W, H), 60.0), (W, H), 1.2, 0.0)
+    with pytest.raises(InitialisationError, match=r"clip\.mp4: no person found in frame 0"):
+        initialise([bg.copy()], InitConfig(), cam, 1.70, fit, background=bg, where="clip.mp4")
+
+
+def test_tiny_person_is_refused():
+    frames, bg, cam, _ = render([0.0], 22.0, 0.0, 0.0)  # about 22 px tall
+    with pytest.raises(InitialisationError, match=r"px tall in frame 0.*too small"):
+        initialise(frames, InitConfig(), cam, 1.70, fit, background=bg, where="far.mp4")
+
+
+def test_wrong_posture_is_refused():
+    """A T-pose search on a figure with hanging arms fits worse than the threshold allows."""
+    frames, bg, cam, _ = render([0.0], 3.0, 0.0, 0.0)
+    strict = InitConfig(method="tpose", min_iou=0.95)
+    with pytest.raises(InitialisationError, match="overlap"):
+        initialise(frames, strict, cam, 1.70, fit, background=bg, where="v.mp4")
+
+
+def test_open_frames_folder_and_errors(tmp_path, walk):
+    folder = tmp_path / "frames"
+    folder.mkdir()
+    for i, f in enumerate(walk["frames"][:4]):
+        cv2.imwrite(str(folder / f"img_{i:03d}.png"), cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
+    src, fps = open_frames(folder)
+    assert (len(src), fps, src.image_size) == (4, 25.0, (W, H))
+    np.testing.assert_array_equal(src[2], walk["frames"][2])
+    assert open_frames(folder, fps=12.5)[1] == 12.5
+    with pytest.raises(VideoInputError, match="no such video file"):
+        open_frames(tmp_path / "missing.mp4")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(VideoInputError, match="no image files"):
+        open_frames(tmp_path / "empty")
+    with pytest.raises(VideoInputError, match="cannot open"):
+        bad = tmp_path / "bad.mp4"
+        bad.write_bytes(b"not a video")
+        open_frames(bad)
+
+
+def test_camera_from_calibration_file(tmp_path):
+    K = np.array([[410.0, 0.0, 161.0], [0.0, 412.0, 118.0], [0.0, 0.0, 1.0]])
+    dist = np.array([[-0.1, 0.02, 0.001, -0.002, 0.0]])
+    path = tmp_path / "calib.yml"
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    fs.write("camera_matrix", K)
+    fs.write("distortion_coefficients", dist)
+    fs.write("image_width", W)
+    fs.write("image_height", H)
+    fs.release()
+    cam, source = camera_from_config({"file": str(path), "height": 1.5, "pitch_deg": -10}, (W, H))
+    assert source == "file"
+    np.testing.assert_allclose(cam.K.numpy(), K)
+    np.testing.assert_allclose(cam.dist.numpy(), dist[0])
+    # placed by the scene assumption, not by the file
+    np.testing.assert_allclose(cam.center.numpy(), [0.0, 0.0, 1.5], atol=1e-12)
+    assert cam.R[2, 2].item() == pytest.approx(math.sin(math.radians(-10.0)))
+
+
+# --------------------------------------------------------------------------------------
+# End to end, as a user runs it
+# --------------------------------------------------------------------------------------
+
+
+def test_run_video_end_to_end(tmp_path, walk):
+    out = tmp_path / "run"
+    cmd = [
+        sys.executable, "-m", "eetorch.run", f"video={walk['path']}", "sequence.max_frames=5",
+        "outputs.video=false", "outputs.plots=false", "outputs.progress=false",
+        f"hydra.run.dir={out}",
+    ]  # fmt: skip
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    with np.load(out / "poses.npz") as z:
+        joints = z["joints3d"]
+    assert joints.shape == (5, 10, 3) and np.isfinite(joints).all()
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["mpjpe_mm"] is None and m["mpjpe_2d_px"] is None and m["lost_frames"] is None
+    assert m["background"] == "median" and m["sequence"] == "walk"
+    assert m["init"]["method"] == "silhouette" and m["init"]["reprojection_px"] >= 0
+    assert abs(joints[0, PELVIS, 1] - walk["distance"]) < 0.15 * walk["distance"]
+    assert (out / "angles.npz").is_file()
