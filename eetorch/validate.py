@@ -5,8 +5,9 @@
 for the first one that cannot work, naming the key, its value and what is allowed, so that
 ``particles=0`` or ``device=cuda`` on a machine without a GPU fails at once with one line
 instead of deep inside the filter. Only cheap checks are made: types, ranges, names of the
-registries (resamplers, estimators, robust losses) and the existence of ``sequence.path``;
-the sequence itself is checked by :func:`eetorch.data.load_sequence`.
+registries (resamplers, estimators, robust losses) and the existence of ``sequence.path``,
+``video`` and ``camera.file``; the sequence itself is checked by
+:func:`eetorch.data.load_sequence`, a video by :mod:`eetorch.data.video`.
 
 Torch is imported only for registry names and for a device other than the CPU, so the
 scalar settings are checked before the entry point loads torch.
@@ -129,16 +130,32 @@ def _check_sequence(cfg: Mapping[str, Any]) -> None:
     _int(cfg, "sequence.max_frames", 1, null=True)
     _int(cfg, "sequence.background_samples", 1)
     _choice(cfg, "sequence.background", BACKGROUND_SOURCES)
-    path = _get(cfg, "sequence.path")
-    if path is _MISSING or path in (None, ""):
+    _path(cfg, "sequence.path", "no such directory", kind="dir")
+
+
+def _path(cfg: Mapping[str, Any], key: str, missing: str, kind: str | None = None) -> None:
+    """``cfg[key]``, when set, names an existing path (a directory or a file for ``kind``)."""
+    v = _get(cfg, key)
+    if v is _MISSING or v in (None, ""):
         return
-    p = Path(str(path)).expanduser()
+    p = Path(str(v)).expanduser()
     if not p.exists():
-        raise _bad("sequence.path", path, "no such directory")
-    if not p.is_dir():
-        raise _bad(
-            "sequence.path", path, "not a directory (a sequence directory holds sequence.json)"
-        )
+        raise _bad(key, v, missing)
+    if kind == "dir" and not p.is_dir():
+        raise _bad(key, v, "not a directory (a sequence directory holds sequence.json)")
+    if kind == "file" and not p.is_file():
+        raise _bad(key, v, "not a file")
+
+
+def _check_video(cfg: Mapping[str, Any]) -> None:
+    """A user's recording (``video=PATH``) and the settings used with it."""
+    if _get(cfg, "video") in (_MISSING, None, ""):
+        return
+    _path(cfg, "video", "no such video file or frame folder")
+    _path(cfg, "camera.file", "no such calibration file", kind="file")
+    if _get(cfg, "video_fps") is not None:
+        _number(cfg, "video_fps", 0.0, open_low=True)
+    _number(cfg, "subject.height", 0.0, open_low=True)
 
 
 def _check_space(cfg: Mapping[str, Any]) -> None:
@@ -239,6 +256,7 @@ def check_run_config(cfg: Mapping[str, Any]) -> None:
     _choice(cfg, "dtype", DTYPES)
     _check_space(cfg)
     _check_sequence(cfg)
+    _check_video(cfg)
     _check_filter(cfg)
     _check_likelihood(cfg)
     _check_keypoints(cfg)

@@ -246,6 +246,58 @@ def test_every_bad_sequence_in_one_sweep(small_sequence, tmp_path):
 
 
 # --------------------------------------------------------------------------------------
+# A user's own video (video=PATH): no plate, calibration or start pose
+# --------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def scene(small_sequence):
+    """Frame 0 of the small sequence (a person) and its empty scene, ``(240, 320, 3)`` RGB."""
+    seq = load_sequence(small_sequence)
+    return seq.frames[0], seq.background
+
+
+def _avi(path: Path, frames) -> Path:
+    h, w = frames[0].shape[:2]
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 25.0, (w, h))
+    for f in frames:
+        writer.write(cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
+    writer.release()
+    return path
+
+
+def test_user_video_errors_in_one_sweep(scene, tmp_path):
+    """A missing video, a video without a person, a person < 40 px tall: one line each."""
+    person, empty = scene
+    tiny = [cv2.resize(im, (64, 48), interpolation=cv2.INTER_AREA) for im in (person, empty)]
+    cases = {  # the person is only in frame 0, so the median of the frames is the empty scene
+        tmp_path / "nope.avi": ["no such video file or frame folder"],
+        _avi(tmp_path / "no_person.avi", [empty] * 8): ["no person found in frame 0"],
+        _avi(tmp_path / "tiny.avi", [tiny[0]] + [tiny[1]] * 7): ["px tall", "too small"],
+    }
+    paths = ",".join(str(p) for p in cases)
+    proc = _eetorch(tmp_path, "-m", f"video={paths}", *QUIET, f"hydra.sweep.dir={tmp_path}/sw")
+    _error_line(proc, "3 jobs of the sweep failed")
+    logged = (proc.stdout + proc.stderr).splitlines()
+    for path, needles in cases.items():
+        assert [ln for ln in logged if str(path) in ln and all(n in ln for n in needles)], path
+    assert "min_height_px=40" in proc.stdout + proc.stderr
+
+
+def test_calibration_file_with_a_wrong_shaped_matrix(scene, tmp_path):
+    video = _avi(tmp_path / "clip.avi", [scene[0]] + [scene[1]] * 3)
+    calib = tmp_path / "calib.yml"
+    fs = cv2.FileStorage(str(calib), cv2.FILE_STORAGE_WRITE)
+    fs.write("camera_matrix", np.eye(2))
+    fs.write("distortion_coefficients", np.zeros(5))
+    fs.release()
+    proc = _eetorch(
+        tmp_path, f"video={video}", f"camera.file={calib}", *QUIET, f"hydra.run.dir={tmp_path}/r"
+    )
+    _error_line(proc, str(calib), "camera_matrix must be 3x3, got 2x2")
+
+
+# --------------------------------------------------------------------------------------
 # The parts, in process
 # --------------------------------------------------------------------------------------
 
@@ -286,6 +338,7 @@ def test_shipped_configs_pass(overrides):
         ("ik.method=newton", "ik.method=newton", "lm, gp"),
         ("body.fk_backend=gpu", "body.fk_backend=gpu", "fused, fused_balls, pk"),
         ("keypoints.proposal=2", "keypoints.proposal=2", "[0, 1]"),
+        ("video=/no/such/clip.mp4", "video=/no/such/clip.mp4", "no such video file"),
     ],
 )
 def test_check_run_config_names_key_value_and_range(override, value, allowed):
