@@ -86,8 +86,10 @@ def _copy(src: Path, dst: Path, edit=None) -> Path:
     return dst
 
 
-def _write_video(path: Path, frames, fourcc: str) -> Path:
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), 25.0, (320, 240))
+def _write_video(path: Path, frames, fourcc: str = "MJPG") -> Path:
+    """``frames`` (RGB) as a video; this OpenCV build writes MJPG (.avi) and mp4v (.mp4)."""
+    size = (frames[0].shape[1], frames[0].shape[0]) if len(frames) else (320, 240)
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), 25.0, size)
     assert writer.isOpened(), f"this OpenCV build cannot write {fourcc}"
     for f in frames:
         writer.write(cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
@@ -257,23 +259,14 @@ def scene(small_sequence):
     return seq.frames[0], seq.background
 
 
-def _avi(path: Path, frames) -> Path:
-    h, w = frames[0].shape[:2]
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 25.0, (w, h))
-    for f in frames:
-        writer.write(cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
-    writer.release()
-    return path
-
-
 def test_user_video_errors_in_one_sweep(scene, tmp_path):
     """A missing video, a video without a person, a person < 40 px tall: one line each."""
     person, empty = scene
     tiny = [cv2.resize(im, (64, 48), interpolation=cv2.INTER_AREA) for im in (person, empty)]
     cases = {  # the person is only in frame 0, so the median of the frames is the empty scene
         tmp_path / "nope.avi": ["no such video file or frame folder"],
-        _avi(tmp_path / "no_person.avi", [empty] * 8): ["no person found in frame 0"],
-        _avi(tmp_path / "tiny.avi", [tiny[0]] + [tiny[1]] * 7): ["px tall", "too small"],
+        _write_video(tmp_path / "no_person.avi", [empty] * 8): ["no person found in frame 0"],
+        _write_video(tmp_path / "tiny.avi", [tiny[0]] + [tiny[1]] * 7): ["px tall", "too small"],
     }
     paths = ",".join(str(p) for p in cases)
     proc = _eetorch(tmp_path, "-m", f"video={paths}", *QUIET, f"hydra.sweep.dir={tmp_path}/sw")
@@ -285,7 +278,7 @@ def test_user_video_errors_in_one_sweep(scene, tmp_path):
 
 
 def test_calibration_file_with_a_wrong_shaped_matrix(scene, tmp_path):
-    video = _avi(tmp_path / "clip.avi", [scene[0]] + [scene[1]] * 3)
+    video = _write_video(tmp_path / "clip.avi", [scene[0]] + [scene[1]] * 3)
     calib = tmp_path / "calib.yml"
     fs = cv2.FileStorage(str(calib), cv2.FILE_STORAGE_WRITE)
     fs.write("camera_matrix", np.eye(2))
