@@ -73,7 +73,7 @@ outputs:
 
 hydra:
   run:
-    dir: outputs/runs/${now:%Y-%m-%d_%H-%M-%S}_${sequence.name}_${space.name}_p${particles}_s${seed}
+    dir: outputs/runs/${now:%Y-%m-%d_%H-%M-%S}_${eetorch.input_name:${video},${sequence.name}}_${space.name}_p${particles}_s${seed}
   sweep:
     dir: outputs/multirun/${now:%Y-%m-%d_%H-%M-%S}
     subdir: ${hydra.job.num}_${space.name}_p${particles}_s${seed}

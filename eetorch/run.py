@@ -49,6 +49,9 @@ from eetorch.validate import check_run_config  # noqa: E402
 OmegaConf.register_new_resolver(
     "basename", lambda p: Path(str(p)).name if p else "default", replace=True
 )
+OmegaConf.register_new_resolver(  # the run directory's name: a video's stem, else the sequence's
+    "eetorch.input_name", lambda video, name: Path(str(video)).stem if video else name, replace=True
+)
 register_resolvers()
 
 log = logging.getLogger("eetorch")
