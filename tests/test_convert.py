@@ -213,6 +213,11 @@ def test_pose2sim_trial_one_sequence_per_camera_reprojects_onto_the_dots(tmp_pat
         assert src["keypoint_set"] == "HALPE_26" and src["up"] == "z" and src["camera"] == cam
         assert src["mapping"]["head"] == {"Head": 0.5, "Nose": 0.5}
         seq.close()
+    from eetorch.sweep import sequence_tags
+
+    tags = sequence_tags(written[1])
+    assert tags["camera"] == "cam02" and tags["trial"] == "S00_P00_T01_Walk"
+    assert tags["keypoint_set"] == "HALPE_26" and tags["converter"] == "pose2sim"
 
 
 def test_trc_axes_are_pose2sims_zup2yup_inverse(tmp_path):
@@ -453,3 +458,28 @@ def test_bvh_bad_inputs(tmp_path):
         convert_bvh(p, tmp_path / "o")
     with pytest.raises(InputError, match="motion must be one of"):
         convert_bvh(p, tmp_path / "o", motion="dance")
+
+
+@pytest.mark.slow
+def test_converted_trial_swept_and_reported_per_camera(tmp_path):
+    """The batch evaluation of a converted data set: ``eetorch.run -m dataset.root=OUT``, then
+    ``eetorch.report --group-by camera`` with the arm joints in tables of their own."""
+    trial = make_trial(tmp_path)
+    convert_pose2sim(trial, tmp_path / "lab")
+    sweep = tmp_path / "sweep"
+    r = subprocess.run(
+        [sys.executable, "-m", "eetorch.run", "-m", f"dataset.root={tmp_path / 'lab'}",
+         "particles=3", "sequence.max_frames=3", "outputs.video=false", "outputs.plots=false",
+         "outputs.progress=false", f"hydra.sweep.dir={sweep}"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    r = subprocess.run(
+        [sys.executable, "-m", "eetorch.report", str(sweep), "--group-by", "camera"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr[-2000:]
+    md = (sweep / "report" / "report.md").read_text()
+    assert "## Arm joints, per sequence" in md
+    assert "| cam01 | S00_P00_T01_Walk_cam01 | ee | 3 |" in md
+    assert "| cam02 | S00_P00_T01_Walk_cam02 | ee | 3 |" in md

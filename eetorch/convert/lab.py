@@ -13,6 +13,11 @@ Time. Video frame ``i`` is at ``i / fps``; 3-D sample ``k`` at its own time plus
 optional offset. :func:`align_to_frames` gives every frame the nearest sample within half a
 frame interval, else NaN (so a 30 Hz capture under a 60 fps video fills every other frame).
 
+Index. :func:`update_suite` lists converted sequences in ``OUT/suite.json`` with tags
+(``converter``, ``trial``, ``camera``, ``keypoint_set`` ...), which ``python -m eetorch.run -m
+dataset.root=OUT`` and ``python -m eetorch.report --group-by camera`` pick up
+(:func:`eetorch.sweep.sequence_tags`).
+
 Frames. The video is decoded once with OpenCV and written as image files (or re-encoded,
 ``frames="mp4"``), so that frame ``i`` of the sequence is exactly the ``i``-th frame OpenCV
 decodes, whatever the container's seek accuracy. The sequence starts at the first video
@@ -49,6 +54,7 @@ __all__ = [
     "read_video_frames",
     "rotate_camera",
     "up_rotation",
+    "update_suite",
     "video_info",
     "write_camera_sequence",
 ]
@@ -316,3 +322,22 @@ def write_camera_sequence(
     }
     (out / "source.json").write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
     return out
+
+
+def update_suite(root: Path, entries: list[dict[str, Any]]) -> Path:
+    """Add or replace ``entries`` (each with its ``path`` relative to ``root``) in
+    ``root/suite.json`` (``{"sequences": [...]}``), keeping the other entries."""
+    p = Path(root) / "suite.json"
+    old: list = []
+    if p.is_file():
+        try:
+            data = json.loads(p.read_text(encoding="utf-8"))
+            old = data.get("sequences", []) if isinstance(data, dict) else []
+        except ValueError:
+            old = []
+    new = {e["path"]: e for e in entries}
+    merged = [e for e in old if isinstance(e, dict) and e.get("path") not in new] + entries
+    merged.sort(key=lambda e: str(e.get("path")))
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(json.dumps({"sequences": merged}, indent=2) + "\n", encoding="utf-8")
+    return p

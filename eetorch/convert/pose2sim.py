@@ -14,7 +14,8 @@ format: the video's frames (see :mod:`eetorch.convert.lab`), the camera from the
 (:func:`eetorch.data.read_cameras`, scaled when the video is smaller than the calibration),
 the ten standard joints from the TRC as ``joints3d.npz`` (keypoint set mapping of
 :mod:`eetorch.convert.keypoint_sets`), ``source.json`` (files, keypoint set, mapping,
-rotation, alignment).
+rotation, alignment); ``OUT/suite.json`` lists the sequences with the tags ``converter``,
+``trial``, ``camera`` and ``keypoint_set`` (for ``eetorch.report --group-by camera``).
 
 Axes. Pose2Sim's writer turns its z-up calibration world into OpenSim's y-up before writing
 the TRC (``zup2yup``: ``(X, Y, Z)_trc = (y, z, x)_world``); the reader undoes it with
@@ -49,6 +50,7 @@ from eetorch.convert.lab import (
     detect_up,
     find_videos,
     up_rotation,
+    update_suite,
     write_camera_sequence,
 )
 from eetorch.convert.trc import read_trc
@@ -210,4 +212,9 @@ def convert_pose2sim(
                 source=source,
             )
         )
+    tags = {"converter": "pose2sim", "trial": trial.name, "keypoint_set": kset}
+    update_suite(
+        Path(out),
+        [{"path": p.name, "camera": p.name[len(trial.name) + 1 :], **tags} for p in written],
+    )
     return written
