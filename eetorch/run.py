@@ -158,7 +158,13 @@ def cli() -> int:
     )
     os.environ["HYDRA_FULL_ERROR"] = "1"  # Hydra re-raises instead of printing its own report
     try:
-        main()
+        try:
+            main()
+        except OmegaConfBaseException as err:  # a resolver failed, e.g. dataset.root's sweep
+            inner = err.__cause__ or err.__context__
+            if not isinstance(inner, (InputError, FileNotFoundError, NotADirectoryError)):
+                raise
+            raise ConfigError(str(inner)) from err
         if _failure is not None:
             raise _failure
     except (InputError, StoppedEarlyError, CompactHydraException) as err:

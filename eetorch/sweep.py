@@ -29,6 +29,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from eetorch.errors import ConfigError
+
 HASH_EXCLUDE: tuple[str, ...] = ("threads", "outputs.progress", "resume", "dataset", "verbose")
 """Configuration keys that do not enter :func:`config_hash`: they change neither the
 results nor the files written (thread count, progress bar, the resume switch, the
@@ -420,21 +422,21 @@ def prepare_job(
     sequences.
 
     Raises:
-        ValueError: ``dataset.root`` set in a single run, or ``sequence.path`` outside it.
+        ConfigError: ``dataset.root`` set in a single run, or ``sequence.path`` outside it.
     """
     cfg = dict(cfg)
     ds = cfg.get("dataset")
     root = ds.get("root") if isinstance(ds, Mapping) else ds
     if root:
         if not multirun:
-            raise ValueError(
+            raise ConfigError(
                 f"dataset.root={root} sweeps over its sequences: run with -m "
                 "(python -m eetorch.run -m dataset.root=DIR ...)"
             )
         path = (cfg.get("sequence") or {}).get("path")
         base = Path(str(root)).expanduser().resolve()
         if not path or not Path(str(path)).expanduser().resolve().is_relative_to(base):
-            raise ValueError(
+            raise ConfigError(
                 f"sequence.path={path} is not under dataset.root={base}: set one or the other"
             )
     if cfg.get("threads") is None:

@@ -147,6 +147,13 @@ def test_missing_directory_is_one_line(tmp_path):
     _error_line(proc, f"sequence.path={tmp_path}/nope", "no such directory")
 
 
+def test_dataset_root_errors_are_one_line(tmp_path):
+    proc = _eetorch(tmp_path, f"dataset.root={tmp_path}", *QUIET, f"hydra.run.dir={tmp_path}/r")
+    _error_line(proc, f"dataset.root={tmp_path}", "run with -m")
+    proc = _eetorch(tmp_path, "-m", f"dataset.root={tmp_path}/nope", f"hydra.sweep.dir={tmp_path}")
+    _error_line(proc, f"dataset.root {tmp_path}/nope is not a directory")
+
+
 def test_verbose_keeps_the_traceback(small_sequence, tmp_path):
     proc = _eetorch(
         tmp_path, f"sequence.path={small_sequence}", "particles=0", "verbose=true",
