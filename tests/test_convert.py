@@ -483,3 +483,52 @@ def test_converted_trial_swept_and_reported_per_camera(tmp_path):
     assert "## Arm joints, per sequence" in md
     assert "| cam01 | S00_P00_T01_Walk_cam01 | ee | 3 |" in md
     assert "| cam02 | S00_P00_T01_Walk_cam02 | ee | 3 |" in md
+
+
+def test_blazepose_mapping_equals_the_trackers_mediapipe_mapping():
+    from eetorch.convert import keypoints_to_standard, resolve_mapping
+    from eetorch.keypoints import MEDIAPIPE_LANDMARKS, landmarks_to_standard
+
+    X = np.random.default_rng(1).normal(size=(4, 33, 3))
+    names = list(MEDIAPIPE_LANDMARKS)
+    ours = keypoints_to_standard(X, names, resolve_mapping("BLAZEPOSE_33", names))
+    np.testing.assert_allclose(ours, landmarks_to_standard(X)[0], atol=1e-12)
+    # without ears (Pose2Sim's BlazePose skeleton): neck from the nose, head from the eyes
+    no_ears = [n for n in names if "ear" not in n]
+    m = resolve_mapping("BLAZEPOSE_33", no_ears)
+    assert m["neck"] == {"left_shoulder": 0.25, "right_shoulder": 0.25, "nose": 0.5}
+    assert m["head"] == {"left_eye": 0.5, "right_eye": 0.5}
+
+
+def test_keypoints_to_standard_against_a_plain_loop():
+    from eetorch.convert import keypoints_to_standard, resolve_mapping
+
+    names = list(markers_at(0.0))
+    X = np.random.default_rng(2).normal(size=(3, len(names), 3))
+    X[1, names.index("Nose")] = np.nan
+    m = resolve_mapping("HALPE_26", names)
+    got = keypoints_to_standard(X, names, m)
+    for t in range(3):
+        for k, joint in enumerate(STANDARD_JOINTS):
+            want = sum(w * X[t, names.index(n)] for n, w in m[joint].items())
+            np.testing.assert_allclose(got[t, k], want, atol=1e-12)
+    assert np.isnan(got[1, STANDARD_JOINTS.index("head")]).all()  # Nose missing in frame 1
+
+
+@pytest.mark.parametrize(
+    "edit, what",
+    [
+        (lambda ls: ls[:3], "not a TRC file"),
+        (lambda ls: [ls[0], ls[1], ls[2].replace("\t22\t", "\t21\t", 1), *ls[3:]], "NumMarkers says 21"),
+        (lambda ls: [*ls[:6], ls[6].rsplit("\t", 1)[0] + "\tabc"], "line 7: coordinate 66 must be a number"),
+        (lambda ls: [*ls[:5], ls[6], ls[5]], "Time must increase"),
+        (lambda ls: [*ls[:5], ls[5] + "\t1.0\t2.0\t3.0"], "line 6: 69 coordinates, 22 markers need 66"),
+        (lambda ls: ls[:5], "no data rows"),
+    ],
+)  # fmt: skip
+def test_malformed_trc_names_file_and_line(tmp_path, edit, what):
+    p = write_trc_file(tmp_path / "t.trc", np.array([0.0, 0.1]), np.array([0, 1]))
+    p.write_text("\n".join(edit(p.read_text().splitlines())) + "\n")
+    with pytest.raises(InputError) as e:
+        read_trc(p)
+    assert str(p) in str(e.value) and what in str(e.value), str(e.value)
