@@ -152,10 +152,13 @@ class Initialisation:
     details: dict[str, Any] = field(default_factory=dict)
 
     def summary(self) -> dict[str, Any]:
-        """JSON-ready numbers for ``metrics.json`` (``init``)."""
+        """JSON-ready numbers for ``metrics.json`` (``init``), with the camera that was assumed
+        and found (``camera``: ``K``, ``R``, ``t``, ``dist`` as in ``sequence.json``)."""
         d = {k: v for k, v in asdict(self).items() if k not in ("joints", "camera", "details")}
         d.update(self.details)
         d["reprojection_rel"] = self.reprojection_px / max(self.height_px, 1e-9)
+        c = self.camera
+        d["camera"] = {k: getattr(c, k).tolist() for k in ("K", "R", "t", "dist")}
         return d
 
 

@@ -148,7 +148,8 @@ def test_video_sequence_median_background(walk):
     # the sequence's camera is the one with the found pitch
     assert seq.camera.center[2].item() == pytest.approx(1.2)
     summary = init.summary()
-    assert summary["method"] == "silhouette" and summary["camera"] == "hfov"
+    assert summary["method"] == "silhouette" and summary["camera_source"] == "hfov"
+    np.testing.assert_allclose(summary["camera"]["R"], seq.camera.R.numpy())
     json.dumps(summary)  # metrics.json-ready
 
 

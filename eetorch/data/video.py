@@ -198,7 +198,7 @@ def video_sequence(
         likelihood=likelihood,
         where=str(path),
     )
-    found.details["camera"] = cam_source
+    found.details["camera_source"] = cam_source
     p = Path(path)
     seq = Sequence(
         path=p,

@@ -1,0 +1,203 @@
+"""The mocap benchmark tracked as a user's video: no plate, no start pose, no sequence.json.
+
+For every sequence of a split (data/mocap/dev, data/mocap/test) the first N frames are written
+as a plain mp4 (outputs/video_without_plate/videos/, git-ignored) and tracked as a user would
+(``video=...``), in these variants, beside the normal run (plate + known start pose):
+
+- ``calib_<init>``: the true intrinsics given as a calibration file (``camera.file``);
+- ``hfov_<init>``: only the default field-of-view guess (``camera.hfov_deg=60``);
+
+with ``<init>`` the start posture searched (``neutral``) or the MediaPipe initialisation
+(``keypoints``); ``_forced`` tracks even where the initialisation's own check refuses
+(``init_search.max_error=100 init_search.min_iou=0``). The tracker's world differs from the ground truth's, so every run is scored
+in its own camera frame (the tracker's camera from ``metrics.json`` ``init.camera``, the true
+one from sequence.json):
+
+- ``rr_mm``: root-relative MPJPE (pelvis aligned per frame) in camera coordinates;
+- ``pa_mm``: PA-MPJPE (per-frame similarity Procrustes on the ten joints);
+- ``cam_mm``: MPJPE in camera coordinates without alignment (depth and placement included);
+- ``px``: 2-D error, the estimate projected through the tracker's camera against the ground
+  truth projected through the true camera (both are image coordinates);
+
+all over frames 1..N-1 and the ten standard joints. Usage (one core)::
+
+    OMP_NUM_THREADS=1 python experiments/video_without_plate.py --split dev --frames 100
+    OMP_NUM_THREADS=1 python experiments/video_without_plate.py --split test --frames 100
+
+Results: outputs/video_without_plate/<split>/<variant>/<sequence>/ (each a normal run
+directory) and outputs/video_without_plate/<split>.json (the table's numbers).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+import eetorch.run  # noqa: F401  (registers the config's resolvers)
+from eetorch.data import load_sequence
+from eetorch.metrics import project_points
+from eetorch.pipeline import run_tracking
+
+ROOT = Path(__file__).resolve().parents[1]
+OUT = ROOT / "outputs" / "video_without_plate"
+PELVIS = 0
+VARIANTS = (
+    "normal",
+    "calib_neutral",
+    "hfov_neutral",
+    "calib_keypoints",
+    "hfov_keypoints",
+    "calib_neutral_forced",
+)
+
+
+def write_mp4(seq, path: Path, frames: int) -> Path:
+    """The sequence's first ``frames`` frames as a plain mp4 (OpenCV mp4v)."""
+    if path.is_file():
+        return path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    w, h = seq.image_size
+    wr = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), seq.fps, (w, h))
+    for i in range(min(frames, seq.num_frames)):
+        wr.write(cv2.cvtColor(seq.frames[i], cv2.COLOR_RGB2BGR))
+    wr.release()
+    return path
+
+
+def write_calibration(seq, path: Path) -> Path:
+    """The true intrinsics as an OpenCV calibration file (no extrinsics)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    fs.write("camera_matrix", np.asarray(seq.camera_dict["K"], dtype=np.float64))
+    fs.write("distortion_coefficients", np.asarray(seq.camera_dict["dist"], dtype=np.float64))
+    fs.write("image_width", int(seq.image_size[0]))
+    fs.write("image_height", int(seq.image_size[1]))
+    fs.release()
+    return path
+
+
+def overrides(variant: str, seq_dir: Path, video: Path, calib: Path, frames: int, plots: bool):
+    common = [f"sequence.max_frames={frames}", "outputs.progress=false", "seed=0"]
+    common += [f"outputs.video={str(plots).lower()}", "outputs.plots=false"]
+    if variant == "normal":
+        return [f"sequence.path={seq_dir}", *common]
+    cam, init, *forced = variant.split("_")
+    ov = [f"video={video}", f"init={init}", *common]
+    if forced:  # track even where the initialisation's own check refuses
+        ov += ["init_search.max_error=100", "init_search.min_iou=0"]
+    if cam == "calib":
+        ov.append(f"camera.file={calib}")
+    return ov
+
+
+def to_camera(X: np.ndarray, cam: dict) -> np.ndarray:
+    R, t = np.asarray(cam["R"]), np.asarray(cam["t"])
+    return X @ R.T + t
+
+
+def procrustes(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``a (J, 3)`` aligned to ``b`` by the best similarity transform (Umeyama)."""
+    ma, mb = a.mean(0), b.mean(0)
+    A, B = a - ma, b - mb
+    U, S, Vt = np.linalg.svd(A.T @ B)
+    d = np.sign(np.linalg.det(U @ Vt))
+    D = np.diag([1.0, 1.0, d])
+    R = U @ D @ Vt
+    s = (S * np.diag(D)).sum() / (A**2).sum()
+    return s * A @ R + mb
+
+
+def score(est: np.ndarray, est_cam: dict, gt: np.ndarray, gt_cam: dict) -> dict[str, float]:
+    """The four errors of the module docstring over frames 1.. (mm, px)."""
+    e, g = to_camera(est[1:], est_cam), to_camera(gt[1:], gt_cam)
+    ok = np.isfinite(e).all((1, 2)) & np.isfinite(g).all((1, 2))
+    e, g = e[ok], g[ok]
+    rr = e - e[:, PELVIS : PELVIS + 1] - (g - g[:, PELVIS : PELVIS + 1])
+    pa = np.stack([procrustes(a, b) for a, b in zip(e, g)]) - g
+    px = project_points(est_cam, est[1:][ok]) - project_points(gt_cam, gt[1:][ok])
+    return {
+        "rr_mm": 1e3 * float(np.linalg.norm(rr, axis=-1).mean()),
+        "pa_mm": 1e3 * float(np.linalg.norm(pa, axis=-1).mean()),
+        "cam_mm": 1e3 * float(np.linalg.norm(e - g, axis=-1).mean()),
+        "px": float(np.linalg.norm(px, axis=-1).mean()),
+        "frames": int(ok.sum()),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--split", default="dev")
+    ap.add_argument("--frames", type=int, default=100)
+    ap.add_argument("--variants", default=",".join(VARIANTS))
+    ap.add_argument("--only", default="", help="comma-separated sequence names")
+    ap.add_argument("--overlay", default="", help="sequences that also write overlay.mp4")
+    args = ap.parse_args()
+    variants = args.variants.split(",")
+    seq_dirs = sorted(
+        p.parent for p in (ROOT / "data" / "mocap" / args.split).glob("*/sequence.json")
+    )
+    if args.only:
+        seq_dirs = [d for d in seq_dirs if d.name in args.only.split(",")]
+    table_path = OUT / f"{args.split}.json"
+    table = json.loads(table_path.read_text()) if table_path.is_file() else {}
+    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+        for d in seq_dirs:
+            seq = load_sequence(d)
+            video = write_mp4(seq, OUT / "videos" / args.split / f"{d.name}.mp4", args.frames)
+            calib = write_calibration(seq, OUT / "calib" / args.split / f"{d.name}.yml")
+            gt = seq.gt_joints[: args.frames]
+            for v in variants:
+                out = OUT / args.split / v / d.name
+                ov = overrides(v, d, video, calib, args.frames, d.name in args.overlay.split(","))
+                cfg = OmegaConf.to_container(compose("run", overrides=ov), resolve=False)
+                cfg.pop("hydra", None)
+                cfg = OmegaConf.to_container(OmegaConf.create(cfg), resolve=True)
+                t0 = time.perf_counter()
+                row: dict = {"variant": v, "sequence": d.name}
+                try:
+                    m = run_tracking(cfg, out)
+                    with np.load(out / "poses.npz") as z:
+                        est = z["joints3d"]
+                    cam = m["init"]["camera"] if "init" in m else seq.camera_dict
+                    row.update(score(est, cam, gt, seq.camera_dict))
+                    if "init" in m:
+                        row["init"] = {
+                            k: m["init"][k]
+                            for k in ("method", "reprojection_px", "pitch_deg", "yaw_deg")
+                        }
+                    row["error"] = m.get("error")
+                except Exception as err:  # an initialisation refused: a result of its own
+                    row["error"] = f"{type(err).__name__}: {err}"
+                row["seconds"] = time.perf_counter() - t0
+                table[f"{v}/{d.name}"] = row
+                table_path.parent.mkdir(parents=True, exist_ok=True)
+                table_path.write_text(json.dumps(table, indent=1))
+                print(json.dumps(row), flush=True)
+            seq.close()
+    summarise(table, variants)
+
+
+def summarise(table: dict, variants) -> None:
+    """Mean of each error over the sequences a variant tracked, and its refusals."""
+    for v in variants:
+        rows = [r for r in table.values() if r["variant"] == v]
+        ok = [r for r in rows if "rr_mm" in r]
+        if not ok:
+            print(f"{v:16s} no results ({len(rows)} refused)")
+            continue
+        mean = {k: np.mean([r[k] for r in ok]) for k in ("rr_mm", "pa_mm", "cam_mm", "px")}
+        print(
+            f"{v:16s} n={len(ok):2d} refused={len(rows) - len(ok)}  rr {mean['rr_mm']:.0f} mm  "
+            f"pa {mean['pa_mm']:.0f} mm  cam {mean['cam_mm']:.0f} mm  2-D {mean['px']:.1f} px"
+        )
+
+
+if __name__ == "__main__":
+    main()
