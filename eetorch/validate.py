@@ -233,6 +233,34 @@ def _check_body_and_ik(cfg: Mapping[str, Any]) -> None:
         _choice(cfg, "body.fk_backend", FK_BACKENDS)
 
 
+def _check_known_keys(cfg: Mapping[str, Any]) -> None:
+    """Keys added with ``+group.key=...`` that the group's class does not take."""
+    from dataclasses import fields
+
+    from eetorch.ik import IKConfig
+    from eetorch.likelihood import LikelihoodConfig
+    from eetorch.spaces import EndEffectorSpace, FullPoseSpace
+    from eetorch.tracker import FilterConfig
+
+    space = {"ee": EndEffectorSpace, "fp": FullPoseSpace}.get(_get(cfg, "space.name"))
+    for group, cls, extra in (
+        ("likelihood", LikelihoodConfig, ()),
+        ("filter", FilterConfig, ()),
+        ("ik", IKConfig, ()),
+        ("space", space, ("name",)),
+    ):
+        node = _get(cfg, group)
+        if cls is None or not isinstance(node, Mapping):
+            continue
+        known = {f.name for f in fields(cls) if f.name not in ("body", "ik")} | set(extra)
+        unknown = sorted(set(node) - known)
+        if unknown:
+            raise ConfigError(
+                f"{group}.{unknown[0]} is not a setting of {group}; its settings: "
+                f"{', '.join(sorted(known))}"
+            )
+
+
 def check_run_config(cfg: Mapping[str, Any]) -> None:
     """Raise :class:`~eetorch.errors.ConfigError` for the first setting that cannot work.
 
@@ -261,4 +289,5 @@ def check_run_config(cfg: Mapping[str, Any]) -> None:
     _check_likelihood(cfg)
     _check_keypoints(cfg)
     _check_body_and_ik(cfg)
+    _check_known_keys(cfg)
     _check_device(cfg)

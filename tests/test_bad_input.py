@@ -163,6 +163,15 @@ def test_verbose_keeps_the_traceback(small_sequence, tmp_path):
     assert "Traceback" in proc.stderr and "ConfigError: particles=0 is invalid" in proc.stderr
 
 
+def test_other_failures_keep_their_traceback(tmp_path):
+    """Not bad input (the cache for the default sequence is a file): traceback, exit status 1."""
+    (tmp_path / "cache").write_text("")
+    proc = _eetorch(tmp_path, *QUIET, f"hydra.run.dir={tmp_path}/r")
+    assert proc.returncode == 1, proc.stderr[-2000:]
+    assert "Traceback" in proc.stderr and "FileExistsError" in proc.stderr
+    assert "eetorch: error:" not in proc.stderr
+
+
 # --------------------------------------------------------------------------------------
 # Sequences: one line naming the file and the field
 # --------------------------------------------------------------------------------------
@@ -339,6 +348,8 @@ def test_shipped_configs_pass(overrides):
         ("body.fk_backend=gpu", "body.fk_backend=gpu", "fused, fused_balls, pk"),
         ("keypoints.proposal=2", "keypoints.proposal=2", "[0, 1]"),
         ("video=/no/such/clip.mp4", "video=/no/such/clip.mp4", "no such video file"),
+        ("+likelihood.bin=8", "likelihood.bin", "is not a setting of likelihood; its settings: "),
+        ("+space.sigma_rot=0.1", "space.sigma_rot", "is not a setting of space; its settings: "),
     ],
 )
 def test_check_run_config_names_key_value_and_range(override, value, allowed):
@@ -346,7 +357,8 @@ def test_check_run_config_names_key_value_and_range(override, value, allowed):
     with pytest.raises(ConfigError) as info:
         check_run_config(_cfg(*extra, override))
     msg = str(info.value)
-    assert msg.startswith(f"{value} is invalid: ") and allowed in msg, msg
+    assert msg.startswith(value) and allowed in msg, msg
+    assert msg.startswith(f"{value} is invalid: ") or value.count("=") == 0
 
 
 def test_fp_space_settings_are_checked():
