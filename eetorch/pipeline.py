@@ -141,6 +141,8 @@ def keypoint_term(kcfg: Mapping[str, Any], kp, seq=None) -> KeypointTerm:
         pelvis=pelvis,
         depth_sigma=float(kcfg.get("depth_sigma", 0.0)),
         root=root,
+        refine=int(kcfg.get("refine", 0)),
+        refine_spread_min=float(kcfg.get("refine_spread_min", 0.01)),
     )
 
 

@@ -112,6 +112,9 @@ class KeypointTerm:
         root: ``(T, 3)`` a given pelvis position per frame (world, metres; the latched root
             of :func:`eetorch.root.follow_root`), NaN where the root keeps its own dynamics,
             or ``None``.
+        refine: L-BFGS iterations of :meth:`PoseModel.refine` on each reported pose (0: off).
+        refine_spread_min: the smallest width of the refinement's prior per DOF (radians or
+            metres), where the particles' spread is narrower (e.g. right after resampling).
     """
 
     uv: np.ndarray
@@ -130,6 +133,8 @@ class KeypointTerm:
     pelvis: np.ndarray | None = None
     depth_sigma: float = 0.0
     root: np.ndarray | None = None
+    refine: int = 0
+    refine_spread_min: float = 0.01
 
 
 def detection_rays(camera: Camera, uv: np.ndarray) -> np.ndarray:
@@ -289,35 +294,80 @@ class PoseModel:
             e = (terms.limbs * sel).sum(-1) + bg
         ll = -e / self.appearance.temperature
         if self.keypoints is not None and 0 <= t < self._kp_uv.shape[0]:
-            X = pts[:, self._std]  # (P, 10, 3)
-            uv = self.camera.project(X)  # (P, 10, 2)
-            kp = self.keypoints
-            conf = self._kp_conf[t] * self._gated(uv.mean(0), self._kp_uv[t])
-            if part is not None:
-                conf = conf * (self._joint_part == part).to(conf.dtype)
-            e_kp = keypoint_energy(
-                uv,
-                self._kp_uv[t],
-                conf,
-                self._kp_sigma,
-                robust=kp.robust,
-                lr_symmetric=kp.lr_symmetric,
-            )
-            ll = ll - 0.5 * kp.weight * e_kp
-            if self._kp_world is not None:
-                rel = X - X[:, self._pelvis : self._pelvis + 1]  # (P, 10, 3)
-                w = self._kp_world[t]  # (10, 3)
-                ok = torch.isfinite(w).all(-1)
-                r2 = (rel - torch.nan_to_num(w)).square().sum(-1) / kp.world_sigma**2
-                c3 = torch.where(ok, conf, torch.zeros_like(conf))
-                e3 = (c3 * ROBUST_LOSSES[kp.robust](r2)).sum(-1)
-                ll = ll - 0.5 * kp.world_weight * e3
-            if self._kp_pelvis is not None:  # conf is 0 outside the torso's partition
-                zd = self.camera.depth(self._kp_pelvis[t])
-                if bool(torch.isfinite(zd)):
-                    r2 = ((self.camera.depth(X[:, self._pelvis]) - zd) / kp.depth_sigma).square()
-                    ll = ll - 0.5 * conf[self._pelvis] * ROBUST_LOSSES[kp.robust](r2)
+            ll = ll + self.keypoint_log_likelihood(pts[:, self._std], t, part)
         return ll
+
+    def keypoint_log_likelihood(
+        self, X: Tensor, t: int, part: int | None = None, gate_at: Tensor | None = None
+    ) -> Tensor:
+        """The keypoint terms' log-likelihood ``(P,)`` of standard joints ``X (P, 10, 3)`` in
+        frame ``t`` (2-D reprojection, and the 3-D shape and pelvis depth where enabled);
+        detections are gated around ``gate_at (10, 2)`` (default: the particles' mean
+        projection). Differentiable in ``X``."""
+        uv = self.camera.project(X)  # (P, 10, 2)
+        kp = self.keypoints
+        centre = uv.mean(0).detach() if gate_at is None else gate_at
+        conf = self._kp_conf[t] * self._gated(centre, self._kp_uv[t])
+        if part is not None:
+            conf = conf * (self._joint_part == part).to(conf.dtype)
+        e_kp = keypoint_energy(
+            uv,
+            self._kp_uv[t],
+            conf,
+            self._kp_sigma,
+            robust=kp.robust,
+            lr_symmetric=kp.lr_symmetric,
+        )
+        ll = -0.5 * kp.weight * e_kp
+        if self._kp_world is not None:
+            rel = X - X[:, self._pelvis : self._pelvis + 1]  # (P, 10, 3)
+            w = self._kp_world[t]  # (10, 3)
+            ok = torch.isfinite(w).all(-1)
+            r2 = (rel - torch.nan_to_num(w)).square().sum(-1) / kp.world_sigma**2
+            c3 = torch.where(ok, conf, torch.zeros_like(conf))
+            e3 = (c3 * ROBUST_LOSSES[kp.robust](r2)).sum(-1)
+            ll = ll - 0.5 * kp.world_weight * e3
+        if self._kp_pelvis is not None:  # conf is 0 outside the torso's partition
+            zd = self.camera.depth(self._kp_pelvis[t])
+            if bool(torch.isfinite(zd)):
+                r2 = ((self.camera.depth(X[:, self._pelvis]) - zd) / kp.depth_sigma).square()
+                ll = ll - 0.5 * conf[self._pelvis] * ROBUST_LOSSES[kp.robust](r2)
+        return ll
+
+    def refine(self, theta: Tensor, t: int, spread: Tensor, iterations: int) -> Tensor:
+        """The reported pose, refined: the mode of the keypoint terms times a Gaussian prior.
+
+        ``argmin_theta -ll_kp(theta) + 1/2 sum_d ((theta_d - theta0_d) / spread_d)^2`` by
+        L-BFGS (``iterations`` steps, strong-Wolfe line search) from the filter's estimate
+        ``theta (1, D)``, the prior's width ``spread (D,)`` the particles' own weighted spread
+        (their posterior's), then projected onto the joint limits. The particles themselves
+        are not changed. Without a detection in frame ``t`` the estimate is returned as is.
+        """
+        kp = self.keypoints
+        if kp is None or iterations <= 0 or not 0 <= t < self._kp_uv.shape[0]:
+            return theta
+        if not bool((self._kp_conf[t] > 0).any()):
+            return theta
+        b = self.body
+        theta0 = theta.detach()
+        with torch.no_grad():
+            gate_at = self.camera.project(b.points(theta0)[:, self._std])[0]
+        x = theta0.clone().requires_grad_(True)
+        opt = torch.optim.LBFGS(
+            [x], lr=1.0, max_iter=int(iterations), line_search_fn="strong_wolfe"
+        )
+
+        def closure():
+            opt.zero_grad()
+            X = b.points(x)[:, self._std]
+            prior = 0.5 * ((x - theta0) / spread).square().sum()
+            loss = prior - self.keypoint_log_likelihood(X, t, gate_at=gate_at).sum()
+            loss.backward()
+            return loss
+
+        with torch.enable_grad():
+            opt.step(closure)
+        return b.clamp(x.detach())
 
     def estimate(self, state: dict[str, Tensor], weights: Tensor) -> Tensor:
         return self.space.estimate(state, weights)
@@ -458,7 +508,17 @@ class Tracker:
         t = self.pf.t
         res = self.pf.step(feats)
         theta = res.estimate.detach()
+        kp = self.keypoints
+        if kp is not None and kp.refine > 0:
+            theta = self.model.refine(theta, t, self._spread(kp.refine_spread_min), kp.refine)
         return TrackStep(t, theta, res.ess, time.perf_counter() - begin)
+
+    def _spread(self, floor: float) -> Tensor:
+        """The particles' weighted standard deviation per DOF ``(D,)``, at least ``floor``."""
+        th = self.pf.state["theta"]
+        w = self.pf.log_weights.normalized.to(th.dtype)[:, None]
+        mean = (w * th).sum(0, keepdim=True)
+        return ((w * (th - mean).square()).sum(0)).sqrt().clamp_min(floor)
 
 
 def track(

@@ -275,3 +275,73 @@ def test_pelvis_depth_term_against_a_plain_loop(short_sequence):
         X = m0.body.points(state["theta"][p : p + 1])[0, m0.body.standard_index[0]].numpy()
         z, zd = (R @ X + t)[2], (R @ pelvis[3] + t)[2]
         assert diff[p] == pytest.approx(-0.5 * 0.8 * ((z - zd) / 0.1) ** 2, rel=1e-9)
+
+
+def test_keypoint_log_likelihood_gradient_matches_finite_differences(short_sequence):
+    """The refinement's objective: autograd against central differences (float64)."""
+    from eetorch.metrics import project_points
+    from eetorch.tracker import KeypointTerm
+
+    seq = load_sequence(short_sequence)
+    T = seq.num_frames
+    rng = np.random.default_rng(3)
+    uv = project_points(seq.camera, seq.gt_joints) + rng.normal(0.0, 4.0, (T, 10, 2))
+    world = seq.gt_joints - seq.gt_joints[:, :1] + rng.normal(0.0, 0.02, (T, 10, 3))
+    kp = KeypointTerm(
+        uv, np.full((T, 10), 0.8), robust="huber", gate=0.0, world=world, world_weight=0.5
+    )
+    model, _ = _pose_model(seq, kp)
+    X = torch.as_tensor(seq.gt_joints[3:4] + 0.01, dtype=torch.float64).requires_grad_(True)
+    assert torch.autograd.gradcheck(lambda x: model.keypoint_log_likelihood(x, 3), (X,))
+
+
+def test_refinement_moves_the_estimate_onto_exact_detections(short_sequence):
+    """Exact detections, a wide prior: the refined pose's 2-D error is a fraction of the
+    start's; no iterations or no detection leave the pose as it was."""
+    from dataclasses import replace
+
+    from eetorch.metrics import project_points
+    from eetorch.tracker import KeypointTerm
+
+    seq = load_sequence(short_sequence)
+    T = seq.num_frames
+    model, _ = _pose_model(seq)
+    body = model.body
+    truth = model.theta0.clone()
+    truth[:, body.dof_index(["l_shoulder_abduction", "r_elbow_flexion"])] += 0.4
+    X = body.points(truth)[:, body.standard_index].detach().numpy()
+    uv = np.repeat(project_points(seq.camera, X), T, axis=0)
+    kp = KeypointTerm(uv, np.ones((T, 10)), sigma=0.01, robust="l2", gate=0.0)
+    model, _ = _pose_model(seq, kp)
+    start = model.theta0
+    spread = torch.full((body.dof,), 0.5, dtype=torch.float64)
+
+    def err(th):
+        pts = body.points(th)[:, body.standard_index].detach().numpy()
+        return np.linalg.norm(project_points(seq.camera, pts) - uv[:1], axis=-1).mean()
+
+    refined = model.refine(start, 3, spread, 30)
+    assert err(refined) < 0.2 * err(start), (err(refined), err(start))
+    assert torch.all(refined >= body.lower) and torch.all(refined <= body.upper)
+    torch.testing.assert_close(model.refine(start, 3, spread, 0), start)
+    blind, _ = _pose_model(seq, replace(kp, confidence=np.zeros((T, 10))))
+    torch.testing.assert_close(blind.refine(start, 3, spread, 30), start)
+
+
+@pytest.mark.parametrize("space", ["ee", "fp"])
+def test_a_given_root_drives_the_particles_and_nan_leaves_the_dynamics(short_sequence, space):
+    from eetorch.metrics import project_points
+    from eetorch.tracker import KeypointTerm
+
+    seq = load_sequence(short_sequence)
+    T = seq.num_frames
+    uv = project_points(seq.camera, seq.gt_joints)
+    root = np.full((T, 3), np.nan)
+    root[3] = seq.initial_joints[0] + [0.2, 0.1, 0.0]
+    model, _ = _pose_model(seq, KeypointTerm(uv, np.ones((T, 10)), root=root), space)
+    trans = model.body.dof_index(["root_tx", "root_ty", "root_tz"])
+    state = model.initial_state(6, torch.Generator())
+    given = model.propagate(state, 3, torch.Generator().manual_seed(0))
+    torch.testing.assert_close(given["theta"][:, trans], torch.as_tensor(root[3]).expand(6, -1))
+    free = model.propagate(state, 4, torch.Generator().manual_seed(0))
+    assert not torch.allclose(free["theta"][:, trans], torch.as_tensor(root[3]).expand(6, -1))
