@@ -7,7 +7,7 @@ traceback. Every reader and check of user input raises a subclass of :class:`Inp
 
 from __future__ import annotations
 
-__all__ = ["ConfigError", "InputError"]
+__all__ = ["ConfigError", "InputError", "StoppedEarlyError"]
 
 
 class InputError(ValueError):
@@ -16,3 +16,8 @@ class InputError(ValueError):
 
 class ConfigError(InputError):
     """A setting of the run's configuration is invalid (e.g. ``particles=0``)."""
+
+
+class StoppedEarlyError(Exception):
+    """Tracking stopped before the last frame (e.g. at a frame that cannot be read); the
+    frames tracked before it are written. ``python -m eetorch.run`` prints it as one line."""

@@ -37,7 +37,7 @@ from hydra.errors import (  # noqa: E402
 from omegaconf import DictConfig, OmegaConf  # noqa: E402
 from omegaconf.errors import OmegaConfBaseException  # noqa: E402
 
-from eetorch.errors import ConfigError, InputError  # noqa: E402
+from eetorch.errors import ConfigError, InputError, StoppedEarlyError  # noqa: E402
 from eetorch.sweep import (  # noqa: E402
     completed_job,
     launcher_config,
@@ -63,10 +63,6 @@ _VERBOSE_OVERRIDE = re.compile(r"^\+{0,2}verbose=(true|yes|on|1)$", re.IGNORECAS
 _verbose = False  # the composed config's ``verbose``, set by main()
 _failure: Exception | None = None  # a single run's input error, reported by cli()
 _failed_jobs: list[str] = []  # errors of a sweep's jobs run in this process (basic launcher)
-
-
-class StoppedEarlyError(Exception):
-    """Tracking stopped before the last frame; the frames tracked so far are written."""
 
 
 def _job(cfg: DictConfig) -> float | None:
