@@ -317,10 +317,16 @@ def _cfg(*overrides: str) -> dict:
     return OmegaConf.to_container(cfg, resolve=True)
 
 
+def _group_options(group: str, prefix: str = "") -> list[list[str]]:
+    return [[f"{prefix}{group}={p.stem}"] for p in sorted((ROOT / "conf" / group).glob("*.yaml"))]
+
+
 @pytest.mark.parametrize(
     "overrides",
-    [[], ["space=fp"], ["ik=gp"], ["keypoints=mediapipe"], ["+preset=accurate"]]
-    + [[f"+experiment={p.stem}"] for p in sorted((ROOT / "conf" / "experiment").glob("*.yaml"))],
+    [[]]
+    + [o for g in ("space", "ik", "keypoints", "filter", "likelihood") for o in _group_options(g)]
+    + _group_options("experiment", "+")
+    + _group_options("preset", "+"),
     ids=str,
 )
 def test_shipped_configs_pass(overrides):
