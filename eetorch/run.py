@@ -75,11 +75,11 @@ def _job(cfg: DictConfig) -> float | None:
     except OmegaConfBaseException as err:  # e.g. an interpolation of a key that does not exist
         raise ConfigError(f"cannot resolve the configuration: {err}") from None
     job = prepare_job(plain, launcher_config(hc.launcher), multirun=hc.mode == RunMode.MULTIRUN)
-    check_run_config(job)  # before torch loads: one line for particles=0, space=..., device=...
     done = completed_job(job, hc.runtime.output_dir)  # checked before torch loads: cheap
     if done is not None:
         log.info("skipped: complete results in %s", hc.runtime.output_dir)
         return done["mpjpe_mm"]
+    check_run_config(job)  # one line for particles=0 etc. (scalar settings before torch loads)
     from eetorch.pipeline import run_tracking  # also checks, for callers other than this one
 
     metrics = run_tracking(job, hc.runtime.output_dir)
