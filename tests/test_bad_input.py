@@ -21,7 +21,7 @@ from omegaconf import OmegaConf
 
 import eetorch.run  # noqa: F401  (registers the config resolvers)
 from eetorch.background import median_background
-from eetorch.data import ImageFolderFrames, load_sequence, write_sequence
+from eetorch.data import ImageFolderFrames, SequenceFormatError, load_sequence, write_sequence
 from eetorch.errors import ConfigError, InputError
 from eetorch.validate import check_run_config
 
@@ -229,9 +229,15 @@ def test_every_bad_sequence_in_one_sweep(small_sequence, tmp_path):
     case("video_empty", seq, "v.avi", "empty (0 bytes)")
     _cut(_video_sequence(src, tmp_path / "video_cut_mp4", "v.mp4", "mp4v", frames))
     case("video_cut_mp4", tmp_path / "video_cut_mp4", "v.mp4", "unreadable video")
-    # an AVI cut in half still opens and declares all 8 frames: the last one fails to decode
+    # an AVI cut in half still opens and declares all 8 frames: fewer of them decode
     _cut(_video_sequence(src, tmp_path / "video_cut_avi", "v.avi", "MJPG", frames))
-    case("video_cut_avi", tmp_path / "video_cut_avi", "v.avi", "frame 7", "truncated or corrupt")
+    case(
+        "video_cut_avi",
+        tmp_path / "video_cut_avi",
+        "v.avi",
+        "of the 8 frames its header",
+        "truncated",
+    )
     _video_sequence(src, tmp_path / "video_no_frames", "v.avi", "MJPG", frames=[])
     case("video_no_frames", tmp_path / "video_no_frames", "v.avi", "no frames")
     seq = _video_sequence(src, tmp_path / "video_garbage", "v.avi", "MJPG", frames).parent
@@ -379,6 +385,22 @@ def test_run_tracking_checks_the_config_first(tmp_path):
 
     with pytest.raises(ConfigError, match="particles=0"):
         run_tracking(_cfg("particles=0", f"sequence.path={tmp_path}/nope"), tmp_path / "out")
+
+
+def test_truncated_avi_is_caught_at_load_although_its_header_counts_every_frame(
+    small_sequence, tmp_path
+):
+    frames = [load_sequence(small_sequence).frames[i] for i in range(T)]
+    path = _video_sequence(small_sequence, tmp_path / "seq", "v.avi", "MJPG", frames)
+    _cut(path)
+    cap = cv2.VideoCapture(str(path))  # the reference: OpenCV's header count and a plain loop
+    declared, decoded = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)), 0
+    while cap.read()[0]:
+        decoded += 1
+    cap.release()
+    assert declared == T and 0 < decoded < T
+    with pytest.raises(SequenceFormatError, match=rf"v.avi: only {decoded} of the {T} frames"):
+        load_sequence(path.parent)
 
 
 def test_median_background_skips_unreadable_frames(small_sequence, tmp_path):

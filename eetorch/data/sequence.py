@@ -469,12 +469,25 @@ def _open_video(path: Path) -> cv2.VideoCapture:
     return cap
 
 
+def _readable_frames(path: Path, n: int) -> int:
+    """How many of the first ``n`` frames of the video decode, read in order."""
+    cap = cv2.VideoCapture(str(path))
+    try:
+        k = 0
+        while k < n and cap.read()[0]:
+            k += 1
+        return k
+    finally:
+        cap.release()
+
+
 def _video_frames(root: Path, jf: Path, video: str, n: int, size: tuple[int, int]) -> VideoFrames:
     """The video's frames after checking, cheaply, that all ``n`` of them can be decoded.
 
     The container's frame count can lie (a truncated AVI keeps the count of its header), so
-    besides frame 0 the last frame is decoded too; a frame that still fails mid-run ends
-    tracking there (:func:`eetorch.tracker.track` keeps the frames before).
+    besides frame 0 the last frame is decoded too (and, if that fails, all of them, to tell a
+    missed seek from a truncated file); a frame that still fails mid-run ends tracking there
+    (:func:`eetorch.tracker.track` keeps the frames before).
     """
     vpath = root / video
     if not vpath.is_file():
@@ -497,12 +510,14 @@ def _video_frames(root: Path, jf: Path, video: str, n: int, size: tuple[int, int
             raise _fail(jf, f"num_frames is {n}, but video {vpath.name} has {count} frames")
         if n > 1:
             cap.set(cv2.CAP_PROP_POS_FRAMES, float(n - 1))
-            if not cap.read()[0]:
-                raise _fail(
-                    vpath,
-                    f"frame {n - 1}, the last of the {n} its header declares, cannot be decoded: "
-                    "the file is truncated or corrupt",
-                )
+            if not cap.read()[0]:  # truncated, or a seek that missed: decode them all to know
+                readable = _readable_frames(vpath, n)
+                if readable < n:
+                    raise _fail(
+                        vpath,
+                        f"only {readable} of the {n} frames its header declares can be decoded: "
+                        "the file is truncated or corrupt",
+                    )
     finally:
         cap.release()
     src = VideoFrames(vpath, n, size)
