@@ -131,6 +131,7 @@ def _zero_mjpeg_frame(path: Path, index: int) -> None:
         ("particles=0", ["particles=0", "integer >= 1"]),
         ("space=xyz", ["space=xyz", "choose one of: ee, fp"]),
         ("particles=abc=", ["cannot parse the override 'particles=abc='"]),
+        ("partcles=4", ["Could not override 'partcles'", "Key 'partcles' is not in struct"]),
         ("filter.ess_threshold=1.5", ["filter.ess_threshold=1.5", "[0, 1]"]),
     ],
 )
