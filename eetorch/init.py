@@ -523,6 +523,11 @@ def silhouette_init(
     qb = best.clone()
     qb[1] = best[1].exp()
     sil = _silhouettes(fig, qb[None], base, cam_h, grid)[0].numpy().reshape(h, w)
+    if not sil.any():
+        raise InitialisationError(
+            "no person found in frame 0: no placement of the figure matches the foreground "
+            "better than leaving it out of view"
+        )
     uv = base.project(_place(fig.points, qb[None], cam_h))[0].numpy()
     height_px = float(uv[:, 1].max() - uv[:, 1].min())
     union = float((sil | fg_np).sum())

@@ -138,7 +138,14 @@ def main() -> None:
     ap.add_argument("--variants", default=",".join(VARIANTS))
     ap.add_argument("--only", default="", help="comma-separated sequence names")
     ap.add_argument("--overlay", default="", help="sequences that also write overlay.mp4")
+    ap.add_argument("--foreground", action="store_true", help="only compare median and MOG2")
+    ap.add_argument("--table", action="store_true", help="only print the tables of a split")
     args = ap.parse_args()
+    if args.table:
+        table = json.loads((OUT / f"{args.split}.json").read_text())
+        return summarise(table, args.variants.split(","))
+    if args.foreground:
+        return foreground_check(args.split, args.frames)
     variants = args.variants.split(",")
     seq_dirs = sorted(
         p.parent for p in (ROOT / "data" / "mocap" / args.split).glob("*/sequence.json")
@@ -184,19 +191,80 @@ def main() -> None:
     summarise(table, variants)
 
 
-def summarise(table: dict, variants) -> None:
-    """Mean of each error over the sequences a variant tracked, and its refusals."""
-    for v in variants:
-        rows = [r for r in table.values() if r["variant"] == v]
-        ok = [r for r in rows if "rr_mm" in r]
-        if not ok:
-            print(f"{v:16s} no results ({len(rows)} refused)")
+def foreground_check(split: str, frames: int, samples: int = 25) -> None:
+    """Frame 0's foreground without a plate against the one with it (IoU), per sequence.
+
+    ``median``: the likelihood's mask (max-channel difference > 0.1, at half resolution as in
+    the initialisation) against the temporal median of ``samples`` of the first ``frames``
+    frames; ``mog2``: OpenCV's MOG2 subtractor (no shadows) fed frames ``frames - 1`` down to
+    1, then asked for frame 0 without learning it (fed frame 0 too, its mixture keeps the
+    person: IoU 0.02). The reference is the same likelihood mask against the plate.
+    """
+    from eetorch.background import median_background
+    from eetorch.init import _foreground
+    from eetorch.likelihood import LikelihoodConfig
+
+    lk = LikelihoodConfig()
+    rows = []
+    for d in sorted(p.parent for p in (ROOT / "data" / "mocap" / split).glob("*/sequence.json")):
+        seq = load_sequence(d)
+        if seq.background is None:  # no plate, no reference
+            print(f"{d.name:32s} (no plate)")
             continue
-        mean = {k: np.mean([r[k] for r in ok]) for k in ("rr_mm", "pa_mm", "cam_mm", "px")}
+        n = min(frames, seq.num_frames)
+        f0 = seq.frames[0]
+        ref = _foreground(f0, seq.background, lk)
+        med = _foreground(f0, median_background([seq.frames[i] for i in range(n)], samples), lk)
+        mog = cv2.createBackgroundSubtractorMOG2(history=n, detectShadows=False)
+        for i in range(n - 1, 0, -1):  # frames 1.. (backwards, frame 0 last is the newest)
+            mog.apply(cv2.cvtColor(seq.frames[i], cv2.COLOR_RGB2BGR))
+        m = mog.apply(cv2.cvtColor(f0, cv2.COLOR_RGB2BGR), learningRate=0)
+        m = cv2.resize(m, (ref.shape[1], ref.shape[0]), interpolation=cv2.INTER_AREA) > 127
+
+        def iou(a, b):
+            return float((a & b).sum() / max((a | b).sum(), 1))
+
+        rows.append((d.name, iou(med, ref), iou(m, ref)))
+        print(f"{d.name:32s} median IoU {rows[-1][1]:.2f}  MOG2 IoU {rows[-1][2]:.2f}", flush=True)
+        seq.close()
+    print(
+        f"mean over {len(rows)}: median {np.mean([r[1] for r in rows]):.2f}, "
+        f"MOG2 {np.mean([r[2] for r in rows]):.2f}"
+    )
+
+
+def summarise(table: dict, variants) -> None:
+    """Markdown: per variant the mean of each error over the sequences it tracked (and over
+    those every variant tracked), its refusals, then one row per sequence (rr / cam mm)."""
+    rows = {v: {r["sequence"]: r for r in table.values() if r["variant"] == v} for v in variants}
+    seqs = sorted({r["sequence"] for r in table.values()})
+    common = [s for s in seqs if all("rr_mm" in rows[v].get(s, {}) for v in variants)]
+    keys = ("rr_mm", "pa_mm", "cam_mm", "px")
+    print("| variant | tracked | refused | rr mm | PA mm | cam mm | 2-D px | rr / cam mm on the "
+          f"{len(common)} all tracked |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|")
+    for v in variants:
+        ok = [r for r in rows[v].values() if "rr_mm" in r]
+        refused = sum(1 for r in rows[v].values() if "rr_mm" not in r)
+        if not ok:
+            print(f"| {v} | 0 | {refused} | | | | | |")
+            continue
+        m = {k: np.mean([r[k] for r in ok]) for k in keys}
+        c = [rows[v][s] for s in common]
+        cc = f"{np.mean([r['rr_mm'] for r in c]):.0f} / {np.mean([r['cam_mm'] for r in c]):.0f}"
         print(
-            f"{v:16s} n={len(ok):2d} refused={len(rows) - len(ok)}  rr {mean['rr_mm']:.0f} mm  "
-            f"pa {mean['pa_mm']:.0f} mm  cam {mean['cam_mm']:.0f} mm  2-D {mean['px']:.1f} px"
+            f"| {v} | {len(ok)} | {refused} | {m['rr_mm']:.0f} | {m['pa_mm']:.0f} | "
+            f"{m['cam_mm']:.0f} | {m['px']:.1f} | {cc if c else ''} |"
         )
+    print()
+    print("| sequence | " + " | ".join(variants) + " |")
+    print("|---|" + "---|" * len(variants))
+    for s in seqs:
+        cells = []
+        for v in variants:
+            r = rows[v].get(s, {})
+            cells.append(f"{r['rr_mm']:.0f} / {r['cam_mm']:.0f}" if "rr_mm" in r else "refused")
+        print(f"| {s} | " + " | ".join(cells) + " |")
 
 
 if __name__ == "__main__":
