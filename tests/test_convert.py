@@ -134,20 +134,24 @@ def dot_centres(img: np.ndarray, near: np.ndarray, r: int = 5) -> np.ndarray:
     return np.asarray(out)
 
 
-def write_trc_file(path, times, frames, units="m", Q=I3, drop=()):
+def write_trc_file(path, times, frames, units="m", Q=I3, drop=(), orig_start=None, pose_times=None):
     """The TRC as Pose2Sim's ``make_trc`` writes it: y-up (``zup2yup``: (X, Y, Z) = (y, z, x)
-    of the calibration world), tab-separated, ``drop``: (sample, marker) pairs left empty."""
+    of the calibration world), tab-separated, ``drop``: (sample, marker) pairs left empty;
+    ``orig_start``: the header's OrigDataStartFrame (default the first frame), ``pose_times``:
+    the times the subject's pose is taken at (default ``times``)."""
+    pose_times = times if pose_times is None else pose_times
+    orig_start = frames[0] if orig_start is None else orig_start
     names = list(markers_at(0.0))
     scale = {"m": 1.0, "mm": 1000.0}[units]
     lines = [
         f"PathFileType\t4\t(X/Y/Z)\t{path.name}",
         "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames",
-        f"{1 / np.diff(times)[0]:g}\t30\t{len(times)}\t{len(names)}\t{units}\t30\t{frames[0]}\t{len(times)}",
+        f"{1 / np.diff(times)[0]:g}\t30\t{len(times)}\t{len(names)}\t{units}\t30\t{orig_start}\t{len(times)}",
         "Frame#\tTime\t" + "\t\t\t".join(names) + "\t\t\t",
         "\t\t" + "\t".join(f"X{i + 1}\tY{i + 1}\tZ{i + 1}" for i in range(len(names))) + "\t",
     ]
     for k, (f, t) in enumerate(zip(frames, times)):
-        m = markers_at(t)
+        m = markers_at(pose_times[k])
         vals = []
         for name in names:
             x, y, z = Q @ m[name]  # the calibration world
@@ -532,3 +536,18 @@ def test_malformed_trc_names_file_and_line(tmp_path, edit, what):
     with pytest.raises(InputError) as e:
         read_trc(p)
     assert str(p) in str(e.value) and what in str(e.value), str(e.value)
+
+
+def test_older_pose2sim_row_numbering_from_one(tmp_path):
+    # Pose2Sim <= 0.8 wrote Frame# 1..N and Time = Frame# / rate for video frames 0..N-1
+    trial = make_trial(tmp_path)
+    trc = next((trial / "pose-3d").glob("*.trc"))
+    n = N_FRAMES
+    write_trc_file(trc, np.arange(1, n + 1) / VIDEO_FPS, np.arange(1, n + 1), orig_start=0,
+                   pose_times=np.arange(n) / VIDEO_FPS)  # fmt: skip
+    (p, _) = convert_pose2sim(trial, tmp_path / "out")
+    seq = load_sequence(p)
+    assert len(seq) == n and np.all(np.isfinite(seq.gt_joints))
+    _check_reprojection(seq, "cam_01", 0)
+    src = json.loads((p / "source.json").read_text())
+    assert src["trc_time"] == "(OrigDataStartFrame + Frame# - 1) / DataRate"

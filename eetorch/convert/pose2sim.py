@@ -26,9 +26,15 @@ world is not z-up (:mod:`eetorch.convert.lab`; ``auto`` looks at the data).
 Cameras and videos are paired by the last number in their names (``cam01.mp4`` with
 ``int_cam01_img`` or ``cam_01``), else in sorted order when the counts agree.
 
-Time. The TRC's ``Time`` column is the video frame index over the frame rate in current
-Pose2Sim versions (``Frame#`` is the video frame); older versions wrote ``Frame#`` from 1,
-``time_offset=-1/fps`` corrects that.
+Time (:func:`trc_video_times`). Current Pose2Sim versions write ``Frame#`` = the video frame
+and ``Time = Frame# / DataRate``, and the ``Time`` column is used. Older versions (e.g. the
+demo trials of Pose2Sim 0.4-0.8) numbered the rows from 1 whatever the first triangulated
+frame (``OrigDataStartFrame``) was, still with ``Time = Frame# / DataRate``, so the first row
+is video frame ``OrigDataStartFrame``, not ``Frame# = 1``; a TRC whose first ``Frame#`` is 1
+and whose ``Time`` is ``Frame# / DataRate`` gets the times
+``(OrigDataStartFrame + Frame# - 1) / DataRate`` (both conventions agree when
+``OrigDataStartFrame`` is 1). ``source.json`` ``trc_time`` says which was used;
+``time_offset`` is added on top.
 """
 
 from __future__ import annotations
@@ -53,11 +59,17 @@ from eetorch.convert.lab import (
     update_suite,
     write_camera_sequence,
 )
-from eetorch.convert.trc import read_trc
+from eetorch.convert.trc import TRC, read_trc
 from eetorch.data.calibration import read_calibrations
 from eetorch.errors import InputError
 
-__all__ = ["TRC_TO_CALIBRATION", "convert_pose2sim", "find_calibration", "pair_cameras"]
+__all__ = [
+    "TRC_TO_CALIBRATION",
+    "convert_pose2sim",
+    "find_calibration",
+    "pair_cameras",
+    "trc_video_times",
+]
 
 TRC_TO_CALIBRATION = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 """``X_calibration = TRC_TO_CALIBRATION @ X_trc``: the inverse of Pose2Sim's ``zup2yup``."""
@@ -88,6 +100,22 @@ def _find_trc(trial: Path) -> Path:
     if not trcs:
         raise InputError(f"{d}: no .trc file (Pose2Sim's triangulation output); pass --trc")
     raise InputError(f"{d}: several .trc files ({', '.join(p.name for p in trcs)}); pass --trc")
+
+
+def trc_video_times(trc: TRC) -> tuple[np.ndarray, str]:
+    """``(N,)`` times of the TRC rows on the video clock, and which convention gave them.
+
+    ``"Time column"``, or for Pose2Sim's older 1-based row numbering ``"(OrigDataStartFrame +
+    Frame# - 1) / DataRate"`` (see the module docstring).
+    """
+    try:
+        start = float(trc.header.get("OrigDataStartFrame", ""))
+    except ValueError:
+        start = None
+    pose2sim_time = np.allclose(trc.times, trc.frames / trc.rate, atol=1e-6)
+    if start is not None and trc.frames[0] == 1 and pose2sim_time:
+        return (start + trc.frames - 1) / trc.rate, "(OrigDataStartFrame + Frame# - 1) / DataRate"
+    return trc.times.copy(), "Time column"
 
 
 def _number(name: str) -> int | None:
@@ -183,6 +211,7 @@ def convert_pose2sim(
     M = up_rotation(up_axis)
     joints = joints @ M.T
 
+    times, time_rule = trc_video_times(data)
     cals = read_calibrations(calib)
     opts = FrameOptions(fps, max_frames, frames, overwrite)
     written = []
@@ -197,6 +226,7 @@ def convert_pose2sim(
             "mapping": mapping,
             "up": up_axis,
             "world_from_trc": (M @ TRC_TO_CALIBRATION).tolist(),
+            "trc_time": time_rule,
             "time_offset_s": float(time_offset),
         }
         written.append(
@@ -206,7 +236,7 @@ def convert_pose2sim(
                 video=video,
                 calibration=cals[cam_name],
                 world_from_lab=M,
-                sample_times=data.times + float(time_offset),
+                sample_times=times + float(time_offset),
                 joints=joints,
                 options=opts,
                 source=source,

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +49,7 @@ class TRC:
         positions: ``(N, M, 3)`` float64 metres, NaN where missing, axes as in the file.
         rate: ``DataRate``, samples per second.
         units: the ``Units`` field as written.
+        header: the header fields of lines 2-3 (``{"DataRate": "60", ...}``).
     """
 
     path: Path
@@ -58,6 +59,7 @@ class TRC:
     positions: np.ndarray
     rate: float
     units: str
+    header: dict[str, str] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return int(self.times.shape[0])
@@ -155,4 +157,4 @@ def read_trc(path: str | os.PathLike) -> TRC:
         raise TRCFormatError(
             f"{p}: Time must increase (row {k + 2} at {t[k + 1]} s, row {k + 1} at {t[k]} s)"
         )
-    return TRC(p, names, fr, t, pos, float(rate), units)
+    return TRC(p, names, fr, t, pos, float(rate), units, header)
