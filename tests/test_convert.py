@@ -312,7 +312,8 @@ def _c3d_markers(t):
     }
 
 
-def write_c3d(path, rate, n, units="mm", Q=I3):
+def write_c3d(path, rate, n, units="mm", Q=I3, invalid=()):
+    """A C3D through ezc3d; ``invalid``: (sample, marker) pairs with residual -1."""
     import ezc3d
 
     names = list(_c3d_markers(0.0))
@@ -326,6 +327,10 @@ def write_c3d(path, rate, n, units="mm", Q=I3):
     c["parameters"]["POINT"]["LABELS"]["value"] = tuple(names)
     c["parameters"]["POINT"]["UNITS"]["value"] = [units]
     c["data"]["points"] = pts
+    res = np.zeros((1, len(names), n))
+    for k, name in invalid:
+        res[0, names.index(name), k] = -1.0
+    c["data"]["meta_points"] = {"residuals": res}
     c.write(str(path))
     return path
 
@@ -346,7 +351,7 @@ def write_opencv_calibration(path, cam, Q=I3):
 
 def _c3d_case(tmp_path, rate=50.0, lab_up="z"):
     Q = up_rotation(lab_up).T
-    c3d = write_c3d(tmp_path / "walk.c3d", rate, int(2.0 * rate), Q=Q)
+    c3d = write_c3d(tmp_path / "walk.c3d", rate, int(2.0 * rate), Q=Q, invalid=[(5, "l_wrist_A")])
     mapping = tmp_path / "markers.yaml"
     mapping.write_text("".join(f"{n}: [{n}_A, {n}_B]\n" for n in STANDARD_JOINTS))
     video = write_dot_video(tmp_path / "cam1.mp4", "cam_01")
@@ -360,7 +365,9 @@ def test_c3d_with_mapping_reprojects_onto_the_dots(tmp_path, lab_up):
     out = convert_c3d(c3d, tmp_path / "seq", mapping=mapping, video=video, calibration=calib)
     seq = load_sequence(out)
     assert len(seq) == N_FRAMES and seq.name == "seq"
-    np.testing.assert_allclose(seq.gt_joints, np.stack([standard_at(i / VIDEO_FPS) for i in range(N_FRAMES)]), atol=1e-4)  # fmt: skip
+    want = np.stack([standard_at(i / VIDEO_FPS) for i in range(N_FRAMES)])
+    want[1, STANDARD_JOINTS.index("l_wrist")] = np.nan  # sample 5 (frame 1): a marker invalid
+    np.testing.assert_allclose(seq.gt_joints, want, atol=1e-4)
     _check_reprojection(seq, "cam_01", 0)
     src = json.loads((out / "source.json").read_text())
     assert src["units"] == "mm" and src["up"] == lab_up and src["sample_of_frame"][:3] == [0, 5, 10]
