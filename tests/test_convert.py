@@ -558,3 +558,19 @@ def test_older_pose2sim_row_numbering_from_one(tmp_path):
     _check_reprojection(seq, "cam_01", 0)
     src = json.loads((p / "source.json").read_text())
     assert src["trc_time"] == "(OrigDataStartFrame + Frame# - 1) / DataRate"
+
+
+@pytest.mark.parametrize("up", ["x", "y", "z", "-x", "-y", "-z"])
+def test_up_rotation_takes_the_axis_to_plus_z_and_detect_up_finds_it(up):
+    a = np.zeros(3)
+    a["xyz".index(up[-1])] = -1.0 if up.startswith("-") else 1.0
+    M = up_rotation(up)
+    np.testing.assert_allclose(M @ a, [0.0, 0.0, 1.0])
+    np.testing.assert_allclose(M @ M.T, np.eye(3))
+    assert np.linalg.det(M) == pytest.approx(1.0)
+    from eetorch.convert import detect_up
+
+    lab = np.stack([standard_at(i / VIDEO_FPS) for i in range(5)]) @ M  # z-up world -> lab
+    assert detect_up(lab) == up
+    with pytest.raises(InputError, match="up must be one of"):
+        up_rotation("up")

@@ -30,6 +30,7 @@ from __future__ import annotations
 import json
 import os
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +50,7 @@ from eetorch.joints import STANDARD_JOINTS
 __all__ = ["C3DMarkers", "convert_c3d", "read_c3d", "read_marker_mapping"]
 
 
+@dataclass(frozen=True)
 class C3DMarkers:
     """Marker trajectories of a C3D file.
 
@@ -60,9 +62,11 @@ class C3DMarkers:
         units: ``POINT:UNITS`` as written.
     """
 
-    def __init__(self, path: Path, labels, positions, rate, units):
-        self.path, self.labels, self.positions = path, tuple(labels), positions
-        self.rate, self.units = float(rate), units
+    path: Path
+    labels: tuple[str, ...]
+    positions: np.ndarray
+    rate: float
+    units: str
 
     @property
     def times(self) -> np.ndarray:
@@ -107,7 +111,7 @@ def read_c3d(path: str | os.PathLike) -> C3DMarkers:
         raise InputError(f"{p}: no marker trajectories")
     X = np.transpose(pts[:3], (2, 1, 0)) * UNITS[units.lower()]  # (N, M, 3)
     X[np.all(X == 0.0, axis=-1)] = np.nan
-    return C3DMarkers(p, labels[: X.shape[1]], X, rate_v[0], units)
+    return C3DMarkers(p, tuple(labels[: X.shape[1]]), X, float(rate_v[0]), units)
 
 
 def read_marker_mapping(path: str | os.PathLike) -> dict[str, dict[str, float]]:
