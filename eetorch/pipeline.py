@@ -135,6 +135,7 @@ def keypoint_term(kcfg: Mapping[str, Any], kp, seq=None) -> KeypointTerm:
         min_confidence=float(kcfg.get("min_confidence", 0.5)),
         lr_symmetric=bool(kcfg.get("lr_symmetric", False)),
         gate=float(kcfg.get("gate", 0.15)),
+        gate_mode=str(kcfg.get("gate_mode", "joint")),
         world=world,
         world_sigma=float(kcfg.get("world_sigma", 0.08)),
         world_weight=float(kcfg.get("world_weight", 0.0)),

@@ -100,6 +100,8 @@ class KeypointTerm:
         gate: a detection farther than this (a fraction of the image height) from where the
             particles put its joint on average counts for nothing (another person, a swap);
             0 turns the gate off.
+        gate_mode: ``"joint"`` (each detection gated on its own) or ``"person"`` (the torso's
+            detections decide for all; see :meth:`PoseModel._gated`).
         world: ``(T, J, 3)`` the detector's own 3-D joints relative to its pelvis, in the world
             frame's axes (metres; MediaPipe's world landmarks placed by
             :func:`eetorch.keypoints.world_from_mediapipe`), or ``None``.
@@ -132,9 +134,13 @@ class KeypointTerm:
     world_weight: float = 0.0
     pelvis: np.ndarray | None = None
     depth_sigma: float = 0.0
+    gate_mode: str = "joint"
     root: np.ndarray | None = None
     refine: int = 0
     refine_spread_min: float = 0.01
+
+
+_TORSO_JOINTS = ("pelvis", "thorax", "neck", "head", "l_shoulder", "r_shoulder")
 
 
 def detection_rays(camera: Camera, uv: np.ndarray) -> np.ndarray:
@@ -234,14 +240,31 @@ class PoseModel:
             return None
         return r[t]
 
-    def _gated(self, uv_mean: Tensor, uv_det: Tensor) -> Tensor:
-        """``1`` where a detection ``(J, 2)`` lies within the gate of the particles' mean
-        projection ``(J, 2)``, else ``0`` (NaN detections: 0)."""
+    def _gated(self, uv_mean: Tensor, uv_det: Tensor, joints: list[int] | None = None) -> Tensor:
+        """``1`` where a detection ``(J, 2)`` passes the gate around the particles' mean
+        projection ``(J, 2)``, else ``0``; ``joints`` are the standard-joint indices of the
+        ``J`` rows (default all ten).
+
+        ``gate_mode="joint"``: each detection within ``gate`` of its own joint (NaN: 0).
+        ``"person"``: the median distance of the torso's detections (pelvis, thorax, neck,
+        head, shoulders) decides for all joints at once: another person is rejected whole,
+        while an arm the particles have lost still pulls them back (per joint, a lost arm's
+        detection would be gated out for good). Without a torso detection: per joint.
+        """
         gate = self.keypoints.gate * float(self.camera.image_size[1])
         if gate <= 0:
             return torch.ones_like(uv_det[:, 0])
         d = (uv_det - uv_mean).norm(dim=-1)
-        return (d <= gate).to(uv_det.dtype)
+        each = (d <= gate).to(uv_det.dtype)
+        if self.keypoints.gate_mode != "person":
+            return each
+        rows = range(len(d)) if joints is None else joints
+        torso = [i for i, j in enumerate(rows) if STANDARD_JOINTS[j] in _TORSO_JOINTS]
+        dt = d[torso]
+        dt = dt[torch.isfinite(dt)]
+        if dt.numel() == 0:
+            return each
+        return (dt.median() <= gate).to(uv_det.dtype).expand_as(each)
 
     def diffuse(
         self,
@@ -262,7 +285,7 @@ class PoseModel:
         P = goals.shape[0]
         j = self._ee_joints
         rays, conf = self._kp_rays[t, j], self._kp_conf[t, j]  # (K, 2), (K,)
-        conf = conf * self._gated(cam.project(goals).mean(0), self._kp_uv[t, j])
+        conf = conf * self._gated(cam.project(goals).mean(0), self._kp_uv[t, j], j)
         xc = cam.world_to_camera(goals)  # (P, 3, 3)
         z = xc[..., 2:3].clamp_min(1e-3)
         sigma_n = self._kp_sigma / float(cam.K[1, 1])

@@ -8,6 +8,7 @@ from eetorch.body.fit import fit_subject
 from eetorch.camera import Camera
 from eetorch.data import load_sequence
 from eetorch.ik import IKConfig
+from eetorch.joints import STANDARD_JOINTS
 from eetorch.likelihood import LikelihoodConfig
 from eetorch.metrics import mpjpe_2d_per_frame, mpjpe_per_frame
 from eetorch.spaces import EndEffectorSpace, FullPoseSpace
@@ -345,3 +346,31 @@ def test_a_given_root_drives_the_particles_and_nan_leaves_the_dynamics(short_seq
     torch.testing.assert_close(given["theta"][:, trans], torch.as_tensor(root[3]).expand(6, -1))
     free = model.propagate(state, 4, torch.Generator().manual_seed(0))
     assert not torch.allclose(free["theta"][:, trans], torch.as_tensor(root[3]).expand(6, -1))
+
+
+def test_person_gate_rejects_another_person_whole_and_keeps_a_lost_arm(short_sequence):
+    """gate_mode=person: all detections 100 px off count for nothing; an arm 100 px off with
+    the torso in place counts exactly as without a gate (per joint it would be gated out)."""
+    from dataclasses import replace
+
+    from eetorch.metrics import project_points
+    from eetorch.tracker import KeypointTerm
+
+    seq = load_sequence(short_sequence)
+    uv = project_points(seq.camera, seq.gt_joints)
+    conf = np.ones(uv.shape[:2])
+    without, feats = _pose_model(seq)
+    state = without.propagate(without.initial_state(8, torch.Generator()), 3, torch.Generator())
+    base = without.log_likelihood(state, feats, 3)
+    person = KeypointTerm(uv + [100.0, 0.0], conf, gate=0.15, gate_mode="person")
+    far, _ = _pose_model(seq, person)
+    torch.testing.assert_close(far.log_likelihood(state, feats, 3), base)
+    arm = uv.copy()
+    arm[:, [STANDARD_JOINTS.index("l_elbow"), STANDARD_JOINTS.index("l_wrist")]] += 100.0
+    lost = replace(person, uv=arm)
+    ungated = replace(person, uv=arm, gate=0.0)
+    per_joint = replace(person, uv=arm, gate_mode="joint")
+    ll = {k: _pose_model(seq, v)[0].log_likelihood(state, feats, 3) for k, v in
+          {"lost": lost, "ungated": ungated, "joint": per_joint}.items()}  # fmt: skip
+    torch.testing.assert_close(ll["lost"], ll["ungated"])
+    assert (ll["joint"] > ll["lost"] + 1.0).all()  # per joint the far arm is ignored

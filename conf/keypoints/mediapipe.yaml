@@ -12,6 +12,8 @@ min_confidence: 0.5      # detections below this confidence guide no particle
 lr_symmetric: false      # score against the detections or their left/right mirror, whichever fits
 gate: 0.15               # detections farther than this (fraction of the image height) from where
                          # the particles put the joint are ignored (a second person); 0 = off
+gate_mode: joint         # joint: each detection gated on its own; person: the torso's detections decide
+                         # for all joints (a lost arm's detection still pulls the particles back)
 world_weight: 0.0        # MediaPipe's 3-D joints relative to its pelvis as a pose-shape term (0 = off)
 world_sigma: 0.08        # their noise, metres
 world_scale: bones       # their per-frame size: bones (the subject's known bone lengths) | frame0
