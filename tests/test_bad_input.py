@@ -283,34 +283,42 @@ def scene(small_sequence):
 
 
 def test_user_video_errors_in_one_sweep(scene, tmp_path):
-    """A missing video, a video without a person, a person < 40 px tall: one line each."""
+    """A missing video, a video without a person, a person < 40 px tall, each without and with
+    a calibration file whose matrix is 2x2 (read before the person is looked for): one line
+    per job."""
     person, empty = scene
     tiny = [cv2.resize(im, (64, 48), interpolation=cv2.INTER_AREA) for im in (person, empty)]
-    cases = {  # the person is only in frame 0, so the median of the frames is the empty scene
-        tmp_path / "nope.avi": ["no such video file or frame folder"],
-        _write_video(tmp_path / "no_person.avi", [empty] * 8): ["no person found in frame 0"],
-        _write_video(tmp_path / "tiny.avi", [tiny[0]] + [tiny[1]] * 7): ["px tall", "too small"],
-    }
-    paths = ",".join(str(p) for p in cases)
-    proc = _eetorch(tmp_path, "-m", f"video={paths}", *QUIET, f"hydra.sweep.dir={tmp_path}/sw")
-    _error_line(proc, "3 jobs of the sweep failed")
-    logged = (proc.stdout + proc.stderr).splitlines()
-    for path, needles in cases.items():
-        assert [ln for ln in logged if str(path) in ln and all(n in ln for n in needles)], path
-    assert "min_height_px=40" in proc.stdout + proc.stderr
-
-
-def test_calibration_file_with_a_wrong_shaped_matrix(scene, tmp_path):
-    video = _write_video(tmp_path / "clip.avi", [scene[0]] + [scene[1]] * 3)
     calib = tmp_path / "calib.yml"
     fs = cv2.FileStorage(str(calib), cv2.FILE_STORAGE_WRITE)
     fs.write("camera_matrix", np.eye(2))
     fs.write("distortion_coefficients", np.zeros(5))
     fs.release()
+    bad_calib = [str(calib), "camera_matrix must be 3x3, got 2x2"]
+    cases = {  # the person is only in frame 0, so the median of the frames is the empty scene
+        tmp_path / "nope.avi": (["no such video file or frame folder"],) * 2,
+        _write_video(tmp_path / "no_person.avi", [empty] * 8): (
+            ["no person found in frame 0"],
+            bad_calib,
+        ),
+        _write_video(tmp_path / "tiny.avi", [tiny[0]] + [tiny[1]] * 7): (
+            ["px tall", "too small"],
+            bad_calib,
+        ),
+    }
+    paths = ",".join(str(p) for p in cases)
     proc = _eetorch(
-        tmp_path, f"video={video}", f"camera.file={calib}", *QUIET, f"hydra.run.dir={tmp_path}/r"
-    )
-    _error_line(proc, str(calib), "camera_matrix must be 3x3, got 2x2")
+        tmp_path, "-m", f"video={paths}", f"camera.file=null,{calib}", *QUIET,
+        f"hydra.sweep.dir={tmp_path}/sw",
+    )  # fmt: skip
+    _error_line(proc, "6 jobs of the sweep failed")
+    logged = (proc.stdout + proc.stderr).splitlines()
+    for path, jobs in cases.items():
+        for needles in jobs:
+            where = str(calib) if needles is bad_calib else str(path)
+            hit = any(where in ln and all(n in ln for n in needles) for ln in logged)
+            assert hit, (path, needles, proc.stdout[-3000:])
+    assert "min_height_px=40" in proc.stdout + proc.stderr
+    assert sum(ln.count("camera_matrix must be 3x3") for ln in logged) == 2
 
 
 # --------------------------------------------------------------------------------------
