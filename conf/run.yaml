@@ -20,7 +20,7 @@ threads: null            # torch intra-op threads; null = the run's share of the
 resume: true             # skip the run if its directory holds complete results of the same
                          # config (metrics.json config_hash); resume=false always re-runs
 verbose: false           # bad input (a sequence, a setting) is one line `eetorch: error: ...`
-                         # (exit status 2); true raises it with the full traceback instead
+                         # (exit status 2); true prints its full traceback instead
 
 # A user's own recording (docs/video.md): python -m eetorch.run video=clip.mp4 [camera.file=calib.yml]
 # No plate, calibration, start pose or sequence.json: the camera is assumed (camera.*), the
