@@ -9,7 +9,9 @@ as a plain mp4 (outputs/video_without_plate/videos/, git-ignored) and tracked as
 
 with ``<init>`` the start posture searched (``neutral``) or the MediaPipe initialisation
 (``keypoints``); ``_forced`` tracks even where the initialisation's own check refuses
-(``init_search.max_error=100 init_search.min_iou=0``). The tracker's world differs from the ground truth's, so every run is scored
+(``init_search.max_error=100 init_search.min_iou=0``); ``_height`` gives the subject's true
+size as ``subject.height`` (the height whose anthropometric torso, shoulder and arm lengths
+sum to the ground truth's: a diagnostic of the size-distance trade-off). The tracker's world differs from the ground truth's, so every run is scored
 in its own camera frame (the tracker's camera from ``metrics.json`` ``init.camera``, the true
 one from sequence.json):
 
@@ -83,15 +85,41 @@ def write_calibration(seq, path: Path) -> Path:
     return path
 
 
-def overrides(variant: str, seq_dir: Path, video: Path, calib: Path, frames: int, plots: bool):
+_BONES = (
+    ("pelvis", "thorax"),
+    ("l_shoulder", "r_shoulder"),
+    ("l_shoulder", "l_elbow"),
+    ("r_shoulder", "r_elbow"),
+    ("l_elbow", "l_wrist"),
+    ("r_elbow", "r_wrist"),
+)
+
+
+def equivalent_height(joints: np.ndarray) -> float:
+    """The ``subject.height`` whose anthropometric torso, shoulder and arm lengths sum to
+    those of ``joints (10, 3)`` (the ground truth's frame 0)."""
+    from eetorch.body.anthropometry import posture_joints
+    from eetorch.joints import STANDARD_JOINTS as names
+
+    def total(j):
+        return sum(np.linalg.norm(j[names.index(a)] - j[names.index(b)]) for a, b in _BONES)
+
+    return 1.70 * total(joints) / total(posture_joints(1.70))
+
+
+def overrides(
+    variant: str, seq_dir: Path, video: Path, calib: Path, frames: int, plots: bool, height: float
+):
     common = [f"sequence.max_frames={frames}", "outputs.progress=false", "seed=0"]
     common += [f"outputs.video={str(plots).lower()}", "outputs.plots=false"]
     if variant == "normal":
         return [f"sequence.path={seq_dir}", *common]
-    cam, init, *forced = variant.split("_")
+    cam, init, *extra = variant.split("_")
     ov = [f"video={video}", f"init={init}", *common]
-    if forced:  # track even where the initialisation's own check refuses
+    if "forced" in extra:  # track even where the initialisation's own check refuses
         ov += ["init_search.max_error=100", "init_search.min_iou=0"]
+    if "height" in extra:  # the subject's true size (a diagnostic: a user does not know it)
+        ov.append(f"subject.height={height:.4f}")
     if cam == "calib":
         ov.append(f"camera.file={calib}")
     return ov
@@ -115,14 +143,17 @@ def procrustes(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def score(est: np.ndarray, est_cam: dict, gt: np.ndarray, gt_cam: dict) -> dict[str, float]:
-    """The four errors of the module docstring over frames 1.. (mm, px)."""
+    """The four errors of the module docstring over frames 1.. (mm, px), and the estimated
+    over the true pelvis depth in frame 0 (``depth0_ratio``)."""
     e, g = to_camera(est[1:], est_cam), to_camera(gt[1:], gt_cam)
     ok = np.isfinite(e).all((1, 2)) & np.isfinite(g).all((1, 2))
     e, g = e[ok], g[ok]
     rr = e - e[:, PELVIS : PELVIS + 1] - (g - g[:, PELVIS : PELVIS + 1])
     pa = np.stack([procrustes(a, b) for a, b in zip(e, g)]) - g
     px = project_points(est_cam, est[1:][ok]) - project_points(gt_cam, gt[1:][ok])
+    e0, g0 = to_camera(est[0], est_cam), to_camera(gt[0], gt_cam)
     return {
+        "depth0_ratio": float(e0[PELVIS, 2] / g0[PELVIS, 2]),
         "rr_mm": 1e3 * float(np.linalg.norm(rr, axis=-1).mean()),
         "pa_mm": 1e3 * float(np.linalg.norm(pa, axis=-1).mean()),
         "cam_mm": 1e3 * float(np.linalg.norm(e - g, axis=-1).mean()),
@@ -140,6 +171,7 @@ def main() -> None:
     ap.add_argument("--overlay", default="", help="sequences that also write overlay.mp4")
     ap.add_argument("--foreground", action="store_true", help="only compare median and MOG2")
     ap.add_argument("--table", action="store_true", help="only print the tables of a split")
+    ap.add_argument("--rescore", action="store_true", help="score the existing runs again")
     args = ap.parse_args()
     if args.table:
         table = json.loads((OUT / f"{args.split}.json").read_text())
@@ -162,7 +194,19 @@ def main() -> None:
             gt = seq.gt_joints[: args.frames]
             for v in variants:
                 out = OUT / args.split / v / d.name
-                ov = overrides(v, d, video, calib, args.frames, d.name in args.overlay.split(","))
+                if args.rescore:
+                    key = f"{v}/{d.name}"
+                    if key in table and (out / "metrics.json").is_file():
+                        m = json.loads((out / "metrics.json").read_text())
+                        with np.load(out / "poses.npz") as z:
+                            est = z["joints3d"]
+                        cam = m["init"]["camera"] if "init" in m else seq.camera_dict
+                        table[key].update(score(est, cam, gt, seq.camera_dict))
+                        table_path.write_text(json.dumps(table, indent=1))
+                    continue
+                plots = d.name in args.overlay.split(",")
+                height = equivalent_height(gt[0])
+                ov = overrides(v, d, video, calib, args.frames, plots, height)
                 cfg = OmegaConf.to_container(compose("run", overrides=ov), resolve=False)
                 cfg.pop("hydra", None)
                 cfg = OmegaConf.to_container(OmegaConf.create(cfg), resolve=True)
@@ -233,6 +277,12 @@ def foreground_check(split: str, frames: int, samples: int = 25) -> None:
     )
 
 
+def ratio(rows: list[dict]) -> str:
+    """Median and range of the estimated / true pelvis depth in frame 0."""
+    r = [x["depth0_ratio"] for x in rows if "depth0_ratio" in x]
+    return f"{np.median(r):.2f} ({min(r):.2f}-{max(r):.2f})" if r else ""
+
+
 def summarise(table: dict, variants) -> None:
     """Markdown: per variant the mean of each error over the sequences it tracked (and over
     those every variant tracked), its refusals, then one row per sequence (rr / cam mm)."""
@@ -240,21 +290,21 @@ def summarise(table: dict, variants) -> None:
     seqs = sorted({r["sequence"] for r in table.values()})
     common = [s for s in seqs if all("rr_mm" in rows[v].get(s, {}) for v in variants)]
     keys = ("rr_mm", "pa_mm", "cam_mm", "px")
-    print("| variant | tracked | refused | rr mm | PA mm | cam mm | 2-D px | rr / cam mm on the "
-          f"{len(common)} all tracked |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|---|")
+    print("| variant | tracked | refused | rr mm | PA mm | cam mm | 2-D px | depth frame 0 | "
+          f"rr / cam mm on the {len(common)} all tracked |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|")
     for v in variants:
         ok = [r for r in rows[v].values() if "rr_mm" in r]
         refused = sum(1 for r in rows[v].values() if "rr_mm" not in r)
         if not ok:
-            print(f"| {v} | 0 | {refused} | | | | | |")
+            print(f"| {v} | 0 | {refused} | | | | | | |")
             continue
         m = {k: np.mean([r[k] for r in ok]) for k in keys}
         c = [rows[v][s] for s in common]
         cc = f"{np.mean([r['rr_mm'] for r in c]):.0f} / {np.mean([r['cam_mm'] for r in c]):.0f}"
         print(
             f"| {v} | {len(ok)} | {refused} | {m['rr_mm']:.0f} | {m['pa_mm']:.0f} | "
-            f"{m['cam_mm']:.0f} | {m['px']:.1f} | {cc if c else ''} |"
+            f"{m['cam_mm']:.0f} | {m['px']:.1f} | {ratio(ok)} | {cc if c else ''} |"
         )
     print()
     print("| sequence | " + " | ".join(variants) + " |")
