@@ -211,6 +211,13 @@ def _check_keypoints(cfg: Mapping[str, Any]) -> None:
         _number(cfg, f"keypoints.{key}", 0.0, 1.0)
     _int(cfg, "keypoints.model_complexity", 0, 2)
     _choice(cfg, "keypoints.world_scale", ("bones", "frame0"))
+    _choice(cfg, "keypoints.root", ("fixed", "follow"))
+    _choice(cfg, "keypoints.gate_mode", ("joint", "person"))
+    for key in ("root_threshold", "root_identity", "refine_spread_min"):
+        _number(cfg, f"keypoints.{key}", 0.0, open_low=True)
+    _int(cfg, "keypoints.root_window", 1)
+    _int(cfg, "keypoints.root_ramp", 1)
+    _int(cfg, "keypoints.refine", 0)
     from eetorch.keypoints import ROBUST_LOSSES
 
     _choice(cfg, "keypoints.robust", sorted(ROBUST_LOSSES))
