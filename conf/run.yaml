@@ -28,8 +28,8 @@ verbose: false           # bad input (a sequence, a setting) is one line `eetorc
 video: null              # a video file OpenCV reads, or a folder of frames (sorted by name);
                          # null = track sequence.path
 video_fps: null          # frames per second: null = the video's own (25 for a frame folder)
-camera:                  # used with video= only; Hydra cannot hold a file and settings in one
-                         # key, so a calibration file goes in camera.file (not camera=FILE)
+camera:                  # used with video= only. A calibration file goes in camera.file;
+                         # camera=FILE is short for it (replaces this group: default height, pitch)
   file: null             # calibration file for K and distortion (OpenCV YAML/XML/JSON,
                          # Pose2Sim/anipose TOML; eetorch.data.calibration); its extrinsics are
                          # not used. null = K from hfov_deg, principal point at the centre

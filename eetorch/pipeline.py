@@ -198,20 +198,17 @@ def load_input(cfg: Mapping[str, Any]):
     if not cfg.get("video"):
         return load_sequence(resolve_sequence_path(seq_cfg.get("path"))), None
     from eetorch.data.video import video_sequence
-    from eetorch.errors import ConfigError
     from eetorch.init import InitConfig
 
-    if (cfg.get("keypoints") or {}).get("source", "none") not in (None, "none"):
-        raise ConfigError(
-            "keypoints.source=mediapipe (the keypoint term while tracking) is not available with "
-            "video= yet (its detection cache expects a sequence directory); init=keypoints is"
-        )
     search = dict(cfg.get("init_search") or {})
     if "pitch_range_deg" in search:
         search["pitch_range_deg"] = tuple(float(v) for v in search["pitch_range_deg"])
+    camera = cfg.get("camera") or {}
+    if isinstance(camera, str):  # camera=FILE: short for camera.file=FILE (default height, pitch)
+        camera = {"file": camera}
     seq, init = video_sequence(
         cfg["video"],
-        dict(cfg.get("camera") or {}),
+        dict(camera),
         dict(cfg.get("subject") or {}),
         InitConfig(method=str(cfg.get("init", "neutral")), **search),
         lambda joints: build_subject(cfg, joints),

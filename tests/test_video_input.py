@@ -233,11 +233,16 @@ def test_camera_from_calibration_file(tmp_path):
 
 
 def test_run_video_end_to_end(tmp_path, walk):
+    """``camera=FILE`` (short for ``camera.file=FILE``): the walk's own 60-degree intrinsics."""
+    calib = tmp_path / "calib.yml"
+    fs = cv2.FileStorage(str(calib), cv2.FILE_STORAGE_WRITE)
+    fs.write("camera_matrix", intrinsics_from_hfov((W, H), 60.0))
+    fs.release()
     out = tmp_path / "run"
     cmd = [
-        sys.executable, "-m", "eetorch.run", f"video={walk['path']}", "sequence.max_frames=5",
-        "outputs.video=false", "outputs.plots=false", "outputs.progress=false",
-        f"hydra.run.dir={out}",
+        sys.executable, "-m", "eetorch.run", f"video={walk['path']}", f"camera={calib}",
+        "sequence.max_frames=5", "outputs.video=false", "outputs.plots=false",
+        "outputs.progress=false", f"hydra.run.dir={out}",
     ]  # fmt: skip
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -248,5 +253,7 @@ def test_run_video_end_to_end(tmp_path, walk):
     assert m["mpjpe_mm"] is None and m["mpjpe_2d_px"] is None and m["lost_frames"] is None
     assert m["background"] == "median" and m["sequence"] == "walk"
     assert m["init"]["method"] == "silhouette" and m["init"]["reprojection_px"] >= 0
+    assert m["init"]["camera_source"] == "file"
+    np.testing.assert_allclose(m["init"]["camera"]["K"], intrinsics_from_hfov((W, H), 60.0))
     assert abs(joints[0, PELVIS, 1] - walk["distance"]) < 0.15 * walk["distance"]
     assert (out / "angles.npz").is_file()
