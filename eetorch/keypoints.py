@@ -403,8 +403,12 @@ def default_keypoint_cache_dir() -> Path:
 
 
 def _file_stamps(root: Path, seq: Any) -> list[list]:
-    """``[name, mtime_ns, size]`` of sequence.json and the frame files or video."""
-    files = [root / "sequence.json"]
+    """``[name, mtime_ns, size]`` of sequence.json and the frame files or video; for a user's
+    video (``seq.path`` the file itself) or frame folder (no sequence.json), of those."""
+    if root.is_file():  # a video given with video=PATH
+        st = root.stat()
+        return [[root.name, st.st_mtime_ns, st.st_size]]
+    files = [root / "sequence.json"] if (root / "sequence.json").is_file() else []
     if getattr(seq, "video", None):
         files.append(root / seq.video)
     else:
