@@ -11,7 +11,9 @@ with ``<init>`` the start posture searched (``neutral``) or the MediaPipe initia
 (``keypoints``); ``_forced`` tracks even where the initialisation's own check refuses
 (``init_search.max_error=100 init_search.min_iou=0``); ``_height`` gives the subject's true
 size as ``subject.height`` (the height whose anthropometric torso, shoulder and arm lengths
-sum to the ground truth's: a diagnostic of the size-distance trade-off). The tracker's world differs from the ground truth's, so every run is scored
+sum to the ground truth's: a diagnostic of the size-distance trade-off); ``_accurate`` adds
+``+preset=accurate`` (MediaPipe keypoints as a likelihood term while tracking), also to the
+normal run (``normal_accurate``). The tracker's world differs from the ground truth's, so every run is scored
 in its own camera frame (the tracker's camera from ``metrics.json`` ``init.camera``, the true
 one from sequence.json):
 
@@ -112,16 +114,20 @@ def overrides(
 ):
     common = [f"sequence.max_frames={frames}", "outputs.progress=false", "seed=0"]
     common += [f"outputs.video={str(plots).lower()}", "outputs.plots=false"]
-    if variant == "normal":
-        return [f"sequence.path={seq_dir}", *common]
-    cam, init, *extra = variant.split("_")
-    ov = [f"video={video}", f"init={init}", *common]
+    if variant.startswith("normal"):
+        extra = variant.split("_")[1:]
+        ov = [f"sequence.path={seq_dir}", *common]
+    else:
+        cam, init, *extra = variant.split("_")
+        ov = [f"video={video}", f"init={init}", *common]
+        if cam == "calib":
+            ov.append(f"camera.file={calib}")
+    if "accurate" in extra:  # the accurate preset: MediaPipe keypoints while tracking
+        ov.append("+preset=accurate")
     if "forced" in extra:  # track even where the initialisation's own check refuses
         ov += ["init_search.max_error=100", "init_search.min_iou=0"]
     if "height" in extra:  # the subject's true size (a diagnostic: a user does not know it)
         ov.append(f"subject.height={height:.4f}")
-    if cam == "calib":
-        ov.append(f"camera.file={calib}")
     return ov
 
 
