@@ -135,6 +135,25 @@ def test_silhouette_init_recovers_position(x, distance, yaw, pitch):
     assert res.reprojection_px < 0.05 * res.height_px
 
 
+def test_second_person_farther_back():
+    """The nearer person (the largest foreground blob) is the one placed."""
+    from eetorch.synth.mocap_figure import merge_figures
+
+    body, theta, _ = fit(posture_joints(1.70, "neutral"))
+    i = body.dof_index(["root_tx", "root_ty", "root_yaw"])
+    poses = []
+    for x, d in ((0.5, 3.0), (-1.4, 6.0)):
+        th = theta.clone()
+        th[0, i] += torch.tensor([x, d, -math.pi / 2], dtype=th.dtype)
+        poses.append(build_figure(body, th))
+    cam = scene_camera(intrinsics_from_hfov((W, H), 60.0), (W, H), 1.2, 0.0)
+    bg = make_background(W, H, seed=5)
+    img = next(render_frames(merge_figures(*poses), cam, bg, default_materials(0))).image
+    res = initialise([img], InitConfig(), cam, 1.70, fit, background=bg)
+    assert abs(res.lateral_m - 0.5) < 0.10
+    assert abs(res.distance_m / 3.0 - 1.0) < 0.15
+
+
 def test_video_sequence_median_background(walk):
     seq, init = video_sequence(
         walk["path"], {"hfov_deg": 60.0, "height": 1.2}, {"height": 1.70}, InitConfig(), fit
