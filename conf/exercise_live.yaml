@@ -4,6 +4,7 @@
 # own frames; a camera index; a video file, resized to the sequence's image size).
 defaults:
   - run
+  - preset: paper        # the paper's filter: the live loop has no per-frame keypoint detector yet
   - _self_
 
 source: null

@@ -7,7 +7,7 @@ defaults:
   - likelihood: default
   - filter: default
   - ik: lm
-  - keypoints: none
+  - keypoints: mediapipe   # keypoints=none: the paper's training-free likelihood alone
   - _self_
 
 particles: 25

@@ -79,12 +79,26 @@ def build_subject(cfg: Mapping[str, Any], initial_joints: np.ndarray):
 
 
 def build_keypoints(kcfg: Mapping[str, Any], seq, num_frames: int) -> KeypointTerm | None:
-    """The 2-D keypoint term of ``conf/keypoints`` (``source: none | mediapipe``), or ``None``."""
+    """The 2-D keypoint term of ``conf/keypoints`` (``source: auto | none | mediapipe``), or
+    ``None`` (``auto`` without MediaPipe installed: a warning, and no term)."""
     source = kcfg.get("source", "none")
     if source in (None, "none"):
         return None
-    if source != "mediapipe":
-        raise ValueError(f"keypoints.source must be 'none' or 'mediapipe', got {source!r}")
+    if source not in ("auto", "mediapipe"):
+        raise ValueError(f"keypoints.source must be 'auto', 'none' or 'mediapipe', got {source!r}")
+    if not mediapipe_available():
+        if source == "auto":
+            log.warning(
+                "keypoints: MediaPipe is not installed, tracking with the image likelihood alone "
+                '(much less accurate, docs/results.md); pip install -e ".[keypoints]" to use it'
+            )
+            return None
+        from eetorch.errors import ConfigError
+
+        raise ConfigError(
+            'keypoints.source=mediapipe needs MediaPipe: pip install -e ".[keypoints]" '
+            "(or keypoints=none for the image likelihood alone)"
+        )
     from eetorch.keypoints import sequence_keypoints
 
     kp = sequence_keypoints(
@@ -96,33 +110,47 @@ def build_keypoints(kcfg: Mapping[str, Any], seq, num_frames: int) -> KeypointTe
     return keypoint_term(kcfg, kp, seq)
 
 
+def mediapipe_available() -> bool:
+    """Whether MediaPipe Pose (the ``keypoints`` extra) can be imported."""
+    import importlib.util
+
+    return importlib.util.find_spec("mediapipe") is not None
+
+
 def keypoint_term(kcfg: Mapping[str, Any], kp, seq=None) -> KeypointTerm:
     """The tracker's :class:`KeypointTerm` from ``conf/keypoints`` and detections ``kp``
     (:class:`eetorch.keypoints.Keypoints`); ``seq`` (camera, initial pose) places the
     detector's 3-D joints when ``world_weight > 0``."""
     world = pelvis = None
     need = float(kcfg.get("world_weight", 0.0)) > 0 or float(kcfg.get("depth_sigma", 0.0)) > 0
-    if need and seq is not None:
+    placeable = seq is not None and bool(np.asarray(kp.detected).any())
+    if seq is not None and not placeable:
+        log.warning("keypoints: no person detected in any frame; the 3-D terms and root are off")
+    if need and placeable:
         from eetorch.keypoints import world_from_mediapipe
 
-        pl = world_from_mediapipe(
-            kp.landmarks_world,
-            kp.landmarks_px[..., :2],
-            kp.visibility,
-            seq.camera,
-            seq.initial_joints,
-            scale=str(kcfg.get("world_scale", "bones")),
-        )
-        p = STANDARD_JOINTS.index("pelvis")
-        world = pl.joints3d - pl.joints3d[:, p : p + 1]
-        world[~pl.placed] = np.nan  # held frames are not observations
-        pelvis = pl.joints3d[:, p].copy()
-        pelvis[~pl.placed] = np.nan
+        try:
+            pl = world_from_mediapipe(
+                kp.landmarks_world,
+                kp.landmarks_px[..., :2],
+                kp.visibility,
+                seq.camera,
+                seq.initial_joints,
+                scale=str(kcfg.get("world_scale", "bones")),
+            )
+        except ValueError as err:  # e.g. no frame with the landmarks its scale needs
+            log.warning("keypoints: MediaPipe's 3-D pose cannot be placed (%s); 3-D terms off", err)
+        else:
+            p = STANDARD_JOINTS.index("pelvis")
+            world = pl.joints3d - pl.joints3d[:, p : p + 1]
+            world[~pl.placed] = np.nan  # held frames are not observations
+            pelvis = pl.joints3d[:, p].copy()
+            pelvis[~pl.placed] = np.nan
     root = None
-    if str(kcfg.get("root", "fixed")) == "follow" and seq is not None:
-        root = follow_keypoint_root(kcfg, kp, seq)
-    elif str(kcfg.get("root", "fixed")) not in ("fixed", "follow"):
+    if str(kcfg.get("root", "fixed")) not in ("fixed", "follow"):
         raise ValueError(f"keypoints.root must be 'fixed' or 'follow', got {kcfg.get('root')!r}")
+    if str(kcfg.get("root", "fixed")) == "follow" and placeable:
+        root = follow_keypoint_root(kcfg, kp, seq)
     spf = float(kp.seconds_per_frame)
     return KeypointTerm(
         uv=kp.uv,
@@ -147,21 +175,26 @@ def keypoint_term(kcfg: Mapping[str, Any], kp, seq=None) -> KeypointTerm:
     )
 
 
-def follow_keypoint_root(kcfg: Mapping[str, Any], kp, seq) -> np.ndarray:
+def follow_keypoint_root(kcfg: Mapping[str, Any], kp, seq) -> np.ndarray | None:
     """The latched root ``(T, 3)`` of :mod:`eetorch.root` from the detector's placed pelvis
-    (one scale from the known depth of frame 0) and the settings ``keypoints.root_*``."""
+    (one scale from the known depth of frame 0) and the settings ``keypoints.root_*``;
+    ``None`` where no detection can be placed."""
     from eetorch.keypoints import world_from_mediapipe
     from eetorch.root import RootFollowConfig, follow_root
 
-    pl = world_from_mediapipe(
-        kp.landmarks_world,
-        kp.landmarks_px[..., :2],
-        kp.visibility,
-        seq.camera,
-        seq.initial_joints,
-        scale="frame0",
-        fill=None,
-    )
+    try:
+        pl = world_from_mediapipe(
+            kp.landmarks_world,
+            kp.landmarks_px[..., :2],
+            kp.visibility,
+            seq.camera,
+            seq.initial_joints,
+            scale="frame0",
+            fill=None,
+        )
+    except ValueError as err:  # no placeable detection: the root keeps its own dynamics
+        log.warning("root: MediaPipe's pelvis cannot be placed (%s); the root does not follow", err)
+        return None
     p = STANDARD_JOINTS.index("pelvis")
     cfg = RootFollowConfig(
         threshold=float(kcfg.get("root_threshold", 0.3)),
@@ -172,7 +205,9 @@ def follow_keypoint_root(kcfg: Mapping[str, Any], kp, seq) -> np.ndarray:
     root, latched = follow_root(pl.joints3d[:, p], seq.initial_joints[p], cfg)
     log.info(
         "root: %s",
-        "stays at the initial pelvis" if latched is None else f"follows the subject from frame {latched}",
+        "stays at the initial pelvis"
+        if latched is None
+        else f"follows the subject from frame {latched}",
     )
     return root
 
@@ -326,6 +361,8 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     if init is not None:  # a video without a known start pose: how frame 0 was found
         metrics["init"] = init.summary()
     metrics["keypoints"] = "none" if keypoints is None else "mediapipe"
+    if keypoints is None and (cfg.get("keypoints") or {}).get("source") == "auto":
+        metrics["keypoints"] = "none (MediaPipe not installed)"
     if keypoints is not None:  # the detector is part of the tracking time
         metrics["tracking_seconds_per_frame"] = result.seconds_per_frame
         metrics["keypoint_seconds_per_frame"] = keypoints.seconds_per_frame

@@ -200,8 +200,8 @@ def _check_likelihood(cfg: Mapping[str, Any]) -> None:
 
 
 def _check_keypoints(cfg: Mapping[str, Any]) -> None:
-    _choice(cfg, "keypoints.source", ("none", "mediapipe"), " (conf/keypoints/*.yaml)")
-    if _get(cfg, "keypoints.source") != "mediapipe":
+    _choice(cfg, "keypoints.source", ("auto", "none", "mediapipe"), " (conf/keypoints/*.yaml)")
+    if _get(cfg, "keypoints.source") not in ("auto", "mediapipe"):
         return
     for key in ("sigma", "world_sigma"):
         _number(cfg, f"keypoints.{key}", 0.0, open_low=True)

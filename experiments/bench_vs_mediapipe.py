@@ -3,10 +3,11 @@
 Absolute speeds differ several-fold between machines (and on a shared one from minute to
 minute), so this states speed as a ratio to MediaPipe Pose run in the same process on the same
 frames, in alternating rounds: per round, MediaPipe Pose (video mode, model_complexity 1) on
-every frame, the real-time default (ee25, the configuration of ``conf/``) on the same frames,
-and the accurate preset (``+preset=accurate``; its frame time is its tracking plus MediaPipe's
-detection of that frame, measured in the same round). Reported: median frames per second over
-rounds, and the ratios to MediaPipe.
+every frame, the paper's real-time filter (``+experiment=ee25``: no keypoints) on the same
+frames, and the default (the configuration of ``conf/``: MediaPipe keypoints, latched root,
+refinement; its frame time is its tracking plus MediaPipe's detection of that frame, measured
+in the same round). Reported: median frames per second over rounds, and the ratios to
+MediaPipe.
 
     python experiments/bench_vs_mediapipe.py [SEQUENCE_DIR] [--frames 100] [--rounds 3] [--threads 2]
 
@@ -82,18 +83,18 @@ def main() -> None:
     seq = load_sequence(args.sequence)
     T = min(args.frames, seq.num_frames)
     frames = [np.asarray(seq.frames[i]) for i in range(T)]
+    paper = config(["+experiment=ee25"])
     default = config([])
-    accurate = config(["+preset=accurate"])
-    rows: dict[str, list[float]] = {"mediapipe": [], "ee25": [], "accurate": []}
+    rows: dict[str, list[float]] = {"mediapipe": [], "ee25_paper": [], "default": []}
     for r in range(args.rounds):
         t0 = time.perf_counter()
         kp = detect_keypoints(iter(frames))
         mp_fps = T / (time.perf_counter() - t0)
         rows["mediapipe"].append(mp_fps)
-        rows["ee25"].append(tracker_fps(default, seq, frames, None))
-        term = keypoint_term(dict(accurate["keypoints"]), kp)
-        acc_track = tracker_fps(accurate, seq, frames, term)
-        rows["accurate"].append(1.0 / (1.0 / acc_track + 1.0 / mp_fps))
+        rows["ee25_paper"].append(tracker_fps(paper, seq, frames, None))
+        term = keypoint_term(dict(default["keypoints"]), kp, seq)
+        track_fps = tracker_fps(default, seq, frames, term)
+        rows["default"].append(1.0 / (1.0 / track_fps + 1.0 / mp_fps))
         print(
             f"round {r}: " + ", ".join(f"{k} {v[-1]:.1f} fps" for k, v in rows.items()), flush=True
         )

@@ -1,12 +1,9 @@
 # @package _global_
-# The accurate preset (python -m eetorch.run +preset=accurate ...): the end-effector filter with
-# MediaPipe Pose keypoints (pip install -e ".[keypoints]") as one more likelihood term (2-D joints
-# and their 3-D shape relative to the pelvis) and as a proposal for the head and wrists; a root
-# that follows a subject who walks (latched onto MediaPipe's placed pelvis) and turns (the
-# pelvis's yaw filtered); each reported pose refined on the keypoint terms; one annealing layer
-# and a head noise that follows a bending trunk. Slower than the real-time default
-# (docs/benchmarks.md says by how much); chosen on the development split of the mocap
-# benchmark (docs/results.md).
+# The accurate configuration (python -m eetorch.run +preset=accurate ...) is the default: the
+# end-effector filter with MediaPipe Pose keypoints (pip install -e ".[keypoints]"), a latched
+# root, the pelvis's yaw filtered, each reported pose refined (conf/keypoints/mediapipe.yaml,
+# conf/space/ee.yaml, conf/filter/default.yaml). This preset states it explicitly, so that
+# +preset=accurate keeps meaning it; it also makes MediaPipe required (source: mediapipe).
 defaults:
   - override /keypoints: mediapipe
 
@@ -18,6 +15,7 @@ space:
 filter:
   layers: 1
 keypoints:
+  source: mediapipe
   proposal: 0.5
   robust: huber
   world_weight: 1.0
