@@ -28,6 +28,6 @@ root_window: 5           # detections in the causal median (latch) and the line 
 root_ramp: 5             # frames over which the root blends into the detected pelvis
 root_identity: 0.3       # frame 0's detected pelvis farther than this (m) from the known one: another
                          # person; the root never follows
-refine: 20               # > 0: L-BFGS iterations that refine each reported pose on the keypoint terms,
+refine: 5                # > 0: L-BFGS iterations that refine each reported pose on the keypoint terms,
                          # with the particles' spread as its prior (PoseModel.refine); 0 = off
 refine_spread_min: 0.05  # the prior's smallest width per DOF (rad or m)

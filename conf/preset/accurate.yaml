@@ -20,5 +20,5 @@ keypoints:
   robust: huber
   world_weight: 1.0
   root: follow
-  refine: 20
+  refine: 5
   refine_spread_min: 0.05
