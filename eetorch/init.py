@@ -514,7 +514,8 @@ def silhouette_init(
     fine = (3, 3, 3 if yr > 0 else 1, 3 if pitch_deg is None else 1)
     d = score(best[None], fine_level)
     for _ in range(cfg.levels):
-        q = torch.cat([_grid(best - span, best + span, fine), best[None]])
+        q = _grid(torch.maximum(best - span, lo), torch.minimum(best + span, hi), fine)
+        q = torch.cat([q, best[None]])  # the refinement stays inside the searched ranges
         d = score(q, fine_level)
         n_scored += q.shape[0]
         best = q[int(torch.argmin(d))]
