@@ -178,6 +178,7 @@ def main() -> None:
     ap.add_argument("--foreground", action="store_true", help="only compare median and MOG2")
     ap.add_argument("--table", action="store_true", help="only print the tables of a split")
     ap.add_argument("--rescore", action="store_true", help="score the existing runs again")
+    ap.add_argument("--rerun", action="store_true", help="track again (resume=false)")
     args = ap.parse_args()
     if args.table:
         table = json.loads((OUT / f"{args.split}.json").read_text())
@@ -213,6 +214,8 @@ def main() -> None:
                 plots = d.name in args.overlay.split(",")
                 height = equivalent_height(gt[0])
                 ov = overrides(v, d, video, calib, args.frames, plots, height)
+                if args.rerun:
+                    ov.append("resume=false")
                 cfg = OmegaConf.to_container(compose("run", overrides=ov), resolve=False)
                 cfg.pop("hydra", None)
                 cfg = OmegaConf.to_container(OmegaConf.create(cfg), resolve=True)
