@@ -118,14 +118,17 @@ VARIANTS = ("optimised", "straightforward")
 
 
 def compose_config(space: str, particles: int) -> dict:
-    """The resolved ``conf/run.yaml`` of ``python -m eetorch.run space=... particles=...``."""
+    """The resolved configuration of the paper's filter in ``space`` with ``particles``:
+    ``python -m eetorch.run +experiment=ee25|fp100 particles=...`` (no keypoints, no annealing;
+    the keypoint-anchored default is timed beside MediaPipe by bench_vs_mediapipe.py)."""
     from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
     import eetorch.run  # noqa: F401  (registers the config's resolvers)
 
     with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
-        cfg = compose("run", overrides=[f"space={space}", f"particles={particles}"])
+        experiment = "ee25" if space == "ee" else "fp100"
+        cfg = compose("run", overrides=[f"+experiment={experiment}", f"particles={particles}"])
     return OmegaConf.to_container(cfg, resolve=True)
 
 
