@@ -90,7 +90,8 @@ def build_keypoints(kcfg: Mapping[str, Any], seq, num_frames: int) -> KeypointTe
         if source == "auto":
             log.warning(
                 "keypoints: MediaPipe is not installed, tracking with the image likelihood alone "
-                '(much less accurate, docs/results.md); pip install -e ".[keypoints]" to use it'
+                '(much less accurate, docs/results.md); pip install -e ".[keypoints]", or '
+                "+experiment=ee25 for the paper's filter, whose settings suit this case"
             )
             return None
         from eetorch.errors import ConfigError
