@@ -125,3 +125,41 @@ def test_command_line_and_sweep(short_sequence, tmp_path):
     assert sweep.returncode == 0, sweep.stderr[-2000:]
     runs = sorted(p.parent.name for p in (tmp_path / "sweep").glob("*/metrics.json"))
     assert len(runs) == 2 and runs[0].endswith("p3_s0") and runs[1].endswith("p5_s0")
+
+
+def test_keypoints_auto_falls_back_without_mediapipe_and_mediapipe_requires_it(
+    short_sequence, monkeypatch, caplog
+):
+    """MediaPipe's absence cannot be produced with it installed: the availability check is
+    replaced, and the two sources react as documented."""
+    import eetorch.pipeline as pipeline
+    from eetorch.data import load_sequence
+    from eetorch.errors import ConfigError
+
+    seq = load_sequence(short_sequence)
+    monkeypatch.setattr(pipeline, "mediapipe_available", lambda: False)
+    with caplog.at_level("WARNING", logger="eetorch"):
+        assert pipeline.build_keypoints({"source": "auto"}, seq, 3) is None
+    assert "MediaPipe is not installed" in caplog.text and "+experiment=ee25" in caplog.text
+    with pytest.raises(ConfigError, match="keypoints.source=mediapipe needs MediaPipe"):
+        pipeline.build_keypoints({"source": "mediapipe"}, seq, 3)
+    assert pipeline.build_keypoints({"source": "none"}, seq, 3) is None
+
+
+def test_the_paper_configurations_are_the_paper_s():
+    """+experiment=ee25 / fp5000 and +preset=paper: no keypoints, no annealing, the root held
+    by the IK with 5 mm head noise (end-effector space); the default uses all the levers."""
+
+    def cfg(overrides):
+        with initialize_config_dir(config_dir=CONF, version_base="1.3"):
+            return OmegaConf.to_container(compose("run", overrides=overrides), resolve=False)
+
+    for ov in (["+experiment=ee25"], ["+preset=paper"], ["+experiment=fp5000"]):
+        c = cfg(ov)
+        assert c["keypoints"]["source"] == "none" and c["filter"]["layers"] == 0, ov
+        if c["space"]["name"] == "ee":
+            assert c["space"]["root"] == "ik" and c["space"]["sigma"] == [0.005, 0.03], ov
+    d = cfg([])
+    assert d["keypoints"]["source"] == "auto" and d["keypoints"]["root"] == "follow"
+    assert d["space"]["root"] == "state" and d["space"]["root_dofs"] == ["root_yaw"]
+    assert cfg(["+experiment=fp5000"])["particles"] == 5000
