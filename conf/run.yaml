@@ -41,9 +41,10 @@ camera:                  # used with video= only. A calibration file goes in cam
 subject:
   height: 1.70           # body height (m) -> bone lengths (Winter's proportions,
                          # eetorch.body.anthropometry); default about the adult mean
-init: neutral            # start posture: neutral (standing, arms at the sides) | tpose (arms
-                         # out sideways) -- found by a silhouette search -- | keypoints
-                         # (MediaPipe Pose on frame 0, pip install -e ".[keypoints]")
+init: auto               # start: keypoints (MediaPipe Pose on frame 0, any posture; the most reliable
+                         # on the benchmark, docs/video.md) | neutral (standing, arms at the sides) |
+                         # tpose (arms out sideways) -- the postures found by a silhouette search --
+                         # | auto: keypoints where MediaPipe is installed, else neutral
 init_search:             # the initialisation (eetorch.init.InitConfig)
   yaw_range_deg: 90      # yaw searched within +- this of facing the camera (a silhouette does
                          # not tell front from back)

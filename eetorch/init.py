@@ -38,7 +38,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import cv2
@@ -66,7 +66,7 @@ __all__ = [
     "silhouette_init",
 ]
 
-INIT_METHODS: tuple[str, ...] = (*POSTURES, "keypoints")
+INIT_METHODS: tuple[str, ...] = ("auto", *POSTURES, "keypoints")
 
 _TORSO = ("pelvis", "thorax", "l_shoulder", "r_shoulder", "neck")
 
@@ -83,7 +83,8 @@ class InitConfig:
     """Settings of the initialisation (``init*`` keys of ``conf/run.yaml``).
 
     Attributes:
-        method: ``neutral`` | ``tpose`` (silhouette search in that posture) | ``keypoints``.
+        method: ``auto`` (``keypoints`` where MediaPipe is installed, else ``neutral``) |
+            ``neutral`` | ``tpose`` (silhouette search in that posture) | ``keypoints``.
         yaw_range_deg: yaw searched within ``+-`` this about facing the camera.
         pitch_range_deg: ``(low, high)`` camera pitch searched when the pitch is not given.
         max_distance: farthest ground distance searched (m).
@@ -714,7 +715,13 @@ def initialise(
     """Run the configured method on the first frame(s) and check the result.
 
     ``background`` is needed by the silhouette methods (the empty-scene estimate).
+    ``method="auto"``: ``keypoints`` where MediaPipe is installed, else ``neutral``.
     """
+    if cfg.method == "auto":
+        import importlib.util
+
+        has_mediapipe = importlib.util.find_spec("mediapipe") is not None
+        cfg = replace(cfg, method="keypoints" if has_mediapipe else "neutral")
     try:
         if cfg.method == "keypoints":
             init = keypoint_init(frames, camera, height, fit, pitch_deg)

@@ -283,9 +283,9 @@ def scene(small_sequence):
 
 
 def test_user_video_errors_in_one_sweep(scene, tmp_path):
-    """A missing video, a video without a person, a person < 40 px tall, each without and with
-    a calibration file whose matrix is 2x2 (read before the person is looked for): one line
-    per job."""
+    """A missing video, a video without a person, a person < 40 px tall (the silhouette start,
+    ``init=neutral``), each without and with a calibration file whose matrix is 2x2 (read
+    before the person is looked for): one line per job."""
     person, empty = scene
     tiny = [cv2.resize(im, (64, 48), interpolation=cv2.INTER_AREA) for im in (person, empty)]
     calib = tmp_path / "calib.yml"
@@ -307,7 +307,7 @@ def test_user_video_errors_in_one_sweep(scene, tmp_path):
     }
     paths = ",".join(str(p) for p in cases)
     proc = _eetorch(
-        tmp_path, "-m", f"video={paths}", f"camera.file=null,{calib}", *QUIET,
+        tmp_path, "-m", f"video={paths}", f"camera.file=null,{calib}", "init=neutral", *QUIET,
         f"hydra.sweep.dir={tmp_path}/sw",
     )  # fmt: skip
     _error_line(proc, "6 jobs of the sweep failed")

@@ -179,6 +179,9 @@ def test_keypoint_init(walk):
     assert abs(res.lateral_m - walk["x"][0]) < 0.15
     assert abs(res.distance_m / walk["distance"] - 1.0) < 0.2
     assert res.reprojection_px < 0.05 * res.height_px
+    auto = initialise(walk["frames"], InitConfig(method="auto"), cam, 1.70, fit)
+    assert auto.method == "keypoints"  # MediaPipe is installed here
+    np.testing.assert_allclose(auto.joints, res.joints)
 
 
 # --------------------------------------------------------------------------------------
@@ -191,6 +194,13 @@ def test_empty_scene_is_refused():
     cam = scene_camera(intrinsics_from_hfov((W, H), 60.0), (W, H), 1.2, 0.0)
     with pytest.raises(InitialisationError, match=r"clip\.mp4: no person found in frame 0"):
         initialise([bg.copy()], InitConfig(), cam, 1.70, fit, background=bg, where="clip.mp4")
+
+
+def test_empty_scene_is_refused_by_the_keypoint_start_too():
+    bg = make_background(W, H, seed=3)
+    cam = scene_camera(intrinsics_from_hfov((W, H), 60.0), (W, H), 1.2, 0.0)
+    with pytest.raises(InitialisationError, match=r"clip\.mp4: no person found .* MediaPipe"):
+        initialise([bg.copy()], InitConfig(method="auto"), cam, 1.70, fit, where="clip.mp4")
 
 
 def test_tiny_person_is_refused():
@@ -252,7 +262,8 @@ def test_camera_from_calibration_file(tmp_path):
 
 
 def test_run_video_end_to_end(tmp_path, walk):
-    """``camera=FILE`` (short for ``camera.file=FILE``): the walk's own 60-degree intrinsics."""
+    """``camera=FILE`` (short for ``camera.file=FILE``): the walk's own 60-degree intrinsics;
+    ``init=neutral``: the silhouette start (the default, ``auto``, takes MediaPipe's)."""
     calib = tmp_path / "calib.yml"
     fs = cv2.FileStorage(str(calib), cv2.FILE_STORAGE_WRITE)
     fs.write("camera_matrix", intrinsics_from_hfov((W, H), 60.0))
@@ -260,7 +271,7 @@ def test_run_video_end_to_end(tmp_path, walk):
     out = tmp_path / "run"
     cmd = [
         sys.executable, "-m", "eetorch.run", f"video={walk['path']}", f"camera={calib}",
-        "sequence.max_frames=5", "outputs.video=false", "outputs.plots=false",
+        "init=neutral", "sequence.max_frames=5", "outputs.video=false", "outputs.plots=false",
         "outputs.progress=false", f"hydra.run.dir={out}",
     ]  # fmt: skip
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
