@@ -78,9 +78,15 @@ def build_subject(cfg: Mapping[str, Any], initial_joints: np.ndarray):
     )
 
 
-def build_keypoints(kcfg: Mapping[str, Any], seq, num_frames: int) -> KeypointTerm | None:
+def build_keypoints(
+    kcfg: Mapping[str, Any], seq, num_frames: int, view=None, factor: float = 1.0
+) -> KeypointTerm | None:
     """The 2-D keypoint term of ``conf/keypoints`` (``source: auto | none | mediapipe``), or
-    ``None`` (``auto`` without MediaPipe installed: a warning, and no term)."""
+    ``None`` (``auto`` without MediaPipe installed: a warning, and no term).
+
+    Detections are made (and cached) on ``seq``'s own frames; with a tracking ``view`` of
+    the sequence resized by ``factor`` (:func:`eetorch.data.resize.tracking_view`) they are
+    moved into its pixels."""
     source = kcfg.get("source", "none")
     if source in (None, "none"):
         return None
@@ -108,7 +114,11 @@ def build_keypoints(kcfg: Mapping[str, Any], seq, num_frames: int) -> KeypointTe
     log.info(
         "keypoints: MediaPipe found a person in %d of %d frames", int(kp.detected.sum()), len(kp)
     )
-    return keypoint_term(kcfg, kp, seq)
+    if view is None:
+        return keypoint_term(kcfg, kp, seq)
+    from eetorch.data.resize import resize_keypoints
+
+    return keypoint_term(kcfg, resize_keypoints(kp, factor), view)
 
 
 def mediapipe_available() -> bool:
@@ -288,6 +298,11 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         else min(seq.num_frames, int(seq_cfg["max_frames"]))
     )
     log.info("sequence %s: %d frames %dx%d at %s fps", seq.path, T, *seq.image_size, seq.fps)
+    from eetorch.data.resize import tracking_view
+
+    view, factor = tracking_view(seq, seq_cfg.get("max_size"))
+    if factor != 1.0:
+        log.info("tracking at %dx%d (sequence.max_size=%s)", *view.image_size, seq_cfg["max_size"])
 
     body, theta0, fit = build_subject(cfg, seq.initial_joints)
     log.info(
@@ -300,7 +315,7 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     space = build_space(dict(cfg["space"]), body, ik)
     likelihood = LikelihoodConfig(**dict(cfg["likelihood"]))
     filt = FilterConfig(**dict(cfg["filter"]))
-    camera = seq.camera.to(device=device, dtype=dtype)
+    camera = view.camera.to(device=device, dtype=dtype)
     P = int(cfg["particles"])
 
     bar = None
@@ -315,16 +330,16 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
             bar.update(1)
 
     background, bg_source = resolve_background(
-        seq.background,
-        seq.frames,
+        view.background,
+        view.frames,
         seq_cfg.get("background", "auto"),
         int(seq_cfg.get("background_samples", 25)),
     )
     log.info("background: %s", bg_source)
-    keypoints = build_keypoints(dict(cfg.get("keypoints") or {}), seq, T)
+    keypoints = build_keypoints(dict(cfg.get("keypoints") or {}), seq, T, view, factor)
 
     result: TrackResult = track(
-        islice(iter(seq.frames), T),
+        islice(iter(view.frames), T),
         T,
         space,
         body,

@@ -128,6 +128,7 @@ def _check_device(cfg: Mapping[str, Any]) -> None:
 
 def _check_sequence(cfg: Mapping[str, Any]) -> None:
     _int(cfg, "sequence.max_frames", 1, null=True)
+    _int(cfg, "sequence.max_size", 32, null=True)
     _int(cfg, "sequence.background_samples", 1)
     _choice(cfg, "sequence.background", BACKGROUND_SOURCES)
     _path(cfg, "sequence.path", "no such directory", kind="dir")
