@@ -212,8 +212,10 @@ def follow_keypoint_root(kcfg: Mapping[str, Any], kp, seq) -> np.ndarray | None:
         window=int(kcfg.get("root_window", 5)),
         ramp=int(kcfg.get("root_ramp", 5)),
         identity=float(kcfg.get("root_identity", 0.3)),
+        depth_threshold=float(kcfg.get("root_depth_threshold", 0.6)),
     )
-    root, latched = follow_root(pl.joints3d[:, p], seq.initial_joints[p], cfg)
+    R = seq.camera.R.detach().cpu().double().numpy()
+    root, latched = follow_root(pl.joints3d[:, p], seq.initial_joints[p], cfg, camera_R=R)
     log.info(
         "root: %s",
         "stays at the initial pelvis"

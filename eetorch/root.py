@@ -12,7 +12,11 @@ over frames, 50 mm bias), far more than a subject on the spot moves. Hence a lat
    the known initial pelvis, the detector is on someone else (a second person): never
    follow.
 2. *Latch.* The root stays at the initial pelvis until the causal median of the last
-   ``window`` placed pelvis positions departs from it by more than ``threshold`` metres.
+   ``window`` placed pelvis positions departs from it by more than ``threshold`` metres
+   across the camera's viewing direction, or by more than ``depth_threshold`` along it
+   (when the camera is given; the detector's depth is the noisy part: on the development
+   set the median of a subject who does not move wanders up to 0.36 m in depth but under
+   0.1 m across).
 3. *Follow.* From then on the root is the least-squares line through the last ``window``
    placed positions, evaluated at the current frame (a causal estimate without the lag
    of a median at walking speed), blended in over ``ramp`` frames. Frames without a
@@ -37,7 +41,9 @@ class RootFollowConfig:
     """Settings of the latched root (``conf/keypoints``: ``root_*``).
 
     Attributes:
-        threshold: metres the median detected pelvis must leave the initial one by to latch.
+        threshold: metres the median detected pelvis must leave the initial one by to latch
+            (across the viewing direction when the camera is given, else in any direction).
+        depth_threshold: metres along the camera's optical axis that also latch.
         window: detections of the causal median (latch) and line (follow).
         ramp: frames over which the root blends from the initial pelvis into the line.
         identity: frame 0's detected pelvis farther than this (metres) from the known one
@@ -48,6 +54,7 @@ class RootFollowConfig:
     window: int = 5
     ramp: int = 5
     identity: float = 0.3
+    depth_threshold: float = 0.6
 
     def __post_init__(self) -> None:
         if not self.threshold > 0:
@@ -56,6 +63,8 @@ class RootFollowConfig:
             raise ValueError(f"root window and ramp must be >= 1, got {self.window}, {self.ramp}")
         if not self.identity > 0:
             raise ValueError(f"root identity must be > 0, got {self.identity}")
+        if not self.depth_threshold > 0:
+            raise ValueError(f"root depth_threshold must be > 0, got {self.depth_threshold}")
 
 
 class RootFollower:
@@ -66,13 +75,21 @@ class RootFollower:
         cfg: the settings.
         first: ``(3,)`` the detector's placed pelvis in frame 0, or ``None`` if frame 0 has
             no detection (the identity check is then skipped).
+        camera_R: ``(3, 3)`` world-to-camera rotation: the latch then tells the viewing
+            direction (``depth_threshold``) from across it (``threshold``); ``None``: one
+            threshold in every direction.
     """
 
     def __init__(
-        self, initial: np.ndarray, cfg: RootFollowConfig = RootFollowConfig(), first=None
+        self,
+        initial: np.ndarray,
+        cfg: RootFollowConfig = RootFollowConfig(),
+        first=None,
+        camera_R: np.ndarray | None = None,
     ) -> None:
         self.initial = np.asarray(initial, dtype=np.float64).reshape(3)
         self.cfg = cfg
+        self._R = None if camera_R is None else np.asarray(camera_R, dtype=np.float64)
         self._recent: deque[tuple[int, np.ndarray]] = deque(maxlen=int(cfg.window))
         self.latched_at: int | None = None
         self._t = 0
@@ -81,6 +98,14 @@ class RootFollower:
         if first is not None and np.all(np.isfinite(first)):
             gap = float(np.linalg.norm(np.asarray(first, dtype=np.float64) - self.initial))
             self.identity_ok = gap <= cfg.identity
+
+    def _moved(self, d: np.ndarray) -> bool:
+        """Whether a displacement ``d (3,)`` from the initial pelvis latches the root."""
+        if self._R is None:
+            return float(np.linalg.norm(d)) > self.cfg.threshold
+        dc = self._R @ d  # camera axes: x, y across the view, z along it
+        across = float(np.linalg.norm(dc[:2]))
+        return across > self.cfg.threshold or abs(float(dc[2])) > self.cfg.depth_threshold
 
     def update(self, observed: np.ndarray | None) -> np.ndarray:
         """Take the next frame's placed pelvis ``(3,)`` (NaN or ``None``: no detection) and
@@ -93,7 +118,7 @@ class RootFollower:
             return self._last.copy()  # no detection now: hold
         X = np.stack([x for _, x in self._recent])  # (n, 3)
         if self.latched_at is None:
-            if np.linalg.norm(np.median(X, axis=0) - self.initial) > self.cfg.threshold:
+            if self._moved(np.median(X, axis=0) - self.initial):
                 self.latched_at = t
             else:
                 return self.initial.copy()
@@ -108,7 +133,10 @@ class RootFollower:
 
 
 def follow_root(
-    observed: np.ndarray, initial: np.ndarray, cfg: RootFollowConfig = RootFollowConfig()
+    observed: np.ndarray,
+    initial: np.ndarray,
+    cfg: RootFollowConfig = RootFollowConfig(),
+    camera_R: np.ndarray | None = None,
 ) -> tuple[np.ndarray, int | None]:
     """The latched root of a whole sequence.
 
@@ -117,6 +145,7 @@ def follow_root(
             where there is no detection; row 0 is frame 0's detection (identity check).
         initial: ``(3,)`` the known pelvis of frame 0.
         cfg: the settings.
+        camera_R: ``(3, 3)`` the camera's world-to-camera rotation (see :class:`RootFollower`).
 
     Returns:
         ``(root (T, 3), latched_at)``: row 0 is ``initial``; ``latched_at`` is the first frame
@@ -125,7 +154,7 @@ def follow_root(
     obs = np.asarray(observed, dtype=np.float64)
     if obs.ndim != 2 or obs.shape[1] != 3:
         raise ValueError(f"observed must have shape (T, 3), got {obs.shape}")
-    f = RootFollower(initial, cfg, first=obs[0] if len(obs) else None)
+    f = RootFollower(initial, cfg, first=obs[0] if len(obs) else None, camera_R=camera_R)
     out = np.empty_like(obs)
     if len(obs):
         out[0] = f.initial

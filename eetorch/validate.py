@@ -214,7 +214,7 @@ def _check_keypoints(cfg: Mapping[str, Any]) -> None:
     _choice(cfg, "keypoints.world_scale", ("bones", "frame0"))
     _choice(cfg, "keypoints.root", ("fixed", "follow"))
     _choice(cfg, "keypoints.gate_mode", ("joint", "person"))
-    for key in ("root_threshold", "root_identity", "refine_spread_min"):
+    for key in ("root_threshold", "root_depth_threshold", "root_identity", "refine_spread_min"):
         _number(cfg, f"keypoints.{key}", 0.0, open_low=True)
     _int(cfg, "keypoints.root_window", 1)
     _int(cfg, "keypoints.root_ramp", 1)

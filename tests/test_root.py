@@ -104,3 +104,20 @@ def test_full_pose_space_places_a_given_root(body):
     assert out["theta"][:, other].std(0).max().item() > 1e-3  # the rest keeps its dynamics
     d = space.diffuse(out, torch.Generator().manual_seed(1), 1.0, root_position=given)
     torch.testing.assert_close(d["theta"][:, trans], given.expand(P, -1))
+
+
+def test_depth_noise_does_not_latch_but_a_walk_towards_the_camera_does():
+    """With the camera's rotation the latch tells depth (noisy) from across the view: 0.45 m
+    of detector depth wander stays, a 1 m walk along the optical axis latches once it passes
+    depth_threshold, and the same 0.45 m across the view latches."""
+    R = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # world y = optical axis
+    cfg = RootFollowConfig(threshold=0.3, depth_threshold=0.6, window=1, ramp=1)
+    T = 40
+    along = X0 + np.outer(np.r_[0.0, np.full(T - 1, 0.45)], [0.0, 1.0, 0.0])
+    assert follow_root(along, X0, cfg, camera_R=R)[1] is None
+    assert follow_root(along, X0, cfg)[1] == 1  # isotropic: 0.45 > 0.3
+    across = X0 + np.outer(np.r_[0.0, np.full(T - 1, 0.45)], [1.0, 0.0, 0.0])
+    assert follow_root(across, X0, cfg, camera_R=R)[1] == 1
+    walk = X0 + np.outer(np.linspace(0.0, 1.0, T), [0.0, 1.0, 0.0])
+    latched = follow_root(walk, X0, cfg, camera_R=R)[1]
+    assert latched == int(np.argmax(np.linspace(0.0, 1.0, T) > 0.6))

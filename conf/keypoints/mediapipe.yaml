@@ -23,7 +23,9 @@ depth_sigma: 0.0         # > 0: MediaPipe's placed pelvis depth (scale from fram
 root: follow             # fixed: the root is the space's own (held by the IK's stiffness); follow: the
                          # pelvis follows the detector's placed pelvis once its causal median has left
                          # the initial one by root_threshold (a subject who walks; eetorch.root)
-root_threshold: 0.3      # metres the median of the recent detected pelvis positions must move to latch
+root_threshold: 0.3      # metres the median of the recent detected pelvis positions must move across
+                         # the camera's viewing direction to latch
+root_depth_threshold: 0.6  # ... or along it (the detector's depth is the noisy part)
 root_window: 5           # detections in the causal median (latch) and the line it follows
 root_ramp: 5             # frames over which the root blends into the detected pelvis
 root_identity: 0.3       # frame 0's detected pelvis farther than this (m) from the known one: another
