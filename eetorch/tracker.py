@@ -537,11 +537,16 @@ class Tracker:
         return TrackStep(t, theta, res.ess, time.perf_counter() - begin)
 
     def _spread(self, floor: float) -> Tensor:
-        """The particles' weighted standard deviation per DOF ``(D,)``, at least ``floor``."""
-        th = self.pf.state["theta"]
-        w = self.pf.log_weights.normalized.to(th.dtype)[:, None]
-        mean = (w * th).sum(0, keepdim=True)
-        return ((w * (th - mean).square()).sum(0)).sqrt().clamp_min(floor)
+        return particle_spread(self.pf, floor)
+
+
+def particle_spread(pf: ParticleFilter, floor: float) -> Tensor:
+    """The filter's particles' weighted standard deviation per DOF ``(D,)``, at least
+    ``floor`` (the prior width of :meth:`PoseModel.refine`)."""
+    th = pf.state["theta"]
+    w = pf.log_weights.normalized.to(th.dtype)[:, None]
+    mean = (w * th).sum(0, keepdim=True)
+    return ((w * (th - mean).square()).sum(0)).sqrt().clamp_min(floor)
 
 
 def track(

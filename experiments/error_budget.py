@@ -60,7 +60,13 @@ from eetorch.ik import IKConfig  # noqa: E402
 from eetorch.likelihood import LikelihoodConfig, energy  # noqa: E402
 from eetorch.pipeline import build_keypoints, build_space, build_subject  # noqa: E402
 from eetorch.spaces.end_effector import EndEffectorSpace  # noqa: E402
-from eetorch.tracker import PoseModel, image_to_tensor, limb_segments, train_first_frame  # noqa: E402
+from eetorch.tracker import (  # noqa: E402
+    PoseModel,
+    image_to_tensor,
+    limb_segments,
+    particle_spread,
+    train_first_frame,
+)
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 
@@ -123,9 +129,14 @@ def run_filter(model: Recording, feats, P, filt, seed):
         shrink=float(filt.get("shrink", 0.5)),
     )
     thetas, ess = [model.theta0[0]], [float(P)]
+    kp = model.keypoints
     for f in feats[1:]:
+        t = pf.t
         r = pf.step(f)
-        thetas.append(r.estimate[0].detach())
+        est = r.estimate.detach()
+        if kp is not None and kp.refine > 0:  # the reported pose, as the tracker reports it
+            est = model.refine(est, t, particle_spread(pf, kp.refine_spread_min), kp.refine)
+        thetas.append(est[0])
         ess.append(r.ess)
     return torch.stack(thetas), np.array(ess)
 
