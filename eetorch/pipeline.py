@@ -137,26 +137,15 @@ def keypoint_term(kcfg: Mapping[str, Any], kp, seq=None) -> KeypointTerm:
     placeable = seq is not None and bool(np.asarray(kp.detected).any())
     if seq is not None and not placeable:
         log.warning("keypoints: no person detected in any frame; the 3-D terms and root are off")
+    pl = None
     if need and placeable:
-        from eetorch.keypoints import world_from_mediapipe
-
-        try:
-            pl = world_from_mediapipe(
-                kp.landmarks_world,
-                kp.landmarks_px[..., :2],
-                kp.visibility,
-                seq.camera,
-                seq.initial_joints,
-                scale=str(kcfg.get("world_scale", "bones")),
-            )
-        except ValueError as err:  # e.g. no frame with the landmarks its scale needs
-            log.warning("keypoints: MediaPipe's 3-D pose cannot be placed (%s); 3-D terms off", err)
-        else:
-            p = STANDARD_JOINTS.index("pelvis")
-            world = pl.joints3d - pl.joints3d[:, p : p + 1]
-            world[~pl.placed] = np.nan  # held frames are not observations
-            pelvis = pl.joints3d[:, p].copy()
-            pelvis[~pl.placed] = np.nan
+        pl = _placed(kp, seq, "the 3-D terms", scale=str(kcfg.get("world_scale", "bones")))
+    if pl is not None:
+        p = STANDARD_JOINTS.index("pelvis")
+        world = pl.joints3d - pl.joints3d[:, p : p + 1]
+        world[~pl.placed] = np.nan  # held frames are not observations
+        pelvis = pl.joints3d[:, p].copy()
+        pelvis[~pl.placed] = np.nan
     root = None
     if str(kcfg.get("root", "fixed")) not in ("fixed", "follow"):
         raise ValueError(f"keypoints.root must be 'fixed' or 'follow', got {kcfg.get('root')!r}")
@@ -186,25 +175,34 @@ def keypoint_term(kcfg: Mapping[str, Any], kp, seq=None) -> KeypointTerm:
     )
 
 
-def follow_keypoint_root(kcfg: Mapping[str, Any], kp, seq) -> np.ndarray | None:
-    """The latched root ``(T, 3)`` of :mod:`eetorch.root` from the detector's placed pelvis
-    (one scale from the known depth of frame 0) and the settings ``keypoints.root_*``;
-    ``None`` where no detection can be placed."""
+def _placed(kp, seq, what: str, **kw):
+    """MediaPipe's world landmarks of ``kp`` placed in ``seq``'s world
+    (:func:`eetorch.keypoints.world_from_mediapipe` with ``kw``), or ``None`` with a warning
+    that ``what`` is off where they cannot be placed (no usable detection)."""
     from eetorch.keypoints import world_from_mediapipe
-    from eetorch.root import RootFollowConfig, follow_root
 
     try:
-        pl = world_from_mediapipe(
+        return world_from_mediapipe(
             kp.landmarks_world,
             kp.landmarks_px[..., :2],
             kp.visibility,
             seq.camera,
             seq.initial_joints,
-            scale="frame0",
-            fill=None,
+            **kw,
         )
-    except ValueError as err:  # no placeable detection: the root keeps its own dynamics
-        log.warning("root: MediaPipe's pelvis cannot be placed (%s); the root does not follow", err)
+    except ValueError as err:
+        log.warning("keypoints: MediaPipe's 3-D pose cannot be placed (%s); %s off", err, what)
+        return None
+
+
+def follow_keypoint_root(kcfg: Mapping[str, Any], kp, seq) -> np.ndarray | None:
+    """The latched root ``(T, 3)`` of :mod:`eetorch.root` from the detector's placed pelvis
+    (one scale from the known depth of frame 0) and the settings ``keypoints.root_*``;
+    ``None`` where no detection can be placed."""
+    from eetorch.root import RootFollowConfig, follow_root
+
+    pl = _placed(kp, seq, "the latched root", scale="frame0", fill=None)
+    if pl is None:  # the root keeps its own dynamics
         return None
     p = STANDARD_JOINTS.index("pelvis")
     cfg = RootFollowConfig(

@@ -201,6 +201,8 @@ class PoseModel:
             self._joint_part = joint_partition(STANDARD_JOINTS, self.partitions).to(dev)
         self._li = self.body.limb_index()
         self._std = self.body.standard_index
+        self._kp_root: Tensor | None = None
+        self._torso = torch.tensor([n in _TORSO_JOINTS for n in STANDARD_JOINTS])
         if self.keypoints is not None:
             kp = self.keypoints
             kw = {"dtype": self.body.dtype, "device": dev}
@@ -213,7 +215,10 @@ class PoseModel:
             self._pelvis = STANDARD_JOINTS.index("pelvis")
             use_z = kp.pelvis is not None and kp.depth_sigma > 0
             self._kp_pelvis = torch.as_tensor(np.asarray(kp.pelvis), **kw) if use_z else None
-            self._kp_root = None if kp.root is None else torch.as_tensor(np.asarray(kp.root), **kw)
+            if kp.root is not None:
+                root = np.asarray(kp.root, dtype=np.float64)
+                self._kp_root = torch.as_tensor(root, **kw)
+                self._kp_root_given = np.isfinite(root).all(axis=-1)  # (T,): checked on the host
             ees = getattr(self.space, "end_effectors", ("head", "l_wrist", "r_wrist"))
             self._ee_joints = [STANDARD_JOINTS.index(n) for n in ees]
 
@@ -235,8 +240,8 @@ class PoseModel:
 
     def _root_at(self, t: int) -> Tensor | None:
         """The given pelvis position ``(3,)`` of frame ``t``, or ``None``."""
-        r = getattr(self, "_kp_root", None)
-        if r is None or not 0 <= t < r.shape[0] or not bool(torch.isfinite(r[t]).all()):
+        r = self._kp_root
+        if r is None or not 0 <= t < r.shape[0] or not self._kp_root_given[t]:
             return None
         return r[t]
 
@@ -258,9 +263,8 @@ class PoseModel:
         each = (d <= gate).to(uv_det.dtype)
         if self.keypoints.gate_mode != "person":
             return each
-        rows = range(len(d)) if joints is None else joints
-        torso = [i for i, j in enumerate(rows) if STANDARD_JOINTS[j] in _TORSO_JOINTS]
-        dt = d[torso]
+        torso = self._torso if joints is None else self._torso[joints]
+        dt = d[torso.to(d.device)]
         dt = dt[torch.isfinite(dt)]
         if dt.numel() == 0:
             return each
@@ -533,11 +537,9 @@ class Tracker:
         theta = res.estimate.detach()
         kp = self.keypoints
         if kp is not None and kp.refine > 0:
-            theta = self.model.refine(theta, t, self._spread(kp.refine_spread_min), kp.refine)
+            spread = particle_spread(self.pf, kp.refine_spread_min)
+            theta = self.model.refine(theta, t, spread, kp.refine)
         return TrackStep(t, theta, res.ess, time.perf_counter() - begin)
-
-    def _spread(self, floor: float) -> Tensor:
-        return particle_spread(self.pf, floor)
 
 
 def particle_spread(pf: ParticleFilter, floor: float) -> Tensor:

@@ -87,26 +87,13 @@ def write_calibration(seq, path: Path) -> Path:
     return path
 
 
-_BONES = (
-    ("pelvis", "thorax"),
-    ("l_shoulder", "r_shoulder"),
-    ("l_shoulder", "l_elbow"),
-    ("r_shoulder", "r_elbow"),
-    ("l_elbow", "l_wrist"),
-    ("r_elbow", "r_wrist"),
-)
-
-
 def equivalent_height(joints: np.ndarray) -> float:
     """The ``subject.height`` whose anthropometric torso, shoulder and arm lengths sum to
     those of ``joints (10, 3)`` (the ground truth's frame 0)."""
     from eetorch.body.anthropometry import posture_joints
-    from eetorch.joints import STANDARD_JOINTS as names
+    from eetorch.keypoints import _bone_lengths  # torso, shoulder width, upper arms, forearms
 
-    def total(j):
-        return sum(np.linalg.norm(j[names.index(a)] - j[names.index(b)]) for a, b in _BONES)
-
-    return 1.70 * total(joints) / total(posture_joints(1.70))
+    return 1.70 * _bone_lengths(joints).sum() / _bone_lengths(posture_joints(1.70)).sum()
 
 
 def overrides(

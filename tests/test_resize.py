@@ -84,3 +84,12 @@ def test_a_run_at_half_resolution_tracks_like_the_full_one(short_sequence, tmp_p
     torch.testing.assert_close(
         torch.tensor(half["per_frame_mpjpe_mm"][0]), torch.tensor(0.0), atol=1e-6, rtol=0
     )
+    # the half-resolution estimate is in the same world frame as the full one: every frame
+    # on average within 3.5 cm of it (two filters on different images drift apart a little) (a view whose camera did not match its frames would
+    # put the body elsewhere entirely)
+    with (
+        np.load(tmp_path / "None" / "poses.npz") as a,
+        np.load(tmp_path / str(m) / "poses.npz") as b,
+    ):
+        gap = np.linalg.norm(a["joints3d"] - b["joints3d"], axis=-1).mean(-1)
+    assert gap.mean() < 0.035, gap  # measured: 0.017 m; with the camera left unscaled 0.048

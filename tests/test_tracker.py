@@ -210,18 +210,25 @@ def test_keypoints_at_the_truth_pull_the_tracker_to_it(short_sequence):
     assert errs[1] < 0.5 * errs[0], errs
 
 
-def test_keypoint_gate_ignores_a_second_person(short_sequence):
-    """Detections 100 px away from every particle (another person) change no weight; the same
-    detections 3 px away do."""
+def _gate_setup(short_sequence):
+    """The sequence, its true 2-D joints, unit confidences, 8 propagated particles at frame 3,
+    the frame's features and the log-likelihood without keypoints."""
     from eetorch.metrics import project_points
-    from eetorch.tracker import KeypointTerm
 
     seq = load_sequence(short_sequence)
     uv = project_points(seq.camera, seq.gt_joints)
     conf = np.ones(uv.shape[:2])
     without, feats = _pose_model(seq)
     state = without.propagate(without.initial_state(8, torch.Generator()), 3, torch.Generator())
-    base = without.log_likelihood(state, feats, 3)
+    return seq, uv, conf, state, feats, without.log_likelihood(state, feats, 3)
+
+
+def test_keypoint_gate_ignores_a_second_person(short_sequence):
+    """Detections 100 px away from every particle (another person) change no weight; the same
+    detections 3 px away do."""
+    from eetorch.tracker import KeypointTerm
+
+    seq, uv, conf, state, feats, base = _gate_setup(short_sequence)
     far, _ = _pose_model(seq, KeypointTerm(uv + [100.0, 0.0], conf, gate=0.15))
     near, _ = _pose_model(seq, KeypointTerm(uv + [3.0, 0.0], conf, gate=0.15))
     torch.testing.assert_close(far.log_likelihood(state, feats, 3), base)
@@ -353,15 +360,9 @@ def test_person_gate_rejects_another_person_whole_and_keeps_a_lost_arm(short_seq
     the torso in place counts exactly as without a gate (per joint it would be gated out)."""
     from dataclasses import replace
 
-    from eetorch.metrics import project_points
     from eetorch.tracker import KeypointTerm
 
-    seq = load_sequence(short_sequence)
-    uv = project_points(seq.camera, seq.gt_joints)
-    conf = np.ones(uv.shape[:2])
-    without, feats = _pose_model(seq)
-    state = without.propagate(without.initial_state(8, torch.Generator()), 3, torch.Generator())
-    base = without.log_likelihood(state, feats, 3)
+    seq, uv, conf, state, feats, base = _gate_setup(short_sequence)
     person = KeypointTerm(uv + [100.0, 0.0], conf, gate=0.15, gate_mode="person")
     far, _ = _pose_model(seq, person)
     torch.testing.assert_close(far.log_likelihood(state, feats, 3), base)

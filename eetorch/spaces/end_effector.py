@@ -146,6 +146,13 @@ class EndEffectorSpace:
             raise ValueError(f"root_dofs must be root DOFs of the body, got {list(self.root_dofs)}")
         self._root = b.dof_index(list(self.root_dofs)) if self.root == "state" else None
         self._trans = b.dof_index(["root_tx", "root_ty", "root_tz"])
+        # DOFs the IK holds where the state put them: the filtered root, and with a given
+        # root position also its translation
+        state_root = [] if self._root is None else self._root.tolist()
+        self._held = {
+            False: state_root,
+            True: sorted(set(state_root) | set(self._trans.tolist())),
+        }
         if self._root is not None:
             rs = [
                 float(self.root_sigma[0] if n.startswith("root_t") else self.root_sigma[1])
@@ -169,9 +176,7 @@ class EndEffectorSpace:
         """Joint limits ``(D,)``, or ``(P, D)`` with the filtered root DOFs (and with
         ``hold_position`` the root's translation) held at ``theta``."""
         lo, hi = self.body.lower, self.body.upper
-        held = [] if self._root is None else self._root.tolist()
-        if hold_position:
-            held = sorted(set(held) | set(self._trans.tolist()))
+        held = self._held[bool(hold_position)]
         if not held:
             return lo, hi
         lo = lo.expand_as(theta).clone()
