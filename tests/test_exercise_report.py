@@ -5,7 +5,6 @@ import csv
 import functools
 import json
 import re
-import shutil
 import subprocess
 import tempfile
 from pathlib import Path
@@ -16,6 +15,7 @@ import pytest
 import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
+from system import system_program
 
 import eetorch.exercise.__main__  # noqa: F401  (registers the config resolvers)
 from eetorch.exercise.__main__ import run_exercise
@@ -142,10 +142,8 @@ def test_report_tables_match_the_session(report_dir):
 # ----------------------------------------------------------------------------- Chromium
 
 
-def chromium(page: Path, png: Path) -> list[str]:
-    """Load ``page`` in headless Chromium, screenshot it; returns its console messages."""
-    exe = shutil.which("chromium") or shutil.which("chromium-browser")
-    assert exe, "chromium is not installed (.ci/run installs Debian's chromium)"
+def chromium(exe: str, page: Path, png: Path) -> list[str]:
+    """Load ``page`` in headless Chromium ``exe``, screenshot it; returns its console messages."""
     with tempfile.TemporaryDirectory() as profile:
         r = subprocess.run(
             [
@@ -185,8 +183,11 @@ def blank(png: Path) -> bool:
 
 
 def test_chromium_loads_the_report_without_console_errors(report_dir, tmp_path):
+    exe = system_program(
+        ("chromium", "chromium-browser"), "EETORCH_REQUIRE_BROWSER", "headless Chromium"
+    )
     out, _ = report_dir
-    msgs = chromium(out / "report.html", tmp_path / "shot.png")
+    msgs = chromium(exe, out / "report.html", tmp_path / "shot.png")
     assert msgs == []
     assert not blank(tmp_path / "shot.png")
     # the checks can fail: a page with a console error, and a blank page
@@ -194,6 +195,6 @@ def test_chromium_loads_the_report_without_console_errors(report_dir, tmp_path):
     bad.write_text(
         '<!DOCTYPE html><html><body><script>console.error("boom")</script></body></html>'
     )
-    msgs = chromium(bad, tmp_path / "bad.png")
+    msgs = chromium(exe, bad, tmp_path / "bad.png")
     assert any("boom" in m for m in msgs)
     assert blank(tmp_path / "bad.png")
