@@ -22,9 +22,9 @@ Two methods:
   (``+-yaw_range_deg`` about facing the camera: a silhouette does not tell front from back)
   and, when not given, the camera pitch. The appearance model is learnt at the found pose,
   so nothing here may use it.
-- **keypoints**: MediaPipe Pose on frame 0 (:mod:`eetorch.keypoints`, optional extra
+- **keypoints**: MediaPipe Pose on frame 0 (:mod:`eetorch.detect.mediapipe`, optional extra
   ``[keypoints]``), its metric landmarks placed through the camera at the subject's
-  anthropometric bone lengths (:func:`eetorch.keypoints.world_from_mediapipe`,
+  anthropometric bone lengths (:func:`eetorch.detect.mediapipe.world_from_mediapipe`,
   ``scale="bones"``); the camera pitch, when not given, is the one that makes the placed trunk
   (pelvis -> neck) vertical; the body model (anthropometric bones) is then fitted to the placed
   joints by IK, so the posture is the detected one.
@@ -327,7 +327,7 @@ def _foreground(frame: np.ndarray, background: np.ndarray, lk: LikelihoodConfig)
     """The likelihood's 0/1 foreground mask ``(h, w)`` of ``frame`` against ``background``
     (its threshold, at half resolution)."""
     from eetorch.features import compute_features
-    from eetorch.tracker import image_to_tensor
+    from eetorch.inference.smc import image_to_tensor
 
     img = image_to_tensor(frame, torch.float32, "cpu")
     bg = image_to_tensor(background, torch.float32, "cpu")
@@ -590,10 +590,10 @@ def keypoint_init(
     Raises:
         InitialisationError: MediaPipe finds no person.
     """
-    from eetorch.body.fit import rigid_initial_guess
     from eetorch.body.model import BodyModel
+    from eetorch.body.subject import rigid_initial_guess
+    from eetorch.detect.mediapipe import detect_keypoints, world_from_mediapipe
     from eetorch.ik import IKConfig, solve
-    from eetorch.keypoints import detect_keypoints, world_from_mediapipe
 
     n = max(1, min(int(num_frames), len(frames)))
     kp = detect_keypoints((frames[i] for i in range(n)), model_complexity=model_complexity)

@@ -21,10 +21,12 @@ import torch
 
 import eetorch
 from eetorch.background import resolve_background
-from eetorch.body.fit import fit_subject
 from eetorch.body.skeleton import STANDARD_JOINTS, default_limbs
+from eetorch.body.subject import fit_subject
 from eetorch.data import load_sequence, write_results
+from eetorch.energy.keypoints import KeypointTerm
 from eetorch.ik import IKConfig
+from eetorch.inference.smc import FilterConfig, TrackResult, track
 from eetorch.likelihood import LikelihoodConfig
 from eetorch.metrics import tracking_metrics
 from eetorch.spaces import EndEffectorSpace, FullPoseSpace
@@ -36,7 +38,6 @@ from eetorch.sweep import (
     remove_temporaries,
     sequence_tags,
 )
-from eetorch.tracker import FilterConfig, KeypointTerm, TrackResult, track
 from eetorch.validate import check_run_config
 
 log = logging.getLogger("eetorch")
@@ -63,7 +64,7 @@ def build_subject(cfg: Mapping[str, Any], initial_joints: np.ndarray):
     """The subject's body model and initial pose from ``conf/body`` (``dtype``, ``device``).
 
     Returns:
-        ``(body, theta0 (1, D), fit)`` of :func:`eetorch.body.fit.fit_subject`.
+        ``(body, theta0 (1, D), fit)`` of :func:`eetorch.body.subject.fit_subject`.
     """
     b = cfg["body"]
     return fit_subject(
@@ -106,7 +107,7 @@ def build_keypoints(
             'keypoints.source=mediapipe needs MediaPipe: pip install -e ".[keypoints]" '
             "(or keypoints=none for the image likelihood alone)"
         )
-    from eetorch.keypoints import sequence_keypoints
+    from eetorch.detect.mediapipe import sequence_keypoints
 
     kp = sequence_keypoints(
         seq, num_frames=num_frames, model_complexity=int(kcfg.get("model_complexity", 1))
@@ -130,7 +131,7 @@ def mediapipe_available() -> bool:
 
 def keypoint_term(kcfg: Mapping[str, Any], kp, seq=None) -> KeypointTerm:
     """The tracker's :class:`KeypointTerm` from ``conf/keypoints`` and detections ``kp``
-    (:class:`eetorch.keypoints.Keypoints`); ``seq`` (camera, initial pose) places the
+    (:class:`eetorch.detect.mediapipe.Keypoints`); ``seq`` (camera, initial pose) places the
     detector's 3-D joints when ``world_weight > 0``."""
     world = pelvis = None
     need = float(kcfg.get("world_weight", 0.0)) > 0 or float(kcfg.get("depth_sigma", 0.0)) > 0
@@ -177,9 +178,9 @@ def keypoint_term(kcfg: Mapping[str, Any], kp, seq=None) -> KeypointTerm:
 
 def _placed(kp, seq, what: str, **kw):
     """MediaPipe's world landmarks of ``kp`` placed in ``seq``'s world
-    (:func:`eetorch.keypoints.world_from_mediapipe` with ``kw``), or ``None`` with a warning
+    (:func:`eetorch.detect.mediapipe.world_from_mediapipe` with ``kw``), or ``None`` with a warning
     that ``what`` is off where they cannot be placed (no usable detection)."""
-    from eetorch.keypoints import world_from_mediapipe
+    from eetorch.detect.mediapipe import world_from_mediapipe
 
     try:
         return world_from_mediapipe(
@@ -196,10 +197,10 @@ def _placed(kp, seq, what: str, **kw):
 
 
 def follow_keypoint_root(kcfg: Mapping[str, Any], kp, seq) -> np.ndarray | None:
-    """The latched root ``(T, 3)`` of :mod:`eetorch.root` from the detector's placed pelvis
+    """The latched root ``(T, 3)`` of :mod:`eetorch.energy.root` from the detector's placed pelvis
     (one scale from the known depth of frame 0) and the settings ``keypoints.root_*``;
     ``None`` where no detection can be placed."""
-    from eetorch.root import RootFollowConfig, follow_root
+    from eetorch.energy.root import RootFollowConfig, follow_root
 
     pl = _placed(kp, seq, "the latched root", scale="frame0", fill=None)
     if pl is None:  # the root keeps its own dynamics

@@ -219,7 +219,7 @@ def _check_keypoints(cfg: Mapping[str, Any]) -> None:
     _int(cfg, "keypoints.root_window", 1)
     _int(cfg, "keypoints.root_ramp", 1)
     _int(cfg, "keypoints.refine", 0)
-    from eetorch.keypoints import ROBUST_LOSSES
+    from eetorch.energy.robust import ROBUST_LOSSES
 
     _choice(cfg, "keypoints.robust", sorted(ROBUST_LOSSES))
 
@@ -246,9 +246,9 @@ def _check_known_keys(cfg: Mapping[str, Any]) -> None:
     from dataclasses import fields
 
     from eetorch.ik import IKConfig
+    from eetorch.inference.smc import FilterConfig
     from eetorch.likelihood import LikelihoodConfig
     from eetorch.spaces import EndEffectorSpace, FullPoseSpace
-    from eetorch.tracker import FilterConfig
 
     space = {"ee": EndEffectorSpace, "fp": FullPoseSpace}.get(_get(cfg, "space.name"))
     for group, cls, extra in (

@@ -192,10 +192,10 @@ class Sections:
     def install(self) -> None:
         import eetorch.body.kernel as kernel
         import eetorch.filter.smc as smc
+        import eetorch.inference.smc as tr
         import eetorch.likelihood as lk
         import eetorch.spaces.end_effector as ee
         import eetorch.spaces.full_pose as fp
-        import eetorch.tracker as tr
 
         tr.train_first_frame = self.pausing(tr.train_first_frame)
         patches = [
@@ -232,14 +232,14 @@ def run_one(spec: dict) -> dict:
     import torch
 
     torch.set_num_threads(int(spec["threads"]))
-    from eetorch.body.fit import fit_subject
     from eetorch.body.skeleton import default_limbs
+    from eetorch.body.subject import fit_subject
     from eetorch.data import load_sequence
     from eetorch.ik import IKConfig
+    from eetorch.inference.smc import FilterConfig, track
     from eetorch.likelihood import LikelihoodConfig
     from eetorch.metrics import tracking_metrics
     from eetorch.pipeline import build_space
-    from eetorch.tracker import FilterConfig, track
 
     cfg = compose_config(spec["space"], spec["particles"])
     T = int(spec["frames"]) + 1  # frame 0 is the known initial pose: T - 1 tracked frames

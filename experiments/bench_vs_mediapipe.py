@@ -32,11 +32,12 @@ from hydra import compose, initialize_config_dir  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
 from eetorch.data import load_sequence  # noqa: E402
+from eetorch.detect.mediapipe import detect_keypoints  # noqa: E402
+from eetorch.energy.keypoints import KeypointTerm  # noqa: E402
 from eetorch.ik import IKConfig  # noqa: E402
-from eetorch.keypoints import detect_keypoints  # noqa: E402
+from eetorch.inference.smc import FilterConfig, Tracker  # noqa: E402
 from eetorch.likelihood import LikelihoodConfig  # noqa: E402
 from eetorch.pipeline import build_space, build_subject, keypoint_term  # noqa: E402
-from eetorch.tracker import FilterConfig, KeypointTerm, Tracker  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

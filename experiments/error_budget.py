@@ -57,16 +57,16 @@ from eetorch.data.retarget import retarget_joints  # noqa: E402
 from eetorch.features import compute_features  # noqa: E402
 from eetorch.filter.smc import ParticleFilter  # noqa: E402
 from eetorch.ik import IKConfig  # noqa: E402
-from eetorch.likelihood import LikelihoodConfig, energy  # noqa: E402
-from eetorch.pipeline import build_keypoints, build_space, build_subject  # noqa: E402
-from eetorch.spaces.end_effector import EndEffectorSpace  # noqa: E402
-from eetorch.tracker import (  # noqa: E402
+from eetorch.inference.smc import (  # noqa: E402
     PoseModel,
     image_to_tensor,
     limb_segments,
     particle_spread,
     train_first_frame,
 )
+from eetorch.likelihood import LikelihoodConfig, energy  # noqa: E402
+from eetorch.pipeline import build_keypoints, build_space, build_subject  # noqa: E402
+from eetorch.spaces.end_effector import EndEffectorSpace  # noqa: E402
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 

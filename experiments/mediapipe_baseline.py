@@ -1,8 +1,8 @@
 """MediaPipe Pose as a monocular 3-D baseline row beside the tracker.
 
 For every sequence directory (shared format): MediaPipe Pose in video mode on all frames
-(:func:`eetorch.keypoints.sequence_keypoints`, cached), its metric world landmarks placed in
-the sequence's world frame by :func:`eetorch.keypoints.world_from_mediapipe` (per-frame rigid
+(:func:`eetorch.detect.mediapipe.sequence_keypoints`, cached), its metric world landmarks placed in
+the sequence's world frame by :func:`eetorch.detect.mediapipe.world_from_mediapipe` (per-frame rigid
 placement onto MediaPipe's own 2-D landmarks with the sequence's camera, scale fixed once by
 the initial pose's pelvis depth), mapped to the ten standard joints. Frame 0 of ``poses.npz``
 is the initial pose, as in the tracker's runs; frames without a detection hold the last
@@ -56,8 +56,8 @@ from typing import Any
 import numpy as np
 
 from eetorch.data import load_sequence, write_results
+from eetorch.detect.mediapipe import sequence_keypoints, world_from_mediapipe
 from eetorch.joints import STANDARD_JOINTS
-from eetorch.keypoints import sequence_keypoints, world_from_mediapipe
 from eetorch.metrics import (
     mpjpe_per_frame,
     pa_mpjpe_per_frame,

@@ -9,7 +9,7 @@ from eetorch.body.anthropometry import (
     leg_points,
     posture_joints,
 )
-from eetorch.body.fit import bone_lengths_from_joints
+from eetorch.body.subject import bone_lengths_from_joints
 from eetorch.errors import ConfigError
 from eetorch.joints import STANDARD_JOINTS
 

@@ -283,7 +283,7 @@ def test_align_to_frames_against_a_plain_loop():
 
 
 def test_keypoint_sets_detected_from_marker_names():
-    from eetorch.keypoints import MEDIAPIPE_LANDMARKS
+    from eetorch.detect.mediapipe import MEDIAPIPE_LANDMARKS
 
     assert detect_keypoint_set(list(markers_at(0.0))) == "HALPE_26"
     coco = ["Nose", "LEye", "REye", "LEar", "REar", "LShoulder", "RShoulder", "LElbow",
@@ -498,7 +498,7 @@ def test_converted_trial_swept_and_reported_per_camera(tmp_path):
 
 def test_blazepose_mapping_equals_the_trackers_mediapipe_mapping():
     from eetorch.convert import keypoints_to_standard, resolve_mapping
-    from eetorch.keypoints import MEDIAPIPE_LANDMARKS, landmarks_to_standard
+    from eetorch.detect.mediapipe import MEDIAPIPE_LANDMARKS, landmarks_to_standard
 
     X = np.random.default_rng(1).normal(size=(4, 33, 3))
     names = list(MEDIAPIPE_LANDMARKS)

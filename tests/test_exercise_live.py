@@ -24,11 +24,11 @@ def live_cfg(*overrides):
 
 
 def test_stream_equals_batch_tracking(short_sequence):
-    from eetorch.body.fit import fit_subject
+    from eetorch.body.subject import fit_subject
     from eetorch.ik import IKConfig
+    from eetorch.inference.smc import FilterConfig, track
     from eetorch.likelihood import LikelihoodConfig
     from eetorch.pipeline import build_space
-    from eetorch.tracker import FilterConfig, track
 
     cfg = live_cfg("particles=8")
     seq = load_sequence(short_sequence)

@@ -10,13 +10,13 @@ import pytest
 import torch
 
 from eetorch.body import BodyModel
-from eetorch.body.fit import fit_subject
+from eetorch.body.subject import fit_subject
 from eetorch.data import load_sequence
 from eetorch.features import compute_features, sobel
 from eetorch.ik import IKConfig
+from eetorch.inference.smc import FilterConfig, track
 from eetorch.likelihood import LikelihoodConfig
 from eetorch.spaces import EndEffectorSpace, FullPoseSpace
-from eetorch.tracker import FilterConfig, track
 
 
 def _poses(body, n, seed):

@@ -1,4 +1,4 @@
-"""Tests of MediaPipe keypoints (eetorch.keypoints): mapping, cache, energy, placement, detection."""
+"""Tests of MediaPipe keypoints (eetorch.detect.mediapipe): mapping, cache, energy, placement, detection."""
 
 from __future__ import annotations
 
@@ -12,18 +12,17 @@ import torch
 from scipy.spatial.transform import Rotation
 
 from eetorch.data import load_sequence
-from eetorch.joints import STANDARD_JOINTS
-from eetorch.keypoints import (
+from eetorch.detect.mediapipe import (
     JOINT_RELIABILITY,
     MEDIAPIPE_LANDMARKS,
-    ROBUST_LOSSES,
     Keypoints,
     detect_keypoints,
-    keypoint_energy,
     landmarks_to_standard,
     sequence_keypoints,
     world_from_mediapipe,
 )
+from eetorch.energy.robust import ROBUST_LOSSES, keypoint_energy
+from eetorch.joints import STANDARD_JOINTS
 from eetorch.metrics import project_points
 from eetorch.synth.default import default_sequence
 
@@ -89,7 +88,7 @@ def test_module_top_imports_are_light():
     """mediapipe and cv2 are imported inside the functions that need them, never at the top."""
     import ast
 
-    import eetorch.keypoints as kpmod
+    import eetorch.detect.mediapipe as kpmod
 
     tree = ast.parse(open(kpmod.__file__).read())
     top = set()
@@ -409,7 +408,7 @@ def test_world_placement_bone_scale_follows_size_changes(method):
 
 def test_energy_lr_symmetric():
     model, det, conf = _energy_data(5, P=4)
-    from eetorch.keypoints import _LR_SWAP
+    from eetorch.energy.robust import _LR_SWAP
 
     sw = list(_LR_SWAP)
     x = torch.tensor(model)

@@ -137,8 +137,8 @@ def test_changing_bvh_offsets_changes_the_figure(bvhs):
 
 
 def test_figure_proportions_are_not_the_fitted_models(bvhs):
-    """The parts eetorch.body.fit derives by ratio (crown, hand) come from the mocap shape."""
-    from eetorch.body.fit import bone_lengths_from_joints
+    """The parts eetorch.body.subject derives by ratio (crown, hand) come from the mocap shape."""
+    from eetorch.body.subject import bone_lengths_from_joints
 
     for clip in ONE_PER_CONVENTION:
         c = mocap_clip(bvhs[clip], 0.0, 1.0)

@@ -11,13 +11,13 @@ import numpy as np
 import pytest
 import torch
 
-from eetorch.body.fit import fit_subject
+from eetorch.body.subject import fit_subject
 from eetorch.data import load_sequence
 from eetorch.features import compute_features
 from eetorch.ik import IKConfig
+from eetorch.inference.smc import image_to_tensor, limb_segments
 from eetorch.likelihood import LikelihoodConfig, energy_terms, train_appearance
 from eetorch.spaces import EndEffectorSpace
-from eetorch.tracker import image_to_tensor, limb_segments
 
 
 def _load_reference():

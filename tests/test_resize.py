@@ -6,7 +6,7 @@ import torch
 
 from eetorch.data import load_sequence
 from eetorch.data.resize import resize_keypoints, tracking_view
-from eetorch.keypoints import Keypoints
+from eetorch.detect.mediapipe import Keypoints
 from eetorch.metrics import project_points
 
 

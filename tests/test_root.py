@@ -1,13 +1,13 @@
-"""The latched root (eetorch.root) and a given root position in both state spaces."""
+"""The latched root (eetorch.energy.root) and a given root position in both state spaces."""
 
 import numpy as np
 import pytest
 import torch
 
 from eetorch.body import BodyModel
+from eetorch.energy.root import RootFollowConfig, RootFollower, follow_root
 from eetorch.ik import IKConfig
 from eetorch.joints import STANDARD_JOINTS
-from eetorch.root import RootFollowConfig, RootFollower, follow_root
 from eetorch.spaces import EndEffectorSpace, FullPoseSpace
 
 X0 = np.array([0.1, 0.2, 0.95])

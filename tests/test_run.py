@@ -14,9 +14,9 @@ from omegaconf import OmegaConf
 import eetorch.run  # noqa: F401  (registers the config resolvers)
 from eetorch.data import REQUIRED_METRIC_KEYS, SequenceFormatError
 from eetorch.ik import IKConfig
+from eetorch.inference.smc import FilterConfig
 from eetorch.likelihood import LikelihoodConfig
 from eetorch.pipeline import build_space, run_tracking
-from eetorch.tracker import FilterConfig
 
 CONF = str(Path(__file__).resolve().parents[1] / "conf")
 ROOT = Path(__file__).resolve().parents[1]

@@ -4,15 +4,15 @@ import numpy as np
 import pytest
 import torch
 
-from eetorch.body.fit import fit_subject
+from eetorch.body.subject import fit_subject
 from eetorch.camera import Camera
 from eetorch.data import load_sequence
 from eetorch.ik import IKConfig
+from eetorch.inference.smc import FilterConfig, limb_segments, track
 from eetorch.joints import STANDARD_JOINTS
 from eetorch.likelihood import LikelihoodConfig
 from eetorch.metrics import mpjpe_2d_per_frame, mpjpe_per_frame
 from eetorch.spaces import EndEffectorSpace, FullPoseSpace
-from eetorch.tracker import FilterConfig, limb_segments, track
 
 
 def _run(seq, space_name, P, seed=0, frames=None, lik=None):
@@ -121,7 +121,7 @@ def test_partial_results_when_frames_run_out(short_sequence):
 
 def _pose_model(seq, keypoints=None, space="ee", dtype=torch.float64):
     from eetorch.features import compute_features
-    from eetorch.tracker import PoseModel, image_to_tensor, train_first_frame
+    from eetorch.inference.smc import PoseModel, image_to_tensor, train_first_frame
 
     body, theta0, _ = fit_subject(seq.initial_joints, dtype=dtype)
     sp = EndEffectorSpace(body) if space == "ee" else FullPoseSpace(body)
@@ -137,8 +137,8 @@ def _pose_model(seq, keypoints=None, space="ee", dtype=torch.float64):
 @pytest.mark.parametrize("space", ["ee", "fp"])
 @pytest.mark.parametrize("with_keypoints", [False, True])
 def test_partition_log_likelihoods_add_up_to_the_joint_one(short_sequence, space, with_keypoints):
+    from eetorch.energy.keypoints import KeypointTerm
     from eetorch.metrics import project_points
-    from eetorch.tracker import KeypointTerm
 
     seq = load_sequence(short_sequence)
     kp = None
@@ -156,7 +156,7 @@ def test_partition_log_likelihoods_add_up_to_the_joint_one(short_sequence, space
 
 def test_keypoint_term_is_the_gaussian_log_density_near_the_detections(short_sequence):
     """With an L2 loss the term is -weight/2 sum_j c_j |r_j|^2 / sigma^2 (plain loop)."""
-    from eetorch.tracker import KeypointTerm
+    from eetorch.energy.keypoints import KeypointTerm
 
     seq = load_sequence(short_sequence)
     T = seq.num_frames
@@ -185,8 +185,8 @@ def test_keypoint_term_is_the_gaussian_log_density_near_the_detections(short_seq
 @pytest.mark.slow
 def test_keypoints_at_the_truth_pull_the_tracker_to_it(short_sequence):
     """Detections equal to the true projections (no noise, L2 loss) cut the 2-D error of ee10."""
+    from eetorch.energy.keypoints import KeypointTerm
     from eetorch.metrics import project_points
-    from eetorch.tracker import KeypointTerm
 
     seq = load_sequence(short_sequence)
     body, theta0, _ = fit_subject(seq.initial_joints)
@@ -226,7 +226,7 @@ def _gate_setup(short_sequence):
 def test_keypoint_gate_ignores_a_second_person(short_sequence):
     """Detections 100 px away from every particle (another person) change no weight; the same
     detections 3 px away do."""
-    from eetorch.tracker import KeypointTerm
+    from eetorch.energy.keypoints import KeypointTerm
 
     seq, uv, conf, state, feats, base = _gate_setup(short_sequence)
     far, _ = _pose_model(seq, KeypointTerm(uv + [100.0, 0.0], conf, gate=0.15))
@@ -239,8 +239,8 @@ def test_world_term_against_a_plain_loop(short_sequence):
     """The 3-D pose term: -w/2 sum_j c_j |(X_j - X_pelvis) - W_j|^2 / s^2 with an L2 loss."""
     from dataclasses import replace
 
+    from eetorch.energy.keypoints import KeypointTerm
     from eetorch.metrics import project_points
-    from eetorch.tracker import KeypointTerm
 
     seq = load_sequence(short_sequence)
     T = seq.num_frames
@@ -266,8 +266,8 @@ def test_pelvis_depth_term_against_a_plain_loop(short_sequence):
     """-c/2 ((z_pelvis - z_det) / s)^2 with an L2 loss, z along the camera's optical axis."""
     from dataclasses import replace
 
+    from eetorch.energy.keypoints import KeypointTerm
     from eetorch.metrics import project_points
-    from eetorch.tracker import KeypointTerm
 
     seq = load_sequence(short_sequence)
     uv = project_points(seq.camera, seq.gt_joints)
@@ -287,8 +287,8 @@ def test_pelvis_depth_term_against_a_plain_loop(short_sequence):
 
 def test_keypoint_log_likelihood_gradient_matches_finite_differences(short_sequence):
     """The refinement's objective: autograd against central differences (float64)."""
+    from eetorch.energy.keypoints import KeypointTerm
     from eetorch.metrics import project_points
-    from eetorch.tracker import KeypointTerm
 
     seq = load_sequence(short_sequence)
     T = seq.num_frames
@@ -308,8 +308,8 @@ def test_refinement_moves_the_estimate_onto_exact_detections(short_sequence):
     start's; no iterations or no detection leave the pose as it was."""
     from dataclasses import replace
 
+    from eetorch.energy.keypoints import KeypointTerm
     from eetorch.metrics import project_points
-    from eetorch.tracker import KeypointTerm
 
     seq = load_sequence(short_sequence)
     T = seq.num_frames
@@ -338,8 +338,8 @@ def test_refinement_moves_the_estimate_onto_exact_detections(short_sequence):
 
 @pytest.mark.parametrize("space", ["ee", "fp"])
 def test_a_given_root_drives_the_particles_and_nan_leaves_the_dynamics(short_sequence, space):
+    from eetorch.energy.keypoints import KeypointTerm
     from eetorch.metrics import project_points
-    from eetorch.tracker import KeypointTerm
 
     seq = load_sequence(short_sequence)
     T = seq.num_frames
@@ -360,7 +360,7 @@ def test_person_gate_rejects_another_person_whole_and_keeps_a_lost_arm(short_seq
     the torso in place counts exactly as without a gate (per joint it would be gated out)."""
     from dataclasses import replace
 
-    from eetorch.tracker import KeypointTerm
+    from eetorch.energy.keypoints import KeypointTerm
 
     seq, uv, conf, state, feats, base = _gate_setup(short_sequence)
     person = KeypointTerm(uv + [100.0, 0.0], conf, gate=0.15, gate_mode="person")

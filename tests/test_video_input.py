@@ -15,7 +15,7 @@ import pytest
 import torch
 
 from eetorch.body.anthropometry import posture_joints
-from eetorch.body.fit import fit_subject
+from eetorch.body.subject import fit_subject
 from eetorch.data.video import VideoInputError, camera_from_config, open_frames, video_sequence
 from eetorch.init import (
     InitConfig,

@@ -1,6 +1,6 @@
 # 2-D keypoints from MediaPipe Pose (pip install -e ".[keypoints]"), detected once per sequence
 # and cached ($EETORCH_CACHE/keypoints or ~/.cache/eetorch/keypoints); their reprojection error
-# is one more likelihood term (eetorch.tracker.KeypointTerm).
+# is one more likelihood term (eetorch.energy.keypoints.KeypointTerm).
 source: auto             # auto: MediaPipe if installed, else no keypoint term (with a warning);
                          # mediapipe: fail without it
 sigma: 0.02              # detection noise, fraction of the image height (4.8 px at 240 px)
@@ -22,7 +22,7 @@ depth_sigma: 0.0         # > 0: MediaPipe's placed pelvis depth (scale from fram
                          # distance to the camera with this noise (m); use with space.root=state
 root: follow             # fixed: the root is the space's own (held by the IK's stiffness); follow: the
                          # pelvis follows the detector's placed pelvis once its causal median has left
-                         # the initial one by root_threshold (a subject who walks; eetorch.root)
+                         # the initial one by root_threshold (a subject who walks; eetorch.energy.root)
 root_threshold: 0.3      # metres the median of the recent detected pelvis positions must move across
                          # the camera's viewing direction to latch
 root_depth_threshold: 0.6  # ... or along it (the detector's depth is the noisy part)

@@ -1,6 +1,5 @@
 """Upper-body kinematic model: skeleton description, URDF/pytorch-kinematics chain, fitting."""
 
-from eetorch.body.fit import bone_lengths_from_joints, fit_subject
 from eetorch.body.model import BodyModel, make_urdf
 from eetorch.body.skeleton import (
     END_EFFECTORS,
@@ -12,6 +11,7 @@ from eetorch.body.skeleton import (
     ball_joints,
     default_limbs,
 )
+from eetorch.body.subject import bone_lengths_from_joints, fit_subject
 
 __all__ = [
     "END_EFFECTORS",

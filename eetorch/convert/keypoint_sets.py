@@ -7,11 +7,11 @@ keypoints of its skeleton tree, e.g. no ears for HALPE_26, so every joint lists 
   ``Neck``, ``Hip`` (mid-hip) and six foot points.
 - ``COCO_17``: ``Nose``, eyes, ears, shoulders, elbows, wrists, hips, knees, ankles.
 - ``BODY_25`` (OpenPose): COCO plus ``Neck``, ``MidHip`` (Pose2Sim: ``CHip``) and feet.
-- ``BLAZEPOSE_33`` (MediaPipe Pose): :data:`eetorch.keypoints.MEDIAPIPE_LANDMARKS`.
+- ``BLAZEPOSE_33`` (MediaPipe Pose): :data:`eetorch.detect.mediapipe.MEDIAPIPE_LANDMARKS`.
 
 Every standard joint is the first alternative whose keypoints are all in the file, each
 alternative a convex combination ``{keypoint: weight}`` (the same choices as the MediaPipe
-mapping :data:`eetorch.keypoints.STANDARD_FROM_MEDIAPIPE`, so that a converted data set and
+mapping :data:`eetorch.detect.mediapipe.STANDARD_FROM_MEDIAPIPE`, so that a converted data set and
 MediaPipe's keypoints agree on what "neck" means):
 
 ============  =====================================  =========================================
@@ -41,9 +41,9 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from eetorch.detect.mediapipe import MEDIAPIPE_LANDMARKS, STANDARD_FROM_MEDIAPIPE
 from eetorch.errors import InputError
 from eetorch.joints import STANDARD_JOINTS
-from eetorch.keypoints import MEDIAPIPE_LANDMARKS, STANDARD_FROM_MEDIAPIPE
 
 __all__ = [
     "KEYPOINT_SETS",

@@ -83,7 +83,7 @@ def tracking_view(seq: Sequence, max_size: int | None) -> tuple[Sequence, float]
 
 
 def resize_keypoints(kp: Any, factor: float) -> Any:
-    """Detections ``kp`` (:class:`eetorch.keypoints.Keypoints`, pixels of the full frames) in
+    """Detections ``kp`` (:class:`eetorch.detect.mediapipe.Keypoints`, pixels of the full frames) in
     the pixels of frames resized by ``factor``: ``u' = (u + 0.5) factor - 0.5``; MediaPipe's
     relative depth (``landmarks_px[..., 2]``, in the units of x) scales by ``factor``."""
     if factor == 1.0:

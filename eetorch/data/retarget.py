@@ -2,7 +2,7 @@
 
 The clip's ten standard joints (:func:`eetorch.data.bvh.bvh_standard_joints`, world metres,
 ``z`` up) are resampled to the target frame rate; the subject's model is built from frame
-0 (:func:`eetorch.body.fit.fit_subject`: bone lengths, then IK on all ten joints), and every
+0 (:func:`eetorch.body.subject.fit_subject`: bone lengths, then IK on all ten joints), and every
 later frame is solved by Levenberg-Marquardt IK on all ten joints, warm-started from the
 previous frame's solution extrapolated with its velocity. Frames depend on each other
 through the warm start, so they are solved one after the other (a handful of LM
@@ -23,8 +23,8 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from eetorch.body.fit import fit_subject
 from eetorch.body.model import BodyModel
+from eetorch.body.subject import fit_subject
 from eetorch.data.bvh import bvh_standard_joints, parse_bvh, resample
 from eetorch.ik import IKConfig, solve
 

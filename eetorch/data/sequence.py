@@ -487,7 +487,7 @@ def _video_frames(root: Path, jf: Path, video: str, n: int, size: tuple[int, int
     The container's frame count can lie (a truncated AVI keeps the count of its header), so
     besides frame 0 the last frame is decoded too (and, if that fails, all of them, to tell a
     missed seek from a truncated file); a frame that still fails mid-run ends tracking there
-    (:func:`eetorch.tracker.track` keeps the frames before).
+    (:func:`eetorch.inference.smc.track` keeps the frames before).
     """
     vpath = root / video
     if not vpath.is_file():

@@ -6,15 +6,15 @@
 (pose, clinical angles, carrier angle, repetition count, timings). Memory is constant: the
 particle filter keeps only its particles, the counter (:class:`ExerciseCounter`) only a
 short moving-average buffer and two running extremes; nothing grows with the number of
-frames. It is built from the tracker's pieces (:class:`eetorch.tracker.PoseModel`,
-:func:`eetorch.tracker.train_first_frame`, :class:`eetorch.filter.smc.ParticleFilter`), as
-:func:`eetorch.tracker.track` uses them; the optional keypoint term is not used here (its
+frames. It is built from the tracker's pieces (:class:`eetorch.inference.smc.PoseModel`,
+:func:`eetorch.inference.smc.train_first_frame`, :class:`eetorch.filter.smc.ParticleFilter`), as
+:func:`eetorch.inference.smc.track` uses them; the optional keypoint term is not used here (its
 detections are computed per sequence).
 
 ``python -m eetorch.live source=0|video.mp4|null`` (:func:`run_live`, ``conf/exercise_live.yaml``)
 shows the overlay (current angle, target, count) in a window when OpenCV has a GUI and a
 display is available, otherwise records it to ``live.mp4``; ``benchmark=true`` first runs
-plain :func:`eetorch.tracker.track` and the live loop alternately on the same frames
+plain :func:`eetorch.inference.smc.track` and the live loop alternately on the same frames
 (``rounds`` times) and reports both frame rates.
 
 Shapes: ``D`` joint angles, ``(H, W, 3)`` uint8 RGB frames.
@@ -104,9 +104,9 @@ class LiveSession:
         prescription: Prescription | None = None,
     ):
         from eetorch.ik import IKConfig
+        from eetorch.inference.smc import FilterConfig, Tracker
         from eetorch.likelihood import LikelihoodConfig
         from eetorch.pipeline import build_space, build_subject
-        from eetorch.tracker import FilterConfig, Tracker
 
         self.exercise = get_exercise(exercise) if isinstance(exercise, str) else exercise
         self.prescription = prescription or default_prescription(self.exercise.name)
@@ -408,13 +408,13 @@ def _benchmark(cfg, seq, ex, pres, max_frames, rounds: int) -> dict[str, Any]:
 
 
 def _plain_tracking_seconds(cfg: Mapping[str, Any], seq, T: int) -> np.ndarray:
-    """Per-frame tracking seconds of :func:`eetorch.tracker.track` on the first ``T`` frames."""
+    """Per-frame tracking seconds of :func:`eetorch.inference.smc.track` on the first ``T`` frames."""
     from itertools import islice
 
     from eetorch.ik import IKConfig
+    from eetorch.inference.smc import FilterConfig, track
     from eetorch.likelihood import LikelihoodConfig
     from eetorch.pipeline import build_space, build_subject
-    from eetorch.tracker import FilterConfig, track
 
     body, theta0, _ = build_subject(cfg, seq.initial_joints)
     space = build_space(dict(cfg["space"]), body, IKConfig(**dict(cfg["ik"])))

@@ -1,6 +1,6 @@
 """State spaces of the tracker: full pose (all joint angles) and end-effector space.
 
-Both expose the same small interface, used by :class:`eetorch.tracker.PoseModel`:
+Both expose the same small interface, used by :class:`eetorch.inference.smc.PoseModel`:
 ``initial_state(theta0, P)``, ``propagate(state, generator)`` and
 ``estimate(state, weights)``; each state dict carries ``"theta"`` ``(P, D)``, the pose
 that the likelihood measures.

@@ -249,9 +249,9 @@ class EndEffectorSpace:
                 (the others keep their state coordinates; the root moves with the torso).
             adjust: an optional change of the predicted end-effector goals before the IK,
                 ``adjust(goals (P, K, 3), part) -> goals`` (world positions of
-                :attr:`end_effectors`), e.g. a data-driven proposal (:mod:`eetorch.tracker`).
+                :attr:`end_effectors`), e.g. a data-driven proposal (:mod:`eetorch.inference.smc`).
             root_position: ``(3,)`` the pelvis position of this frame, given (e.g. by
-                :mod:`eetorch.root`): it replaces the root translation's own dynamics and the
+                :mod:`eetorch.energy.root`): it replaces the root translation's own dynamics and the
                 IK holds it; with ``root="ik"`` the head moves with it.
         """
         s, prev, theta = state["s"], state["s_prev"], state["theta"]

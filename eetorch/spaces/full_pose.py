@@ -87,7 +87,7 @@ class FullPoseSpace:
 
         ``part``: ``None`` (all DOFs) or the index of the one partition to propagate.
         ``root_position``: ``(3,)`` a given pelvis position of this frame (e.g. by
-        :mod:`eetorch.root`), which replaces the root translation's dynamics.
+        :mod:`eetorch.energy.root`), which replaces the root translation's dynamics.
         """
         th, prev = state["theta"], state["theta_prev"]
         new = second_order_predict(th, prev, self.sigma, generator, damping=self.damping)

@@ -3,7 +3,7 @@
 The end-effector filter holds the pelvis near where it started (the IK's root stiffness),
 which is right for exercises on the spot and wrong for a subject who walks: the estimate
 then slides along the viewing rays and ends far from the body (docs/results.md). A
-monocular detector's placed pelvis (:func:`eetorch.keypoints.world_from_mediapipe`, one
+monocular detector's placed pelvis (:func:`eetorch.detect.mediapipe.world_from_mediapipe`, one
 scale from the known depth of frame 0) follows a walking subject, but its depth is noisy:
 on the development set of the mocap benchmark its error is 40-180 mm (standard deviation
 over frames, 50 mm bias), far more than a subject on the spot moves. Hence a latch:
