@@ -2,8 +2,10 @@
 their terms (2-D reprojection, 3-D shape, pelvis depth, the given root, the refinement).
 
 :class:`KeypointTerm` holds the detections of every frame (arrays indexed by frame ``t``) as
-:func:`eetorch.pipeline.keypoint_term` builds them from ``conf/keypoints``; the inference
-engines read them (:class:`eetorch.inference.smc.PoseModel`).
+:func:`eetorch.pipeline.keypoint_term` builds them from ``conf/keypoints``. The inference engines
+read one frame at a time, :meth:`KeypointTerm.frame` (a :class:`FrameKeypoints`), at the step that
+tracks it, so a stream that fills the rows as the detector delivers them (a live session) gives
+the same evidence as a whole sequence detected beforehand.
 """
 
 from __future__ import annotations
@@ -11,6 +13,34 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import torch
+from torch import Tensor
+
+
+@dataclass(frozen=True)
+class FrameKeypoints:
+    """The keypoint evidence of one frame as tensors (the engines' device and dtype).
+
+    Attributes:
+        uv: ``(10, 2)`` detected standard joints in pixels, NaN where none.
+        confidence: ``(10,)`` weights in ``[0, 1]`` (0 where none).
+        world: ``(10, 3)`` the detector's 3-D joints relative to its pelvis in the world
+            frame's axes (metres), NaN where none; ``None`` when the term is off.
+        pelvis: ``(3,)`` the detector's placed pelvis (world), NaN where none; or ``None``.
+        root: ``(3,)`` the given pelvis position (the latched root), or ``None`` where the
+            root keeps its own dynamics.
+    """
+
+    uv: Tensor
+    confidence: Tensor
+    world: Tensor | None = None
+    pelvis: Tensor | None = None
+    root: Tensor | None = None
+
+    @property
+    def detected(self) -> bool:
+        """Whether any joint has a positive confidence (a host sync)."""
+        return bool((self.confidence > 0).any())
 
 
 @dataclass(frozen=True)
@@ -70,3 +100,33 @@ class KeypointTerm:
     root: np.ndarray | None = None
     refine: int = 0
     refine_spread_min: float = 0.01
+
+    def __len__(self) -> int:
+        return int(np.shape(self.uv)[0])
+
+    def frame(
+        self, t: int, dtype: torch.dtype = torch.float64, device=None
+    ) -> FrameKeypoints | None:
+        """The evidence of frame ``t`` (``None`` outside the detected frames).
+
+        ``world`` and ``pelvis`` are given only where their terms are on (``world_weight > 0``,
+        ``depth_sigma > 0``); ``root`` only where the root is given in that frame.
+        """
+        if not 0 <= t < len(self):
+            return None
+        kw = {"dtype": dtype, "device": device}
+        world = pelvis = root = None
+        if self.world is not None and self.world_weight > 0:
+            world = torch.as_tensor(np.asarray(self.world[t]), **kw)
+        if self.pelvis is not None and self.depth_sigma > 0:
+            pelvis = torch.as_tensor(np.asarray(self.pelvis[t]), **kw)
+        if self.root is not None:
+            r = np.asarray(self.root[t], dtype=np.float64)
+            root = torch.as_tensor(r, **kw) if np.isfinite(r).all() else None
+        return FrameKeypoints(
+            uv=torch.as_tensor(np.asarray(self.uv[t]), **kw),
+            confidence=torch.as_tensor(np.nan_to_num(np.asarray(self.confidence[t])), **kw),
+            world=world,
+            pelvis=pelvis,
+            root=root,
+        )

@@ -47,7 +47,7 @@ from torch import Tensor
 from eetorch.body.model import BodyModel
 from eetorch.body.skeleton import STANDARD_JOINTS
 from eetorch.camera import Camera
-from eetorch.energy.keypoints import KeypointTerm
+from eetorch.energy.keypoints import FrameKeypoints, KeypointTerm
 from eetorch.energy.robust import ROBUST_LOSSES, keypoint_energy
 from eetorch.errors import InputError
 from eetorch.features import FrameFeatures, compute_features
@@ -143,26 +143,33 @@ class PoseModel:
             self._joint_part = joint_partition(STANDARD_JOINTS, self.partitions).to(dev)
         self._li = self.body.limb_index()
         self._std = self.body.standard_index
-        self._kp_root: Tensor | None = None
         self._torso = torch.tensor([n in _TORSO_JOINTS for n in STANDARD_JOINTS])
+        self._pelvis = STANDARD_JOINTS.index("pelvis")
+        self._cached: tuple[int, FrameKeypoints | None, Tensor | None] | None = None
         if self.keypoints is not None:
-            kp = self.keypoints
-            kw = {"dtype": self.body.dtype, "device": dev}
-            self._kp_uv = torch.as_tensor(np.asarray(kp.uv), **kw)
-            self._kp_conf = torch.as_tensor(np.nan_to_num(np.asarray(kp.confidence)), **kw)
-            self._kp_sigma = float(kp.sigma) * float(self.camera.image_size[1])
-            self._kp_rays = torch.as_tensor(detection_rays(self.camera, np.asarray(kp.uv)), **kw)
-            use3 = kp.world is not None and kp.world_weight > 0
-            self._kp_world = torch.as_tensor(np.asarray(kp.world), **kw) if use3 else None
-            self._pelvis = STANDARD_JOINTS.index("pelvis")
-            use_z = kp.pelvis is not None and kp.depth_sigma > 0
-            self._kp_pelvis = torch.as_tensor(np.asarray(kp.pelvis), **kw) if use_z else None
-            if kp.root is not None:
-                root = np.asarray(kp.root, dtype=np.float64)
-                self._kp_root = torch.as_tensor(root, **kw)
-                self._kp_root_given = np.isfinite(root).all(axis=-1)  # (T,): checked on the host
+            self._kp_sigma = float(self.keypoints.sigma) * float(self.camera.image_size[1])
             ees = getattr(self.space, "end_effectors", ("head", "l_wrist", "r_wrist"))
             self._ee_joints = [STANDARD_JOINTS.index(n) for n in ees]
+
+    def frame(self, t: int) -> FrameKeypoints | None:
+        """The keypoint evidence of frame ``t`` (:meth:`KeypointTerm.frame`), read when frame
+        ``t`` is tracked, or ``None`` (no keypoints, or none for that frame)."""
+        return self._frame_and_rays(t)[0]
+
+    def _frame_and_rays(self, t: int) -> tuple[FrameKeypoints | None, Tensor | None]:
+        """Frame ``t``'s evidence and its detections' normalised rays ``(10, 2)``, cached for
+        the frame being tracked."""
+        if self.keypoints is None:
+            return None, None
+        if self._cached is None or self._cached[0] != t:
+            fk = self.keypoints.frame(t, self.body.dtype, self.body.device)
+            rays = None
+            if fk is not None:
+                uv = np.asarray(self.keypoints.uv[t])
+                rays = torch.as_tensor(detection_rays(self.camera, uv), dtype=fk.uv.dtype)
+                rays = rays.to(fk.uv.device)
+            self._cached = (t, fk, rays)
+        return self._cached[1], self._cached[2]
 
     def initial_state(self, num_particles: int, generator: torch.Generator) -> dict[str, Tensor]:
         return self.space.initial_state(self.theta0, num_particles)
@@ -173,7 +180,7 @@ class PoseModel:
         kw: dict = {} if part is None else {"part": part}
         kp = self.keypoints
         guided = kp is not None and kp.proposal > 0 and hasattr(self.space, "solve_ik")
-        if guided and 0 <= t < self._kp_uv.shape[0]:
+        if guided and self.frame(t) is not None:
             kw["adjust"] = lambda goals, part: self._onto_rays(goals, part, t, generator)
         root = self._root_at(t)
         if root is not None:
@@ -182,10 +189,8 @@ class PoseModel:
 
     def _root_at(self, t: int) -> Tensor | None:
         """The given pelvis position ``(3,)`` of frame ``t``, or ``None``."""
-        r = self._kp_root
-        if r is None or not 0 <= t < r.shape[0] or not self._kp_root_given[t]:
-            return None
-        return r[t]
+        fk = self.frame(t)
+        return None if fk is None else fk.root
 
     def _gated(self, uv_mean: Tensor, uv_det: Tensor, joints: list[int] | None = None) -> Tensor:
         """``1`` where a detection ``(J, 2)`` passes the gate around the particles' mean
@@ -230,8 +235,9 @@ class PoseModel:
         kp, cam = self.keypoints, self.camera
         P = goals.shape[0]
         j = self._ee_joints
-        rays, conf = self._kp_rays[t, j], self._kp_conf[t, j]  # (K, 2), (K,)
-        conf = conf * self._gated(cam.project(goals).mean(0), self._kp_uv[t, j], j)
+        fk, all_rays = self._frame_and_rays(t)
+        rays, conf = all_rays[j], fk.confidence[j]  # (K, 2), (K,)
+        conf = conf * self._gated(cam.project(goals).mean(0), fk.uv[j], j)
         xc = cam.world_to_camera(goals)  # (P, 3, 3)
         z = xc[..., 2:3].clamp_min(1e-3)
         sigma_n = self._kp_sigma / float(cam.K[1, 1])
@@ -262,7 +268,7 @@ class PoseModel:
             bg = self.appearance.alpha_B * terms.background / len(self.partitions)
             e = (terms.limbs * sel).sum(-1) + bg
         ll = -e / self.appearance.temperature
-        if self.keypoints is not None and 0 <= t < self._kp_uv.shape[0]:
+        if self.frame(t) is not None:
             ll = ll + self.keypoint_log_likelihood(pts[:, self._std], t, part)
         return ll
 
@@ -274,30 +280,30 @@ class PoseModel:
         detections are gated around ``gate_at (10, 2)`` (default: the particles' mean
         projection). Differentiable in ``X``."""
         uv = self.camera.project(X)  # (P, 10, 2)
-        kp = self.keypoints
+        kp, fk = self.keypoints, self.frame(t)
         centre = uv.mean(0).detach() if gate_at is None else gate_at
-        conf = self._kp_conf[t] * self._gated(centre, self._kp_uv[t])
+        conf = fk.confidence * self._gated(centre, fk.uv)
         if part is not None:
             conf = conf * (self._joint_part == part).to(conf.dtype)
         e_kp = keypoint_energy(
             uv,
-            self._kp_uv[t],
+            fk.uv,
             conf,
             self._kp_sigma,
             robust=kp.robust,
             lr_symmetric=kp.lr_symmetric,
         )
         ll = -0.5 * kp.weight * e_kp
-        if self._kp_world is not None:
+        if fk.world is not None:
             rel = X - X[:, self._pelvis : self._pelvis + 1]  # (P, 10, 3)
-            w = self._kp_world[t]  # (10, 3)
+            w = fk.world  # (10, 3)
             ok = torch.isfinite(w).all(-1)
             r2 = (rel - torch.nan_to_num(w)).square().sum(-1) / kp.world_sigma**2
             c3 = torch.where(ok, conf, torch.zeros_like(conf))
             e3 = (c3 * ROBUST_LOSSES[kp.robust](r2)).sum(-1)
             ll = ll - 0.5 * kp.world_weight * e3
-        if self._kp_pelvis is not None:  # conf is 0 outside the torso's partition
-            zd = self.camera.depth(self._kp_pelvis[t])
+        if fk.pelvis is not None:  # conf is 0 outside the torso's partition
+            zd = self.camera.depth(fk.pelvis)
             if bool(torch.isfinite(zd)):
                 r2 = ((self.camera.depth(X[:, self._pelvis]) - zd) / kp.depth_sigma).square()
                 ll = ll - 0.5 * conf[self._pelvis] * ROBUST_LOSSES[kp.robust](r2)
@@ -312,10 +318,8 @@ class PoseModel:
         (their posterior's), then projected onto the joint limits. The particles themselves
         are not changed. Without a detection in frame ``t`` the estimate is returned as is.
         """
-        kp = self.keypoints
-        if kp is None or iterations <= 0 or not 0 <= t < self._kp_uv.shape[0]:
-            return theta
-        if not bool((self._kp_conf[t] > 0).any()):
+        kp, fk = self.keypoints, self.frame(t)
+        if kp is None or iterations <= 0 or fk is None or not fk.detected:
             return theta
         b = self.body
         theta0 = theta.detach()
