@@ -8,6 +8,8 @@ defaults:
   - filter: default
   - ik: lm
   - keypoints: mediapipe   # keypoints=none: the paper's training-free likelihood alone
+  - inference: smc         # smc: the particle filter (conf/space, conf/filter); fit: the online fit
+  - energy: default        # the terms the online fit minimises
   - _self_
 
 particles: 25

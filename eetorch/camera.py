@@ -101,6 +101,45 @@ class Camera:
         yd = y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y
         return torch.stack([xd, yd], dim=-1)
 
+    def project_and_jacobian(self, X: Tensor) -> tuple[Tensor, Tensor]:
+        """Pixels ``(..., 2)`` of world points ``X (..., 3)`` and their Jacobian ``(..., 2, 3)``.
+
+        ``d u / d X = K_2x2 (d x_d / d x_n) (d x_n / d x_c) R`` with ``x_n = x_c[:2] / z``
+        and ``x_d`` the distorted normalised coordinates (identity without distortion); the
+        same clamp of the depth as :meth:`project` (its Jacobian there is that of the
+        clamped point). Tested against autograd.
+        """
+        xc = self.world_to_camera(X)
+        z = xc[..., 2:3].clamp_min(1e-6)
+        xn = xc[..., :2] / z
+        zi = 1.0 / z[..., 0]
+        zero = torch.zeros_like(zi)
+        dn = torch.stack(  # d x_n / d x_c: (..., 2, 3)
+            [
+                torch.stack([zi, zero, -xn[..., 0] * zi], -1),
+                torch.stack([zero, zi, -xn[..., 1] * zi], -1),
+            ],
+            -2,
+        )
+        if bool(torch.any(self.dist != 0)):
+            dn = self._distortion_jacobian(xn) @ dn
+            xn = self._distort(xn)
+        A = self.K[:2, :2]
+        return xn @ A.T + self.K[:2, 2], A @ dn @ self.R
+
+    def _distortion_jacobian(self, xn: Tensor) -> Tensor:
+        """``d x_d / d x_n`` ``(..., 2, 2)`` of :meth:`_distort`."""
+        k1, k2, p1, p2, k3 = self.dist.unbind()
+        x, y = xn[..., 0], xn[..., 1]
+        r2 = x * x + y * y
+        radial = 1 + k1 * r2 + k2 * r2 * r2 + k3 * r2 * r2 * r2
+        dr = 2.0 * (k1 + 2 * k2 * r2 + 3 * k3 * r2 * r2)  # d radial / d r2, times 2
+        xx = radial + x * x * dr + 2 * p1 * y + 6 * p2 * x
+        xy = x * y * dr + 2 * p1 * x + 2 * p2 * y
+        yx = x * y * dr + 2 * p1 * x + 2 * p2 * y
+        yy = radial + y * y * dr + 6 * p1 * y + 2 * p2 * x
+        return torch.stack([torch.stack([xx, xy], -1), torch.stack([yx, yy], -1)], -2)
+
     def depth(self, X: Tensor) -> Tensor:
         """Depth along the optical axis of world points ``(..., 3)`` -> ``(...)``."""
         return self.world_to_camera(X)[..., 2]

@@ -26,7 +26,8 @@ from eetorch.body.subject import fit_subject
 from eetorch.data import load_sequence, write_results
 from eetorch.energy.keypoints import KeypointTerm
 from eetorch.ik import IKConfig
-from eetorch.inference.smc import FilterConfig, TrackResult, track
+from eetorch.inference.online import TrackResult, run_online
+from eetorch.inference.smc import FilterConfig, track
 from eetorch.likelihood import LikelihoodConfig
 from eetorch.metrics import tracking_metrics
 from eetorch.spaces import EndEffectorSpace, FullPoseSpace
@@ -58,6 +59,69 @@ def build_space(space: Mapping[str, Any], body, ik: IKConfig):
     if space["name"] == "fp":
         return FullPoseSpace(body, **kw)
     raise ValueError(f"space.name must be 'ee' or 'fp', got {space['name']!r}")
+
+
+def build_terms(ecfg: Mapping[str, Any], body, camera, initial_joints: np.ndarray) -> list:
+    """The energy's terms of ``conf/energy`` (a weight of 0 leaves a term out), on the body's
+    device and dtype; the bones' lengths from the initial pose."""
+    from eetorch.energy.bones import BoneDirections, bone_lengths
+    from eetorch.energy.prior import TemporalPrior, sigma_by_prefix
+    from eetorch.energy.reprojection import Reprojection
+    from eetorch.energy.root import PelvisDepth, RootPosition
+
+    kw = {"dtype": body.dtype, "device": body.device}
+    terms: list = []
+
+    def on(name: str) -> dict | None:
+        c = dict(ecfg.get(name) or {})
+        return c if float(c.get("weight", 0.0)) > 0 else None
+
+    if (c := on("reprojection")) is not None:
+        terms.append(Reprojection(camera, float(c.get("sigma", 0.02)), str(c.get("robust", "huber")),
+                                  float(c["weight"]), float(c.get("gate", 0.15)),
+                                  float(c.get("min_confidence", 0.0))))  # fmt: skip
+    if (c := on("bones")) is not None:
+        lengths = bone_lengths(torch.as_tensor(np.asarray(initial_joints), **kw))
+        terms.append(BoneDirections(lengths, float(c.get("sigma", 0.08)),
+                                    str(c.get("robust", "huber")), float(c["weight"])))  # fmt: skip
+    if (c := on("prior")) is not None:
+        sigma = sigma_by_prefix(body.dof_names, dict(c.get("sigma") or {}),
+                                float(c.get("default", 0.1)), **kw)  # fmt: skip
+        terms.append(TemporalPrior(sigma, float(c["weight"])))
+    if (c := on("root")) is not None:
+        terms.append(RootPosition(camera, float(c.get("sigma", 0.05)),
+                                  float(c.get("sigma_depth", 0.05)), float(c["weight"])))  # fmt: skip
+    if (c := on("depth")) is not None:
+        terms.append(PelvisDepth(camera, float(c.get("sigma", 0.15)), str(c.get("robust", "huber")),
+                                 float(c["weight"])))  # fmt: skip
+    return terms
+
+
+def build_fit(cfg: Mapping[str, Any], body, camera, theta0, background, keypoints, seq):
+    """The online fit (:class:`eetorch.inference.fit.FitTracker`) of ``conf/inference/fit.yaml``
+    over the terms of ``conf/energy``, with the paper's image term where its weight is > 0."""
+    from eetorch.inference.fit import FitConfig, FitTracker
+    from eetorch.inference.solver import SolverConfig
+
+    icfg = dict(cfg.get("inference") or {})
+    ecfg = dict(cfg.get("energy") or {})
+    terms = build_terms(ecfg, body, camera, seq.initial_joints)
+    features = hook = None
+    w_img = float((ecfg.get("image") or {}).get("weight", 0.0))
+    if w_img > 0:
+        from eetorch.energy.image import ImageLikelihood
+        from eetorch.inference.smc import image_to_tensor
+
+        bg = None if background is None else image_to_tensor(background, body.dtype, body.device)
+        img = ImageLikelihood(body, camera, LikelihoodConfig(**dict(cfg["likelihood"])), bg, w_img)
+        terms.append(img)
+        features, hook = img.features, img.learn
+    fc = FitConfig(
+        solver=SolverConfig(**dict(icfg.get("solver") or {})),
+        **{k: icfg[k] for k in ("velocity", "mirror", "flips", "flip_iterations", "flip_tolerance")
+           if k in icfg},
+    )  # fmt: skip
+    return FitTracker(body, camera, theta0, terms, keypoints, fc, features, hook)
 
 
 def build_subject(cfg: Mapping[str, Any], initial_joints: np.ndarray):
@@ -337,23 +401,35 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         int(seq_cfg.get("background_samples", 25)),
     )
     log.info("background: %s", bg_source)
-    keypoints = build_keypoints(dict(cfg.get("keypoints") or {}), seq, T, view, factor)
+    kcfg = dict(cfg.get("keypoints") or {})
+    if str((cfg.get("inference") or {}).get("name", "smc")) == "fit":  # the fit's terms' evidence
+        ecfg = cfg.get("energy") or {}
+        if float((ecfg.get("bones") or {}).get("weight", 0.0)) > 0:
+            kcfg["world_weight"] = max(float(kcfg.get("world_weight", 0.0)), 1.0)
+        if float((ecfg.get("depth") or {}).get("weight", 0.0)) > 0:
+            kcfg["depth_sigma"] = float(ecfg["depth"].get("sigma", 0.15))
+    keypoints = build_keypoints(kcfg, seq, T, view, factor)
 
-    result: TrackResult = track(
-        islice(iter(view.frames), T),
-        T,
-        space,
-        body,
-        camera,
-        theta0,
-        background,
-        likelihood,
-        P,
-        filt,
-        seed=int(cfg.get("seed", 0)),
-        progress=progress,
-        keypoints=keypoints,
-    )
+    inference = str((cfg.get("inference") or {}).get("name", "smc"))
+    if inference == "fit":
+        engine = build_fit(cfg, body, camera, theta0, background, keypoints, view)
+        result = run_online(engine, islice(iter(view.frames), T), T, body, progress=progress)
+    else:
+        result: TrackResult = track(
+            islice(iter(view.frames), T),
+            T,
+            space,
+            body,
+            camera,
+            theta0,
+            background,
+            likelihood,
+            P,
+            filt,
+            seed=int(cfg.get("seed", 0)),
+            progress=progress,
+            keypoints=keypoints,
+        )
     if bar is not None:
         bar.close()
 
@@ -373,7 +449,9 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     metrics["frames_per_second"] = (
         1.0 / result.seconds_per_frame if result.seconds_per_frame > 0 else None
     )
-    metrics["mean_ess"] = float(np.nanmean(result.ess[1:])) if T > 1 else None
+    ess = result.ess[1:][np.isfinite(result.ess[1:])]
+    metrics["mean_ess"] = float(ess.mean()) if ess.size else None
+    metrics["inference"] = inference
     metrics["background"] = bg_source
     if init is not None:  # a video without a known start pose: how frame 0 was found
         metrics["init"] = init.summary()

@@ -15,7 +15,7 @@ from torch import Tensor
 
 from eetorch.joints import STANDARD_JOINTS
 
-__all__ = ["ROBUST_LOSSES", "keypoint_energy"]
+__all__ = ["ROBUST_DERIVATIVES", "ROBUST_LOSSES", "keypoint_energy"]
 
 
 def _rho_l2(s: Tensor) -> Tensor:
@@ -48,6 +48,15 @@ All satisfy ``rho(s) = s + O(s^2)`` near 0 (Gaussian there):
 ``l2: s``; ``huber: s (s <= 1), 2 sqrt(s) - 1 (s > 1)``; ``cauchy: log(1 + s)``;
 ``geman_mcclure: s / (1 + s)`` (bounded by 1: an outlier costs at most one inlier at
 ``r = sigma``)."""
+
+
+ROBUST_DERIVATIVES: dict[str, Callable[[Tensor], Tensor]] = {
+    "l2": lambda s: torch.ones_like(s),
+    "huber": lambda s: torch.where(s <= 1.0, torch.ones_like(s), s.clamp(min=1.0).rsqrt()),
+    "cauchy": lambda s: 1.0 / (1.0 + s),
+    "geman_mcclure": lambda s: 1.0 / (1.0 + s).square(),
+}
+"""``rho'(s)`` of every loss of :data:`ROBUST_LOSSES` (the IRLS weights of Gauss-Newton)."""
 
 
 def keypoint_energy(

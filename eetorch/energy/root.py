@@ -32,8 +32,14 @@ from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
-__all__ = ["RootFollowConfig", "RootFollower", "follow_root"]
+from eetorch.energy.base import Frame, Kinematics, LeastSquares, LeastSquaresTerm
+from eetorch.joints import STANDARD_JOINTS
+
+_PELVIS = STANDARD_JOINTS.index("pelvis")
+
+__all__ = ["PelvisDepth", "RootFollowConfig", "RootFollower", "RootPosition", "follow_root"]
 
 
 @dataclass(frozen=True)
@@ -162,3 +168,60 @@ def follow_root(
     for t in range(1, len(obs)):
         out[t] = f.update(obs[t])
     return out, f.latched_at
+
+
+class RootPosition(LeastSquaresTerm):
+    """The pelvis near the given root: ``r = S R_c (X_pelvis - root)``, one group of three.
+
+    ``R_c`` is the camera's rotation and ``S = diag(1/sigma, 1/sigma, 1/sigma_depth)``: the
+    pelvis may move across the camera's view (the 2-D keypoints see that) more freely than
+    along it (they hardly see depth). ``root`` is the latched root of :func:`follow_root` for
+    the frame (:attr:`FrameKeypoints.root`); without one the term measures nothing.
+    """
+
+    name = "root"
+
+    def __init__(self, camera, sigma: float = 0.05, sigma_depth: float = 0.05, weight: float = 1.0):
+        dt, dev = camera.R.dtype, camera.R.device
+        s = torch.tensor([sigma, sigma, sigma_depth], dtype=dt, device=dev)
+        self.A = camera.R / s[:, None]  # (3, 3)
+        self.weight, self.robust = float(weight), "l2"
+
+    def residuals(self, kin: Kinematics, frame: Frame, jacobian: bool) -> LeastSquares | None:
+        fk = frame.keypoints
+        root = None if fk is None else fk.root
+        if root is None:
+            root = frame.extra.get("root")
+        if root is None:
+            return None
+        A = self.A.to(kin.X)
+        r = ((kin.X[:, _PELVIS] - root) @ A.T)[:, None]  # (P, 1, 3)
+        J = (A @ kin.JX[:, _PELVIS])[:, None] if jacobian else None  # (P, 1, 3, D)
+        return LeastSquares(r, J, kin.X.new_ones(1), "l2", self.weight)
+
+
+class PelvisDepth(LeastSquaresTerm):
+    """The body's distance to the camera near the detector's placed pelvis:
+    ``r = (z(X_pelvis) - z(pelvis_det)) / sigma`` (robust), where the detection is given."""
+
+    name = "depth"
+
+    def __init__(self, camera, sigma: float = 0.15, robust: str = "huber", weight: float = 1.0):
+        self.camera, self.sigma, self.robust, self.weight = (
+            camera,
+            float(sigma),
+            robust,
+            float(weight),
+        )
+
+    def residuals(self, kin: Kinematics, frame: Frame, jacobian: bool) -> LeastSquares | None:
+        fk = frame.keypoints
+        if fk is None or fk.pelvis is None or not bool(torch.isfinite(fk.pelvis).all()):
+            return None
+        zd = self.camera.depth(fk.pelvis)
+        r = ((self.camera.depth(kin.X[:, _PELVIS]) - zd) / self.sigma)[:, None, None]
+        J = None
+        if jacobian:
+            J = (self.camera.R[2] @ kin.JX[:, _PELVIS] / self.sigma)[:, None, None]
+        c = fk.confidence[_PELVIS].reshape(1)
+        return LeastSquares(r, J, c, self.robust, self.weight)

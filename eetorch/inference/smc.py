@@ -35,7 +35,6 @@ stochastic search rather than an exact posterior).
 
 from __future__ import annotations
 
-import logging
 import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
@@ -49,9 +48,9 @@ from eetorch.body.skeleton import STANDARD_JOINTS
 from eetorch.camera import Camera
 from eetorch.energy.keypoints import FrameKeypoints, KeypointTerm
 from eetorch.energy.robust import ROBUST_LOSSES, keypoint_energy
-from eetorch.errors import InputError
 from eetorch.features import FrameFeatures, compute_features
 from eetorch.filter.smc import ParticleFilter
+from eetorch.inference.online import TrackResult, TrackStep, run_online
 from eetorch.likelihood import (
     AppearanceModel,
     LikelihoodConfig,
@@ -359,27 +358,6 @@ class FilterConfig:
     shrink: float = 0.5
 
 
-@dataclass
-class TrackResult:
-    """Output of :func:`track`.
-
-    Attributes:
-        theta: estimated joint angles ``(T, D)``; frame 0 is the initial pose.
-        joints: estimated standard joints ``(T, 10, 3)`` in the world frame.
-        seconds_per_frame: wall-clock tracking time per frame (features + filter step).
-        ess: effective sample size per frame ``(T,)`` (frame 0: P).
-        frame_seconds: tracking time of each frame ``(T,)``.
-        error: why tracking stopped early (frames after it are NaN), or ``None``.
-    """
-
-    theta: np.ndarray
-    joints: np.ndarray
-    seconds_per_frame: float
-    ess: np.ndarray
-    frame_seconds: np.ndarray
-    error: str | None = None
-
-
 def train_first_frame(
     body: BodyModel,
     camera: Camera,
@@ -392,23 +370,6 @@ def train_first_frame(
     f0 = compute_features(frame0, background, cfg.bg_threshold, cfg.bg_scale, cfg.gradient)
     seg0 = limb_segments(body, camera, theta0)
     return train_appearance(f0, seg0, body.limb_widths(), cfg)
-
-
-@dataclass(frozen=True)
-class TrackStep:
-    """One frame of :class:`Tracker`.
-
-    Attributes:
-        t: frame index.
-        theta: the estimated pose ``(1, D)``.
-        ess: effective sample size of the frame's weights.
-        seconds: tracking time of the frame (features + filter step).
-    """
-
-    t: int
-    theta: Tensor
-    ess: float
-    seconds: float
 
 
 class Tracker:
@@ -532,49 +493,8 @@ def track(
     Returns:
         A :class:`TrackResult`.
     """
-    it = iter(frames)
     tracker = Tracker(
         space, body, camera, theta0, background, likelihood, num_particles, filter_cfg, seed,
         keypoints,
     )  # fmt: skip
-    tracker.start(next(it))
-    D = theta0.shape[1]
-    theta = np.full((num_frames, D), np.nan)
-    theta[0] = theta0.detach().cpu().double().numpy()[0]
-    ess = np.full(num_frames, np.nan)
-    ess[0] = float(num_particles)
-    secs = np.full(num_frames, np.nan)
-    secs[0] = 0.0
-    error = None
-    for t in range(1, num_frames):
-        try:  # decoding is guarded too: an unreadable frame ends tracking, keeping the frames before
-            res = tracker.step(next(it))
-        except StopIteration:
-            error = f"sequence ended at frame {t}, expected {num_frames} frames"
-            break
-        except InputError as err:  # an unreadable frame: the message names its file and frame
-            error = str(err)
-            break
-        except Exception as err:  # keep what was tracked so far, and the traceback in the log
-            logging.getLogger(__name__).error("tracking failed at frame %d", t, exc_info=True)
-            error = f"frame {t}: {type(err).__name__}: {err}"
-            break
-        theta[t] = res.theta.cpu().double().numpy()[0]
-        ess[t] = res.ess
-        secs[t] = res.seconds
-        if progress is not None:
-            progress(t, res.seconds)
-    dt, dev = body.dtype, body.device
-    done = np.isfinite(theta).all(axis=1)
-    joints = np.full((num_frames, 10, 3), np.nan)
-    th = torch.as_tensor(theta[done], dtype=dt, device=dev)
-    joints[done] = body.points(th)[:, body.standard_index].detach().cpu().double().numpy()
-    tracked = secs[1:][np.isfinite(secs[1:])]
-    return TrackResult(
-        theta=theta,
-        joints=joints,
-        seconds_per_frame=float(tracked.mean()) if tracked.size else 0.0,
-        ess=ess,
-        frame_seconds=secs,
-        error=error,
-    )
+    return run_online(tracker, frames, num_frames, body, float(num_particles), progress)

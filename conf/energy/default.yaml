@@ -1,0 +1,37 @@
+# The terms of the energy the online fit minimises (eetorch/energy/; docs/method.md has the
+# equations). weight 0 turns a term off. Noise values are per frame.
+reprojection:            # 2-D keypoints (eetorch.energy.reprojection)
+  weight: 1.0
+  sigma: 0.02            # detection noise, fraction of the image height
+  robust: huber          # l2 | huber | cauchy | geman_mcclure
+  gate: 0.15             # detections farther than this (fraction of the image height) from the
+                         # prediction's projection count for nothing (a second person); 0 = off
+  min_confidence: 0.0
+bones:                   # the detector's 3-D bone directions (eetorch.energy.bones)
+  weight: 1.0
+  sigma: 0.08            # metres at the bone's end
+  robust: huber
+prior:                   # temporal prior around the constant-velocity prediction (eetorch.energy.prior)
+  weight: 1.0
+  default: 0.1           # rad (m for the root translation) per frame, unless a prefix below matches
+  sigma:
+    root_t: 0.03
+    root_yaw: 0.05
+    root: 0.03
+    spine: 0.03
+    neck: 0.05
+    head: 0.05
+    clavicle: 0.05
+    shoulder: 0.15
+    elbow: 0.15
+    wrist: 0.1
+root:                    # the pelvis near the latched root of conf/keypoints (eetorch.energy.root)
+  weight: 1.0
+  sigma: 0.05            # m, across the camera's view
+  sigma_depth: 0.05      # m, along it
+depth:                   # the pelvis's depth near the detector's placed pelvis (0 = off)
+  weight: 0.0
+  sigma: 0.15
+  robust: huber
+image:                   # the paper's image likelihood, to choose between hypotheses (0 = off)
+  weight: 0.0

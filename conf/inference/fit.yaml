@@ -1,0 +1,17 @@
+# The online fit (eetorch.inference.fit): per frame, Levenberg-Marquardt of the joint angles on
+# every term of conf/energy from a constant-velocity prediction, within the joint limits, with
+# the left/right and depth-flip hypotheses. Deterministic: `particles` and `seed` do not change it
+# (metrics.json still records them, as the result contract requires).
+name: fit
+velocity: 0.5            # weight of the previous velocity in the prediction (0: the previous pose)
+mirror: true             # the detections with left and right exchanged as a second hypothesis
+flips: true              # every arm's depth flips (kinematic jumps) as hypotheses
+flip_iterations: 4       # solver iterations of a flipped hypothesis
+flip_tolerance: 0.03     # a flip the IK cannot reach within this (m) breaks a joint limit: dropped
+solver:                  # eetorch.inference.solver.SolverConfig
+  iterations: 8
+  damping: 0.001
+  damping_up: 10.0
+  damping_down: 0.3
+  damping_max: 1.0e8
+  eps: 1.0e-6

@@ -1,0 +1,94 @@
+"""2-D keypoints: the detector's joints against the projected model joints.
+
+``r_j = (pi(X_j(theta) + o_j(theta)) - d_j) / sigma``, one group of two per standard joint,
+with confidence ``c_j`` (the detector's visibility times the joint's reliability) and a robust
+loss: near the detections ``-E/2`` is the Gaussian log-density of the detections. ``o_j`` is an
+optional offset of where the detector puts joint ``j`` from the model's joint centre, fixed in
+the joint's own limb frame (the frame-0 calibration of :mod:`eetorch.energy.calibration`);
+without it the detections are taken at the joint centres.
+
+Gate: a detection farther than ``gate`` (fraction of the image height) from ``gate_at`` (the
+prediction's projection, :attr:`Frame.extra` ``"gate_at"`` ``(10, 2)``) counts for nothing (a
+second person, a jump). Left/right: ``Frame.extra["lr_swap"]`` ``(P,)`` bool scores pose ``p``
+against the detections with every left and right joint exchanged (the detector's front/back
+confusion, one hypothesis of the fit).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from eetorch.camera import Camera
+from eetorch.energy.base import Frame, Kinematics, LeastSquares, LeastSquaresTerm
+from eetorch.energy.robust import _LR_SWAP
+
+__all__ = ["Reprojection", "lr_swapped"]
+
+
+def lr_swapped(x: Tensor, swap: Tensor) -> Tensor:
+    """Per-frame evidence ``x (10, *)`` of the standard joints as ``(P, 10, *)``, with left
+    and right exchanged for the poses where ``swap (P,)`` is true."""
+    m = swap.reshape((-1,) + (1,) * x.ndim)
+    return torch.where(m, x[list(_LR_SWAP)].unsqueeze(0), x.unsqueeze(0))
+
+
+class Reprojection(LeastSquaresTerm):
+    """The 2-D keypoint term (see the module docstring).
+
+    Args:
+        camera: the sequence camera.
+        sigma: detection noise, a fraction of the image height.
+        robust: loss name (:data:`eetorch.energy.robust.ROBUST_LOSSES`).
+        weight: factor on the term.
+        gate: gate radius as a fraction of the image height (0: off).
+        min_confidence: detections below it count for nothing.
+    """
+
+    name = "reprojection"
+
+    def __init__(
+        self,
+        camera: Camera,
+        sigma: float = 0.02,
+        robust: str = "huber",
+        weight: float = 1.0,
+        gate: float = 0.15,
+        min_confidence: float = 0.0,
+    ) -> None:
+        self.camera = camera
+        self.sigma_px = float(sigma) * float(camera.image_size[1])
+        self.robust, self.weight = robust, float(weight)
+        self.gate_px = float(gate) * float(camera.image_size[1])
+        self.min_confidence = float(min_confidence)
+        self.offsets = None  # (10, 3) in the joints' limb frames, with self.frames_of
+
+    def _detections(self, frame: Frame, P: int) -> tuple[Tensor, Tensor] | None:
+        fk = frame.keypoints
+        if fk is None:
+            return None
+        d, c = fk.uv, fk.confidence
+        c = torch.where(torch.isfinite(d).all(-1) & (c >= self.min_confidence), c, 0.0)
+        gate_at = frame.extra.get("gate_at")
+        if gate_at is not None and self.gate_px > 0:
+            near = (torch.nan_to_num(d, nan=1e9) - gate_at).norm(dim=-1) <= self.gate_px
+            c = c * near.to(c.dtype)
+        swap = frame.extra.get("lr_swap")
+        d, c = torch.nan_to_num(d), c
+        if swap is not None:
+            d, c = lr_swapped(d, swap), lr_swapped(c, swap)
+        return d, c
+
+    def residuals(self, kin: Kinematics, frame: Frame, jacobian: bool) -> LeastSquares | None:
+        det = self._detections(frame, kin.P)
+        if det is None:
+            return None
+        d, c = det
+        X, JX = kin.X, kin.JX
+        if jacobian:
+            uv, Ju = self.camera.project_and_jacobian(X)  # (P, 10, 2), (P, 10, 2, 3)
+            J = torch.einsum("pjab,pjbd->pjad", Ju, JX) / self.sigma_px
+        else:
+            uv, J = self.camera.project(X), None
+        r = (uv - d) / self.sigma_px
+        return LeastSquares(r, J, c, self.robust, self.weight)

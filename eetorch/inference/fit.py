@@ -1,0 +1,189 @@
+"""The online fit: per frame, the known skeleton fitted to all the evidence by Gauss-Newton.
+
+Where the evidence is good, optimise; sample only over the ambiguities. Per frame ``t``:
+
+1. *Prediction*: ``theta^pred = theta_{t-1} + velocity (theta_{t-1} - theta_{t-2})`` within
+   the joint limits (the temporal prior's mean, :class:`eetorch.energy.prior.TemporalPrior`).
+2. *Hypotheses*, solved together as one batch by :func:`eetorch.inference.solver.solve`
+   (Levenberg-Marquardt on every least-squares term, within the joint limits): the prediction
+   scored against the detections, and (``mirror``) against the detections with left and right
+   exchanged (the detector swaps the sides of a person seen from behind or without a face).
+3. *Depth flips* (``flips``): from the best solution, every arm's kinematic jumps
+   (:func:`eetorch.inference.hypotheses.arm_flips`: the same pixels, the same bone lengths, the
+   other depth of the elbow and/or the wrist), each reached by IK within the joint limits (a
+   flip the IK cannot reach within ``flip_tolerance`` breaks a limit and is dropped) and
+   refined by the solver.
+4. *Choice*: the hypothesis of the lowest energy, where the energy adds the non-least-squares
+   terms (the paper's image likelihood, ``-2 log l``) to the least-squares ones.
+
+It is deterministic (no random numbers) and causal; :meth:`FitTracker.step` has the same
+interface as the particle filter's :class:`eetorch.inference.smc.Tracker`, so either serves a
+run, a live session or the session smoother's start.
+
+Shapes: ``D`` degrees of freedom, ``H`` hypotheses.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from eetorch.body.model import BodyModel
+from eetorch.camera import Camera
+from eetorch.energy.base import Frame, Kinematics, energy_of
+from eetorch.energy.keypoints import KeypointTerm
+from eetorch.ik import IKConfig
+from eetorch.ik import solve as ik_solve
+from eetorch.inference.hypotheses import arm_flips
+from eetorch.inference.smc import TrackStep
+from eetorch.inference.solver import SolverConfig, solve
+
+__all__ = ["FitConfig", "FitTracker"]
+
+
+@dataclass(frozen=True)
+class FitConfig:
+    """Settings of the online fit (``conf/inference/fit.yaml``).
+
+    Attributes:
+        solver: the Levenberg-Marquardt settings of the main solve.
+        velocity: weight of the previous velocity in the prediction (0: the previous pose).
+        mirror: add the left/right-swapped detections as a hypothesis.
+        flips: add every arm's depth flips as hypotheses.
+        flip_iterations: solver iterations of the flipped hypotheses.
+        flip_tolerance: a flip the IK cannot reach within this distance (m) is dropped.
+    """
+
+    solver: SolverConfig = field(default_factory=SolverConfig)
+    velocity: float = 0.5
+    mirror: bool = True
+    flips: bool = True
+    flip_iterations: int = 4
+    flip_tolerance: float = 0.03
+
+
+class FitTracker:
+    """The online fit over a stream of frames: :meth:`start` with frame 0, then :meth:`step`.
+
+    Args:
+        body: the subject's body model (device and dtype of the computation).
+        camera: the camera, on the body's device and dtype.
+        theta0: the known (or initialised) pose of frame 0 ``(1, D)``.
+        terms: the energy's terms (:mod:`eetorch.energy`).
+        keypoints: the detector's evidence, read one frame at a time (``None``: none).
+        config: :class:`FitConfig`.
+        features: ``frame (H, W, 3) uint8 -> image features`` for terms that read the image
+            (the paper's likelihood), or ``None``.
+        start_hook: called as ``start_hook(frame0, theta0)`` at :meth:`start` (e.g. to learn the
+            image term's appearance in frame 0).
+    """
+
+    def __init__(
+        self,
+        body: BodyModel,
+        camera: Camera,
+        theta0: Tensor,
+        terms: list,
+        keypoints: KeypointTerm | None,
+        config: FitConfig = FitConfig(),
+        features=None,
+        start_hook=None,
+    ) -> None:
+        self.body, self.camera, self.theta0 = body, camera, theta0.detach()
+        self.terms, self.keypoints, self.config = list(terms), keypoints, config
+        self.features, self.start_hook = features, start_hook
+        self._t = 0
+        self.prev = self.prev2 = self.theta0
+        self._ik = IKConfig(method="lm", max_iter=15, tol=1e-3)
+        self._std = body.standard_index
+        self.last_hypotheses = 0
+
+    @property
+    def t(self) -> int:
+        """Index of the next frame (0 before :meth:`start`)."""
+        return self._t
+
+    def start(self, frame0: np.ndarray) -> Tensor:
+        """Begin at the known pose of frame 0; returns it ``(1, D)``."""
+        if self.start_hook is not None:
+            self.start_hook(frame0, self.theta0)
+        self.prev = self.prev2 = self.theta0
+        self._t = 1
+        return self.theta0
+
+    def prediction(self) -> Tensor:
+        """``(1, D)`` the constant-velocity prediction of the next pose, within the limits."""
+        v = float(self.config.velocity)
+        return self.body.clamp(self.prev + v * (self.prev - self.prev2))
+
+    @torch.no_grad()
+    def step(self, frame: np.ndarray) -> TrackStep:
+        """Fit the next frame (uint8 RGB ``(H, W, 3)``)."""
+        if self._t == 0:
+            raise RuntimeError("FitTracker.step before FitTracker.start(frame0)")
+        begin = time.perf_counter()
+        t, b, cfg = self._t, self.body, self.config
+        fk = None
+        if self.keypoints is not None:
+            fk = self.keypoints.frame(t, b.dtype, b.device)
+        image = self.features(frame) if self.features is not None else None
+        pred = self.prediction()
+        gate_at = self.camera.project(b.points(pred)[:, self._std])[0]
+        detected = fk is not None and fk.detected
+        swaps = [False, True] if (cfg.mirror and detected) else [False]
+        swap = torch.tensor(swaps, device=b.device)
+        fr = Frame(t, fk, prediction=pred, previous=self.prev, image=image,
+                   extra={"gate_at": gate_at, "lr_swap": swap})  # fmt: skip
+        res = solve(self.terms, b, pred.expand(len(swaps), -1), fr, cfg.solver)
+        thetas, energies, swapped = [res.theta], [res.energy], [swap]
+        if cfg.flips and detected:
+            k = int(torch.argmin(res.energy))
+            flipped = self._flips(res.theta[k : k + 1])
+            if flipped is not None:
+                s = swap[k].expand(flipped.shape[0])
+                fr.extra["lr_swap"] = s
+                sub = SolverConfig(**{**cfg.solver.__dict__, "iterations": cfg.flip_iterations})
+                r2 = solve(self.terms, b, flipped, fr, sub)
+                thetas.append(r2.theta), energies.append(r2.energy), swapped.append(s)
+        theta = torch.cat(thetas)
+        energy = torch.cat(energies)
+        if any(not getattr(term, "least_squares", True) for term in self.terms):
+            fr.extra["lr_swap"] = torch.cat(swapped)
+            energy = energy_of(self.terms, Kinematics(b, theta, jacobian=False), fr)
+        k = int(torch.argmin(energy))
+        best = theta[k : k + 1]
+        self.last_hypotheses = int(theta.shape[0])
+        self.prev2, self.prev = self.prev, best
+        self._t += 1
+        return TrackStep(t, best, math.nan, time.perf_counter() - begin)
+
+    def _flips(self, theta: Tensor) -> Tensor | None:
+        """Poses ``(H, D)`` of the depth flips of both arms of ``theta (1, D)`` that the IK
+        reaches within the joint limits, or ``None``."""
+        b = self.body
+        X = b.points(theta)[0, self._std]
+        C = self.camera.center.to(X)
+        goals = torch.cat([arm_flips(X, C, "l"), arm_flips(X, C, "r")])  # (6, 10, 3)
+        ok = torch.isfinite(goals).all(-1).all(-1)
+        if not bool(ok.any()):
+            return None
+        goals = goals[ok]
+        th0 = theta.expand(goals.shape[0], -1)
+        res = ik_solve(
+            lambda th: b.points_and_jacobian(th, self._std),
+            lambda th: b.points(th)[:, self._std],
+            goals,
+            th0,
+            b.lower,
+            b.upper,
+            self._ik,
+        )
+        keep = res.error <= self.config.flip_tolerance
+        if not bool(keep.any()):
+            return None
+        return res.theta[keep]

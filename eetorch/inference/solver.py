@@ -1,0 +1,122 @@
+"""Batched, box-constrained Levenberg-Marquardt over the energy's least-squares terms.
+
+Minimises, independently for every pose ``p`` of a batch (hypotheses, particles),
+
+    E(theta) = sum_k w_k sum_g c_kg rho_k(|r_kg(theta)|^2)   subject to  lower <= theta <= upper
+
+by iteratively reweighted Gauss-Newton: per iteration the normal equations
+``(J^T W J + lambda (diag(J^T W J) + eps)) delta = -J^T W r`` with the IRLS weights
+``W = w c rho'`` (:func:`eetorch.energy.base.robust_weights`), on the free variables only (a
+variable at a bound whose gradient pushes outward is held for the step, as in
+:mod:`eetorch.ik`), the step projected onto the box, accepted where the true robust energy
+decreases (then ``lambda`` shrinks) and rejected elsewhere (``lambda`` grows). Terms without
+residuals (the image likelihood) are not part of the solve. The terms' Jacobians are analytic
+(through :meth:`BodyModel.points_and_jacobian`); no autograd in the loop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from eetorch.body.model import BodyModel
+from eetorch.energy.base import Frame, Kinematics, energy_of, robust_weights
+
+__all__ = ["SolverConfig", "SolveResult", "normal_equations", "solve"]
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """Settings of :func:`solve` (``conf/inference/fit.yaml`` ``solver``)."""
+
+    iterations: int = 8
+    damping: float = 1e-3
+    damping_up: float = 10.0
+    damping_down: float = 0.3
+    damping_max: float = 1e8
+    eps: float = 1e-6
+
+
+@dataclass(frozen=True)
+class SolveResult:
+    """Result of :func:`solve`.
+
+    Attributes:
+        theta: ``(P, D)`` solutions, inside the limits.
+        energy: ``(P,)`` their energy.
+        iterations: iterations run.
+    """
+
+    theta: Tensor
+    energy: Tensor
+    iterations: int
+
+
+def normal_equations(terms, kin: Kinematics, frame: Frame) -> tuple[Tensor, Tensor]:
+    """``H = sum J^T W J`` ``(P, D, D)`` and ``g = sum J^T W r`` ``(P, D)`` of the
+    least-squares ``terms`` at ``kin`` (half the robust energy's gradient is ``g``)."""
+    P, D = kin.theta.shape
+    H = kin.theta.new_zeros(P, D, D)
+    g = kin.theta.new_zeros(P, D)
+    for term in terms:
+        if not getattr(term, "least_squares", True):
+            continue
+        ls = term.residuals(kin, frame, jacobian=True)
+        if ls is None:
+            continue
+        w = robust_weights(ls)  # (P, G) or (G,)
+        w = w.expand(ls.r.shape[:2])[..., None, None]  # (P, G, 1, 1)
+        J = ls.J.reshape(P, -1, D)  # (P, G k, D)
+        wJ = (w * ls.J).reshape(P, -1, D)
+        H = H + wJ.transpose(1, 2) @ J
+        g = g + (wJ * ls.r.reshape(P, -1, 1)).sum(1)
+    return H, g
+
+
+def _free(theta: Tensor, g: Tensor, lower: Tensor, upper: Tensor) -> Tensor:
+    eps = 1e-9
+    return ~(((theta <= lower + eps) & (g > 0)) | ((theta >= upper - eps) & (g < 0)))
+
+
+def solve(
+    terms,
+    body: BodyModel,
+    theta0: Tensor,
+    frame: Frame,
+    config: SolverConfig = SolverConfig(),
+    lower: Tensor | None = None,
+    upper: Tensor | None = None,
+) -> SolveResult:
+    """Minimise the energy of ``terms`` from ``theta0 (P, D)`` (see the module docstring).
+
+    ``lower``/``upper`` ``(D,)`` or ``(P, D)`` default to the body's joint limits.
+    """
+    lo = body.lower if lower is None else lower
+    hi = body.upper if upper is None else upper
+    theta = torch.maximum(torch.minimum(theta0.detach(), hi), lo)
+    P, D = theta.shape
+    E = energy_of(terms, Kinematics(body, theta, jacobian=False), frame)
+    lam = theta.new_full((P,), float(config.damping))
+    eye = torch.eye(D, dtype=theta.dtype, device=theta.device)
+    for _ in range(int(config.iterations)):
+        H, g = normal_equations(terms, Kinematics(body, theta), frame)
+        free = _free(theta, g, lo, hi).to(theta.dtype)  # (P, D)
+        F = free[:, :, None] * free[:, None, :]
+        diag = torch.diagonal(H, dim1=1, dim2=2)
+        A = F * H + torch.diag_embed(lam[:, None] * (diag + config.eps)) * F
+        A = A + eye * (1.0 - free)[:, :, None]  # held variables: identity rows
+        L, info = torch.linalg.cholesky_ex(A)
+        step = -torch.cholesky_solve((free * g)[..., None], L)[..., 0]
+        bad = info != 0
+        if bool(bad.any()):
+            step = torch.where(bad[:, None], torch.zeros_like(step), step)
+        trial = torch.maximum(torch.minimum(theta + step * free, hi), lo)
+        E_new = energy_of(terms, Kinematics(body, trial, jacobian=False), frame)
+        better = (E_new < E) & ~bad
+        theta = torch.where(better[:, None], trial, theta)
+        E = torch.where(better, E_new, E)
+        up = torch.clamp(lam * config.damping_up, max=config.damping_max)
+        lam = torch.where(better, lam * config.damping_down, up)
+    return SolveResult(theta, E, int(config.iterations))
