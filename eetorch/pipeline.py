@@ -97,9 +97,13 @@ def build_terms(ecfg: Mapping[str, Any], body, camera, initial_joints: np.ndarra
     return terms
 
 
-def build_fit(cfg: Mapping[str, Any], body, camera, theta0, background, keypoints, seq):
+def build_fit(
+    cfg: Mapping[str, Any], body, camera, theta0, background, keypoints, seq, known_start=True
+):
     """The online fit (:class:`eetorch.inference.fit.FitTracker`) of ``conf/inference/fit.yaml``
-    over the terms of ``conf/energy``, with the paper's image term where its weight is > 0."""
+    over the terms of ``conf/energy``, with the paper's image term where its weight is > 0;
+    ``known_start``: frame 0's pose is the sequence's (not the detector's), so the detector
+    can be calibrated there (``inference.calibrate``)."""
     from eetorch.inference.fit import FitConfig, FitTracker
     from eetorch.inference.solver import SolverConfig
 
@@ -120,6 +124,7 @@ def build_fit(cfg: Mapping[str, Any], body, camera, theta0, background, keypoint
         solver=SolverConfig(**dict(icfg.get("solver") or {})),
         **{k: icfg[k] for k in ("velocity", "mirror", "flips", "flip_iterations", "flip_tolerance")
            if k in icfg},
+        calibrate=float(icfg.get("calibrate", 0.0)) if known_start else 0.0,
     )  # fmt: skip
     return FitTracker(body, camera, theta0, terms, keypoints, fc, features, hook)
 
@@ -412,7 +417,7 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
 
     inference = str((cfg.get("inference") or {}).get("name", "smc"))
     if inference == "fit":
-        engine = build_fit(cfg, body, camera, theta0, background, keypoints, view)
+        engine = build_fit(cfg, body, camera, theta0, background, keypoints, view, init is None)
         result = run_online(engine, islice(iter(view.frames), T), T, body, progress=progress)
     else:
         result: TrackResult = track(

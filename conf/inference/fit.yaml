@@ -8,6 +8,8 @@ mirror: true             # the detections with left and right exchanged as a sec
 flips: true              # every arm's depth flips (kinematic jumps) as hypotheses
 flip_iterations: 4       # solver iterations of a flipped hypothesis
 flip_tolerance: 0.03     # a flip the IK cannot reach within this (m) breaks a joint limit: dropped
+calibrate: 0.0           # fraction of frame 0's detector offsets removed in later frames
+                         # (eetorch.energy.calibration); only where the sequence gives the first pose
 solver:                  # eetorch.inference.solver.SolverConfig
   iterations: 8
   damping: 0.001

@@ -201,6 +201,37 @@ class BodyModel:
         walk = "balls" if self.fk_backend == "fused_balls" else "levels"
         return FusedKinematics(table, axes, prismatic, point_ball, point_off, moves, walk=walk)
 
+    def offset_points(
+        self, names: tuple[str, ...], theta0: Tensor, offsets: Tensor
+    ) -> FusedKinematics:
+        """Kinematics of body points ``names`` each moved by ``offsets (K, 3)`` (world frame)
+        at the pose ``theta0 (1, D)``, the offset fixed in the frame of the ball joint that
+        carries the point (so it moves with its limb).
+
+        Returns:
+            A :class:`FusedKinematics` of the ``K`` moved points (``points(theta) (P, K, 3)``,
+            ``points_and_jacobian(theta, arange(K))``); at ``theta0`` they are the points plus
+            ``offsets``.
+        """
+        f = self._fused
+        idx = self.point_index(names)
+        ball, local = f.point_ball[idx], f.point_offset[idx]  # (K,), (K, 3)
+        K = len(names)
+        eye = torch.eye(3, dtype=self.dtype, device=self.device)
+        # each ball's rotation at theta0: its point plus the unit vectors, in the world
+        probe_ball = ball.repeat_interleave(4)
+        probe_off = (local[:, None, :] + torch.cat([torch.zeros(1, 3, **_kw(self)), eye])).reshape(
+            -1, 3
+        )
+        probe = FusedKinematics(f.balls, f.axes, f.prismatic, probe_ball, probe_off,
+                                f.moves[:, idx].repeat_interleave(4, dim=1), walk=f.walk)  # fmt: skip
+        pts = probe.points(theta0.detach()).reshape(K, 4, 3)
+        R = (pts[:, 1:] - pts[:, :1]).transpose(1, 2)  # (K, 3, 3) columns: the ball's axes
+        new = local + (R.transpose(1, 2) @ offsets.to(local)[..., None])[..., 0]
+        return FusedKinematics(
+            f.balls, f.axes, f.prismatic, ball, new, f.moves[:, idx], walk=f.walk
+        )
+
     @staticmethod
     def _frame_key(name: str) -> str:
         return name[: -len("_frame")] if name.endswith("_frame") else name
@@ -316,6 +347,10 @@ class BodyModel:
         )
         col = col * self._moves[:, index].T[None, :, :, None].to(col.dtype)
         return p, col.permute(0, 1, 3, 2)
+
+
+def _kw(body: BodyModel) -> dict:
+    return {"dtype": body.dtype, "device": body.device}
 
 
 def rest_points_numpy(bones: BoneLengths, spine_segments: int = 5) -> dict[str, np.ndarray]:

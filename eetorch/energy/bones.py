@@ -64,7 +64,7 @@ class BoneDirections(LeastSquaresTerm):
         W, conf = fk.world, fk.confidence
         swap = frame.extra.get("lr_swap")
         if swap is not None:
-            W, conf = lr_swapped(W, swap), lr_swapped(conf, swap)
+            W, conf = lr_swapped(W, swap), lr_swapped(conf, swap, vector=False)
         vd = W[..., _E, :] - W[..., _A, :]  # (B, 3) or (P, B, 3)
         nd = vd.norm(dim=-1, keepdim=True)
         ok = torch.isfinite(vd).all(-1) & (nd[..., 0] > 1e-6)

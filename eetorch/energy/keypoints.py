@@ -130,3 +130,29 @@ class KeypointTerm:
             pelvis=pelvis,
             root=root,
         )
+
+    def frames(self, ts, dtype: torch.dtype = torch.float64, device=None) -> FrameKeypoints:
+        """The evidence of frames ``ts`` stacked ``(T, ...)`` (a whole session's, for the
+        smoother): the fields of :meth:`frame` with a leading frame axis, NaN rows (and
+        confidence 0) where a frame has no detection or no given root."""
+        ts = np.asarray(ts, dtype=np.int64)
+        n = len(self)
+        inside = (ts >= 0) & (ts < n)
+        tt = np.clip(ts, 0, max(n - 1, 0))
+        kw = {"dtype": dtype, "device": device}
+
+        def rows(a, fill=np.nan):
+            out = np.asarray(a)[tt].astype(np.float64)
+            out[~inside] = fill
+            return torch.as_tensor(out, **kw)
+
+        world = rows(self.world) if self.world is not None and self.world_weight > 0 else None
+        pelvis = rows(self.pelvis) if self.pelvis is not None and self.depth_sigma > 0 else None
+        root = rows(self.root) if self.root is not None else None
+        return FrameKeypoints(
+            uv=rows(self.uv),
+            confidence=torch.nan_to_num(rows(self.confidence, 0.0)),
+            world=world,
+            pelvis=pelvis,
+            root=root,
+        )

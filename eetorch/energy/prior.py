@@ -23,12 +23,16 @@ def sigma_by_prefix(
     dof_names: list[str], sigma: Mapping[str, float], default: float, **kw
 ) -> Tensor:
     """``(D,)`` per-DOF noise: the value of the longest prefix of ``sigma`` matching each
-    DOF's name (``{"root_t": 0.05, "root": 0.1, "l_elbow": 0.3}``), else ``default``."""
+    DOF's name, with or without its side (``{"root_t": 0.05, "root": 0.1, "elbow": 0.3,
+    "elbow_pronation": 0.2}``), else ``default``."""
     keys = sorted(sigma, key=len, reverse=True)
-    vals = [
-        next((float(sigma[k]) for k in keys if n.startswith(k)), float(default)) for n in dof_names
-    ]
-    return torch.tensor(vals, **kw)
+
+    def value(name: str) -> float:
+        core = name[2:] if name[:2] in ("l_", "r_") else name
+        hit = next((k for k in keys if name.startswith(k) or core.startswith(k)), None)
+        return float(default) if hit is None else float(sigma[hit])
+
+    return torch.tensor([value(n) for n in dof_names], **kw)
 
 
 class TemporalPrior(LeastSquaresTerm):

@@ -26,11 +26,16 @@ from eetorch.energy.robust import _LR_SWAP
 __all__ = ["Reprojection", "lr_swapped"]
 
 
-def lr_swapped(x: Tensor, swap: Tensor) -> Tensor:
-    """Per-frame evidence ``x (10, *)`` of the standard joints as ``(P, 10, *)``, with left
-    and right exchanged for the poses where ``swap (P,)`` is true."""
-    m = swap.reshape((-1,) + (1,) * x.ndim)
-    return torch.where(m, x[list(_LR_SWAP)].unsqueeze(0), x.unsqueeze(0))
+def lr_swapped(x: Tensor, swap: Tensor, vector: bool = True) -> Tensor:
+    """Evidence of the standard joints ``x`` with left and right exchanged for the poses where
+    ``swap (P,)`` is true: ``(10, k)`` or ``(P, 10, k)`` (``vector``), ``(10,)`` or ``(P, 10)``
+    (not ``vector``) -> the batched shape."""
+    jd = x.ndim - (2 if vector else 1)
+    sw = x.index_select(jd, torch.tensor(_LR_SWAP, device=x.device))
+    if jd == 0:  # one frame's evidence for every pose
+        x, sw = x.unsqueeze(0), sw.unsqueeze(0)
+    m = swap.reshape((-1,) + (1,) * (x.ndim - 1))
+    return torch.where(m, sw, x)
 
 
 class Reprojection(LeastSquaresTerm):
@@ -61,7 +66,16 @@ class Reprojection(LeastSquaresTerm):
         self.robust, self.weight = robust, float(weight)
         self.gate_px = float(gate) * float(camera.image_size[1])
         self.min_confidence = float(min_confidence)
-        self.offsets = None  # (10, 3) in the joints' limb frames, with self.frames_of
+        self.markers = None  # FusedKinematics of the calibrated detector points, or None
+
+    def calibrate(self, body, theta0: Tensor, offsets: Tensor) -> None:
+        """Compare the detections with the standard joints moved by ``offsets (10, 3)`` (world,
+        at the pose ``theta0 (1, D)``; :func:`eetorch.energy.calibration.detector_offsets`),
+        fixed in the joints' limb frames."""
+        from eetorch.joints import STANDARD_JOINTS
+
+        self.markers = body.offset_points(STANDARD_JOINTS, theta0, offsets)
+        self._index = torch.arange(10, device=offsets.device)
 
     def _detections(self, frame: Frame, P: int) -> tuple[Tensor, Tensor] | None:
         fk = frame.keypoints
@@ -76,7 +90,7 @@ class Reprojection(LeastSquaresTerm):
         swap = frame.extra.get("lr_swap")
         d, c = torch.nan_to_num(d), c
         if swap is not None:
-            d, c = lr_swapped(d, swap), lr_swapped(c, swap)
+            d, c = lr_swapped(d, swap), lr_swapped(c, swap, vector=False)
         return d, c
 
     def residuals(self, kin: Kinematics, frame: Frame, jacobian: bool) -> LeastSquares | None:
@@ -85,6 +99,11 @@ class Reprojection(LeastSquaresTerm):
             return None
         d, c = det
         X, JX = kin.X, kin.JX
+        if self.markers is not None:  # the calibrated detector points
+            if jacobian:
+                X, JX = self.markers.points_and_jacobian(kin.theta.detach(), self._index)
+            else:
+                X = self.markers.points(kin.theta)
         if jacobian:
             uv, Ju = self.camera.project_and_jacobian(X)  # (P, 10, 2), (P, 10, 2, 3)
             J = torch.einsum("pjab,pjbd->pjad", Ju, JX) / self.sigma_px

@@ -195,9 +195,10 @@ class RootPosition(LeastSquaresTerm):
         if root is None:
             return None
         A = self.A.to(kin.X)
-        r = ((kin.X[:, _PELVIS] - root) @ A.T)[:, None]  # (P, 1, 3)
+        ok = torch.isfinite(root).all(-1)  # () or (P,): frames with a given root
+        r = ((kin.X[:, _PELVIS] - torch.nan_to_num(root)) @ A.T)[:, None]  # (P, 1, 3)
         J = (A @ kin.JX[:, _PELVIS])[:, None] if jacobian else None  # (P, 1, 3, D)
-        return LeastSquares(r, J, kin.X.new_ones(1), "l2", self.weight)
+        return LeastSquares(r, J, ok.to(r.dtype).reshape(-1, 1), "l2", self.weight)
 
 
 class PelvisDepth(LeastSquaresTerm):
@@ -216,12 +217,15 @@ class PelvisDepth(LeastSquaresTerm):
 
     def residuals(self, kin: Kinematics, frame: Frame, jacobian: bool) -> LeastSquares | None:
         fk = frame.keypoints
-        if fk is None or fk.pelvis is None or not bool(torch.isfinite(fk.pelvis).all()):
+        if fk is None or fk.pelvis is None:
             return None
-        zd = self.camera.depth(fk.pelvis)
-        r = ((self.camera.depth(kin.X[:, _PELVIS]) - zd) / self.sigma)[:, None, None]
+        ok = torch.isfinite(fk.pelvis).all(-1)
+        if not bool(ok.any()):
+            return None
+        zd = torch.nan_to_num(self.camera.depth(torch.nan_to_num(fk.pelvis)))
+        r = ((self.camera.depth(kin.X[:, _PELVIS]) - zd) / self.sigma).reshape(-1, 1, 1)
         J = None
         if jacobian:
             J = (self.camera.R[2] @ kin.JX[:, _PELVIS] / self.sigma)[:, None, None]
-        c = fk.confidence[_PELVIS].reshape(1)
+        c = torch.where(ok, fk.confidence[..., _PELVIS], 0.0).reshape(-1, 1)
         return LeastSquares(r, J, c, self.robust, self.weight)

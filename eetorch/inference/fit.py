@@ -57,6 +57,8 @@ class FitConfig:
         flips: add every arm's depth flips as hypotheses.
         flip_iterations: solver iterations of the flipped hypotheses.
         flip_tolerance: a flip the IK cannot reach within this distance (m) is dropped.
+        calibrate: fraction of frame 0's detector offsets to remove in later frames
+            (:mod:`eetorch.energy.calibration`; 0: off). Only where the first pose is known.
     """
 
     solver: SolverConfig = field(default_factory=SolverConfig)
@@ -65,6 +67,7 @@ class FitConfig:
     flips: bool = True
     flip_iterations: int = 4
     flip_tolerance: float = 0.03
+    calibrate: float = 0.0
 
 
 class FitTracker:
@@ -112,9 +115,26 @@ class FitTracker:
         """Begin at the known pose of frame 0; returns it ``(1, D)``."""
         if self.start_hook is not None:
             self.start_hook(frame0, self.theta0)
+        if self.config.calibrate > 0 and self.keypoints is not None:
+            self._calibrate()
         self.prev = self.prev2 = self.theta0
         self._t = 1
         return self.theta0
+
+    def _calibrate(self) -> None:
+        """Frame 0's detector offsets into the reprojection terms (see :attr:`FitConfig.calibrate`)."""
+        from eetorch.energy.calibration import detector_offsets
+
+        b = self.body
+        fk0 = self.keypoints.frame(0, b.dtype, b.device)
+        if fk0 is None or not fk0.detected:
+            return
+        X0 = b.points(self.theta0)[0, self._std]
+        off = detector_offsets(self.camera, X0, fk0, self.config.calibrate)
+        for term in self.terms:
+            if hasattr(term, "calibrate"):
+                term.calibrate(b, self.theta0, off)
+        self.offsets = off
 
     def prediction(self) -> Tensor:
         """``(1, D)`` the constant-velocity prediction of the next pose, within the limits."""

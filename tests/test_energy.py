@@ -1,0 +1,216 @@
+"""The energy's terms: residuals, Jacobians (against autograd and finite differences), robust
+weights, the camera's projection Jacobian."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from eetorch.body import BodyModel
+from eetorch.camera import Camera
+from eetorch.energy.base import Frame, Kinematics, LeastSquares, energy_of, robust_weights
+from eetorch.energy.bones import BONES, BoneDirections, bone_lengths
+from eetorch.energy.keypoints import FrameKeypoints
+from eetorch.energy.prior import TemporalPrior, sigma_by_prefix
+from eetorch.energy.reprojection import Reprojection, lr_swapped
+from eetorch.energy.robust import _LR_SWAP, ROBUST_DERIVATIVES, ROBUST_LOSSES
+from eetorch.energy.root import PelvisDepth, RootPosition
+
+DT = torch.float64
+
+
+def _camera(dist=(0.0,) * 5) -> Camera:
+    R = torch.tensor([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # looking along +y
+    return Camera.from_arrays(
+        [[300.0, 0.0, 160.0], [0.0, 300.0, 120.0], [0.0, 0.0, 1.0]],
+        R,
+        [0.0, 1.1, 3.0],
+        dist,
+        (320, 240),
+        dtype=DT,
+    )
+
+
+@pytest.fixture(scope="module")
+def body():
+    return BodyModel(dtype=DT)
+
+
+def _poses(body, P=3, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    th = body.zero_pose(P)
+    th = th + 0.3 * torch.randn(th.shape, generator=g, dtype=DT)
+    th[:, :3] = torch.tensor([0.1, -0.2, 1.0], dtype=DT)
+    return body.clamp(th)
+
+
+def _frame(body, cam, theta, seed=1, world=True, pelvis=True, root=True):
+    """Evidence near (not at) the pose ``theta (1, D)``."""
+    g = torch.Generator().manual_seed(seed)
+    X = body.points(theta)[0, body.standard_index]
+    uv = cam.project(X) + 4.0 * torch.randn((10, 2), generator=g, dtype=DT)
+    conf = torch.rand(10, generator=g, dtype=DT) * 0.8 + 0.2
+    W = X - X[0] + 0.05 * torch.randn((10, 3), generator=g, dtype=DT) if world else None
+    fk = FrameKeypoints(
+        uv,
+        conf,
+        world=W,
+        pelvis=X[0] + 0.1 if pelvis else None,
+        root=X[0] + 0.02 if root else None,
+    )
+    return Frame(t=3, keypoints=fk, prediction=theta + 0.05)
+
+
+def _terms(body, cam, robust="cauchy"):
+    X0 = body.points(body.zero_pose(1))[0, body.standard_index]
+    return [
+        Reprojection(cam, sigma=0.02, robust=robust, weight=0.7, gate=0.0),
+        BoneDirections(bone_lengths(X0), sigma=0.08, robust=robust, weight=1.3),
+        TemporalPrior(torch.full((body.dof,), 0.2, dtype=DT), weight=0.5),
+        RootPosition(cam, sigma=0.05, sigma_depth=0.2),
+        PelvisDepth(cam, sigma=0.1, robust=robust),
+    ]
+
+
+@pytest.mark.parametrize("dist", [(0.0,) * 5, (0.1, -0.05, 0.01, -0.02, 0.03)])
+def test_projection_jacobian_against_autograd(dist):
+    cam = _camera(dist)
+    X = torch.tensor([[0.1, 0.2, 1.0], [-0.4, 0.5, 1.6], [0.3, -0.3, 0.7]], dtype=DT)
+    uv, J = cam.project_and_jacobian(X)
+    torch.testing.assert_close(uv, cam.project(X))
+    for i in range(3):
+        ref = torch.autograd.functional.jacobian(lambda x: cam.project(x), X[i])
+        torch.testing.assert_close(J[i], ref, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("name", ["reprojection", "bones", "prior", "root", "depth"])
+def test_term_jacobian_against_autograd_and_finite_differences(body, name):
+    """Each term's analytic Jacobian (through the body's geometric Jacobian) equals autograd
+    of its residuals, and central finite differences."""
+    cam = _camera((0.05, -0.01, 0.0, 0.0, 0.0))
+    theta = _poses(body, 2)
+    frame = _frame(body, cam, theta[:1])
+    term = next(t for t in _terms(body, cam) if t.name == name)
+    ls = term.residuals(Kinematics(body, theta), frame, jacobian=True)
+    assert ls.J.shape == ls.r.shape + (body.dof,)
+
+    def r_of(th):
+        kin = Kinematics.__new__(Kinematics)
+        kin.body, kin.theta = body, th
+        kin.X, kin.JX = body.points(th)[:, body.standard_index], None
+        return term.residuals(kin, frame, jacobian=False).r
+
+    for p in range(2):
+        auto = torch.autograd.functional.jacobian(lambda th: r_of(th[None])[0], theta[p])
+        torch.testing.assert_close(ls.J[p], auto, rtol=1e-7, atol=1e-7)
+    h, d = 1e-6, 7  # a spine DOF and an arm DOF, by central differences
+    for dof in (d, body.dof_names.index("l_elbow_flexion")):
+        e = torch.zeros_like(theta)
+        e[:, dof] = h
+        fd = (r_of(theta + e) - r_of(theta - e)) / (2 * h)
+        torch.testing.assert_close(ls.J[..., dof], fd, rtol=1e-5, atol=1e-6)
+
+
+def test_reprojection_is_a_plain_loop(body):
+    """r_j = (pi(X_j) - d_j) / sigma_px, energy w sum_j c_j rho(|r_j|^2): a numpy loop."""
+    cam = _camera()
+    theta = _poses(body, 2)
+    frame = _frame(body, cam, theta[:1])
+    term = Reprojection(cam, sigma=0.03, robust="huber", weight=0.6, gate=0.0)
+    E = term.residuals(Kinematics(body, theta, jacobian=False), frame, False).energy()
+    K, R, t = cam.K.numpy(), cam.R.numpy(), cam.t.numpy()
+    fk = frame.keypoints
+    for p in range(2):
+        X = body.points(theta[p : p + 1])[0, body.standard_index].numpy()
+        ref = 0.0
+        for j in range(10):
+            xc = R @ X[j] + t
+            u = (K @ xc)[:2] / xc[2]
+            s = np.sum((u - fk.uv[j].numpy()) ** 2) / (0.03 * 240) ** 2
+            rho = s if s <= 1 else 2 * np.sqrt(s) - 1
+            ref += fk.confidence[j].item() * rho
+        assert E[p].item() == pytest.approx(0.6 * ref, rel=1e-10)
+
+
+def test_reprojection_gate_and_left_right_swap(body):
+    cam = _camera()
+    theta = _poses(body, 1)
+    X = body.points(theta)[0, body.standard_index]
+    uv = cam.project(X)
+    fk = FrameKeypoints(uv + 2.0, torch.ones(10, dtype=DT))
+    term = Reprojection(cam, sigma=0.02, robust="l2", gate=0.15)
+    kin = Kinematics(body, theta, jacobian=False)
+    near = term.residuals(kin, Frame(1, fk, extra={"gate_at": uv}), False)
+    far = term.residuals(kin, Frame(1, fk, extra={"gate_at": uv + 100.0}), False)
+    assert near.energy().item() > 0 and far.energy().item() == 0.0
+    # the detections with left and right exchanged: scoring the swapped detections of a pose
+    # equals scoring the pose's own detections mirrored
+    swapped = FrameKeypoints(uv[list(_LR_SWAP)], torch.ones(10, dtype=DT))
+    fr = Frame(1, swapped, extra={"lr_swap": torch.tensor([True])})
+    assert term.residuals(kin, fr, False).energy().item() == pytest.approx(0.0, abs=1e-18)
+    assert term.residuals(kin, Frame(1, swapped), False).energy().item() > 1.0
+
+
+def test_lr_swapped_exchanges_sides_per_pose():
+    x = torch.arange(10.0)[:, None].repeat(1, 2)
+    c = lr_swapped(x[:, 0], torch.tensor([True]), vector=False)
+    assert c.shape == (1, 10) and c[0, 4] == 5.0
+    batched = lr_swapped(x.expand(3, 10, 2), torch.tensor([True, False, True]))
+    assert batched[0, 4, 0] == 5.0 and batched[1, 4, 0] == 4.0
+    out = lr_swapped(x, torch.tensor([False, True]))
+    assert out.shape == (2, 10, 2)
+    torch.testing.assert_close(out[0], x)
+    torch.testing.assert_close(out[1], x[list(_LR_SWAP)])
+    assert out[1, 4, 0] == 5.0  # l_shoulder <- r_shoulder
+
+
+def test_bone_directions_vanish_at_the_detectors_shape_of_any_size(body):
+    """Directions, not lengths: the detector's shape scaled by any factor costs nothing."""
+    cam = _camera()
+    theta = _poses(body, 1)
+    X = body.points(theta)[0, body.standard_index]
+    for scale in (0.7, 1.0, 1.6):
+        fk = FrameKeypoints(cam.project(X), torch.ones(10, dtype=DT), world=scale * (X - X[0]))
+        term = BoneDirections(bone_lengths(X), sigma=0.08, robust="l2")
+        ls = term.residuals(Kinematics(body, theta, False), Frame(1, fk), False)
+        assert ls.energy().item() == pytest.approx(0.0, abs=1e-20)
+    assert len(BONES) == ls.r.shape[1]
+
+
+def test_robust_derivatives_against_autograd():
+    s = torch.linspace(0.0, 9.0, 37, dtype=DT)[1:].requires_grad_(True)
+    for name, rho in ROBUST_LOSSES.items():
+        (g,) = torch.autograd.grad(rho(s).sum(), s)
+        torch.testing.assert_close(ROBUST_DERIVATIVES[name](s.detach()), g, msg=name)
+    ls = LeastSquares(
+        torch.ones(2, 3, 2, dtype=DT), None, torch.tensor([1.0, 0.5, 0.0], dtype=DT), "cauchy", 2.0
+    )
+    w = robust_weights(ls)  # 2 c / (1 + 2)
+    torch.testing.assert_close(w, torch.tensor([[2 / 3, 1 / 3, 0.0]] * 2, dtype=DT))
+
+
+def test_energy_is_minus_two_log_density(body):
+    cam = _camera()
+    theta = _poses(body, 3)
+    frame = _frame(body, cam, theta[:1])
+    terms = _terms(body, cam)
+    kin = Kinematics(body, theta, jacobian=False)
+    total = sum(-2.0 * t.log_density(kin, frame) for t in terms)
+    torch.testing.assert_close(energy_of(terms, kin, frame), total)
+
+
+def test_terms_measure_nothing_without_evidence(body):
+    cam = _camera()
+    kin = Kinematics(body, _poses(body, 2), jacobian=False)
+    empty = Frame(1)
+    assert all(t.residuals(kin, empty, False) is None for t in _terms(body, cam))
+    torch.testing.assert_close(energy_of(_terms(body, cam), kin, empty), torch.zeros(2, dtype=DT))
+
+
+def test_sigma_by_prefix_takes_the_longest_match():
+    names = ["root_tx", "root_yaw", "spine_1_flexion", "l_elbow_flexion", "r_elbow_pronation", "x"]
+    s = sigma_by_prefix(
+        names, {"root_t": 0.01, "root": 0.02, "elbow": 0.3, "elbow_pronation": 0.1}, 9.0, dtype=DT
+    )
+    assert s.tolist() == [0.01, 0.02, 9.0, 0.3, 0.1, 9.0]

@@ -1,0 +1,213 @@
+"""The online fit: the Levenberg-Marquardt solver, the depth-flip hypotheses, the engine."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from scipy.optimize import least_squares
+
+from eetorch.body import BodyModel
+from eetorch.camera import Camera
+from eetorch.energy.base import Frame, Kinematics, LeastSquares, LeastSquaresTerm
+from eetorch.energy.bones import BoneDirections, bone_lengths
+from eetorch.energy.keypoints import KeypointTerm
+from eetorch.energy.prior import TemporalPrior
+from eetorch.energy.reprojection import Reprojection
+from eetorch.energy.robust import _LR_SWAP
+from eetorch.energy.root import RootPosition
+from eetorch.inference.fit import FitConfig, FitTracker
+from eetorch.inference.hypotheses import ARMS, arm_flips, other_intersection
+from eetorch.inference.solver import SolverConfig, normal_equations, solve
+
+DT = torch.float64
+
+
+def _camera() -> Camera:
+    R = torch.tensor([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+    K = [[300.0, 0.0, 160.0], [0.0, 300.0, 120.0], [0.0, 0.0, 1.0]]
+    return Camera.from_arrays(K, R, [0.0, 1.1, 3.0], None, (320, 240), dtype=DT)
+
+
+@pytest.fixture(scope="module")
+def body():
+    return BodyModel(dtype=DT)
+
+
+def _pose(body, seed=0, scale=0.25):
+    g = torch.Generator().manual_seed(seed)
+    th = body.zero_pose(1) + scale * torch.randn((1, body.dof), generator=g, dtype=DT)
+    th[:, :3] = torch.tensor([0.1, -0.2, 1.0], dtype=DT)
+    el = [body.dof_names.index(f"{s}_elbow_flexion") for s in "lr"]
+    th[:, el] = 1.0  # bent elbows: the flips exist
+    return body.clamp(th)
+
+
+class _Goal(LeastSquaresTerm):
+    """Linear residuals ``A theta - b`` (a least-squares problem with a known answer)."""
+
+    name = "goal"
+
+    def __init__(self, A, b, robust="l2"):
+        self.A, self.b, self.robust = A, b, robust
+
+    def residuals(self, kin, frame, jacobian):
+        r = (kin.theta @ self.A.T - self.b)[..., None]
+        J = self.A[None, :, None, :].expand(kin.P, -1, 1, -1) if jacobian else None
+        return LeastSquares(r, J, torch.ones(self.A.shape[0], dtype=DT), self.robust, 1.0)
+
+
+def test_solver_finds_the_linear_least_squares_solution_within_bounds(body):
+    """A linear problem with a box: the solution equals scipy's bounded least squares."""
+    g = torch.Generator().manual_seed(3)
+    D = body.dof
+    A = torch.randn((60, D), generator=g, dtype=DT)
+    b = torch.randn(60, generator=g, dtype=DT) * 2.0
+    term = _Goal(A, b)
+    cfg = SolverConfig(iterations=60, damping=1e-6)
+    res = solve([term], body, body.zero_pose(2), Frame(1), cfg)
+    lo, hi = body.lower.numpy(), body.upper.numpy()
+    ref = least_squares(
+        lambda x: A.numpy() @ x - b.numpy(), np.clip(np.zeros(D), lo, hi), bounds=(lo, hi),
+        xtol=1e-14, ftol=1e-14, gtol=1e-14,
+    )  # fmt: skip
+    assert (res.theta >= body.lower - 1e-12).all() and (res.theta <= body.upper + 1e-12).all()
+    np.testing.assert_allclose(res.theta[0].numpy(), ref.x, atol=1e-5)
+    np.testing.assert_allclose(res.energy[0].item(), 2 * ref.cost, rtol=1e-6)
+
+
+def test_normal_equations_give_half_the_gradient(body):
+    """g = J^T W r is half the gradient of the robust energy (autograd)."""
+    cam = _camera()
+    th = _pose(body)
+    X = body.points(th)[0, body.standard_index]
+    from eetorch.energy.keypoints import FrameKeypoints
+
+    fk = FrameKeypoints(cam.project(X) + 7.0, torch.ones(10, dtype=DT), world=(X - X[0]) * 1.1)
+    fr = Frame(1, fk, prediction=th + 0.1)
+    terms = [
+        Reprojection(cam, robust="cauchy", gate=0.0),
+        BoneDirections(bone_lengths(X), robust="huber"),
+        TemporalPrior(torch.full((body.dof,), 0.3, dtype=DT)),
+    ]
+    theta = th + 0.05
+    _, g = normal_equations(terms, Kinematics(body, theta), fr)
+    x = theta.clone().requires_grad_(True)
+
+    def energy(x):
+        kin = Kinematics.__new__(Kinematics)
+        kin.body, kin.theta = body, x
+        kin.X, kin.JX = body.points(x)[:, body.standard_index], None
+        return sum(t.residuals(kin, fr, False).energy() for t in terms).sum()
+
+    (grad,) = torch.autograd.grad(energy(x), x)
+    torch.testing.assert_close(g, 0.5 * grad, rtol=1e-8, atol=1e-8)
+
+
+def test_depth_flips_keep_every_projection_and_bone_length(body):
+    cam = _camera()
+    X = body.points(_pose(body))[0, body.standard_index]
+    C = cam.center
+    uv = cam.project(X)
+    for side in "lr":
+        s, e, w = ARMS[side]
+        flips = arm_flips(X, C, side)
+        assert flips.shape == (3, 10, 3)
+        for f in flips:
+            if not torch.isfinite(f).all():
+                continue
+            torch.testing.assert_close(cam.project(f), uv, rtol=0, atol=1e-9)
+            for a, bb in ((s, e), (e, w)):
+                assert (f[a] - f[bb]).norm().item() == pytest.approx(
+                    (X[a] - X[bb]).norm().item(), abs=1e-9
+                )
+            assert not torch.allclose(f, X)  # a different pose, in depth
+        # wrist-only flip keeps the elbow; elbow flips move it
+        torch.testing.assert_close(flips[0, e], X[e])
+        assert (flips[1, e] - X[e]).norm() > 1e-3
+
+
+def test_other_intersection_is_the_second_root():
+    C = torch.zeros(3, dtype=DT)
+    centre = torch.tensor([0.0, 0.0, 5.0], dtype=DT)
+    P = torch.tensor([0.0, 0.0, 4.0], dtype=DT)  # on the sphere of radius 1, near side
+    torch.testing.assert_close(
+        other_intersection(C, P, centre), torch.tensor([0.0, 0.0, 6.0], dtype=DT)
+    )
+
+
+def _synthetic(body, T=12, swap_at=()):
+    """A moving pose and its exact 2-D and 3-D evidence (left/right swapped at ``swap_at``)."""
+    cam = _camera()
+    th0 = _pose(body, seed=4, scale=0.15)
+    steps = torch.linspace(0, 1, T, dtype=DT)[:, None]
+    arm = [body.dof_names.index(n) for n in ("l_shoulder_abduction", "r_shoulder_flexion")]
+    theta = th0.repeat(T, 1)
+    theta[:, arm] += 0.8 * steps
+    X = body.points(theta)[:, body.standard_index]
+    uv = cam.project(X).numpy()
+    world = (X - X[:, :1]).numpy()
+    for t in swap_at:
+        uv[t], world[t] = uv[t][list(_LR_SWAP)], world[t][list(_LR_SWAP)]
+    kp = KeypointTerm(uv, np.ones((T, 10)), world=world, world_weight=1.0, root=X[:, 0].numpy())
+    return cam, theta, X, kp
+
+
+def _fit(body, cam, theta0, kp, X0, **cfg):
+    terms = [
+        Reprojection(cam, sigma=0.01, robust="huber", gate=0.3),
+        BoneDirections(bone_lengths(X0), sigma=0.05, robust="huber"),
+        TemporalPrior(torch.full((body.dof,), 0.2, dtype=DT)),
+        RootPosition(cam, sigma=0.02, sigma_depth=0.02),
+    ]
+    return FitTracker(body, cam, theta0, terms, kp, FitConfig(**cfg))
+
+
+def test_fit_follows_exact_evidence(body):
+    cam, theta, X, kp = _synthetic(body)
+    fit = _fit(body, cam, theta[:1], kp, X[0], flips=False)
+    fit.start(np.zeros((240, 320, 3), np.uint8))
+    errs = []
+    for t in range(1, len(theta)):
+        est = fit.step(np.zeros((240, 320, 3), np.uint8)).theta
+        Xe = body.points(est)[0, body.standard_index]
+        errs.append((Xe - X[t]).norm(dim=-1).mean().item())
+    assert max(errs) < 0.01, errs  # within 1 cm of the truth every frame
+
+
+def test_mirror_hypothesis_undoes_a_swapped_detection(body):
+    """Frames whose detections have left and right exchanged: with the mirror hypothesis the
+    fit stays on the truth; without it, the swapped frame pulls it away."""
+    swap_at = (5, 6)
+    cam, theta, X, kp = _synthetic(body, swap_at=swap_at)
+    errors = {}
+    for mirror in (True, False):
+        fit = _fit(body, cam, theta[:1], kp, X[0], mirror=mirror, flips=False)
+        fit.start(np.zeros((240, 320, 3), np.uint8))
+        e = []
+        for t in range(1, len(theta)):
+            est = fit.step(np.zeros((240, 320, 3), np.uint8)).theta
+            e.append((body.points(est)[0, body.standard_index] - X[t]).norm(dim=-1).mean().item())
+        errors[mirror] = e
+    assert max(errors[True]) < 0.01
+    assert max(errors[False][4:6]) > 3 * max(errors[True][4:6])
+
+
+def test_flip_hypothesis_recovers_a_wrong_depth(body):
+    """Started in the other depth of the left wrist (same pixels, 14 cm away), the bone
+    directions and the flip hypotheses bring the fit back to the truth in the first frame."""
+    cam, theta, X, kp = _synthetic(body, T=3)
+    wrong = arm_flips(X[0], cam.center, "l")[0]  # the wrist flipped about its elbow
+    from eetorch.ik import IKConfig
+    from eetorch.ik import solve as ik
+
+    std = body.standard_index
+    start = ik(lambda th: body.points_and_jacobian(th, std), lambda th: body.points(th)[:, std],
+               wrong[None], theta[:1], body.lower, body.upper, IKConfig(max_iter=50)).theta  # fmt: skip
+    out = {}
+    for flips in (True, False):
+        fit = _fit(body, cam, start, kp, X[0], flips=flips, mirror=False)
+        fit.start(np.zeros((240, 320, 3), np.uint8))
+        est = fit.step(np.zeros((240, 320, 3), np.uint8)).theta
+        out[flips] = (body.points(est)[0, std] - X[1]).norm(dim=-1)[8].item()  # l_wrist
+    assert out[True] < 0.02 and out[False] > 2 * out[True], out
