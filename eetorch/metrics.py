@@ -1,9 +1,10 @@
 """Evaluation metrics of a tracking run (numpy, pure functions).
 
-All positions are in metres in the world frame; reported errors are in millimetres and
-pixels. Ground truth may hold NaN for unknown joints: a joint counts in a frame only where
-its ground-truth position is finite. Frame 0 is the known initial pose, so the summary
-errors average over frames ``1..T-1``; per-frame lists include frame 0.
+All positions are in metres in the world frame; reported errors are in millimetres,
+pixels and, for the clinical angles (:data:`EVALUATED_ANGLES`), degrees. Ground truth may
+hold NaN for unknown joints: a joint counts in a frame only where its ground-truth position
+is finite. Frame 0 is the known initial pose, so the summary errors average over frames
+``1..T-1``; per-frame lists include frame 0.
 """
 
 from __future__ import annotations
@@ -16,10 +17,17 @@ import numpy as np
 
 from eetorch.camera import Camera
 from eetorch.data.sequence import STANDARD_JOINTS
+from eetorch.exercise.analysis import to_standard
+from eetorch.exercise.angles import elbow_flexion, shoulder_elevation, trunk_inclination
 
 __all__ = [
     "ARM_JOINTS",
+    "EVALUATED_ANGLES",
+    "angle_errors_per_frame",
+    "angle_mae",
     "depth_plane_error",
+    "error_metrics",
+    "evaluated_angles",
     "jitter",
     "pelvis_aligned_per_frame",
     "mpjpe_2d_per_frame",
@@ -226,6 +234,100 @@ def depth_plane_error(
     return np.abs(d[..., 2]), np.linalg.norm(d[..., :2], axis=-1)
 
 
+EVALUATED_ANGLES: tuple[str, ...] = (
+    "l_elbow_flexion",
+    "r_elbow_flexion",
+    "l_shoulder_elevation",
+    "r_shoulder_elevation",
+    "trunk_inclination",
+)
+"""The clinical angles whose errors every evaluation reports (:func:`angle_errors_per_frame`)."""
+
+
+def evaluated_angles(
+    joints: np.ndarray, joint_names: Sequence[str] = STANDARD_JOINTS
+) -> dict[str, np.ndarray]:
+    """The clinical angles of :data:`EVALUATED_ANGLES` of every frame, in degrees.
+
+    One definition per angle, those of :mod:`eetorch.exercise.angles`: elbow flexion
+    (:func:`~eetorch.exercise.angles.elbow_flexion`, the angle between the upper arm, elbow
+    minus shoulder, and the forearm, wrist minus elbow; 0 straight), shoulder elevation (the
+    ISB thoraco-humeral elevation :func:`~eetorch.exercise.angles.shoulder_elevation`, the
+    angle between the upper arm and the trunk's downward axis, pelvis minus thorax) and
+    trunk inclination (:func:`~eetorch.exercise.angles.trunk_inclination`, the angle between
+    thorax minus pelvis and the world's ``+z``).
+
+    Args:
+        joints: ``(T, J, 3)`` joints in metres, world frame, ``+z`` up, ``joint_names`` order.
+        joint_names: ``(J,)`` names; standard joints that are absent count as unknown.
+
+    Returns:
+        ``{name: (T,)}`` in :data:`EVALUATED_ANGLES` order; NaN where a joint the angle needs
+        is unknown (NaN) or a segment has zero length.
+    """
+    j = np.asarray(joints, dtype=np.float64)
+    if j.ndim != 3 or j.shape[-1] != 3 or j.shape[1] != len(joint_names):
+        raise ValueError(f"joints must have shape (T, {len(joint_names)}, 3), got {j.shape}")
+    j = to_standard(j, joint_names)
+    return {
+        "l_elbow_flexion": elbow_flexion(j, "l"),
+        "r_elbow_flexion": elbow_flexion(j, "r"),
+        "l_shoulder_elevation": shoulder_elevation(j, "l"),
+        "r_shoulder_elevation": shoulder_elevation(j, "r"),
+        "trunk_inclination": trunk_inclination(j),
+    }
+
+
+def angle_errors_per_frame(
+    est: np.ndarray, gt: np.ndarray, joint_names: Sequence[str] = STANDARD_JOINTS
+) -> dict[str, np.ndarray]:
+    """Absolute error in degrees of each clinical angle of :data:`EVALUATED_ANGLES`, per frame.
+
+    Args:
+        est: ``(T, J, 3)`` estimated joints; gt: ``(T, J, 3)`` ground truth, NaN where
+            unknown; both in ``joint_names`` order (see :func:`evaluated_angles`).
+
+    Returns:
+        ``{name: (T,)}`` ``|angle(est) - angle(gt)|``; NaN in frames where the angle of the
+        estimate or of the truth is not finite.
+
+    Example:
+        >>> e = angle_errors_per_frame(est, gt)
+        >>> e["l_elbow_flexion"].shape
+        (T,)
+    """
+    est, gt = _check_pair(est, gt)
+    a, b = evaluated_angles(est, joint_names), evaluated_angles(gt, joint_names)
+    return {k: np.abs(a[k] - b[k]) for k in EVALUATED_ANGLES}
+
+
+def angle_mae(
+    errors: Mapping[str, np.ndarray], frames: slice = slice(1, None)
+) -> dict[str, Any]:
+    """The clinical-angle keys of ``metrics.json`` from :func:`angle_errors_per_frame`.
+
+    Args:
+        errors: ``{name: (T,)}`` absolute errors in degrees of :data:`EVALUATED_ANGLES`.
+        frames: the frames to average over (default ``1..``).
+
+    Returns:
+        ``angle_mae_per_angle_deg`` (``{name: mean over the frames where the error is
+        finite}``), ``elbow_flexion_mae_deg`` (the mean of the left and right elbows') and
+        ``angle_mae_deg`` (the mean of the per-angle errors); a mean leaves out the angles
+        that are never finite and is ``None`` when none is left.
+    """
+    per = {k: _nanmean_or_none(np.asarray(errors[k], dtype=np.float64)[frames]) for k in errors}
+
+    def mean(keys) -> float | None:
+        return _nanmean_or_none(np.array([per[k] for k in keys if per.get(k) is not None]))
+
+    return {
+        "angle_mae_deg": mean(EVALUATED_ANGLES),
+        "elbow_flexion_mae_deg": mean(("l_elbow_flexion", "r_elbow_flexion")),
+        "angle_mae_per_angle_deg": per,
+    }
+
+
 def jitter(est: np.ndarray) -> float:
     """Mean joint acceleration: mean norm of the second difference of the joints over time.
 
@@ -297,30 +399,73 @@ def tracking_metrics(
     Returns:
         JSON-serialisable dict with the format's keys (``sequence, space, particles, seed,
         num_frames, seconds_per_frame, mpjpe_mm, per_frame_mpjpe_mm, mpjpe_2d_px,
-        lost_frames``) plus ``jitter_mm_per_frame2`` (mean joint acceleration of the
-        estimate) and ``per_joint_mpjpe_mm`` (``{name: mm}``). Summaries average over frames
-        ``1..``; error keys are ``None`` without ground truth (``mpjpe_2d_px`` also without a
-        camera); NaN becomes ``None``.
+        lost_frames``) followed by the other keys of :func:`error_metrics`.
+    """
+    est = np.asarray(est, dtype=np.float64)
+    if est.ndim != 3 or est.shape[-1] != 3:
+        raise ValueError(f"est must have shape (T, J, 3), got {est.shape}")
+    out: dict[str, Any] = {
+        "sequence": str(sequence),
+        "space": str(space),
+        "particles": int(particles),
+        "seed": int(seed),
+        "num_frames": int(est.shape[0]),
+        "seconds_per_frame": float(seconds_per_frame),
+    }
+    out.update(
+        error_metrics(
+            est, gt, camera, lost_threshold_mm=lost_threshold_mm, joint_names=joint_names
+        )
+    )
+    return out
+
+
+def error_metrics(
+    est: np.ndarray,
+    gt: np.ndarray | None,
+    camera: Camera | Mapping[str, Any] | None,
+    *,
+    lost_threshold_mm: float = 150.0,
+    joint_names: Sequence[str] = STANDARD_JOINTS,
+) -> dict[str, Any]:
+    """Every key of ``metrics.json`` computed from the poses: the errors and the jitter.
+
+    :func:`tracking_metrics` adds the run's identification; ``experiments/rescore.py``
+    recomputes these keys of finished runs.
+
+    Args:
+        est: ``(T, J, 3)`` estimated joints in metres (frame 0 is the initial pose).
+        gt: ``(T, J, 3)`` ground truth in metres with NaN where unknown, or ``None``.
+        camera: the sequence's camera (for the 2-D error and the depth split), or ``None``.
+        lost_threshold_mm: a frame is lost when its mean 3-D error exceeds this.
+        joint_names: ``(J,)`` names, for ``per_joint_mpjpe_mm`` and the angles.
+
+    Returns:
+        JSON-serialisable dict: ``mpjpe_mm``, ``per_frame_mpjpe_mm``, ``mpjpe_2d_px``,
+        ``lost_frames``, ``jitter_mm_per_frame2`` (mean joint acceleration of the estimate),
+        ``per_joint_mpjpe_mm`` (``{name: mm}``), the clinical-angle errors of
+        :func:`angle_mae` (``angle_mae_deg``, ``elbow_flexion_mae_deg``,
+        ``angle_mae_per_angle_deg``: degrees, :data:`EVALUATED_ANGLES`), and, with ground
+        truth, ``pa_mpjpe_mm``, ``arm_pelvis_aligned_mm`` (when the pelvis and
+        :data:`ARM_JOINTS` are named) and, with a camera too, ``depth_error_mm`` and
+        ``plane_error_mm``. Summaries average over frames ``1..``; error keys are ``None``
+        without ground truth (``mpjpe_2d_px`` also without a camera); NaN becomes ``None``.
     """
     est = np.asarray(est, dtype=np.float64)
     if est.ndim != 3 or est.shape[-1] != 3:
         raise ValueError(f"est must have shape (T, J, 3), got {est.shape}")
     if len(joint_names) != est.shape[1]:
         raise ValueError(f"joint_names has {len(joint_names)} names, est has J={est.shape[1]}")
-    T = est.shape[0]
     out: dict[str, Any] = {
-        "sequence": str(sequence),
-        "space": str(space),
-        "particles": int(particles),
-        "seed": int(seed),
-        "num_frames": int(T),
-        "seconds_per_frame": float(seconds_per_frame),
         "mpjpe_mm": None,
         "per_frame_mpjpe_mm": None,
         "mpjpe_2d_px": None,
         "lost_frames": None,
         "jitter_mm_per_frame2": 1000.0 * jitter(est),
         "per_joint_mpjpe_mm": None,
+        "angle_mae_deg": None,
+        "elbow_flexion_mae_deg": None,
+        "angle_mae_per_angle_deg": None,
     }
     if gt is not None:
         est, gt = _check_pair(est, gt)
@@ -331,6 +476,7 @@ def tracking_metrics(
         out["lost_frames"] = int(np.sum(np.isfinite(later) & (later > lost_threshold_mm)))
         pj = 1000.0 * per_joint_error(est, gt)
         out["per_joint_mpjpe_mm"] = {str(n): pj[j] for j, n in enumerate(joint_names)}
+        out.update(angle_mae(angle_errors_per_frame(est, gt, joint_names)))
         out["pa_mpjpe_mm"] = _nanmean_or_none(1000.0 * pa_mpjpe_per_frame(est, gt)[1:])
         if "pelvis" in joint_names and all(n in joint_names for n in ARM_JOINTS):
             arms = 1000.0 * pelvis_aligned_per_frame(est, gt, ARM_JOINTS, joint_names)

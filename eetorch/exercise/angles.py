@@ -92,6 +92,12 @@ def _deg(rad: np.ndarray) -> np.ndarray:
     return np.degrees(rad)
 
 
+def _side(side: str) -> str:
+    if side not in SIDES:
+        raise ValueError(f"side must be 'l' or 'r', got {side!r}")
+    return side
+
+
 def trunk_frame(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The trunk frame's axes ``(x forward, y left, z up)``, each ``(T, 3)`` world frame.
 
@@ -123,8 +129,9 @@ def shoulder_angles(joints: np.ndarray, side: str) -> dict[str, np.ndarray]:
     AAOS), abduction ``atan2(h_y', -h_z)`` (frontal plane). Each is NaN where the
     projection is shorter than :data:`MIN_PLANE_FRACTION` of the humerus, and, above
     shoulder height, where the arm is nearer to the other plane (no goniometer reading
-    exists there). Elevation ``acos(-h_z)`` and plane of elevation ``atan2(h_x, h_y')`` are
-    the ISB globe coordinates (Wu et al. 2005, thorax-humerus Y-X-Y).
+    exists there). Elevation ``acos(-h_z)`` (:func:`shoulder_elevation`) and plane of
+    elevation ``atan2(h_x, h_y')`` are the ISB globe coordinates (Wu et al. 2005,
+    thorax-humerus Y-X-Y); elbow flexion is :func:`elbow_flexion`.
 
     Rotation (+ internal, - external) is the angle about ``h`` from a reference direction
     to the forearm: the trunk's forward axis carried from the hanging arm to ``h`` by the
@@ -138,9 +145,7 @@ def shoulder_angles(joints: np.ndarray, side: str) -> dict[str, np.ndarray]:
         joints: standard joints ``(T, 10, 3)``.
         side: ``"l"`` or ``"r"``.
     """
-    if side not in SIDES:
-        raise ValueError(f"side must be 'l' or 'r', got {side!r}")
-    s = 1.0 if side == "l" else -1.0
+    s = 1.0 if _side(side) == "l" else -1.0
     x, y, z = trunk_frame(joints)
     sh, el, wr = (joints[:, _J[f"{side}_{n}"]] for n in ("shoulder", "elbow", "wrist"))
     h = _unit(el - sh)
@@ -156,16 +161,15 @@ def shoulder_angles(joints: np.ndarray, side: str) -> dict[str, np.ndarray]:
     abd = np.where(
         (fro >= MIN_PLANE_FRACTION) & ((hz <= 0) | (np.abs(hy) >= np.abs(hx))), abd, np.nan
     )
-    elev = _deg(np.arccos(np.clip(-hz, -1.0, 1.0)))
+    elev = shoulder_elevation(joints, side)
     plane = _deg(np.arctan2(hx, hy))
     plane = np.where(elev >= 10.0, plane, np.nan)  # undefined with the arm hanging
     # rotation: reference r = x transported from -z to h by the shortest rotation
     with np.errstate(invalid="ignore", divide="ignore"):
         r = x - (hx / (1.0 - hz))[:, None] * (h - z)
     r = _unit(r - _dot(r, h)[:, None] * h)
-    e = f - _dot(f, h)[:, None] * h
-    elbow = _deg(np.arccos(np.clip(_dot(h, f), -1.0, 1.0)))
-    e = _unit(e)
+    e = _unit(f - _dot(f, h)[:, None] * h)
+    elbow = elbow_flexion(joints, side)
     rot = s * _deg(np.arctan2(_dot(np.cross(r, e), h), _dot(r, e)))
     ok = (elbow >= MIN_ROTATION_ELBOW_DEG) & (1.0 - hz >= 0.05)
     rot = np.where(ok, rot, np.nan)
@@ -179,11 +183,58 @@ def shoulder_angles(joints: np.ndarray, side: str) -> dict[str, np.ndarray]:
     }
 
 
+def _angle_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The angle in degrees ``(T,)`` between vectors ``a`` and ``b`` ``(T, 3)``; NaN where
+    either is zero or not finite."""
+    return _deg(np.arccos(np.clip(_dot(_unit(a), _unit(b)), -1.0, 1.0)))
+
+
 def elbow_flexion(joints: np.ndarray, side: str) -> np.ndarray:
-    """Elbow flexion ``(T,)``: 0 straight, the angle between humerus and forearm (AAOS)."""
-    sh, el, wr = (joints[:, _J[f"{side}_{n}"]] for n in ("shoulder", "elbow", "wrist"))
-    c = _dot(_unit(el - sh), _unit(wr - el))
-    return _deg(np.arccos(np.clip(c, -1.0, 1.0)))
+    """Elbow flexion ``(T,)``: 0 straight, the angle between humerus and forearm (AAOS).
+
+    The angle between the upper arm (elbow minus shoulder) and the forearm (wrist minus
+    elbow), 0..180 degrees. :func:`shoulder_angles` and the tracking metrics
+    (:func:`eetorch.metrics.angle_errors_per_frame`) use this definition.
+
+    Args:
+        joints: standard joints ``(T, 10, 3)``.
+        side: ``"l"`` or ``"r"``.
+    """
+    sh, el, wr = (joints[:, _J[f"{_side(side)}_{n}"]] for n in ("shoulder", "elbow", "wrist"))
+    return _angle_between(el - sh, wr - el)
+
+
+def shoulder_elevation(joints: np.ndarray, side: str) -> np.ndarray:
+    """ISB thoraco-humeral elevation ``(T,)``: the humerus against the downward trunk axis.
+
+    The angle between the upper arm (elbow minus shoulder) and the trunk's downward axis
+    (pelvis minus thorax, the ISB thorax's longitudinal axis approximated by the
+    pelvis-thorax chord), 0..180 degrees: 0 with the arm hanging along the trunk, 90 held
+    out in any direction, 180 straight up along the trunk. This is the second angle of the
+    ISB thorax-humerus Y-X-Y decomposition (Wu et al. 2005), ``acos(-h_z)`` in the trunk
+    frame; :func:`shoulder_angles` and the tracking metrics use this definition.
+
+    Args:
+        joints: standard joints ``(T, 10, 3)``.
+        side: ``"l"`` or ``"r"``.
+    """
+    sh, el = (joints[:, _J[f"{_side(side)}_{n}"]] for n in ("shoulder", "elbow"))
+    return _angle_between(el - sh, joints[:, _J["pelvis"]] - joints[:, _J["thorax"]])
+
+
+def trunk_inclination(joints: np.ndarray) -> np.ndarray:
+    """Trunk inclination ``(T,)``: the trunk axis against the world's vertical, any direction.
+
+    The angle between the trunk axis (thorax minus pelvis) and the world's ``+z``, 0..180
+    degrees: 0 upright, 90 lying. Unlike ``trunk_flexion`` and ``trunk_lateral_flexion`` of
+    :func:`clinical_angles` (the same axis read in the body's sagittal and frontal planes),
+    it does not depend on the shoulder line. The tracking metrics use this definition.
+
+    Args:
+        joints: standard joints ``(T, 10, 3)``, world frame, ``+z`` up.
+    """
+    u = joints[:, _J["thorax"]] - joints[:, _J["pelvis"]]
+    return _angle_between(u, np.broadcast_to([0.0, 0.0, 1.0], u.shape))
 
 
 def _model_sum(
@@ -295,6 +346,8 @@ __all__ = [
     "clinical_angles",
     "elbow_flexion",
     "shoulder_angles",
+    "shoulder_elevation",
     "spine_dofs",
     "trunk_frame",
+    "trunk_inclination",
 ]
