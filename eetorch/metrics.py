@@ -301,9 +301,7 @@ def angle_errors_per_frame(
     return {k: np.abs(a[k] - b[k]) for k in EVALUATED_ANGLES}
 
 
-def angle_mae(
-    errors: Mapping[str, np.ndarray], frames: slice = slice(1, None)
-) -> dict[str, Any]:
+def angle_mae(errors: Mapping[str, np.ndarray], frames: slice = slice(1, None)) -> dict[str, Any]:
     """The clinical-angle keys of ``metrics.json`` from :func:`angle_errors_per_frame`.
 
     Args:
@@ -413,9 +411,7 @@ def tracking_metrics(
         "seconds_per_frame": float(seconds_per_frame),
     }
     out.update(
-        error_metrics(
-            est, gt, camera, lost_threshold_mm=lost_threshold_mm, joint_names=joint_names
-        )
+        error_metrics(est, gt, camera, lost_threshold_mm=lost_threshold_mm, joint_names=joint_names)
     )
     return out
 

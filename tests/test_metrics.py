@@ -177,6 +177,8 @@ def test_tracking_metrics_hand_example():
     # second differences of the shifts (the pose itself is static): (-0.2, 0.12, 0.16) and
     # (0.1, -0.24, -0.27) -> norms sqrt(0.08) and sqrt(0.1405)
     assert m["jitter_mm_per_frame2"] == pytest.approx(1000.0 * (0.08**0.5 + 0.1405**0.5) / 2)
+    assert m["angle_mae_deg"] == pytest.approx(0.0, abs=1e-5)  # translations keep the angles
+    assert max(m["angle_mae_per_angle_deg"].values()) == pytest.approx(0.0, abs=1e-5)
     strict = tracking_metrics(est, gt, cam, **_run_kw(), lost_threshold_mm=40.0)
     assert strict["lost_frames"] == 3
     json.dumps(m, allow_nan=False)  # plain JSON
@@ -188,6 +190,8 @@ def test_tracking_metrics_without_ground_truth():
     m = tracking_metrics(est, None, None, **_run_kw())
     for k in ("mpjpe_mm", "per_frame_mpjpe_mm", "mpjpe_2d_px", "lost_frames", "per_joint_mpjpe_mm"):
         assert m[k] is None
+    assert m["angle_mae_deg"] is None and m["elbow_flexion_mae_deg"] is None
+    assert m["angle_mae_per_angle_deg"] is None
     assert m["num_frames"] == 5 and m["jitter_mm_per_frame2"] > 0
     assert json.loads(json.dumps(m, allow_nan=False)) == m
 
@@ -320,3 +324,206 @@ def test_tracking_metrics_report_the_new_errors():
     assert m["depth_error_mm"] == pytest.approx(1000 * np.abs(d[1:, :, 2]).mean())
     assert m["plane_error_mm"] == pytest.approx(1000 * np.linalg.norm(d[1:, :, :2], axis=-1).mean())
     assert 0 < m["arm_pelvis_aligned_mm"] < 100
+
+
+# ---------------------------------------------------------------------------------------
+# Clinical angles
+# ---------------------------------------------------------------------------------------
+
+_J = {n: i for i, n in enumerate(STANDARD_JOINTS)}
+_ANGLE_KEYS = ("angle_mae_deg", "elbow_flexion_mae_deg", "angle_mae_per_angle_deg")
+
+
+def _upright_pose() -> np.ndarray:
+    """Standing, facing -y, left arm hanging with the elbow bent 90 degrees forward, right arm
+    held out sideways (horizontal) and straight: standard joints (10, 3)."""
+    p = np.zeros((10, 3))
+    p[_J["pelvis"]] = [0.2, 0.1, 1.0]
+    p[_J["thorax"]] = [0.2, 0.1, 1.5]
+    p[_J["neck"]] = [0.2, 0.1, 1.6]
+    p[_J["head"]] = [0.2, 0.1, 1.7]
+    p[_J["l_shoulder"]] = [0.4, 0.1, 1.45]
+    p[_J["l_elbow"]] = [0.4, 0.1, 1.15]
+    p[_J["l_wrist"]] = [0.4, -0.15, 1.15]  # forearm forward: 90 degrees of flexion
+    p[_J["r_shoulder"]] = [0.0, 0.1, 1.45]
+    p[_J["r_elbow"]] = [-0.3, 0.1, 1.45]  # upper arm horizontal: 90 degrees of elevation
+    p[_J["r_wrist"]] = [-0.55, 0.1, 1.45]  # straight elbow
+    return p
+
+
+def _arccos_angle(a: np.ndarray, b: np.ndarray) -> float:
+    """Reference: the angle in degrees between two 3-vectors, by the textbook formula (NaN
+    where either is unknown)."""
+    c = np.dot(a, b) / (np.linalg.norm(a) * np.linalg.norm(b))
+    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+
+
+def _reference_angles(p: np.ndarray) -> dict[str, float]:
+    """The five evaluated angles of one pose (10, 3), from the definitions, NaN if unknown."""
+    j = {n: p[i] for n, i in _J.items()}
+    down = j["pelvis"] - j["thorax"]
+    return {
+        "l_elbow_flexion": _arccos_angle(
+            j["l_elbow"] - j["l_shoulder"], j["l_wrist"] - j["l_elbow"]
+        ),
+        "r_elbow_flexion": _arccos_angle(
+            j["r_elbow"] - j["r_shoulder"], j["r_wrist"] - j["r_elbow"]
+        ),
+        "l_shoulder_elevation": _arccos_angle(j["l_elbow"] - j["l_shoulder"], down),
+        "r_shoulder_elevation": _arccos_angle(j["r_elbow"] - j["r_shoulder"], down),
+        "trunk_inclination": _arccos_angle(-down, np.array([0.0, 0.0, 1.0])),
+    }
+
+
+def test_evaluated_angles_of_a_hand_built_pose():
+    from eetorch.metrics import EVALUATED_ANGLES, evaluated_angles
+
+    p = _upright_pose()
+    tilted = p.copy()  # the trunk tilted by 30 degrees towards (1, 1, 0)/sqrt(2), arms kept
+    d = np.radians(30.0)
+    tilted[_J["thorax"]] = p[_J["pelvis"]] + 0.5 * np.array(
+        [np.sin(d) / 2**0.5, np.sin(d) / 2**0.5, np.cos(d)]
+    )
+    a = evaluated_angles(np.stack([p, tilted]))
+    assert tuple(a) == EVALUATED_ANGLES
+    np.testing.assert_allclose(a["l_elbow_flexion"], [90.0, 90.0], atol=1e-9)
+    np.testing.assert_allclose(a["r_elbow_flexion"], [0.0, 0.0], atol=1e-5)
+    np.testing.assert_allclose(a["l_shoulder_elevation"][0], 0.0, atol=1e-5)  # hanging
+    np.testing.assert_allclose(a["r_shoulder_elevation"][0], 90.0, atol=1e-9)  # sideways
+    np.testing.assert_allclose(a["trunk_inclination"], [0.0, 30.0], atol=1e-5)
+    # the elevation is against the (now tilted) trunk axis, not against the vertical
+    down = p[_J["pelvis"]] - tilted[_J["thorax"]]
+    up_arm = p[_J["l_elbow"]] - p[_J["l_shoulder"]]
+    assert a["l_shoulder_elevation"][1] == pytest.approx(_arccos_angle(up_arm, down), abs=1e-9)
+    assert a["l_shoulder_elevation"][1] > 1.0
+
+
+def test_angle_errors_of_a_hand_built_pose():
+    gt = np.stack([_upright_pose()] * 3)
+    est = gt + np.array([0.3, -0.2, 0.05])  # displaced: no angle changes
+    p = est[1]
+    p[_J["l_wrist"]] = p[_J["l_elbow"]] + [0.0, 0.0, -0.25]  # left elbow straight: 90 off
+    p[_J["r_elbow"]] = p[_J["r_shoulder"]] + [0.0, 0.0, -0.3]  # right arm hanging: 90 off
+    p[_J["r_wrist"]] = p[_J["r_elbow"]] + [0.0, 0.0, -0.25]  # ... and still straight
+    est[2, _J["thorax"]] = est[2, _J["pelvis"]] + 0.5 * np.array(
+        [0.0, -np.sin(np.radians(20.0)), np.cos(np.radians(20.0))]
+    )  # frame 2: trunk leaning 20 degrees forward
+    est[0] += 5.0 * np.random.default_rng(0).normal(size=(10, 3))  # frame 0: not counted
+
+    from eetorch.metrics import angle_errors_per_frame
+
+    e = angle_errors_per_frame(est, gt)
+    np.testing.assert_allclose(e["l_elbow_flexion"][1:], [90.0, 0.0], atol=1e-5)
+    np.testing.assert_allclose(e["r_shoulder_elevation"][1:], [90.0, 0.0], atol=1e-5)
+    np.testing.assert_allclose(e["trunk_inclination"][1:], [0.0, 20.0], atol=1e-5)
+
+    m = tracking_metrics(est, gt, None, **_run_kw())
+    per = m["angle_mae_per_angle_deg"]
+    assert list(per) == [
+        "l_elbow_flexion",
+        "r_elbow_flexion",
+        "l_shoulder_elevation",
+        "r_shoulder_elevation",
+        "trunk_inclination",
+    ]
+    assert per["l_elbow_flexion"] == pytest.approx(45.0, abs=1e-5)  # (90 + 0) / 2
+    assert per["r_elbow_flexion"] == pytest.approx(0.0, abs=1e-5)
+    assert per["r_shoulder_elevation"] == pytest.approx(45.0, abs=1e-5)
+    assert per["trunk_inclination"] == pytest.approx(10.0, abs=1e-5)
+    # the tilted trunk moves the downward axis the left elevation is measured against
+    lean_elev = _arccos_angle(
+        est[2, _J["l_elbow"]] - est[2, _J["l_shoulder"]],
+        est[2, _J["pelvis"]] - est[2, _J["thorax"]],
+    )
+    assert per["l_shoulder_elevation"] == pytest.approx(lean_elev / 2, abs=1e-5)
+    assert m["elbow_flexion_mae_deg"] == pytest.approx(22.5, abs=1e-5)
+    assert m["angle_mae_deg"] == pytest.approx(
+        (45.0 + 0.0 + lean_elev / 2 + 45.0 + 10.0) / 5, abs=1e-5
+    )
+    json.dumps(m, allow_nan=False)
+
+
+def test_angle_errors_match_arccos_of_normalised_dot_products_with_nan():
+    from eetorch.metrics import EVALUATED_ANGLES, angle_errors_per_frame
+
+    rng = np.random.default_rng(11)
+    T = 12
+    gt = rng.normal(size=(T, 10, 3))
+    est = gt + rng.normal(scale=0.1, size=gt.shape)
+    gt[3, _J["l_wrist"]] = np.nan  # l elbow unknown in frame 3
+    gt[5, _J["thorax"]] = np.nan  # both elevations and the trunk unknown in frame 5
+    est[7, _J["r_shoulder"]] = np.nan  # the estimate's r elbow and r elevation lost in 7
+    gt[:, _J["head"]] = np.nan  # not used by any of the five angles
+    errors = angle_errors_per_frame(est, gt)
+    ref = np.array(
+        [
+            [
+                abs(_reference_angles(est[t])[k] - _reference_angles(gt[t])[k])
+                for k in EVALUATED_ANGLES
+            ]
+            for t in range(T)
+        ]
+    )  # (T, 5), NaN where either is unknown
+    got = np.stack([errors[k] for k in EVALUATED_ANGLES], axis=1)
+    np.testing.assert_allclose(got, ref, atol=1e-9)
+    assert np.isnan(got[3, 0]) and np.isnan(got[5, 2:]).all() and np.isnan(got[7, [1, 3]]).all()
+    assert np.isfinite(np.delete(got, [3, 5, 7], axis=0)).all()
+
+    m = tracking_metrics(est, gt, None, **_run_kw())
+    for i, k in enumerate(EVALUATED_ANGLES):
+        col = ref[1:, i]
+        assert m["angle_mae_per_angle_deg"][k] == pytest.approx(col[np.isfinite(col)].mean())
+    per = [m["angle_mae_per_angle_deg"][k] for k in EVALUATED_ANGLES]
+    assert m["angle_mae_deg"] == pytest.approx(np.mean(per))
+    assert m["elbow_flexion_mae_deg"] == pytest.approx(np.mean(per[:2]))
+
+
+def test_angle_errors_follow_the_joint_names():
+    """Another joint order gives the same angles; joints not named are unknown."""
+    from eetorch.metrics import angle_errors_per_frame
+
+    rng = np.random.default_rng(12)
+    gt = rng.normal(size=(4, 10, 3))
+    est = gt + rng.normal(scale=0.1, size=gt.shape)
+    order = rng.permutation(10)
+    names = [STANDARD_JOINTS[i] for i in order]
+    want = angle_errors_per_frame(est, gt)
+    got = angle_errors_per_frame(est[:, order], gt[:, order], names)
+    for k in want:
+        np.testing.assert_allclose(got[k], want[k], atol=1e-12)
+    m = tracking_metrics(est[:, order], gt[:, order], None, **_run_kw(), joint_names=names)
+    assert m["angle_mae_deg"] == pytest.approx(
+        tracking_metrics(est, gt, None, **_run_kw())["angle_mae_deg"]
+    )
+
+    keep = [n for n in STANDARD_JOINTS if n != "l_wrist"]  # a data set without the left wrist
+    sel = [STANDARD_JOINTS.index(n) for n in keep]
+    m = tracking_metrics(est[:, sel], gt[:, sel], None, **_run_kw(), joint_names=keep)
+    per = m["angle_mae_per_angle_deg"]
+    assert per["l_elbow_flexion"] is None and per["r_elbow_flexion"] is not None
+    assert m["elbow_flexion_mae_deg"] == pytest.approx(per["r_elbow_flexion"])
+    assert m["angle_mae_deg"] == pytest.approx(np.mean([v for v in per.values() if v is not None]))
+
+
+def test_angle_errors_none_without_ground_truth_or_known_frames():
+    est = np.stack([_upright_pose()] * 3)
+    m = tracking_metrics(est, None, None, **_run_kw())
+    assert all(k in m and m[k] is None for k in _ANGLE_KEYS)
+    gt = est.copy()
+    gt[1:, _J["thorax"]] = np.nan  # frame 0 only: the elevations and the trunk never count
+    gt[1:, _J["l_elbow"]] = np.nan
+    m = tracking_metrics(est, gt, None, **_run_kw())
+    per = m["angle_mae_per_angle_deg"]
+    assert per["r_elbow_flexion"] == pytest.approx(0.0, abs=1e-5)
+    assert [k for k, v in per.items() if v is None] == [
+        "l_elbow_flexion",
+        "l_shoulder_elevation",
+        "r_shoulder_elevation",
+        "trunk_inclination",
+    ]
+    assert m["angle_mae_deg"] == m["elbow_flexion_mae_deg"] == per["r_elbow_flexion"]
+    gt[1:] = np.nan
+    m = tracking_metrics(est, gt, None, **_run_kw())
+    assert m["angle_mae_deg"] is None and m["elbow_flexion_mae_deg"] is None
+    assert set(m["angle_mae_per_angle_deg"].values()) == {None}
+    json.dumps(m, allow_nan=False)
