@@ -210,3 +210,25 @@ def test_matches_body_model_joint_angles():
     assert clinical_angles(pts, heading0=h0)["trunk_rotation"][0] == pytest.approx(
         spin[0], abs=1e-6
     )
+
+
+@pytest.mark.parametrize("tilt", [0.0, 35.0, 120.0])
+def test_trunk_inclination_and_elevation_against_the_trunk_axis(tilt):
+    """Trunk inclination is the trunk axis against +z in any direction; shoulder elevation is
+    the humerus against the downward trunk axis, whichever way the trunk leans."""
+    from eetorch.exercise.angles import elbow_flexion, shoulder_elevation, trunk_inclination
+
+    axis = Rot.from_euler("z", 40, degrees=True).apply(X)  # a diagonal, horizontal axis
+    lean = Rot.from_rotvec(axis * np.radians(tilt))
+    abd = Rot.from_rotvec(X * np.radians(-50.0))  # the left arm out 50 degrees to the side
+    p = make_pose(yaw=25, trunk=lean, arms=(abd, Rot.identity()), elbows=(70.0, 0.0))[None]
+    assert trunk_inclination(p)[0] == pytest.approx(tilt, abs=1e-6)
+    np.testing.assert_allclose(shoulder_elevation(p, "l"), [50.0], atol=1e-6)
+    np.testing.assert_allclose(shoulder_elevation(p, "r"), [0.0], atol=1e-5)  # hanging
+    a = clinical_angles(p)
+    assert a["l_shoulder_elevation"][0] == pytest.approx(50.0, abs=1e-6)
+    assert a["l_elbow_flexion"][0] == elbow_flexion(p, "l")[0] == pytest.approx(70.0, abs=1e-6)
+    with pytest.raises(ValueError, match="side must be 'l' or 'r'"):
+        shoulder_elevation(p, "left")
+    with pytest.raises(ValueError, match="side must be 'l' or 'r'"):
+        elbow_flexion(p, "x")
