@@ -5,16 +5,27 @@ folders of runs) and writes into ``--out`` (default ``<first DIR>/report``):
 
 - ``report.csv`` / the per-sequence table of ``report.md``: one row per (group, sequence,
   configuration), the mean and standard deviation over seeds (sample std, ``ddof=1``; empty
-  with one seed) of the 3-D error, PA-MPJPE, 2-D error, jitter, lost frames, seconds per
-  frame and mean ESS. A metric a run does not have (e.g. ``pa_mpjpe_mm`` in older runs, or
-  every error without ground truth) is left empty.
+  with one seed) of the 3-D error, PA-MPJPE, 2-D error, the clinical-angle error
+  (``angle_mae_deg``: elbow flexion, ISB shoulder elevation and trunk inclination, degrees,
+  :func:`eetorch.metrics.angle_mae`) and the elbow flexion's alone
+  (``elbow_flexion_mae_deg``), jitter, lost frames, seconds per frame and mean ESS (the
+  columns of :data:`METRICS`). A metric a run does not have (e.g. ``pa_mpjpe_mm`` in older
+  runs, or every error without ground truth) is ``n/a`` in the tables, empty in the CSVs
+  and ``null`` in ``report.json``.
+- Older runs: a ``metrics.json`` written before the clinical-angle errors existed (without
+  ``angle_mae_deg``) gets its missing error keys recomputed on loading
+  (:func:`recompute_errors`: the run's ``poses.npz``, the ground truth and camera of the
+  sequence at its ``sequence_path``, and :func:`eetorch.metrics.error_metrics`); keys the
+  run has are kept, nothing is written back (``experiments/rescore.py`` does that). Where
+  ``poses.npz`` or the sequence is gone, the missing keys stay ``n/a``.
 - ``aggregate.csv`` / the aggregate table: per (group, configuration), the mean over
   sequences of the per-sequence means and their standard deviation across sequences.
 - the same statistics of the per-joint errors of shoulders, elbows and wrists
   (:data:`JOINT_METRICS`, from ``per_joint_mpjpe_mm``) in two tables of their own, and as
   ``per_joint_mpjpe_mm.<joint>_mean`` ... columns of the CSVs.
-- ``error_vs_particles.png``, ``spf_vs_particles.png``, ``error_vs_time.png`` (the
-  configurations on the cheaper-and-better front are joined), ``per_frame/<sequence>.png``.
+- ``error_vs_particles.png``, ``angle_error_vs_particles.png``, ``spf_vs_particles.png``,
+  ``error_vs_time.png`` (the configurations on the cheaper-and-better front are joined),
+  ``per_frame/<sequence>.png``.
 - ``index.html``: the tables and plots on one self-contained page (relative image links);
   ``report.json``: the same numbers for scripts.
 
@@ -36,6 +47,7 @@ import html
 import json
 import math
 import sys
+import zipfile
 from collections import defaultdict
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -53,6 +65,8 @@ METRICS: tuple[tuple[str, str, str], ...] = (
     ("depth_error_mm", "depth part (mm)", "{:.1f}"),
     ("plane_error_mm", "image-plane part (mm)", "{:.1f}"),
     ("mpjpe_2d_px", "2-D error (px)", "{:.2f}"),
+    ("angle_mae_deg", "angle error (°)", "{:.1f}"),
+    ("elbow_flexion_mae_deg", "elbow flexion error (°)", "{:.1f}"),
     ("jitter_mm_per_frame2", "jitter (mm/frame²)", "{:.1f}"),
     ("lost_frames", "lost frames", "{:.1f}"),
     ("seconds_per_frame", "s/frame", "{:.4f}"),
@@ -93,6 +107,7 @@ class Run:
     config: dict[str, Any] = field(default_factory=dict)
     config_id: str = ""
     group: tuple[str, ...] = ()
+    recomputed: bool = False
 
     @property
     def seed(self) -> int:
@@ -183,12 +198,25 @@ def load_runs(dirs: Iterable[str | Path], group_by: Sequence[str] | str = "auto"
         The runs; the same (sequence, configuration, seed) found twice is kept once.
     """
     runs = []
+    sequences: dict[str, tuple] = {}
+    not_recomputed = 0
     for d in find_runs(dirs):
         try:
             m = json.loads((d / "metrics.json").read_text(encoding="utf-8"))
         except (OSError, ValueError) as err:
             print(f"skipping {d}: unreadable metrics.json ({err})", file=sys.stderr)
             continue
+        recomputed = False
+        if "angle_mae_deg" not in m and not m.get("error"):  # older than the angle errors
+            try:
+                for k, v in recompute_errors(d, m, sequences).items():
+                    m.setdefault(k, v)
+                recomputed = True
+            except FileNotFoundError:
+                not_recomputed += 1
+            except (OSError, ValueError, KeyError, zipfile.BadZipFile) as err:
+                print(f"{d}: cannot recompute its error keys ({err})", file=sys.stderr)
+                not_recomputed += 1
         cfg = configuration(m)
         runs.append(
             Run(
@@ -196,7 +224,14 @@ def load_runs(dirs: Iterable[str | Path], group_by: Sequence[str] | str = "auto"
                 m,
                 config=cfg,
                 config_id=hashlib.sha256(_canonical(cfg).encode()).hexdigest()[:10],
+                recomputed=recomputed,
             )
+        )
+    if not_recomputed:
+        print(
+            f"{not_recomputed} older runs without the clinical-angle errors have no poses.npz "
+            "or sequence to recompute them from: n/a",
+            file=sys.stderr,
         )
     _sequence_names(runs)
     keys = resolve_group_by(runs, group_by)
@@ -210,6 +245,58 @@ def load_runs(dirs: Iterable[str | Path], group_by: Sequence[str] | str = "auto"
             continue
         unique[k] = r
     return list(unique.values())
+
+
+def recompute_errors(
+    run_dir: str | Path,
+    metrics: Mapping[str, Any],
+    sequences: dict[str, tuple] | None = None,
+) -> dict[str, Any]:
+    """The error keys of a finished run, recomputed as the run computes them.
+
+    :func:`eetorch.metrics.error_metrics` of the run's ``poses.npz`` against the ground
+    truth (its first ``T`` frames) and with the camera of the sequence directory at
+    ``metrics["sequence_path"]``.
+
+    Args:
+        run_dir: the run directory (holding ``poses.npz``).
+        metrics: its ``metrics.json``.
+        sequences: a cache ``{sequence directory: (ground truth or None, camera)}`` shared
+            by the runs of one report, or ``None``.
+
+    Returns:
+        The keys of :func:`~eetorch.metrics.error_metrics` (errors ``None`` where the sequence
+        has no ground truth).
+
+    Raises:
+        FileNotFoundError: no ``poses.npz``, no ``sequence_path``, or no sequence there.
+        ValueError: the sequence breaks the format (:class:`~eetorch.data.SequenceFormatError`),
+            or ``poses.npz`` has more frames than the sequence.
+    """
+    from eetorch.data import load_sequence
+    from eetorch.exercise.analysis import to_standard
+    from eetorch.metrics import error_metrics
+
+    poses = Path(run_dir) / "poses.npz"
+    if not poses.is_file():
+        raise FileNotFoundError(f"{poses} not found")
+    where = metrics.get("sequence_path")
+    if not where or not (Path(where) / "sequence.json").is_file():
+        raise FileNotFoundError(f"no sequence directory at sequence_path {where!r}")
+    key = str(Path(where).resolve())
+    cache = {} if sequences is None else sequences
+    if key not in cache:
+        seq = load_sequence(where)
+        seq.close()
+        cache[key] = (seq.gt_joints, seq.camera)
+    gt, camera = cache[key]
+    with np.load(poses, allow_pickle=False) as z:
+        est = to_standard(z["joints3d"], [str(n) for n in z["joint_names"]])
+    if gt is not None:
+        if len(est) > len(gt):
+            raise ValueError(f"{poses} has {len(est)} frames, the sequence {len(gt)}")
+        gt = gt[: len(est)]
+    return error_metrics(est, gt, camera)
 
 
 def resolve_group_by(runs: Sequence[Run], group_by: Sequence[str] | str) -> list[str]:
@@ -381,7 +468,7 @@ def _fmt(v: float | None, fmt: str) -> str:
 def _cell(stat: tuple[float | None, float | None, int], fmt: str) -> str:
     mean, std, _ = stat
     if mean is None:
-        return ""
+        return "n/a"
     return _fmt(mean, fmt) + ("" if std is None else f" ± {_fmt(std, fmt)}")
 
 
@@ -628,6 +715,16 @@ def write_report(
         ):
             images.append(("error_vs_particles.png", "3-D error against particles, per space"))
         if _plot_vs_particles(
+            out / "angle_error_vs_particles.png",
+            agg,
+            "angle_mae_deg",
+            "clinical-angle error (deg)",
+            keys,
+        ):
+            images.append(
+                ("angle_error_vs_particles.png", "clinical-angle error against particles")
+            )
+        if _plot_vs_particles(
             out / "spf_vs_particles.png", agg, "seconds_per_frame", "seconds per frame", keys
         ):
             images.append(("spf_vs_particles.png", "seconds per frame against particles"))
@@ -651,6 +748,7 @@ def write_report(
             images.append((rel, f"per-frame 3-D error: {seq}"))
 
     failed = sorted((r for r in runs if r.failed), key=lambda r: str(r.dir))
+    recomputed = sum(r.recomputed for r in runs)
     agg_cells = table_rows(agg, keys, per_sequence=False)
     seq_cells = table_rows(rows, keys, per_sequence=True)
     note = (
@@ -658,6 +756,12 @@ def write_report(
         "Per sequence: mean ± std over seeds (sample std). Aggregate: mean over sequences of the "
         "per-sequence means ± their std across sequences."
         + (f" Grouped by {', '.join(keys)}." if keys else "")
+        + (
+            f" {recomputed} older runs: missing error keys (the clinical angles) recomputed "
+            "from poses.npz and the ground truth."
+            if recomputed
+            else ""
+        )
     )
     md = [f"# {title}", "", note, "", "## Aggregate over sequences", "", markdown_table(agg_cells)]
     md += ["", "## Per sequence", "", markdown_table(seq_cells)]
@@ -729,6 +833,7 @@ def write_report(
 
     data = {
         "runs": len(runs),
+        "recomputed": recomputed,
         "group_by": keys,
         "rows": [as_dict(r) for r in rows],
         "aggregate": [as_dict(r) for r in agg],

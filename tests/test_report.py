@@ -78,6 +78,22 @@ def runs(tmp_path_factory) -> Path:
     return tmp / "runs"
 
 
+def _md_tables(md: str) -> list[list[dict[str, str]]]:
+    """The Markdown tables of ``md``, each a list of ``{column title: cell}`` (the first one's
+    keys in column order)."""
+    tables, lines = [], md.splitlines() + [""]
+    block: list[list[str]] = []
+    for line in lines:
+        if line.startswith("|"):
+            block.append([c.strip() for c in line.strip().strip("|").split(" | ")])
+            continue
+        if block:
+            head, _, *body = block
+            tables.append([dict(zip(head, row)) for row in body] or [dict.fromkeys(head, "")])
+            block = []
+    return tables
+
+
 def _metrics(d: Path) -> list[dict]:
     return [json.loads(f.read_text()) for f in sorted(d.glob("*/metrics.json"))]
 
@@ -105,6 +121,8 @@ def test_rows_and_numbers_equal_the_runs_metrics(runs, tmp_path):
         for key in (
             "mpjpe_mm",
             "mpjpe_2d_px",
+            "angle_mae_deg",
+            "elbow_flexion_mae_deg",
             "jitter_mm_per_frame2",
             "lost_frames",
             "seconds_per_frame",
@@ -131,6 +149,8 @@ def test_rows_and_numbers_equal_the_runs_metrics(runs, tmp_path):
         means = [float(r["mpjpe_mm_mean"]) for r in cell]
         assert int(a["sequences"]) == len(cell)
         assert float(a["mpjpe_mm_mean"]) == pytest.approx(statistics.mean(means), rel=1e-12)
+        angles = [float(r["angle_mae_deg_mean"]) for r in cell]
+        assert float(a["angle_mae_deg_mean"]) == pytest.approx(statistics.mean(angles), rel=1e-12)
         if len(means) > 1:
             assert float(a["mpjpe_mm_std"]) == pytest.approx(statistics.stdev(means), rel=1e-9)
         else:
@@ -139,9 +159,16 @@ def test_rows_and_numbers_equal_the_runs_metrics(runs, tmp_path):
     md = (out / "report.md").read_text()
     main_tables = md.split("## Arm joints")[0]  # the arm-joint tables repeat the rows
     assert main_tables.count("| dev | raise | ee | 3 | space.damping=1 | 2 |") == 1
+    for table in _md_tables(main_tables):  # the angle columns right after the 2-D error
+        head = list(table[0])
+        i = head.index("2-D error (px)")
+        assert head[i + 1 : i + 3] == ["angle error (°)", "elbow flexion error (°)"]
+        assert all(re.fullmatch(r"\d+\.\d( ± \d+\.\d)?", r["angle error (°)"]) for r in table)
     page = (out / "index.html").read_text()
     images = re.findall(r'<img src="([^"]+)"', page)
     assert "error_vs_particles.png" in images and "error_vs_time.png" in images
+    assert "angle_error_vs_particles.png" in images
+    assert "<th>angle error (°)</th><th>elbow flexion error (°)</th>" in page
     assert "spf_vs_particles.png" in images
     assert {"per_frame/raise.png", "per_frame/wave.png"} <= set(images)
     for rel in images:  # relative links that resolve, real PNGs
@@ -266,3 +293,66 @@ def test_arm_joint_errors_tabulated_separately_against_a_plain_loop(tmp_path):
     assert "Arm joints" in (out / "index.html").read_text()
     data = json.loads((out / "report.json").read_text())
     assert data["aggregate"][0]["per_joint_mpjpe_mm.r_wrist"]["n"] == 2
+
+
+def test_older_runs_get_their_angle_errors_recomputed_or_na(runs, tmp_path):
+    """A metrics.json without the angle keys: recomputed from poses.npz and the sequence's
+    ground truth where both are there (equal to what the run wrote), n/a where not."""
+    work = tmp_path / "runs"
+    shutil.copytree(runs, work)
+    dropped = ("angle_mae_deg", "elbow_flexion_mae_deg", "angle_mae_per_angle_deg", "pa_mpjpe_mm")
+    written = {}
+    for name in ("ee_s0_raise", "ee_s1_raise", "fp_s0_wave", "fp_s1_wave"):
+        m = json.loads((work / name / "metrics.json").read_text())
+        written[name] = {k: m.pop(k) for k in dropped}
+        assert written[name]["angle_mae_deg"] is not None
+        (work / name / "metrics.json").write_text(json.dumps(m))
+    for name in ("fp_s0_wave", "fp_s1_wave"):
+        (work / name / "poses.npz").unlink()  # nothing to recompute from
+
+    res = write_report([work], tmp_path / "rep")
+    assert res["recomputed"] == 2
+    rows = {(r["sequence"], r["space"], r["config"]): r for r in res["rows"]}
+    ee = rows[("raise", "ee", "space.damping=0.5")]
+    for key in ("angle_mae_deg", "elbow_flexion_mae_deg", "pa_mpjpe_mm"):
+        want = [written[f"ee_s{s}_raise"][key] for s in SEEDS]
+        assert ee[key]["mean"] == pytest.approx(statistics.mean(want), rel=1e-9)
+        assert ee[key]["std"] == pytest.approx(statistics.stdev(want), rel=1e-6)
+    (run,) = load_runs([work / "ee_s0_raise"])
+    assert run.recomputed
+    per = written["ee_s0_raise"]["angle_mae_per_angle_deg"]
+    assert run.metrics["angle_mae_per_angle_deg"] == pytest.approx(per, rel=1e-9)
+    fp = rows[("wave", "fp", "")]
+    assert fp["angle_mae_deg"] == {"mean": None, "std": None, "n": 0}
+    assert fp["mpjpe_mm"]["n"] == 2  # the keys the runs have still count
+
+    md = (tmp_path / "rep" / "report.md").read_text()
+    assert "2 older runs: missing error keys (the clinical angles) recomputed" in md
+    (per_sequence,) = _md_tables(md.split("## Per sequence")[1].split("##")[0])
+    cells = {(r["sequence"], r["space"]): r for r in per_sequence if r["config"] == ""}
+    assert cells[("wave", "fp")]["angle error (°)"] == "n/a"
+    assert cells[("wave", "fp")]["elbow flexion error (°)"] == "n/a"
+    assert cells[("raise", "fp")]["angle error (°)"] != "n/a"
+    csv_rows = list(csv.DictReader((tmp_path / "rep" / "report.csv").open()))
+    fp_csv = next(r for r in csv_rows if (r["sequence"], r["space"]) == ("wave", "fp"))
+    assert fp_csv["angle_mae_deg_mean"] == "" and fp_csv["angle_mae_deg_n"] == "0"
+    for name in ("ee_s0_raise", "fp_s0_wave"):  # the report writes nothing back
+        assert "angle_mae_deg" not in json.loads((work / name / "metrics.json").read_text())
+
+
+def test_a_minimal_old_metrics_json_loads_with_na(tmp_path, capsys):
+    """The format's minimal metrics.json (no config, no sequence_path, no angle keys)."""
+    d = tmp_path / "runs" / "old"
+    d.mkdir(parents=True)
+    m = {"sequence": "arm_raise", "space": "ee", "particles": 25, "seed": 0, "num_frames": 3,
+         "seconds_per_frame": 0.03, "mpjpe_mm": 52.3, "per_frame_mpjpe_mm": [0.0, 50.0, 54.6],
+         "mpjpe_2d_px": 3.4, "lost_frames": 0}  # fmt: skip
+    (d / "metrics.json").write_text(json.dumps(m))
+    res = write_report([tmp_path / "runs"], tmp_path / "rep", plots=False)
+    (row,) = res["rows"]
+    assert row["mpjpe_mm"]["mean"] == 52.3 and row["angle_mae_deg"]["n"] == 0
+    assert res["recomputed"] == 0
+    assert "1 older runs without the clinical-angle errors" in capsys.readouterr().err
+    (table, *_) = _md_tables((tmp_path / "rep" / "report.md").read_text())
+    assert table[0]["3-D error (mm)"] == "52.3"
+    assert table[0]["angle error (°)"] == table[0]["elbow flexion error (°)"] == "n/a"
