@@ -89,6 +89,10 @@ ALL_METRICS = METRICS + JOINT_METRICS
 NOT_CONFIG = ("seed", "sequence", "outputs")
 """Config keys that do not make a configuration (a row's seeds and sequences vary them)."""
 
+CANNOT_RECOMPUTE: tuple[type[Exception], ...] = (OSError, ValueError, KeyError, zipfile.BadZipFile)
+"""What :func:`recompute_errors` raises for a run it cannot rescore (a missing file, a
+sequence that breaks the format, an unreadable or incomplete ``poses.npz``)."""
+
 AUTO_GROUPS = ("split", "tag", "variant")
 """Tags grouped by when ``--group-by auto`` finds them on some sequence (the synthetic
 suites: ``split`` dev/test, the mocap suite's variant ``tag``)."""
@@ -214,7 +218,7 @@ def load_runs(dirs: Iterable[str | Path], group_by: Sequence[str] | str = "auto"
                 recomputed = True
             except FileNotFoundError:
                 not_recomputed += 1
-            except (OSError, ValueError, KeyError, zipfile.BadZipFile) as err:
+            except CANNOT_RECOMPUTE as err:
                 print(f"{d}: cannot recompute its error keys ({err})", file=sys.stderr)
                 not_recomputed += 1
         cfg = configuration(m)

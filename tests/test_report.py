@@ -356,3 +356,43 @@ def test_a_minimal_old_metrics_json_loads_with_na(tmp_path, capsys):
     (table, *_) = _md_tables((tmp_path / "rep" / "report.md").read_text())
     assert table[0]["3-D error (mm)"] == "52.3"
     assert table[0]["angle error (°)"] == table[0]["elbow flexion error (°)"] == "n/a"
+
+
+def _rescore_script():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("rescore", ROOT / "experiments" / "rescore.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_rescore_script_restores_the_error_keys_in_place(runs, tmp_path, capsys):
+    """experiments/rescore.py on a folder of runs: the error keys come back as the runs wrote
+    them, the other keys are kept; a run without poses.npz is named and left alone."""
+    work = tmp_path / "runs"
+    for name in ("ee_s0_raise", "fp_s1_wave", "fp_s0_wave"):
+        shutil.copytree(runs / name, work / name)
+    before = {d.name: json.loads((d / "metrics.json").read_text()) for d in work.iterdir()}
+    old = {}
+    for name, m in before.items():  # an older run: no angle keys, an error key edited
+        old[name] = {k: v for k, v in m.items() if "angle" not in k and k != "pa_mpjpe_mm"}
+        old[name]["mpjpe_mm"] = -1.0
+        old[name]["note"] = "kept"
+        (work / name / "metrics.json").write_text(json.dumps(old[name]))
+    (work / "fp_s0_wave" / "poses.npz").unlink()
+
+    assert _rescore_script().main([str(work)]) == 2
+    out, err = capsys.readouterr()
+    assert "fp_s0_wave" in err and "poses.npz" in err and "fp_s0_wave" not in out
+    assert json.loads((work / "fp_s0_wave" / "metrics.json").read_text()) == old["fp_s0_wave"]
+    for name in ("ee_s0_raise", "fp_s1_wave"):
+        m = json.loads((work / name / "metrics.json").read_text())
+        assert m["note"] == "kept" and m["config"] == before[name]["config"]
+        assert set(m) == set(before[name]) | {"note"}
+        for k in ("mpjpe_mm", "pa_mpjpe_mm", "angle_mae_deg", "elbow_flexion_mae_deg"):
+            assert m[k] == pytest.approx(before[name][k], rel=1e-9)
+        assert m["angle_mae_per_angle_deg"] == pytest.approx(
+            before[name]["angle_mae_per_angle_deg"], rel=1e-9
+        )
+    assert not [p.name for p in work.rglob(".*")]  # no temporary files left
