@@ -9,13 +9,17 @@ is the initial pose, as in the tracker's runs; frames without a detection hold t
 placed pose.
 
 Writes ``<out>/<sequence>/poses.npz`` and ``metrics.json`` exactly as a tracking run does
-(``space="mediapipe"``, ``particles=0``), with these extra keys:
+(``space="mediapipe"``, ``particles=0``; :func:`eetorch.metrics.tracking_metrics`, so the same
+error keys, the clinical-angle errors ``angle_mae_deg``, ``elbow_flexion_mae_deg`` and
+``angle_mae_per_angle_deg`` included), with these extra keys:
 
 - ``pa_mpjpe_mm``, ``per_frame_pa_mpjpe_mm``: Procrustes-aligned error (frames 1..);
 - ``keypoints_2d_px`` and ``per_joint_keypoints_2d_px``: MediaPipe's own 2-D standard joints
   against the projected ground truth (frames 1.., detected frames);
 - ``mediapipe_frame0_mpjpe_mm``: MediaPipe's placed frame 0 (the scale frame) against the
   initial pose;
+- ``sequence_path`` (as a tracking run writes it: ``python -m eetorch.report`` names the
+  sequence by it, ``experiments/rescore.py`` finds the ground truth by it);
 - ``fps`` (detection + placement), ``detection_fps``, ``detected_frames``, ``scale``,
   ``reprojection_px`` (mean placement residual), ``lr_swapped_frames`` (frames whose 2-D
   arms fit the ground truth better with left and right exchanged), and the settings.
@@ -125,6 +129,7 @@ def run_sequence(
         "method": method,
         "scale_mode": scale,
         "model_complexity": model_complexity,
+        "sequence_path": str(seq.path),  # as a tracking run: the report and rescore.py need it
         "fps": 1.0 / spf,
         "detection_fps": 1.0 / kp.seconds_per_frame,
         "detected_frames": int(kp.detected.sum()),
@@ -205,12 +210,13 @@ def main(argv: list[str] | None = None) -> int:
         )
         rows.append((Path(s).name, m))
         log.info(
-            "%-32s mpjpe %6s mm  pa %6s mm  2d(proj) %5s px  2d(mp) %5s px  "
+            "%-32s mpjpe %6s mm  pa %6s mm  2d(proj) %5s px  angles %5s deg  2d(mp) %5s px  "
             "2d(mp, lr best) %5s px  fps %5s  det %d/%d  swaps %s",
             Path(s).name,
             _fmt(m["mpjpe_mm"]),
             _fmt(m["pa_mpjpe_mm"]),
             _fmt(m["mpjpe_2d_px"]),
+            _fmt(m["angle_mae_deg"]),
             _fmt(m["keypoints_2d_px"]),
             _fmt(m["keypoints_2d_px_lr_best"]),
             _fmt(m["fps"]),
@@ -224,6 +230,8 @@ def main(argv: list[str] | None = None) -> int:
         "mpjpe_mm",
         "pa_mpjpe_mm",
         "mpjpe_2d_px",
+        "angle_mae_deg",
+        "elbow_flexion_mae_deg",
         "keypoints_2d_px",
         "keypoints_2d_px_lr_best",
         "lr_swapped_frames",
