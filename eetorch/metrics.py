@@ -397,7 +397,10 @@ def tracking_metrics(
     Returns:
         JSON-serialisable dict with the format's keys (``sequence, space, particles, seed,
         num_frames, seconds_per_frame, mpjpe_mm, per_frame_mpjpe_mm, mpjpe_2d_px,
-        lost_frames``) followed by the other keys of :func:`error_metrics`.
+        lost_frames``) followed by the other keys of :func:`error_metrics` (jitter, per-joint,
+        PA-MPJPE, pelvis-aligned and depth/image-plane errors, and the clinical-angle errors
+        ``angle_mae_deg``, ``elbow_flexion_mae_deg``, ``angle_mae_per_angle_deg`` in
+        degrees). Error keys are ``None`` without ground truth.
     """
     est = np.asarray(est, dtype=np.float64)
     if est.ndim != 3 or est.shape[-1] != 3:

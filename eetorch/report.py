@@ -199,7 +199,10 @@ def load_runs(dirs: Iterable[str | Path], group_by: Sequence[str] | str = "auto"
             ``"none"`` or ``[]`` for no grouping.
 
     Returns:
-        The runs; the same (sequence, configuration, seed) found twice is kept once.
+        The runs; the same (sequence, configuration, seed) found twice is kept once. A run
+        without ``angle_mae_deg`` (older than the clinical-angle errors) that did not fail
+        has its missing error keys filled by :func:`recompute_errors` where it can
+        (``Run.recomputed``); the files are not changed.
     """
     runs = []
     sequences: dict[str, tuple] = {}
