@@ -10,6 +10,7 @@ defaults:
   - keypoints: mediapipe   # keypoints=none: the paper's training-free likelihood alone
   - inference: smc         # smc: the particle filter (conf/space, conf/filter); fit: the online fit
   - energy: default        # the terms the online fit minimises
+  - smoother: none         # sequence: the session smoother on top (poses_online.npz: the causal result)
   - _self_
 
 particles: 25

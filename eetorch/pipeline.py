@@ -129,6 +129,60 @@ def build_fit(
     return FitTracker(body, camera, theta0, terms, keypoints, fc, features, hook)
 
 
+def run_smoother(cfg: Mapping[str, Any], body, camera, result, keypoints, engine=None):
+    """The session smoother (:func:`eetorch.inference.smoother.smooth`, ``conf/smoother``) on
+    the online ``result``'s poses; returns ``(theta (T, D), seconds)``.
+
+    The terms are the online fit's (``engine``, with its frame-0 calibration and its
+    left/right choices) or those of ``conf/energy``; the temporal prior is replaced by the
+    smoother's acceleration prior. Frames after an early stop stay NaN."""
+    import time
+
+    from eetorch.energy.base import Frame
+    from eetorch.energy.prior import sigma_by_prefix
+    from eetorch.inference.smoother import SmootherConfig, smooth
+
+    scfg = dict(cfg.get("smoother") or {})
+    kw = {"dtype": body.dtype, "device": body.device}
+    begin = time.perf_counter()
+    theta = result.theta
+    n = int(np.isfinite(theta).all(axis=1).sum()) if np.isfinite(theta[0]).all() else 0
+    done = np.isfinite(theta).all(axis=1)
+    n = int(np.argmin(done)) if not done.all() else len(done)
+    if n < 3:
+        return theta.copy(), 0.0
+    terms = (
+        engine.terms
+        if engine is not None
+        else build_terms(dict(cfg.get("energy") or {}), body, camera, result.joints[0])
+    )
+    terms = [t for t in terms if t.name != "prior"]
+    swaps = torch.tensor(getattr(engine, "swapped", [False] * n)[:n], device=body.device)
+    th = torch.as_tensor(theta[:n], **kw)
+    with torch.no_grad():
+        gate_at = camera.project(body.points(th)[:, body.standard_index])
+
+    def frames(a: int, b: int) -> Frame:
+        fk = None if keypoints is None else keypoints.frames(range(a, b), **kw)
+        return Frame(a, fk, extra={"gate_at": gate_at[a:b], "lr_swap": swaps[a:b]})
+
+    sigma = sigma_by_prefix(body.dof_names, dict(scfg.get("sigma") or {}),
+                            float(scfg.get("default", 0.05)), **kw)  # fmt: skip
+    sigma_v = None
+    if float(scfg.get("velocity_weight", 0.0)) > 0:  # the online prior's noise, as a velocity prior
+        pc = dict((cfg.get("energy") or {}).get("prior") or {})
+        sigma_v = sigma_by_prefix(body.dof_names, dict(pc.get("sigma") or {}),
+                                  float(pc.get("default", 0.1)), **kw)  # fmt: skip
+        sigma_v = sigma_v / float(scfg["velocity_weight"]) ** 0.5
+    sc = SmootherConfig(**{k: scfg[k] for k in ("iterations", "damping", "window", "overlap")
+                           if k in scfg})  # fmt: skip
+    with torch.no_grad():
+        out = smooth(terms, body, th, frames, sigma, sc, sigma_v=sigma_v).cpu().double().numpy()
+    full = theta.copy()
+    full[:n] = out
+    return full, time.perf_counter() - begin
+
+
 def build_subject(cfg: Mapping[str, Any], initial_joints: np.ndarray):
     """The subject's body model and initial pose from ``conf/body`` (``dtype``, ``device``).
 
@@ -441,16 +495,35 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     est = result.joints
     est[0] = seq.initial_joints  # frame 0 is the known initial pose
     gt = None if seq.gt_joints is None else seq.gt_joints[:T]
-    metrics = tracking_metrics(
-        est,
-        gt,
-        seq.camera,
-        sequence=seq.name,
-        space=cfg["space"]["name"],
-        particles=P,
-        seed=int(cfg.get("seed", 0)),
-        seconds_per_frame=result.seconds_per_frame,
-    )
+
+    def score(joints: np.ndarray) -> dict[str, Any]:
+        return tracking_metrics(
+            joints,
+            gt,
+            seq.camera,
+            sequence=seq.name,
+            space=cfg["space"]["name"],
+            particles=P,
+            seed=int(cfg.get("seed", 0)),
+            seconds_per_frame=result.seconds_per_frame,
+        )
+
+    smoother = str((cfg.get("smoother") or {}).get("name", "none"))
+    online = None
+    if smoother == "sequence":
+        online = (result.theta.copy(), est.copy())
+        smoothed_theta, smoother_seconds = run_smoother(
+            cfg, body, camera, result, keypoints, engine if inference == "fit" else None
+        )
+        result.theta[:] = smoothed_theta
+        done = np.isfinite(smoothed_theta).all(axis=1)
+        th = torch.as_tensor(smoothed_theta[done], dtype=body.dtype, device=body.device)
+        est = est.copy()
+        est[done] = body.points(th)[:, body.standard_index].detach().cpu().double().numpy()
+        est[0] = seq.initial_joints
+    elif smoother != "none":
+        raise ValueError(f"smoother.name must be 'none' or 'sequence', got {smoother!r}")
+    metrics = score(est)
     metrics["frames_per_second"] = (
         1.0 / result.seconds_per_frame if result.seconds_per_frame > 0 else None
     )
@@ -468,6 +541,13 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         metrics["keypoint_seconds_per_frame"] = keypoints.seconds_per_frame
         metrics["seconds_per_frame"] = result.seconds_per_frame + keypoints.seconds_per_frame
         metrics["frames_per_second"] = 1.0 / metrics["seconds_per_frame"]
+    metrics["smoother"] = smoother
+    if online is not None:  # the causal estimate beside the smoothed one
+        on = score(online[1])
+        metrics["online"] = {k: v for k, v in on.items() if k not in ("config",)}
+        metrics["smoother_seconds"] = smoother_seconds
+        with atomic_path(outdir / "poses_online.npz") as tmp:
+            np.savez(tmp, joints3d=online[1], joint_names=np.array(STANDARD_JOINTS))
     metrics["error"] = result.error
     metrics["config_hash"] = chash
     metrics["eetorch_version"] = eetorch.__version__

@@ -105,6 +105,7 @@ class FitTracker:
         self._ik = IKConfig(method="lm", max_iter=15, tol=1e-3)
         self._std = body.standard_index
         self.last_hypotheses = 0
+        self.swapped: list[bool] = [False]  # per frame: the chosen hypothesis swapped left/right
 
     @property
     def t(self) -> int:
@@ -119,6 +120,7 @@ class FitTracker:
             self._calibrate()
         self.prev = self.prev2 = self.theta0
         self._t = 1
+        self.swapped = [False]
         return self.theta0
 
     def _calibrate(self) -> None:
@@ -177,6 +179,7 @@ class FitTracker:
             energy = energy_of(self.terms, Kinematics(b, theta, jacobian=False), fr)
         k = int(torch.argmin(energy))
         best = theta[k : k + 1]
+        self.swapped.append(bool(torch.cat(swapped)[k]))
         self.last_hypotheses = int(theta.shape[0])
         self.prev2, self.prev = self.prev, best
         self._t += 1

@@ -1,0 +1,2 @@
+# No session smoother: the result is the online engine's causal estimate.
+name: none

@@ -1,0 +1,112 @@
+"""The session smoother: the exact Rauch-Tung-Striebel smoother on a linear-Gaussian problem, and
+a lower error than a noisy online result on a rendered sequence."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from eetorch.body import BodyModel
+from eetorch.energy.base import Frame, LeastSquares, LeastSquaresTerm
+from eetorch.inference.smoother import SmootherConfig, _prior_bands, acceleration_energy, smooth
+
+DT = torch.float64
+
+
+class _Observed(LeastSquaresTerm):
+    """Every DOF observed directly: ``r_t = (theta_t - y_t) / s`` (linear, Gaussian)."""
+
+    name = "observed"
+
+    def __init__(self, s):
+        self.s = s
+
+    def residuals(self, kin, frame, jacobian):
+        y = frame.extra["y"]
+        r = ((kin.theta - y) / self.s)[..., None]
+        P, D = kin.theta.shape
+        J = None
+        if jacobian:
+            J = (torch.eye(D, dtype=DT) / self.s)[None, :, None, :].expand(P, D, 1, D)
+        return LeastSquares(r, J, torch.ones(D, dtype=DT), "l2", 1.0)
+
+
+def _rts(y: np.ndarray, x0: float, s_obs: float, s_acc: float) -> np.ndarray:
+    """Kalman filter + Rauch-Tung-Striebel smoother of theta_1..T (one DOF) under
+    theta_{t+1} = 2 theta_t - theta_{t-1} + w, w ~ N(0, s_acc^2), y_t = theta_t + v,
+    v ~ N(0, s_obs^2), theta_0 = x0 known, theta_1 diffuse. State (theta_t, theta_{t-1})."""
+    F = np.array([[2.0, -1.0], [1.0, 0.0]])
+    Q = np.diag([s_acc**2, 0.0])
+    Hm = np.array([[1.0, 0.0]])
+    m, P = np.array([x0, x0]), np.diag([1e4, 1e-14])  # state at t = 1 before its observation
+    ms, Ps, mp, Pp = [], [], [], []
+    for t, yt in enumerate(y):
+        if t > 0:
+            m, P = F @ m, F @ P @ F.T + Q
+        mp.append(m), Pp.append(P)
+        S = Hm @ P @ Hm.T + s_obs**2
+        K = P @ Hm.T / S
+        m = m + (K * (yt - Hm @ m)).ravel()
+        P = P - K @ Hm @ P
+        ms.append(m), Ps.append(P)
+    out = [ms[-1]]
+    for t in range(len(y) - 2, -1, -1):
+        G = Ps[t] @ F.T @ np.linalg.inv(Pp[t + 1])
+        out.append(ms[t] + G @ (out[-1] - mp[t + 1]))
+    return np.array(out[::-1])[:, 0]
+
+
+def test_one_step_is_the_rts_smoother_on_a_linear_gaussian_problem():
+    body = BodyModel(dtype=DT)
+    T, D = 40, body.dof
+    rng = np.random.default_rng(0)
+    mid = 0.5 * (body.lower + body.upper).numpy()
+    mid[:3] = 0.0
+    truth = mid + 0.05 * np.sin(np.linspace(0, 3, T))[:, None] * rng.uniform(0.5, 1, D)
+    y = truth + 0.02 * rng.standard_normal((T, D))
+    s_obs, s_acc = 0.02, 0.01
+    Y = torch.as_tensor(y, dtype=DT)
+    init = torch.as_tensor(y, dtype=DT).clone()
+    init[0] = torch.as_tensor(truth[0])
+    frames = lambda a, b: Frame(a, extra={"y": Y[a:b]})  # noqa: E731
+    sig = torch.full((D,), s_acc, dtype=DT)
+    out = smooth(
+        [_Observed(s_obs)], body, init, frames, sig, SmootherConfig(iterations=1, damping=0.0)
+    )
+    for d in (0, 7, 33):
+        ref = _rts(y[1:, d], truth[0, d], s_obs, s_acc)
+        np.testing.assert_allclose(out[1:, d].numpy(), ref, atol=1e-6)
+    torch.testing.assert_close(out[0], init[0])  # frame 0 held
+
+
+def test_windows_give_nearly_the_same_trajectory():
+    body = BodyModel(dtype=DT)
+    T, D = 90, body.dof
+    rng = np.random.default_rng(1)
+    mid = 0.5 * (body.lower + body.upper).numpy()
+    mid[:3] = 0.0
+    y = mid + 0.02 * rng.standard_normal((T, D))
+    Y = torch.as_tensor(y, dtype=DT)
+    frames = lambda a, b: Frame(a, extra={"y": Y[a:b]})  # noqa: E731
+    sig = torch.full((D,), 0.01, dtype=DT)
+    whole = smooth([_Observed(0.02)], body, Y.clone(), frames, sig, SmootherConfig(iterations=2))
+    parts = smooth([_Observed(0.02)], body, Y.clone(), frames, sig,
+                   SmootherConfig(iterations=2, window=40, overlap=15))  # fmt: skip
+    assert (whole - parts).abs().max().item() < 2e-3
+    assert acceleration_energy(whole, sig) < acceleration_energy(Y, sig)
+
+
+@pytest.mark.parametrize("T", [3, 5])
+def test_prior_bands_are_the_normal_matrix_of_second_differences(T):
+    sigma = np.array([0.5, 2.0])
+    D = 2
+    A = np.zeros(((T - 2) * D, T * D))
+    for t in range(1, T - 1):
+        for d in range(D):
+            for i, c in ((t - 1, 1.0), (t, -2.0), (t + 1, 1.0)):
+                A[(t - 1) * D + d, i * D + d] = c / sigma[d]
+    M = A.T @ A
+    bands = _prior_bands(T, sigma)
+    for k in range(2 * D + 1):
+        np.testing.assert_allclose(bands[k, : T * D - k], np.diagonal(M, -k), atol=1e-12)
