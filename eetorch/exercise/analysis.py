@@ -77,6 +77,8 @@ def analyse(
         meta: carried into :attr:`Session.meta`.
     """
     ex = get_exercise(exercise) if isinstance(exercise, str) else exercise
+    if not isinstance(ex, Exercise):
+        raise TypeError(f"exercise must be a catalogue name or an Exercise, got {exercise!r}")
     if prescription is None:
         prescription = default_prescription(ex.name)
     elif prescription.exercise != ex.name:

@@ -6,7 +6,11 @@ against the generator's own repetition count (:mod:`eetorch.synth.motions`, ``sy
 with ``--runs DIR`` it also reads ``DIR/<exercise>/summary.json`` of tracked sessions
 (``python -m eetorch.exercise sequence.path=SUITE/<exercise>_320x240 exercise=<exercise>
 hydra.run.dir=DIR/<exercise>``) and tabulates count and range-of-motion errors against the
-truth. Prints Markdown tables (the ones in ``docs/exercise.md``).
+truth. Prints Markdown tables (the ones in ``docs/exercise.md``). A sequence that is not an
+exercise (the suite's BVH clip) is skipped with one log line. Bad input (a suite that does not
+exist or holds no exercise sequence, a malformed ``synth.json``, ``sequence.json`` or
+``summary.json``) is one line ``eetorch.exercise.benchmark: error: ...`` and exit status 2
+(:mod:`eetorch.cli`; ``--verbose``: the traceback).
 """
 
 from __future__ import annotations
@@ -14,11 +18,17 @@ from __future__ import annotations
 import argparse
 import inspect
 import json
+import logging
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from eetorch.exercise.analysis import analyse, to_standard
+from eetorch.cli import run_command
+from eetorch.errors import InputError
+from eetorch.exercise.analysis import analyse, load_truth
+
+log = logging.getLogger("eetorch.exercise.benchmark")
 
 
 def true_count(info: dict) -> int:
@@ -32,19 +42,72 @@ def true_count(info: dict) -> int:
     return 2 * int(n) if name == "alternating_arm_raises" else int(n)  # raises per arm
 
 
+def _json_object(path: Path) -> dict[str, Any]:
+    """A JSON file holding an object; :class:`~eetorch.errors.InputError` naming it otherwise."""
+    try:
+        d = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
+        raise InputError(f"{path}: cannot be read as JSON ({err})") from None
+    if not isinstance(d, dict):
+        raise InputError(f"{path}: must hold a JSON object, got {type(d).__name__}")
+    return d
+
+
+def _directory(path: Path, what: str) -> Path:
+    if not path.is_dir():
+        raise InputError(f"{path}: {'not a directory' if path.exists() else 'no such directory'} "
+                         f"({what})")  # fmt: skip
+    return path
+
+
+def exercise_sequences(suite: Path) -> list[tuple[Path, dict[str, Any]]]:
+    """The exercise sequences of a suite at 320x240 with their ``synth.json``.
+
+    Every other sequence (the BVH clip, one not written by :mod:`eetorch.synth`) is skipped
+    with one log line.
+
+    Raises:
+        InputError: ``suite`` is not a directory, a ``synth.json`` is malformed, or the suite
+            has no exercise sequence.
+    """
+    from eetorch.exercise.catalogue import CATALOGUE
+
+    _directory(suite, "a synthetic suite: python -m eetorch.synth out=SUITE")
+    found, skipped = [], 0
+    for d in sorted(p for p in suite.glob("*_320x240") if p.is_dir()):
+        info = _json_object(d / "synth.json") if (d / "synth.json").is_file() else None
+        why = None
+        if info is None:
+            why = "no synth.json (not rendered by python -m eetorch.synth)"
+        elif info.get("motion") not in CATALOGUE:
+            why = f"not an exercise (synth.json motion: {json.dumps(info.get('motion'))})"
+        if why:
+            log.info("skipping %s: %s", d, why)
+            skipped += 1
+        else:
+            found.append((d, info))
+    if not found:
+        others = f" ({skipped} other sequences skipped)" if skipped else ""
+        raise InputError(
+            f"{suite}: no exercise sequence *_320x240{others}; a suite is rendered by "
+            "python -m eetorch.synth out=SUITE"
+        )
+    return found
+
+
 def ground_truth_rows(suite: Path) -> list[dict]:
+    """Per exercise sequence of ``suite``: the analysis of its ground truth (see the module)."""
+    from eetorch.data import load_sequence
+
     rows = []
-    for d in sorted(suite.glob("*_320x240")):
-        if not (d / "synth.json").is_file():
-            continue
-        info = json.loads((d / "synth.json").read_text())
+    for d, info in exercise_sequences(suite):
         name = info["motion"]
-        with np.load(d / "joints3d.npz") as z:
-            joints = to_standard(z["joints3d"], z["joint_names"])
-        with np.load(d / "angles.npz") as z:
-            theta, dof = z["theta"], [str(n) for n in z["dof_names"]]
-        fps = json.loads((d / "sequence.json").read_text())["fps"]
-        s = analyse(joints, fps, name, None, theta, dof)
+        seq = load_sequence(d)
+        gt = load_truth(seq)
+        seq.close()
+        if gt is None:
+            raise InputError(f"{d}: no ground truth (joints3d.npz)")
+        s = analyse(gt["joints"], seq.fps, name, None, gt["theta"], gt["dof_names"])
         roms = [x for v in s.reps.side_roms().values() for x in v]
         rows.append(
             {
@@ -62,12 +125,16 @@ def ground_truth_rows(suite: Path) -> list[dict]:
 
 
 def tracked_rows(runs: Path, names: list[str]) -> list[dict]:
+    """Per exercise: its tracked session ``runs/<exercise>/summary.json``, where there is one."""
+    _directory(runs, "--runs: tracked sessions, one per exercise")
     rows = []
     for name in names:
         f = runs / name / "summary.json"
         if not f.is_file():
             continue
-        d = json.loads(f.read_text())
+        d = _json_object(f)
+        if not isinstance(d.get("count"), int):
+            raise InputError(f"{f}: no repetition count (is this an exercise summary.json?)")
         t = d.get("truth") or {}
         errs = [r["rom_error"] for r in t.get("rows", []) if r["matched"]]
         rows.append(
@@ -90,12 +157,9 @@ def _f(v, nd=1):
     return "n/a" if v is None or (isinstance(v, float) and not np.isfinite(v)) else f"{v:.{nd}f}"
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m eetorch.exercise.benchmark")
-    ap.add_argument("suite", help="a synthetic suite directory (python -m eetorch.synth)")
-    ap.add_argument("--runs", default=None, help="directory of tracked sessions, one per exercise")
-    a = ap.parse_args(argv)
+def _tables(a: argparse.Namespace) -> int:
     gt = ground_truth_rows(Path(a.suite))
+    tr = tracked_rows(Path(a.runs), [r["exercise"] for r in gt]) if a.runs else None
     print("| exercise | carrier | true reps | counted | max peak (deg) | mean ROM (deg) |")
     print("|---|---|---|---|---|---|")
     for r in gt:
@@ -103,8 +167,7 @@ def main(argv: list[str] | None = None) -> int:
             f"| {r['exercise']} | {r['carrier']} | {r['true']} | {r['counted']} | "
             f"{_f(r['peak'])} | {_f(r['rom_mean'])} |"
         )
-    if a.runs:
-        tr = tracked_rows(Path(a.runs), [r["exercise"] for r in gt])
+    if tr is not None:
         print()
         print(
             "| exercise | true reps | counted | true reps unmatched (of sides) | ROM error mean | "
@@ -118,6 +181,15 @@ def main(argv: list[str] | None = None) -> int:
                 f"{r['within10']} of {r['judged']} | {_f(r['mpjpe'], 0)} |"
             )
     return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m eetorch.exercise.benchmark SUITE [--runs DIR] [--verbose]``; the exit status."""
+    logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
+    ap = argparse.ArgumentParser(prog="python -m eetorch.exercise.benchmark")
+    ap.add_argument("suite", help="a synthetic suite directory (python -m eetorch.synth)")
+    ap.add_argument("--runs", default=None, help="directory of tracked sessions, one per exercise")
+    return run_command("eetorch.exercise.benchmark", ap, _tables, argv)
 
 
 if __name__ == "__main__":
