@@ -48,13 +48,15 @@ def test_append_load_plot_and_command(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "2026-01-01T09:00:00  shoulder_abduction" in out and "plot:" in out
     assert (d / "Anna_M_progress.png").is_file()
-    assert history.main(["Nobody", "--dir", str(d)]) == 1
+    assert history.main(["Nobody", "--dir", str(d)]) == 2  # bad input (eetorch.cli)
 
 
 def test_bad_names_and_lines(tmp_path):
     with pytest.raises(ValueError, match="no usable characters"):
         history.history_file(tmp_path, "///")
-    (tmp_path / "x.jsonl").write_text('{"date": "2026-01-01", "exercise": "a"}\nnot json\n')
+    (tmp_path / "x.jsonl").write_text(
+        '{"date": "2026-01-01", "exercise": "a", "count": 1}\nnot json\n'
+    )
     with pytest.raises(ValueError, match=r"x.jsonl:2"):
         history.load(tmp_path, "x")
     with pytest.raises(ValueError, match="no sessions"):

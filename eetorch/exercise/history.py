@@ -12,7 +12,10 @@ patient name is reduced to ``[A-Za-z0-9_.-]``). Each line holds::
 
 ``python -m eetorch.exercise.history PATIENT [--dir DIR] [--exercise NAME] [--out FILE]``
 prints the sessions as a table and plots range of motion and repetition counts over the
-days (``<dir>/<patient>_progress.png`` by default).
+days (``<dir>/<patient>_progress.png`` by default). A patient without a history, a history
+file that cannot be parsed or an exercise without sessions is one line
+``eetorch.exercise.history: error: ...`` and exit status 2 (:mod:`eetorch.cli`; ``--verbose``:
+the traceback).
 """
 
 from __future__ import annotations
@@ -21,10 +24,12 @@ import argparse
 import json
 import math
 import re
-import sys
 from datetime import datetime
 from pathlib import Path
 from typing import Any
+
+from eetorch.cli import run_command
+from eetorch.errors import InputError
 
 DEFAULT_DIR = Path("outputs/exercise/history")
 
@@ -33,7 +38,7 @@ def history_file(history_dir: str | Path, patient: str) -> Path:
     """The patient's history file (the name made safe for a file name)."""
     safe = re.sub(r"[^A-Za-z0-9_.-]+", "_", str(patient)).strip("._")
     if not safe:
-        raise ValueError(f"patient name {patient!r} has no usable characters")
+        raise InputError(f"patient name {patient!r} has no usable characters")
     return Path(history_dir) / f"{safe}.jsonl"
 
 
@@ -87,10 +92,15 @@ def append(history_dir: str | Path, patient: str, entry: dict[str, Any]) -> Path
 def load(
     history_dir: str | Path, patient: str, exercise: str | None = None
 ) -> list[dict[str, Any]]:
-    """The patient's sessions in date order (optionally one exercise only)."""
+    """The patient's sessions in date order (optionally one exercise only).
+
+    Raises:
+        InputError: no history file, or a line that is not a session (a JSON object with an
+            ISO 8601 ``date``, an ``exercise`` and an integer ``count``), naming file and line.
+    """
     path = history_file(history_dir, patient)
     if not path.is_file():
-        raise FileNotFoundError(f"{path}: no history for patient {patient!r}")
+        raise InputError(f"{path}: no history for patient {patient!r}")
     out = []
     for k, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
         if not line.strip():
@@ -98,11 +108,25 @@ def load(
         try:
             e = json.loads(line)
         except json.JSONDecodeError as err:
-            raise ValueError(f"{path}:{k}: not a JSON object ({err})") from None
+            raise InputError(f"{path}:{k}: not a JSON object ({err})") from None
+        _check_entry(e, f"{path}:{k}")
         if exercise is None or e.get("exercise") == exercise:
             out.append(e)
     out.sort(key=lambda e: e["date"])
     return out
+
+
+def _check_entry(e: Any, where: str) -> None:
+    if not isinstance(e, dict):
+        raise InputError(f"{where}: not a JSON object")
+    for key, kind, what in (("date", str, "a string"), ("exercise", str, "a string"),
+                            ("count", int, "an integer")):  # fmt: skip
+        if not isinstance(e.get(key), kind):
+            raise InputError(f"{where}: {key} must be {what}, got {e.get(key)!r}")
+    try:
+        datetime.fromisoformat(e["date"])
+    except ValueError:
+        raise InputError(f"{where}: date {e['date']!r} is not ISO 8601") from None
 
 
 def plot(entries: list[dict[str, Any]], path: str | Path, title: str = "") -> Path:
@@ -167,7 +191,22 @@ def table(entries: list[dict[str, Any]]) -> str:
     return "\n".join(rows)
 
 
+def _show(a: argparse.Namespace) -> int:
+    entries = load(a.dir, a.patient, a.exercise)
+    hf = history_file(a.dir, a.patient)
+    if not entries:
+        raise InputError(
+            f"--exercise {a.exercise}: no sessions of it in {hf}" if a.exercise else f"{hf}: empty"
+        )
+    out = Path(a.out) if a.out else hf.with_name(hf.stem + "_progress.png")
+    plot(entries, out, title=f"{a.patient}: progress")
+    print(table(entries))
+    print(f"plot: {out}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
+    """``python -m eetorch.exercise.history PATIENT [options]``; returns the exit status."""
     ap = argparse.ArgumentParser(
         prog="python -m eetorch.exercise.history",
         description="Plot a patient's range of motion and repetition counts over the days.",
@@ -176,26 +215,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dir", default=str(DEFAULT_DIR), help="history directory (%(default)s)")
     ap.add_argument("--exercise", default=None, help="one exercise only")
     ap.add_argument("--out", default=None, help="plot file (default <dir>/<patient>_progress.png)")
-    a = ap.parse_args(argv)
-    try:
-        entries = load(a.dir, a.patient, a.exercise)
-    except (FileNotFoundError, ValueError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 1
-    if not entries:
-        print(f"error: no sessions of {a.exercise!r} for {a.patient!r}", file=sys.stderr)
-        return 1
-    out = (
-        Path(a.out)
-        if a.out
-        else history_file(a.dir, a.patient).with_name(
-            history_file(a.dir, a.patient).stem + "_progress.png"
-        )
-    )
-    plot(entries, out, title=f"{a.patient}: progress")
-    print(table(entries))
-    print(f"plot: {out}")
-    return 0
+    return run_command("eetorch.exercise.history", ap, _show, argv)
 
 
 if __name__ == "__main__":
