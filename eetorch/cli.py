@@ -12,6 +12,7 @@ prints the traceback instead. Any other exception is a bug and keeps its traceba
 - :class:`HydraEntry`: for a ``@hydra.main`` app; :meth:`HydraEntry.task` decorates the
   task function, :meth:`HydraEntry.cli` runs the app and returns the exit status.
 - :func:`run_command`: for an ``argparse`` command.
+- :func:`existing_dir`: the check of a directory argument.
 """
 
 from __future__ import annotations
@@ -24,11 +25,12 @@ import re
 import sys
 import traceback
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 from eetorch.errors import ConfigError, InputError, StoppedEarlyError
 
-__all__ = ["EXIT_INPUT", "HydraEntry", "one_line", "run_command"]
+__all__ = ["EXIT_INPUT", "HydraEntry", "existing_dir", "one_line", "run_command"]
 
 EXIT_INPUT = 2
 """Exit status for bad input (and for a tracking run that stopped early, its results written)."""
@@ -202,3 +204,20 @@ def run_command(
         return body(args)
     except InputError as err:
         return _print_error(prog, err, args.verbose)
+
+
+def existing_dir(path: str | Path, what: str) -> Path:
+    """``path`` as a :class:`~pathlib.Path` when it is a directory.
+
+    Args:
+        path: the argument.
+        what: what it should be, for the message (``"a folder of runs"``).
+
+    Raises:
+        InputError: ``<path>: no such directory (<what>)`` or ``not a directory``.
+    """
+    p = Path(path)
+    if not p.is_dir():
+        problem = "not a directory" if p.exists() else "no such directory"
+        raise InputError(f"{p}: {problem} ({what})")
+    return p

@@ -744,7 +744,31 @@ def write_report(
     return {"out": out, **data}
 
 
+def _command(args: argparse.Namespace) -> int:
+    from eetorch.cli import existing_dir
+    from eetorch.errors import InputError
+
+    for d in args.dirs:
+        existing_dir(d, "a folder of runs")
+    if args.out is not None and args.out.exists() and not args.out.is_dir():
+        raise InputError(f"--out {args.out}: not a directory")
+    try:
+        res = write_report(args.dirs, args.out, args.group_by, args.title, plots=not args.no_plots)
+    except FileNotFoundError as err:  # no metrics.json under the folders, or none readable
+        unread = find_runs(args.dirs)
+        if unread:
+            where = ", ".join(map(str, args.dirs))
+            raise InputError(f"{where}: no readable metrics.json ({len(unread)} skipped)") from err
+        raise InputError(str(err)) from err
+    print(f"{res['runs']} runs, {len(res['rows'])} rows -> {res['out'] / 'index.html'}")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m eetorch.report DIR [DIR ...] [options]``; bad input is one line
+    ``eetorch.report: error: ...`` and exit status 2 (:mod:`eetorch.cli`)."""
+    from eetorch.cli import run_command
+
     ap = argparse.ArgumentParser(
         prog="python -m eetorch.report", description=__doc__.split("\n\n")[0]
     )
@@ -758,14 +782,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     ap.add_argument("--title", default="eetorch runs")
     ap.add_argument("--no-plots", action="store_true", help="tables only")
-    args = ap.parse_args(argv)
-    try:
-        res = write_report(args.dirs, args.out, args.group_by, args.title, plots=not args.no_plots)
-    except FileNotFoundError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
-    print(f"{res['runs']} runs, {len(res['rows'])} rows -> {res['out'] / 'index.html'}")
-    return 0
+    return run_command("eetorch.report", ap, _command, argv)
 
 
 if __name__ == "__main__":

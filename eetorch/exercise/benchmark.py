@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from eetorch.cli import run_command
+from eetorch.cli import existing_dir, run_command
 from eetorch.errors import InputError
 from eetorch.exercise.analysis import analyse, load_truth
 
@@ -53,13 +53,6 @@ def _json_object(path: Path) -> dict[str, Any]:
     return d
 
 
-def _directory(path: Path, what: str) -> Path:
-    if not path.is_dir():
-        raise InputError(f"{path}: {'not a directory' if path.exists() else 'no such directory'} "
-                         f"({what})")  # fmt: skip
-    return path
-
-
 def exercise_sequences(suite: Path) -> list[tuple[Path, dict[str, Any]]]:
     """The exercise sequences of a suite at 320x240 with their ``synth.json``.
 
@@ -72,7 +65,7 @@ def exercise_sequences(suite: Path) -> list[tuple[Path, dict[str, Any]]]:
     """
     from eetorch.exercise.catalogue import CATALOGUE
 
-    _directory(suite, "a synthetic suite: python -m eetorch.synth out=SUITE")
+    existing_dir(suite, "a synthetic suite: python -m eetorch.synth out=SUITE")
     found, skipped = [], 0
     for d in sorted(p for p in suite.glob("*_320x240") if p.is_dir()):
         info = _json_object(d / "synth.json") if (d / "synth.json").is_file() else None
@@ -126,7 +119,7 @@ def ground_truth_rows(suite: Path) -> list[dict]:
 
 def tracked_rows(runs: Path, names: list[str]) -> list[dict]:
     """Per exercise: its tracked session ``runs/<exercise>/summary.json``, where there is one."""
-    _directory(runs, "--runs: tracked sessions, one per exercise")
+    existing_dir(runs, "--runs: tracked sessions, one per exercise")
     rows = []
     for name in names:
         f = runs / name / "summary.json"
