@@ -10,7 +10,8 @@ parse). ``verbose=true`` (Hydra apps, or ``HYDRA_FULL_ERROR=1``) or ``--verbose`
 prints the traceback instead. Any other exception is a bug and keeps its traceback.
 
 - :class:`HydraEntry`: for a ``@hydra.main`` app; :meth:`HydraEntry.task` decorates the
-  task function, :meth:`HydraEntry.cli` runs the app and returns the exit status.
+  task function, :meth:`HydraEntry.cli` runs the app and returns the exit status;
+  :func:`resolved` turns its config into plain dicts.
 - :func:`run_command`: for an ``argparse`` command.
 - :func:`existing_dir`: the check of a directory argument.
 """
@@ -30,7 +31,7 @@ from typing import Any
 
 from eetorch.errors import ConfigError, InputError, StoppedEarlyError
 
-__all__ = ["EXIT_INPUT", "HydraEntry", "existing_dir", "one_line", "run_command"]
+__all__ = ["EXIT_INPUT", "HydraEntry", "existing_dir", "one_line", "resolved", "run_command"]
 
 EXIT_INPUT = 2
 """Exit status for bad input (and for a tracking run that stopped early, its results written)."""
@@ -175,6 +176,21 @@ class HydraEntry:
                 )
             return _print_error(self.prog, err, full or self.verbose, message)
         return 0
+
+
+def resolved(cfg: Any) -> dict[str, Any]:
+    """A Hydra app's config as plain dicts with its interpolations resolved.
+
+    Raises:
+        ConfigError: an interpolation cannot be resolved (e.g. of a key that does not exist).
+    """
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        return OmegaConf.to_container(cfg, resolve=True)
+    except OmegaConfBaseException as err:
+        raise ConfigError(f"cannot resolve the configuration: {err}") from None
 
 
 def run_command(

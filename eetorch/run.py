@@ -29,10 +29,9 @@ from pathlib import Path  # noqa: E402
 
 import hydra  # noqa: E402
 from omegaconf import DictConfig, OmegaConf  # noqa: E402
-from omegaconf.errors import OmegaConfBaseException  # noqa: E402
 
-from eetorch.cli import HydraEntry  # noqa: E402
-from eetorch.errors import ConfigError, StoppedEarlyError  # noqa: E402
+from eetorch.cli import HydraEntry, resolved  # noqa: E402
+from eetorch.errors import StoppedEarlyError  # noqa: E402
 from eetorch.sweep import (  # noqa: E402
     completed_job,
     launcher_config,
@@ -62,10 +61,7 @@ def main(cfg: DictConfig) -> float | None:
     from hydra.types import RunMode
 
     hc = HydraConfig.get()
-    try:
-        plain = OmegaConf.to_container(cfg, resolve=True)
-    except OmegaConfBaseException as err:  # e.g. an interpolation of a key that does not exist
-        raise ConfigError(f"cannot resolve the configuration: {err}") from None
+    plain = resolved(cfg)
     job = prepare_job(plain, launcher_config(hc.launcher), multirun=hc.mode == RunMode.MULTIRUN)
     done = completed_job(job, hc.runtime.output_dir)  # checked before torch loads: cheap
     if done is not None:

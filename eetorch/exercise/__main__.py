@@ -5,6 +5,11 @@ sequence with :func:`eetorch.pipeline.run_tracking` (or read an existing run wit
 ``run=DIR``), analyse the exercise, compare with the prescription (and with the ground
 truth when the sequence has one), write report.html, angles.csv, repetitions.csv and
 summary.json, and append the session to the patient's history.
+
+Bad input (an unknown exercise, a missing or malformed prescription or run directory, a
+setting out of range, an unknown config group option) is one line
+``eetorch.exercise: error: <file or setting>: <what is wrong>`` and exit status 2;
+``verbose=true`` prints the traceback (:mod:`eetorch.cli`, as ``python -m eetorch.run``).
 """
 
 from __future__ import annotations
@@ -13,19 +18,83 @@ import os
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # must precede torch (see eetorch.run)
 
+import json  # noqa: E402
 import logging  # noqa: E402
+import sys  # noqa: E402
 from collections.abc import Mapping  # noqa: E402
+from datetime import datetime  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Any  # noqa: E402
 
 import hydra  # noqa: E402
 from omegaconf import DictConfig, OmegaConf  # noqa: E402
 
+from eetorch.cli import HydraEntry, resolved  # noqa: E402
+from eetorch.errors import ConfigError, InputError  # noqa: E402
+
 log = logging.getLogger("eetorch.exercise")
+ENTRY = HydraEntry("eetorch.exercise", log)
 
 OmegaConf.register_new_resolver(
     "basename", lambda p: Path(str(p)).name if p else "default", replace=True
 )
+
+
+def check_exercise_config(cfg: Mapping[str, Any]) -> None:
+    """Raise :class:`~eetorch.errors.ConfigError` for the first exercise setting that cannot
+    work (the tracking settings are checked by :func:`eetorch.pipeline.run_tracking`)."""
+    from eetorch.exercise.catalogue import CATALOGUE
+    from eetorch.validate import _choice, _int, _number, _path
+
+    _choice(cfg, "exercise", sorted(CATALOGUE), " (eetorch.exercise.catalogue)")
+    det = cfg.get("detection") or {}
+    for key, open_low in (("min_rom", True), ("smooth_s", False), ("min_interval_s", False)):
+        if det.get(key) is not None:
+            _number(cfg, f"detection.{key}", 0.0, open_low=open_low)
+    if det.get("side") is not None:
+        _choice(cfg, "detection.side", ("l", "r"))
+    if cfg.get("fps") is not None:
+        _number(cfg, "fps", 0.0, open_low=True)
+    _int(cfg, "report.stills", 0)
+    _path(cfg, "prescription", "no such prescription file", kind="file")
+    _path(cfg, "run", "no such tracking run directory")
+    if cfg.get("date") is not None:
+        try:
+            datetime.fromisoformat(str(cfg["date"]))
+        except ValueError:
+            raise ConfigError(f"date={cfg['date']} is invalid: must be ISO 8601") from None
+
+
+def _prescription(path: str | Path):
+    """:func:`~eetorch.exercise.prescription.load_prescription` with its errors as input errors."""
+    import yaml
+
+    from eetorch.exercise.prescription import load_prescription
+
+    try:
+        return load_prescription(path)
+    except (ValueError, TypeError, yaml.YAMLError) as err:  # they name the file and field
+        msg = str(err)
+        raise InputError(msg if msg.startswith(str(path)) else f"{path}: {msg}") from None
+
+
+def _run(run_dir: Path) -> dict[str, Any]:
+    """:func:`~eetorch.exercise.analysis.load_run` of ``run=DIR``, its errors as input errors."""
+    import yaml
+
+    from eetorch.exercise.analysis import load_run
+
+    try:
+        res = load_run(run_dir)
+    except FileNotFoundError as err:  # no poses.npz
+        raise InputError(str(err)) from None
+    except json.JSONDecodeError as err:
+        raise InputError(f"{run_dir / 'metrics.json'}: invalid JSON ({err})") from None
+    except yaml.YAMLError as err:
+        raise InputError(f"{run_dir}: its config.yaml cannot be parsed ({err})") from None
+    if not isinstance(res["metrics"], dict):
+        raise InputError(f"{run_dir / 'metrics.json'}: must hold a JSON object")
+    return res
 
 
 def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
@@ -37,24 +106,37 @@ def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
 
     Returns:
         The summary (also in ``outdir/summary.json``).
+
+    Raises:
+        InputError: a setting, the prescription, the run directory or the sequence is wrong
+            (:class:`~eetorch.errors.ConfigError` for a setting), before anything is written.
     """
     from eetorch.data import load_sequence
     from eetorch.exercise import history
     from eetorch.exercise.analysis import analyse, load_run, load_truth, match_truth
     from eetorch.exercise.catalogue import get_exercise
-    from eetorch.exercise.prescription import load_prescription
     from eetorch.exercise.report import summary_dict, write_report
     from eetorch.pipeline import resolve_sequence_path
 
-    outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
+    check_exercise_config(cfg)
     det = dict(cfg.get("detection") or {})
     ex = get_exercise(str(cfg["exercise"]), **det)
-    pres = load_prescription(cfg["prescription"]) if cfg.get("prescription") else None
+    pres = _prescription(cfg["prescription"]) if cfg.get("prescription") else None
+    if pres is not None and pres.exercise != ex.name:
+        raise ConfigError(
+            f"prescription={cfg['prescription']} is invalid: it prescribes {pres.exercise}, "
+            f"not exercise={ex.name}"
+        )
+    patient = cfg.get("patient") or (pres.patient if pres else None)
+    history_dir = cfg.get("history_dir") or history.DEFAULT_DIR
+    if patient:
+        history.history_file(history_dir, patient)  # a name without usable characters fails here
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
 
     if cfg.get("run"):
         run_dir = Path(cfg["run"]).expanduser()
-        res = load_run(run_dir)
+        res = _run(run_dir)
         seq_path = res["sequence_path"]
         source = f"Poses from the tracking run {run_dir}."
     else:
@@ -80,13 +162,13 @@ def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     T = res["joints"].shape[0]
     fps = float(cfg["fps"]) if cfg.get("fps") else (seq.fps if seq is not None else None)
     if fps is None:
-        raise ValueError(f"{run_dir}: the run's sequence is not available; give fps=...")
+        raise ConfigError(f"fps=null is invalid: the sequence of {run_dir} is not available")
     meta = {
         "source": source,
         "run_dir": str(run_dir),
         "sequence": None if seq is None else str(seq.path),
         "date": cfg.get("date"),
-        "patient": cfg.get("patient") or (pres.patient if pres else None),
+        "patient": patient,
         "tracking_metrics": {
             k: res["metrics"].get(k)
             for k in ("mpjpe_mm", "frames_per_second", "particles", "space", "lost_frames")
@@ -122,23 +204,23 @@ def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
             match["true_count"],
             "n/a" if match["rom_abs_error_mean"] is None else f"{match['rom_abs_error_mean']:.1f}",
         )
-    patient = meta["patient"]
     if patient:
         entry = history.entry_from_summary(summary, patient, cfg.get("date"), paths["report"])
-        hf = history.append(cfg.get("history_dir") or history.DEFAULT_DIR, patient, entry)
+        hf = history.append(history_dir, patient, entry)
         log.info("appended to the history %s", hf)
     log.info("report: %s", paths["report"])
     return summary
 
 
 @hydra.main(config_path="../../conf", config_name="exercise", version_base="1.3")
+@ENTRY.task
 def main(cfg: DictConfig) -> int:
     from hydra.core.hydra_config import HydraConfig
 
     outdir = HydraConfig.get().runtime.output_dir
-    summary = run_exercise(OmegaConf.to_container(cfg, resolve=True), outdir)
+    summary = run_exercise(resolved(cfg), outdir)
     return summary["count"]
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(ENTRY.cli(main))

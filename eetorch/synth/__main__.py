@@ -5,23 +5,99 @@ e.g. ``exercises=[head_turn] frames=50 bvh.path=null``); the resolved configurat
 every run is kept under ``outputs/synth/``. ``--config-name synth_mocap`` renders the
 motion-capture benchmark instead (``conf/synth_mocap.yaml``, e.g.
 ``python -m eetorch.synth --config-name synth_mocap out=data/mocap``).
+
+Bad input (a setting out of range such as ``frames=0``, an unknown exercise, a BVH file or
+folder that does not exist, an output folder that already holds a sequence without
+``overwrite=true``, an unknown config) is one line
+``eetorch.synth: error: <file or setting>: <what is wrong>`` and exit status 2;
+``verbose=true`` prints the traceback (:mod:`eetorch.cli`, as ``python -m eetorch.run``).
 """
 
 from __future__ import annotations
 
 import logging
+import math
+import sys
+from pathlib import Path
+from typing import Any
 
 import hydra
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
+
+from eetorch.cli import HydraEntry, resolved
+from eetorch.errors import ConfigError, InputError
 
 log = logging.getLogger("eetorch.synth")
+ENTRY = HydraEntry("eetorch.synth", log, verbose_key=False)
+
+
+def check_synth_config(c: dict[str, Any]) -> None:
+    """Raise :class:`~eetorch.errors.ConfigError` for the first setting of ``conf/synth.yaml``
+    (or ``conf/synth_mocap.yaml``) that cannot work."""
+    from eetorch.validate import _int, _number, _path
+
+    _int(c, "seed", 0)
+    _number(c, "fps", 0.0, open_low=True)
+    out = Path(str(c["out"])).expanduser()
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"out={c['out']} is invalid: not a directory")
+    if c.get("suite") == "mocap":
+        from eetorch.synth.mocap_suite import find_bvh_dir, suite_plan
+
+        _int(c, "max_frames", 1, null=True)
+        _int(c, "blur_samples", 1)
+        plan = {n for v in suite_plan(c["seed"]) for n in (v.name, f"{v.split}/{v.name}")}
+        unknown = [n for n in c.get("only") or () if n not in plan]
+        if unknown:
+            raise ConfigError(
+                f"only={c['only']} is invalid: {unknown[0]} is not a sequence of the suite "
+                "(eetorch.synth.mocap_suite.suite_plan: NAME or SPLIT/NAME)"
+            )
+        try:
+            find_bvh_dir(c["bvh_dir"])
+        except FileNotFoundError as err:
+            raise ConfigError(f"bvh_dir={c['bvh_dir']} is invalid: {err}") from None
+        return
+    from eetorch.synth.motions import EXERCISES
+
+    for key in ("exercises", "large_exercises"):
+        unknown = [n for n in c[key] or () if n not in EXERCISES]
+        if unknown:
+            raise ConfigError(
+                f"{key}={c[key]} is invalid: {unknown[0]} is not an exercise; choose from "
+                f"{', '.join(sorted(EXERCISES))}"
+            )
+    for key in ("size", "large_size"):
+        v = c[key]
+        if not (isinstance(v, list) and len(v) == 2 and all(_is_size(x) for x in v)):
+            raise ConfigError(f"{key}={v} is invalid: must be [width, height], integers >= 32")
+    _int(c, "frames", 1)
+    _number(c, "noise_sigma", 0.0)
+    _number(c, "camera_distance", 0.0, open_low=True)
+    _number(c, "camera_height", -math.inf)
+    if c["bvh"]["path"] not in (None, "auto"):
+        _path(c, "bvh.path", "no such BVH file", kind="file")
+    _int(c, "bvh.frames", 1, null=True)
+
+
+def _is_size(x: Any) -> bool:
+    return isinstance(x, int) and not isinstance(x, bool) and x >= 32
 
 
 @hydra.main(config_path="../../conf", config_name="synth", version_base="1.3")
+@ENTRY.task
 def main(cfg: DictConfig) -> None:
     """Render the suite described by ``cfg`` (see ``conf/synth.yaml``; with
     ``--config-name synth_mocap``, the motion-capture suite of ``conf/synth_mocap.yaml``)."""
-    c = OmegaConf.to_container(cfg, resolve=True)
+    c = resolved(cfg)
+    check_synth_config(c)
+    try:
+        _render(c)
+    except FileExistsError as err:  # an output folder that already holds a sequence
+        raise InputError(str(err)) from err
+
+
+def _render(c: dict[str, Any]) -> None:
     if c.get("suite") == "mocap":
         _mocap(c)
         return
@@ -71,4 +147,4 @@ def _mocap(c: dict) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(ENTRY.cli(main))
