@@ -111,6 +111,7 @@ def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         InputError: a setting, the prescription, the run directory or the sequence is wrong
             (:class:`~eetorch.errors.ConfigError` for a setting), before anything is written.
     """
+    check_exercise_config(cfg)  # before torch loads
     from eetorch.data import load_sequence
     from eetorch.exercise import history
     from eetorch.exercise.analysis import analyse, load_run, load_truth, match_truth
@@ -118,7 +119,6 @@ def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     from eetorch.exercise.report import summary_dict, write_report
     from eetorch.pipeline import resolve_sequence_path
 
-    check_exercise_config(cfg)
     det = dict(cfg.get("detection") or {})
     ex = get_exercise(str(cfg["exercise"]), **det)
     pres = _prescription(cfg["prescription"]) if cfg.get("prescription") else None

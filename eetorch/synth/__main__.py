@@ -58,15 +58,6 @@ def check_synth_config(c: dict[str, Any]) -> None:
         except FileNotFoundError as err:
             raise ConfigError(f"bvh_dir={c['bvh_dir']} is invalid: {err}") from None
         return
-    from eetorch.synth.motions import EXERCISES
-
-    for key in ("exercises", "large_exercises"):
-        unknown = [n for n in c[key] or () if n not in EXERCISES]
-        if unknown:
-            raise ConfigError(
-                f"{key}={c[key]} is invalid: {unknown[0]} is not an exercise; choose from "
-                f"{', '.join(sorted(EXERCISES))}"
-            )
     for key in ("size", "large_size"):
         v = c[key]
         if not (isinstance(v, list) and len(v) == 2 and all(_is_size(x) for x in v)):
@@ -78,6 +69,15 @@ def check_synth_config(c: dict[str, Any]) -> None:
     if c["bvh"]["path"] not in (None, "auto"):
         _path(c, "bvh.path", "no such BVH file", kind="file")
     _int(c, "bvh.frames", 1, null=True)
+    from eetorch.synth.motions import EXERCISES  # loads torch: after the scalar settings
+
+    for key in ("exercises", "large_exercises"):
+        unknown = [n for n in c[key] or () if n not in EXERCISES]
+        if unknown:
+            raise ConfigError(
+                f"{key}={c[key]} is invalid: {unknown[0]} is not an exercise; choose from "
+                f"{', '.join(sorted(EXERCISES))}"
+            )
 
 
 def _is_size(x: Any) -> bool:
