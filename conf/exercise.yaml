@@ -4,6 +4,7 @@
 # own outputs go into <output dir>/tracking/. See docs/exercise.md.
 defaults:
   - run
+  - override /smoother: sequence   # statistics after the session: the whole session smoothed
   - _self_
 
 exercise: shoulder_abduction   # a name of eetorch.exercise.catalogue.CATALOGUE

@@ -82,8 +82,10 @@ def build_terms(ecfg: Mapping[str, Any], body, camera, initial_joints: np.ndarra
                                   float(c.get("min_confidence", 0.0))))  # fmt: skip
     if (c := on("bones")) is not None:
         lengths = bone_lengths(torch.as_tensor(np.asarray(initial_joints), **kw))
+        arms = c.get("sigma_arms")
         terms.append(BoneDirections(lengths, float(c.get("sigma", 0.08)),
-                                    str(c.get("robust", "huber")), float(c["weight"])))  # fmt: skip
+                                    str(c.get("robust", "huber")), float(c["weight"]),
+                                    None if arms is None else float(arms)))  # fmt: skip
     if (c := on("prior")) is not None:
         sigma = sigma_by_prefix(body.dof_names, dict(c.get("sigma") or {}),
                                 float(c.get("default", 0.1)), **kw)  # fmt: skip
@@ -122,8 +124,8 @@ def build_fit(
         features, hook = img.features, img.learn
     fc = FitConfig(
         solver=SolverConfig(**dict(icfg.get("solver") or {})),
-        **{k: icfg[k] for k in ("velocity", "mirror", "flips", "flip_iterations", "flip_tolerance")
-           if k in icfg},
+        **{k: icfg[k] for k in ("velocity", "mirror", "flips", "flip_iterations", "flip_tolerance",
+                                "flip_threshold") if k in icfg},
         calibrate=float(icfg.get("calibrate", 0.0)) if known_start else 0.0,
     )  # fmt: skip
     return FitTracker(body, camera, theta0, terms, keypoints, fc, features, hook)

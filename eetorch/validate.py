@@ -23,7 +23,7 @@ from typing import Any
 from eetorch.background import BACKGROUND_SOURCES
 from eetorch.errors import ConfigError
 
-__all__ = ["DTYPES", "SPACES", "check_run_config"]
+__all__ = ["DTYPES", "INFERENCE", "SMOOTHERS", "SPACES", "check_run_config"]
 
 SPACES = ("ee", "fp")
 """``space.name`` values (``conf/space/*.yaml``): end-effector and full-pose space."""
@@ -224,6 +224,71 @@ def _check_keypoints(cfg: Mapping[str, Any]) -> None:
     _choice(cfg, "keypoints.robust", sorted(ROBUST_LOSSES))
 
 
+INFERENCE = ("smc", "fit")
+"""``inference.name`` values (``conf/inference/*.yaml``)."""
+
+SMOOTHERS = ("none", "sequence")
+"""``smoother.name`` values (``conf/smoother/*.yaml``)."""
+
+_FIT_KEYS = ("name", "velocity", "mirror", "flips", "flip_iterations", "flip_tolerance",
+             "flip_threshold", "calibrate", "solver")  # fmt: skip
+_SMOOTHER_KEYS = ("name", "iterations", "damping", "window", "overlap", "default", "sigma",
+                  "velocity_weight")  # fmt: skip
+_TERMS = {
+    "reprojection": ("weight", "sigma", "robust", "gate", "min_confidence"),
+    "bones": ("weight", "sigma", "sigma_arms", "robust"),
+    "prior": ("weight", "default", "sigma"),
+    "root": ("weight", "sigma", "sigma_depth"),
+    "depth": ("weight", "sigma", "robust"),
+    "image": ("weight",),
+}
+
+
+def _unknown(cfg: Mapping[str, Any], group: str, known: Collection[str]) -> None:
+    node = _get(cfg, group)
+    if not isinstance(node, Mapping):
+        return
+    unknown = sorted(set(node) - set(known))
+    if unknown:
+        raise ConfigError(
+            f"{group}.{unknown[0]} is not a setting of {group}; its settings: "
+            f"{', '.join(sorted(known))}"
+        )
+
+
+def _check_inference(cfg: Mapping[str, Any]) -> None:
+    """``inference`` (conf/inference), ``energy`` (conf/energy) and ``smoother`` settings."""
+    _choice(cfg, "inference.name", INFERENCE, " (conf/inference/*.yaml)")
+    _choice(cfg, "smoother.name", SMOOTHERS, " (conf/smoother/*.yaml)")
+    if _get(cfg, "inference.name") == "fit":
+        _unknown(cfg, "inference", _FIT_KEYS)
+        _number(cfg, "inference.velocity", 0.0, 1.0)
+        _number(cfg, "inference.calibrate", 0.0, 1.0)
+        _number(cfg, "inference.flip_tolerance", 0.0, open_low=True)
+        _int(cfg, "inference.flip_iterations", 0)
+        _int(cfg, "inference.solver.iterations", 0)
+        _number(cfg, "inference.solver.damping", 0.0)
+    if _get(cfg, "smoother.name") == "sequence":
+        _unknown(cfg, "smoother", _SMOOTHER_KEYS)
+        _int(cfg, "smoother.iterations", 0)
+        _int(cfg, "smoother.window", 8)
+        _int(cfg, "smoother.overlap", 2)
+        _number(cfg, "smoother.damping", 0.0)
+        _number(cfg, "smoother.default", 0.0, open_low=True)
+        _number(cfg, "smoother.velocity_weight", 0.0)
+    from eetorch.energy.robust import ROBUST_LOSSES
+
+    _unknown(cfg, "energy", tuple(_TERMS))
+    for term, keys in _TERMS.items():
+        _unknown(cfg, f"energy.{term}", keys)
+        _number(cfg, f"energy.{term}.weight", 0.0)
+        for key in ("sigma", "sigma_arms", "sigma_depth", "default"):
+            if key in keys and _get(cfg, f"energy.{term}.{key}") is not None:
+                _number(cfg, f"energy.{term}.{key}", 0.0, open_low=True)
+        if "robust" in keys:
+            _choice(cfg, f"energy.{term}.robust", sorted(ROBUST_LOSSES))
+
+
 def _check_body_and_ik(cfg: Mapping[str, Any]) -> None:
     _choice(cfg, "ik.method", ("lm", "gp"), " (conf/ik/*.yaml)")
     _int(cfg, "ik.max_iter", 1)
@@ -296,6 +361,7 @@ def check_run_config(cfg: Mapping[str, Any]) -> None:
     _check_filter(cfg)
     _check_likelihood(cfg)
     _check_keypoints(cfg)
+    _check_inference(cfg)
     _check_body_and_ik(cfg)
     _check_known_keys(cfg)
     _check_device(cfg)

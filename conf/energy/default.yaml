@@ -9,7 +9,8 @@ reprojection:            # 2-D keypoints (eetorch.energy.reprojection)
   min_confidence: 0.0
 bones:                   # the detector's 3-D bone directions (eetorch.energy.bones)
   weight: 1.0
-  sigma: 0.08            # metres at the bone's end
+  sigma: 0.08            # metres at the bone's end: the trunk (pelvis-thorax-head, clavicles)
+  sigma_arms: 0.08       # the same for the upper arms and forearms
   robust: huber
 prior:                   # temporal prior around the constant-velocity prediction (eetorch.energy.prior)
   weight: 1.0

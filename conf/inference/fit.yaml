@@ -8,6 +8,8 @@ mirror: true             # the detections with left and right exchanged as a sec
 flips: true              # every arm's depth flips (kinematic jumps) as hypotheses
 flip_iterations: 4       # solver iterations of a flipped hypothesis
 flip_tolerance: 0.03     # a flip the IK cannot reach within this (m) breaks a joint limit: dropped
+flip_threshold: 0.0      # propose an arm's flips only where the detector's 3-D direction of its upper
+                         # arm or forearm differs from the fit's by more than this (deg; 0 = always)
 calibrate: 0.0           # fraction of frame 0's detector offsets removed in later frames
                          # (eetorch.energy.calibration); only where the sequence gives the first pose
 solver:                  # eetorch.inference.solver.SolverConfig
@@ -17,3 +19,4 @@ solver:                  # eetorch.inference.solver.SolverConfig
   damping_down: 0.3
   damping_max: 1.0e8
   eps: 1.0e-6
+  tolerance: 1.0e-4       # stop early once no pose's step moved a DOF by more than this (rad, m)

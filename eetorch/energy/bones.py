@@ -7,7 +7,7 @@ reliable, its lengths are not. Per bone ``b = (a -> e)`` of :data:`BONES`,
     r_b = L_b (u_b(theta) - u_b^det) / sigma,    u = (X_e - X_a) / |X_e - X_a|,
 
 a group of three, ``L_b`` the bone's length in the initial pose (so ``sigma`` is in metres at
-the bone's end), ``u^det`` the detector's direction (world axes), confidence the smaller of the
+the bone's end; the trunk's bones and the arms' have their own), ``u^det`` the detector's direction (world axes), confidence the smaller of the
 two joints' 2-D confidences. Jacobian: ``L_b / sigma (I - u u^T) / |v| (J_e - J_a)``.
 """
 
@@ -45,17 +45,28 @@ class BoneDirections(LeastSquaresTerm):
     Args:
         lengths: ``(B,)`` the bones' lengths (metres), e.g. :func:`bone_lengths` of the
             initial pose.
-        sigma: noise of a direction, metres at the bone's end.
+        sigma: noise of a direction, metres at the bone's end (the trunk's bones: pelvis ->
+            thorax, thorax -> head, the clavicles).
         robust, weight: loss and factor.
+        sigma_arms: the same for the upper arms and forearms (default ``sigma``): a learnt
+            detector's trunk orientation is far more reliable than its forearms' depth.
     """
 
     name = "bones"
 
     def __init__(
-        self, lengths: Tensor, sigma: float = 0.08, robust: str = "huber", weight: float = 1.0
+        self,
+        lengths: Tensor,
+        sigma: float = 0.08,
+        robust: str = "huber",
+        weight: float = 1.0,
+        sigma_arms: float | None = None,
     ) -> None:
         self.lengths = lengths
-        self.sigma, self.robust, self.weight = float(sigma), robust, float(weight)
+        arms = torch.tensor(["shoulder" in a or "elbow" in a for a, _ in BONES])
+        s_arm = float(sigma if sigma_arms is None else sigma_arms)
+        self.sigma = torch.where(arms, s_arm, float(sigma)).to(lengths)  # (B,)
+        self.robust, self.weight = robust, float(weight)
 
     def residuals(self, kin: Kinematics, frame: Frame, jacobian: bool) -> LeastSquares | None:
         fk = frame.keypoints

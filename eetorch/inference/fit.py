@@ -39,7 +39,7 @@ from eetorch.energy.base import Frame, Kinematics, energy_of
 from eetorch.energy.keypoints import KeypointTerm
 from eetorch.ik import IKConfig
 from eetorch.ik import solve as ik_solve
-from eetorch.inference.hypotheses import arm_flips
+from eetorch.inference.hypotheses import ARMS, arm_flips
 from eetorch.inference.smc import TrackStep
 from eetorch.inference.solver import SolverConfig, solve
 
@@ -57,6 +57,9 @@ class FitConfig:
         flips: add every arm's depth flips as hypotheses.
         flip_iterations: solver iterations of the flipped hypotheses.
         flip_tolerance: a flip the IK cannot reach within this distance (m) is dropped.
+        flip_threshold: an arm's flips are proposed only where the detector's 3-D directions of
+            its upper arm or forearm differ from the solution's by more than this (degrees): the
+            detector disagrees with the depth chosen (0: always).
         calibrate: fraction of frame 0's detector offsets to remove in later frames
             (:mod:`eetorch.energy.calibration`; 0: off). Only where the first pose is known.
     """
@@ -67,6 +70,7 @@ class FitConfig:
     flips: bool = True
     flip_iterations: int = 4
     flip_tolerance: float = 0.03
+    flip_threshold: float = 0.0
     calibrate: float = 0.0
 
 
@@ -165,7 +169,8 @@ class FitTracker:
         thetas, energies, swapped = [res.theta], [res.energy], [swap]
         if cfg.flips and detected:
             k = int(torch.argmin(res.energy))
-            flipped = self._flips(res.theta[k : k + 1])
+            sides = self._disputed(res.theta[k : k + 1], fk, bool(swap[k]))
+            flipped = self._flips(res.theta[k : k + 1], sides) if sides else None
             if flipped is not None:
                 s = swap[k].expand(flipped.shape[0])
                 fr.extra["lr_swap"] = s
@@ -185,13 +190,34 @@ class FitTracker:
         self._t += 1
         return TrackStep(t, best, math.nan, time.perf_counter() - begin)
 
-    def _flips(self, theta: Tensor) -> Tensor | None:
-        """Poses ``(H, D)`` of the depth flips of both arms of ``theta (1, D)`` that the IK
-        reaches within the joint limits, or ``None``."""
+    def _disputed(self, theta: Tensor, fk, swapped: bool) -> list[str]:
+        """The arms (``"l"``, ``"r"``) whose flips to propose for the pose ``theta (1, D)``: all
+        without a threshold or 3-D evidence, else those where the detector's direction of the
+        upper arm or forearm differs from the pose's by more than ``flip_threshold``."""
+        thr = float(self.config.flip_threshold)
+        if thr <= 0 or fk.world is None:
+            return ["l", "r"]
+        from eetorch.energy.robust import _LR_SWAP
+
+        W = fk.world[list(_LR_SWAP)] if swapped else fk.world
+        X = self.body.points(theta)[0, self._std]
+        out = []
+        for side, (s, e, w) in ARMS.items():
+            cos = []
+            for a, c in ((s, e), (e, w)):
+                u, v = X[c] - X[a], W[c] - W[a]
+                cos.append(float((u @ v) / (u.norm() * v.norm()).clamp_min(1e-9)))
+            if math.degrees(math.acos(max(-1.0, min(1.0, min(cos))))) > thr:
+                out.append(side)
+        return out
+
+    def _flips(self, theta: Tensor, sides=("l", "r")) -> Tensor | None:
+        """Poses ``(H, D)`` of the depth flips of the arms ``sides`` of ``theta (1, D)`` that
+        the IK reaches within the joint limits, or ``None``."""
         b = self.body
         X = b.points(theta)[0, self._std]
         C = self.camera.center.to(X)
-        goals = torch.cat([arm_flips(X, C, "l"), arm_flips(X, C, "r")])  # (6, 10, 3)
+        goals = torch.cat([arm_flips(X, C, side) for side in sides])  # (3 sides, 10, 3)
         ok = torch.isfinite(goals).all(-1).all(-1)
         if not bool(ok.any()):
             return None

@@ -29,7 +29,8 @@ __all__ = ["SolverConfig", "SolveResult", "normal_equations", "solve"]
 
 @dataclass(frozen=True)
 class SolverConfig:
-    """Settings of :func:`solve` (``conf/inference/fit.yaml`` ``solver``)."""
+    """Settings of :func:`solve` (``conf/inference/fit.yaml`` ``solver``): at most ``iterations``
+    steps, fewer when every pose's last step moved no DOF by more than ``tolerance`` (rad, m)."""
 
     iterations: int = 8
     damping: float = 1e-3
@@ -37,6 +38,7 @@ class SolverConfig:
     damping_down: float = 0.3
     damping_max: float = 1e8
     eps: float = 1e-6
+    tolerance: float = 1e-4
 
 
 @dataclass(frozen=True)
@@ -100,6 +102,7 @@ def solve(
     E = energy_of(terms, Kinematics(body, theta, jacobian=False), frame)
     lam = theta.new_full((P,), float(config.damping))
     eye = torch.eye(D, dtype=theta.dtype, device=theta.device)
+    done = 0
     for _ in range(int(config.iterations)):
         H, g = normal_equations(terms, Kinematics(body, theta), frame)
         free = _free(theta, g, lo, hi).to(theta.dtype)  # (P, D)
@@ -119,4 +122,8 @@ def solve(
         E = torch.where(better, E_new, E)
         up = torch.clamp(lam * config.damping_up, max=config.damping_max)
         lam = torch.where(better, lam * config.damping_down, up)
-    return SolveResult(theta, E, int(config.iterations))
+        done += 1
+        moved = torch.where(better[:, None], step * free, torch.zeros_like(step)).abs().amax()
+        if float(moved) < config.tolerance and bool(better.all()):  # one sync per iteration
+            break
+    return SolveResult(theta, E, done)
