@@ -35,19 +35,19 @@ from pathlib import Path
 
 import numpy as np
 
-from eetorch.convert.keypoint_sets import keypoints_to_standard
-from eetorch.convert.lab import (
-    FrameOptions,
-    detect_up,
-    up_rotation,
-    write_camera_sequence,
-)
+from eetorch.convert.lab import FrameOptions, write_marker_sequence
 from eetorch.convert.trc import UNITS
-from eetorch.data.calibration import read_calibration
 from eetorch.errors import InputError
 from eetorch.joints import STANDARD_JOINTS
 
-__all__ = ["C3DMarkers", "convert_c3d", "read_c3d", "read_marker_mapping"]
+__all__ = [
+    "C3DMarkers",
+    "convert_c3d",
+    "parse_marker_mapping",
+    "read_c3d",
+    "read_mapping_file",
+    "read_marker_mapping",
+]
 
 
 @dataclass(frozen=True)
@@ -121,6 +121,15 @@ def read_marker_mapping(path: str | os.PathLike) -> dict[str, dict[str, float]]:
         InputError: unreadable file, unknown joint, missing standard joint, empty marker list.
     """
     p = Path(path)
+    return parse_marker_mapping(read_mapping_file(p), str(p))
+
+
+def read_mapping_file(p: Path) -> Mapping:
+    """A YAML or JSON mapping file as a dict.
+
+    Raises:
+        InputError: missing or unreadable file, not a mapping at the top level.
+    """
     if not p.is_file():
         raise InputError(f"{p}: marker mapping file not found")
     text = p.read_text(encoding="utf-8")
@@ -135,21 +144,31 @@ def read_marker_mapping(path: str | os.PathLike) -> dict[str, dict[str, float]]:
         raise InputError(f"{p}: not a valid YAML/JSON mapping ({type(e).__name__}: {e})") from None
     if not isinstance(data, Mapping):
         raise InputError(f"{p}: must map standard joints to marker lists")
+    return data
+
+
+def parse_marker_mapping(data: Mapping, where: str) -> dict[str, dict[str, float]]:
+    """``{standard joint: marker name or list of names}`` -> ``{joint: {marker: weight}}``
+    (equal weights; all ten standard joints required).
+
+    Raises:
+        InputError: unknown joint, missing standard joint, empty marker list.
+    """
     unknown = [k for k in data if k not in STANDARD_JOINTS]
     if unknown:
         raise InputError(
-            f"{p}: unknown joint(s) {', '.join(map(str, unknown))} (standard: {', '.join(STANDARD_JOINTS)})"
+            f"{where}: unknown joint(s) {', '.join(map(str, unknown))} (standard: {', '.join(STANDARD_JOINTS)})"
         )
     missing = [j for j in STANDARD_JOINTS if j not in data]
     if missing:
-        raise InputError(f"{p}: missing joint(s) {', '.join(missing)} (all ten are needed)")
+        raise InputError(f"{where}: missing joint(s) {', '.join(missing)} (all ten are needed)")
     out = {}
     for j in STANDARD_JOINTS:
         v = data[j]
         names = [v] if isinstance(v, str) else v
         if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
             raise InputError(
-                f"{p}: {j} must be a marker name or a non-empty list of names, got {v!r}"
+                f"{where}: {j} must be a marker name or a non-empty list of names, got {v!r}"
             )
         out[j] = {n: 1.0 / len(names) for n in names}
     return out
@@ -170,6 +189,7 @@ def convert_c3d(
     frames: str = "jpg",
     name: str | None = None,
     overwrite: bool = False,
+    every: int = 1,
 ) -> Path:
     """Convert a C3D capture with one camera's video to a sequence in ``out``.
 
@@ -187,39 +207,24 @@ def convert_c3d(
         frames: ``jpg``, ``png`` or ``mp4``.
         name: sequence name (default: the output folder's name).
         overwrite: replace an existing sequence.
+        every: keep every ``every``-th video frame.
     """
     data = read_c3d(c3d)
-    m = read_marker_mapping(mapping)
-    absent = sorted({n for w in m.values() for n in w} - set(data.labels))
-    if absent:
-        raise InputError(
-            f"{mapping}: marker(s) {', '.join(absent)} not in {data.path} "
-            f"(it has {', '.join(data.labels)})"
-        )
-    joints = keypoints_to_standard(data.positions, data.labels, m)
-    up_axis = detect_up(joints, str(data.path)) if up == "auto" else up
-    M = up_rotation(up_axis)
-    joints = joints @ M.T
-    out = Path(out)
-    source = {
-        "converter": "c3d",
-        "c3d": str(data.path),
-        "units": data.units,
-        "rate": data.rate,
-        "mapping_file": str(mapping),
-        "mapping": m,
-        "calibration": str(calibration),
-        "up": up_axis,
-        "time_offset_s": float(time_offset),
-    }
-    return write_camera_sequence(
-        out,
-        name=name or out.name,
-        video=Path(video),
-        calibration=read_calibration(calibration, camera),
-        world_from_lab=M,
+    source = {"converter": "c3d", "c3d": str(data.path), "units": data.units, "rate": data.rate}
+    return write_marker_sequence(
+        Path(out),
+        name=name,
+        labels=data.labels,
+        positions=data.positions,
         sample_times=data.times + float(time_offset),
-        joints=joints,
-        options=FrameOptions(fps, max_frames, frames, overwrite),
+        where=str(data.path),
+        mapping=read_marker_mapping(mapping),
+        mapping_file=str(mapping),
+        video=Path(video),
+        calibration=str(calibration),
+        camera=camera,
+        up=up,
+        time_offset=time_offset,
+        options=FrameOptions(fps, max_frames, frames, overwrite, every),
         source=source,
     )

@@ -31,7 +31,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -46,6 +46,7 @@ from eetorch.errors import InputError
 __all__ = [
     "UP_AXES",
     "FrameOptions",
+    "add_tags",
     "align_to_frames",
     "count_video_frames",
     "detect_up",
@@ -57,6 +58,7 @@ __all__ = [
     "update_suite",
     "video_info",
     "write_camera_sequence",
+    "write_marker_sequence",
 ]
 
 UP_AXES: tuple[str, ...] = ("auto", "x", "y", "z", "-x", "-y", "-z")
@@ -193,23 +195,26 @@ def count_video_frames(path: str | os.PathLike) -> int:
 
 
 def read_video_frames(
-    path: str | os.PathLike, start: int = 0, count: int | None = None
+    path: str | os.PathLike, start: int = 0, count: int | None = None, step: int = 1
 ) -> Iterator[np.ndarray]:
-    """Decode frames ``start .. start + count - 1`` as ``(H, W, 3)`` uint8 RGB, in order."""
+    """Decode frames ``start, start + step, ...`` (``count`` of them, or to the end) as
+    ``(H, W, 3)`` uint8 RGB, in order; the frames between are grabbed, not decoded."""
     p = Path(path)
     cap = _open(p)
+    last = None if count is None else start + (count - 1) * step
     try:
         i = 0
-        while count is None or i < start + count:
-            if i < start:
-                ok = cap.grab()
-            else:
+        while last is None or i <= last:
+            keep = i >= start and (i - start) % step == 0
+            if keep:
                 ok, img = cap.read()
+            else:
+                ok = cap.grab()
             if not ok:
                 if count is not None:
                     raise InputError(f"{p}: cannot decode video frame {i}")
                 return
-            if i >= start:
+            if keep:
                 yield cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
             i += 1
     finally:
@@ -233,12 +238,15 @@ class FrameOptions:
         max_frames: keep at most this many frames (from the first complete one).
         frames: ``"jpg"`` or ``"png"`` image files, or ``"mp4"`` (re-encoded, lossy).
         overwrite: replace an existing sequence.
+        every: keep every ``every``-th video frame (the sequence's rate is the video's
+            divided by it).
     """
 
     fps: float | None = None
     max_frames: int | None = None
     frames: str = "jpg"
     overwrite: bool = False
+    every: int = 1
 
 
 def write_camera_sequence(
@@ -252,6 +260,9 @@ def write_camera_sequence(
     joints: np.ndarray,
     options: FrameOptions = FrameOptions(),
     source: Mapping[str, Any] | None = None,
+    tags: Mapping[str, Any] | None = None,
+    frame_npz: Mapping[str, Mapping[str, np.ndarray]] | None = None,
+    end_with_3d: bool = False,
 ) -> Path:
     """Write one camera's sequence: the video's frames, the camera, aligned ground truth.
 
@@ -265,8 +276,16 @@ def write_camera_sequence(
         sample_times: ``(N,)`` times of the 3-D samples on the video's clock, seconds.
         joints: ``(N, 10, 3)`` standard joints, world metres (already rotated), NaN where
             unknown.
-        options: frame rate, length, storage of the frames, overwriting.
+        options: frame rate, length, storage of the frames, overwriting, frame step.
         source: provenance written to ``source.json`` (the alignment is added).
+        tags: written as ``tags`` into ``sequence.json`` (for ``dataset.where`` and the
+            report's ``--group-by``).
+        frame_npz: extra ``.npz`` files of per-frame data, ``{file: {key: array}}``, each
+            array indexed by *video* frame on its first axis; they are cut to the frames the
+            sequence keeps (NaN past an array's end). String arrays (names) are stored as
+            they are.
+        end_with_3d: end the sequence at the last kept frame with any 3-D (data sets
+            whose videos run a few frames past the capture).
 
     Raises:
         InputError: unreadable video, unknown frame rate, no video frame with a complete
@@ -278,6 +297,9 @@ def write_camera_sequence(
         raise InputError(f"{video}: the video states no frame rate; pass --fps")
     if options.frames not in ("jpg", "png", "mp4"):
         raise InputError(f"frames must be jpg, png or mp4, got {options.frames!r}")
+    step = int(options.every)
+    if step < 1:
+        raise InputError(f"every must be an integer >= 1, got {options.every!r}")
     cam = calibration.for_image_size(size)
     camera = rotate_camera(
         {k: getattr(cam, k).numpy() for k in ("K", "R", "t", "dist")}, world_from_lab
@@ -292,22 +314,29 @@ def write_camera_sequence(
             f"({len(sample_times)} samples at {sample_times[0]:.3f}..{sample_times[-1]:.3f} s, "
             f"{n_video} frames at {rate:g} fps)"
         )
-    n = n_video - start
+    kept = np.arange(start, n_video, step)
+    if end_with_3d:
+        has = np.any(np.isfinite(gt[kept]), axis=(1, 2))
+        kept = kept[: int(np.nonzero(has)[0][-1]) + 1]
     if options.max_frames is not None:
-        n = min(n, int(options.max_frames))
-    gt = gt[start : start + n]
+        kept = kept[: int(options.max_frames)]
+    n = len(kept)
+    gt = gt[kept]
     write_sequence(
         out,
         name=name,
-        fps=rate,
+        fps=rate / step,
         camera=camera,
-        frames=read_video_frames(video, start, n),
+        frames=read_video_frames(video, start, n, step),
         joints3d=gt,
         joint_names=STANDARD_JOINTS,
         video="video.mp4" if options.frames == "mp4" else None,
+        extra_npz=_frame_arrays(frame_npz, kept),
         frame_format="png" if options.frames == "png" else "jpg",
         overwrite=options.overwrite,
     )
+    if tags:
+        add_tags(out, tags)
     info = {
         **(source or {}),
         "camera": calibration.name,
@@ -316,12 +345,44 @@ def write_camera_sequence(
         "video_fps": rate,
         "video_size": list(size),
         "first_video_frame": int(start),
+        "every": step,
         "num_frames": int(n),
         "frames_with_3d": int(np.sum(np.all(np.isfinite(gt), axis=(1, 2)))),
-        "sample_of_frame": idx[start : start + n].tolist(),
+        "sample_of_frame": idx[kept].tolist(),
     }
     (out / "source.json").write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
     return out
+
+
+def _frame_arrays(
+    files: Mapping[str, Mapping[str, np.ndarray]] | None, kept: np.ndarray
+) -> dict[str, dict[str, np.ndarray]] | None:
+    """Per-video-frame arrays cut to the ``kept`` video frames (NaN past their end)."""
+    if not files:
+        return None
+    out: dict[str, dict[str, np.ndarray]] = {}
+    for fname, arrays in files.items():
+        out[fname] = {}
+        for key, a in arrays.items():
+            a = np.asarray(a)
+            if a.dtype.kind in "US" or a.ndim == 0:
+                out[fname][key] = a
+                continue
+            cut = np.full((len(kept), *a.shape[1:]), np.nan)
+            ok = kept < a.shape[0]
+            cut[ok] = a[kept[ok]]
+            out[fname][key] = cut
+    return out
+
+
+def add_tags(seq_dir: Path, tags: Mapping[str, Any]) -> None:
+    """Merge ``tags`` into the ``tags`` object of ``seq_dir/sequence.json`` (scalars only)."""
+    jf = Path(seq_dir) / "sequence.json"
+    meta = json.loads(jf.read_text(encoding="utf-8"))
+    merged = dict(meta.get("tags") or {})
+    merged.update({str(k): v for k, v in tags.items()})
+    meta["tags"] = merged
+    jf.write_text(json.dumps(meta, indent=2, allow_nan=False), encoding="utf-8")
 
 
 def update_suite(root: Path, entries: list[dict[str, Any]]) -> Path:
@@ -341,3 +402,84 @@ def update_suite(root: Path, entries: list[dict[str, Any]]) -> Path:
     p.parent.mkdir(parents=True, exist_ok=True)
     p.write_text(json.dumps({"sequences": merged}, indent=2) + "\n", encoding="utf-8")
     return p
+
+
+def write_marker_sequence(
+    out: Path,
+    *,
+    name: str | None,
+    labels: Sequence[str],
+    positions: np.ndarray,
+    sample_times: np.ndarray,
+    where: str,
+    mapping: Mapping[str, Mapping[str, float]],
+    mapping_file: str,
+    video: Path,
+    calibration: str,
+    camera: str | None,
+    up: str,
+    time_offset: float,
+    options: FrameOptions,
+    source: Mapping[str, Any],
+    tags: Mapping[str, Any] | None = None,
+) -> Path:
+    """Markers (or joints) of a lab capture + one camera's video -> a sequence: the mapping
+    to the standard joints, the up axis, time alignment and writing, shared by the C3D and
+    table converters.
+
+    Args:
+        out: the sequence directory.
+        name: the sequence name (``None``: the folder's name).
+        labels: ``(M,)`` marker names of ``positions``.
+        positions: ``(N, M, 3)`` metres, lab axes, NaN where missing.
+        sample_times: ``(N,)`` sample times on the video's clock (offset included), seconds.
+        where: the data file, for messages.
+        mapping: standard joint -> ``{marker: weight}``.
+        mapping_file: the mapping's file, for messages and ``source.json``.
+        video: the camera's video.
+        calibration: the camera's calibration file (lab frame).
+        camera: the camera's name in a multi-camera calibration file.
+        up: the lab's up axis (``auto``, ``z``, ``y`` ...).
+        time_offset: the offset already in ``sample_times`` (recorded in ``source.json``).
+        options: frame options.
+        source: provenance for ``source.json`` (the mapping, calibration and up axis are
+            added).
+        tags: ``sequence.json`` tags.
+
+    Raises:
+        InputError: a mapped marker is not in the data, and the errors of
+            :func:`write_camera_sequence`.
+    """
+    from eetorch.convert.keypoint_sets import keypoints_to_standard
+    from eetorch.data.calibration import read_calibration
+
+    absent = sorted({n for w in mapping.values() for n in w} - set(labels))
+    if absent:
+        raise InputError(
+            f"{mapping_file}: marker(s) {', '.join(absent)} not in {where} "
+            f"(it has {', '.join(labels)})"
+        )
+    joints = keypoints_to_standard(positions, labels, mapping)
+    up_axis = detect_up(joints, where) if up == "auto" else up
+    M = up_rotation(up_axis)
+    joints = joints @ M.T
+    info = {
+        **source,
+        "mapping_file": str(mapping_file),
+        "mapping": {j: dict(w) for j, w in mapping.items()},
+        "calibration": str(calibration),
+        "up": up_axis,
+        "time_offset_s": float(time_offset),
+    }
+    return write_camera_sequence(
+        out,
+        name=name or out.name,
+        video=video,
+        calibration=read_calibration(calibration, camera),
+        world_from_lab=M,
+        sample_times=sample_times,
+        joints=joints,
+        options=options,
+        source=info,
+        tags=tags,
+    )
