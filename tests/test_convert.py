@@ -134,6 +134,31 @@ def dot_centres(img: np.ndarray, near: np.ndarray, r: int = 5) -> np.ndarray:
     return np.asarray(out)
 
 
+def worst_dot_error(seq_dir, want) -> float:
+    """Worst distance (px) between the converted ground truth, projected through the
+    converted camera, and the dots found in the converted frames.
+
+    ``want(v)`` gives ``(10, 2)``: where the dots of video frame ``v`` were drawn (the windows
+    searched); sequence frame ``i`` is video frame ``first_video_frame + i * every`` of
+    ``source.json``. A wrong axis, unit or frame makes the projection miss its dot.
+    """
+    src = json.loads((seq_dir / "source.json").read_text())
+    first, every = src["first_video_frame"], src.get("every", 1)
+    seq = load_sequence(seq_dir)
+    worst = 0.0
+    for i in range(len(seq)):
+        gt = seq.gt_joints[i]
+        ok = np.all(np.isfinite(gt), axis=1)
+        if not ok.any():
+            continue
+        ours = seq.camera.project(torch.as_tensor(gt[ok])).numpy()
+        dots = dot_centres(seq.frames[i], np.asarray(want(first + i * every))[ok])
+        err = np.abs(ours - dots).max()
+        worst = max(worst, float(err) if np.isfinite(err) else np.inf)
+    seq.close()
+    return worst
+
+
 def write_trc_file(path, times, frames, units="m", Q=I3, drop=(), orig_start=None, pose_times=None):
     """The TRC as Pose2Sim's ``make_trc`` writes it: y-up (``zup2yup``: (X, Y, Z) = (y, z, x)
     of the calibration world), tab-separated, ``drop``: (sample, marker) pairs left empty;

@@ -54,6 +54,7 @@ def _lab_options(p: argparse.ArgumentParser) -> None:
         "--fps", type=float, default=None, help="video frame rate (default: the container's)"
     )
     p.add_argument("--max-frames", type=int, default=None, help="keep at most this many frames")
+    p.add_argument("--every", type=int, default=1, help="keep every N-th video frame")
     p.add_argument("--frames", choices=("jpg", "png", "mp4"), default="jpg",
                    help="how frames are stored (mp4: re-encoded, lossy)")  # fmt: skip
 
@@ -92,6 +93,19 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--camera", help="camera name in a multi-camera calibration file")
     _lab_options(p)
 
+    p = sub.add_parser(
+        "table", parents=[common], help="a CSV/NPZ joint table + one camera's video -> one sequence"
+    )
+    p.add_argument("src", help="the .csv or .npz table")
+    p.add_argument("out", help="the sequence directory")
+    p.add_argument("--mapping", required=True,
+                   help="mapping file (YAML or JSON): units, up axis, time, joint names")  # fmt: skip
+    p.add_argument("--video", required=True, help="the camera's video")
+    p.add_argument("--calibration", required=True, help="the camera's calibration file")
+    p.add_argument("--camera", help="camera name in a multi-camera calibration file")
+    _lab_options(p)
+    p.set_defaults(up=None)
+
     p = sub.add_parser("bvh", parents=[common], help="render a BVH clip to a sequence")
     p.add_argument("src", help="the .bvh file")
     p.add_argument("out", help="the sequence directory")
@@ -116,15 +130,18 @@ def _run(a: argparse.Namespace) -> list:
         return convert_pose2sim(
             a.src, a.out, calibration=a.calibration, trc=a.trc, keypoint_set=a.keypoints,
             up=a.up, time_offset=a.time_offset, fps=a.fps, cameras=a.cameras,
-            max_frames=a.max_frames, frames=a.frames, overwrite=a.overwrite,
+            max_frames=a.max_frames, frames=a.frames, overwrite=a.overwrite, every=a.every,
         )  # fmt: skip
-    if a.format == "c3d":
-        from eetorch.convert.c3d import convert_c3d
+    if a.format in ("c3d", "table"):
+        if a.format == "c3d":
+            from eetorch.convert.c3d import convert_c3d as convert
+        else:
+            from eetorch.convert.table import convert_table as convert
 
-        return [convert_c3d(
+        return [convert(
             a.src, a.out, mapping=a.mapping, video=a.video, calibration=a.calibration,
             camera=a.camera, up=a.up, time_offset=a.time_offset, fps=a.fps,
-            max_frames=a.max_frames, frames=a.frames, overwrite=a.overwrite,
+            max_frames=a.max_frames, frames=a.frames, overwrite=a.overwrite, every=a.every,
         )]  # fmt: skip
     from eetorch.convert.bvh import convert_bvh
 

@@ -159,6 +159,7 @@ def convert_pose2sim(
     max_frames: int | None = None,
     frames: str = "jpg",
     overwrite: bool = False,
+    every: int = 1,
 ) -> list[Path]:
     """Convert a Pose2Sim trial folder to one sequence per camera.
 
@@ -176,6 +177,7 @@ def convert_pose2sim(
         max_frames: keep at most this many frames per sequence.
         frames: ``jpg``, ``png`` or ``mp4`` (see :func:`~eetorch.convert.lab.write_camera_sequence`).
         overwrite: replace existing sequences.
+        every: keep every ``every``-th video frame.
 
     Returns:
         The sequence directories written.
@@ -213,7 +215,7 @@ def convert_pose2sim(
 
     times, time_rule = trc_video_times(data)
     cals = read_calibrations(calib)
-    opts = FrameOptions(fps, max_frames, frames, overwrite)
+    opts = FrameOptions(fps, max_frames, frames, overwrite, every)
     written = []
     for video, cam_name in pair_cameras(videos, list(cals), str(trial)):
         name = f"{trial.name}_{video.stem}"
