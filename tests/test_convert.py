@@ -108,11 +108,17 @@ def project(X, cam, Q=I3):
 
 def write_dot_video(path, cam, fps=VIDEO_FPS, n=N_FRAMES):
     """An mp4 with a white dot where each standard joint projects at ``i / fps``."""
-    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (W, H))
+    return write_dots(path, [project(standard_at(i / fps), cam) for i in range(n)], (W, H), fps)
+
+
+def write_dots(path, uv_frames, size, fps):
+    """An mp4 of ``size`` (w, h): frame ``i`` has a white dot (radius 3 px, anti-aliased, at
+    1/16 px) at each point of ``uv_frames[i]`` ``(J, 2)``."""
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, tuple(size))
     assert vw.isOpened()
-    for i in range(n):
-        img = np.zeros((H, W, 3), np.uint8)
-        for u, v in project(standard_at(i / fps), cam):
+    for uv in uv_frames:
+        img = np.zeros((size[1], size[0], 3), np.uint8)
+        for u, v in uv:
             cv2.circle(
                 img, (round(u * 16), round(v * 16)), 3 * 16, (255, 255, 255), -1, cv2.LINE_AA, 4
             )

@@ -6,6 +6,9 @@
     python -m eetorch.convert c3d trial.c3d data/lab/trial_cam1 --mapping markers.yaml \\
         --video cam1.mp4 --calibration cam1.yml
     python -m eetorch.convert bvh ../shared/data/bvh/cmu_14_04.bvh data/bvh/cmu_14_04
+    python -m eetorch.convert h36m /data/h36m data/h36m --subjects S9,S11 --every 5
+    python -m eetorch.convert table skeleton.csv data/physio/p01 --mapping kinect.yaml \\
+        --video rgb.mp4 --calibration rgb.yml
 
 Bad input (a missing file, a malformed calibration, a TRC without the markers a keypoint
 set needs ...) is printed as one line, ``eetorch.convert: error: <message>``, with exit
@@ -15,6 +18,7 @@ status 2 (``--verbose``: the traceback).
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 import traceback
 from collections.abc import Sequence
@@ -94,6 +98,24 @@ def build_parser() -> argparse.ArgumentParser:
     _lab_options(p)
 
     p = sub.add_parser(
+        "h36m", parents=[common], help="Human3.6M -> one sequence per subject, action, camera"
+    )
+    p.add_argument("src", help="the data set folder (S*/Videos, S*/MyPoseFeatures or data_3d_h36m.npz)")  # fmt: skip
+    p.add_argument("out", help="output folder (sequences OUT/<subject>/<action>.<camera>/)")
+    p.add_argument("--subjects", nargs="+", help="e.g. S9,S11 (default: all)")
+    p.add_argument("--actions", nargs="+",
+                   help='e.g. "Walking 1,Eating" (an action, or an activity: all its takes)')  # fmt: skip
+    p.add_argument("--cameras", nargs="+", help="camera ids, e.g. 54138969 (default: all four)")
+    p.add_argument("--every", type=int, default=1, help="keep every N-th frame (50 fps / N)")
+    p.add_argument("--poses", help="data_3d_h36m.npz (VideoPose3D) instead of the CDF files")
+    p.add_argument("--keypoints2d", nargs="*",
+                   help="data_2d_h36m_*.npz files (default: those in SRC and beside --poses)")  # fmt: skip
+    p.add_argument("--fps", type=float, default=None, help="video frame rate (default: the container's)")  # fmt: skip
+    p.add_argument("--max-frames", type=int, default=None, help="keep at most this many frames")
+    p.add_argument("--frames", choices=("jpg", "png", "mp4"), default="jpg",
+                   help="how frames are stored (mp4: re-encoded, lossy)")  # fmt: skip
+
+    p = sub.add_parser(
         "table", parents=[common], help="a CSV/NPZ joint table + one camera's video -> one sequence"
     )
     p.add_argument("src", help="the .csv or .npz table")
@@ -132,6 +154,14 @@ def _run(a: argparse.Namespace) -> list:
             up=a.up, time_offset=a.time_offset, fps=a.fps, cameras=a.cameras,
             max_frames=a.max_frames, frames=a.frames, overwrite=a.overwrite, every=a.every,
         )  # fmt: skip
+    if a.format == "h36m":
+        from eetorch.convert.h36m import convert_h36m
+
+        return convert_h36m(
+            a.src, a.out, subjects=a.subjects, actions=a.actions, cameras=a.cameras,
+            every=a.every, poses=a.poses, keypoints2d=a.keypoints2d, fps=a.fps,
+            max_frames=a.max_frames, frames=a.frames, overwrite=a.overwrite,
+        )  # fmt: skip
     if a.format in ("c3d", "table"):
         if a.format == "c3d":
             from eetorch.convert.c3d import convert_c3d as convert
@@ -153,9 +183,24 @@ def _run(a: argparse.Namespace) -> list:
     )]  # fmt: skip
 
 
+def _log_to_stderr() -> None:
+    logger = logging.getLogger("eetorch.convert")
+    if not any(getattr(h, "_eetorch_convert", False) for h in logger.handlers):
+        h = logging.StreamHandler(sys.stderr)
+        h.setFormatter(logging.Formatter("eetorch.convert: %(message)s"))
+        h._eetorch_convert = True  # type: ignore[attr-defined]
+        logger.addHandler(h)
+    logger.setLevel(logging.INFO)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the converter; returns the exit status (0, or :data:`EXIT_INPUT` on bad input)."""
+    """Run the converter; returns the exit status (0, or :data:`EXIT_INPUT` on bad input).
+
+    What the converters log (the TRC file chosen, sequences skipped) goes to stderr as
+    ``eetorch.convert: <message>`` lines.
+    """
     a = build_parser().parse_args(argv)
+    _log_to_stderr()
     try:
         written = _run(a)
     except (InputError, FileExistsError) as err:
