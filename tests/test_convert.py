@@ -165,14 +165,23 @@ def worst_dot_error(seq_dir, want) -> float:
     return worst
 
 
-def write_trc_file(path, times, frames, units="m", Q=I3, drop=(), orig_start=None, pose_times=None):
+def write_trc_file(
+    path, times, frames, units="m", Q=I3, drop=(), orig_start=None, pose_times=None,
+    people=((0.0, 0.0, 0.0),), naming="blocks",
+):  # fmt: skip
     """The TRC as Pose2Sim's ``make_trc`` writes it: y-up (``zup2yup``: (X, Y, Z) = (y, z, x)
     of the calibration world), tab-separated, ``drop``: (sample, marker) pairs left empty;
     ``orig_start``: the header's OrigDataStartFrame (default the first frame), ``pose_times``:
-    the times the subject's pose is taken at (default ``times``)."""
+    the times the subject's pose is taken at (default ``times``); ``people``: one z-up world
+    offset of the subject per person in the file, their markers one block after the other
+    (``naming="blocks"``, the same names repeated) or named ``P1_Nose`` ... (``"prefix"``)."""
     pose_times = times if pose_times is None else pose_times
     orig_start = frames[0] if orig_start is None else orig_start
-    names = list(markers_at(0.0))
+    base = list(markers_at(0.0))
+    if len(people) == 1 or naming == "blocks":
+        names = base * len(people)
+    else:
+        names = [f"P{i + 1}_{n}" for i in range(len(people)) for n in base]
     scale = {"m": 1.0, "mm": 1000.0}[units]
     lines = [
         f"PathFileType\t4\t(X/Y/Z)\t{path.name}",
@@ -184,10 +193,11 @@ def write_trc_file(path, times, frames, units="m", Q=I3, drop=(), orig_start=Non
     for k, (f, t) in enumerate(zip(frames, times)):
         m = markers_at(pose_times[k])
         vals = []
-        for name in names:
-            x, y, z = Q @ m[name]  # the calibration world
-            xyz = ["", "", ""] if (k, name) in drop else [f"{c * scale:.9f}" for c in (y, z, x)]
-            vals += xyz
+        for off in people:
+            for name in base:
+                x, y, z = Q @ (m[name] + np.asarray(off))  # the calibration world
+                xyz = ["", "", ""] if (k, name) in drop else [f"{c * scale:.9f}" for c in (y, z, x)]
+                vals += xyz
         lines.append("\t".join([str(f), f"{t:.6f}", *vals]))
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -436,7 +446,9 @@ def test_pose2sim_bad_inputs(tmp_path):
         convert_pose2sim(trial, tmp_path / "o")
     trc.write_text(text)
     (trial / "pose-3d" / "copy.trc").write_text(text)
-    with pytest.raises(InputError, match=r"several \.trc files .*; pass --trc"):
+    with pytest.raises(
+        InputError, match=r"several \.trc files .*none is the last processing step.*; pass --trc"
+    ):
         convert_pose2sim(trial, tmp_path / "o")
     with pytest.raises(InputError, match="no video cam09"):
         convert_pose2sim(trial, tmp_path / "o", trc=trc, cameras=["cam09"])
@@ -589,6 +601,114 @@ def test_older_pose2sim_row_numbering_from_one(tmp_path):
     _check_reprojection(seq, "cam_01", 0)
     src = json.loads((p / "source.json").read_text())
     assert src["trc_time"] == "(OrigDataStartFrame + Frame# - 1) / DataRate"
+
+
+# ----------------------------------------------------------------------------- Pose2Sim outputs
+
+
+def _want_cam01(v):
+    return project(standard_at(v / VIDEO_FPS), "cam_01")
+
+
+def _pose2sim_cli(trial, out, *extra):
+    return ["pose2sim", str(trial), str(out), "--cameras", "cam01", *extra]
+
+
+def test_filtered_trc_is_taken_and_logged_trc_overrides(tmp_path, capsys):
+    # pose-3d as Pose2Sim leaves it: the triangulation, its filtered version (the true
+    # skeleton here), and marker augmentation's output; the raw one is 5 cm off
+    trial = make_trial(tmp_path)
+    d = trial / "pose-3d"
+    raw = d / "Walk_0-19.trc"
+    filt = d / "Walk_0-19_filt_butterworth.trc"
+    raw.rename(filt)
+    t = np.arange(N_FRAMES) / VIDEO_FPS
+    write_trc_file(raw, t, np.arange(N_FRAMES), people=((0.05, 0.0, 0.0),))
+    write_trc_file(d / "Walk_0-19_filt_butterworth_LSTM.trc", t, np.arange(N_FRAMES),
+                   people=((0.0, 0.1, 0.0),))  # fmt: skip
+    assert cli_main(_pose2sim_cli(trial, tmp_path / "out")) == 0
+    err = capsys.readouterr().err
+    assert f"used {filt} (the last processing step (1 file(s) before it))" in err, err
+    p = tmp_path / "out" / "S00_P00_T01_Walk_cam01"
+    src = json.loads((p / "source.json").read_text())
+    assert src["trc"] == str(filt) and src["people"] == 1
+    assert worst_dot_error(p, _want_cam01) < 0.5
+    # --trc still overrides: the raw file, 5 cm off, misses the dots
+    assert cli_main(_pose2sim_cli(trial, tmp_path / "out", "--trc", str(raw), "--overwrite")) == 0
+    assert f"used {raw} (--trc)" in capsys.readouterr().err
+    seq = load_sequence(p)
+    np.testing.assert_allclose(seq.gt_joints[0] - standard_at(0.0), np.tile([0.05, 0, 0], (10, 1)), atol=1e-6)  # fmt: skip
+    seq.close()
+    assert worst_dot_error(p, _want_cam01) > 2.0
+
+
+B = (0.0, 1.5, 0.1)  # the second person: 1.5 m further back, 10 cm taller
+
+
+def _gt0(seq_dir):
+    seq = load_sequence(seq_dir)
+    g = seq.gt_joints.copy()
+    seq.close()
+    return g
+
+
+def test_one_trc_per_person_person_picks_the_ground_truth(tmp_path, capsys):
+    trial = make_trial(tmp_path)
+    d = trial / "pose-3d"
+    (d / "Walk_0-19.trc").unlink()
+    t, f = np.arange(N_FRAMES) / VIDEO_FPS, np.arange(N_FRAMES)
+    write_trc_file(d / "S00_P00_T01_Walk_P0_0-19.trc", t, f, people=((0.3, 0, 0),))  # raw
+    write_trc_file(d / "S00_P00_T01_Walk_P0_0-19_filt_butterworth.trc", t, f)
+    write_trc_file(d / "S00_P00_T01_Walk_P1_0-19.trc", t, f, people=(B,))
+    out = tmp_path / "out"
+    assert cli_main(_pose2sim_cli(trial, out)) == 2
+    assert "2 people (P0, P1); pass --person NAME or INDEX" in capsys.readouterr().err
+    want = np.stack([standard_at(i / VIDEO_FPS) for i in range(N_FRAMES)])
+    for person, offset, other in (("P1", B, "P0"), ("0", (0, 0, 0), "P1")):
+        assert cli_main([*_pose2sim_cli(trial, out, "--person", person), "--overwrite"]) == 0
+        p = out / "S00_P00_T01_Walk_cam01"
+        np.testing.assert_allclose(_gt0(p), want + np.asarray(offset), atol=1e-6)
+        tags = json.loads((p / "sequence.json").read_text())["tags"]
+        assert tags["people"] == 2 and tags["other_people"] == other
+        assert tags["person"] == ("P1" if person == "P1" else "P0")
+    assert worst_dot_error(p, _want_cam01) < 0.5  # P0: its filtered file, on the dots
+    assert "S00_P00_T01_Walk_P0_0-19_filt_butterworth.trc" in json.loads((p / "source.json").read_text())["trc"]  # fmt: skip
+    assert cli_main([*_pose2sim_cli(trial, out, "--person", "P7"), "--overwrite"]) == 2
+    assert "no person 'P7' (people: 0: P0, 1: P1)" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("naming", ["blocks", "prefix"])
+def test_several_people_in_one_trc(tmp_path, capsys, naming):
+    trial = make_trial(tmp_path)
+    trc = trial / "pose-3d" / "Walk_0-19.trc"
+    t, f = np.arange(N_FRAMES) / VIDEO_FPS, np.arange(N_FRAMES)
+    write_trc_file(trc, t, f, people=((0, 0, 0), B), naming=naming)
+    out = tmp_path / "out"
+    assert cli_main(_pose2sim_cli(trial, out)) == 2
+    assert f"{trc}: 2 people (P1, P2); pass --person" in capsys.readouterr().err
+    want = np.stack([standard_at(i / VIDEO_FPS) for i in range(N_FRAMES)])
+    assert cli_main([*_pose2sim_cli(trial, out, "--person", "1")]) == 0
+    p = out / "S00_P00_T01_Walk_cam01"
+    np.testing.assert_allclose(_gt0(p), want + np.asarray(B), atol=1e-6)
+    tags = json.loads((p / "sequence.json").read_text())["tags"]
+    assert tags == {"converter": "pose2sim", "trial": "S00_P00_T01_Walk", "people": 2,
+                    "person": "P2", "other_people": "P1"}  # fmt: skip
+    assert cli_main([*_pose2sim_cli(trial, out, "--person", "P1"), "--overwrite"]) == 0
+    np.testing.assert_allclose(_gt0(p), want, atol=1e-6)
+    assert worst_dot_error(p, _want_cam01) < 0.5
+
+
+def test_split_people_of_marker_lists():
+    from eetorch.convert.trc import split_people
+
+    assert split_people(["Nose", "LHip"]) == [("", [0, 1], ("Nose", "LHip"))]
+    assert split_people(["a", "b", "a", "b"]) == [("P1", [0, 1], ("a", "b")), ("P2", [2, 3], ("a", "b"))]  # fmt: skip
+    assert split_people(["Nose_P2", "Hip_P2", "Nose_P10", "Hip_P10"])[1] == ("P10", [2, 3], ("Nose", "Hip"))  # fmt: skip
+    assert split_people(["anna:LASI", "bo:LASI"]) == [
+        ("anna", [0], ("LASI",)),
+        ("bo", [1], ("LASI",)),
+    ]
+    assert split_people(["anna:LASI", "anna:RASI"]) == [("", [0, 1], ("anna:LASI", "anna:RASI"))]
 
 
 @pytest.mark.parametrize("up", ["x", "y", "z", "-x", "-y", "-z"])

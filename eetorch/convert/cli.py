@@ -80,7 +80,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("src", help="the trial folder (videos/, pose-3d/)")
     p.add_argument("out", help="output folder (sequences OUT/<trial>_<camera>/)")
     p.add_argument("--calibration", help="calibration TOML (default: the session's calib folder)")
-    p.add_argument("--trc", help="TRC file (default: the only one in pose-3d/)")
+    p.add_argument("--trc", help="TRC file (default: pose-3d/'s last step, e.g. the filtered one)")
+    p.add_argument("--person", help="with several people: the one to convert, by name (P1) or index (0)")  # fmt: skip
     p.add_argument("--keypoints", default="auto", choices=("auto", *KEYPOINT_SETS),
                    help="keypoint set of the TRC markers")  # fmt: skip
     p.add_argument("--cameras", nargs="+", help="video stems to convert (default: all)")
@@ -153,6 +154,7 @@ def _run(a: argparse.Namespace) -> list:
             a.src, a.out, calibration=a.calibration, trc=a.trc, keypoint_set=a.keypoints,
             up=a.up, time_offset=a.time_offset, fps=a.fps, cameras=a.cameras,
             max_frames=a.max_frames, frames=a.frames, overwrite=a.overwrite, every=a.every,
+            person=a.person,
         )  # fmt: skip
     if a.format == "h36m":
         from eetorch.convert.h36m import convert_h36m
@@ -183,12 +185,23 @@ def _run(a: argparse.Namespace) -> list:
     )]  # fmt: skip
 
 
+class _Stderr(logging.StreamHandler):
+    """Writes to the ``sys.stderr`` of the moment (not the one at creation)."""
+
+    @property
+    def stream(self):  # type: ignore[override]
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, _value) -> None:
+        pass
+
+
 def _log_to_stderr() -> None:
     logger = logging.getLogger("eetorch.convert")
-    if not any(getattr(h, "_eetorch_convert", False) for h in logger.handlers):
-        h = logging.StreamHandler(sys.stderr)
+    if not any(isinstance(h, _Stderr) for h in logger.handlers):
+        h = _Stderr()
         h.setFormatter(logging.Formatter("eetorch.convert: %(message)s"))
-        h._eetorch_convert = True  # type: ignore[attr-defined]
         logger.addHandler(h)
     logger.setLevel(logging.INFO)
 

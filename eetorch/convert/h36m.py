@@ -519,6 +519,7 @@ def convert_h36m(
     opts = FrameOptions(fps, max_frames, frames, overwrite, int(every))
     written: list[Path] = []
     entries: list[dict[str, Any]] = []
+    skipped: list[str] = []
     matched_actions = False
     for subject in chosen:
         if source_kind == "npz":
@@ -538,14 +539,14 @@ def convert_h36m(
             X = read_pose_cdf(cdf, 3) / 1000.0 if X is None else X
             for camera in cams:
                 if (subject, _activity(action), camera) in KNOWN_BAD:
-                    log.warning("h36m: skipping %s %s %s: corrupt video in the distributed data set", subject, action, camera)  # fmt: skip
+                    skipped.append(f"{subject} {action} {camera}: corrupt video in the distributed data set")  # fmt: skip
                     continue
                 try:
                     video = _find_video(root, subject, action, camera)
                 except InputError as e:
                     if cameras:  # asked for: an error
                         raise
-                    log.warning("h36m: skipping %s", e)
+                    skipped.append(str(e))
                     continue
                 path = _convert_one(Path(out), subject, action, camera, video, root, X, cdf or poses_npz, kps, opts)  # fmt: skip
                 written.append(path)
@@ -557,6 +558,8 @@ def convert_h36m(
     if not written:
         raise InputError(f"{root}: no video of the chosen subjects, actions and cameras (S*/Videos/<action>.<camera>.mp4)")  # fmt: skip
     update_suite(Path(out), entries)
+    for msg in skipped:
+        log.warning("h36m: skipped %s", msg)
     return written
 
 

@@ -7,7 +7,8 @@ Layout read (that of the Pose2Sim demo sessions)::
       <participant>/                     trial, participant or session folder)
         <trial>/
           videos/cam01.mp4 ...          (.mp4, .avi, .mov, ...)
-          pose-3d/<trial>_0-100.trc     (OpenSim markers, one keypoint set)
+          pose-3d/<trial>_0-100.trc     (OpenSim markers, one keypoint set; and the later
+                                         steps' <trial>_0-100_filt_butterworth.trc ...)
 
 Output: ``OUT/<trial>_<video stem>/`` for every video, a sequence directory of the shared
 format: the video's frames (see :mod:`eetorch.convert.lab`), the camera from the TOML
@@ -22,6 +23,21 @@ the TRC (``zup2yup``: ``(X, Y, Z)_trc = (y, z, x)_world``); the reader undoes it
 :data:`TRC_TO_CALIBRATION` (a proper rotation), so the 3-D points land back in the frame the
 cameras are calibrated in. ``up`` then rotates that frame to z-up when the calibration's
 world is not z-up (:mod:`eetorch.convert.lab`; ``auto`` looks at the data).
+
+Which TRC (:func:`choose_trc`; ``trc`` overrides). Each processing step writes a new file
+named after its input (filtering: ``<stem>_filt_<filter>.trc`` beside ``<stem>.trc``): the
+file derived from the most others is taken, marker augmentation's ``_LSTM`` files (extra,
+estimated markers) only when nothing else is there, and several unrelated files are an
+error. The file used and why is logged (``eetorch.convert: pose2sim: ... used ...``) and kept
+in ``source.json`` (``trc``, ``trc_choice``).
+
+Several people. Pose2Sim's multi-person mode writes one TRC per person,
+``<trial>_P<n>_<first>-<last>[_filt_...].trc``; a TRC may also hold several people
+(:func:`~eetorch.convert.trc.split_people`: the marker list repeated per person, or names
+``P1_Nose``, ``Nose_P1``, ``P1:Nose``). ``person`` (a name such as ``P1``, or an index into
+the people sorted by name) picks the one whose skeleton becomes the ground truth and the
+initial pose (several people and no ``person`` is an error); the sequence's tags record
+``people`` (their number), ``person`` and ``other_people``.
 
 Cameras and videos are paired by the last number in their names (``cam01.mp4`` with
 ``int_cam01_img`` or ``cam_01``), else in sorted order when the counts agree.
@@ -39,6 +55,7 @@ and whose ``Time`` is ``Frame# / DataRate`` gets the times
 
 from __future__ import annotations
 
+import logging
 import os
 import re
 from collections.abc import Sequence
@@ -59,17 +76,21 @@ from eetorch.convert.lab import (
     update_suite,
     write_camera_sequence,
 )
-from eetorch.convert.trc import TRC, read_trc
+from eetorch.convert.trc import TRC, read_trc, split_people
 from eetorch.data.calibration import read_calibrations
 from eetorch.errors import InputError
 
 __all__ = [
     "TRC_TO_CALIBRATION",
+    "choose_trc",
     "convert_pose2sim",
     "find_calibration",
     "pair_cameras",
+    "pick_person",
     "trc_video_times",
 ]
+
+log = logging.getLogger(__name__)
 
 TRC_TO_CALIBRATION = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 """``X_calibration = TRC_TO_CALIBRATION @ X_trc``: the inverse of Pose2Sim's ``zup2yup``."""
@@ -92,14 +113,94 @@ def find_calibration(trial: Path) -> Path:
     )
 
 
-def _find_trc(trial: Path) -> Path:
+_PERSON_FILE = re.compile(r"(?:^|_)(P\d+)_\d+-\d+(?:_|$)")
+"""A per-person TRC of Pose2Sim's multi-person mode: ``<trial>_P<n>_<first>-<last>...``."""
+
+
+def _person_of_file(stem: str) -> str | None:
+    m = _PERSON_FILE.search(stem)
+    return m.group(1) if m else None
+
+
+def _person_key(name: str) -> tuple[int, str]:
+    m = re.fullmatch(r"P(\d+)", name)
+    return (int(m.group(1)) if m else 10**9, name)
+
+
+def pick_person(people: Sequence[str], person: str | None, where: str) -> int:
+    """The index of ``person`` (a name, or an index into ``people``) among ``people``.
+
+    Raises:
+        InputError: several people and no ``person``, or an unknown one.
+    """
+    if person is None:
+        if len(people) > 1:
+            raise InputError(f"{where}: {len(people)} people ({', '.join(people)}); pass --person NAME or INDEX")  # fmt: skip
+        return 0
+    if person in people:
+        return list(people).index(person)
+    if str(person).isdigit() and int(person) < len(people):
+        return int(person)
+    raise InputError(
+        f"{where}: no person {person!r} (people: {', '.join(f'{i}: {n}' for i, n in enumerate(people))})"
+    )
+
+
+def _last_step(trcs: Sequence[Path], where: Path) -> tuple[Path, str]:
+    """The TRC of the last processing step among one person's files: the one derived from
+    the most others (``<stem>_filt_butterworth.trc`` from ``<stem>.trc``); marker
+    augmentation's ``_LSTM`` files (estimated extra markers) only when nothing else is there.
+
+    Raises:
+        InputError: no single such file (unrelated files, or two filters of one file).
+    """
+    plain = [t for t in trcs if "_LSTM" not in t.stem] or list(trcs)
+
+    def depth(t: Path) -> int:
+        return sum(t.stem.startswith(o.stem + "_") for o in trcs if o != t)
+
+    d = max(depth(t) for t in plain)
+    best = [t for t in plain if depth(t) == d]
+    if len(best) > 1:
+        raise InputError(
+            f"{where}: several .trc files ({', '.join(t.name for t in trcs)}) and none is the "
+            "last processing step of the others; pass --trc"
+        )
+    why = "the only .trc" if len(trcs) == 1 else f"the last processing step ({d} file(s) before it)"
+    return best[0], why
+
+
+def _files_by_person(trcs: Sequence[Path]) -> dict[str, list[Path]]:
+    """Per-person TRCs by person (``""``: files of no person)."""
+    by_person: dict[str, list[Path]] = {}
+    for t in trcs:
+        by_person.setdefault(_person_of_file(t.stem) or "", []).append(t)
+    return by_person
+
+
+def choose_trc(trial: Path, person: str | None = None) -> tuple[Path, str, list[str], str | None]:
+    """The TRC file of a trial's ``pose-3d/`` that becomes the ground truth.
+
+    Returns:
+        ``(path, why, people, person)``: the file, why it was chosen, the people that have
+        their own files (Pose2Sim's multi-person mode, ``..._P1_0-100.trc``; empty when the
+        files are not per person) and the chosen person.
+
+    Raises:
+        InputError: no TRC; several people and no (or an unknown) ``person``.
+    """
     d = trial / "pose-3d"
     trcs = sorted(d.glob("*.trc")) if d.is_dir() else []
-    if len(trcs) == 1:
-        return trcs[0]
     if not trcs:
         raise InputError(f"{d}: no .trc file (Pose2Sim's triangulation output); pass --trc")
-    raise InputError(f"{d}: several .trc files ({', '.join(p.name for p in trcs)}); pass --trc")
+    by_person = _files_by_person(trcs)
+    people = sorted((k for k in by_person if k), key=_person_key)
+    if not people:
+        path, why = _last_step(trcs, d)
+        return path, why, [], None
+    chosen = people[pick_person(people, person, str(d))] if len(people) > 1 or person else people[0]
+    path, why = _last_step(by_person[chosen], d)
+    return path, f"{why}, person {chosen}", people, chosen
 
 
 def trc_video_times(trc: TRC) -> tuple[np.ndarray, str]:
@@ -160,6 +261,7 @@ def convert_pose2sim(
     frames: str = "jpg",
     overwrite: bool = False,
     every: int = 1,
+    person: str | None = None,
 ) -> list[Path]:
     """Convert a Pose2Sim trial folder to one sequence per camera.
 
@@ -167,7 +269,7 @@ def convert_pose2sim(
         trial: the trial folder (with ``videos/`` and ``pose-3d/``).
         out: the output folder; sequences go to ``out/<trial>_<video stem>/``.
         calibration: the calibration TOML (default: :func:`find_calibration`).
-        trc: the TRC file (default: the only one in ``pose-3d/``).
+        trc: the TRC file (default: :func:`choose_trc`, the last step's output).
         keypoint_set: ``HALPE_26``, ``COCO_17``, ``BODY_25``, ``BLAZEPOSE_33`` or ``auto``
             (:func:`~eetorch.convert.keypoint_sets.detect_keypoint_set`).
         up: the calibration world's up axis (``auto``, ``z``, ``y``, ``-y`` ...).
@@ -178,6 +280,9 @@ def convert_pose2sim(
         frames: ``jpg``, ``png`` or ``mp4`` (see :func:`~eetorch.convert.lab.write_camera_sequence`).
         overwrite: replace existing sequences.
         every: keep every ``every``-th video frame.
+        person: with several people (one TRC per person, or several in one TRC), the one
+            whose skeleton becomes the ground truth: a name (``P1``) or an index into the
+            people sorted by name (:func:`choose_trc`, :func:`~eetorch.convert.trc.split_people`).
 
     Returns:
         The sequence directories written.
@@ -186,7 +291,13 @@ def convert_pose2sim(
     if not trial.is_dir():
         raise InputError(f"{trial}: trial folder not found")
     calib = Path(calibration) if calibration else find_calibration(trial)
-    trc_path = Path(trc) if trc else _find_trc(trial)
+    if trc:
+        trc_path, why = Path(trc), "--trc"
+        who = _person_of_file(trc_path.stem)
+        siblings = _files_by_person(sorted((trial / "pose-3d").glob("*.trc")))
+        people = sorted({k for k in siblings if k} | {who}, key=_person_key) if who else []
+    else:
+        trc_path, why, people, who = choose_trc(trial, person)
     vdir = trial / "videos"
     videos = find_videos(vdir) if vdir.is_dir() else []
     if not videos:
@@ -201,17 +312,32 @@ def convert_pose2sim(
         videos = [v for v in videos if v.stem in want]
 
     data = read_trc(trc_path)
+    groups = split_people(data.marker_names)
+    if len(groups) > 1:  # several people in this one file
+        if len(people) > 1:
+            raise InputError(f"{trc_path}: holds {len(groups)} people and has per-person siblings; pass --trc")  # fmt: skip
+        people = [g[0] for g in groups]
+        k = pick_person(people, person, str(trc_path))
+        who = people[k]
+        idx, marker_names = groups[k][1], groups[k][2]
+        why += f", person {who} of {', '.join(people)} in the file"
+    else:
+        idx, marker_names = groups[0][1], groups[0][2]
+    positions = data.positions[:, idx]
     kset = (
-        detect_keypoint_set(data.marker_names, str(trc_path))
-        if keypoint_set == "auto"
-        else keypoint_set
+        detect_keypoint_set(marker_names, str(trc_path)) if keypoint_set == "auto" else keypoint_set
     )
-    mapping = resolve_mapping(kset, data.marker_names, str(trc_path))
-    X = data.positions @ TRC_TO_CALIBRATION.T
-    joints = keypoints_to_standard(X, data.marker_names, mapping)
+    mapping = resolve_mapping(kset, marker_names, str(trc_path))
+    X = positions @ TRC_TO_CALIBRATION.T
+    joints = keypoints_to_standard(X, marker_names, mapping)
     up_axis = detect_up(joints, str(trc_path)) if up == "auto" else up
     M = up_rotation(up_axis)
     joints = joints @ M.T
+    person_tags = (
+        {"people": len(people), "person": who, "other_people": ",".join(p for p in people if p != who)}
+        if len(people) > 1
+        else {"people": 1}
+    )  # fmt: skip
 
     times, time_rule = trc_video_times(data)
     cals = read_calibrations(calib)
@@ -224,6 +350,8 @@ def convert_pose2sim(
             "trial": str(trial),
             "calibration": str(calib),
             "trc": str(trc_path),
+            "trc_choice": why,
+            **person_tags,
             "keypoint_set": kset,
             "mapping": mapping,
             "up": up_axis,
@@ -242,9 +370,11 @@ def convert_pose2sim(
                 joints=joints,
                 options=opts,
                 source=source,
+                tags={"converter": "pose2sim", "trial": trial.name, **person_tags},
             )
         )
-    tags = {"converter": "pose2sim", "trial": trial.name, "keypoint_set": kset}
+    log.info("pose2sim: %s: used %s (%s)", trial.name, trc_path, why)
+    tags = {"converter": "pose2sim", "trial": trial.name, "keypoint_set": kset, **person_tags}
     update_suite(
         Path(out),
         [{"path": p.name, "camera": p.name[len(trial.name) + 1 :], **tags} for p in written],

@@ -14,12 +14,19 @@ three coordinates per marker in the header's ``Units`` (``mm``, ``cm`` or ``m``)
 coordinates are empty fields or ``nan``; a marker exactly at ``(0, 0, 0)`` is also taken as
 missing (Pose2Sim's ``fill_large_gaps_with = "zeros"``). Coordinates are returned as
 written (no axis change: Pose2Sim writes y-up, see :mod:`eetorch.convert.pose2sim`).
+
+Several people in one file (:func:`split_people`): the marker list repeated once per person
+(what concatenating per-person TRCs gives, e.g. Pose2Sim's ``combine_trc``), or names
+carrying a person token, ``P1_Nose`` / ``Nose_P1`` / ``P1:Nose`` (the ``Subject:Marker`` of
+Vicon exports).
 """
 
 from __future__ import annotations
 
 import math
 import os
+import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,7 +34,7 @@ import numpy as np
 
 from eetorch.errors import InputError
 
-__all__ = ["TRC", "TRCFormatError", "UNITS", "read_trc"]
+__all__ = ["TRC", "TRCFormatError", "UNITS", "read_trc", "split_people"]
 
 UNITS: dict[str, float] = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 """Metres per unit of the ``Units`` header field (case-insensitive)."""
@@ -50,6 +57,8 @@ class TRC:
         rate: ``DataRate``, samples per second.
         units: the ``Units`` field as written.
         header: the header fields of lines 2-3 (``{"DataRate": "60", ...}``).
+
+    ``marker_names`` may repeat as whole blocks, one per person (:func:`split_people`).
     """
 
     path: Path
@@ -122,7 +131,12 @@ def read_trc(path: str | os.PathLike) -> TRC:
             f"{p}: line 4 names {len(names)} markers, the header NumMarkers says {num_markers}"
         )
     if len(set(names)) != len(names):
-        raise TRCFormatError(f"{p}: line 4: marker names repeat ({', '.join(names)})")
+        u = len(dict.fromkeys(names))
+        if len(names) % u or names != names[:u] * (len(names) // u):
+            raise TRCFormatError(
+                f"{p}: line 4: marker names repeat, and not as whole blocks of one list per "
+                f"person ({', '.join(names)})"
+            )
     M = len(names)
     frames, times, rows = [], [], []
     for lineno, line in enumerate(lines[5:], start=6):
@@ -158,3 +172,37 @@ def read_trc(path: str | os.PathLike) -> TRC:
             f"{p}: Time must increase (row {k + 2} at {t[k + 1]} s, row {k + 1} at {t[k]} s)"
         )
     return TRC(p, names, fr, t, pos, float(rate), units, header)
+
+
+_PERSON_NAME = (
+    re.compile(r"^(?P<person>P\d+)_(?P<marker>.+)$"),
+    re.compile(r"^(?P<marker>.+)_(?P<person>P\d+)$"),
+    re.compile(r"^(?P<person>[^:]+):(?P<marker>.+)$"),
+)
+
+
+def split_people(names: Sequence[str]) -> list[tuple[str, list[int], tuple[str, ...]]]:
+    """The people of a marker list: ``[(person, column indices, marker names)]``.
+
+    One person: ``[("", all indices, names)]``. Several: the list repeated block-wise (people
+    ``P1``, ``P2`` ... in order), or every name with the same kind of person token
+    (``P1_Nose``, ``Nose_P1`` or ``P1:Nose``; people sorted by token), each person with the
+    same markers.
+    """
+    names = list(names)
+    u = len(dict.fromkeys(names))
+    if u < len(names):
+        k = len(names) // u
+        return [(f"P{i + 1}", list(range(i * u, (i + 1) * u)), tuple(names[:u])) for i in range(k)]
+    for pattern in _PERSON_NAME:
+        parts = [pattern.match(n) for n in names]
+        if not all(parts):
+            continue
+        people: dict[str, list[int]] = {}
+        for i, m in enumerate(parts):
+            people.setdefault(m["person"], []).append(i)
+        markers = {pp: tuple(parts[i]["marker"] for i in idx) for pp, idx in people.items()}
+        if len(people) > 1 and len(set(markers.values())) == 1:
+            key = lambda pp: (int(pp[1:]) if re.fullmatch(r"P\d+", pp) else 10**9, pp)  # noqa: E731
+            return [(pp, people[pp], markers[pp]) for pp in sorted(people, key=key)]
+    return [("", list(range(len(names))), tuple(names))]
