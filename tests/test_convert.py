@@ -725,3 +725,51 @@ def test_up_rotation_takes_the_axis_to_plus_z_and_detect_up_finds_it(up):
     assert detect_up(lab) == up
     with pytest.raises(InputError, match="up must be one of"):
         up_rotation("up")
+
+
+# ----------------------------------------------------------------------------- HumanEva
+
+
+def write_humaneva_cal(path, fc, cc, alpha, kc, R, T_mm):
+    """A ``Calibration_Data/*.cal`` file: one number per line (Bouguet's toolbox order)."""
+    values = [*fc, *cc, alpha, *kc, *np.asarray(R).ravel(), *T_mm]
+    path.write_text("".join(f"{v:.10f}\n" for v in values))
+    return path
+
+
+def test_humaneva_calibration_against_bouguets_projection(tmp_path):
+    from eetorch.data.calibration import read_calibration
+
+    fc, cc, alpha = (770.3, 768.9), (322.1, 241.7), 0.002
+    kc = (-0.31, 0.12, 0.0011, -0.0007, 0.01)
+    R = cv2.Rodrigues(np.array([1.9, -0.3, 0.25]))[0]
+    T_mm = np.array([-120.0, 900.0, 4100.0])
+    cal = read_calibration(write_humaneva_cal(tmp_path / "C1.cal", fc, cc, alpha, kc, R, T_mm))
+    assert cal.name == "C1" and cal.has_extrinsics and cal.image_size is None
+    np.testing.assert_allclose(cal.camera.t.numpy(), T_mm / 1000.0)
+    ahead = R.T @ (np.array([0.0, 0.0, 4.0]) - T_mm / 1000.0)  # 4 m in front of the camera
+    X = ahead + np.random.default_rng(0).uniform(-0.6, 0.6, (30, 3))
+    # Bouguet: x_d by the (OpenCV-identical) distortion, then u = fc1 (x_d1 + alpha x_d2) + cc1
+    xd, _ = cv2.projectPoints(X * 1000.0, cv2.Rodrigues(R)[0], T_mm, np.eye(3), np.asarray(kc))
+    xd = xd.reshape(-1, 2)
+    want = np.c_[fc[0] * (xd[:, 0] + alpha * xd[:, 1]) + cc[0], fc[1] * xd[:, 1] + cc[1]]
+    ours = cal.camera.project(torch.as_tensor(X)).numpy()
+    np.testing.assert_allclose(ours, want, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "text, what",
+    [
+        ("1\n" * 21, "a HumanEva .cal file holds 22 numbers (fc 2, cc 2, alpha_c 1, kc 5, Rc 9, Tc 3), got 21"),
+        ("1\n" * 4 + "x\n" + "1\n" * 17, "line 5: 'x' is not a number"),
+        ("700\n700\n320\n240\n0\n" + "0\n" * 5 + "2\n0\n0\n0\n1\n0\n0\n0\n1\n" + "0\n0\n4000\n", "R must be a rotation"),
+    ],
+)  # fmt: skip
+def test_malformed_humaneva_calibration_names_the_file(tmp_path, text, what):
+    from eetorch.data.calibration import read_calibration
+
+    p = tmp_path / "BW1.cal"
+    p.write_text(text)
+    with pytest.raises(InputError) as e:
+        read_calibration(p)
+    assert str(p) in str(e.value) and what in str(e.value), str(e.value)

@@ -1,4 +1,5 @@
-"""Camera calibration files: OpenCV FileStorage, plain JSON and Pose2Sim/anipose TOML.
+"""Camera calibration files: OpenCV FileStorage, plain JSON, Pose2Sim/anipose TOML and
+HumanEva's ``.cal``.
 
 Formats (chosen by extension, or by the first characters for other extensions):
 
@@ -9,6 +10,11 @@ Formats (chosen by extension, or by the first characters for other extensions):
   by FileStorage too.
 - other ``.json``: a plain object ``{"K": 3x3, "dist": [...], "R": 3x3 or Rodrigues 3,
   "t": [...], "image_size": [w, h]}``.
+- ``.cal``: HumanEva's ``Calibration_Data/C1.cal`` ...: 22 numbers, one per line, as
+  Bouguet's Camera Calibration Toolbox names them: ``fc`` (fx, fy), ``cc`` (cx, cy),
+  ``alpha_c`` (skew, ``K[0, 1] = alpha_c fx``), ``kc`` (k1 k2 p1 p2 k3), ``Rc`` (3x3 row by
+  row, world to camera), ``Tc`` (millimetres, converted to metres). No image size in the file
+  (HumanEva-I's videos are 640 x 480).
 - ``.toml``: the Pose2Sim / anipose layout, one table per camera::
 
       [cam_01]
@@ -190,6 +196,8 @@ def _read_file(path: Path) -> dict[str, Any]:
         raise CalibrationError(f"{path}: cannot read the file as text ({e})") from None
     ext = path.suffix.lower()
     head = text.lstrip()[:16]
+    if ext == ".cal":
+        return _read_humaneva_cal(path, text)
     if ext not in (".yml", ".yaml", ".xml", ".json", ".toml"):
         if head.startswith("{"):
             ext = ".json"
@@ -213,6 +221,41 @@ def _read_file(path: Path) -> dict[str, Any]:
     if not isinstance(data, Mapping) or not data:
         raise CalibrationError(f"{path}: the file must hold camera fields or camera tables")
     return dict(data)
+
+
+_HUMANEVA_CAL = (("fc", 2), ("cc", 2), ("alpha_c", 1), ("kc", 5), ("Rc", 9), ("Tc", 3))
+
+
+def _read_humaneva_cal(path: Path, text: str) -> dict[str, Any]:
+    """HumanEva's ``Calibration_Data/*.cal``: 22 numbers, one per line, in the order of
+    Bouguet's Camera Calibration Toolbox (which made them): ``fc`` (2), ``cc`` (2),
+    ``alpha_c`` (skew), ``kc`` (5, OpenCV's order), ``Rc`` (9, row by row, world to camera),
+    ``Tc`` (3, millimetres, the mocap's unit)."""
+    values = []
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        for tok in line.split():
+            try:
+                values.append(float(tok))
+            except ValueError:
+                raise CalibrationError(
+                    f"{path}: line {lineno}: {tok!r} is not a number (a HumanEva .cal file "
+                    "holds numbers only)"
+                ) from None
+    need = sum(n for _, n in _HUMANEVA_CAL)
+    if len(values) != need:
+        layout = ", ".join(f"{k} {n}" for k, n in _HUMANEVA_CAL)
+        raise CalibrationError(
+            f"{path}: a HumanEva .cal file holds {need} numbers ({layout}), got {len(values)}"
+        )
+    f: dict[str, np.ndarray] = {}
+    i = 0
+    for key, n in _HUMANEVA_CAL:
+        f[key] = np.asarray(values[i : i + n])
+        i += n
+    (fx, fy), (cx, cy), skew = f["fc"], f["cc"], float(f["alpha_c"][0])
+    K = [[fx, skew * fx, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]]
+    R = f["Rc"].reshape(3, 3).tolist()
+    return {"K": K, "dist": f["kc"].tolist(), "R": R, "t": (f["Tc"] / 1000.0).tolist()}
 
 
 # --------------------------------------------------------------------------------------
