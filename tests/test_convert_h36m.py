@@ -306,3 +306,51 @@ def test_malformed_cdf_through_the_module_entry_point(tmp_path):
     )  # fmt: skip
     assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
     assert r.stderr.startswith(f"eetorch.convert: error: {d3}: not a readable CDF file"), r.stderr
+
+
+@pytest.mark.slow
+def test_converted_h36m_and_table_sets_swept_and_reported(tmp_path):
+    """``eetorch.run -m dataset.root=OUT`` and ``eetorch.report`` on converted sets, unchanged:
+    a Human3.6M subject of each split and a table, filtered by their tags."""
+    from test_convert_table import _case
+
+    out = tmp_path / "sets"
+    convert_h36m(write_cdf_tree(tmp_path / "a", subject="S9"), out / "h36m")
+    convert_h36m(write_cdf_tree(tmp_path / "b", subject="S5"), out / "h36m")
+    (tmp_path / "t").mkdir()
+    table, mapping, video, calib = _case(tmp_path / "t")
+    assert cli_main(["table", str(table), str(out / "physio" / "p01"), "--mapping", str(mapping),
+                     "--video", str(video), "--calibration", str(calib), "--tag", "dataset=physio",
+                     "--tag", "patient=p01"]) == 0  # fmt: skip
+    sweep = tmp_path / "sweep"
+    common = ["particles=3", "sequence.max_frames=3", "outputs.video=false",
+              "outputs.plots=false", "outputs.progress=false"]  # fmt: skip
+    r = subprocess.run(
+        [sys.executable, "-m", "eetorch.run", "-m", f"dataset.root={out}",
+         "dataset.where={split:test}", *common, f"hydra.sweep.dir={sweep / 'h36m'}"],
+        capture_output=True, text=True, timeout=900,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
+    r = subprocess.run(
+        [sys.executable, "-m", "eetorch.run", "-m", f"dataset.root={out}",
+         "dataset.include=physio/*", *common, f"hydra.sweep.dir={sweep / 'physio'}"],
+        capture_output=True, text=True, timeout=900,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
+    r = subprocess.run(
+        [sys.executable, "-m", "eetorch.report", str(sweep / "h36m"), str(sweep / "physio"),
+         "--out", str(sweep / "report"), "--group-by", "dataset,split"],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr[-3000:]
+    md = (sweep / "report" / "report.md").read_text()
+    assert "| h36m | test | Walking_1.55011271 | ee | 3 |" in md, md
+    assert "| physio | | p01 | ee | 3 |" in md.replace("|  |", "| |"), md
+    metrics = sorted(sweep.rglob("metrics.json"))
+    assert len(metrics) == 2
+    tags = {}
+    for m in metrics:
+        d = json.loads(m.read_text())
+        assert d["mpjpe_mm"] is not None and len(d["per_frame_mpjpe_mm"]) == 3
+        tags[d["tags"].get("dataset")] = d["tags"]
+    assert tags["h36m"]["subject"] == "S9" and tags["physio"]["patient"] == "p01"

@@ -32,6 +32,7 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -190,6 +191,7 @@ def convert_c3d(
     name: str | None = None,
     overwrite: bool = False,
     every: int = 1,
+    tags: Mapping[str, Any] | None = None,
 ) -> Path:
     """Convert a C3D capture with one camera's video to a sequence in ``out``.
 
@@ -208,6 +210,7 @@ def convert_c3d(
         name: sequence name (default: the output folder's name).
         overwrite: replace an existing sequence.
         every: keep every ``every``-th video frame.
+        tags: extra ``sequence.json`` tags (``converter`` is set).
     """
     data = read_c3d(c3d)
     source = {"converter": "c3d", "c3d": str(data.path), "units": data.units, "rate": data.rate}
@@ -227,4 +230,5 @@ def convert_c3d(
         time_offset=time_offset,
         options=FrameOptions(fps, max_frames, frames, overwrite, every),
         source=source,
+        tags={"converter": "c3d", **(tags or {})},
     )

@@ -63,6 +63,18 @@ def _lab_options(p: argparse.ArgumentParser) -> None:
                    help="how frames are stored (mp4: re-encoded, lossy)")  # fmt: skip
 
 
+def _tag(text: str) -> tuple[str, str]:
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"a tag is KEY=VALUE, got {text!r}")
+    return key, value
+
+
+def _tag_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--tag", type=_tag, action="append", default=[], metavar="KEY=VALUE",
+                   help="a sequence.json tag (repeatable), e.g. --tag patient=p01")  # fmt: skip
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m eetorch.convert``."""
     ap = argparse.ArgumentParser(
@@ -96,6 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--video", required=True, help="the camera's video")
     p.add_argument("--calibration", required=True, help="the camera's calibration file")
     p.add_argument("--camera", help="camera name in a multi-camera calibration file")
+    _tag_option(p)
     _lab_options(p)
 
     p = sub.add_parser(
@@ -126,6 +139,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--video", required=True, help="the camera's video")
     p.add_argument("--calibration", required=True, help="the camera's calibration file")
     p.add_argument("--camera", help="camera name in a multi-camera calibration file")
+    _tag_option(p)
     _lab_options(p)
     p.set_defaults(up=None)
 
@@ -174,6 +188,7 @@ def _run(a: argparse.Namespace) -> list:
             a.src, a.out, mapping=a.mapping, video=a.video, calibration=a.calibration,
             camera=a.camera, up=a.up, time_offset=a.time_offset, fps=a.fps,
             max_frames=a.max_frames, frames=a.frames, overwrite=a.overwrite, every=a.every,
+            tags=dict(a.tag),
         )]  # fmt: skip
     from eetorch.convert.bvh import convert_bvh
 
