@@ -209,6 +209,15 @@ def test_videopose3d_npz_with_2d_keypoints_and_renamed_actions(tmp_path):
     assert src["check_2d"][0]["max_px"] < 0.5 and len(src["keypoints2d"]) == 2
 
 
+def test_the_corrupt_video_of_s11_directions_is_skipped(tmp_path, caplog):
+    root = write_cdf_tree(tmp_path / "h36m", subject="S11", action="Directions",
+                          cameras=(("54138969", 0.4), ("55011271", 0.4)))  # fmt: skip
+    with caplog.at_level("WARNING", logger="eetorch.convert"):
+        written = convert_h36m(root, tmp_path / "out")
+    assert [p.name for p in written] == ["Directions.55011271"]
+    assert "skipped S11 Directions 54138969: corrupt video" in caplog.text
+
+
 WRONG = {
     "axes": lambda X: X[..., [0, 2, 1]] * [1, -1, 1],  # a y-up export: (x, z, -y)
     "units": lambda X: X * 10.0,  # cm written where the format says mm

@@ -6,6 +6,12 @@
   ``videos/``, ``pose-3d/*.trc``) -> one sequence per camera;
 - ``c3d`` (:mod:`~eetorch.convert.c3d`): C3D markers with a marker-to-joint mapping, a video
   and its calibration -> one sequence;
+- ``table`` (:mod:`~eetorch.convert.table`): joints per frame from a CSV or NPZ table (names,
+  units, up axis and time base in a mapping file), a video and its calibration -> one
+  sequence;
+- ``h36m`` (:mod:`~eetorch.convert.h36m`): Human3.6M (the original CDF files or VideoPose3D's
+  npz, with the videos; cameras in :mod:`~eetorch.convert.h36m_cameras`) -> one sequence per
+  subject, action and camera;
 - ``bvh`` (:mod:`~eetorch.convert.bvh`): a BVH clip rendered by the mocap benchmark's
   renderer -> one sequence.
 
@@ -17,6 +23,7 @@ See ``docs/data.md``.
 
 from eetorch.convert.bvh import convert_bvh
 from eetorch.convert.c3d import convert_c3d, read_c3d, read_marker_mapping
+from eetorch.convert.h36m import convert_h36m
 from eetorch.convert.keypoint_sets import (
     KEYPOINT_SETS,
     STANDARD_FROM_KEYPOINTS,
@@ -26,7 +33,8 @@ from eetorch.convert.keypoint_sets import (
 )
 from eetorch.convert.lab import align_to_frames, detect_up, up_rotation
 from eetorch.convert.pose2sim import TRC_TO_CALIBRATION, convert_pose2sim
-from eetorch.convert.trc import TRC, TRCFormatError, read_trc
+from eetorch.convert.table import convert_table
+from eetorch.convert.trc import TRC, TRCFormatError, read_trc, split_people
 
 __all__ = [
     "KEYPOINT_SETS",
@@ -37,7 +45,9 @@ __all__ = [
     "align_to_frames",
     "convert_bvh",
     "convert_c3d",
+    "convert_h36m",
     "convert_pose2sim",
+    "convert_table",
     "detect_keypoint_set",
     "detect_up",
     "keypoints_to_standard",
@@ -45,5 +55,6 @@ __all__ = [
     "read_marker_mapping",
     "read_trc",
     "resolve_mapping",
+    "split_people",
     "up_rotation",
 ]

@@ -142,8 +142,8 @@ _RENAMED = {"Photo": "TakingPhoto", "WalkDog": "WalkingDog"}
 """VideoPose3D's action names -> the data set's, for finding the videos."""
 
 KNOWN_BAD: frozenset[tuple[str, str, str]] = frozenset({("S11", "Directions", "54138969")})
-"""(subject, action, camera) whose video is corrupt in the distributed data set (skipped, as
-VideoPose3D and h36m-fetch do)."""
+"""(subject, action, camera) whose video is corrupt in the distributed data set: skipped
+(VideoPose3D leaves out S11 ``Directions``, h36m-fetch takes ``Directions 1`` instead)."""
 
 
 # ----------------------------------------------------------------------------- cameras
@@ -538,7 +538,7 @@ def convert_h36m(
             cdf, X = seqs[action]
             X = read_pose_cdf(cdf, 3) / 1000.0 if X is None else X
             for camera in cams:
-                if (subject, _activity(action), camera) in KNOWN_BAD:
+                if (subject, action, camera) in KNOWN_BAD:
                     skipped.append(f"{subject} {action} {camera}: corrupt video in the distributed data set")  # fmt: skip
                     continue
                 try:
