@@ -334,24 +334,19 @@ def test_converted_h36m_and_table_sets_swept_and_reported(tmp_path):
     sweep = tmp_path / "sweep"
     common = ["particles=3", "sequence.max_frames=3", "outputs.video=false",
               "outputs.plots=false", "outputs.progress=false"]  # fmt: skip
-    r = subprocess.run(
-        [sys.executable, "-m", "eetorch.run", "-m", f"dataset.root={out}",
-         "dataset.where={split:test}", *common, f"hydra.sweep.dir={sweep / 'h36m'}"],
-        capture_output=True, text=True, timeout=900,
-    )  # fmt: skip
-    assert r.returncode == 0, r.stderr[-3000:]
-    r = subprocess.run(
-        [sys.executable, "-m", "eetorch.run", "-m", f"dataset.root={out}",
-         "dataset.include=physio/*", *common, f"hydra.sweep.dir={sweep / 'physio'}"],
-        capture_output=True, text=True, timeout=900,
-    )  # fmt: skip
-    assert r.returncode == 0, r.stderr[-3000:]
-    r = subprocess.run(
-        [sys.executable, "-m", "eetorch.report", str(sweep / "h36m"), str(sweep / "physio"),
-         "--out", str(sweep / "report"), "--group-by", "dataset,split"],
-        capture_output=True, text=True, timeout=600,
-    )  # fmt: skip
-    assert r.returncode == 0, r.stderr[-3000:]
+
+    def run(*args):
+        r = subprocess.run(
+            [sys.executable, "-m", *args], capture_output=True, text=True, timeout=900
+        )
+        assert r.returncode == 0, r.stderr[-3000:]
+
+    run("eetorch.run", "-m", f"dataset.root={out}", "dataset.where={split:test}", *common,
+        f"hydra.sweep.dir={sweep / 'h36m'}")  # fmt: skip
+    run("eetorch.run", "-m", f"dataset.root={out}", "dataset.include=physio/*", *common,
+        f"hydra.sweep.dir={sweep / 'physio'}")  # fmt: skip
+    run("eetorch.report", str(sweep / "h36m"), str(sweep / "physio"), "--out",
+        str(sweep / "report"), "--group-by", "dataset,split")  # fmt: skip
     md = (sweep / "report" / "report.md").read_text()
     assert "| h36m | test | Walking_1.55011271 | ee | 3 |" in md, md
     assert "| physio | | p01 | ee | 3 |" in md.replace("|  |", "| |"), md

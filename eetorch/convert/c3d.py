@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from eetorch.convert.lab import FrameOptions, write_marker_sequence
+from eetorch.convert.lab import FrameOptions, import_reader, write_marker_sequence
 from eetorch.convert.trc import UNITS
 from eetorch.errors import InputError
 from eetorch.joints import STANDARD_JOINTS
@@ -89,12 +89,7 @@ def read_c3d(path: str | os.PathLike) -> C3DMarkers:
         InputError: missing or unreadable file, unknown units, no markers.
     """
     p = Path(path)
-    if not p.is_file():
-        raise InputError(f"{p}: C3D file not found")
-    try:
-        import ezc3d
-    except ImportError:
-        raise InputError(f'{p}: reading C3D needs ezc3d (pip install -e ".[convert]")') from None
+    ezc3d = import_reader("ezc3d", p, "C3D")
     try:
         c = ezc3d.c3d(str(p))
     except Exception as e:  # ezc3d raises plain RuntimeError / IOError on bad files

@@ -58,7 +58,13 @@ import torch
 from eetorch.camera import Camera
 from eetorch.convert import h36m_cameras
 from eetorch.convert.keypoint_sets import keypoints_to_standard
-from eetorch.convert.lab import FrameOptions, update_suite, video_info, write_camera_sequence
+from eetorch.convert.lab import (
+    FrameOptions,
+    import_reader,
+    update_suite,
+    video_info,
+    write_camera_sequence,
+)
 from eetorch.data.calibration import Calibration
 from eetorch.errors import InputError
 
@@ -228,12 +234,7 @@ def read_pose_cdf(path: str | os.PathLike, dims: int) -> np.ndarray:
             ``T x 32 x dims``.
     """
     p = Path(path)
-    if not p.is_file():
-        raise InputError(f"{p}: CDF file not found")
-    try:
-        import cdflib
-    except ImportError:
-        raise InputError(f'{p}: reading CDF needs cdflib (pip install -e ".[convert]")') from None
+    cdflib = import_reader("cdflib", p, "CDF")
     try:
         cdf = cdflib.CDF(str(p))
         info = cdf.cdf_info()

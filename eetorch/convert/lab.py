@@ -52,6 +52,7 @@ __all__ = [
     "detect_up",
     "find_videos",
     "first_complete",
+    "import_reader",
     "read_video_frames",
     "rotate_camera",
     "up_rotation",
@@ -68,6 +69,26 @@ _VIDEO_EXTS = (".mp4", ".avi", ".mov", ".mkv", ".m4v", ".webm", ".mpg", ".mpeg")
 
 
 # ----------------------------------------------------------------------------- world frame
+
+
+def import_reader(module: str, path: Path, what: str):
+    """Check that the ``what`` file ``path`` exists and import its optional reader of the
+    ``convert`` extra (``ezc3d``, ``cdflib``).
+
+    Raises:
+        InputError: no such file, or the reader is not installed (the message names ``path``
+            and the install command).
+    """
+    import importlib
+
+    if not path.is_file():
+        raise InputError(f"{path}: {what} file not found")
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise InputError(
+            f'{path}: reading {what} needs {module} (pip install -e ".[convert]")'
+        ) from None
 
 
 def up_rotation(up: str) -> np.ndarray:
