@@ -557,7 +557,10 @@ def convert_h36m(
     if actions and not matched_actions:
         raise InputError(f"{where}: no action {', '.join(actions)} for {', '.join(chosen)}")
     if not written:
-        raise InputError(f"{root}: no video of the chosen subjects, actions and cameras (S*/Videos/<action>.<camera>.mp4)")  # fmt: skip
+        raise InputError(
+            f"{root}: no video of the chosen subjects, actions and cameras "
+            f"(S*/Videos/<action>.<camera>.mp4; skipped: {'; '.join(skipped[:4])})"
+        )
     update_suite(Path(out), entries)
     for msg in skipped:
         log.warning("h36m: skipped %s", msg)

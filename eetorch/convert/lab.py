@@ -403,7 +403,9 @@ def add_tags(seq_dir: Path, tags: Mapping[str, Any]) -> None:
     merged = dict(meta.get("tags") or {})
     merged.update({str(k): v for k, v in tags.items()})
     meta["tags"] = merged
-    jf.write_text(json.dumps(meta, indent=2, allow_nan=False), encoding="utf-8")
+    tmp = jf.with_name(jf.name + ".tmp")
+    tmp.write_text(json.dumps(meta, indent=2, allow_nan=False), encoding="utf-8")
+    os.replace(tmp, jf)
 
 
 def update_suite(root: Path, entries: list[dict[str, Any]]) -> Path:
