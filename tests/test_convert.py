@@ -108,11 +108,17 @@ def project(X, cam, Q=I3):
 
 def write_dot_video(path, cam, fps=VIDEO_FPS, n=N_FRAMES):
     """An mp4 with a white dot where each standard joint projects at ``i / fps``."""
-    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (W, H))
+    return write_dots(path, [project(standard_at(i / fps), cam) for i in range(n)], (W, H), fps)
+
+
+def write_dots(path, uv_frames, size, fps):
+    """An mp4 of ``size`` (w, h): frame ``i`` has a white dot (radius 3 px, anti-aliased, at
+    1/16 px) at each point of ``uv_frames[i]`` ``(J, 2)``."""
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, tuple(size))
     assert vw.isOpened()
-    for i in range(n):
-        img = np.zeros((H, W, 3), np.uint8)
-        for u, v in project(standard_at(i / fps), cam):
+    for uv in uv_frames:
+        img = np.zeros((size[1], size[0], 3), np.uint8)
+        for u, v in uv:
             cv2.circle(
                 img, (round(u * 16), round(v * 16)), 3 * 16, (255, 255, 255), -1, cv2.LINE_AA, 4
             )
@@ -134,14 +140,48 @@ def dot_centres(img: np.ndarray, near: np.ndarray, r: int = 5) -> np.ndarray:
     return np.asarray(out)
 
 
-def write_trc_file(path, times, frames, units="m", Q=I3, drop=(), orig_start=None, pose_times=None):
+def worst_dot_error(seq_dir, want) -> float:
+    """Worst distance (px) between the converted ground truth, projected through the
+    converted camera, and the dots found in the converted frames.
+
+    ``want(v)`` gives ``(10, 2)``: where the dots of video frame ``v`` were drawn (the windows
+    searched); sequence frame ``i`` is video frame ``first_video_frame + i * every`` of
+    ``source.json``. A wrong axis, unit or frame makes the projection miss its dot.
+    """
+    src = json.loads((seq_dir / "source.json").read_text())
+    first, every = src["first_video_frame"], src.get("every", 1)
+    seq = load_sequence(seq_dir)
+    worst = 0.0
+    for i in range(len(seq)):
+        gt = seq.gt_joints[i]
+        ok = np.all(np.isfinite(gt), axis=1)
+        if not ok.any():
+            continue
+        ours = seq.camera.project(torch.as_tensor(gt[ok])).numpy()
+        dots = dot_centres(seq.frames[i], np.asarray(want(first + i * every))[ok])
+        err = np.abs(ours - dots).max()
+        worst = max(worst, float(err) if np.isfinite(err) else np.inf)
+    seq.close()
+    return worst
+
+
+def write_trc_file(
+    path, times, frames, units="m", Q=I3, drop=(), orig_start=None, pose_times=None,
+    people=((0.0, 0.0, 0.0),), naming="blocks",
+):  # fmt: skip
     """The TRC as Pose2Sim's ``make_trc`` writes it: y-up (``zup2yup``: (X, Y, Z) = (y, z, x)
     of the calibration world), tab-separated, ``drop``: (sample, marker) pairs left empty;
     ``orig_start``: the header's OrigDataStartFrame (default the first frame), ``pose_times``:
-    the times the subject's pose is taken at (default ``times``)."""
+    the times the subject's pose is taken at (default ``times``); ``people``: one z-up world
+    offset of the subject per person in the file, their markers one block after the other
+    (``naming="blocks"``, the same names repeated) or named ``P1_Nose`` ... (``"prefix"``)."""
     pose_times = times if pose_times is None else pose_times
     orig_start = frames[0] if orig_start is None else orig_start
-    names = list(markers_at(0.0))
+    base = list(markers_at(0.0))
+    if len(people) == 1 or naming == "blocks":
+        names = base * len(people)
+    else:
+        names = [f"P{i + 1}_{n}" for i in range(len(people)) for n in base]
     scale = {"m": 1.0, "mm": 1000.0}[units]
     lines = [
         f"PathFileType\t4\t(X/Y/Z)\t{path.name}",
@@ -153,10 +193,11 @@ def write_trc_file(path, times, frames, units="m", Q=I3, drop=(), orig_start=Non
     for k, (f, t) in enumerate(zip(frames, times)):
         m = markers_at(pose_times[k])
         vals = []
-        for name in names:
-            x, y, z = Q @ m[name]  # the calibration world
-            xyz = ["", "", ""] if (k, name) in drop else [f"{c * scale:.9f}" for c in (y, z, x)]
-            vals += xyz
+        for off in people:
+            for name in base:
+                x, y, z = Q @ (m[name] + np.asarray(off))  # the calibration world
+                xyz = ["", "", ""] if (k, name) in drop else [f"{c * scale:.9f}" for c in (y, z, x)]
+                vals += xyz
         lines.append("\t".join([str(f), f"{t:.6f}", *vals]))
     path.write_text("\n".join(lines) + "\n")
     return path
@@ -405,7 +446,9 @@ def test_pose2sim_bad_inputs(tmp_path):
         convert_pose2sim(trial, tmp_path / "o")
     trc.write_text(text)
     (trial / "pose-3d" / "copy.trc").write_text(text)
-    with pytest.raises(InputError, match=r"several \.trc files .*; pass --trc"):
+    with pytest.raises(
+        InputError, match=r"several \.trc files .*none is the last processing step.*; pass --trc"
+    ):
         convert_pose2sim(trial, tmp_path / "o")
     with pytest.raises(InputError, match="no video cam09"):
         convert_pose2sim(trial, tmp_path / "o", trc=trc, cameras=["cam09"])
@@ -560,6 +603,114 @@ def test_older_pose2sim_row_numbering_from_one(tmp_path):
     assert src["trc_time"] == "(OrigDataStartFrame + Frame# - 1) / DataRate"
 
 
+# ----------------------------------------------------------------------------- Pose2Sim outputs
+
+
+def _want_cam01(v):
+    return project(standard_at(v / VIDEO_FPS), "cam_01")
+
+
+def _pose2sim_cli(trial, out, *extra):
+    return ["pose2sim", str(trial), str(out), "--cameras", "cam01", *extra]
+
+
+def test_filtered_trc_is_taken_and_logged_trc_overrides(tmp_path, capsys):
+    # pose-3d as Pose2Sim leaves it: the triangulation, its filtered version (the true
+    # skeleton here), and marker augmentation's output; the raw one is 5 cm off
+    trial = make_trial(tmp_path)
+    d = trial / "pose-3d"
+    raw = d / "Walk_0-19.trc"
+    filt = d / "Walk_0-19_filt_butterworth.trc"
+    raw.rename(filt)
+    t = np.arange(N_FRAMES) / VIDEO_FPS
+    write_trc_file(raw, t, np.arange(N_FRAMES), people=((0.05, 0.0, 0.0),))
+    write_trc_file(d / "Walk_0-19_filt_butterworth_LSTM.trc", t, np.arange(N_FRAMES),
+                   people=((0.0, 0.1, 0.0),))  # fmt: skip
+    assert cli_main(_pose2sim_cli(trial, tmp_path / "out")) == 0
+    err = capsys.readouterr().err
+    assert f"used {filt} (the last processing step (1 file(s) before it))" in err, err
+    p = tmp_path / "out" / "S00_P00_T01_Walk_cam01"
+    src = json.loads((p / "source.json").read_text())
+    assert src["trc"] == str(filt) and src["people"] == 1
+    assert worst_dot_error(p, _want_cam01) < 0.5
+    # --trc still overrides: the raw file, 5 cm off, misses the dots
+    assert cli_main(_pose2sim_cli(trial, tmp_path / "out", "--trc", str(raw), "--overwrite")) == 0
+    assert f"used {raw} (--trc)" in capsys.readouterr().err
+    seq = load_sequence(p)
+    np.testing.assert_allclose(seq.gt_joints[0] - standard_at(0.0), np.tile([0.05, 0, 0], (10, 1)), atol=1e-6)  # fmt: skip
+    seq.close()
+    assert worst_dot_error(p, _want_cam01) > 2.0
+
+
+B = (0.0, 1.5, 0.1)  # the second person: 1.5 m further back, 10 cm taller
+
+
+def _gt0(seq_dir):
+    seq = load_sequence(seq_dir)
+    g = seq.gt_joints.copy()
+    seq.close()
+    return g
+
+
+def test_one_trc_per_person_person_picks_the_ground_truth(tmp_path, capsys):
+    trial = make_trial(tmp_path)
+    d = trial / "pose-3d"
+    (d / "Walk_0-19.trc").unlink()
+    t, f = np.arange(N_FRAMES) / VIDEO_FPS, np.arange(N_FRAMES)
+    write_trc_file(d / "S00_P00_T01_Walk_P0_0-19.trc", t, f, people=((0.3, 0, 0),))  # raw
+    write_trc_file(d / "S00_P00_T01_Walk_P0_0-19_filt_butterworth.trc", t, f)
+    write_trc_file(d / "S00_P00_T01_Walk_P1_0-19.trc", t, f, people=(B,))
+    out = tmp_path / "out"
+    assert cli_main(_pose2sim_cli(trial, out)) == 2
+    assert "2 people (P0, P1); pass --person NAME or INDEX" in capsys.readouterr().err
+    want = np.stack([standard_at(i / VIDEO_FPS) for i in range(N_FRAMES)])
+    for person, offset, other in (("P1", B, "P0"), ("0", (0, 0, 0), "P1")):
+        assert cli_main([*_pose2sim_cli(trial, out, "--person", person), "--overwrite"]) == 0
+        p = out / "S00_P00_T01_Walk_cam01"
+        np.testing.assert_allclose(_gt0(p), want + np.asarray(offset), atol=1e-6)
+        tags = json.loads((p / "sequence.json").read_text())["tags"]
+        assert tags["people"] == 2 and tags["other_people"] == other
+        assert tags["person"] == ("P1" if person == "P1" else "P0")
+    assert worst_dot_error(p, _want_cam01) < 0.5  # P0: its filtered file, on the dots
+    assert "S00_P00_T01_Walk_P0_0-19_filt_butterworth.trc" in json.loads((p / "source.json").read_text())["trc"]  # fmt: skip
+    assert cli_main([*_pose2sim_cli(trial, out, "--person", "P7"), "--overwrite"]) == 2
+    assert "no person 'P7' (people: 0: P0, 1: P1)" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("naming", ["blocks", "prefix"])
+def test_several_people_in_one_trc(tmp_path, capsys, naming):
+    trial = make_trial(tmp_path)
+    trc = trial / "pose-3d" / "Walk_0-19.trc"
+    t, f = np.arange(N_FRAMES) / VIDEO_FPS, np.arange(N_FRAMES)
+    write_trc_file(trc, t, f, people=((0, 0, 0), B), naming=naming)
+    out = tmp_path / "out"
+    assert cli_main(_pose2sim_cli(trial, out)) == 2
+    assert f"{trc}: 2 people (P1, P2); pass --person" in capsys.readouterr().err
+    want = np.stack([standard_at(i / VIDEO_FPS) for i in range(N_FRAMES)])
+    assert cli_main([*_pose2sim_cli(trial, out, "--person", "1")]) == 0
+    p = out / "S00_P00_T01_Walk_cam01"
+    np.testing.assert_allclose(_gt0(p), want + np.asarray(B), atol=1e-6)
+    tags = json.loads((p / "sequence.json").read_text())["tags"]
+    assert tags == {"converter": "pose2sim", "trial": "S00_P00_T01_Walk", "people": 2,
+                    "person": "P2", "other_people": "P1"}  # fmt: skip
+    assert cli_main([*_pose2sim_cli(trial, out, "--person", "P1"), "--overwrite"]) == 0
+    np.testing.assert_allclose(_gt0(p), want, atol=1e-6)
+    assert worst_dot_error(p, _want_cam01) < 0.5
+
+
+def test_split_people_of_marker_lists():
+    from eetorch.convert.trc import split_people
+
+    assert split_people(["Nose", "LHip"]) == [("", [0, 1], ("Nose", "LHip"))]
+    assert split_people(["a", "b", "a", "b"]) == [("P1", [0, 1], ("a", "b")), ("P2", [2, 3], ("a", "b"))]  # fmt: skip
+    assert split_people(["Nose_P2", "Hip_P2", "Nose_P10", "Hip_P10"])[1] == ("P10", [2, 3], ("Nose", "Hip"))  # fmt: skip
+    assert split_people(["anna:LASI", "bo:LASI"]) == [
+        ("anna", [0], ("LASI",)),
+        ("bo", [1], ("LASI",)),
+    ]
+    assert split_people(["anna:LASI", "anna:RASI"]) == [("", [0, 1], ("anna:LASI", "anna:RASI"))]
+
+
 @pytest.mark.parametrize("up", ["x", "y", "z", "-x", "-y", "-z"])
 def test_up_rotation_takes_the_axis_to_plus_z_and_detect_up_finds_it(up):
     a = np.zeros(3)
@@ -574,3 +725,51 @@ def test_up_rotation_takes_the_axis_to_plus_z_and_detect_up_finds_it(up):
     assert detect_up(lab) == up
     with pytest.raises(InputError, match="up must be one of"):
         up_rotation("up")
+
+
+# ----------------------------------------------------------------------------- HumanEva
+
+
+def write_humaneva_cal(path, fc, cc, alpha, kc, R, T_mm):
+    """A ``Calibration_Data/*.cal`` file: one number per line (Bouguet's toolbox order)."""
+    values = [*fc, *cc, alpha, *kc, *np.asarray(R).ravel(), *T_mm]
+    path.write_text("".join(f"{v:.10f}\n" for v in values))
+    return path
+
+
+def test_humaneva_calibration_against_bouguets_projection(tmp_path):
+    from eetorch.data.calibration import read_calibration
+
+    fc, cc, alpha = (770.3, 768.9), (322.1, 241.7), 0.002
+    kc = (-0.31, 0.12, 0.0011, -0.0007, 0.01)
+    R = cv2.Rodrigues(np.array([1.9, -0.3, 0.25]))[0]
+    T_mm = np.array([-120.0, 900.0, 4100.0])
+    cal = read_calibration(write_humaneva_cal(tmp_path / "C1.cal", fc, cc, alpha, kc, R, T_mm))
+    assert cal.name == "C1" and cal.has_extrinsics and cal.image_size is None
+    np.testing.assert_allclose(cal.camera.t.numpy(), T_mm / 1000.0)
+    ahead = R.T @ (np.array([0.0, 0.0, 4.0]) - T_mm / 1000.0)  # 4 m in front of the camera
+    X = ahead + np.random.default_rng(0).uniform(-0.6, 0.6, (30, 3))
+    # Bouguet: x_d by the (OpenCV-identical) distortion, then u = fc1 (x_d1 + alpha x_d2) + cc1
+    xd, _ = cv2.projectPoints(X * 1000.0, cv2.Rodrigues(R)[0], T_mm, np.eye(3), np.asarray(kc))
+    xd = xd.reshape(-1, 2)
+    want = np.c_[fc[0] * (xd[:, 0] + alpha * xd[:, 1]) + cc[0], fc[1] * xd[:, 1] + cc[1]]
+    ours = cal.camera.project(torch.as_tensor(X)).numpy()
+    np.testing.assert_allclose(ours, want, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "text, what",
+    [
+        ("1\n" * 21, "a HumanEva .cal file holds 22 numbers (fc 2, cc 2, alpha_c 1, kc 5, Rc 9, Tc 3), got 21"),
+        ("1\n" * 4 + "x\n" + "1\n" * 17, "line 5: 'x' is not a number"),
+        ("700\n700\n320\n240\n0\n" + "0\n" * 5 + "2\n0\n0\n0\n1\n0\n0\n0\n1\n" + "0\n0\n4000\n", "R must be a rotation"),
+    ],
+)  # fmt: skip
+def test_malformed_humaneva_calibration_names_the_file(tmp_path, text, what):
+    from eetorch.data.calibration import read_calibration
+
+    p = tmp_path / "BW1.cal"
+    p.write_text(text)
+    with pytest.raises(InputError) as e:
+        read_calibration(p)
+    assert str(p) in str(e.value) and what in str(e.value), str(e.value)

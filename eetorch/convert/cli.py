@@ -6,6 +6,9 @@
     python -m eetorch.convert c3d trial.c3d data/lab/trial_cam1 --mapping markers.yaml \\
         --video cam1.mp4 --calibration cam1.yml
     python -m eetorch.convert bvh ../shared/data/bvh/cmu_14_04.bvh data/bvh/cmu_14_04
+    python -m eetorch.convert h36m /data/h36m data/h36m --subjects S9,S11 --every 5
+    python -m eetorch.convert table skeleton.csv data/physio/p01 --mapping kinect.yaml \\
+        --video rgb.mp4 --calibration rgb.yml
 
 Bad input (a missing file, a malformed calibration, a TRC without the markers a keypoint
 set needs ...) is printed as one line, ``eetorch.convert: error: <message>``, with exit
@@ -15,6 +18,7 @@ status 2 (``--verbose``: the traceback).
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 import traceback
 from collections.abc import Sequence
@@ -54,8 +58,21 @@ def _lab_options(p: argparse.ArgumentParser) -> None:
         "--fps", type=float, default=None, help="video frame rate (default: the container's)"
     )
     p.add_argument("--max-frames", type=int, default=None, help="keep at most this many frames")
+    p.add_argument("--every", type=int, default=1, help="keep every N-th video frame")
     p.add_argument("--frames", choices=("jpg", "png", "mp4"), default="jpg",
                    help="how frames are stored (mp4: re-encoded, lossy)")  # fmt: skip
+
+
+def _tag(text: str) -> tuple[str, str]:
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"a tag is KEY=VALUE, got {text!r}")
+    return key, value
+
+
+def _tag_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--tag", type=_tag, action="append", default=[], metavar="KEY=VALUE",
+                   help="a sequence.json tag (repeatable), e.g. --tag patient=p01")  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -75,7 +92,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("src", help="the trial folder (videos/, pose-3d/)")
     p.add_argument("out", help="output folder (sequences OUT/<trial>_<camera>/)")
     p.add_argument("--calibration", help="calibration TOML (default: the session's calib folder)")
-    p.add_argument("--trc", help="TRC file (default: the only one in pose-3d/)")
+    p.add_argument("--trc", help="TRC file (default: pose-3d/'s last step, e.g. the filtered one)")
+    p.add_argument("--person", help="with several people: the one to convert, by name (P1) or index (0)")  # fmt: skip
     p.add_argument("--keypoints", default="auto", choices=("auto", *KEYPOINT_SETS),
                    help="keypoint set of the TRC markers")  # fmt: skip
     p.add_argument("--cameras", nargs="+", help="video stems to convert (default: all)")
@@ -90,7 +108,40 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--video", required=True, help="the camera's video")
     p.add_argument("--calibration", required=True, help="the camera's calibration file")
     p.add_argument("--camera", help="camera name in a multi-camera calibration file")
+    _tag_option(p)
     _lab_options(p)
+
+    p = sub.add_parser(
+        "h36m", parents=[common], help="Human3.6M -> one sequence per subject, action, camera"
+    )
+    p.add_argument("src", help="the data set folder (S*/Videos, S*/MyPoseFeatures or data_3d_h36m.npz)")  # fmt: skip
+    p.add_argument("out", help="output folder (sequences OUT/<subject>/<action>.<camera>/)")
+    p.add_argument("--subjects", nargs="+", help="e.g. S9,S11 (default: all)")
+    p.add_argument("--actions", nargs="+",
+                   help='e.g. "Walking 1,Eating" (an action, or an activity: all its takes)')  # fmt: skip
+    p.add_argument("--cameras", nargs="+", help="camera ids, e.g. 54138969 (default: all four)")
+    p.add_argument("--every", type=int, default=1, help="keep every N-th frame (50 fps / N)")
+    p.add_argument("--poses", help="data_3d_h36m.npz (VideoPose3D) instead of the CDF files")
+    p.add_argument("--keypoints2d", nargs="*",
+                   help="data_2d_h36m_*.npz files (default: those in SRC and beside --poses)")  # fmt: skip
+    p.add_argument("--fps", type=float, default=None, help="video frame rate (default: the container's)")  # fmt: skip
+    p.add_argument("--max-frames", type=int, default=None, help="keep at most this many frames")
+    p.add_argument("--frames", choices=("jpg", "png", "mp4"), default="jpg",
+                   help="how frames are stored (mp4: re-encoded, lossy)")  # fmt: skip
+
+    p = sub.add_parser(
+        "table", parents=[common], help="a CSV/NPZ joint table + one camera's video -> one sequence"
+    )
+    p.add_argument("src", help="the .csv or .npz table")
+    p.add_argument("out", help="the sequence directory")
+    p.add_argument("--mapping", required=True,
+                   help="mapping file (YAML or JSON): units, up axis, time, joint names")  # fmt: skip
+    p.add_argument("--video", required=True, help="the camera's video")
+    p.add_argument("--calibration", required=True, help="the camera's calibration file")
+    p.add_argument("--camera", help="camera name in a multi-camera calibration file")
+    _tag_option(p)
+    _lab_options(p)
+    p.set_defaults(up=None)
 
     p = sub.add_parser("bvh", parents=[common], help="render a BVH clip to a sequence")
     p.add_argument("src", help="the .bvh file")
@@ -116,15 +167,28 @@ def _run(a: argparse.Namespace) -> list:
         return convert_pose2sim(
             a.src, a.out, calibration=a.calibration, trc=a.trc, keypoint_set=a.keypoints,
             up=a.up, time_offset=a.time_offset, fps=a.fps, cameras=a.cameras,
+            max_frames=a.max_frames, frames=a.frames, overwrite=a.overwrite, every=a.every,
+            person=a.person,
+        )  # fmt: skip
+    if a.format == "h36m":
+        from eetorch.convert.h36m import convert_h36m
+
+        return convert_h36m(
+            a.src, a.out, subjects=a.subjects, actions=a.actions, cameras=a.cameras,
+            every=a.every, poses=a.poses, keypoints2d=a.keypoints2d, fps=a.fps,
             max_frames=a.max_frames, frames=a.frames, overwrite=a.overwrite,
         )  # fmt: skip
-    if a.format == "c3d":
-        from eetorch.convert.c3d import convert_c3d
+    if a.format in ("c3d", "table"):
+        if a.format == "c3d":
+            from eetorch.convert.c3d import convert_c3d as convert
+        else:
+            from eetorch.convert.table import convert_table as convert
 
-        return [convert_c3d(
+        return [convert(
             a.src, a.out, mapping=a.mapping, video=a.video, calibration=a.calibration,
             camera=a.camera, up=a.up, time_offset=a.time_offset, fps=a.fps,
-            max_frames=a.max_frames, frames=a.frames, overwrite=a.overwrite,
+            max_frames=a.max_frames, frames=a.frames, overwrite=a.overwrite, every=a.every,
+            tags=dict(a.tag),
         )]  # fmt: skip
     from eetorch.convert.bvh import convert_bvh
 
@@ -136,9 +200,35 @@ def _run(a: argparse.Namespace) -> list:
     )]  # fmt: skip
 
 
+class _Stderr(logging.StreamHandler):
+    """Writes to the ``sys.stderr`` of the moment (not the one at creation)."""
+
+    @property
+    def stream(self):  # type: ignore[override]
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, _value) -> None:
+        pass
+
+
+def _log_to_stderr() -> None:
+    logger = logging.getLogger("eetorch.convert")
+    if not any(isinstance(h, _Stderr) for h in logger.handlers):
+        h = _Stderr()
+        h.setFormatter(logging.Formatter("eetorch.convert: %(message)s"))
+        logger.addHandler(h)
+    logger.setLevel(logging.INFO)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the converter; returns the exit status (0, or :data:`EXIT_INPUT` on bad input)."""
+    """Run the converter; returns the exit status (0, or :data:`EXIT_INPUT` on bad input).
+
+    What the converters log (the TRC file chosen, sequences skipped) goes to stderr as
+    ``eetorch.convert: <message>`` lines.
+    """
     a = build_parser().parse_args(argv)
+    _log_to_stderr()
     try:
         written = _run(a)
     except (InputError, FileExistsError) as err:
