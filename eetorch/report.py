@@ -213,6 +213,9 @@ def load_runs(dirs: Iterable[str | Path], group_by: Sequence[str] | str = "auto"
         except (OSError, ValueError) as err:
             print(f"skipping {d}: unreadable metrics.json ({err})", file=sys.stderr)
             continue
+        if not isinstance(m, dict):
+            print(f"skipping {d}: metrics.json is not a JSON object", file=sys.stderr)
+            continue
         recomputed = False
         if "angle_mae_deg" not in m and not m.get("error"):  # older than the angle errors
             try:

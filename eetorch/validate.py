@@ -276,6 +276,8 @@ def _check_inference(cfg: Mapping[str, Any]) -> None:
         _number(cfg, "smoother.damping", 0.0)
         _number(cfg, "smoother.default", 0.0, open_low=True)
         _number(cfg, "smoother.velocity_weight", 0.0)
+        for prefix in _get(cfg, "smoother.sigma") or {}:
+            _number(cfg, f"smoother.sigma.{prefix}", 0.0, open_low=True)
     from eetorch.energy.robust import ROBUST_LOSSES
 
     _unknown(cfg, "energy", tuple(_TERMS))
@@ -283,7 +285,11 @@ def _check_inference(cfg: Mapping[str, Any]) -> None:
         _unknown(cfg, f"energy.{term}", keys)
         _number(cfg, f"energy.{term}.weight", 0.0)
         for key in ("sigma", "sigma_arms", "sigma_depth", "default"):
-            if key in keys and _get(cfg, f"energy.{term}.{key}") is not None:
+            v = _get(cfg, f"energy.{term}.{key}")
+            if isinstance(v, Mapping):  # per-DOF noise by name prefix
+                for prefix in v:
+                    _number(cfg, f"energy.{term}.{key}.{prefix}", 0.0, open_low=True)
+            elif key in keys and v is not None:
                 _number(cfg, f"energy.{term}.{key}", 0.0, open_low=True)
         if "robust" in keys:
             _choice(cfg, f"energy.{term}.robust", sorted(ROBUST_LOSSES))

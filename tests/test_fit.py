@@ -193,21 +193,34 @@ def test_mirror_hypothesis_undoes_a_swapped_detection(body):
     assert max(errors[False][4:6]) > 3 * max(errors[True][4:6])
 
 
-def test_flip_hypothesis_recovers_a_wrong_depth(body):
-    """Started in the other depth of the left wrist (same pixels, 14 cm away), the bone
-    directions and the flip hypotheses bring the fit back to the truth in the first frame."""
+def test_flip_hypotheses_are_poses_that_project_alike(body):
+    """The fit's flip hypotheses are poses within the joint limits (found by IK) whose joints
+    project within a few pixels of the original's, with the flipped arm in another depth."""
     cam, theta, X, kp = _synthetic(body, T=3)
-    wrong = arm_flips(X[0], cam.center, "l")[0]  # the wrist flipped about its elbow
-    from eetorch.ik import IKConfig
-    from eetorch.ik import solve as ik
-
+    fit = _fit(body, cam, theta[:1], kp, X[0], mirror=False)
+    poses = fit._flips(theta[:1], ("l",))
+    assert poses is not None and 1 <= poses.shape[0] <= 3
+    assert (poses >= body.lower - 1e-9).all() and (poses <= body.upper + 1e-9).all()
     std = body.standard_index
-    start = ik(lambda th: body.points_and_jacobian(th, std), lambda th: body.points(th)[:, std],
-               wrong[None], theta[:1], body.lower, body.upper, IKConfig(max_iter=50)).theta  # fmt: skip
-    out = {}
-    for flips in (True, False):
-        fit = _fit(body, cam, start, kp, X[0], flips=flips, mirror=False)
-        fit.start(np.zeros((240, 320, 3), np.uint8))
-        est = fit.step(np.zeros((240, 320, 3), np.uint8)).theta
-        out[flips] = (body.points(est)[0, std] - X[1]).norm(dim=-1)[8].item()  # l_wrist
-    assert out[True] < 0.02 and out[False] > 2 * out[True], out
+    Xf = body.points(poses)[:, std]
+    assert ((cam.project(Xf) - cam.project(X[0])).norm(dim=-1).amax(-1) < 5.0).all()
+    depth = cam.depth(Xf[:, 8]) - cam.depth(X[0, 8])  # the left wrist moved in depth
+    assert (depth.abs() > 0.03).all()
+    torch.testing.assert_close(Xf[:, 9], X[0, 9].expand(len(poses), 3), atol=2e-3, rtol=0)
+
+
+def test_only_disputed_arms_are_flipped(body):
+    """With a threshold, an arm's flips are proposed only where the detector's 3-D direction of
+    its upper arm or forearm differs from the pose's by more than the threshold."""
+    cam, theta, X, kp = _synthetic(body, T=3)
+    world = kp.world.copy()
+    world[1, 8] = world[1, 6] + (world[1, 6] - world[1, 8])  # left forearm reversed
+    from dataclasses import replace
+
+    kp2 = replace(kp, world=world)
+    fit = _fit(body, cam, theta[:1], kp2, X[0], flip_threshold=30.0)
+    fk = kp2.frame(1, DT)
+    assert fit._disputed(theta[1:2], fk, False) == ["l"]
+    assert fit._disputed(theta[1:2], kp.frame(1, DT), False) == []
+    fit0 = _fit(body, cam, theta[:1], kp2, X[0], flip_threshold=0.0)
+    assert fit0._disputed(theta[1:2], fk, False) == ["l", "r"]

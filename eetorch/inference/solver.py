@@ -22,7 +22,7 @@ import torch
 from torch import Tensor
 
 from eetorch.body.model import BodyModel
-from eetorch.energy.base import Frame, Kinematics, energy_of, robust_weights
+from eetorch.energy.base import Frame, Kinematics, robust_weights
 
 __all__ = ["SolverConfig", "SolveResult", "normal_equations", "solve"]
 
@@ -59,22 +59,31 @@ class SolveResult:
 def normal_equations(terms, kin: Kinematics, frame: Frame) -> tuple[Tensor, Tensor]:
     """``H = sum J^T W J`` ``(P, D, D)`` and ``g = sum J^T W r`` ``(P, D)`` of the
     least-squares ``terms`` at ``kin`` (half the robust energy's gradient is ``g``)."""
+    H, g, _ = _linearise(terms, kin, frame)
+    return H, g
+
+
+def _linearise(terms, kin: Kinematics, frame: Frame) -> tuple[Tensor, Tensor, Tensor]:
+    """:func:`normal_equations` and the least-squares energy ``(P,)`` from one evaluation of
+    every term's residuals and Jacobian."""
     P, D = kin.theta.shape
     H = kin.theta.new_zeros(P, D, D)
     g = kin.theta.new_zeros(P, D)
+    E = kin.theta.new_zeros(P)
     for term in terms:
         if not getattr(term, "least_squares", True):
             continue
         ls = term.residuals(kin, frame, jacobian=True)
         if ls is None:
             continue
+        E = E + ls.energy()
         w = robust_weights(ls)  # (P, G) or (G,)
         w = w.expand(ls.r.shape[:2])[..., None, None]  # (P, G, 1, 1)
         J = ls.J.reshape(P, -1, D)  # (P, G k, D)
         wJ = (w * ls.J).reshape(P, -1, D)
         H = H + wJ.transpose(1, 2) @ J
         g = g + (wJ * ls.r.reshape(P, -1, 1)).sum(1)
-    return H, g
+    return H, g, E
 
 
 def _free(theta: Tensor, g: Tensor, lower: Tensor, upper: Tensor) -> Tensor:
@@ -99,12 +108,13 @@ def solve(
     hi = body.upper if upper is None else upper
     theta = torch.maximum(torch.minimum(theta0.detach(), hi), lo)
     P, D = theta.shape
-    E = energy_of(terms, Kinematics(body, theta, jacobian=False), frame)
+    terms = [t for t in terms if getattr(t, "least_squares", True)]
+    # every evaluation linearises: an accepted trial's Jacobian is the next iteration's
+    H, g, E = _linearise(terms, Kinematics(body, theta), frame)
     lam = theta.new_full((P,), float(config.damping))
     eye = torch.eye(D, dtype=theta.dtype, device=theta.device)
     done = 0
     for _ in range(int(config.iterations)):
-        H, g = normal_equations(terms, Kinematics(body, theta), frame)
         free = _free(theta, g, lo, hi).to(theta.dtype)  # (P, D)
         F = free[:, :, None] * free[:, None, :]
         diag = torch.diagonal(H, dim1=1, dim2=2)
@@ -116,10 +126,12 @@ def solve(
         if bool(bad.any()):
             step = torch.where(bad[:, None], torch.zeros_like(step), step)
         trial = torch.maximum(torch.minimum(theta + step * free, hi), lo)
-        E_new = energy_of(terms, Kinematics(body, trial, jacobian=False), frame)
+        H_new, g_new, E_new = _linearise(terms, Kinematics(body, trial), frame)
         better = (E_new < E) & ~bad
         theta = torch.where(better[:, None], trial, theta)
         E = torch.where(better, E_new, E)
+        H = torch.where(better[:, None, None], H_new, H)
+        g = torch.where(better[:, None], g_new, g)
         up = torch.clamp(lam * config.damping_up, max=config.damping_max)
         lam = torch.where(better, lam * config.damping_down, up)
         done += 1
