@@ -8,7 +8,8 @@ defaults:
   - filter: default
   - ik: lm
   - keypoints: mediapipe   # keypoints=none: the paper's training-free likelihood alone
-  - inference: smc         # smc: the particle filter (conf/space, conf/filter); fit: the online fit
+  - inference: fit         # fit: the online fit (conf/energy); smc: the particle filter (conf/space,
+                           # conf/filter), the paper's engine (+experiment=ee25 / fp100 / fp5000)
   - energy: default        # the terms the online fit minimises
   - smoother: none         # sequence: the session smoother on top (poses_online.npz: the causal result)
   - _self_
@@ -77,10 +78,10 @@ outputs:
 
 hydra:
   run:
-    dir: outputs/runs/${now:%Y-%m-%d_%H-%M-%S}_${eetorch.input_name:${video},${sequence.name}}_${space.name}_p${particles}_s${seed}
+    dir: outputs/runs/${now:%Y-%m-%d_%H-%M-%S}_${eetorch.input_name:${video},${sequence.name}}_${inference.name}_${space.name}_p${particles}_s${seed}
   sweep:
     dir: outputs/multirun/${now:%Y-%m-%d_%H-%M-%S}
-    subdir: ${hydra.job.num}_${space.name}_p${particles}_s${seed}
+    subdir: ${hydra.job.num}_${inference.name}_${space.name}_p${particles}_s${seed}
   job:
     chdir: false
   sweeper:

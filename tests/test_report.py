@@ -44,6 +44,7 @@ def _cfg(seq: Path, *overrides: str) -> dict:
                 f"sequence.path={seq}",
                 "sequence.max_frames=3",
                 "particles=3",
+                "inference=smc",  # a study of the particle filter's spaces and particles
                 "outputs.video=false",
                 "outputs.plots=false",
                 "outputs.progress=false",

@@ -3,7 +3,8 @@
 # python -m eetorch.run +experiment=fp100 sequence.path=DIR seed=S
 defaults:
   - override /space: fp
-  - override /keypoints: none   # the paper's training-free likelihood
+  - override /keypoints: none
+  - override /inference: smc      # the particle filter   # the paper's training-free likelihood
 
 particles: 100
 filter:

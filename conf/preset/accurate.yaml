@@ -6,6 +6,7 @@
 # +preset=accurate keeps meaning it; it also makes MediaPipe required (source: mediapipe).
 defaults:
   - override /keypoints: mediapipe
+  - override /inference: smc
 
 space:
   sigma: [0.015, 0.03]

@@ -6,6 +6,7 @@
 defaults:
   - override /space: ee
   - override /keypoints: none
+  - override /inference: smc      # the particle filter
 
 filter:
   layers: 0
