@@ -127,6 +127,7 @@ def build_fit(
         **{k: icfg[k] for k in ("velocity", "mirror", "flips", "flip_iterations", "flip_tolerance",
                                 "flip_threshold") if k in icfg},
         calibrate=float(icfg.get("calibrate", 0.0)) if known_start else 0.0,
+        calibrate_3d=bool(icfg.get("calibrate_3d", False)) and known_start,
     )  # fmt: skip
     return FitTracker(body, camera, theta0, terms, keypoints, fc, features, hook)
 

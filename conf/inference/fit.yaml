@@ -13,8 +13,9 @@ flip_threshold: 0.0      # propose an arm's flips only where the detector's 3-D 
                          # arm or forearm differs from the fit's by more than this (deg; 0 = always)
 calibrate: 0.0           # fraction of frame 0's detector offsets removed in later frames
                          # (eetorch.energy.calibration); only where the sequence gives the first pose
+calibrate_3d: false      # rotate the detector's 3-D bone directions by frame 0's error of each (same condition)
 solver:                  # eetorch.inference.solver.SolverConfig
-  iterations: 8
+  iterations: 4            # dev: the same accuracy as 8 (124.2 vs 124.1 mm smoothed), half the time
   damping: 0.001
   damping_up: 10.0
   damping_down: 0.3

@@ -13,6 +13,8 @@ two joints' 2-D confidences. Jacobian: ``L_b / sigma (I - u u^T) / |v| (J_e - J_
 
 from __future__ import annotations
 
+import math
+
 import torch
 from torch import Tensor
 
@@ -67,6 +69,26 @@ class BoneDirections(LeastSquaresTerm):
         s_arm = float(sigma if sigma_arms is None else sigma_arms)
         self.sigma = torch.where(arms, s_arm, float(sigma)).to(lengths)  # (B,)
         self.robust, self.weight = robust, float(weight)
+        self.correction: Tensor | None = None  # (B, 3, 3): frame 0's rotation of each direction
+        self.max_turn = 45.0  # degrees: the correction holds for views this near frame 0's
+
+    def calibrate(self, body, theta0: Tensor, offsets: Tensor, fk0=None, X0: Tensor | None = None):
+        """Frame 0's rotation of each detected direction onto the true one (where the first
+        pose is known), applied to the detector's directions of later frames, in the detector's
+        trunk axes and only while the trunk has turned by less than :attr:`max_turn` from frame
+        0's (a bias of the detector for this subject and view). Needs ``fk0`` (frame 0's
+        evidence with ``world``) and ``X0`` ``(10, 3)`` the true joints of frame 0."""
+        if fk0 is None or fk0.world is None or X0 is None:
+            return
+        u = _unit(X0[_E] - X0[_A])
+        v = _unit(fk0.world[_E] - fk0.world[_A])
+        ok = torch.isfinite(v).all(-1) & torch.isfinite(torso_frame(fk0.world)).all()
+        R = rotation_between(torch.nan_to_num(v), u)  # (B, 3, 3) v -> u, world axes
+        F0 = torch.nan_to_num(torso_frame(fk0.world))  # in the detector's trunk axes: it turns
+        C = F0.transpose(-1, -2) @ R @ F0  # with the subject in later frames
+        eye = torch.eye(3, dtype=u.dtype, device=u.device).expand_as(R)
+        self.correction = torch.where(ok[:, None, None], C, eye)
+        self._F0 = F0
 
     def residuals(self, kin: Kinematics, frame: Frame, jacobian: bool) -> LeastSquares | None:
         fk = frame.keypoints
@@ -77,6 +99,18 @@ class BoneDirections(LeastSquaresTerm):
         if swap is not None:
             W, conf = lr_swapped(W, swap), lr_swapped(conf, swap, vector=False)
         vd = W[..., _E, :] - W[..., _A, :]  # (B, 3) or (P, B, 3)
+        if self.correction is not None:  # frame 0's rotation, in the detector's trunk axes
+            F = torso_frame(W)  # (3, 3) or (P, 3, 3)
+            good = torch.isfinite(F).all(-1).all(-1)
+            F = torch.nan_to_num(F)
+            # only for views near frame 0's, where the bias was measured: the trunk turned by
+            # less than max_turn (the cosine of the rotation angle of F0^T F)
+            cos = (torch.diagonal(self._F0.transpose(-1, -2) @ F, dim1=-2, dim2=-1).sum(-1) - 1) / 2
+            good = (good & (cos >= math.cos(math.radians(self.max_turn))))[..., None, None]
+            Rt = F[..., None, :, :] @ self.correction @ F[..., None, :, :].transpose(-1, -2)
+            eye = torch.eye(3, dtype=vd.dtype, device=vd.device)
+            Rt = torch.where(good[..., None, :, :] if good.ndim > 2 else good, Rt, eye)
+            vd = (Rt @ vd[..., None])[..., 0]
         nd = vd.norm(dim=-1, keepdim=True)
         ok = torch.isfinite(vd).all(-1) & (nd[..., 0] > 1e-6)
         ud = torch.nan_to_num(vd / nd.clamp_min(1e-9))
@@ -93,6 +127,43 @@ class BoneDirections(LeastSquaresTerm):
             dv = kin.JX[:, _E] - kin.JX[:, _A]  # (P, B, 3, D)
             J = (scale / n)[..., None] * (proj @ dv)
         return LeastSquares(r, J, c, self.robust, self.weight)
+
+
+def torso_frame(X: Tensor) -> Tensor:
+    """Trunk axes ``(..., 3, 3)`` (columns: forward, left, up) of standard joints ``(..., 10, 3)``:
+    up from the pelvis to the thorax, left along the shoulders made orthogonal to it."""
+    z = _unit(X[..., 1, :] - X[..., 0, :])
+    y = X[..., 4, :] - X[..., 5, :]
+    y = _unit(y - (y * z).sum(-1, keepdim=True) * z)
+    x = torch.linalg.cross(y, z, dim=-1)
+    return torch.stack([x, y, z], dim=-1)
+
+
+def _unit(v: Tensor) -> Tensor:
+    return v / v.norm(dim=-1, keepdim=True).clamp_min(1e-12)
+
+
+def rotation_between(a: Tensor, b: Tensor) -> Tensor:
+    """The smallest rotations ``(..., 3, 3)`` taking unit vectors ``a`` onto ``b`` ``(..., 3)``
+    (Rodrigues; the identity where they are parallel, a half turn about a normal where opposite)."""
+    v = torch.linalg.cross(a, b, dim=-1)
+    c = (a * b).sum(-1)
+    z = torch.zeros_like(c)
+    K = torch.stack(
+        [
+            torch.stack([z, -v[..., 2], v[..., 1]], -1),
+            torch.stack([v[..., 2], z, -v[..., 0]], -1),
+            torch.stack([-v[..., 1], v[..., 0], z], -1),
+        ],
+        -2,
+    )
+    eye = torch.eye(3, dtype=a.dtype, device=a.device).expand_as(K)
+    R = eye + K + (K @ K) / (1.0 + c).clamp_min(1e-9)[..., None, None]
+    # opposite vectors: a half turn about any axis normal to a
+    n = torch.linalg.cross(a, torch.where(a[..., :1].abs() < 0.9, eye[..., 0], eye[..., 1]), dim=-1)
+    n = _unit(n)
+    half = 2.0 * n[..., :, None] * n[..., None, :] - eye
+    return torch.where((c < -1 + 1e-9)[..., None, None], half, R)
 
 
 def bone_lengths(joints: Tensor) -> Tensor:

@@ -68,7 +68,7 @@ class Reprojection(LeastSquaresTerm):
         self.min_confidence = float(min_confidence)
         self.markers = None  # FusedKinematics of the calibrated detector points, or None
 
-    def calibrate(self, body, theta0: Tensor, offsets: Tensor) -> None:
+    def calibrate(self, body, theta0: Tensor, offsets: Tensor, fk0=None, X0=None) -> None:
         """Compare the detections with the standard joints moved by ``offsets (10, 3)`` (world,
         at the pose ``theta0 (1, D)``; :func:`eetorch.energy.calibration.detector_offsets`),
         fixed in the joints' limb frames."""

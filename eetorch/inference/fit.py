@@ -62,6 +62,8 @@ class FitConfig:
             detector disagrees with the depth chosen (0: always).
         calibrate: fraction of frame 0's detector offsets to remove in later frames
             (:mod:`eetorch.energy.calibration`; 0: off). Only where the first pose is known.
+        calibrate_3d: rotate the detector's bone directions of later frames by frame 0's
+            rotation of each onto the true one (:meth:`BoneDirections.calibrate`); likewise.
     """
 
     solver: SolverConfig = field(default_factory=SolverConfig)
@@ -72,6 +74,7 @@ class FitConfig:
     flip_tolerance: float = 0.03
     flip_threshold: float = 0.0
     calibrate: float = 0.0
+    calibrate_3d: bool = False
 
 
 class FitTracker:
@@ -120,7 +123,7 @@ class FitTracker:
         """Begin at the known pose of frame 0; returns it ``(1, D)``."""
         if self.start_hook is not None:
             self.start_hook(frame0, self.theta0)
-        if self.config.calibrate > 0 and self.keypoints is not None:
+        if (self.config.calibrate > 0 or self.config.calibrate_3d) and self.keypoints is not None:
             self._calibrate()
         self.prev = self.prev2 = self.theta0
         self._t = 1
@@ -138,8 +141,10 @@ class FitTracker:
         X0 = b.points(self.theta0)[0, self._std]
         off = detector_offsets(self.camera, X0, fk0, self.config.calibrate)
         for term in self.terms:
-            if hasattr(term, "calibrate"):
+            if term.name == "reprojection" and self.config.calibrate > 0:
                 term.calibrate(b, self.theta0, off)
+            if term.name == "bones" and self.config.calibrate_3d:
+                term.calibrate(b, self.theta0, off, fk0, X0)
         self.offsets = off
 
     def prediction(self) -> Tensor:

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 from scipy.linalg import solveh_banded
+from threadpoolctl import threadpool_limits
 from torch import Tensor
 
 from eetorch.body.model import BodyModel
@@ -160,7 +161,8 @@ def _window(terms, body, theta: Tensor, frame: Frame, sigma: Tensor, sigma_v: Te
                 bands[k, :n_held] = 0.0
             bands[0, :n_held] = 1.0
             grad[:held] = 0.0
-        step = -solveh_banded(bands, grad.ravel(), lower=True).reshape(T, D)
+        with threadpool_limits(limits=1, user_api="blas"):  # threads only contend on a band solve
+            step = -solveh_banded(bands, grad.ravel(), lower=True).reshape(T, D)
         trial = theta + torch.as_tensor(step, dtype=theta.dtype, device=theta.device)
         trial = torch.maximum(torch.minimum(trial, hi), lo)
         E_new = total(trial)
