@@ -66,6 +66,7 @@ class BoneDirections(LeastSquaresTerm):
     ) -> None:
         self.lengths = lengths
         arms = torch.tensor(["shoulder" in a or "elbow" in a for a, _ in BONES])
+        self._arms = arms
         s_arm = float(sigma if sigma_arms is None else sigma_arms)
         self.sigma = torch.where(arms, s_arm, float(sigma)).to(lengths)  # (B,)
         self.robust, self.weight = robust, float(weight)
@@ -74,7 +75,8 @@ class BoneDirections(LeastSquaresTerm):
 
     def calibrate(self, body, theta0: Tensor, offsets: Tensor, fk0=None, X0: Tensor | None = None):
         """Frame 0's rotation of each detected direction onto the true one (where the first
-        pose is known), applied to the detector's directions of later frames, in the detector's
+        pose is known), for the upper arms and forearms (a corrected trunk would turn the whole
+        body), applied to the detector's directions of later frames, in the detector's
         trunk axes and only while the trunk has turned by less than :attr:`max_turn` from frame
         0's (a bias of the detector for this subject and view). Needs ``fk0`` (frame 0's
         evidence with ``world``) and ``X0`` ``(10, 3)`` the true joints of frame 0."""
@@ -83,6 +85,7 @@ class BoneDirections(LeastSquaresTerm):
         u = _unit(X0[_E] - X0[_A])
         v = _unit(fk0.world[_E] - fk0.world[_A])
         ok = torch.isfinite(v).all(-1) & torch.isfinite(torso_frame(fk0.world)).all()
+        ok = ok & self._arms.to(ok.device)  # the arms only: the trunk's directions set its turn
         R = rotation_between(torch.nan_to_num(v), u)  # (B, 3, 3) v -> u, world axes
         F0 = torch.nan_to_num(torso_frame(fk0.world))  # in the detector's trunk axes: it turns
         C = F0.transpose(-1, -2) @ R @ F0  # with the subject in later frames
