@@ -110,3 +110,44 @@ def test_prior_bands_are_the_normal_matrix_of_second_differences(T):
     bands = _prior_bands(T, sigma)
     for k in range(2 * D + 1):
         np.testing.assert_allclose(bands[k, : T * D - k], np.diagonal(M, -k), atol=1e-12)
+
+
+def test_smoother_lowers_the_error_of_a_noisy_online_fit_on_a_rendered_sequence(short_sequence):
+    """Noisy detections of a rendered exercise (3 px, 3 cm of 3-D noise): the session smoother
+    (through the pipeline's run_smoother) is nearer the truth than the online fit it starts from."""
+    from eetorch.data import load_sequence
+    from eetorch.energy.keypoints import KeypointTerm
+    from eetorch.inference.online import run_online
+    from eetorch.metrics import mpjpe_per_frame, project_points
+    from eetorch.pipeline import build_fit, build_subject, run_smoother
+
+    seq = load_sequence(short_sequence)
+    T = seq.num_frames
+    gt = seq.gt_joints
+    rng = np.random.default_rng(0)
+    uv = project_points(seq.camera, gt) + rng.normal(0, 3.0, (T, 10, 2))
+    world = gt - gt[:, :1] + rng.normal(0, 0.03, (T, 10, 3))
+    kp = KeypointTerm(uv, np.ones((T, 10)), world=world, world_weight=1.0, root=gt[:, 0].copy())
+    cfg = {
+        "body": {"spine_segments": 5, "hand_ratio": 0.7, "head_top_ratio": 1.2},
+        "dtype": "float64",
+        "inference": {"name": "fit", "mirror": False, "solver": {"iterations": 4}},
+        "energy": {
+            "reprojection": {"weight": 1.0, "sigma": 0.02, "gate": 0.0},
+            "bones": {"weight": 1.0, "sigma": 0.08},
+            "prior": {"weight": 1.0, "default": 0.15},
+            "root": {"weight": 1.0, "sigma": 0.05, "sigma_depth": 0.05},
+        },
+        "smoother": {"name": "sequence", "iterations": 6, "default": 0.03, "velocity_weight": 1.0},
+    }
+    body, theta0, _ = build_subject(cfg, seq.initial_joints)
+    cam = seq.camera.to(dtype=body.dtype)
+    engine = build_fit(cfg, body, cam, theta0, None, kp, seq)
+    online = run_online(engine, iter(seq.frames), T, body)
+    smoothed, secs = run_smoother(cfg, body, cam, online, kp, engine)
+    with torch.no_grad():
+        js = body.points(torch.as_tensor(smoothed))[:, body.standard_index].numpy()
+    e_on = mpjpe_per_frame(online.joints, gt)[1:].mean()
+    e_sm = mpjpe_per_frame(js, gt)[1:].mean()
+    assert e_sm < 0.85 * e_on, (e_on, e_sm)
+    np.testing.assert_allclose(smoothed[0], online.theta[0])  # frame 0 held

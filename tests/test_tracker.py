@@ -1,5 +1,7 @@
 """The tracker end to end on a short synthetic sequence, in both spaces."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -375,3 +377,50 @@ def test_person_gate_rejects_another_person_whole_and_keeps_a_lost_arm(short_seq
           {"lost": lost, "ungated": ungated, "joint": per_joint}.items()}  # fmt: skip
     torch.testing.assert_close(ll["lost"], ll["ungated"])
     assert (ll["joint"] > ll["lost"] + 1.0).all()  # per joint the far arm is ignored
+
+
+def test_the_paper_filter_through_the_pipeline_is_the_plain_filter_loop(short_sequence, tmp_path):
+    """`+experiment=ee25` (inference=smc) through run_tracking gives, bit for bit, the poses of a
+    plain loop over the generic particle filter with the paper's model and settings."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    import eetorch.run  # noqa: F401  (resolvers)
+    from eetorch.features import compute_features
+    from eetorch.filter.smc import ParticleFilter
+    from eetorch.inference.smc import PoseModel, image_to_tensor, train_first_frame
+    from eetorch.pipeline import build_space, build_subject, run_tracking
+
+    conf = str(Path(__file__).resolve().parents[1] / "conf")
+    T = 6
+    with initialize_config_dir(config_dir=conf, version_base="1.3"):
+        c = compose("run", overrides=["+experiment=ee25", f"sequence.path={short_sequence}",
+                                      f"sequence.max_frames={T}", "outputs.video=false",
+                                      "outputs.plots=false", "outputs.progress=false"])  # fmt: skip
+    cfg = OmegaConf.to_container(c, resolve=True)
+    assert cfg["inference"]["name"] == "smc"
+    run_tracking(cfg, tmp_path / "run")
+    got = np.load(tmp_path / "run" / "poses.npz")["joints3d"]
+
+    seq = load_sequence(short_sequence)
+    body, theta0, _ = build_subject(cfg, seq.initial_joints)
+    space = build_space(cfg["space"], body, IKConfig(**cfg["ik"]))
+    lik = LikelihoodConfig(**cfg["likelihood"])
+    cam = seq.camera.to(dtype=body.dtype)
+    bg = image_to_tensor(seq.background, body.dtype, "cpu")
+    f0 = image_to_tensor(seq.frames[0], body.dtype, "cpu")
+    model = PoseModel(space, body, cam, train_first_frame(body, cam, theta0, f0, bg, lik), theta0)
+    fc = cfg["filter"]
+    pf = ParticleFilter(model, cfg["particles"], resampler=fc["resampler"], t0=1,
+                        ess_threshold=fc["ess_threshold"], estimator=fc["estimator"],
+                        generator=torch.Generator().manual_seed(cfg["seed"]),
+                        partitioned=fc["partitioned"], layers=fc["layers"], beta=fc["beta"],
+                        shrink=fc["shrink"])  # fmt: skip
+    ref = [seq.initial_joints]
+    with torch.no_grad():
+        for t in range(1, T):
+            img = image_to_tensor(seq.frames[t], body.dtype, "cpu")
+            feats = compute_features(img, bg, lik.bg_threshold, lik.bg_scale, lik.gradient)
+            est = pf.step(feats).estimate
+            ref.append(body.points(est)[0, body.standard_index].double().numpy())
+    np.testing.assert_array_equal(got, np.stack(ref))
