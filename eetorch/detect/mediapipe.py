@@ -57,9 +57,11 @@ __all__ = [
     "STANDARD_FROM_MEDIAPIPE",
     "Keypoints",
     "Placement",
+    "PoseDetector",
     "default_keypoint_cache_dir",
     "detect_keypoints",
     "keypoint_cache_key",
+    "keypoints_from_landmarks",
     "landmark_matrix",
     "landmarks_to_standard",
     "sequence_keypoints",
@@ -315,62 +317,136 @@ def detect_keypoints(
         >>> kp.uv.shape, kp.confidence.shape  # doctest: +SKIP
         ((100, 10, 2), (100, 10))
     """
-    _check_model_available(model_complexity)
-    from mediapipe.python.solutions.pose import Pose
-
-    settings = {
-        "model_complexity": int(model_complexity),
-        "min_detection_confidence": float(min_detection_confidence),
-        "min_tracking_confidence": float(min_tracking_confidence),
-        "smooth_landmarks": bool(smooth_landmarks),
-        "static_image_mode": False,
-    }
-    n = len(MEDIAPIPE_LANDMARKS)
     px: list[np.ndarray] = []
     vis: list[np.ndarray] = []
     world: list[np.ndarray] = []
-    size: tuple[int, int] | None = None
     elapsed = 0.0
-    with Pose(
-        static_image_mode=False,
+    with PoseDetector(
         model_complexity=model_complexity,
-        smooth_landmarks=smooth_landmarks,
         min_detection_confidence=min_detection_confidence,
         min_tracking_confidence=min_tracking_confidence,
+        smooth_landmarks=smooth_landmarks,
     ) as pose:
-        for i, img in enumerate(frames):
-            img = np.asarray(img)
-            if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
-                raise ValueError(
-                    f"frame {i} must be (H, W, 3) uint8 RGB, got {img.shape} {img.dtype}"
-                )
-            if size is None:
-                size = (img.shape[1], img.shape[0])
-            elif (img.shape[1], img.shape[0]) != size:
-                raise ValueError(f"frame {i} is {img.shape[1]}x{img.shape[0]}, frame 0 is {size}")
-            t0 = time.perf_counter()
-            res = pose.process(np.ascontiguousarray(img))
-            elapsed += time.perf_counter() - t0
-            if res.pose_landmarks is None:
-                px.append(np.full((n, 3), np.nan))
-                vis.append(np.zeros(n))
-                world.append(np.full((n, 3), np.nan))
-                continue
-            w, h = size
-            lm = res.pose_landmarks.landmark
-            px.append(np.array([[p.x * w, p.y * h, p.z * w] for p in lm]))
-            vis.append(np.array([p.visibility for p in lm]))
-            wl = res.pose_world_landmarks
-            world.append(
-                np.array([[p.x, p.y, p.z] for p in wl.landmark])
-                if wl is not None
-                else np.full((n, 3), np.nan)
-            )
-    if size is None:
+        for img in frames:
+            a, b, c, secs = pose.landmarks(img)
+            px.append(a)
+            vis.append(b)
+            world.append(c)
+            elapsed += secs
+    if pose.size is None:
         raise ValueError("no frames given")
-    T = len(px)
-    landmarks_px = np.stack(px)
-    visibility = np.stack(vis)
+    return keypoints_from_landmarks(
+        np.stack(px), np.stack(vis), np.stack(world), pose.size, elapsed / len(px), pose.settings
+    )
+
+
+class PoseDetector:
+    """MediaPipe Pose in video mode, one frame at a time: the detector that
+    :func:`detect_keypoints` runs over a whole sequence, so that frames ``0, 1, ...`` given one
+    by one get the detections of the sequence (a live stream, a worker).
+
+    Args:
+        model_complexity, min_detection_confidence, min_tracking_confidence, smooth_landmarks:
+            as in :func:`detect_keypoints`.
+
+    Attributes:
+        settings: the settings as recorded in :attr:`Keypoints.settings`.
+        size: ``(width, height)`` of the frames (``None`` before the first).
+
+    Example:
+        >>> with PoseDetector() as det:  # doctest: +SKIP
+        ...     kp = det(frame)           # Keypoints of one frame
+        >>> kp.uv.shape  # doctest: +SKIP
+        (1, 10, 2)
+    """
+
+    def __init__(
+        self,
+        *,
+        model_complexity: int = 1,
+        min_detection_confidence: float = 0.5,
+        min_tracking_confidence: float = 0.5,
+        smooth_landmarks: bool = True,
+    ) -> None:
+        _check_model_available(model_complexity)
+        from mediapipe.python.solutions.pose import Pose
+
+        self.settings = {
+            "model_complexity": int(model_complexity),
+            "min_detection_confidence": float(min_detection_confidence),
+            "min_tracking_confidence": float(min_tracking_confidence),
+            "smooth_landmarks": bool(smooth_landmarks),
+            "static_image_mode": False,
+        }
+        self._pose = Pose(
+            static_image_mode=False,
+            model_complexity=model_complexity,
+            smooth_landmarks=smooth_landmarks,
+            min_detection_confidence=min_detection_confidence,
+            min_tracking_confidence=min_tracking_confidence,
+        )
+        self.size: tuple[int, int] | None = None
+        self._i = 0
+
+    def landmarks(self, frame: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """Detect the next frame (uint8 RGB ``(H, W, 3)``, the size of the first): image
+        landmarks ``(33, 3)`` (as :attr:`Keypoints.landmarks_px`), visibilities ``(33,)``,
+        world landmarks ``(33, 3)`` (NaN and 0 without a person) and the seconds it took."""
+        img = np.asarray(frame)
+        i, self._i = self._i, self._i + 1
+        if img.ndim != 3 or img.shape[2] != 3 or img.dtype != np.uint8:
+            raise ValueError(f"frame {i} must be (H, W, 3) uint8 RGB, got {img.shape} {img.dtype}")
+        if self.size is None:
+            self.size = (img.shape[1], img.shape[0])
+        elif (img.shape[1], img.shape[0]) != self.size:
+            raise ValueError(f"frame {i} is {img.shape[1]}x{img.shape[0]}, frame 0 is {self.size}")
+        t0 = time.perf_counter()
+        res = self._pose.process(np.ascontiguousarray(img))
+        secs = time.perf_counter() - t0
+        n = len(MEDIAPIPE_LANDMARKS)
+        if res.pose_landmarks is None:
+            return np.full((n, 3), np.nan), np.zeros(n), np.full((n, 3), np.nan), secs
+        w, h = self.size
+        lm = res.pose_landmarks.landmark
+        px = np.array([[p.x * w, p.y * h, p.z * w] for p in lm])
+        vis = np.array([p.visibility for p in lm])
+        wl = res.pose_world_landmarks
+        world = (
+            np.array([[p.x, p.y, p.z] for p in wl.landmark])
+            if wl is not None
+            else np.full((n, 3), np.nan)
+        )
+        return px, vis, world, secs
+
+    def __call__(self, frame: np.ndarray) -> Keypoints:
+        """Detect the next frame -> :class:`Keypoints` of length 1 (``seconds_per_frame``:
+        the detector's time on it)."""
+        px, vis, world, secs = self.landmarks(frame)
+        return keypoints_from_landmarks(
+            px[None], vis[None], world[None], self.size, secs, self.settings
+        )
+
+    def close(self) -> None:
+        self._pose.close()
+
+    def __enter__(self) -> PoseDetector:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def keypoints_from_landmarks(
+    landmarks_px: np.ndarray,
+    visibility: np.ndarray,
+    landmarks_world: np.ndarray,
+    size: tuple[int, int],
+    seconds_per_frame: float,
+    settings: Mapping[str, Any],
+) -> Keypoints:
+    """:class:`Keypoints` of ``T`` frames from their raw landmarks (``(T, 33, 3)``,
+    ``(T, 33)``, ``(T, 33, 3)``, as :class:`Keypoints`' fields), the standard joints and
+    confidences derived by :func:`landmarks_to_standard`."""
     uv, conf = landmarks_to_standard(landmarks_px[..., :2], visibility)
     return Keypoints(
         uv=uv,
@@ -378,10 +454,10 @@ def detect_keypoints(
         detected=np.all(np.isfinite(landmarks_px), axis=(1, 2)),
         landmarks_px=landmarks_px,
         visibility=visibility,
-        landmarks_world=np.stack(world),
+        landmarks_world=landmarks_world,
         image_size=size,
-        seconds_per_frame=elapsed / T,
-        settings=settings,
+        seconds_per_frame=seconds_per_frame,
+        settings=dict(settings),
     )
 
 

@@ -1,0 +1,707 @@
+"""Tracking as a pipeline: the detector in a worker beside the tracker, frames from a file or a camera.
+
+The stages of one frame are reading it, detecting the person (MediaPipe Pose), appending the
+detection to the keypoint evidence and tracking the frame. :func:`run_stream` overlaps them:
+the detector runs in its own worker (:class:`DetectorWorker`, a thread or a process) and
+detects frame ``t + 1`` while frame ``t`` is tracked, so the throughput approaches the slower
+stage instead of their sum. The keypoint evidence is built causally
+(:class:`eetorch.detect.stream.KeypointStream`): row ``t`` is appended when frame ``t``'s
+detection arrives, before the engine's step that tracks frame ``t`` reads it through
+``KeypointTerm.frame(t)``, so the poses are those of the offline tracker on the same
+detections.
+
+Sources (:func:`open_source`): a :class:`FileFeed` delivers every frame in order; a
+:class:`CameraFeed` reads a camera in a thread of its own and always gives the loop the newest
+frame, counting the frames it never took (``dropped``), so a loop slower than the camera stays
+current instead of falling further behind.
+
+Engines are anything with ``start(frame0) -> theta (1, D)`` and ``step(frame) -> TrackStep``
+reading their keypoints through ``KeypointTerm.frame(t)``: today the keypoint-anchored particle
+filter :class:`eetorch.inference.smc.Tracker`; :data:`ENGINES` maps a name
+(``engine=`` in ``conf/exercise_live.yaml``) to a factory, so another engine with the same
+interface plugs in with :func:`register_engine`.
+
+:func:`track_frames` runs a whole sequence through the pipeline and returns the
+:class:`~eetorch.inference.smc.TrackResult` that :func:`eetorch.inference.smc.track` returns
+(what ``python -m eetorch.run video=`` and ``python -m eetorch.exercise`` need).
+
+Shapes: ``D`` joint angles; frames are uint8 RGB ``(H, W, 3)``.
+"""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from collections.abc import Callable, Iterable, Iterator, Mapping
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+from eetorch.errors import InputError
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "ENGINES",
+    "CameraFeed",
+    "DetectorWorker",
+    "Engine",
+    "FileFeed",
+    "SourceError",
+    "SourceFrame",
+    "StreamStep",
+    "build_engine",
+    "detector_worker",
+    "open_source",
+    "register_engine",
+    "run_stream",
+    "track_frames",
+]
+
+WORKERS = ("inline", "thread", "process")
+"""Where the detector runs: ``inline`` (in the loop, before its frame is tracked: no overlap),
+``thread`` or ``process`` (a worker that detects the next frame while this one is tracked)."""
+
+
+class SourceError(InputError):
+    """A camera that cannot be opened or a video that cannot be read (the message names it)."""
+
+
+# --------------------------------------------------------------------------------------
+# Sources
+# --------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SourceFrame:
+    """One frame taken from a source.
+
+    Attributes:
+        index: the source's own frame number (a camera's frames taken and dropped alike).
+        image: uint8 RGB ``(H, W, 3)``.
+        captured: ``time.perf_counter()`` when it was read.
+        dropped: frames the source delivered after the previous one taken and the loop never
+            took (0 for a file).
+    """
+
+    index: int
+    image: np.ndarray
+    captured: float
+    dropped: int = 0
+
+
+class FileFeed:
+    """Every frame of a file (or any iterable of frames), in order; nothing is dropped.
+
+    Args:
+        frames: uint8 RGB frames (read lazily).
+        fps: their frame rate.
+        name: for messages.
+    """
+
+    live = False
+
+    def __init__(self, frames: Iterable[np.ndarray], fps: float, name: str = "frames") -> None:
+        self._it = iter(frames)
+        self.fps = float(fps)
+        self.name = name
+        self.dropped = 0
+        self._i = 0
+
+    def next(self, wait: bool = True) -> SourceFrame | None:
+        """The next frame, or ``None`` at the end (``wait`` is ignored: a file never waits)."""
+        try:
+            img = next(self._it)
+        except StopIteration:
+            return None
+        i, self._i = self._i, self._i + 1
+        return SourceFrame(i, img, time.perf_counter())
+
+    def close(self) -> None:
+        close = getattr(self._it, "close", None)
+        if close is not None:
+            close()
+
+
+NOT_YET = SourceFrame(-1, np.zeros((0, 0, 3), np.uint8), 0.0)
+"""What :meth:`CameraFeed.next` returns with ``wait=False`` when no new frame has come yet."""
+
+
+class CameraFeed:
+    """A live camera read in a thread of its own; the loop always takes the newest frame.
+
+    Args:
+        capture: an opened ``cv2.VideoCapture`` or anything with ``read() -> (ok, BGR image)``
+            and ``release()``; ``read`` paces the frames (a camera delivers at its rate).
+        fps: the camera's frame rate (for the exercise counter's windows).
+        name: for messages.
+        size: ``(width, height)`` to resize the frames to, or ``None``.
+        first: a frame already read (BGR), delivered first.
+
+    Attributes:
+        dropped: frames read and never taken so far (the newest replaces an untaken one).
+        read: frames read so far.
+    """
+
+    live = True
+
+    def __init__(
+        self,
+        capture,
+        fps: float,
+        name: str = "camera",
+        size: tuple[int, int] | None = None,
+        first: np.ndarray | None = None,
+    ) -> None:
+        self.capture, self.fps, self.name, self.size = capture, float(fps), name, size
+        self.dropped = 0
+        self.read = 0
+        self._cond = threading.Condition()
+        self._newest: SourceFrame | None = None
+        self._ended = False
+        self._stop = False
+        self._taken_since = 0  # frames read since the loop last took one
+        if first is not None:
+            self._put(first)
+        self._thread = threading.Thread(target=self._run, name="eetorch-camera", daemon=True)
+        self._thread.start()
+
+    def _put(self, bgr: np.ndarray) -> None:
+        import cv2
+
+        if self.size is not None and (bgr.shape[1], bgr.shape[0]) != tuple(self.size):
+            bgr = cv2.resize(bgr, tuple(self.size), interpolation=cv2.INTER_AREA)
+        img = cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+        with self._cond:
+            self._newest = SourceFrame(self.read, img, time.perf_counter())
+            self.read += 1
+            self._taken_since += 1
+            self._cond.notify_all()
+
+    def _run(self) -> None:
+        try:
+            while not self._stop:
+                ok, bgr = self.capture.read()
+                if not ok or bgr is None:
+                    break
+                self._put(bgr)
+        finally:
+            with self._cond:
+                self._ended = True
+                self._cond.notify_all()
+
+    def next(self, wait: bool = True) -> SourceFrame | None:
+        """The newest frame not yet taken; without one, wait for it (``wait``) or return
+        :data:`NOT_YET`; ``None`` once the camera has stopped delivering."""
+        with self._cond:
+            while self._newest is None and not self._ended:
+                if not wait:
+                    return NOT_YET
+                self._cond.wait(0.5)
+            if self._newest is None:
+                return None
+            f, self._newest = self._newest, None
+            skipped, self._taken_since = self._taken_since - 1, 0
+        self.dropped += skipped
+        return SourceFrame(f.index, f.image, f.captured, skipped)
+
+    def close(self) -> None:
+        self._stop = True
+        self._thread.join(timeout=2.0)
+        self.capture.release()
+
+
+def open_source(source: Any, size: tuple[int, int] | None = None, fps: float | None = None):
+    """A camera index (``0``, ``"1"``) as a :class:`CameraFeed`, a video file or a folder of
+    frames as a :class:`FileFeed`.
+
+    Args:
+        source: a camera index, or a path (:func:`eetorch.data.video.open_frames`).
+        size: ``(width, height)`` to resize the frames to (a sequence's calibrated pixels),
+            or ``None`` to keep the source's.
+        fps: override of the frame rate.
+
+    Raises:
+        SourceError: the camera cannot be opened or delivers no frame; the file cannot be read.
+    """
+    import cv2
+
+    if isinstance(source, int) or str(source).strip().isdigit():
+        index = int(source)
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)  # we say it in one line
+        cap = cv2.VideoCapture(index)
+        ok, first = cap.read() if cap.isOpened() else (False, None)
+        if not ok or first is None:
+            cap.release()
+            raise SourceError(f"source={index}: camera {index} cannot be opened or gives no image")
+        rate = fps or cap.get(cv2.CAP_PROP_FPS)
+        rate = float(rate) if rate and np.isfinite(rate) and rate > 0 else 30.0
+        return CameraFeed(cap, rate, f"camera {index}", size, first)
+    from eetorch.data.video import open_frames
+
+    try:
+        frames, rate = open_frames(str(source), fps)
+    except InputError as err:
+        raise SourceError(f"source={source}: {err}") from None
+    it: Iterable[np.ndarray] = frames
+    if size is not None and tuple(frames.image_size) != tuple(size):
+        it = (cv2.resize(f, tuple(size), interpolation=cv2.INTER_AREA) for f in frames)
+    return FileFeed(it, rate, str(source))
+
+
+# --------------------------------------------------------------------------------------
+# The detector's worker
+# --------------------------------------------------------------------------------------
+
+
+class DetectorWorker:
+    """The detector, fed frames in order: :meth:`submit` a frame, :meth:`result` its detection.
+
+    This base class runs it inline (in :meth:`result`, in the caller's thread); see
+    :class:`ThreadDetector` and :class:`ProcessDetector`. Results come in submission order;
+    at most a few frames are in flight.
+
+    Args:
+        make: builds the detector (called once, where it will run): a callable
+            ``frame -> Keypoints`` of one frame with a ``close()``, e.g.
+            ``functools.partial(PoseDetector, model_complexity=1)``; picklable for a process.
+    """
+
+    mode = "inline"
+
+    def __init__(self, make: Callable[[], Any]) -> None:
+        self._make = make
+        self._det = None
+        self._pending: list[np.ndarray] = []
+
+    def submit(self, frame: np.ndarray) -> None:
+        self._pending.append(frame)
+
+    def result(self):
+        if self._det is None:
+            self._det = self._make()
+        return self._det(self._pending.pop(0))
+
+    def close(self) -> None:
+        if self._det is not None:
+            self._det.close()
+            self._det = None
+
+    def __enter__(self) -> DetectorWorker:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class ThreadDetector(DetectorWorker):
+    """The detector in a thread of its own (MediaPipe releases the GIL while it runs)."""
+
+    mode = "thread"
+
+    def __init__(self, make: Callable[[], Any]) -> None:
+        super().__init__(make)
+        self._in: queue.Queue = queue.Queue()
+        self._out: queue.Queue = queue.Queue()
+        self._thread = threading.Thread(target=self._run, name="eetorch-detector", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        det = None
+        try:
+            det = self._make()
+            while (frame := self._in.get()) is not None:
+                try:
+                    self._out.put((True, det(frame)))
+                except Exception as err:  # handed to the caller of result()
+                    self._out.put((False, err))
+        except Exception as err:
+            self._out.put((False, err))
+        finally:
+            if det is not None:
+                det.close()
+
+    def submit(self, frame: np.ndarray) -> None:
+        self._in.put(frame)
+
+    def result(self):
+        ok, value = self._out.get()
+        if not ok:
+            raise value
+        return value
+
+    def close(self) -> None:
+        if self._thread.is_alive():
+            self._in.put(None)
+            self._thread.join(timeout=5.0)
+
+
+def _process_main(conn, make) -> None:
+    """The body of :class:`ProcessDetector`'s process: frames in, detections out."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
+    det = None
+    try:
+        det = make()
+        conn.send((True, None))
+        while True:
+            msg = conn.recv()
+            if msg is None:
+                break
+            shape = msg
+            frame = np.frombuffer(conn.recv_bytes(), np.uint8).reshape(shape)
+            try:
+                conn.send((True, det(frame)))
+            except Exception as err:
+                conn.send((False, f"{type(err).__name__}: {err}"))
+    except (EOFError, OSError):  # the parent went away
+        pass
+    except Exception as err:
+        conn.send((False, f"{type(err).__name__}: {err}"))
+    finally:
+        if det is not None:
+            det.close()
+
+
+class ProcessDetector(DetectorWorker):
+    """The detector in a process of its own (``spawn``: it imports numpy and MediaPipe only);
+    frames go through a pipe as raw bytes, detections come back pickled."""
+
+    mode = "process"
+
+    def __init__(self, make: Callable[[], Any]) -> None:
+        import multiprocessing as mp
+
+        super().__init__(make)
+        ctx = mp.get_context("spawn")
+        self._conn, child = ctx.Pipe()
+        self._proc = ctx.Process(
+            target=_process_main, args=(child, make), name="eetorch-detector", daemon=True
+        )
+        self._proc.start()
+        child.close()
+        ok, err = self._conn.recv()  # the detector is built (or why not)
+        if not ok:
+            self.close()
+            raise RuntimeError(f"the detector process failed to start: {err}")
+
+    def submit(self, frame: np.ndarray) -> None:
+        img = np.ascontiguousarray(frame, dtype=np.uint8)
+        self._conn.send(img.shape)
+        self._conn.send_bytes(memoryview(img).cast("B"))
+
+    def result(self):
+        ok, value = self._conn.recv()
+        if not ok:
+            raise RuntimeError(f"the detector process failed: {value}")
+        return value
+
+    def close(self) -> None:
+        if self._proc.is_alive():
+            try:
+                self._conn.send(None)
+            except (OSError, BrokenPipeError):
+                pass
+            self._proc.join(timeout=5.0)
+            if self._proc.is_alive():
+                self._proc.terminate()
+        self._conn.close()
+
+
+def detector_worker(mode: str = "thread", **settings: Any) -> DetectorWorker:
+    """MediaPipe Pose (:class:`eetorch.detect.mediapipe.PoseDetector` with ``settings``) run
+    ``mode`` (one of :data:`WORKERS`)."""
+    from functools import partial
+
+    from eetorch.detect.mediapipe import PoseDetector
+
+    cls = {"inline": DetectorWorker, "thread": ThreadDetector, "process": ProcessDetector}.get(mode)
+    if cls is None:
+        from eetorch.errors import ConfigError
+
+        raise ConfigError(f"stream.worker must be one of {', '.join(WORKERS)}, got {mode!r}")
+    return cls(partial(PoseDetector, **settings))
+
+
+# --------------------------------------------------------------------------------------
+# Engines
+# --------------------------------------------------------------------------------------
+
+
+class Engine(Protocol):
+    """What the pipeline drives: :class:`eetorch.inference.smc.Tracker`'s interface."""
+
+    def start(self, frame0: np.ndarray) -> Any:
+        """Frame 0 (its keypoint row is there); returns the start pose ``(1, D)``."""
+
+    def step(self, frame: np.ndarray) -> Any:
+        """The next frame (its keypoint row is there); returns a ``TrackStep``."""
+
+
+EngineFactory = Callable[..., Any]
+ENGINES: dict[str, EngineFactory] = {}
+"""Engine name -> factory ``(cfg, body, theta0, camera, background, keypoints) -> engine``."""
+
+
+def register_engine(name: str, factory: EngineFactory) -> None:
+    """Make ``engine=name`` build its engine with ``factory`` (see :data:`ENGINES`)."""
+    ENGINES[name] = factory
+
+
+def _smc_engine(cfg: Mapping[str, Any], body, theta0, camera, background, keypoints):
+    """The particle filter of ``conf/run.yaml`` (``space``, ``likelihood``, ``filter``, ...)."""
+    from eetorch.ik import IKConfig
+    from eetorch.inference.smc import FilterConfig, Tracker
+    from eetorch.likelihood import LikelihoodConfig
+    from eetorch.pipeline import build_space
+
+    space = build_space(dict(cfg["space"]), body, IKConfig(**dict(cfg["ik"])))
+    return Tracker(
+        space,
+        body,
+        camera,
+        theta0,
+        background,
+        LikelihoodConfig(**dict(cfg["likelihood"])),
+        int(cfg["particles"]),
+        FilterConfig(**dict(cfg["filter"])),
+        int(cfg.get("seed", 0)),
+        keypoints,
+    )
+
+
+register_engine("smc", _smc_engine)
+
+
+def build_engine(
+    cfg: Mapping[str, Any],
+    camera,
+    initial_joints: np.ndarray,
+    background: np.ndarray | None = None,
+    keypoints=None,
+):
+    """The engine ``cfg["engine"]`` (default ``smc``) for the subject of ``initial_joints``.
+
+    Returns:
+        ``(engine, body)``: the body model (:func:`eetorch.pipeline.build_subject`) turns the
+        engine's poses into joints.
+    """
+    from eetorch.pipeline import build_subject
+
+    name = str(cfg.get("engine") or "smc")
+    if name not in ENGINES:
+        from eetorch.errors import ConfigError
+
+        raise ConfigError(f"engine={name} is invalid: choose one of {', '.join(sorted(ENGINES))}")
+    body, theta0, _ = build_subject(cfg, initial_joints)
+    cam = camera.to(device=body.device, dtype=body.dtype)
+    return ENGINES[name](cfg, body, theta0, cam, background, keypoints), body
+
+
+# --------------------------------------------------------------------------------------
+# The loop
+# --------------------------------------------------------------------------------------
+
+
+@dataclass
+class StreamStep:
+    """One tracked frame of :func:`run_stream`.
+
+    Attributes:
+        t: the tracked frame's number (0: the start).
+        source: the source's frame (index, image, time read, frames dropped before it).
+        theta: the pose ``(1, D)``.
+        step: the engine's ``TrackStep`` (``None`` for frame 0).
+        detection: the detector's :class:`~eetorch.detect.mediapipe.Keypoints` of this frame
+            (``None`` without a detector).
+        detect_s: the detector's own time on the frame.
+        wait_s: time the loop waited for the detection (0 when it was ready).
+        track_s: the engine's time on the frame (start or step).
+        done: ``time.perf_counter()`` when the pose was out.
+    """
+
+    t: int
+    source: SourceFrame
+    theta: Any
+    step: Any
+    detection: Any
+    detect_s: float
+    wait_s: float
+    track_s: float
+    done: float
+
+    @property
+    def latency_s(self) -> float:
+        """From reading the frame to its pose."""
+        return self.done - self.source.captured
+
+
+def run_stream(
+    feed,
+    engine: Engine,
+    *,
+    keypoints=None,
+    detector: DetectorWorker | None = None,
+    view: Callable[[np.ndarray], np.ndarray] | None = None,
+    pipelined: bool = True,
+    max_frames: int | None = None,
+) -> Iterator[StreamStep]:
+    """Track the frames of ``feed`` with ``engine``, detecting ahead (module docstring).
+
+    Args:
+        feed: a :class:`FileFeed`, a :class:`CameraFeed` (or anything with their ``next``).
+        engine: :class:`Engine` (reads its keypoints from ``keypoints.term``).
+        keypoints: the :class:`~eetorch.detect.stream.KeypointStream` the engine reads, or
+            ``None`` (an engine without keypoints: no detector runs).
+        detector: the detector's worker (needed with ``keypoints``).
+        view: the frame the engine tracks from the frame the detector sees (e.g. a resize),
+            or ``None`` (the same).
+        pipelined: detect frame ``t + 1`` while frame ``t`` is tracked; ``False``: one after
+            the other (the same poses, more time).
+        max_frames: stop after this many frames.
+
+    Yields:
+        One :class:`StreamStep` per tracked frame, as soon as its pose is out. The caller owns
+        ``feed``, ``engine`` and ``detector`` (closing the generator stops, nothing else).
+    """
+    if keypoints is not None and detector is None:
+        raise ValueError("run_stream: keypoints need a detector")
+    detect = keypoints is not None
+    cur = feed.next(wait=True)
+    if cur is None:
+        return
+    if detect:
+        detector.submit(cur.image)
+    t = 0
+    while cur is not None:
+        kp, det_s, wait = None, 0.0, 0.0
+        if detect:
+            w0 = time.perf_counter()
+            kp = detector.result()
+            wait = time.perf_counter() - w0
+            det_s = float(kp.seconds_per_frame)
+        last = max_frames is not None and t + 1 >= int(max_frames)
+        failed = None  # a frame that cannot be read ends the stream after this one
+        try:
+            nxt = None if last else (feed.next(wait=False) if pipelined else NOT_YET)
+        except InputError as err:
+            nxt, failed = None, err
+        if detect and nxt is not None and nxt is not NOT_YET:
+            detector.submit(nxt.image)  # detected while this frame is tracked
+        if detect:
+            keypoints.push(kp)
+        img = cur.image if view is None else view(cur.image)
+        s0 = time.perf_counter()
+        if t == 0:
+            theta, step = engine.start(img), None
+        else:
+            step = engine.step(img)
+            theta = step.theta
+        done = time.perf_counter()
+        yield StreamStep(t, cur, theta, step, kp, det_s, wait, done - s0, done)
+        if failed is not None:
+            raise failed
+        if nxt is NOT_YET:
+            nxt = feed.next(wait=True)
+            if detect and nxt is not None:
+                detector.submit(nxt.image)
+        cur, t = nxt, t + 1
+
+
+def track_frames(
+    frames: Iterable[np.ndarray],
+    num_frames: int,
+    make_engine: Callable[[Any], Engine],
+    body,
+    *,
+    kcfg: Mapping[str, Any] | None = None,
+    camera=None,
+    initial_joints: np.ndarray | None = None,
+    factor: float = 1.0,
+    view: Callable[[np.ndarray], np.ndarray] | None = None,
+    worker: str = "thread",
+    fps: float = 25.0,
+    progress: Callable[[int, float], None] | None = None,
+):
+    """A sequence tracked through the pipeline, as :func:`eetorch.inference.smc.track` does.
+
+    Args:
+        frames: the frames the detector sees (a sequence's own), frame 0 first.
+        num_frames: T.
+        make_engine: ``keypoints -> engine`` (the :class:`KeypointTerm` to read, or ``None``).
+        body: the engine's body model (joints of the poses).
+        kcfg: ``conf/keypoints``; ``None`` or ``source: none``: no detector.
+        camera: the tracking camera (the keypoints' pixels); needed with ``kcfg``.
+        initial_joints: ``(10, 3)`` the pose of frame 0; needed with ``kcfg``.
+        factor: tracking frames over detected frames (``sequence.max_size``), with ``view``
+            the resize itself.
+        worker: where the detector runs (:data:`WORKERS`).
+        fps: the frame rate (for the feed).
+        progress: called as ``progress(t, seconds)`` after every frame from 1.
+
+    Returns:
+        ``(TrackResult, keypoints)``: the result as :func:`~eetorch.inference.smc.track`
+        returns it (an unreadable frame or a failure ends it with ``error``, the frames
+        before kept), and the :class:`KeypointTerm` built (``None`` without keypoints).
+    """
+    import torch
+
+    from eetorch.inference.smc import TrackResult
+
+    ks = det = None
+    use = kcfg is not None and str(kcfg.get("source", "none")) not in ("none", "None")
+    if use:
+        from eetorch.detect.stream import KeypointStream
+
+        ks = KeypointStream(kcfg, camera, initial_joints, factor)
+        settings = {"model_complexity": int(kcfg.get("model_complexity", 1))}
+        det = detector_worker(worker, **settings)
+    engine = make_engine(None if ks is None else ks.term)
+    D = body.dof
+    theta = np.full((num_frames, D), np.nan)
+    ess = np.full(num_frames, np.nan)
+    secs = np.full(num_frames, np.nan)
+    error = None
+    feed = FileFeed(frames, fps)
+    t = 0
+    try:
+        for s in run_stream(feed, engine, keypoints=ks, detector=det, view=view,
+                            max_frames=num_frames):  # fmt: skip
+            t = s.t
+            theta[t] = s.theta.detach().cpu().double().numpy()[0]
+            ess[t] = float(s.step.ess) if s.step is not None else float("nan")
+            secs[t] = s.step.seconds if s.step is not None else 0.0
+            if progress is not None and t > 0:
+                progress(t, secs[t])
+        if t + 1 < num_frames:
+            error = f"sequence ended at frame {t + 1}, expected {num_frames} frames"
+    except InputError as err:  # an unreadable frame: the message names its file and frame
+        error = str(err)
+    except Exception as err:  # keep what was tracked so far, and the traceback in the log
+        log.error("tracking failed after frame %d", t, exc_info=True)
+        error = f"frame {t + 1}: {type(err).__name__}: {err}"
+    finally:
+        feed.close()
+        if det is not None:
+            det.close()
+    if np.isnan(ess[0]):
+        ess[0] = float(getattr(engine, "num_particles", np.nan))
+    done = np.isfinite(theta).all(axis=1)
+    joints = np.full((num_frames, 10, 3), np.nan)
+    th = torch.as_tensor(theta[done], dtype=body.dtype, device=body.device)
+    with torch.no_grad():
+        joints[done] = body.points(th)[:, body.standard_index].cpu().double().numpy()
+    tracked = secs[1:][np.isfinite(secs[1:])]
+    res = TrackResult(
+        theta=theta,
+        joints=joints,
+        seconds_per_frame=float(tracked.mean()) if tracked.size else 0.0,
+        ess=ess,
+        frame_seconds=secs,
+        error=error,
+    )
+    return res, None if ks is None else ks.term
