@@ -1,22 +1,40 @@
-# Live feedback: python -m eetorch.live source=0|video.mp4 exercise=shoulder_abduction [sequence.path=DIR]
-# The sequence directory gives the calibrated camera, the known initial pose (the patient
-# starts in it) and the empty background; `source` gives the frames (null: the sequence's
-# own frames; a camera index; a video file, resized to the sequence's image size).
+# Live feedback: python -m eetorch.live source=0|clip.mp4 [exercise=shoulder_abduction]
+# Without a sequence directory the camera comes from camera.* (camera.hfov_deg, camera.height or
+# camera.file=calib.yml), the subject from subject.height and the start pose from the first frame
+# (init=auto: MediaPipe Pose), as for python -m eetorch.run video=; all of it is logged as assumed.
+# sequence.path=DIR instead: the sequence's calibrated camera, known start pose and plate (its own
+# frames without source=, or source's frames resized to its pixels). Every tracking key of
+# conf/run.yaml applies (space=, particles=, keypoints=, +experiment=ee25 for the paper's filter).
 defaults:
   - run
-  - preset: paper        # the paper's filter: the live loop has no per-frame keypoint detector yet
   - _self_
 
-source: null
+engine: smc              # the tracking engine (eetorch.stream.ENGINES): smc, the particle filter of
+                         # conf/run.yaml (the default: keypoint-anchored, latched root, refinement)
+source: null             # a camera index (0) or a video file / frame folder; null: sequence.path's
+                         # own frames (one of the two must be given)
 exercise: shoulder_abduction
-prescription: null
-max_frames: null         # stop after this many frames (null: the whole source)
-display: auto            # auto: a window when OpenCV has a GUI and a display exists
-record: auto             # auto: record live.mp4 when not displaying
-benchmark: false         # first: plain tracking and the live loop alternately on the same frames, both fps
-rounds: 3                # benchmark rounds (each: plain, then live)
+prescription: null       # a prescription file (conf/exercise_prescriptions/); null: the catalogue's
+patient: null
+date: null
+threads: 1               # torch threads of the tracker (the detector runs beside it)
+max_frames: null         # stop after this many frames (null: the whole source, or until quit)
+display:
+  window: auto           # auto: a window when OpenCV has a GUI and a display exists; display=false
+  mirror: false          # show the image mirrored (the numbers stay the subject's own left/right)
+record: auto             # auto: record live.mp4 (what the window would show) when not displaying
+stream:
+  worker: thread         # where MediaPipe runs: thread | process | inline (no overlap);
+                         # experiments/bench_live.py measures them
+  pipelined: true        # detect frame t+1 while frame t is tracked
+reliability:
+  min_confidence: 0.5    # a joint the detector sees below this counts as lost (an arm lost)
+  max_unsure_fraction: 0.1   # a repetition with more unsure frames than this is marked unsure
+report:
+  stills: 4              # overlay stills in report.html (a video source; none from a camera)
+  all_angles: true
 
-detection:
+detection:               # overrides of the exercise's counter (eetorch.exercise.catalogue)
   min_rom: null
   smooth_s: null
   min_interval_s: null

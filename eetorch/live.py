@@ -1,7 +1,14 @@
-"""Entry point: ``python -m eetorch.live source=0|video.mp4 [exercise=NAME] [sequence.path=DIR]``.
+"""Entry point: ``python -m eetorch.live source=0|clip.mp4 [exercise=NAME] [sequence.path=DIR]``.
 
 A thin Hydra wrapper (``conf/exercise_live.yaml``) around
 :func:`eetorch.exercise.live.run_live`; see :mod:`eetorch.exercise.live`.
+
+Bad input (no source named, a camera that cannot be opened, a video that cannot be read, a
+start pose that cannot be found, a setting out of range, an unknown option) is one line
+``eetorch.live: error: <what>`` on stderr and exit status 2, as for ``python -m eetorch.run``;
+``verbose=true`` prints the traceback instead. A frame that cannot be read mid-stream ends the
+session: everything tracked before it is written first (live.json, the report), then the one
+line and exit status 2.
 """
 
 from __future__ import annotations
@@ -10,25 +17,63 @@ import os
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # must precede torch (see eetorch.run)
 
+import sys  # noqa: E402
+import traceback  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import hydra  # noqa: E402
+from hydra.errors import CompactHydraException  # noqa: E402
 from omegaconf import DictConfig, OmegaConf  # noqa: E402
+
+from eetorch.errors import InputError, StoppedEarlyError  # noqa: E402
 
 OmegaConf.register_new_resolver(
     "basename", lambda p: Path(str(p)).name if p else "default", replace=True
 )
+OmegaConf.register_new_resolver(  # as eetorch.run: the run directory's name of a video
+    "eetorch.input_name", lambda video, name: Path(str(video)).stem if video else name, replace=True
+)
+
+_failure: Exception | None = None
 
 
 @hydra.main(config_path="../conf", config_name="exercise_live", version_base="1.3")
-def main(cfg: DictConfig) -> int:
+def main(cfg: DictConfig) -> int | None:
     from hydra.core.hydra_config import HydraConfig
 
     from eetorch.exercise.live import run_live
 
-    out = run_live(OmegaConf.to_container(cfg, resolve=True), HydraConfig.get().runtime.output_dir)
+    global _failure
+    try:
+        plain = OmegaConf.to_container(cfg, resolve=True)
+        out = run_live(plain, HydraConfig.get().runtime.output_dir)
+    except (InputError, StoppedEarlyError) as err:
+        if bool(cfg.get("verbose", False)):
+            raise
+        _failure = err
+        return None
     return out["count"]
 
 
+def cli() -> int:
+    """``python -m eetorch.live``: :func:`main` with bad input as one line and exit status 2."""
+    from eetorch.run import EXIT_INPUT, one_line
+
+    verbose = os.environ.get("HYDRA_FULL_ERROR") == "1" or any(
+        a.lower() in ("verbose=true", "+verbose=true") for a in sys.argv[1:]
+    )
+    os.environ["HYDRA_FULL_ERROR"] = "1"  # Hydra re-raises instead of printing its own report
+    try:
+        main()
+        if _failure is not None:
+            raise _failure
+    except (InputError, StoppedEarlyError, CompactHydraException) as err:
+        if verbose:
+            traceback.print_exc()
+        print(f"eetorch.live: error: {one_line(err)}", file=sys.stderr)
+        return EXIT_INPUT
+    return 0
+
+
 if __name__ == "__main__":
-    main()
+    sys.exit(cli())

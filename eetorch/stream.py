@@ -111,8 +111,8 @@ class FileFeed:
         self.dropped = 0
         self._i = 0
 
-    def next(self, wait: bool = True) -> SourceFrame | None:
-        """The next frame, or ``None`` at the end (``wait`` is ignored: a file never waits)."""
+    def next(self) -> SourceFrame | None:
+        """The next frame, or ``None`` at the end."""
         try:
             img = next(self._it)
         except StopIteration:
@@ -124,10 +124,6 @@ class FileFeed:
         close = getattr(self._it, "close", None)
         if close is not None:
             close()
-
-
-NOT_YET = SourceFrame(-1, np.zeros((0, 0, 3), np.uint8), 0.0)
-"""What :meth:`CameraFeed.next` returns with ``wait=False`` when no new frame has come yet."""
 
 
 class CameraFeed:
@@ -193,13 +189,11 @@ class CameraFeed:
                 self._ended = True
                 self._cond.notify_all()
 
-    def next(self, wait: bool = True) -> SourceFrame | None:
-        """The newest frame not yet taken; without one, wait for it (``wait``) or return
-        :data:`NOT_YET`; ``None`` once the camera has stopped delivering."""
+    def next(self) -> SourceFrame | None:
+        """The newest frame not yet taken, waiting for one if there is none; ``None`` once the
+        camera has stopped delivering."""
         with self._cond:
             while self._newest is None and not self._ended:
-                if not wait:
-                    return NOT_YET
                 self._cond.wait(0.5)
             if self._newest is None:
                 return None
@@ -540,6 +534,73 @@ class StreamStep:
         return self.done - self.source.captured
 
 
+class _NextFrame:
+    """How the loop gets frame ``t + 1`` to the detector while frame ``t`` is tracked.
+
+    ``ahead`` (a file, pipelined): read it and submit it before tracking frame ``t``.
+    ``in_time`` (a camera, pipelined): a helper thread takes the newest frame after a delay,
+    the engine's recent time less the detector's, so that its detection is ready when the
+    engine is and the frame is as recent as it can be (taking it at once would add one
+    tracking period to its latency when the engine is the slower stage). ``after`` (no
+    detector, or not pipelined): take it once frame ``t`` is tracked.
+    A frame that cannot be read is raised by :meth:`get`, after frame ``t`` is out.
+    """
+
+    def __init__(self, feed, detector: DetectorWorker | None, mode: str) -> None:
+        self.feed, self.detector, self.mode = feed, detector, mode
+        self._frame: SourceFrame | None = None
+        self._error: Exception | None = None
+        self._job = None
+        self._pool = None
+        self._track: list[float] = []
+        self._detect: list[float] = []
+        if mode == "in_time":
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="eetorch-grab")
+
+    def _take(self, delay: float = 0.0) -> SourceFrame | None:
+        if delay > 0:
+            time.sleep(delay)
+        f = self.feed.next()
+        if f is not None and self.detector is not None:
+            self.detector.submit(f.image)
+        return f
+
+    def start(self, detect_s: float) -> None:
+        """Frame ``t``'s detection is in; its tracking begins."""
+        self._detect = [*self._detect[-8:], detect_s]
+        if self.mode == "ahead":
+            try:
+                self._frame = self._take()
+            except InputError as err:
+                self._frame, self._error = None, err
+        elif self.mode == "in_time":
+            delay = 0.0
+            if self._track:
+                track, det = float(np.median(self._track)), float(np.median(self._detect))
+                delay = max(0.0, 0.9 * track - det)
+            self._job = self._pool.submit(self._take, delay)
+
+    def get(self, track_s: float) -> SourceFrame | None:
+        """Frame ``t`` is out (after ``track_s``); frame ``t + 1``, submitted, or ``None``."""
+        self._track = [*self._track[-8:], track_s]
+        if self.mode == "after":
+            return self._take()
+        if self.mode == "in_time":
+            job, self._job = self._job, None
+            return job.result()
+        if self._error is not None:
+            raise self._error
+        return self._frame
+
+    def close(self) -> None:
+        if self._job is not None:
+            self._job.cancel()
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+
+
 def run_stream(
     feed,
     engine: Engine,
@@ -552,8 +613,14 @@ def run_stream(
 ) -> Iterator[StreamStep]:
     """Track the frames of ``feed`` with ``engine``, detecting ahead (module docstring).
 
+    With a detector, frame ``t``'s detection is appended to ``keypoints`` before the engine
+    tracks frame ``t``, and frame ``t + 1`` is detected meanwhile (``pipelined``): from a file
+    it is read at once; from a camera (``feed.live``) it is taken as late as lets its
+    detection finish with the engine (:class:`_NextFrame`), and always the newest.
+
     Args:
-        feed: a :class:`FileFeed`, a :class:`CameraFeed` (or anything with their ``next``).
+        feed: a :class:`FileFeed`, a :class:`CameraFeed` (or anything with their ``next``,
+            ``live``).
         engine: :class:`Engine` (reads its keypoints from ``keypoints.term``).
         keypoints: the :class:`~eetorch.detect.stream.KeypointStream` the engine reads, or
             ``None`` (an engine without keypoints: no detector runs).
@@ -561,7 +628,7 @@ def run_stream(
         view: the frame the engine tracks from the frame the detector sees (e.g. a resize),
             or ``None`` (the same).
         pipelined: detect frame ``t + 1`` while frame ``t`` is tracked; ``False``: one after
-            the other (the same poses, more time).
+            the other (the same poses from a file, more time).
         max_frames: stop after this many frames.
 
     Yields:
@@ -571,45 +638,40 @@ def run_stream(
     if keypoints is not None and detector is None:
         raise ValueError("run_stream: keypoints need a detector")
     detect = keypoints is not None
-    cur = feed.next(wait=True)
-    if cur is None:
-        return
-    if detect:
-        detector.submit(cur.image)
-    t = 0
-    while cur is not None:
-        kp, det_s, wait = None, 0.0, 0.0
-        if detect:
-            w0 = time.perf_counter()
-            kp = detector.result()
-            wait = time.perf_counter() - w0
-            det_s = float(kp.seconds_per_frame)
-        last = max_frames is not None and t + 1 >= int(max_frames)
-        failed = None  # a frame that cannot be read ends the stream after this one
-        try:
-            nxt = None if last else (feed.next(wait=False) if pipelined else NOT_YET)
-        except InputError as err:
-            nxt, failed = None, err
-        if detect and nxt is not None and nxt is not NOT_YET:
-            detector.submit(nxt.image)  # detected while this frame is tracked
-        if detect:
-            keypoints.push(kp)
-        img = cur.image if view is None else view(cur.image)
-        s0 = time.perf_counter()
-        if t == 0:
-            theta, step = engine.start(img), None
-        else:
-            step = engine.step(img)
-            theta = step.theta
-        done = time.perf_counter()
-        yield StreamStep(t, cur, theta, step, kp, det_s, wait, done - s0, done)
-        if failed is not None:
-            raise failed
-        if nxt is NOT_YET:
-            nxt = feed.next(wait=True)
-            if detect and nxt is not None:
-                detector.submit(nxt.image)
-        cur, t = nxt, t + 1
+    if not (detect and pipelined):
+        mode = "after"
+    else:
+        mode = "in_time" if getattr(feed, "live", False) else "ahead"
+    nxt = _NextFrame(feed, detector if detect else None, mode)
+    try:
+        cur = nxt._take()
+        t = 0
+        while cur is not None:
+            kp, det_s, wait = None, 0.0, 0.0
+            if detect:
+                w0 = time.perf_counter()
+                kp = detector.result()
+                wait = time.perf_counter() - w0
+                det_s = float(kp.seconds_per_frame)
+            last = max_frames is not None and t + 1 >= int(max_frames)
+            if not last:
+                nxt.start(det_s)  # frame t + 1 detected while frame t is tracked
+            if detect:
+                keypoints.push(kp)
+            img = cur.image if view is None else view(cur.image)
+            s0 = time.perf_counter()
+            if t == 0:
+                theta, step = engine.start(img), None
+            else:
+                step = engine.step(img)
+                theta = step.theta
+            done = time.perf_counter()
+            yield StreamStep(t, cur, theta, step, kp, det_s, wait, done - s0, done)
+            if last:
+                break
+            cur, t = nxt.get(done - s0), t + 1
+    finally:
+        nxt.close()
 
 
 def track_frames(

@@ -26,6 +26,7 @@ __all__ = [
     "IMAGE_SUFFIXES",
     "VideoInputError",
     "camera_from_config",
+    "find_start",
     "open_frames",
     "video_sequence",
 ]
@@ -143,6 +144,54 @@ def _calibration(
     return cam.K.detach().cpu().double().numpy(), cam.dist.detach().cpu().double().numpy()
 
 
+def find_start(
+    frames,
+    camera: Mapping[str, Any],
+    subject: Mapping[str, Any],
+    init,
+    fit,
+    *,
+    background: np.ndarray | None = None,
+    likelihood=None,
+    where: str = "video",
+):
+    """The camera of ``conf/run.yaml`` ``camera`` and the start pose found in the first
+    frame(s) (:func:`eetorch.init.initialise`), for any frames: a video's, or a live
+    camera's first frame.
+
+    Args:
+        frames: indexable uint8 RGB frames ``(H, W, 3)`` (a list of one frame will do for
+            ``init=keypoints``).
+        camera, subject, init, fit, likelihood: as in :func:`video_sequence`.
+        background: the empty-scene estimate (the silhouette methods need one).
+        where: names the input in messages.
+
+    Returns:
+        The :class:`eetorch.init.Initialisation`, ``details["camera_source"]`` ``"file"`` or
+        ``"hfov"``.
+    """
+    from eetorch.init import initialise
+
+    size = getattr(frames, "image_size", None)
+    if size is None:
+        size = (np.shape(frames[0])[1], np.shape(frames[0])[0])
+    cam, cam_source = camera_from_config(camera, tuple(size))
+    pitch = camera.get("pitch_deg")
+    found = initialise(
+        frames,
+        init,
+        cam,
+        float(subject.get("height", 1.70)),
+        fit,
+        background=background,
+        pitch_deg=None if pitch is None else float(pitch),
+        likelihood=likelihood,
+        where=where,
+    )
+    found.details["camera_source"] = cam_source
+    return found
+
+
 def video_sequence(
     path: str | Path,
     camera: Mapping[str, Any],
@@ -174,11 +223,8 @@ def video_sequence(
         ``initial_joints`` and ``camera`` those found (:class:`eetorch.init.Initialisation`).
     """
     from eetorch.background import median_background
-    from eetorch.init import initialise
 
     frames, rate = open_frames(path, fps)
-    size = frames.image_size
-    cam, cam_source = camera_from_config(camera, size)
     bg = None
     if background not in ("median", "none", "auto"):
         raise ConfigError(
@@ -186,25 +232,15 @@ def video_sequence(
         )
     if init.method != "keypoints":
         bg = median_background(frames, int(background_samples))
-    pitch = camera.get("pitch_deg")
-    found = initialise(
-        frames,
-        init,
-        cam,
-        float(subject.get("height", 1.70)),
-        fit,
-        background=bg,
-        pitch_deg=None if pitch is None else float(pitch),
-        likelihood=likelihood,
-        where=str(path),
+    found = find_start(
+        frames, camera, subject, init, fit, background=bg, likelihood=likelihood, where=str(path)
     )
-    found.details["camera_source"] = cam_source
     p = Path(path)
     seq = Sequence(
         path=p,
         name=p.stem if p.is_file() else p.name,
         fps=rate,
-        image_size=size,
+        image_size=frames.image_size,
         num_frames=len(frames),
         camera=found.camera,
         camera_dict={

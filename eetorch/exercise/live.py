@@ -1,31 +1,44 @@
-"""Live feedback: a streaming tracker with clinical angles and a repetition count per frame.
+"""Live feedback: the tracker on a camera or a video as it plays, with the exercise drawn on it.
 
-:class:`LiveSession` is the streaming API: construct it with the tracking configuration
-(the dicts of ``conf/run.yaml``), the camera, the known initial pose and the exercise, then
-:meth:`LiveSession.push` one RGB frame at a time; each call returns a :class:`LiveFrame`
-(pose, clinical angles, carrier angle, repetition count, timings). Memory is constant: the
-particle filter keeps only its particles, the counter (:class:`ExerciseCounter`) only a
-short moving-average buffer and two running extremes; nothing grows with the number of
-frames. It is built from the tracker's pieces (:class:`eetorch.inference.smc.PoseModel`,
-:func:`eetorch.inference.smc.train_first_frame`, :class:`eetorch.filter.smc.ParticleFilter`), as
-:func:`eetorch.inference.smc.track` uses them; the optional keypoint term is not used here (its
-detections are computed per sequence).
+:class:`LiveSession` puts together the streaming pieces of :mod:`eetorch.stream`: the engine
+(``engine=``, default the keypoint-anchored particle filter of ``conf/run.yaml``), the causal
+keypoint evidence (:class:`eetorch.detect.stream.KeypointStream`) and, per frame, the pose's
+clinical angles, the repetition counter (:class:`ExerciseCounter`) and the reliability marks
+(:func:`frame_flags`). :meth:`LiveSession.frames` runs a source through the pipeline
+(:func:`eetorch.stream.run_stream`: the detector in a worker beside the tracker) and yields a
+:class:`LiveFrame` per tracked frame; :meth:`LiveSession.finish` writes the session's
+report (:func:`eetorch.exercise.report.write_report`, the one ``python -m eetorch.exercise``
+writes, with the reliability marks) from the poses so far.
 
-``python -m eetorch.live source=0|video.mp4|null`` (:func:`run_live`, ``conf/exercise_live.yaml``)
-shows the overlay (current angle, target, count) in a window when OpenCV has a GUI and a
-display is available, otherwise records it to ``live.mp4``; ``benchmark=true`` first runs
-plain :func:`eetorch.inference.smc.track` and the live loop alternately on the same frames
-(``rounds`` times) and reports both frame rates.
+Reliability (:func:`frame_flags`), from the detector's view of the frame and the engine's
+step: ``no_person`` (the detector sees nobody), ``l_arm_lost`` / ``r_arm_lost`` (a shoulder,
+elbow or wrist below the detector's ``min_confidence``), ``low_confidence`` (the ten joints'
+mean confidence below it), ``out_of_frame`` (the head, a shoulder, elbow or wrist detected
+outside the image: the person is leaving the picture) and ``depth_flip`` (the engine's step
+reports an unresolved front/back ambiguity, ``TrackStep.depth_flip``; the particle filter does
+not report it). An angle is unsure when a flag concerns its side (arm flags) or the whole
+body (the others); a repetition is unsure when more than ``max_unsure_fraction`` of its frames
+are. Without a detector (``keypoints=none``, the paper's filter) there are no marks.
 
-Shapes: ``D`` joint angles, ``(H, W, 3)`` uint8 RGB frames.
+``python -m eetorch.live`` (:func:`run_live`, ``conf/exercise_live.yaml``): ``source=0`` (a
+camera) or ``source=clip.mp4`` with nothing else finds the camera from ``camera.*``, the
+subject from ``subject.height`` and the start pose in the first frame (``init=auto``, as
+``python -m eetorch.run video=``); ``sequence.path=DIR`` instead takes a sequence's calibrated
+camera, known start pose and plate (and its frames without ``source``). It shows the overlay
+(:func:`draw_feedback`) in a window where OpenCV has a GUI and a display exists, else records
+``live.mp4``; quitting (q, Esc, Ctrl-C) or the end of the source writes ``live.json``, the
+report and the poses of the frames tracked so far.
+
+Shapes: ``T`` frames so far, ``D`` joint angles, ``(H, W, 3)`` uint8 RGB frames.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import time
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -37,60 +50,169 @@ from eetorch.exercise.angles import ANGLE_NAMES, clinical_angles
 from eetorch.exercise.catalogue import Exercise, get_exercise
 from eetorch.exercise.prescription import Prescription, default_prescription
 from eetorch.exercise.repetitions import ExerciseCounter
+from eetorch.joints import STANDARD_JOINTS
 
 log = logging.getLogger("eetorch.live")
+
+__all__ = [
+    "FLAGS",
+    "LiveFrame",
+    "LiveSession",
+    "draw_feedback",
+    "frame_flags",
+    "run_live",
+    "unsure_angles",
+]
+
+FLAGS = ("no_person", "l_arm_lost", "r_arm_lost", "low_confidence", "out_of_frame", "depth_flip")
+"""The reliability flags of a frame (module docstring)."""
+
+_ARM = {
+    s: [STANDARD_JOINTS.index(f"{s}_{j}") for j in ("shoulder", "elbow", "wrist")] for s in "lr"
+}
+_IN_VIEW = [STANDARD_JOINTS.index(n) for n in STANDARD_JOINTS if n not in ("pelvis", "neck")]
+_CUES = {
+    "no_person": "Step into the picture",
+    "out_of_frame": "Move back: you are leaving the picture",
+    "l_arm_lost": "Left arm not seen",
+    "r_arm_lost": "Right arm not seen",
+    "low_confidence": "Hard to see you: more light, face the camera",
+    "depth_flip": "Unsure whether the arm is in front or behind",
+}
+
+
+def frame_flags(
+    detection, image_size: tuple[int, int], min_confidence: float = 0.5, step=None
+) -> tuple[str, ...]:
+    """The reliability flags (:data:`FLAGS`) of one frame.
+
+    Args:
+        detection: the detector's :class:`~eetorch.detect.mediapipe.Keypoints` of the frame
+            (one frame), or ``None`` (no detector: no flags from it).
+        image_size: ``(width, height)`` of the detected frame.
+        min_confidence: a joint below this confidence counts as not seen.
+        step: the engine's ``TrackStep`` (its ``depth_flip``, where the engine reports one).
+    """
+    flags: list[str] = []
+    if detection is not None:
+        conf = np.asarray(detection.confidence[0], dtype=np.float64)
+        if not bool(np.asarray(detection.detected).any()):
+            flags.append("no_person")
+        else:
+            flags += [f"{s}_arm_lost" for s in "lr" if (conf[_ARM[s]] < min_confidence).any()]
+            if float(conf.mean()) < min_confidence:
+                flags.append("low_confidence")
+            uv = np.asarray(detection.uv[0])[_IN_VIEW]
+            w, h = image_size
+            inside = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
+            if not inside.all():
+                flags.append("out_of_frame")
+    if step is not None and bool(getattr(step, "depth_flip", False)):
+        flags.append("depth_flip")
+    return tuple(flags)
+
+
+def unsure_angles(flags: tuple[str, ...], exercise: Exercise) -> tuple[str, ...]:
+    """The exercise's carrier angles that ``flags`` make unsure (an arm's flag its side's
+    angles; the other flags every angle)."""
+    body = any(f for f in flags if not f.endswith("_arm_lost"))
+    out = []
+    for name in exercise.carriers():
+        side = name[0] if name[:2] in ("l_", "r_") else None
+        if body or (side is not None and f"{side}_arm_lost" in flags):
+            out.append(name)
+    return tuple(out)
 
 
 @dataclass
 class LiveFrame:
-    """What :meth:`LiveSession.push` returns for one frame.
+    """One tracked frame of :meth:`LiveSession.frames`.
 
     Attributes:
-        t: frame index (0 is the initial pose).
+        t: the tracked frame's number (0 is the start pose).
+        index: the source's frame number (a camera's frames dropped counted).
         joints: estimated standard joints ``(10, 3)``, world frame.
         theta: estimated joint angles ``(D,)`` (radians).
-        angles: the clinical angles of this frame ``{name: degrees}``.
+        angles: the clinical angles of this frame ``{name: degrees}``; left and right are
+            the subject's own (a mirrored display does not change them).
         carrier: the exercise's current carrier angle (mean of the sides for bilateral
             exercises, the absolute turn for axial ones).
-        count: repetitions completed so far.
+        count: repetitions completed so far; ``unsure_count`` of them unsure.
         new_repetition: this frame completed a repetition.
-        last_peak: peak angle of the last completed repetition, or ``None``.
+        last_peak, last_rom: the last completed repetition's peak angle and range of motion.
         target: the prescription's target angle.
-        track_s: seconds spent tracking this frame (features and filter step).
-        analysis_s: seconds for the pose, the clinical angles and the counter.
+        flags: the reliability flags (:func:`frame_flags`); ``unsure`` the carriers they
+            make unsure; ``reliability`` whether there was a detector to judge by.
+        dropped: source frames skipped before this one (a camera ahead of the loop).
+        latency_s: from reading the frame to its pose.
+        track_s, detect_s, wait_s: the engine's time, the detector's, and how long the loop
+            waited for the detection; ``analysis_s``: pose, angles, counter and flags.
+        image: the frame as tracked (not kept by the session).
     """
 
     t: int
+    index: int
     joints: np.ndarray
     theta: np.ndarray
     angles: dict[str, float]
     carrier: float
     count: int
+    unsure_count: int
     new_repetition: bool
     last_peak: float | None
+    last_rom: float | None
     target: float
+    flags: tuple[str, ...]
+    unsure: tuple[str, ...]
+    reliability: bool
+    dropped: int
+    latency_s: float
     track_s: float
+    detect_s: float
+    wait_s: float
     analysis_s: float
+    image: np.ndarray | None = None
+
+
+def _use_keypoints(kcfg: Mapping[str, Any]) -> bool:
+    """Whether ``conf/keypoints`` asks for the detector (as :func:`pipeline.build_keypoints`)."""
+    from eetorch.pipeline import mediapipe_available
+
+    source = str(kcfg.get("source", "none"))
+    if source in ("none", "None"):
+        return False
+    if not mediapipe_available():
+        if source == "auto":
+            log.warning("keypoints: MediaPipe is not installed; tracking without it")
+            return False
+        from eetorch.errors import ConfigError
+
+        raise ConfigError(
+            'keypoints.source=mediapipe needs MediaPipe: pip install -e ".[keypoints]"'
+        )
+    return True
 
 
 class LiveSession:
     """Streaming tracking and exercise feedback (see the module docstring).
 
     Args:
-        cfg: tracking configuration as plain dicts: ``space``, ``body``, ``likelihood``,
-            ``filter``, ``ik``, ``particles``, ``seed``, ``dtype``, ``device``.
-        camera: the camera (:class:`eetorch.camera.Camera`).
-        initial_joints: the known pose of the first frame ``(10, 3)``.
+        cfg: the configuration as plain dicts (``conf/exercise_live.yaml``: ``engine``,
+            ``space``, ``body``, ``likelihood``, ``filter``, ``ik``, ``keypoints``,
+            ``particles``, ``seed``, ``dtype``, ``device``, ``reliability``).
+        camera: the camera (:class:`eetorch.camera.Camera`, float64 as loaded or found).
+        initial_joints: the pose of the first frame ``(10, 3)`` (known or found).
         exercise: catalogue name or entry.
-        fps: the frame rate (for the counter's smoothing window).
+        fps: the source's frame rate (the counter's smoothing window).
         background: the empty scene ``(H, W, 3)`` uint8, or ``None``.
         prescription: the target (default: the catalogue's).
 
     Example:
-        >>> live = LiveSession(cfg, seq.camera, seq.initial_joints, "shoulder_abduction", 25.0)
-        >>> for frame in frames:
-        ...     out = live.push(frame)
-        >>> out.count
+        >>> live = LiveSession(cfg, camera, joints0, "shoulder_abduction", 25.0)  # doctest: +SKIP
+        >>> with live.detector("thread") as det:  # doctest: +SKIP
+        ...     for out in live.frames(FileFeed(frames, 25.0), det):
+        ...         print(out.t, out.carrier, out.count, out.flags)
+        >>> live.finish(outdir)  # doctest: +SKIP
     """
 
     def __init__(
@@ -103,155 +225,339 @@ class LiveSession:
         background: np.ndarray | None = None,
         prescription: Prescription | None = None,
     ):
-        from eetorch.ik import IKConfig
-        from eetorch.inference.smc import FilterConfig, Tracker
-        from eetorch.likelihood import LikelihoodConfig
-        from eetorch.pipeline import build_space, build_subject
+        from eetorch.stream import build_engine
 
+        self.cfg = cfg
         self.exercise = get_exercise(exercise) if isinstance(exercise, str) else exercise
         self.prescription = prescription or default_prescription(self.exercise.name)
         self.fps = float(fps)
-        self.body, self.theta0, _ = build_subject(cfg, initial_joints)
-        self.space = build_space(dict(cfg["space"]), self.body, IKConfig(**dict(cfg["ik"])))
-        self.camera = camera.to(device=self.body.device, dtype=self.body.dtype)
-        self.num_particles = int(cfg["particles"])
-        self.seed = int(cfg.get("seed", 0))
-        self.tracker = Tracker(
-            self.space,
-            self.body,
-            self.camera,
-            self.theta0,
-            background,
-            LikelihoodConfig(**dict(cfg["likelihood"])),
-            self.num_particles,
-            FilterConfig(**dict(cfg["filter"])),
-            self.seed,
-        )
-        self.t = 0
-        self.counter = ExerciseCounter(self.exercise, self.fps)
+        self.camera = camera
+        self.kcfg = dict(cfg.get("keypoints") or {})
+        rel = dict(cfg.get("reliability") or {})
+        self.min_confidence = float(rel.get("min_confidence", 0.5))
+        self.max_unsure_fraction = float(rel.get("max_unsure_fraction", 0.1))
+        self.keypoints = None
+        if _use_keypoints(self.kcfg):
+            from eetorch.detect.stream import KeypointStream
+
+            self.keypoints = KeypointStream(self.kcfg, camera, initial_joints)
+        term = None if self.keypoints is None else self.keypoints.term
+        self.engine, self.body = build_engine(cfg, camera, initial_joints, background, term)
         self.dof_names = list(self.body.dof_names)
+        self.counter = ExerciseCounter(self.exercise, self.fps)
+        # what the report needs, per frame (no images kept)
+        self._joints: list[np.ndarray] = []
+        self._theta: list[np.ndarray] = []
+        self._reasons: list[str] = []
+        self._unsure: list[bool] = []
+        self.captured: list[float] = []
+        self.timings: dict[str, list[float]] = {
+            k: [] for k in ("latency_s", "track_s", "detect_s", "wait_s", "analysis_s")
+        }
+        self.dropped = 0
+        self._since_rep = [0, 0]  # frames and unsure frames since the last repetition
+        self.unsure_reps = 0
+
+    def __len__(self) -> int:
+        return len(self._joints)
+
+    def detector(self, worker: str = "thread"):
+        """The detector's worker (:func:`eetorch.stream.detector_worker`), or a no-op context
+        without keypoints; the caller closes it."""
+        from contextlib import nullcontext
+
+        if self.keypoints is None:
+            return nullcontext(None)
+        from eetorch.stream import detector_worker
+
+        return detector_worker(worker, model_complexity=int(self.kcfg.get("model_complexity", 1)))
+
+    def frames(
+        self, feed, detector=None, pipelined: bool = True, max_frames: int | None = None
+    ) -> Iterator[LiveFrame]:
+        """Track ``feed``'s frames (:func:`eetorch.stream.run_stream`), one :class:`LiveFrame`
+        each; ``detector`` from :meth:`detector` (needed with keypoints)."""
+        from eetorch.stream import run_stream
+
+        stream = run_stream(
+            feed, self.engine, keypoints=self.keypoints, detector=detector,
+            pipelined=pipelined, max_frames=max_frames,
+        )  # fmt: skip
+        try:
+            for s in stream:
+                yield self._analyse(s)
+        finally:
+            stream.close()
 
     @torch.no_grad()
-    def push(self, frame: np.ndarray) -> LiveFrame:
-        """Track one frame (the first trains the appearance model at the initial pose)."""
-        start = time.perf_counter()
-        if self.t == 0:
-            theta = self.tracker.start(frame)
-        else:
-            theta = self.tracker.step(frame).theta
-        t_track = time.perf_counter()
+    def _analyse(self, s) -> LiveFrame:
+        """Pose, clinical angles, counter and reliability of one :class:`StreamStep`."""
+        a0 = time.perf_counter()
+        theta = s.theta
         joints = self.body.points(theta)[:, self.body.standard_index].double().cpu().numpy()
         th = theta.double().cpu().numpy()
         a = clinical_angles(joints, th, self.dof_names)
         angles = {k: float(a[k][0]) for k in ANGLE_NAMES}
-        new = self.counter.update(angles)
+        new = bool(self.counter.update(angles))
         sig = self.counter.signal(angles)
         carrier = float(np.nanmean(list(sig.values()))) if sig else float("nan")
-        t_end = time.perf_counter()
-        out = LiveFrame(
-            t=self.t,
+        size = tuple(self.camera.image_size)
+        flags = frame_flags(s.detection, size, self.min_confidence, s.step)
+        unsure = unsure_angles(flags, self.exercise)
+        self._since_rep[0] += 1
+        self._since_rep[1] += bool(unsure)
+        if new:  # the repetition just completed: unsure in more than the allowed share
+            n, u = self._since_rep
+            self.unsure_reps += u > self.max_unsure_fraction * n
+            self._since_rep = [0, 0]
+        last_rom = None
+        roms = [c.last_rom for c in self.counter.counters.values() if c.last_rom is not None]
+        if roms:
+            last_rom = roms[-1]
+        analysis = time.perf_counter() - a0
+        self._joints.append(joints[0])
+        self._theta.append(th[0])
+        self._reasons.append(";".join(flags))
+        self._unsure.append(bool(unsure))
+        self.captured.append(s.source.captured)
+        self.dropped += s.source.dropped
+        vals = {
+            "latency_s": s.latency_s,
+            "track_s": s.track_s,
+            "detect_s": s.detect_s,
+            "wait_s": s.wait_s,
+            "analysis_s": analysis,
+        }
+        for k, v in vals.items():
+            self.timings[k].append(v)
+        return LiveFrame(
+            t=s.t,
+            index=s.source.index,
             joints=joints[0],
             theta=th[0],
             angles=angles,
             carrier=carrier,
             count=self.counter.count,
-            new_repetition=bool(new),
+            unsure_count=self.unsure_reps,
+            new_repetition=new,
             last_peak=self.counter.last_peak,
+            last_rom=last_rom,
             target=self.prescription.target_angle,
-            track_s=t_track - start,
-            analysis_s=t_end - t_track,
+            flags=flags,
+            unsure=unsure,
+            reliability=self.keypoints is not None,
+            dropped=s.source.dropped,
+            image=s.source.image,
+            **vals,
         )
-        self.t += 1
-        return out
+
+    def analysis_fps(self, live: bool) -> float:
+        """The frame rate of the poses: the source's for a file (every frame tracked), the
+        one measured between the first and last frame taken from a camera."""
+        if not live or len(self.captured) < 2:
+            return self.fps
+        span = self.captured[-1] - self.captured[0]
+        return (len(self.captured) - 1) / span if span > 0 else self.fps
+
+    def finish(
+        self,
+        outdir: str | Path,
+        *,
+        live: bool = False,
+        frames=None,
+        meta: Mapping[str, Any] | None = None,
+        stills: int = 4,
+        all_angles: bool = True,
+    ) -> dict[str, Any] | None:
+        """Write the session so far into ``outdir``: ``poses.npz``, ``angles.npz`` and the
+        report of :func:`eetorch.exercise.report.write_report` (``report.html``,
+        ``angles.csv``, ``repetitions.csv``, ``summary.json``) with the reliability marks.
+
+        Args:
+            outdir: the run directory.
+            live: the frames came from a camera (the rate is the one measured).
+            frames: indexable frames of the tracked poses (the report's stills), or ``None``.
+            meta: carried into the report's ``summary.json`` (``meta``).
+            stills, all_angles: as :func:`~eetorch.exercise.report.write_report`.
+
+        Returns:
+            The report's summary, or ``None`` when no frame was tracked.
+        """
+        from eetorch.exercise.analysis import analyse
+        from eetorch.exercise.report import summary_dict, write_report
+
+        if not self._joints:
+            return None
+        outdir = Path(outdir)
+        outdir.mkdir(parents=True, exist_ok=True)
+        joints, theta = np.stack(self._joints), np.stack(self._theta)
+        np.savez(outdir / "poses.npz", joints3d=joints, joint_names=np.array(STANDARD_JOINTS))
+        np.savez(outdir / "angles.npz", theta=theta, dof_names=np.array(self.dof_names))
+        fps = self.analysis_fps(live)
+        session = analyse(
+            joints, fps, self.exercise, self.prescription, theta, self.dof_names,
+            meta=dict(meta or {}),
+        )  # fmt: skip
+        reliability = None
+        if self.keypoints is not None:
+            reliability = {
+                "unsure": np.array(self._unsure),
+                "reasons": list(self._reasons),
+                "max_unsure_fraction": self.max_unsure_fraction,
+                "source": "Marks from the detector's confidences (MediaPipe Pose).",
+            }
+        write_report(
+            outdir, session, frames=frames, camera=None if frames is None else self.camera,
+            stills=stills, all_angles=all_angles, reliability=reliability,
+        )  # fmt: skip
+        return summary_dict(session, None, reliability)
+
+
+# --------------------------------------------------------------------------------------
+# The overlay
+# --------------------------------------------------------------------------------------
+
+_GREEN, _ORANGE, _RED, _WHITE, _GREY = (
+    (0, 220, 0),
+    (255, 160, 0),
+    (230, 40, 40),
+    (255, 255, 255),
+    (90, 90, 90),
+)
+
+
+def _text(img, s: str, org, scale: float, color, thick: int = 1) -> None:
+    import cv2
+
+    cv2.putText(img, s, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), thick + 2, cv2.LINE_AA)
+    cv2.putText(img, s, org, cv2.FONT_HERSHEY_SIMPLEX, scale, color, thick, cv2.LINE_AA)
+
+
+def _dial(img, centre, radius: int, value: float, target: float, tolerance: float, top: float):
+    """A half-circle gauge: the current angle's arc, the target's tick (degrees, 0..``top``)."""
+    import cv2
+
+    def at(deg: float) -> tuple[int, int]:  # 0 at the left end, ``top`` at the right
+        a = np.pi * (1.0 - float(np.clip(deg / top, 0.0, 1.0)))
+        return int(centre[0] + radius * np.cos(a)), int(centre[1] - radius * np.sin(a))
+
+    th = max(2, radius // 6)
+    cv2.ellipse(img, centre, (radius, radius), 0, 180, 360, _GREY, th, cv2.LINE_AA)
+    if np.isfinite(value):
+        end = 180 + 180 * float(np.clip(value / top, 0.0, 1.0))
+        col = _GREEN if value >= target - tolerance else _ORANGE
+        cv2.ellipse(img, centre, (radius, radius), 0, 180, end, col, th, cv2.LINE_AA)
+        cv2.line(img, centre, at(value), _WHITE, max(1, th // 2), cv2.LINE_AA)
+    x, y = at(target)
+    cx, cy = centre
+    cv2.line(
+        img, (x, y), (int(cx + 1.25 * (x - cx)), int(cy + 1.25 * (y - cy))), _RED, th, cv2.LINE_AA
+    )
 
 
 def draw_feedback(
-    frame: np.ndarray, out: LiveFrame, camera, exercise: Exercise, prescribed: int | None = None
+    frame: np.ndarray,
+    out: LiveFrame,
+    camera,
+    exercise: Exercise,
+    prescription: Prescription | None = None,
+    *,
+    mirror: bool = False,
+    fps: float | None = None,
 ) -> np.ndarray:
-    """The overlay: the estimated skeleton, the current angle against the target, the count.
+    """The overlay the patient sees.
+
+    The skeleton (an unsure arm in orange), the exercise's angle as a number and a dial
+    against the target, the repetition count against the prescription (and how many were
+    unsure), the last repetition's range of motion against the target, a cue when an arm is
+    lost or the person leaves the picture, and the latency in the corner. A ``?`` marks an
+    angle the tracker is unsure of.
 
     Args:
-        frame: RGB ``(H, W, 3)`` uint8 (not modified).
+        frame: RGB ``(H, W, 3)`` uint8, as tracked (not modified).
         out: this frame's :class:`LiveFrame`.
-        camera: the sequence camera.
-        exercise: the exercise (its name is shown).
-        prescribed: the prescribed repetitions (shown as ``count / prescribed``).
+        camera: the tracking camera.
+        exercise: the exercise.
+        prescription: the prescription (target, tolerance, repetitions); default the
+            catalogue's.
+        mirror: show the image mirrored (as a mirror does for the patient); the numbers,
+            and which arm is called left, stay the subject's own.
+        fps: the loop's frame rate to show beside the latency.
 
     Returns:
         The annotated RGB image.
     """
     import cv2
 
-    img = np.ascontiguousarray(frame).copy()
-    uv = camera.project(torch.as_tensor(out.joints[None], dtype=camera.K.dtype)).numpy()[0]
     from eetorch.viz import draw_skeleton
 
-    draw_skeleton(img, uv, (0, 255, 0))
+    p = prescription or default_prescription(exercise.name)
+    img = np.ascontiguousarray(frame[:, ::-1] if mirror else frame).copy()
     H, W = img.shape[:2]
-    s = max(0.35, W / 800)
-    th = 1
-    ang = "--" if not np.isfinite(out.carrier) else f"{out.carrier:.0f}"
-    reps = f"{out.count}" + (f"/{prescribed}" if prescribed else "")
-    cv2.rectangle(img, (0, 0), (W, int(34 * s / 0.4)), (0, 0, 0), -1)
-    cv2.putText(
-        img,
-        exercise.name.replace("_", " "),
-        (4, int(12 * s / 0.4)),
-        cv2.FONT_HERSHEY_SIMPLEX,
-        s,
-        (255, 255, 255),
-        th,
-        cv2.LINE_AA,
-    )
-    cv2.putText(
-        img,
-        f"angle {ang} / target {out.target:.0f}   reps {reps}",
-        (4, int(28 * s / 0.4)),
-        cv2.FONT_HERSHEY_SIMPLEX,
-        s,
-        (255, 255, 0),
-        th,
-        cv2.LINE_AA,
-    )
-    # a bar: the current angle against the target
-    if np.isfinite(out.carrier) and out.target > 0:
-        frac = float(np.clip(out.carrier / out.target, 0.0, 1.2))
-        x0, x1, y0, y1 = 4, W - 4, H - 12, H - 4
-        cv2.rectangle(img, (x0, y0), (x1, y1), (80, 80, 80), -1)
-        xm = x0 + int((x1 - x0) * min(frac, 1.0))
-        col = (0, 200, 0) if frac >= 1.0 - 1e-9 else (255, 170, 0)
-        cv2.rectangle(img, (x0, y0), (xm, y1), col, -1)
+    uv = camera.project(torch.as_tensor(out.joints[None], dtype=camera.K.dtype)).numpy()[0]
+    if mirror:
+        uv[:, 0] = (W - 1) - uv[:, 0]
+    draw_skeleton(img, uv, _GREEN)
+    th = max(1, W // 200)
+    for s in "lr":
+        if f"{s}_arm_lost" in out.flags and np.isfinite(uv).all():
+            a, b, c = (tuple(int(round(v)) for v in uv[j]) for j in _ARM[s])
+            cv2.line(img, a, b, _ORANGE, th + 1, cv2.LINE_AA)
+            cv2.line(img, b, c, _ORANGE, th + 1, cv2.LINE_AA)
+    s = max(0.4, W / 800)
+    line = int(30 * s)
+    cv2.rectangle(img, (0, 0), (W, int(2.3 * line)), (0, 0, 0), -1)
+    reps = f"reps {out.count}/{p.repetitions}"
+    if out.unsure_count:
+        reps += f" ({out.unsure_count}?)"
+    _text(img, f"{exercise.name.replace('_', ' ')}   {reps}", (6, int(0.9 * line)), s, _WHITE)
+    parts = []
+    for name in exercise.carriers():
+        v = out.angles.get(name, float("nan"))
+        side = {"l": "left ", "r": "right "}.get(name[0], "") if name[:2] in ("l_", "r_") else ""
+        mark = "?" if name in out.unsure else ""
+        parts.append(f"{side}{'--' if not np.isfinite(v) else f'{v:.0f}'}{mark}")
+    col = _ORANGE if out.unsure else (255, 255, 0)
+    _text(img, "  ".join(parts) + f"   target {p.target_angle:.0f}", (6, int(1.9 * line)), s, col)
+    # the dial and the range of motion against the prescription, bottom right
+    r = max(16, int(min(W, H) / 9))
+    centre = (W - r - 8, H - int(1.2 * line) - 4)
+    top = max(180.0, 1.1 * p.target_angle)
+    _dial(img, centre, r, out.carrier, p.target_angle, p.tolerance, top)
+    val = "--" if not np.isfinite(out.carrier) else f"{out.carrier:.0f}{'?' if out.unsure else ''}"
+    _text(img, val, (centre[0] - int(0.6 * r), centre[1] - int(0.15 * r)), 1.1 * s, col, 2)
+    if out.last_rom is not None:
+        ok = out.last_rom >= p.target_angle - p.tolerance
+        _text(img, f"last ROM {out.last_rom:.0f} / {p.target_angle:.0f}", (centre[0] - r - 10, H - 6),
+              0.8 * s, _GREEN if ok else _ORANGE)  # fmt: skip
     if out.new_repetition:
-        cv2.circle(img, (W - 14, int(20 * s / 0.4)), 8, (0, 255, 0), -1)
+        cv2.circle(img, (W - 14, int(0.9 * line)), max(5, line // 4), _GREEN, -1)
+    # the latency in the corner
+    lat = f"latency {1e3 * out.latency_s:.0f} ms" + (f"  {fps:.1f} fps" if fps else "")
+    if out.dropped:
+        lat += f"  dropped {out.dropped}"
+    _text(img, lat, (6, H - 6), 0.7 * s, _WHITE)
+    # the cue: the first flag that matters, big, in the middle
+    cue = next((_CUES[f] for f in FLAGS if f in out.flags), None)
+    if cue is not None:
+        size = cv2.getTextSize(cue, cv2.FONT_HERSHEY_SIMPLEX, 1.2 * s, 2)[0]
+        x0, y0 = max(0, (W - size[0]) // 2 - 8), H // 2 - size[1]
+        cv2.rectangle(img, (x0, y0 - 8), (min(W, x0 + size[0] + 16), y0 + size[1] + 8), _RED, -1)
+        _text(img, cue, (x0 + 8, y0 + size[1]), 1.2 * s, _WHITE, 2)
+    if not out.reliability:
+        _text(
+            img,
+            "no detector: no reliability marks",
+            (6, int(2.3 * line) + int(0.6 * line)),
+            0.6 * s,
+            _GREY,
+        )
     return img
 
 
-def _open_source(source, seq):
-    """Frames from ``source``: ``None`` (the sequence's own frames), a camera index, a video."""
-    import cv2
-
-    if source is None or str(source) in ("", "null", "sequence"):
-        return iter(seq.frames), seq.num_frames
-    src = int(source) if str(source).isdigit() else str(Path(str(source)).expanduser())
-    cap = cv2.VideoCapture(src)
-    if not cap.isOpened():
-        raise OSError(f"cannot open the video source {source!r}")
-    W, H = seq.image_size
-    n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) if not isinstance(src, int) else None
-
-    def gen():
-        try:
-            while True:
-                ok, bgr = cap.read()
-                if not ok:
-                    return
-                if bgr.shape[1] != W or bgr.shape[0] != H:  # the calibration's pixel grid
-                    bgr = cv2.resize(bgr, (W, H), interpolation=cv2.INTER_AREA)
-                yield cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
-        finally:
-            cap.release()
-
-    return gen(), (n if n and n > 0 else None)
+# --------------------------------------------------------------------------------------
+# The command
+# --------------------------------------------------------------------------------------
 
 
 def _display_available() -> bool:
@@ -266,173 +572,258 @@ def _display_available() -> bool:
         return False
 
 
+class _Prepend:
+    """A feed with one frame already taken put back in front."""
+
+    def __init__(self, first, feed):
+        self.first, self.feed = first, feed
+        self.live, self.fps, self.name = feed.live, feed.fps, feed.name
+
+    def next(self):
+        if self.first is not None:
+            f, self.first = self.first, None
+            return f
+        return self.feed.next()
+
+    @property
+    def dropped(self) -> int:
+        return self.feed.dropped
+
+    def close(self) -> None:
+        self.feed.close()
+
+
+def _start(cfg: Mapping[str, Any], feed):
+    """The camera and the start pose from the first frame of ``feed`` (no sequence given):
+    ``camera.*``, ``subject.height``, ``init`` as ``python -m eetorch.run video=``."""
+    from eetorch.data.video import find_start
+    from eetorch.errors import ConfigError
+    from eetorch.init import InitConfig
+    from eetorch.likelihood import LikelihoodConfig
+    from eetorch.pipeline import build_subject
+    from eetorch.stream import SourceError
+
+    first = feed.next()
+    if first is None:
+        raise SourceError(f"source={feed.name}: no frame to start from")
+    search = dict(cfg.get("init_search") or {})
+    if "pitch_range_deg" in search:
+        search["pitch_range_deg"] = tuple(float(v) for v in search["pitch_range_deg"])
+    cam = cfg.get("camera") or {}
+    cam = {"file": cam} if isinstance(cam, str) else dict(cam)
+    init = InitConfig(method=str(cfg.get("init", "auto")), **search)
+    if init.method in ("neutral", "tpose"):
+        raise ConfigError(
+            f"init={init.method} needs the empty scene, which a live stream does not have; "
+            "use init=auto or init=keypoints (or sequence.path=DIR with a known start pose)"
+        )
+    found = find_start(
+        [first.image], cam, dict(cfg.get("subject") or {}), init,
+        lambda joints: build_subject(cfg, joints),
+        likelihood=LikelihoodConfig(**dict(cfg["likelihood"])), where=f"source={feed.name}",
+    )  # fmt: skip
+    lens = (
+        f"the calibration {cam['file']}"
+        if found.details.get("camera_source") == "file"
+        else f"a {float(cam.get('hfov_deg', 60)):g}-degree field of view (camera.hfov_deg; "
+        "camera.file=calib.yml for a calibration)"
+    )
+    log.warning(
+        "assumed (no sequence directory): %s, the camera %.2f m above the floor "
+        "(camera.height), pitch %.1f deg (%s); a subject %.2f m tall (subject.height); "
+        "the start pose found in the first frame by %s (reprojection %.1f px of the person's "
+        "%.0f px)",
+        lens, float(cam.get("height", 1.2)), found.pitch_deg,
+        "given" if cam.get("pitch_deg") is not None else "found",
+        float((cfg.get("subject") or {}).get("height", 1.70)), found.method,
+        found.reprojection_px, found.height_px,
+    )  # fmt: skip
+    return found, _Prepend(first, feed)
+
+
+def _display_settings(cfg: Mapping[str, Any]) -> tuple[bool, bool, bool]:
+    """``(show a window, mirror, record live.mp4)`` from ``display`` (a group
+    ``{window, mirror}``, or ``display=false`` / ``true`` / ``auto``) and ``record``."""
+    d = cfg.get("display", "auto")
+    d = dict(d) if isinstance(d, Mapping) else {"window": d}
+    show = d.get("window", "auto")
+    show = _display_available() if str(show) == "auto" else bool(show)
+    record = cfg.get("record", "auto")
+    record = (not show) if str(record) == "auto" else bool(record)
+    return show, bool(d.get("mirror", False)), record
+
+
 def run_live(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
-    """The live command (see the module docstring); returns and writes ``live.json``.
+    """The live command (module docstring); returns what it writes to ``live.json``.
 
-    The frame rate reported is the processing rate of the streaming loop (tracking, pose,
-    angles, counter and the overlay drawing; not the decoding of the source nor the video
-    encoding, which are reported separately).
+    Raises:
+        eetorch.errors.InputError: no input named, a camera or video that cannot be read,
+            a start pose that cannot be found (before anything is tracked); a frame that
+            cannot be read mid-stream after the frames before it are written
+            (:class:`eetorch.errors.StoppedEarlyError`).
     """
-    import json
-    from itertools import islice
-
     import cv2
 
     from eetorch.data import load_sequence
+    from eetorch.errors import ConfigError, InputError, StoppedEarlyError
     from eetorch.exercise.prescription import load_prescription
-    from eetorch.pipeline import resolve_sequence_path
+    from eetorch.stream import FileFeed, open_source
 
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
+    source = cfg.get("source")
+    source = None if source is None or str(source) in ("", "null", "None") else source
+    seq_path = (cfg.get("sequence") or {}).get("path")
+    if source is None and not seq_path:
+        raise ConfigError(
+            "nothing to track: give source=0 (a camera), source=clip.mp4 (a video) or "
+            "sequence.path=DIR (a sequence's frames, camera and start pose)"
+        )
     if cfg.get("threads"):
         torch.set_num_threads(int(cfg["threads"]))
-    seq = load_sequence(resolve_sequence_path((cfg.get("sequence") or {}).get("path")))
     ex = get_exercise(str(cfg["exercise"]), **dict(cfg.get("detection") or {}))
     pres = load_prescription(cfg["prescription"]) if cfg.get("prescription") else None
-    max_frames = cfg.get("max_frames") or (cfg.get("sequence") or {}).get("max_frames")
+    found, stills_frames = None, None
+    if seq_path:
+        seq = load_sequence(Path(str(seq_path)).expanduser())
+        camera, joints0, background, size = (
+            seq.camera,
+            seq.initial_joints,
+            seq.background,
+            seq.image_size,
+        )
+        if source is None:
+            feed = FileFeed(iter(seq.frames), seq.fps, str(seq.path))
+            stills_frames = seq.frames
+        else:  # the sequence's calibrated pixels
+            feed = open_source(source, size=tuple(size), fps=seq.fps)
+        fps = seq.fps
+    else:
+        found, feed = _start(cfg, open_source(source, fps=cfg.get("video_fps")))
+        camera, joints0, background = found.camera, found.joints, None
+        size, fps = tuple(camera.image_size), feed.fps
+        if not feed.live:
+            from eetorch.data.video import open_frames
+
+            stills_frames = open_frames(str(source), cfg.get("video_fps"))[0]
+    live_src = bool(feed.live)
+    dropped_at_start = int(feed.dropped)
+    session = LiveSession(cfg, camera, joints0, ex, fps, background, pres)
+    show, mirror, record = _display_settings(cfg)
+    st = dict(cfg.get("stream") or {})
+    worker, pipelined = str(st.get("worker", "thread")), bool(st.get("pipelined", True))
     report: dict[str, Any] = {
         "exercise": ex.name,
-        "source": str(cfg.get("source")),
-        "sequence": str(seq.path),
-        "image_size": list(seq.image_size),
-        "particles": int(cfg["particles"]),
+        "source": None if source is None else str(source),
+        "sequence": None if not seq_path else str(seq_path),
+        "assumed": None if found is None else found.summary(),
+        "image_size": list(size),
+        "engine": str(cfg.get("engine") or "smc"),
         "space": cfg["space"]["name"],
+        "particles": int(cfg["particles"]),
+        "keypoints": session.keypoints is not None,
+        "worker": worker if session.keypoints is not None else None,
+        "pipelined": pipelined,
         "torch_threads": torch.get_num_threads(),
+        "displayed": bool(show),
+        "mirror": mirror,
     }
-    if cfg.get("benchmark"):
-        report["benchmark"] = _benchmark(cfg, seq, ex, pres, max_frames, int(cfg.get("rounds", 3)))
-
-    live = LiveSession(cfg, seq.camera, seq.initial_joints, ex, seq.fps, seq.background, pres)
-    frames, n = _open_source(cfg.get("source"), seq)
-    if max_frames:
-        frames = islice(frames, int(max_frames))
-    show = cfg.get("display", "auto")
-    show = _display_available() if show == "auto" else bool(show)
-    record = cfg.get("record", "auto")
-    record = (not show) if record == "auto" else bool(record)
-    writer = None
-    proc, track_s, enc = [], [], []
-    out = None
+    writer, enc, out = None, [], None
+    stopped, error = "end of the source", None
+    t_start = time.perf_counter()
+    max_frames = cfg.get("max_frames") or (cfg.get("sequence") or {}).get("max_frames")
     try:
-        for frame in frames:
-            t0 = time.perf_counter()
-            out = live.push(frame)
-            img = draw_feedback(frame, out, seq.camera, ex, live.prescription.repetitions)
-            t1 = time.perf_counter()
-            if out.t > 0:  # frame 0 trains the appearance model
-                proc.append(t1 - t0)
-                track_s.append(out.track_s)
-            if show:
-                cv2.imshow("eetorch", cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
-                if cv2.waitKey(1) & 0xFF in (27, ord("q")):
-                    break
-            if record:
-                if writer is None:
-                    h, w = img.shape[:2]
-                    writer = cv2.VideoWriter(
-                        str(outdir / "live.mp4"), cv2.VideoWriter_fourcc(*"mp4v"), seq.fps, (w, h)
-                    )
-                writer.write(cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
-                enc.append(time.perf_counter() - t1)
+        with session.detector(worker) as det:
+            frames = session.frames(feed, det, pipelined, max_frames)
+            try:
+                for out in frames:
+                    elapsed = time.perf_counter() - t_start
+                    rate = (out.t + 1) / elapsed if elapsed > 0 else None
+                    img = draw_feedback(
+                        out.image, out, session.camera, ex, session.prescription,
+                        mirror=mirror, fps=rate,
+                    )  # fmt: skip
+                    if show:
+                        cv2.imshow("eetorch", cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+                        if cv2.waitKey(1) & 0xFF in (27, ord("q")):
+                            stopped = "quit (q or Esc)"
+                            break
+                    if record:
+                        t1 = time.perf_counter()
+                        if writer is None:
+                            h, w = img.shape[:2]
+                            writer = cv2.VideoWriter(
+                                str(outdir / "live.mp4"), cv2.VideoWriter_fourcc(*"mp4v"),
+                                float(fps), (w, h),
+                            )  # fmt: skip
+                        writer.write(cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+                        enc.append(time.perf_counter() - t1)
+                if max_frames and out is not None and out.t + 1 >= int(max_frames):
+                    stopped = f"max_frames={int(max_frames)}"
+            finally:
+                frames.close()
+    except KeyboardInterrupt:
+        stopped = "interrupted (Ctrl-C)"
+    except InputError as err:  # a frame that cannot be read: keep what was tracked
+        stopped, error = "error", str(err)
     finally:
+        wall = time.perf_counter() - t_start
+        feed.close()
         if writer is not None:
             writer.release()
         if show:
             cv2.destroyAllWindows()
-    frames_done = 0 if out is None else out.t + 1
+    n = len(session)
+    tm = {k: np.asarray(v) for k, v in session.timings.items()}
+
+    def ms(key: str, skip: int = 1) -> float | None:
+        v = tm[key][skip:]
+        return 1e3 * float(np.median(v)) if v.size else None
+
     report.update(
-        frames=frames_done,
-        count=live.counter.count,
-        live_fps=(1.0 / float(np.mean(proc))) if proc else None,
-        live_fps_median=(1.0 / float(np.median(proc))) if proc else None,
-        live_tracking_only_fps=(1.0 / float(np.mean(track_s))) if track_s else None,
-        live_tracking_only_fps_median=(1.0 / float(np.median(track_s))) if track_s else None,
-        load_average=list(os.getloadavg()),
+        frames=n,
+        stopped=stopped,
+        error=error,
+        count=session.counter.count,
+        unsure_repetitions=session.unsure_reps,
+        dropped=session.dropped,
+        dropped_at_start=dropped_at_start,
+        live_fps=(n / wall) if n and wall > 0 else None,
+        latency_ms_median=ms("latency_s"),
+        track_ms_median=ms("track_s"),
+        detect_ms_median=ms("detect_s", 0),
+        wait_ms_median=ms("wait_s"),
+        analysis_ms_median=ms("analysis_s", 0),
         encode_ms_per_frame=1e3 * float(np.mean(enc)) if enc else None,
-        recorded=str(outdir / "live.mp4") if record else None,
-        displayed=bool(show),
+        load_average=list(os.getloadavg()),
+        recorded=str(outdir / "live.mp4") if record and writer is not None else None,
     )
+    rcfg = dict(cfg.get("report") or {})
+    meta = {
+        "source": f"Tracked live from {report['source'] or report['sequence']} "
+        f"({report['engine']}, {report['space']}, {report['particles']} particles).",
+        "run_dir": str(outdir),
+        "sequence": report["sequence"],
+        "patient": cfg.get("patient") or (pres.patient if pres else None),
+        "date": cfg.get("date"),
+        "live": {k: report[k] for k in ("frames", "stopped", "dropped", "live_fps")},
+    }
+    summary = session.finish(
+        outdir, live=live_src, frames=stills_frames, meta=meta,
+        stills=int(rcfg.get("stills", 4)), all_angles=bool(rcfg.get("all_angles", True)),
+    )  # fmt: skip
+    report["report_count"] = None if summary is None else summary["count"]
+    report["report"] = None if summary is None else str(outdir / "report.html")
+    report["analysis_fps"] = session.analysis_fps(live_src)
     (outdir / "live.json").write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
     log.info(
-        "live: %d frames, %d repetitions, %s fps (tracking alone %s fps)",
-        frames_done,
-        report["count"],
+        "live: %d frames (%s), %d repetitions live (%d unsure), %s fps, latency %s ms, "
+        "%d frames dropped; report %s",
+        n, stopped, report["count"], session.unsure_reps,
         "n/a" if report["live_fps"] is None else f"{report['live_fps']:.1f}",
-        "n/a"
-        if report["live_tracking_only_fps"] is None
-        else f"{report['live_tracking_only_fps']:.1f}",
-    )
+        "n/a" if report["latency_ms_median"] is None else f"{report['latency_ms_median']:.0f}",
+        session.dropped, report["report"],
+    )  # fmt: skip
+    if error is not None:
+        raise StoppedEarlyError(f"{error} (the {n} frames before it are written in {outdir})")
     return report
-
-
-def _benchmark(cfg, seq, ex, pres, max_frames, rounds: int) -> dict[str, Any]:
-    """Plain tracking and the live loop, alternately, ``rounds`` times on the same frames.
-
-    Alternating in one process cancels most of a shared machine's drifting load. Each pass
-    restarts from the first frame (its appearance training is not timed); the live pass
-    times tracking, pose, angles, counter and overlay drawing (no display, no encoding).
-    """
-    from itertools import islice
-
-    plain, live_t, live_track = [], [], []
-    T = seq.num_frames if not max_frames else min(seq.num_frames, int(max_frames))
-    for k in range(rounds):
-        plain += list(_plain_tracking_seconds(cfg, seq, T))
-        live = LiveSession(cfg, seq.camera, seq.initial_joints, ex, seq.fps, seq.background, pres)
-        for frame in islice(iter(seq.frames), T):
-            t0 = time.perf_counter()
-            out = live.push(frame)
-            draw_feedback(frame, out, seq.camera, ex, live.prescription.repetitions)
-            if out.t > 0:
-                live_t.append(time.perf_counter() - t0)
-                live_track.append(out.track_s)
-        log.info("benchmark round %d of %d done", k + 1, rounds)
-    res = {
-        "rounds": rounds,
-        "frames_per_round": T - 1,
-        "plain_fps_median": 1.0 / float(np.median(plain)),
-        "plain_fps_mean": 1.0 / float(np.mean(plain)),
-        "live_fps_median": 1.0 / float(np.median(live_t)),
-        "live_fps_mean": 1.0 / float(np.mean(live_t)),
-        "live_tracking_fps_median": 1.0 / float(np.median(live_track)),
-        "live_overhead_ms_median": 1e3 * (float(np.median(live_t)) - float(np.median(live_track))),
-    }
-    log.info(
-        "benchmark: plain tracking %.1f fps, live %.1f fps (medians over %d x %d frames)",
-        res["plain_fps_median"],
-        res["live_fps_median"],
-        rounds,
-        T - 1,
-    )
-    return res
-
-
-def _plain_tracking_seconds(cfg: Mapping[str, Any], seq, T: int) -> np.ndarray:
-    """Per-frame tracking seconds of :func:`eetorch.inference.smc.track` on the first ``T`` frames."""
-    from itertools import islice
-
-    from eetorch.ik import IKConfig
-    from eetorch.inference.smc import FilterConfig, track
-    from eetorch.likelihood import LikelihoodConfig
-    from eetorch.pipeline import build_space, build_subject
-
-    body, theta0, _ = build_subject(cfg, seq.initial_joints)
-    space = build_space(dict(cfg["space"]), body, IKConfig(**dict(cfg["ik"])))
-    res = track(
-        islice(iter(seq.frames), T),
-        T,
-        space,
-        body,
-        seq.camera.to(device=body.device, dtype=body.dtype),
-        theta0,
-        seq.background,
-        LikelihoodConfig(**dict(cfg["likelihood"])),
-        int(cfg["particles"]),
-        FilterConfig(**dict(cfg["filter"])),
-        seed=int(cfg.get("seed", 0)),
-    )
-    secs = res.frame_seconds[1:]
-    return secs[np.isfinite(secs)]
-
-
-__all__ = ["LiveFrame", "LiveSession", "draw_feedback", "run_live"]

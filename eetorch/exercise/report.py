@@ -36,8 +36,59 @@ def _num(x: Any, nd: int = 2) -> Any:
     return x
 
 
-def repetition_rows(s: Session, truth_match: dict | None = None) -> list[dict[str, Any]]:
-    """One row per repetition and side: figures, the prescription's verdict, truth errors."""
+def _count_reasons(reasons: SequenceABC[str]) -> dict[str, int]:
+    """``{reason: frames}`` of per-frame reasons (``";"``-joined flags)."""
+    why: dict[str, int] = {}
+    for w in reasons:
+        for x in filter(None, w.split(";")):
+            why[x] = why.get(x, 0) + 1
+    return why
+
+
+def unsure_repetitions(s: Session, reliability: dict | None) -> dict[int, dict[str, Any]]:
+    """The repetitions the tracker was unsure of: ``{index: {"fraction", "why"}}`` for each
+    repetition whose frames are unsure (``reliability["unsure"] (T,)`` bool, with
+    ``reliability["reasons"]``, one string per frame) in more than
+    ``reliability["max_unsure_fraction"]`` of its frames (default 0.1)."""
+    if not reliability:
+        return {}
+    unsure = np.asarray(reliability["unsure"], dtype=bool)
+    reasons = list(reliability.get("reasons") or [""] * len(unsure))
+    limit = float(reliability.get("max_unsure_fraction", 0.1))
+    out = {}
+    for r in s.reps.repetitions:
+        span = unsure[r.start : r.end + 1]
+        frac = float(span.mean()) if span.size else 0.0
+        if frac > limit:
+            why = _count_reasons(reasons[r.start : r.end + 1])
+            out[r.index] = {"fraction": frac, "why": ", ".join(sorted(why, key=why.get)[::-1])}
+    return out
+
+
+def reliability_summary(s: Session, reliability: dict | None) -> dict[str, Any] | None:
+    """The marks of ``reliability`` (see :func:`unsure_repetitions`) for ``summary.json``:
+    unsure frames (count, fraction, per reason) and repetitions."""
+    if not reliability:
+        return None
+    unsure = np.asarray(reliability["unsure"], dtype=bool)
+    why = _count_reasons(reliability.get("reasons") or [])
+    reps = unsure_repetitions(s, reliability)
+    return {
+        "frames_unsure": int(unsure.sum()),
+        "fraction_unsure": float(unsure.mean()) if unsure.size else 0.0,
+        "frames_by_reason": why,
+        "repetitions_unsure": sorted(reps),
+        "max_unsure_fraction": float(reliability.get("max_unsure_fraction", 0.1)),
+        "source": reliability.get("source", ""),
+    }
+
+
+def repetition_rows(
+    s: Session, truth_match: dict | None = None, reliability: dict | None = None
+) -> list[dict[str, Any]]:
+    """One row per repetition and side: figures, the prescription's verdict, truth errors,
+    and (with ``reliability``) whether the tracker was unsure (:func:`unsure_repetitions`)."""
+    marks = unsure_repetitions(s, reliability)
     verdict = {(v.repetition, v.side): v for v in s.comparison.verdicts}
     truth = {}
     if truth_match:
@@ -74,19 +125,25 @@ def repetition_rows(s: Session, truth_match: dict | None = None) -> list[dict[st
                 row["rom_error"] = tr["rom_error"] if tr else ""
                 row["true_peak"] = tr["true_peak"] if tr else ""
                 row["peak_error"] = tr["peak_error"] if tr else ""
+            if reliability:
+                m = marks.get(r.index)
+                row["unsure"] = m is not None
+                row["unsure_why"] = m["why"] if m else ""
             rows.append(row)
     return rows
 
 
-def write_angles_csv(path: Path, s: Session) -> Path:
-    """``angles.csv``: one row per frame, time and every clinical angle (empty: NaN)."""
+def write_angles_csv(path: Path, s: Session, reliability: dict | None = None) -> Path:
+    """``angles.csv``: one row per frame, time and every clinical angle (empty: NaN); with
+    ``reliability`` a last column ``unsure``: why the tracker was unsure of the frame."""
     T = s.joints.shape[0]
     rep_of = np.zeros(T, dtype=int)
     for r in s.reps.repetitions:
         rep_of[r.start : r.end + 1] = r.index
+    why = list((reliability or {}).get("reasons") or [])
     with open(path, "w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
-        w.writerow(["frame", "time_s", "repetition", *ANGLE_NAMES])
+        w.writerow(["frame", "time_s", "repetition", *ANGLE_NAMES] + (["unsure"] if why else []))
         for t in range(T):
             w.writerow(
                 [t, f"{t / s.fps:.4f}", rep_of[t]]
@@ -94,6 +151,7 @@ def write_angles_csv(path: Path, s: Session) -> Path:
                     ("" if not np.isfinite(s.angles[k][t]) else f"{s.angles[k][t]:.3f}")
                     for k in ANGLE_NAMES
                 ]
+                + ([why[t] if t < len(why) else ""] if why else [])
             )
     return path
 
@@ -109,8 +167,11 @@ def write_repetitions_csv(path: Path, rows: list[dict[str, Any]]) -> Path:
     return path
 
 
-def summary_dict(s: Session, truth_match: dict | None = None) -> dict[str, Any]:
-    """Everything of the session that the history and other tools need, JSON-ready."""
+def summary_dict(
+    s: Session, truth_match: dict | None = None, reliability: dict | None = None
+) -> dict[str, Any]:
+    """Everything of the session that the history and other tools need, JSON-ready (with
+    ``reliability``: its marks, :func:`reliability_summary`)."""
     roms = s.reps.side_roms()
     peaks: dict[str, list[float]] = {}
     for v in s.comparison.verdicts:
@@ -151,6 +212,8 @@ def summary_dict(s: Session, truth_match: dict | None = None) -> dict[str, Any]:
     }
     if truth_match is not None:
         out["truth"] = truth_match
+    if reliability:
+        out["reliability"] = reliability_summary(s, reliability)
     return out
 
 
@@ -175,8 +238,9 @@ def _png(fig) -> str:
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
 
-def plot_carrier(s: Session, truth: Session | None = None) -> str:
-    """The carrier angle(s) over time with repetitions shaded and numbered, target band."""
+def plot_carrier(s: Session, truth: Session | None = None, unsure: np.ndarray | None = None) -> str:
+    """The carrier angle(s) over time with repetitions shaded and numbered, target band;
+    frames the tracker was unsure of (``unsure (T,)`` bool) marked in red along the top."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -204,6 +268,12 @@ def plot_carrier(s: Session, truth: Session | None = None) -> str:
             fontsize=9,
             weight="bold",
         )
+    if unsure is not None and np.any(unsure):
+        u = np.asarray(unsure, dtype=bool)
+        ax.fill_between(
+            t, 0, 1, where=u[: len(t)], color="#d62728", alpha=0.12, lw=0,
+            transform=ax.get_xaxis_transform(), label="tracker unsure",
+        )  # fmt: skip
     p = s.prescription
     sign = -1 if s.exercise.mode == "axial" else 1
     for sg in (1, -1) if sign < 0 else (1,):
@@ -373,6 +443,21 @@ def render_html(
     if truth_match is not None:
         keys += ["true_rom", "rom_error", "true_peak", "peak_error"]
         heads += ["true ROM", "ROM error", "true peak", "peak error"]
+    rel = summary.get("reliability")
+    rel_html = ""
+    if rel is not None:
+        keys += ["unsure", "unsure_why"]
+        heads += ["tracker unsure", "why"]
+        why = ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in rel["frames_by_reason"].items())
+        reps = ", ".join(str(i) for i in rel["repetitions_unsure"]) or "none"
+        rel_html = (
+            f"<p><b>Reliability.</b> The tracker was unsure of the exercise's angle in "
+            f"{rel['frames_unsure']} of {s.joints.shape[0]} frames "
+            f"({100 * rel['fraction_unsure']:.0f} %{'; ' + html.escape(why) if why else ''}); "
+            f"repetitions marked unsure (more than {100 * rel['max_unsure_fraction']:.0f} % "
+            f"of their frames): {html.escape(reps)}. Their numbers are less certain; shaded "
+            f"red in the plot. {html.escape(str(rel.get('source', '')))}</p>"
+        )
     table = _table(
         rows,
         keys,
@@ -431,6 +516,7 @@ Counted on {html.escape(", ".join(s.exercise.carriers()))}. {src}</p>
 <h2>Angle over time</h2>
 <img alt="angle curve" src="data:image/png;base64,{carrier_png}">
 <h2>Repetitions</h2>
+{rel_html}
 {table}
 {sym_html}
 {truth_html}
@@ -453,6 +539,7 @@ def write_report(
     camera=None,
     stills: int = 4,
     all_angles: bool = True,
+    reliability: dict | None = None,
 ) -> dict[str, Path]:
     """Write report.html, angles.csv, repetitions.csv and summary.json into ``outdir``.
 
@@ -465,16 +552,19 @@ def write_report(
         camera: the sequence camera (for the stills).
         stills: how many stills.
         all_angles: include the small multiples of every angle.
+        reliability: the frames the tracker was unsure of, ``{"unsure": (T,) bool,
+            "reasons": [str] * T, "max_unsure_fraction": float, "source": str}`` (a live
+            session's marks; :func:`unsure_repetitions`), or ``None``.
 
     Returns:
         ``{"report", "angles", "repetitions", "summary"}`` paths.
     """
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
-    rows = repetition_rows(s, truth_match)
-    summary = summary_dict(s, truth_match)
+    rows = repetition_rows(s, truth_match, reliability)
+    summary = summary_dict(s, truth_match, reliability)
     paths = {
-        "angles": write_angles_csv(outdir / "angles.csv", s),
+        "angles": write_angles_csv(outdir / "angles.csv", s, reliability),
         "repetitions": write_repetitions_csv(outdir / "repetitions.csv", rows),
     }
     (outdir / "summary.json").write_text(
@@ -489,7 +579,7 @@ def write_report(
         s,
         rows,
         summary,
-        plot_carrier(s, truth),
+        plot_carrier(s, truth, None if not reliability else reliability["unsure"]),
         plot_all_angles(s) if all_angles else None,
         st,
         truth_match,
@@ -502,9 +592,11 @@ def write_report(
 __all__ = [
     "plot_all_angles",
     "plot_carrier",
+    "reliability_summary",
     "render_html",
     "repetition_rows",
     "summary_dict",
+    "unsure_repetitions",
     "write_angles_csv",
     "write_repetitions_csv",
     "write_report",

@@ -1,0 +1,307 @@
+"""The streaming pipeline (eetorch.stream) and the causal keypoint evidence (eetorch.detect.stream).
+
+References: the offline builder (eetorch.pipeline.keypoint_term on detect_keypoints of the same
+frames), the offline tracker (eetorch.inference.smc.track), the sequential loop (no worker), and
+for the camera a fake capture that releases numbered frames at a fixed rate.
+"""
+
+import time
+from itertools import islice
+
+import numpy as np
+import pytest
+import torch
+import yaml
+
+from eetorch.data import load_sequence
+from eetorch.detect.mediapipe import PoseDetector, detect_keypoints
+from eetorch.detect.stream import KeypointStream
+from eetorch.inference.smc import TrackStep
+from eetorch.pipeline import keypoint_term
+from eetorch.stream import (
+    CameraFeed,
+    DetectorWorker,
+    FileFeed,
+    ThreadDetector,
+    detector_worker,
+    run_stream,
+    track_frames,
+)
+
+pytest.importorskip("mediapipe")
+
+KCFG = yaml.safe_load(open("conf/keypoints/mediapipe.yaml", encoding="utf-8"))
+FIELDS = ("uv", "confidence", "world", "pelvis", "root")
+
+
+@pytest.fixture(scope="module")
+def clip(short_sequence):
+    """12 frames of the rendered lateral raise, frame 5 blanked (nobody to detect)."""
+    seq = load_sequence(short_sequence)
+    frames = [seq.frames[i] for i in range(12)]
+    frames[5] = np.zeros_like(frames[5])
+    return seq, frames, detect_keypoints(frames)
+
+
+def assert_rows_equal(off, on, T):
+    """Every row of two KeypointTerms (arrays and the engines' per-frame tensors) equal."""
+    assert len(off) == len(on) == T
+    for name in FIELDS:
+        a, b = getattr(off, name), getattr(on, name)
+        assert (a is None) == (b is None), name
+        if a is not None:
+            np.testing.assert_array_equal(a, b[:T], err_msg=name)
+    for t in range(T):
+        fa, fb = off.frame(t), on.frame(t)
+        for name in FIELDS:
+            x, y = getattr(fa, name), getattr(fb, name)
+            assert (x is None) == (y is None), (t, name)
+            if x is not None:
+                assert torch.equal(torch.nan_to_num(x, 7.0), torch.nan_to_num(y, 7.0)), (t, name)
+    assert on.frame(T) is None
+
+
+@pytest.mark.parametrize(
+    "variant",
+    [{}, {"world_scale": "frame0", "depth_sigma": 0.1}, {"root": "fixed", "world_weight": 0.0}],
+    ids=["default", "frame0_depth", "no_3d"],
+)
+def test_streaming_keypoints_equal_offline_row_by_row(clip, variant):
+    seq, frames, kp = clip
+    kcfg = {**KCFG, **variant}
+    off = keypoint_term(kcfg, kp, seq)
+    ks = KeypointStream(kcfg, seq.camera, seq.initial_joints, capacity=3)  # grows twice
+    with PoseDetector() as det:
+        for t, f in enumerate(frames):
+            assert ks.push(det(f)) == t
+            assert len(ks.term) == t + 1 and ks.term.frame(t + 1) is None  # nothing ahead
+    assert_rows_equal(off, ks.term, len(frames))
+    assert off.root is None or np.isfinite(off.root).all()  # the root is defined throughout
+    assert not np.isfinite(ks.term.uv[5]).any() and (ks.term.confidence[5] == 0).all()
+
+
+def test_streaming_keypoints_equal_offline_resized(clip):
+    """Detections on the full frames, tracking at half size (sequence.max_size)."""
+    from dataclasses import replace
+
+    from eetorch.data.resize import resize_keypoints
+
+    seq, frames, kp = clip
+    f = 0.5
+    view = replace(seq, camera=seq.camera.scaled(f))
+    off = keypoint_term(KCFG, resize_keypoints(kp, f), view)
+    ks = KeypointStream(KCFG, view.camera, seq.initial_joints, factor=f)
+    with PoseDetector() as det:
+        for fr in frames:
+            ks.push(det(fr))
+    assert_rows_equal(off, ks.term, len(frames))
+
+
+def tracker_cfg():
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    import eetorch.live  # noqa: F401  (the config resolvers)
+
+    with initialize_config_dir(config_dir=str(__import__("pathlib").Path("conf").resolve()),
+                               version_base="1.3"):  # fmt: skip
+        cfg = compose("exercise_live", overrides=["particles=6"])
+    return OmegaConf.to_container(cfg, resolve=True)
+
+
+def test_pipelined_equals_sequential_and_offline(clip):
+    """The worker's run gives the poses of the loop without one, bit for bit, and both those of
+    the offline tracker on the offline keypoints of the same frames."""
+    from eetorch.inference.smc import track
+    from eetorch.pipeline import build_subject
+    from eetorch.stream import _smc_engine
+
+    seq, frames, kp = clip
+    cfg = tracker_cfg()
+    body, theta0, _ = build_subject(cfg, seq.initial_joints)
+    cam = seq.camera.to(dtype=body.dtype)
+
+    def engine(k):
+        return _smc_engine(cfg, body, theta0, cam, seq.background, k)
+
+    T = len(frames)
+    runs = {}
+    for worker in ("inline", "thread", "process"):
+        res, term = track_frames(
+            frames, T, engine, body, kcfg=cfg["keypoints"], camera=seq.camera,
+            initial_joints=seq.initial_joints, worker=worker,
+        )  # fmt: skip
+        assert res.error is None
+        runs[worker] = res
+    np.testing.assert_array_equal(runs["thread"].theta, runs["inline"].theta)
+    np.testing.assert_array_equal(runs["process"].theta, runs["inline"].theta)
+    # the sequential loop itself (detect, then track, no worker) and the offline tracker
+    ks = KeypointStream(cfg["keypoints"], seq.camera, seq.initial_joints)
+    with DetectorWorker(PoseDetector) as det:
+        seq_run = list(run_stream(FileFeed(frames, 25.0), engine(ks.term), keypoints=ks,
+                                  detector=det, pipelined=False))  # fmt: skip
+    got = np.stack([s.theta.numpy()[0] for s in seq_run])
+    np.testing.assert_array_equal(got, runs["thread"].theta)
+    sp = engine(None).space
+    kw = dict(likelihood=engine(None).likelihood, filter_cfg=engine(None).filter_cfg)
+    off = track(iter(frames), T, sp, body, cam, theta0, seq.background, kw["likelihood"], 6,
+                kw["filter_cfg"], seed=0, keypoints=keypoint_term(cfg["keypoints"], kp, seq))  # fmt: skip
+    np.testing.assert_array_equal(off.theta, runs["thread"].theta)
+    np.testing.assert_allclose(off.joints, runs["thread"].joints, atol=1e-6)
+
+
+def test_unreadable_frame_keeps_the_frames_before(clip):
+    from eetorch.errors import InputError
+
+    seq, frames, _ = clip
+
+    def broken():
+        yield from frames[:4]
+        raise InputError("clip.mp4: frame 4 cannot be decoded")
+
+    class Engine:
+        def start(self, f):
+            return torch.zeros(1, body.dof)
+
+        def step(self, f):
+            return TrackStep(0, torch.ones(1, body.dof), 1.0, 0.0)
+
+    from eetorch.pipeline import build_subject
+
+    body = build_subject(tracker_cfg(), seq.initial_joints)[0]
+    res, _ = track_frames(broken(), 8, lambda k: Engine(), body)
+    assert "frame 4 cannot be decoded" in res.error
+    assert np.isfinite(res.theta[:4]).all() and np.isnan(res.theta[4:]).all()
+
+
+# --------------------------------------------------------------------------------------
+# A live camera: the newest frame, the drops counted
+# --------------------------------------------------------------------------------------
+
+
+class PacedCapture:
+    """A fake cv2.VideoCapture: frame i (its number in the first pixels) released at i * period."""
+
+    def __init__(self, n: int, period: float):
+        self.n, self.period, self.i = n, period, 0
+        self.t0 = time.perf_counter()
+
+    def read(self):
+        if self.i >= self.n:
+            return False, None
+        wait = self.t0 + self.i * self.period - time.perf_counter()
+        if wait > 0:
+            time.sleep(wait)
+        img = np.zeros((24, 32, 3), np.uint8)
+        img[0, 0] = (self.i % 256, self.i // 256, 0)  # BGR; the feed converts to RGB
+        self.i += 1
+        return True, img
+
+    def release(self):
+        pass
+
+
+def number(img) -> int:
+    return int(img[0, 0, 2]) + 256 * int(img[0, 0, 1])
+
+
+class SlowEngine:
+    """Takes ``delay`` per frame; notes which frame it got and the newest the camera had read."""
+
+    def __init__(self, feed, delay: float):
+        self.feed, self.delay, self.seen = feed, delay, []
+
+    def start(self, frame):
+        self.seen.append((number(frame), self.feed.read - 1))
+        return torch.zeros(1, 2)
+
+    def step(self, frame):
+        self.seen.append((number(frame), self.feed.read - 1))
+        time.sleep(self.delay)
+        return TrackStep(len(self.seen) - 1, torch.zeros(1, 2), 1.0, self.delay)
+
+
+class FakeKeypoints:
+    def __init__(self):
+        self.rows = []
+
+    def push(self, kp):
+        self.rows.append(kp)
+
+
+class SleepyDetector:
+    def __init__(self, delay=0.01):
+        self.delay = delay
+
+    def __call__(self, frame):
+        time.sleep(self.delay)
+        return type("Det", (), {"seconds_per_frame": self.delay, "number": number(frame)})()
+
+    def close(self):
+        pass
+
+
+@pytest.mark.parametrize("with_detector", [False, True], ids=["engine_only", "detector_thread"])
+def test_paced_camera_takes_the_newest_frame_and_counts_drops(with_detector):
+    n, period, delay = 120, 0.004, 0.03  # the camera at 250 fps, the engine at ~33
+    feed = CameraFeed(PacedCapture(n, period), 250.0)
+    engine = SlowEngine(feed, delay)
+    kw = {}
+    if with_detector:
+        kw = {"keypoints": FakeKeypoints(), "detector": ThreadDetector(SleepyDetector)}
+    try:
+        steps = list(run_stream(feed, engine, **kw))
+    finally:
+        feed.close()
+        if with_detector:
+            kw["detector"].close()
+    idx = [s.source.index for s in steps]
+    assert idx == [number(s.source.image) for s in steps] == [i for i, _ in engine.seen]
+    assert all(b > a for a, b in zip(idx, idx[1:]))
+    # every frame read is either tracked or counted as dropped, each drop a gap in the numbers
+    assert [s.source.dropped for s in steps[1:]] == [b - a - 1 for a, b in zip(idx, idx[1:])]
+    assert feed.dropped == sum(s.source.dropped for s in steps) == idx[-1] + 1 - len(idx)
+    assert feed.dropped > len(idx)  # the loop was slower than the camera
+    # the newest: when tracking began, the camera had read at most the frames that came
+    # during its detection (none without a detector), not those of a whole tracking period
+    behind = np.array([newest - i for i, newest in engine.seen])
+    allowed = 1 + (0.01 / period if with_detector else 0)
+    assert np.median(behind) <= allowed < 0.7 * delay / period, behind
+    if with_detector:  # each tracked frame's detection, in order, was there before its step
+        assert [d.number for d in kw["keypoints"].rows] == idx
+
+
+def test_camera_that_cannot_be_opened_is_an_input_error():
+    from eetorch.stream import SourceError, open_source
+
+    with pytest.raises(SourceError, match="camera 97 cannot be opened"):
+        open_source(97)
+    with pytest.raises(SourceError, match="no such video"):
+        open_source("/nonexistent/clip.mp4")
+
+
+def test_worker_modes_and_errors():
+    with pytest.raises(ValueError, match="stream.worker"):
+        detector_worker("gpu")
+
+    class Failing:
+        def __call__(self, frame):
+            raise RuntimeError("boom")
+
+        def close(self):
+            pass
+
+    w = ThreadDetector(Failing)
+    w.submit(np.zeros((2, 2, 3), np.uint8))
+    with pytest.raises(RuntimeError, match="boom"):
+        w.result()
+    w.close()
+
+
+def test_file_feed_delivers_every_frame_in_order(clip):
+    _, frames, _ = clip
+    feed = FileFeed(iter(frames), 25.0)
+    got = list(iter(feed.next, None))
+    assert [f.index for f in got] == list(range(len(frames))) and feed.dropped == 0
+    assert all(f.image is fr for f, fr in zip(got, frames))
+    assert list(islice(iter(feed.next, None), 1)) == []
