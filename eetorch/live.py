@@ -16,6 +16,8 @@ from __future__ import annotations
 import os
 
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # must precede torch (see eetorch.run)
+# FFmpeg's own lines ("moov atom not found") beside ours: an unreadable video is our one line
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
 import sys  # noqa: E402
 import traceback  # noqa: E402

@@ -238,8 +238,8 @@ def open_source(source: Any, size: tuple[int, int] | None = None, fps: float | N
 
     try:
         frames, rate = open_frames(str(source), fps)
-    except InputError as err:
-        raise SourceError(f"source={source}: {err}") from None
+    except InputError as err:  # it names the file
+        raise SourceError(str(err)) from None
     it: Iterable[np.ndarray] = frames
     if size is not None and tuple(frames.image_size) != tuple(size):
         it = (cv2.resize(f, tuple(size), interpolation=cv2.INTER_AREA) for f in frames)

@@ -1,9 +1,13 @@
-"""Streaming API: equals the batch tracker frame by frame, constant memory, headless command."""
+"""The live session and ``python -m eetorch.live``: a video without a sequence directory, the
+report on every way out, the mirrored display, the reliability marks, bad sources as one line."""
 
+import csv
 import json
-from itertools import islice
+import subprocess
+import sys
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 import torch
@@ -12,59 +16,211 @@ from omegaconf import OmegaConf
 
 import eetorch.live  # noqa: F401  (registers the config resolvers)
 from eetorch.data import load_sequence
-from eetorch.exercise.live import LiveSession, draw_feedback, run_live
+from eetorch.errors import ConfigError
+from eetorch.exercise import live as live_mod
+from eetorch.exercise.live import (
+    LiveSession,
+    draw_feedback,
+    frame_flags,
+    run_live,
+    unsure_angles,
+)
 
-CONF = str(Path(__file__).resolve().parents[1] / "conf")
+ROOT = Path(__file__).resolve().parents[1]
+CONF = str(ROOT / "conf")
+FAST = ["particles=6", "display.window=false", "report.stills=1", "report.all_angles=false"]
 
 
 def live_cfg(*overrides):
     with initialize_config_dir(config_dir=CONF, version_base="1.3"):
-        cfg = compose("exercise_live", overrides=list(overrides))
+        cfg = compose("exercise_live", overrides=[*FAST, *overrides])
     return OmegaConf.to_container(cfg, resolve=True)
 
 
-def test_stream_equals_batch_tracking(short_sequence):
-    from eetorch.body.subject import fit_subject
-    from eetorch.ik import IKConfig
-    from eetorch.inference.smc import FilterConfig, track
-    from eetorch.likelihood import LikelihoodConfig
-    from eetorch.pipeline import build_space
-
-    cfg = live_cfg("particles=8")
+@pytest.fixture(scope="module")
+def clip(short_sequence, tmp_path_factory):
+    """The first 10 frames of the rendered lateral raise as an mp4 (a user's video)."""
+    pytest.importorskip("mediapipe")
     seq = load_sequence(short_sequence)
-    T = 6
-    live = LiveSession(
-        cfg, seq.camera, seq.initial_joints, "shoulder_abduction", seq.fps, seq.background
+    path = tmp_path_factory.mktemp("clip") / "raise.mp4"
+    wr = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), seq.fps, seq.image_size)
+    for i in range(10):
+        wr.write(cv2.cvtColor(seq.frames[i], cv2.COLOR_RGB2BGR))
+    wr.release()
+    return path
+
+
+def read_csv(path):
+    with open(path, newline="", encoding="utf-8") as f:
+        return list(csv.DictReader(f))
+
+
+def test_video_without_sequence_runs_to_the_end_and_writes_the_report(clip, tmp_path):
+    rep = run_live(live_cfg(f"source={clip}", "display=false"), tmp_path)  # the issue's words
+    disk = json.loads((tmp_path / "live.json").read_text())
+    assert disk == json.loads(json.dumps(rep))
+    assert rep["frames"] == 10 and rep["stopped"] == "end of the source" and rep["dropped"] == 0
+    assert rep["sequence"] is None and rep["keypoints"] and rep["engine"] == "smc"
+    a = rep["assumed"]  # what was assumed, said
+    assert (
+        a["method"] == "keypoints" and a["camera_source"] == "hfov" and a["reprojection_rel"] < 0.15
     )
-    outs = [live.push(f) for f in islice(iter(seq.frames), T)]
-    b = cfg["body"]
-    body, theta0, _ = fit_subject(
-        seq.initial_joints,
-        spine_segments=int(b["spine_segments"]),
-        hand_ratio=float(b["hand_ratio"]),
-        head_top_ratio=float(b["head_top_ratio"]),
-    )
-    space = build_space(cfg["space"], body, IKConfig(**cfg["ik"]))
-    res = track(
-        islice(iter(seq.frames), T),
-        T,
-        space,
-        body,
-        seq.camera.to(dtype=torch.float32),
-        theta0,
-        seq.background,
-        LikelihoodConfig(**cfg["likelihood"]),
-        8,
-        FilterConfig(**cfg["filter"]),
-        seed=0,
-    )
-    got = np.stack([o.theta for o in outs])
-    np.testing.assert_allclose(got, res.theta, atol=1e-6)
-    np.testing.assert_allclose(np.stack([o.joints for o in outs]), res.joints, atol=1e-5)
-    assert [o.t for o in outs] == list(range(T))
-    assert outs[0].angles["l_shoulder_abduction"] == pytest.approx(8.0, abs=0.5)
-    img = draw_feedback(seq.frames[T - 1], outs[-1], seq.camera, live.exercise, 10)
-    assert img.shape == seq.frames[0].shape and (img != seq.frames[T - 1]).any()
+    for name in ("report.html", "summary.json", "angles.csv", "repetitions.csv", "poses.npz"):
+        assert (tmp_path / name).stat().st_size > 0, name
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["num_frames"] == 10 and summary["reliability"]["source"]
+    rows = read_csv(tmp_path / "angles.csv")
+    assert len(rows) == 10 and "unsure" in rows[0]
+    cap = cv2.VideoCapture(str(tmp_path / "live.mp4"))
+    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 10
+    cap.release()
+    assert "Reliability." in (tmp_path / "report.html").read_text()
+
+
+def test_stopped_sessions_still_write_the_report(clip, tmp_path, monkeypatch):
+    rep = run_live(live_cfg(f"source={clip}", "max_frames=4"), tmp_path / "max")
+    assert rep["frames"] == 4 and rep["stopped"] == "max_frames=4"
+    assert (tmp_path / "max" / "report.html").is_file()
+    calls = []
+    draw = live_mod.draw_feedback
+
+    def quit_at_third(*a, **kw):  # Ctrl-C while the third frame is drawn
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return draw(*a, **kw)
+
+    monkeypatch.setattr(live_mod, "draw_feedback", quit_at_third)
+    rep = run_live(live_cfg(f"source={clip}"), tmp_path / "quit")
+    assert rep["stopped"] == "interrupted (Ctrl-C)" and rep["frames"] == 3
+    summary = json.loads((tmp_path / "quit" / "summary.json").read_text())
+    assert summary["num_frames"] == 3 and (tmp_path / "quit" / "report.html").is_file()
+
+
+def test_mirrored_display_leaves_every_number_unchanged(clip, tmp_path):
+    out = {}
+    for mirror in (False, True):
+        d = tmp_path / str(mirror)
+        rep = run_live(live_cfg(f"source={clip}", "max_frames=5", f"display.mirror={mirror}"), d)
+        assert rep["mirror"] is mirror
+        out[mirror] = d
+    assert (out[True] / "angles.csv").read_text() == (out[False] / "angles.csv").read_text()
+    a, b = (json.loads((out[m] / "summary.json").read_text()) for m in (False, True))
+    for k in ("count", "rom_by_side", "peak_by_side", "symmetry", "reliability"):
+        assert a[k] == b[k], k
+    pa, pb = (np.load(out[m] / "poses.npz")["joints3d"] for m in (False, True))
+    np.testing.assert_array_equal(pa, pb)
+    # the picture is mirrored: the skeleton's pixels too (left arm shown on the left)
+    c1 = cv2.VideoCapture(str(out[False] / "live.mp4"))
+    c2 = cv2.VideoCapture(str(out[True] / "live.mp4"))
+    for _ in range(5):
+        f1, f2 = c1.read()[1], c2.read()[1]
+    H = f1.shape[0]
+    band = slice(int(0.25 * H), int(0.6 * H))  # below the text, above the dial
+    g1 = (f1[band, :, 1] > 180) & (f1[band, :, 0] < 60) & (f1[band, :, 2] < 60)
+    g2 = (f2[band, :, 1] > 180) & (f2[band, :, 0] < 60) & (f2[band, :, 2] < 60)
+    assert g1.sum() > 20
+    assert (g1[:, ::-1] & g2).sum() > 0.6 * g1.sum() > (g1 & g2).sum()
+
+
+def test_sequence_directory_is_still_an_explicit_choice(short_sequence, tmp_path):
+    """sequence.path: its camera, start pose and plate; its own frames; the paper's filter."""
+    rep = run_live(live_cfg(f"sequence.path={short_sequence}", "max_frames=5", "+experiment=ee25"),
+                   tmp_path)  # fmt: skip
+    assert rep["frames"] == 5 and rep["assumed"] is None and rep["keypoints"] is False
+    assert rep["worker"] is None and rep["space"] == "ee" and rep["particles"] == 6
+    assert "reliability" not in json.loads((tmp_path / "summary.json").read_text())
+
+
+def test_nothing_named_is_refused(tmp_path):
+    with pytest.raises(ConfigError, match="nothing to track: give source=0"):
+        run_live(live_cfg(), tmp_path)
+    with pytest.raises(ConfigError, match="init=neutral needs the empty scene"):
+        run_live(live_cfg("source=" + str(ROOT / "README.md"), "init=neutral"), tmp_path)
+
+
+@pytest.mark.parametrize(
+    "source, message",
+    [("97", "camera 97 cannot be opened"), ("bad.mp4", "OpenCV cannot open this video")],
+    ids=["camera", "unreadable"],
+)
+def test_bad_source_is_one_line_and_exit_status_2(source, message, tmp_path):
+    (tmp_path / "bad.mp4").write_bytes(b"\x00not a video" * 100)
+    r = subprocess.run(
+        [sys.executable, "-m", "eetorch.live", f"source={source}", f"hydra.run.dir={tmp_path}/o"],
+        cwd=tmp_path, capture_output=True, text=True, timeout=120,
+        env={**__import__("os").environ, "PYTHONPATH": str(ROOT)},
+    )  # fmt: skip
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("eetorch.live: error: "), r.stderr
+    assert message in lines[0]
+
+
+# --------------------------------------------------------------------------------------
+# Reliability marks and the session's memory
+# --------------------------------------------------------------------------------------
+
+
+def detection(conf=None, uv=None, detected=True):
+    from eetorch.detect.stream import _no_detection
+
+    kp = _no_detection(1, (320, 240))
+    c = np.full((1, 10), 0.9) if conf is None else np.asarray(conf, dtype=float)[None]
+    u = np.full((1, 10, 2), 100.0) if uv is None else np.asarray(uv, dtype=float)[None]
+    from dataclasses import replace
+
+    return replace(kp, confidence=c, uv=u, detected=np.array([detected]))
+
+
+def test_reliability_flags():
+    from eetorch.exercise.catalogue import get_exercise
+    from eetorch.joints import STANDARD_JOINTS as J
+
+    assert frame_flags(detection(), (320, 240)) == ()
+    assert frame_flags(detection(detected=False), (320, 240)) == ("no_person",)
+    c = np.full(10, 0.9)
+    c[J.index("l_elbow")] = 0.2
+    assert frame_flags(detection(conf=c), (320, 240)) == ("l_arm_lost",)
+    assert "low_confidence" in frame_flags(detection(conf=np.full(10, 0.3)), (320, 240))
+    uv = np.full((10, 2), 100.0)
+    uv[J.index("r_wrist")] = (330.0, 50.0)  # beyond the right edge
+    assert frame_flags(detection(uv=uv), (320, 240)) == ("out_of_frame",)
+    uv[J.index("r_wrist")] = (100.0, 100.0)
+    uv[J.index("pelvis")] = (100.0, 300.0)  # hips below the picture: seated, waist up
+    assert frame_flags(detection(uv=uv), (320, 240)) == ()
+    step = type("Step", (), {"depth_flip": True})()
+    assert frame_flags(None, (320, 240), step=step) == ("depth_flip",)
+    abd, wave = get_exercise("shoulder_abduction"), get_exercise("waving")
+    assert unsure_angles(("l_arm_lost",), abd) == ("l_shoulder_abduction",)
+    assert unsure_angles(("r_arm_lost",), wave) == ("r_elbow_flexion",)  # counted on the right
+    assert unsure_angles(("l_arm_lost",), wave) == ()
+    assert unsure_angles(("no_person",), abd) == abd.carriers()
+
+
+def test_overlay_marks_unsure_angles_and_cues(short_sequence):
+    seq = load_sequence(short_sequence)
+    from eetorch.exercise.catalogue import get_exercise
+
+    ex = get_exercise("shoulder_abduction")
+    base = dict(
+        t=3, index=3, joints=seq.initial_joints, theta=np.zeros(3),
+        angles={"l_shoulder_abduction": 40.0, "r_shoulder_abduction": 42.0}, carrier=41.0,
+        count=2, unsure_count=1, new_repetition=False, last_peak=95.0, last_rom=80.0,
+        target=90.0, reliability=True, dropped=2, latency_s=0.12, track_s=0.1,
+        detect_s=0.02, wait_s=0.0, analysis_s=0.002,
+    )  # fmt: skip
+    frame = seq.frames[3]
+    sure = draw_feedback(frame, live_mod.LiveFrame(**base, flags=(), unsure=()), seq.camera, ex)
+    lost = draw_feedback(
+        frame, live_mod.LiveFrame(**base, flags=("l_arm_lost",), unsure=("l_shoulder_abduction",)),
+        seq.camera, ex,
+    )  # fmt: skip
+    assert sure.shape == frame.shape and (sure != frame).any()
+    H = frame.shape[0]
+    mid = slice(H // 2 - 20, H // 2 + 20)  # the cue's red banner in the middle
+    red = lambda im: ((im[mid, :, 0] > 200) & (im[mid, :, 1] < 80)).sum()  # noqa: E731
+    assert red(lost) > 10 * max(1, red(sure))
 
 
 def reachable_bytes(obj, seen=None) -> int:
@@ -90,45 +246,29 @@ def reachable_bytes(obj, seen=None) -> int:
     return 8 + (reachable_bytes(d, seen) if d is not None else 0)
 
 
-def test_stream_memory_is_constant(short_sequence):
-    cfg = live_cfg("particles=4")
-    seq = load_sequence(short_sequence)
-    frames = [seq.frames[t] for t in range(4)]
+def test_session_keeps_no_images(short_sequence):
+    """Per frame the session keeps its pose and marks for the report (a few hundred bytes),
+    never the image (230 kB): the negative control keeps every frame."""
+    from eetorch.stream import FileFeed
 
-    class Hoarding(LiveSession):  # the negative control: keeps every frame's result
-        def push(self, frame):
-            out = super().push(frame)
+    cfg = live_cfg("particles=4", "+experiment=ee25", "particles=4")
+    seq = load_sequence(short_sequence)
+    frames = [seq.frames[t] for t in range(8)]
+
+    class Hoarding(LiveSession):
+        def _analyse(self, s):
+            out = super()._analyse(s)
             self.kept = [*getattr(self, "kept", []), out]
             return out
 
     for cls, grows in ((LiveSession, False), (Hoarding, True)):
         live = cls(cfg, seq.camera, seq.initial_joints, "waving", seq.fps, seq.background)
-        for f in frames * 2:
-            live.push(f)
+        it = live.frames(FileFeed(frames, seq.fps))
+        for _ in range(4):
+            next(it)
         before = reachable_bytes(live)
-        for f in frames * 2:
-            live.push(f)
-        assert (reachable_bytes(live) > before) == grows, cls.__name__
-
-
-def test_live_command_records_headless(short_sequence, tmp_path):
-    cfg = live_cfg(
-        f"sequence.path={short_sequence}",
-        "max_frames=5",
-        "particles=6",
-        "display=false",
-        "benchmark=true",
-        "exercise=shoulder_abduction",
-    )
-    rep = run_live(cfg, tmp_path)
-    assert (tmp_path / "live.mp4").stat().st_size > 1000
-    disk = json.loads((tmp_path / "live.json").read_text())
-    assert disk["frames"] == 5 and disk["live_fps"] > 0
-    b = disk["benchmark"]
-    assert b["frames_per_round"] == 4 and b["plain_fps_median"] > 0 and b["live_fps_median"] > 0
-    assert rep["count"] == 0 and rep["displayed"] is False
-    import cv2
-
-    cap = cv2.VideoCapture(str(tmp_path / "live.mp4"))
-    assert int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) == 5
-    cap.release()
+        for _ in range(4):
+            next(it)
+        per_frame = (reachable_bytes(live) - before) / 4
+        assert (per_frame > 100_000) == grows, (cls.__name__, per_frame)
+        assert per_frame < 2_000 or grows

@@ -427,9 +427,12 @@ _GREEN, _ORANGE, _RED, _WHITE, _GREY = (
 
 
 def _text(img, s: str, org, scale: float, color, thick: int = 1) -> None:
+    """Text on a dark box (readable on any background)."""
     import cv2
 
-    cv2.putText(img, s, org, cv2.FONT_HERSHEY_SIMPLEX, scale, (0, 0, 0), thick + 2, cv2.LINE_AA)
+    (w, h), base = cv2.getTextSize(s, cv2.FONT_HERSHEY_SIMPLEX, scale, thick)
+    x, y = org
+    cv2.rectangle(img, (x - 2, y - h - 2), (x + w + 2, y + base), (0, 0, 0), -1)
     cv2.putText(img, s, org, cv2.FONT_HERSHEY_SIMPLEX, scale, color, thick, cv2.LINE_AA)
 
 
@@ -504,7 +507,7 @@ def draw_feedback(
             a, b, c = (tuple(int(round(v)) for v in uv[j]) for j in _ARM[s])
             cv2.line(img, a, b, _ORANGE, th + 1, cv2.LINE_AA)
             cv2.line(img, b, c, _ORANGE, th + 1, cv2.LINE_AA)
-    s = max(0.4, W / 800)
+    s = max(0.45, W / 700)
     line = int(30 * s)
     cv2.rectangle(img, (0, 0), (W, int(2.3 * line)), (0, 0, 0), -1)
     reps = f"reps {out.count}/{p.repetitions}"
@@ -519,31 +522,37 @@ def draw_feedback(
         parts.append(f"{side}{'--' if not np.isfinite(v) else f'{v:.0f}'}{mark}")
     col = _ORANGE if out.unsure else (255, 255, 0)
     _text(img, "  ".join(parts) + f"   target {p.target_angle:.0f}", (6, int(1.9 * line)), s, col)
-    # the dial and the range of motion against the prescription, bottom right
-    r = max(16, int(min(W, H) / 9))
-    centre = (W - r - 8, H - int(1.2 * line) - 4)
+    # the dial with the angle in it, and the last range of motion against the prescription
+    r = max(24, int(min(W, H) / 7))
+    centre = (W - r - 10, H - int(0.5 * line) - 4)
     top = max(180.0, 1.1 * p.target_angle)
     _dial(img, centre, r, out.carrier, p.target_angle, p.tolerance, top)
     val = "--" if not np.isfinite(out.carrier) else f"{out.carrier:.0f}{'?' if out.unsure else ''}"
-    _text(img, val, (centre[0] - int(0.6 * r), centre[1] - int(0.15 * r)), 1.1 * s, col, 2)
+    big = 1.3 * s
+    tw = cv2.getTextSize(val, cv2.FONT_HERSHEY_SIMPLEX, big, 2)[0][0]
+    _text(img, val, (centre[0] - tw // 2, centre[1] - int(0.12 * r)), big, col, 2)
     if out.last_rom is not None:
         ok = out.last_rom >= p.target_angle - p.tolerance
-        _text(img, f"last ROM {out.last_rom:.0f} / {p.target_angle:.0f}", (centre[0] - r - 10, H - 6),
-              0.8 * s, _GREEN if ok else _ORANGE)  # fmt: skip
+        txt = f"last ROM {out.last_rom:.0f}/{p.target_angle:.0f}"
+        tw = cv2.getTextSize(txt, cv2.FONT_HERSHEY_SIMPLEX, 0.8 * s, 1)[0][0]
+        _text(img, txt, (W - tw - 6, centre[1] - r - 8), 0.8 * s, _GREEN if ok else _ORANGE)
     if out.new_repetition:
         cv2.circle(img, (W - 14, int(0.9 * line)), max(5, line // 4), _GREEN, -1)
     # the latency in the corner
     lat = f"latency {1e3 * out.latency_s:.0f} ms" + (f"  {fps:.1f} fps" if fps else "")
     if out.dropped:
         lat += f"  dropped {out.dropped}"
-    _text(img, lat, (6, H - 6), 0.7 * s, _WHITE)
+    _text(img, lat, (6, H - 8), 0.8 * s, _WHITE)
     # the cue: the first flag that matters, big, in the middle
     cue = next((_CUES[f] for f in FLAGS if f in out.flags), None)
     if cue is not None:
-        size = cv2.getTextSize(cue, cv2.FONT_HERSHEY_SIMPLEX, 1.2 * s, 2)[0]
+        cs = min(
+            1.1 * s, 0.9 * W / max(1, cv2.getTextSize(cue, cv2.FONT_HERSHEY_SIMPLEX, 1, 2)[0][0])
+        )
+        size = cv2.getTextSize(cue, cv2.FONT_HERSHEY_SIMPLEX, cs, 2)[0]
         x0, y0 = max(0, (W - size[0]) // 2 - 8), H // 2 - size[1]
         cv2.rectangle(img, (x0, y0 - 8), (min(W, x0 + size[0] + 16), y0 + size[1] + 8), _RED, -1)
-        _text(img, cue, (x0 + 8, y0 + size[1]), 1.2 * s, _WHITE, 2)
+        _text(img, cue, (x0 + 8, y0 + size[1]), cs, _WHITE, 2)
     if not out.reliability:
         _text(
             img,
@@ -593,12 +602,28 @@ class _Prepend:
         self.feed.close()
 
 
-def _start(cfg: Mapping[str, Any], feed):
+def _init_config(cfg: Mapping[str, Any]):
+    """``init`` and ``init_search`` as :class:`eetorch.init.InitConfig`; the silhouette
+    postures are refused (they need the empty scene, which a stream does not have)."""
+    from eetorch.errors import ConfigError
+    from eetorch.init import InitConfig
+
+    search = dict(cfg.get("init_search") or {})
+    if "pitch_range_deg" in search:
+        search["pitch_range_deg"] = tuple(float(v) for v in search["pitch_range_deg"])
+    init = InitConfig(method=str(cfg.get("init", "auto")), **search)
+    if init.method in ("neutral", "tpose"):
+        raise ConfigError(
+            f"init={init.method} needs the empty scene, which a live stream does not have; "
+            "use init=auto or init=keypoints (or sequence.path=DIR with a known start pose)"
+        )
+    return init
+
+
+def _start(cfg: Mapping[str, Any], init, feed):
     """The camera and the start pose from the first frame of ``feed`` (no sequence given):
     ``camera.*``, ``subject.height``, ``init`` as ``python -m eetorch.run video=``."""
     from eetorch.data.video import find_start
-    from eetorch.errors import ConfigError
-    from eetorch.init import InitConfig
     from eetorch.likelihood import LikelihoodConfig
     from eetorch.pipeline import build_subject
     from eetorch.stream import SourceError
@@ -606,17 +631,8 @@ def _start(cfg: Mapping[str, Any], feed):
     first = feed.next()
     if first is None:
         raise SourceError(f"source={feed.name}: no frame to start from")
-    search = dict(cfg.get("init_search") or {})
-    if "pitch_range_deg" in search:
-        search["pitch_range_deg"] = tuple(float(v) for v in search["pitch_range_deg"])
     cam = cfg.get("camera") or {}
     cam = {"file": cam} if isinstance(cam, str) else dict(cam)
-    init = InitConfig(method=str(cfg.get("init", "auto")), **search)
-    if init.method in ("neutral", "tpose"):
-        raise ConfigError(
-            f"init={init.method} needs the empty scene, which a live stream does not have; "
-            "use init=auto or init=keypoints (or sequence.path=DIR with a known start pose)"
-        )
     found = find_start(
         [first.image], cam, dict(cfg.get("subject") or {}), init,
         lambda joints: build_subject(cfg, joints),
@@ -699,7 +715,8 @@ def run_live(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
             feed = open_source(source, size=tuple(size), fps=seq.fps)
         fps = seq.fps
     else:
-        found, feed = _start(cfg, open_source(source, fps=cfg.get("video_fps")))
+        init = _init_config(cfg)
+        found, feed = _start(cfg, init, open_source(source, fps=cfg.get("video_fps")))
         camera, joints0, background = found.camera, found.joints, None
         size, fps = tuple(camera.image_size), feed.fps
         if not feed.live:
