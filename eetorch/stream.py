@@ -577,14 +577,15 @@ class _NextFrame:
                 self._frame, self._error = None, err
         elif self.mode == "in_time":
             delay = 0.0
-            if self._track:
+            if len(self._track) >= 2:  # the engine's recent steps, less the detector's time
                 track, det = float(np.median(self._track)), float(np.median(self._detect))
-                delay = max(0.0, 0.9 * track - det)
+                delay = min(max(0.0, 0.9 * track - det), 0.5)
             self._job = self._pool.submit(self._take, delay)
 
-    def get(self, track_s: float) -> SourceFrame | None:
+    def get(self, t: int, track_s: float) -> SourceFrame | None:
         """Frame ``t`` is out (after ``track_s``); frame ``t + 1``, submitted, or ``None``."""
-        self._track = [*self._track[-8:], track_s]
+        if t > 0:  # the start (frame 0) is not a step
+            self._track = [*self._track[-8:], track_s]
         if self.mode == "after":
             return self._take()
         if self.mode == "in_time":
@@ -669,7 +670,7 @@ def run_stream(
             yield StreamStep(t, cur, theta, step, kp, det_s, wait, done - s0, done)
             if last:
                 break
-            cur, t = nxt.get(done - s0), t + 1
+            cur, t = nxt.get(t, done - s0), t + 1
     finally:
         nxt.close()
 

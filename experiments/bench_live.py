@@ -1,0 +1,245 @@
+"""The live loop's speed and latency beside MediaPipe Pose alone, measured side by side.
+
+Absolute speeds differ several-fold between machines (and on a shared one from minute to
+minute), so everything is a ratio to MediaPipe Pose run in the same process on the same frames,
+in alternating rounds (the order of the variants rotates from round to round). Per round and
+resolution, on the same decoded frames of a mocap sequence:
+
+- ``mediapipe``: MediaPipe Pose alone (video mode, model_complexity 1), frame after frame.
+- ``default_<worker>``: the live loop of ``python -m eetorch.live`` (:class:`LiveSession`:
+  MediaPipe in a worker, the keypoint evidence built as it arrives, the default tracker
+  ``conf/exercise_live.yaml``, the clinical angles, the counter, the overlay drawn; no window,
+  no encoding) on the frames as a file: ``thread`` and ``process`` workers detect frame t+1
+  while frame t is tracked, ``inline`` detects and tracks one after the other.
+- ``ee25``: the same loop with the paper's filter (``+experiment=ee25``: no detector).
+- ``*_camera``: the same frames from a fake camera that releases them at the clip's rate
+  (25 fps), so the loop takes the newest frame and drops the others.
+
+Throughput: frames per second between the second and the last pose out. Latency: from the
+frame's reading (a file: read ahead when the previous frame's detection is in; a camera: when
+taken) to its pose. The machine's load average (``os.getloadavg``) is recorded around every
+round. Once per resolution (not timed) the live loop's poses are compared with the offline
+causal estimate: :func:`eetorch.inference.smc.track` with :func:`eetorch.pipeline.keypoint_term`
+of :func:`eetorch.detect.mediapipe.detect_keypoints` on the same frames.
+
+    python experiments/bench_live.py [SEQ_320x240 SEQ_640x480 ...] [--frames 40] [--rounds 5]
+
+Writes ``outputs/bench_live.json`` and prints a table. Needs the ``keypoints`` extra.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from hydra import compose, initialize_config_dir  # noqa: E402
+from omegaconf import OmegaConf  # noqa: E402
+
+import eetorch.live  # noqa: E402, F401  (the config resolvers)
+from eetorch.data import load_sequence  # noqa: E402
+from eetorch.detect.mediapipe import PoseDetector, detect_keypoints  # noqa: E402
+from eetorch.exercise.live import LiveSession, draw_feedback  # noqa: E402
+from eetorch.stream import CameraFeed, FileFeed  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+MOCAP = ROOT.parent / "main" / "data" / "mocap" / "dev"
+DEFAULT_SEQS = [MOCAP / "cmu_14_04_natural_on_spot", MOCAP / "cmu_13_26_slow_on_spot"]
+
+
+def config(overrides: list[str]) -> dict:
+    with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+        return OmegaConf.to_container(compose("exercise_live", overrides=overrides), resolve=True)
+
+
+def mediapipe_alone(frames) -> dict:
+    ts = []
+    with PoseDetector() as det:
+        for f in frames:
+            t0 = time.perf_counter()
+            det(f)
+            ts.append(time.perf_counter() - t0)
+    ts = np.array(ts[1:])
+    return {"fps": 1.0 / float(np.mean(ts)), "latency_ms": 1e3 * float(np.median(ts))}
+
+
+class ReplayCapture:
+    """A fake camera: the frames (BGR) released at ``fps`` from the first ``read``."""
+
+    def __init__(self, frames, fps: float):
+        import cv2
+
+        self.frames = [cv2.cvtColor(f, cv2.COLOR_RGB2BGR) for f in frames]
+        self.period, self.i, self.t0 = 1.0 / fps, 0, None
+
+    def read(self):
+        if self.t0 is None:
+            self.t0 = time.perf_counter()
+        if self.i >= len(self.frames):
+            return False, None
+        wait = self.t0 + self.i * self.period - time.perf_counter()
+        if wait > 0:
+            time.sleep(wait)
+        self.i += 1
+        return True, self.frames[self.i - 1]
+
+    def release(self):
+        pass
+
+
+def live_loop(cfg, seq, frames, worker: str, camera: bool) -> dict:
+    """One pass of the live loop (LiveSession + overlay) over the frames."""
+    live = LiveSession(cfg, seq.camera, seq.initial_joints, "shoulder_abduction", seq.fps,
+                       seq.background)  # fmt: skip
+    if camera:
+        feed = CameraFeed(ReplayCapture(frames, seq.fps), seq.fps)
+    else:
+        feed = FileFeed(iter(frames), seq.fps)
+    pipelined = worker != "inline"
+    done, lat, det, theta = [], [], [], []
+    with live.detector(worker if pipelined else "inline") as d:
+        for out in live.frames(feed, d, pipelined):
+            draw_feedback(out.image, out, live.camera, live.exercise, live.prescription)
+            done.append(time.perf_counter())
+            lat.append(out.latency_s)
+            det.append(out.detect_s)
+            theta.append(out.theta)
+    feed.close()
+    n = len(done)
+    return {
+        "fps": (n - 2) / (done[-1] - done[1]) if n > 2 else float("nan"),
+        "latency_ms": 1e3 * float(np.median(lat[1:])),
+        "detect_ms": 1e3 * float(np.median(det[1:])) if live.keypoints is not None else None,
+        "frames": n,
+        "dropped": int(live.dropped),
+        "theta": np.stack(theta),
+    }
+
+
+def offline_theta(cfg, seq, frames) -> np.ndarray:
+    """The offline causal estimate: track() on keypoint_term(detect_keypoints(frames))."""
+    from eetorch.ik import IKConfig
+    from eetorch.inference.smc import FilterConfig, track
+    from eetorch.likelihood import LikelihoodConfig
+    from eetorch.pipeline import build_space, build_subject, keypoint_term
+
+    body, theta0, _ = build_subject(cfg, seq.initial_joints)
+    space = build_space(dict(cfg["space"]), body, IKConfig(**dict(cfg["ik"])))
+    kp = keypoint_term(cfg["keypoints"], detect_keypoints(frames), seq)
+    res = track(
+        iter(frames), len(frames), space, body, seq.camera.to(dtype=body.dtype), theta0,
+        seq.background, LikelihoodConfig(**dict(cfg["likelihood"])), int(cfg["particles"]),
+        FilterConfig(**dict(cfg["filter"])), seed=int(cfg.get("seed", 0)), keypoints=kp,
+    )  # fmt: skip
+    return res.theta
+
+
+VARIANTS = (
+    "mediapipe",
+    "default_thread",
+    "default_process",
+    "default_inline",
+    "ee25",
+    "default_camera",
+    "ee25_camera",
+)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("sequences", nargs="*", type=Path, default=DEFAULT_SEQS)
+    ap.add_argument("--frames", type=int, default=40)
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--out", type=Path, default=ROOT / "outputs" / "bench_live.json")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    default, ee25 = config([]), config(["+experiment=ee25"])
+    data = []
+    for path in args.sequences:
+        seq = load_sequence(path)
+        frames = [seq.frames[i] for i in range(min(args.frames, seq.num_frames))]
+        data.append((seq, frames))
+    runs: dict[str, dict[str, list]] = {}
+    loads = []
+    for r in range(args.rounds):
+        for seq, frames in data:
+            size = "x".join(map(str, seq.image_size))
+            order = VARIANTS[r % len(VARIANTS) :] + VARIANTS[: r % len(VARIANTS)]
+            loads.append(os.getloadavg())
+            for v in order:
+                if v == "mediapipe":
+                    m = mediapipe_alone(frames)
+                else:
+                    cfg = ee25 if v.startswith("ee25") else default
+                    worker = v.split("_")[1] if v.startswith("default") else "thread"
+                    m = live_loop(cfg, seq, frames, "thread" if worker == "camera" else worker,
+                                  camera=v.endswith("camera"))  # fmt: skip
+                    m.pop("theta")
+                for k, x in m.items():
+                    runs.setdefault(size, {}).setdefault(f"{v}.{k}", []).append(x)
+            loads.append(os.getloadavg())
+            print(f"round {r + 1}/{args.rounds} {size} done, load {os.getloadavg()[0]:.1f}",
+                  flush=True)  # fmt: skip
+    equal = {}
+    for seq, frames in data:  # not timed: the live loop against the offline causal estimate
+        size = "x".join(map(str, seq.image_size))
+        on = live_loop(default, seq, frames, "thread", camera=False)["theta"]
+        equal[size] = bool(np.array_equal(on, offline_theta(default, seq, frames)))
+    med = {s: {k: statistics.median(v) for k, v in d.items() if v[0] is not None}
+           for s, d in runs.items()}  # fmt: skip
+    out = {
+        "machine": {
+            "platform": platform.platform(),
+            "processor": platform.processor(),
+            "cpus": os.cpu_count(),
+            "torch": torch.__version__,
+            "torch_threads": torch.get_num_threads(),
+        },
+        "frames": args.frames,
+        "rounds": args.rounds,
+        "sequences": [str(s.path) for s, _ in data],
+        "load_average": {
+            "min_1min": min(x[0] for x in loads),
+            "max_1min": max(x[0] for x in loads),
+            "median_1min": statistics.median(x[0] for x in loads),
+        },
+        "median": med,
+        "ratios": {},
+        "live_equals_offline": equal,
+        "runs": runs,
+    }
+    print(f"\nload average (1 min) {out['load_average']}; {os.cpu_count()} CPUs; "
+          f"torch threads {torch.get_num_threads()}; medians of {args.rounds} rounds x "
+          f"{args.frames} frames\n")  # fmt: skip
+    print("| size | variant | fps | x MediaPipe | latency ms | x MediaPipe's frame | "
+          "detector ms | dropped |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|")
+    for size, m in med.items():
+        mp_fps, mp_ms = m["mediapipe.fps"], m["mediapipe.latency_ms"]
+        ratios = {}
+        for v in VARIANTS:
+            fps, lat = m[f"{v}.fps"], m[f"{v}.latency_ms"]
+            ratios[v] = {"fps": fps / mp_fps, "latency": lat / mp_ms}
+            det = m.get(f"{v}.detect_ms")
+            drop = m.get(f"{v}.dropped")
+            print(f"| {size} | {v} | {fps:.1f} | {fps / mp_fps:.2f} | {lat:.0f} | "
+                  f"{lat / mp_ms:.1f} | {'' if det is None else f'{det:.0f}'} | "
+                  f"{'' if drop is None else f'{drop:.0f}'} |")  # fmt: skip
+        out["ratios"][size] = ratios
+    print(f"\nlive loop's poses equal to the offline causal estimate: {equal}")
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(out, indent=2) + "\n", encoding="utf-8")
+    print(f"written {args.out}")
+
+
+if __name__ == "__main__":
+    main()
