@@ -36,7 +36,7 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Iterator, Mapping
 from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any, NamedTuple, Protocol
 
 import numpy as np
 
@@ -52,13 +52,16 @@ __all__ = [
     "FileFeed",
     "SourceError",
     "SourceFrame",
+    "StreamResult",
     "StreamStep",
     "build_engine",
     "detector_worker",
     "open_source",
     "register_engine",
+    "resized",
     "run_stream",
     "track_frames",
+    "uses_detector",
 ]
 
 WORKERS = ("inline", "thread", "process")
@@ -406,6 +409,29 @@ class ProcessDetector(DetectorWorker):
         self._conn.close()
 
 
+def uses_detector(kcfg: Mapping[str, Any] | None) -> bool:
+    """Whether ``conf/keypoints`` asks for the detector, as
+    :func:`eetorch.pipeline.build_keypoints` decides: ``source: none`` no; ``auto`` where
+    MediaPipe is installed (else a warning and no); ``mediapipe`` yes (else a ConfigError)."""
+    from eetorch.pipeline import mediapipe_available
+
+    source = str((kcfg or {}).get("source", "none"))
+    if source in ("none", "None"):
+        return False
+    if source not in ("auto", "mediapipe"):
+        from eetorch.errors import ConfigError
+
+        raise ConfigError(f"keypoints.source must be 'auto', 'none' or 'mediapipe', got {source!r}")
+    if mediapipe_available():
+        return True
+    if source == "auto":
+        log.warning("keypoints: MediaPipe is not installed, tracking without its keypoints")
+        return False
+    from eetorch.errors import ConfigError
+
+    raise ConfigError('keypoints.source=mediapipe needs MediaPipe: pip install -e ".[keypoints]"')
+
+
 def detector_worker(mode: str = "thread", **settings: Any) -> DetectorWorker:
     """MediaPipe Pose (:class:`eetorch.detect.mediapipe.PoseDetector` with ``settings``) run
     ``mode`` (one of :data:`WORKERS`)."""
@@ -675,6 +701,16 @@ def run_stream(
         nxt.close()
 
 
+def resized(image_size: tuple[int, int]) -> Callable[[np.ndarray], np.ndarray]:
+    """The resize of :class:`eetorch.data.resize.ResizedFrames` to ``(width, height)`` as a
+    ``view`` for :func:`run_stream` / :func:`track_frames` (the detector sees the frames as
+    they are, the engine a tracking view's pixels, ``sequence.max_size``)."""
+    import cv2
+
+    size = (int(image_size[0]), int(image_size[1]))
+    return lambda img: cv2.resize(img, size, interpolation=cv2.INTER_AREA)
+
+
 def track_frames(
     frames: Iterable[np.ndarray],
     num_frames: int,
@@ -707,17 +743,19 @@ def track_frames(
         progress: called as ``progress(t, seconds)`` after every frame from 1.
 
     Returns:
-        ``(TrackResult, keypoints)``: the result as :func:`~eetorch.inference.smc.track`
-        returns it (an unreadable frame or a failure ends it with ``error``, the frames
-        before kept), and the :class:`KeypointTerm` built (``None`` without keypoints).
+        :class:`StreamResult` ``(result, keypoints, wall_seconds_per_frame)``: the
+        :class:`~eetorch.inference.smc.TrackResult` as :func:`~eetorch.inference.smc.track`
+        returns it (``frame_seconds`` the engine's steps; an unreadable frame or a failure
+        ends it with ``error``, the frames before kept), the :class:`KeypointTerm` built
+        (``None`` without keypoints) and the wall-clock seconds between consecutive poses
+        after frame 0 (detection included, as far as it did not overlap).
     """
     import torch
 
     from eetorch.inference.smc import TrackResult
 
     ks = det = None
-    use = kcfg is not None and str(kcfg.get("source", "none")) not in ("none", "None")
-    if use:
+    if uses_detector(kcfg):
         from eetorch.detect.stream import KeypointStream
 
         ks = KeypointStream(kcfg, camera, initial_joints, factor)
@@ -730,11 +768,12 @@ def track_frames(
     secs = np.full(num_frames, np.nan)
     error = None
     feed = FileFeed(frames, fps)
-    t = 0
+    t, out_at = 0, []
     try:
         for s in run_stream(feed, engine, keypoints=ks, detector=det, view=view,
                             max_frames=num_frames):  # fmt: skip
             t = s.t
+            out_at.append(s.done)
             theta[t] = s.theta.detach().cpu().double().numpy()[0]
             ess[t] = float(s.step.ess) if s.step is not None else float("nan")
             secs[t] = s.step.seconds if s.step is not None else 0.0
@@ -767,4 +806,13 @@ def track_frames(
         frame_seconds=secs,
         error=error,
     )
-    return res, None if ks is None else ks.term
+    wall = float(np.mean(np.diff(out_at[1:]))) if len(out_at) > 2 else 0.0
+    return StreamResult(res, None if ks is None else ks.term, wall)
+
+
+class StreamResult(NamedTuple):
+    """What :func:`track_frames` returns."""
+
+    result: Any
+    keypoints: Any
+    wall_seconds_per_frame: float

@@ -127,7 +127,7 @@ def test_pipelined_equals_sequential_and_offline(clip):
     T = len(frames)
     runs = {}
     for worker in ("inline", "thread", "process"):
-        res, term = track_frames(
+        res, term, _ = track_frames(
             frames, T, engine, body, kcfg=cfg["keypoints"], camera=seq.camera,
             initial_joints=seq.initial_joints, worker=worker,
         )  # fmt: skip
@@ -150,6 +150,38 @@ def test_pipelined_equals_sequential_and_offline(clip):
     np.testing.assert_allclose(off.joints, runs["thread"].joints, atol=1e-6)
 
 
+def test_resized_view_as_run_tracking_would_call_it(clip):
+    """The wiring of eetorch.run (sequence.max_size): detections on the frames as they are,
+    tracking on the view; the poses of the offline path (build_keypoints' resize, track)."""
+    from eetorch.data.resize import resize_keypoints, tracking_view
+    from eetorch.inference.smc import track
+    from eetorch.pipeline import build_subject
+    from eetorch.stream import _smc_engine, resized
+
+    seq, frames, kp = clip
+    view, f = tracking_view(seq, 160)
+    assert f == 0.5
+    cfg = tracker_cfg()
+    body, theta0, _ = build_subject(cfg, seq.initial_joints)
+    cam = view.camera.to(dtype=body.dtype)
+    np.testing.assert_array_equal(resized(view.image_size)(frames[1]), view.frames[1])
+    T = 5  # frame 5 of the clip is blanked, not the sequence's
+
+    def engine(k):
+        return _smc_engine(cfg, body, theta0, cam, view.background, k)
+
+    got = track_frames(
+        frames[:T], T, engine, body, kcfg=cfg["keypoints"], camera=view.camera,
+        initial_joints=seq.initial_joints, factor=f, view=resized(view.image_size),
+    )  # fmt: skip
+    e = engine(None)
+    kt = keypoint_term(cfg["keypoints"], resize_keypoints(detect_keypoints(frames[:T]), f), view)
+    ref = track((view.frames[i] for i in range(T)), T, e.space, body, cam, theta0,
+                view.background, e.likelihood, 6, e.filter_cfg, seed=0, keypoints=kt)  # fmt: skip
+    np.testing.assert_array_equal(got.result.theta, ref.theta)
+    assert got.wall_seconds_per_frame > 0 and got.keypoints.seconds_per_frame > 0
+
+
 def test_unreadable_frame_keeps_the_frames_before(clip):
     from eetorch.errors import InputError
 
@@ -169,7 +201,7 @@ def test_unreadable_frame_keeps_the_frames_before(clip):
     from eetorch.pipeline import build_subject
 
     body = build_subject(tracker_cfg(), seq.initial_joints)[0]
-    res, _ = track_frames(broken(), 8, lambda k: Engine(), body)
+    res, _, _ = track_frames(broken(), 8, lambda k: Engine(), body)
     assert "frame 4 cannot be decoded" in res.error
     assert np.isfinite(res.theta[:4]).all() and np.isnan(res.theta[4:]).all()
 

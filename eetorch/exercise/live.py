@@ -174,25 +174,6 @@ class LiveFrame:
     image: np.ndarray | None = None
 
 
-def _use_keypoints(kcfg: Mapping[str, Any]) -> bool:
-    """Whether ``conf/keypoints`` asks for the detector (as :func:`pipeline.build_keypoints`)."""
-    from eetorch.pipeline import mediapipe_available
-
-    source = str(kcfg.get("source", "none"))
-    if source in ("none", "None"):
-        return False
-    if not mediapipe_available():
-        if source == "auto":
-            log.warning("keypoints: MediaPipe is not installed; tracking without it")
-            return False
-        from eetorch.errors import ConfigError
-
-        raise ConfigError(
-            'keypoints.source=mediapipe needs MediaPipe: pip install -e ".[keypoints]"'
-        )
-    return True
-
-
 class LiveSession:
     """Streaming tracking and exercise feedback (see the module docstring).
 
@@ -225,7 +206,7 @@ class LiveSession:
         background: np.ndarray | None = None,
         prescription: Prescription | None = None,
     ):
-        from eetorch.stream import build_engine
+        from eetorch.stream import build_engine, uses_detector
 
         self.cfg = cfg
         self.exercise = get_exercise(exercise) if isinstance(exercise, str) else exercise
@@ -237,7 +218,7 @@ class LiveSession:
         self.min_confidence = float(rel.get("min_confidence", 0.5))
         self.max_unsure_fraction = float(rel.get("max_unsure_fraction", 0.1))
         self.keypoints = None
-        if _use_keypoints(self.kcfg):
+        if uses_detector(self.kcfg):
             from eetorch.detect.stream import KeypointStream
 
             self.keypoints = KeypointStream(self.kcfg, camera, initial_joints)
@@ -300,7 +281,8 @@ class LiveSession:
         angles = {k: float(a[k][0]) for k in ANGLE_NAMES}
         new = bool(self.counter.update(angles))
         sig = self.counter.signal(angles)
-        carrier = float(np.nanmean(list(sig.values()))) if sig else float("nan")
+        vals = [v for v in sig.values() if np.isfinite(v)]
+        carrier = float(np.mean(vals)) if vals else float("nan")
         size = tuple(self.camera.image_size)
         flags = frame_flags(s.detection, size, self.min_confidence, s.step)
         unsure = unsure_angles(flags, self.exercise)

@@ -1,0 +1,214 @@
+"""The live start and tracking on upper-body framings: crops of the mocap benchmark, waist up.
+
+A laptop's webcam at home sees a person at a desk from the waist up. This crops every
+sequence of a split of the mocap benchmark to such a framing (a fixed window over the clip:
+from above the highest head or wrist to a little above the hips, 4:3, resized to 320x240, so
+that the hips are outside the picture), writes it as a plain mp4 and runs
+``python -m eetorch.live`` on it as a user would (:func:`eetorch.exercise.live.run_live`, no
+sequence directory: the camera from ``camera.*``, the start pose found in the first frame,
+the default tracker), beside the same clip uncropped, in these variants:
+
+- ``full_calib``: the whole frame, the true intrinsics given (``camera.file``);
+- ``crop_calib``: the crop, its true intrinsics given (the crop shifts and scales ``K``);
+- ``crop_hfov``: the crop with only the default guess ``camera.hfov_deg=60`` (a crop is a
+  zoom: its true field of view is narrower).
+
+Each run is scored in its own camera frame against the ground truth in the true camera's
+(the scoring of ``experiments/video_without_plate.py``), over frames 1.. and the ten standard
+joints: ``rr`` root-relative MPJPE, ``PA`` PA-MPJPE, ``cam`` camera-frame MPJPE, and ``upper``
+the MPJPE of the head, shoulders, elbows and wrists relative to the thorax (what the arm
+exercises measure, without the pelvis that the crop hides); the start's found camera pitch
+against the true one, and the runs refused at the start.
+
+    python experiments/live_upper_body.py [--split dev] [--frames 60] [--only NAME,...]
+
+Writes ``outputs/live_upper_body/<split>.json`` and prints the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+from pathlib import Path
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from hydra import compose, initialize_config_dir  # noqa: E402
+from omegaconf import OmegaConf  # noqa: E402
+
+import eetorch.live  # noqa: E402, F401  (the config resolvers)
+from eetorch.data import load_sequence  # noqa: E402
+from eetorch.errors import InputError  # noqa: E402
+from eetorch.exercise.live import run_live  # noqa: E402
+from eetorch.joints import STANDARD_JOINTS  # noqa: E402
+from eetorch.metrics import project_points  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from video_without_plate import score, to_camera  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT.parent / "main" / "data" / "mocap"
+OUT = ROOT / "outputs" / "live_upper_body"
+J = {n: i for i, n in enumerate(STANDARD_JOINTS)}
+UPPER = [J[n] for n in ("head", "l_shoulder", "r_shoulder", "l_elbow", "r_elbow", "l_wrist",
+                        "r_wrist")]  # fmt: skip
+VARIANTS = ("full_calib", "crop_calib", "crop_hfov")
+SIZE = (320, 240)
+
+
+def crop_window(seq, frames: int) -> tuple[int, int, int, int]:
+    """``(x0, y0, w, h)``: waist up over the first ``frames`` (module docstring)."""
+    uv = project_points(seq.camera_dict, seq.gt_joints[:frames])  # (T, 10, 2)
+    torso = np.nanmedian(np.abs(uv[:, J["thorax"], 1] - uv[:, J["pelvis"], 1]))
+    top = np.nanmin(uv[:, [J["head"], J["l_wrist"], J["r_wrist"]], 1]) - 0.35 * torso
+    bottom = np.nanmin(uv[:, J["pelvis"], 1]) - 0.15 * torso  # above the hips, always
+    W, H = seq.image_size
+    top, bottom = max(0.0, top), min(float(H), bottom)
+    h = bottom - top
+    w = min(float(W), 4.0 / 3.0 * h)
+    h = 0.75 * w
+    top = bottom - h
+    cx = float(np.nanmedian(uv[:, J["thorax"], 0]))
+    x0 = int(round(min(max(0.0, cx - w / 2), W - w)))
+    return x0, int(round(max(0.0, top))), int(round(w)), int(round(h))
+
+
+def crop_K(K: np.ndarray, box) -> np.ndarray:
+    """Intrinsics of the crop ``box`` resized to :data:`SIZE` (pixel centres at integers)."""
+    x0, y0, w, h = box
+    s = SIZE[0] / w
+    K2 = np.array(K, dtype=np.float64)
+    K2[0, 2] = (K2[0, 2] - x0 + 0.5) * s - 0.5
+    K2[1, 2] = (K2[1, 2] - y0 + 0.5) * (SIZE[1] / h) - 0.5
+    K2[0, 0] *= s
+    K2[1, 1] *= SIZE[1] / h
+    return K2
+
+
+def write_video(frames, path: Path, fps: float, box=None) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    size = SIZE if box is not None else (frames[0].shape[1], frames[0].shape[0])
+    wr = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, size)
+    for f in frames:
+        if box is not None:
+            x0, y0, w, h = box
+            f = cv2.resize(f[y0 : y0 + h, x0 : x0 + w], SIZE, interpolation=cv2.INTER_AREA)
+        wr.write(cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
+    wr.release()
+    return path
+
+
+def write_calibration(K: np.ndarray, size, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    fs.write("image_width", int(size[0]))
+    fs.write("image_height", int(size[1]))
+    fs.write("camera_matrix", np.asarray(K, dtype=np.float64))
+    fs.write("distortion_coefficients", np.zeros((1, 5)))
+    fs.release()
+    return path
+
+
+def pitch_deg(cam: dict) -> float:
+    z = np.asarray(cam["R"], dtype=np.float64)[2]  # the optical axis in world coordinates
+    return float(np.degrees(np.arcsin(np.clip(z[2], -1, 1))))
+
+
+def upper_mm(est, est_cam, gt, gt_cam) -> float:
+    """MPJPE of head, shoulders, elbows, wrists relative to the thorax, frames 1.. (mm)."""
+    e, g = to_camera(est[1:], est_cam), to_camera(gt[1:], gt_cam)
+    ok = np.isfinite(e).all((1, 2)) & np.isfinite(g).all((1, 2))
+    e = e[ok][:, UPPER] - e[ok][:, J["thorax"] : J["thorax"] + 1]
+    g = g[ok][:, UPPER] - g[ok][:, J["thorax"] : J["thorax"] + 1]
+    return 1e3 * float(np.linalg.norm(e - g, axis=-1).mean())
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--split", default="dev")
+    ap.add_argument("--frames", type=int, default=60)
+    ap.add_argument("--only", default="")
+    ap.add_argument("--threads", type=int, default=1)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    dirs = sorted(p.parent for p in (DATA / args.split).glob("*/sequence.json"))
+    if args.only:
+        dirs = [d for d in dirs if d.name in args.only.split(",")]
+    table: dict[str, dict] = {}
+    for d in dirs:
+        seq = load_sequence(d)
+        T = min(args.frames, seq.num_frames)
+        frames = [seq.frames[i] for i in range(T)]
+        box = crop_window(seq, T)
+        K = np.asarray(seq.camera_dict["K"], dtype=np.float64)
+        crop_cam = dict(seq.camera_dict, K=crop_K(K, box).tolist())
+        base = OUT / args.split / d.name
+        full = write_video(frames, base / "full.mp4", seq.fps)
+        crop = write_video(frames, base / "crop.mp4", seq.fps, box)
+        cal_full = write_calibration(K, seq.image_size, base / "full.yml")
+        cal_crop = write_calibration(crop_cam["K"], SIZE, base / "crop.yml")
+        gt = seq.gt_joints[:T]
+        for v in VARIANTS:
+            video, cal = (full, cal_full) if v.startswith("full") else (crop, cal_crop)
+            over = [f"source={video}", "display.window=false", "record=false",
+                    "report.stills=0", "report.all_angles=false", f"threads={args.threads}"]  # fmt: skip
+            if v.endswith("calib"):
+                over.append(f"camera.file={cal}")
+            with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
+                cfg = OmegaConf.to_container(compose("exercise_live", overrides=over), resolve=True)
+            out = base / v
+            row: dict = {"box": list(box)}
+            try:
+                rep = run_live(cfg, out)
+            except InputError as err:
+                row["refused"] = str(err)
+                table[f"{v}/{d.name}"] = row
+                print(f"{d.name} {v}: refused ({err})", flush=True)
+                continue
+            with np.load(out / "poses.npz") as z:
+                est = z["joints3d"]
+            est_cam = rep["assumed"]["camera"]
+            true_cam = seq.camera_dict if v.startswith("full") else crop_cam
+            row.update(score(est, est_cam, gt, true_cam))
+            row["upper_mm"] = upper_mm(est, est_cam, gt, true_cam)
+            row["pitch_error_deg"] = pitch_deg(est_cam) - pitch_deg(true_cam)
+            row["reprojection_rel"] = rep["assumed"]["reprojection_rel"]
+            row["flags_unsure_fraction"] = json.loads((out / "summary.json").read_text())[
+                "reliability"
+            ]["fraction_unsure"]
+            table[f"{v}/{d.name}"] = row
+            print(f"{d.name} {v}: rr {row['rr_mm']:.0f} PA {row['pa_mm']:.0f} upper "
+                  f"{row['upper_mm']:.0f} cam {row['cam_mm']:.0f} mm, pitch error "
+                  f"{row['pitch_error_deg']:+.1f} deg", flush=True)  # fmt: skip
+    OUT.mkdir(parents=True, exist_ok=True)
+    (OUT / f"{args.split}.json").write_text(json.dumps(table, indent=2) + "\n", encoding="utf-8")
+    summarise(table, [d.name for d in dirs])
+
+
+def summarise(table: dict, names: list[str]) -> None:
+    both = [n for n in names if all("rr_mm" in table.get(f"{v}/{n}", {}) for v in VARIANTS)]
+    print(f"\n| variant | tracked | refused | rr mm | PA mm | upper mm | cam mm | "
+          f"pitch error deg (median abs) | unsure frames | upper mm on the {len(both)} all tracked |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for v in VARIANTS:
+        rows = [table[f"{v}/{n}"] for n in names if f"{v}/{n}" in table]
+        ok = [r for r in rows if "rr_mm" in r]
+
+        def m(k, rs=ok):
+            return statistics.mean(r[k] for r in rs) if rs else float("nan")
+
+        pe = statistics.median(abs(r["pitch_error_deg"]) for r in ok) if ok else float("nan")
+        common = [table[f"{v}/{n}"] for n in both]
+        print(f"| {v} | {len(ok)} | {len(rows) - len(ok)} | {m('rr_mm'):.0f} | {m('pa_mm'):.0f} | "
+              f"{m('upper_mm'):.0f} | {m('cam_mm'):.0f} | {pe:.1f} | "
+              f"{100 * m('flags_unsure_fraction'):.0f} % | {m('upper_mm', common):.0f} |")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
