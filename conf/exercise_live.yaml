@@ -27,6 +27,10 @@ stream:
   worker: thread         # where MediaPipe runs: thread | process | inline (no overlap);
                          # experiments/bench_live.py measures them
   pipelined: true        # detect frame t+1 while frame t is tracked
+start:                   # without sequence.path: the start pose is found in the first frame with a
+                         # person (init=auto: MediaPipe Pose); until then the next frames are tried
+  frames: 50             # a video: refuse when none of its first this many frames gives a start
+  wait_s: 10             # a camera: ... none for this many seconds
 reliability:
   min_confidence: 0.5    # a joint the detector sees below this counts as lost (an arm lost)
   max_unsure_fraction: 0.1   # a repetition with more unsure frames than this is marked unsure

@@ -59,6 +59,7 @@ __all__ = [
     "Initialisation",
     "InitialisationError",
     "check_plausible",
+    "hips_in_view",
     "initialise",
     "intrinsics_from_hfov",
     "keypoint_init",
@@ -608,7 +609,15 @@ def keypoint_init(
     )  # fmt: skip
     joints = pl.joints3d[0]
     cam = cam0
-    if pitch_deg is None:  # the pitch that makes the trunk upright
+    pitch_source = "given" if pitch_deg is not None else "trunk"
+    if pitch_deg is None and not hips_in_view(kp, f):
+        pitch_source = "level (the hips are not in the picture)"
+        log.warning(
+            "initialisation: the hips are not in the picture (a seated person seen from the "
+            "waist up?), so the camera pitch cannot be found from the trunk: assuming a level "
+            "camera (camera.pitch_deg=0); give camera.pitch_deg= if it is tilted"
+        )
+    elif pitch_deg is None:  # the pitch that makes the trunk upright
         # world points of a camera pitched by p: C + M(p)^T (X_level - C); the trunk u is
         # vertical there when c u_y - s u_z = 0, i.e. p = atan2(u_y, u_z)
         C = cam0.center.numpy()
@@ -656,8 +665,22 @@ def keypoint_init(
             "frame": f,
             "ik_error_mm": 1e3 * float(res.error.max()),
             "detected_joints": int(ok.sum()),
+            "pitch_source": pitch_source,
         },
     )
+
+
+def hips_in_view(kp, f: int = 0, min_visibility: float = 0.5) -> bool:
+    """Whether MediaPipe sees both hips in frame ``f`` of ``kp`` (visibility at least
+    ``min_visibility`` and inside the image): without them the trunk's direction, and the
+    pitch found from it, rest on the detector's guess of where the hips are."""
+    from eetorch.detect.mediapipe import MEDIAPIPE_LANDMARKS
+
+    i = [MEDIAPIPE_LANDMARKS.index(n) for n in ("left_hip", "right_hip")]
+    uv = kp.landmarks_px[f, i, :2]
+    w, h = kp.image_size
+    inside = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
+    return bool(np.all(inside & (kp.visibility[f, i] >= min_visibility)))
 
 
 def cam_pitch_deg(camera: Camera) -> float:

@@ -13,7 +13,8 @@ resolution, on the same decoded frames of a mocap sequence:
   while frame t is tracked, ``inline`` detects and tracks one after the other.
 - ``ee25``: the same loop with the paper's filter (``+experiment=ee25``: no detector).
 - ``*_camera``: the same frames from a fake camera that releases them at the clip's rate
-  (25 fps), so the loop takes the newest frame and drops the others.
+  (25 fps), so the loop takes the newest frame and drops the others (``default_camera``:
+  the thread worker, the frame taken just in time; ``default_inline_camera``: no worker).
 
 Throughput: frames per second between the second and the last pose out. Latency: from the
 frame's reading (a file: read ahead when the previous frame's detection is in; a camera: when
@@ -149,6 +150,7 @@ VARIANTS = (
     "default_inline",
     "ee25",
     "default_camera",
+    "default_inline_camera",
     "ee25_camera",
 )
 
@@ -180,9 +182,10 @@ def main() -> None:
                     m = mediapipe_alone(frames)
                 else:
                     cfg = ee25 if v.startswith("ee25") else default
-                    worker = v.split("_")[1] if v.startswith("default") else "thread"
-                    m = live_loop(cfg, seq, frames, "thread" if worker == "camera" else worker,
-                                  camera=v.endswith("camera"))  # fmt: skip
+                    worker = (
+                        "inline" if "inline" in v else "process" if "process" in v else "thread"
+                    )
+                    m = live_loop(cfg, seq, frames, worker, camera=v.endswith("camera"))
                     m.pop("theta")
                 for k, x in m.items():
                     runs.setdefault(size, {}).setdefault(f"{v}.{k}", []).append(x)

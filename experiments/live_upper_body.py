@@ -175,8 +175,11 @@ def main() -> None:
                 est = z["joints3d"]
             est_cam = rep["assumed"]["camera"]
             true_cam = seq.camera_dict if v.startswith("full") else crop_cam
-            row.update(score(est, est_cam, gt, true_cam))
-            row["upper_mm"] = upper_mm(est, est_cam, gt, true_cam)
+            k = int(rep["assumed"].get("start_frame", 0))  # frames before had no start
+            row["start_frame"] = k
+            row.update(score(est, est_cam, gt[k:], true_cam))
+            row["upper_mm"] = upper_mm(est, est_cam, gt[k:], true_cam)
+            row["pitch_source"] = rep["assumed"].get("pitch_source")
             row["pitch_error_deg"] = pitch_deg(est_cam) - pitch_deg(true_cam)
             row["reprojection_rel"] = rep["assumed"]["reprojection_rel"]
             row["flags_unsure_fraction"] = json.loads((out / "summary.json").read_text())[

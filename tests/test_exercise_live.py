@@ -184,9 +184,12 @@ def test_reliability_flags():
     assert frame_flags(detection(conf=c), (320, 240)) == ("l_arm_lost",)
     assert "low_confidence" in frame_flags(detection(conf=np.full(10, 0.3)), (320, 240))
     uv = np.full((10, 2), 100.0)
-    uv[J.index("r_wrist")] = (330.0, 50.0)  # beyond the right edge
-    assert frame_flags(detection(uv=uv), (320, 240)) == ("out_of_frame",)
+    uv[J.index("r_wrist")] = (330.0, 50.0)  # beyond the right edge, however confident
+    assert frame_flags(detection(uv=uv), (320, 240)) == ("r_arm_lost",)
     uv[J.index("r_wrist")] = (100.0, 100.0)
+    uv[J.index("head")] = (100.0, -5.0)  # the head above the picture: leaving it
+    assert frame_flags(detection(uv=uv), (320, 240)) == ("out_of_frame",)
+    uv[J.index("head")] = (100.0, 100.0)
     uv[J.index("pelvis")] = (100.0, 300.0)  # hips below the picture: seated, waist up
     assert frame_flags(detection(uv=uv), (320, 240)) == ()
     step = type("Step", (), {"depth_flip": True})()

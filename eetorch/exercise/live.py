@@ -12,9 +12,9 @@ writes, with the reliability marks) from the poses so far.
 
 Reliability (:func:`frame_flags`), from the detector's view of the frame and the engine's
 step: ``no_person`` (the detector sees nobody), ``l_arm_lost`` / ``r_arm_lost`` (a shoulder,
-elbow or wrist below the detector's ``min_confidence``), ``low_confidence`` (the ten joints'
-mean confidence below it), ``out_of_frame`` (the head, a shoulder, elbow or wrist detected
-outside the image: the person is leaving the picture) and ``depth_flip`` (the engine's step
+elbow or wrist below the detector's ``min_confidence`` or outside the picture),
+``low_confidence`` (the ten joints' mean confidence below it), ``out_of_frame`` (the head or a
+shoulder detected outside the picture: the person is leaving it) and ``depth_flip`` (the engine's step
 reports an unresolved front/back ambiguity, ``TrackStep.depth_flip``; the particle filter does
 not report it). An angle is unsure when a flag concerns its side (arm flags) or the whole
 body (the others); a repetition is unsure when more than ``max_unsure_fraction`` of its frames
@@ -70,7 +70,7 @@ FLAGS = ("no_person", "l_arm_lost", "r_arm_lost", "low_confidence", "out_of_fram
 _ARM = {
     s: [STANDARD_JOINTS.index(f"{s}_{j}") for j in ("shoulder", "elbow", "wrist")] for s in "lr"
 }
-_IN_VIEW = [STANDARD_JOINTS.index(n) for n in STANDARD_JOINTS if n not in ("pelvis", "neck")]
+_IN_VIEW = [STANDARD_JOINTS.index(n) for n in ("head", "l_shoulder", "r_shoulder")]
 _CUES = {
     "no_person": "Step into the picture",
     "out_of_frame": "Move back: you are leaving the picture",
@@ -99,13 +99,14 @@ def frame_flags(
         if not bool(np.asarray(detection.detected).any()):
             flags.append("no_person")
         else:
-            flags += [f"{s}_arm_lost" for s in "lr" if (conf[_ARM[s]] < min_confidence).any()]
-            if float(conf.mean()) < min_confidence:
-                flags.append("low_confidence")
-            uv = np.asarray(detection.uv[0])[_IN_VIEW]
+            uv = np.asarray(detection.uv[0])
             w, h = image_size
             inside = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
-            if not inside.all():
+            seen = (conf >= min_confidence) & inside
+            flags += [f"{s}_arm_lost" for s in "lr" if not seen[_ARM[s]].all()]
+            if float(conf.mean()) < min_confidence:
+                flags.append("low_confidence")
+            if not inside[_IN_VIEW].all():
                 flags.append("out_of_frame")
     if step is not None and bool(getattr(step, "depth_flip", False)):
         flags.append("depth_flip")
@@ -563,6 +564,19 @@ def _display_available() -> bool:
         return False
 
 
+class _From:
+    """Frames ``k, k + 1, ...`` of ``frames`` as frames ``0, 1, ...`` (the session's)."""
+
+    def __init__(self, frames, k: int):
+        self.frames, self.k = frames, int(k)
+
+    def __len__(self) -> int:
+        return len(self.frames) - self.k
+
+    def __getitem__(self, i: int):
+        return self.frames[int(i) + self.k]
+
+
 class _Prepend:
     """A feed with one frame already taken put back in front."""
 
@@ -606,20 +620,38 @@ def _start(cfg: Mapping[str, Any], init, feed):
     """The camera and the start pose from the first frame of ``feed`` (no sequence given):
     ``camera.*``, ``subject.height``, ``init`` as ``python -m eetorch.run video=``."""
     from eetorch.data.video import find_start
+    from eetorch.init import InitialisationError
     from eetorch.likelihood import LikelihoodConfig
     from eetorch.pipeline import build_subject
     from eetorch.stream import SourceError
 
-    first = feed.next()
-    if first is None:
-        raise SourceError(f"source={feed.name}: no frame to start from")
     cam = cfg.get("camera") or {}
     cam = {"file": cam} if isinstance(cam, str) else dict(cam)
-    found = find_start(
-        [first.image], cam, dict(cfg.get("subject") or {}), init,
-        lambda joints: build_subject(cfg, joints),
-        likelihood=LikelihoodConfig(**dict(cfg["likelihood"])), where=f"source={feed.name}",
-    )  # fmt: skip
+    st = dict(cfg.get("start") or {})
+    tries, wait_s = int(st.get("frames", 50)), float(st.get("wait_s", 10.0))
+    t0, n, found = time.perf_counter(), 0, None
+    while found is None:  # the person may not be in the picture yet
+        first = feed.next()
+        if first is None:
+            raise SourceError(f"source={feed.name}: no frame to start from")
+        try:
+            found = find_start(
+                [first.image], cam, dict(cfg.get("subject") or {}), init,
+                lambda joints: build_subject(cfg, joints),
+                likelihood=LikelihoodConfig(**dict(cfg["likelihood"])),
+                where=f"source={feed.name} frame {first.index}",
+            )  # fmt: skip
+        except InitialisationError as err:
+            n += 1
+            late = time.perf_counter() - t0 > wait_s if feed.live else n >= tries
+            if late:
+                raise InitialisationError(
+                    f"{err}; no start found in {n} frames (start.frames={tries}, "
+                    f"start.wait_s={wait_s:g} for a camera)"
+                ) from None
+            if n == 1:
+                log.warning("%s; trying the next frames", err)
+    found.details["start_frame"] = first.index
     lens = (
         f"the calibration {cam['file']}"
         if found.details.get("camera_source") == "file"
@@ -628,11 +660,11 @@ def _start(cfg: Mapping[str, Any], init, feed):
     )
     log.warning(
         "assumed (no sequence directory): %s, the camera %.2f m above the floor "
-        "(camera.height), pitch %.1f deg (%s); a subject %.2f m tall (subject.height); "
+        "(camera.height), pitch %.1f deg (from: %s); a subject %.2f m tall (subject.height); "
         "the start pose found in the first frame by %s (reprojection %.1f px of the person's "
         "%.0f px)",
         lens, float(cam.get("height", 1.2)), found.pitch_deg,
-        "given" if cam.get("pitch_deg") is not None else "found",
+        found.details.get("pitch_source", "found"),
         float((cfg.get("subject") or {}).get("height", 1.70)), found.method,
         found.reprojection_px, found.height_px,
     )  # fmt: skip
@@ -693,9 +725,9 @@ def run_live(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         if source is None:
             feed = FileFeed(iter(seq.frames), seq.fps, str(seq.path))
             stills_frames = seq.frames
-        else:  # the sequence's calibrated pixels
-            feed = open_source(source, size=tuple(size), fps=seq.fps)
-        fps = seq.fps
+        else:  # the sequence's calibrated pixels, the source's own rate
+            feed = open_source(source, size=tuple(size), fps=cfg.get("video_fps"))
+        fps = feed.fps
     else:
         init = _init_config(cfg)
         found, feed = _start(cfg, init, open_source(source, fps=cfg.get("video_fps")))
@@ -704,7 +736,8 @@ def run_live(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         if not feed.live:
             from eetorch.data.video import open_frames
 
-            stills_frames = open_frames(str(source), cfg.get("video_fps"))[0]
+            stills_frames = _From(open_frames(str(source), cfg.get("video_fps"))[0],
+                                  found.details["start_frame"])  # fmt: skip
     live_src = bool(feed.live)
     dropped_at_start = int(feed.dropped)
     session = LiveSession(cfg, camera, joints0, ex, fps, background, pres)
