@@ -611,13 +611,13 @@ def keypoint_init(
     cam = cam0
     pitch_source = "given" if pitch_deg is not None else "trunk"
     if pitch_deg is None and not hips_in_view(kp, f):
-        pitch_source = "level (the hips are not in the picture)"
+        pitch_source = "trunk, the hips guessed (not in the picture)"
         log.warning(
             "initialisation: the hips are not in the picture (a seated person seen from the "
-            "waist up?), so the camera pitch cannot be found from the trunk: assuming a level "
-            "camera (camera.pitch_deg=0); give camera.pitch_deg= if it is tilted"
+            "waist up?): the camera pitch found from the trunk rests on MediaPipe's guess of "
+            "where the hips are; give camera.pitch_deg= if the camera's tilt is known"
         )
-    elif pitch_deg is None:  # the pitch that makes the trunk upright
+    if pitch_deg is None:  # the pitch that makes the trunk upright
         # world points of a camera pitched by p: C + M(p)^T (X_level - C); the trunk u is
         # vertical there when c u_y - s u_z = 0, i.e. p = atan2(u_y, u_z)
         C = cam0.center.numpy()
