@@ -275,3 +275,31 @@ def test_session_keeps_no_images(short_sequence):
         per_frame = (reachable_bytes(live) - before) / 4
         assert (per_frame > 100_000) == grows, (cls.__name__, per_frame)
         assert per_frame < 2_000 or grows
+
+
+def test_report_marks_repetitions_the_tracker_was_unsure_of():
+    from types import SimpleNamespace as NS
+
+    from eetorch.exercise.report import reliability_summary, unsure_repetitions
+
+    reps = [
+        NS(index=1, start=0, end=9),
+        NS(index=2, start=10, end=19),
+        NS(index=3, start=20, end=29),
+    ]
+    s = NS(reps=NS(repetitions=reps))
+    unsure = np.zeros(30, dtype=bool)
+    reasons = [""] * 30
+    unsure[12:15] = True  # 3 of rep 2's 10 frames
+    for t in range(12, 15):
+        reasons[t] = "l_arm_lost" if t < 14 else "l_arm_lost;out_of_frame"
+    unsure[25] = True  # 1 of rep 3's 10 frames: at the limit, not more
+    reasons[25] = "no_person"
+    rel = {"unsure": unsure, "reasons": reasons, "max_unsure_fraction": 0.1}
+    marks = unsure_repetitions(s, rel)
+    assert list(marks) == [2] and marks[2]["fraction"] == pytest.approx(0.3)
+    assert marks[2]["why"] == "l_arm_lost, out_of_frame"  # the most frequent first
+    summ = reliability_summary(s, rel)
+    assert summ["frames_unsure"] == 4 and summ["repetitions_unsure"] == [2]
+    assert summ["frames_by_reason"] == {"l_arm_lost": 3, "out_of_frame": 1, "no_person": 1}
+    assert unsure_repetitions(s, None) == {} and reliability_summary(s, None) is None
