@@ -9,8 +9,9 @@ defaults:
   - run
   - _self_
 
-engine: smc              # the tracking engine (eetorch.stream.ENGINES): smc, the particle filter of
-                         # conf/run.yaml (the default: keypoint-anchored, latched root, refinement)
+engine: ${inference.name}  # the tracking engine (eetorch.stream.ENGINES): fit, the online fit (the
+                         # default, conf/inference/fit.yaml), or smc, the particle filter
+                         # (+experiment=ee25: the paper's)
 source: null             # a camera index (0) or a video file / frame folder; null: sequence.path's
                          # own frames (one of the two must be given)
 exercise: shoulder_abduction

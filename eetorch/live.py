@@ -19,15 +19,14 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # must precede torch (see e
 # FFmpeg's own lines ("moov atom not found") beside ours: an unreadable video is our one line
 os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
 
+import logging  # noqa: E402
 import sys  # noqa: E402
-import traceback  # noqa: E402
 from pathlib import Path  # noqa: E402
 
 import hydra  # noqa: E402
-from hydra.errors import CompactHydraException  # noqa: E402
 from omegaconf import DictConfig, OmegaConf  # noqa: E402
 
-from eetorch.errors import InputError, StoppedEarlyError  # noqa: E402
+from eetorch.cli import HydraEntry  # noqa: E402
 
 OmegaConf.register_new_resolver(
     "basename", lambda p: Path(str(p)).name if p else "default", replace=True
@@ -36,45 +35,24 @@ OmegaConf.register_new_resolver(  # as eetorch.run: the run directory's name of 
     "eetorch.input_name", lambda video, name: Path(str(video)).stem if video else name, replace=True
 )
 
-_failure: Exception | None = None
+ENTRY = HydraEntry("eetorch.live", logging.getLogger("eetorch.live"))
 
 
 @hydra.main(config_path="../conf", config_name="exercise_live", version_base="1.3")
+@ENTRY.task
 def main(cfg: DictConfig) -> int | None:
     from hydra.core.hydra_config import HydraConfig
 
     from eetorch.exercise.live import run_live
 
-    global _failure
-    try:
-        plain = OmegaConf.to_container(cfg, resolve=True)
-        out = run_live(plain, HydraConfig.get().runtime.output_dir)
-    except (InputError, StoppedEarlyError) as err:
-        if bool(cfg.get("verbose", False)):
-            raise
-        _failure = err
-        return None
-    return out["count"]
+    plain = OmegaConf.to_container(cfg, resolve=True)
+    return run_live(plain, HydraConfig.get().runtime.output_dir)["count"]
 
 
 def cli() -> int:
-    """``python -m eetorch.live``: :func:`main` with bad input as one line and exit status 2."""
-    from eetorch.run import EXIT_INPUT, one_line
-
-    verbose = os.environ.get("HYDRA_FULL_ERROR") == "1" or any(
-        a.lower() in ("verbose=true", "+verbose=true") for a in sys.argv[1:]
-    )
-    os.environ["HYDRA_FULL_ERROR"] = "1"  # Hydra re-raises instead of printing its own report
-    try:
-        main()
-        if _failure is not None:
-            raise _failure
-    except (InputError, StoppedEarlyError, CompactHydraException) as err:
-        if verbose:
-            traceback.print_exc()
-        print(f"eetorch.live: error: {one_line(err)}", file=sys.stderr)
-        return EXIT_INPUT
-    return 0
+    """``python -m eetorch.live``: :func:`main` with bad input as one line and exit status 2
+    (:class:`eetorch.cli.HydraEntry`)."""
+    return ENTRY.cli(main)
 
 
 if __name__ == "__main__":

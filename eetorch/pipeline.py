@@ -100,10 +100,18 @@ def build_terms(ecfg: Mapping[str, Any], body, camera, initial_joints: np.ndarra
 
 
 def build_fit(
-    cfg: Mapping[str, Any], body, camera, theta0, background, keypoints, seq, known_start=True
+    cfg: Mapping[str, Any],
+    body,
+    camera,
+    theta0,
+    background,
+    keypoints,
+    initial_joints: np.ndarray,
+    known_start: bool = True,
 ):
     """The online fit (:class:`eetorch.inference.fit.FitTracker`) of ``conf/inference/fit.yaml``
-    over the terms of ``conf/energy``, with the paper's image term where its weight is > 0;
+    over the terms of ``conf/energy`` (bone lengths from ``initial_joints (10, 3)``), with the
+    paper's image term where its weight is > 0;
     ``known_start``: frame 0's pose is the sequence's (not the detector's), so the detector
     can be calibrated there (``inference.calibrate``)."""
     from eetorch.inference.fit import FitConfig, FitTracker
@@ -111,7 +119,7 @@ def build_fit(
 
     icfg = dict(cfg.get("inference") or {})
     ecfg = dict(cfg.get("energy") or {})
-    terms = build_terms(ecfg, body, camera, seq.initial_joints)
+    terms = build_terms(ecfg, body, camera, initial_joints)
     features = hook = None
     w_img = float((ecfg.get("image") or {}).get("weight", 0.0))
     if w_img > 0:
@@ -474,7 +482,9 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
 
     inference = str((cfg.get("inference") or {}).get("name", "smc"))
     if inference == "fit":
-        engine = build_fit(cfg, body, camera, theta0, background, keypoints, view, init is None)
+        engine = build_fit(
+            cfg, body, camera, theta0, background, keypoints, seq.initial_joints, init is None
+        )
         result = run_online(engine, islice(iter(view.frames), T), T, body, progress=progress)
     else:
         result: TrackResult = track(

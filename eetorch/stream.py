@@ -497,6 +497,21 @@ def _smc_engine(cfg: Mapping[str, Any], body, theta0, camera, background, keypoi
 register_engine("smc", _smc_engine)
 
 
+def _fit_engine(cfg: Mapping[str, Any], body, theta0, camera, background, keypoints):
+    """The online fit of ``conf/inference/fit.yaml`` over ``conf/energy`` (the default); the start
+    pose is the detector's, so nothing is calibrated at frame 0."""
+    import torch
+
+    from eetorch.pipeline import build_fit
+
+    with torch.no_grad():
+        joints = body.points(theta0)[0, body.standard_index].detach().cpu().double().numpy()
+    return build_fit(cfg, body, camera, theta0, background, keypoints, joints, known_start=False)
+
+
+register_engine("fit", _fit_engine)
+
+
 def build_engine(
     cfg: Mapping[str, Any],
     camera,

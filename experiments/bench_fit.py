@@ -77,7 +77,7 @@ def main(argv=None) -> int:
             kp_full = resize_keypoints(kp, 1.0 / factor)  # placed in the sequence's own pixels
             term = pl.keypoint_term(dict(cfg["keypoints"], world_weight=1.0), kp_full, seq)
             term = replace(term, uv=(term.uv + 0.5) * factor - 0.5)
-            engine = pl.build_fit(cfg, body, camera, theta0, None, term, seq)
+            engine = pl.build_fit(cfg, body, camera, theta0, None, term, seq.initial_joints)
             res = run_online(engine, iter(imgs), T, body)
             fit.append(float(np.median(res.frame_seconds[1:])))
             _, secs = pl.run_smoother({**cfg, "smoother": config(["smoother=sequence"])["smoother"]},

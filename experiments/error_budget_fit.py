@@ -92,7 +92,7 @@ def budget(path: Path, cfg: dict, frames: int) -> dict:
     }
     frames_ = [seq.frames[t] for t in range(T)]
     for name, k in variants.items():
-        engine = pl.build_fit(cfg, body, camera, theta0, None, k, seq)
+        engine = pl.build_fit(cfg, body, camera, theta0, None, k, seq.initial_joints)
         res = run_online(engine, iter(frames_), T, body)
         est = res.joints.copy()
         est[0] = seq.initial_joints

@@ -60,7 +60,7 @@ def test_video_without_sequence_runs_to_the_end_and_writes_the_report(clip, tmp_
     disk = json.loads((tmp_path / "live.json").read_text())
     assert disk == json.loads(json.dumps(rep))
     assert rep["frames"] == 10 and rep["stopped"] == "end of the source" and rep["dropped"] == 0
-    assert rep["sequence"] is None and rep["keypoints"] and rep["engine"] == "smc"
+    assert rep["sequence"] is None and rep["keypoints"] and rep["engine"] == "fit"  # the default
     a = rep["assumed"]  # what was assumed, said
     assert (
         a["method"] == "keypoints" and a["camera_source"] == "hfov" and a["reprojection_rel"] < 0.15

@@ -142,7 +142,7 @@ def test_smoother_lowers_the_error_of_a_noisy_online_fit_on_a_rendered_sequence(
     }
     body, theta0, _ = build_subject(cfg, seq.initial_joints)
     cam = seq.camera.to(dtype=body.dtype)
-    engine = build_fit(cfg, body, cam, theta0, None, kp, seq)
+    engine = build_fit(cfg, body, cam, theta0, None, kp, seq.initial_joints)
     online = run_online(engine, iter(seq.frames), T, body)
     smoothed, secs = run_smoother(cfg, body, cam, online, kp, engine)
     with torch.no_grad():
