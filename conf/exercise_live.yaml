@@ -7,6 +7,7 @@
 # conf/run.yaml applies (space=, particles=, keypoints=, +experiment=ee25 for the paper's filter).
 defaults:
   - run
+  - override /smoother: sequence   # the report at the end: the whole session smoothed
   - _self_
 
 engine: ${inference.name}  # the tracking engine (eetorch.stream.ENGINES): fit, the online fit (the

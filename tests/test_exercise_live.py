@@ -67,6 +67,11 @@ def test_video_without_sequence_runs_to_the_end_and_writes_the_report(clip, tmp_
     )
     for name in ("report.html", "summary.json", "angles.csv", "repetitions.csv", "poses.npz"):
         assert (tmp_path / name).stat().st_size > 0, name
+    # the report's statistics from the session smoother; the causal poses beside them
+    online = np.load(tmp_path / "poses_online.npz")["joints3d"]
+    smoothed = np.load(tmp_path / "poses.npz")["joints3d"]
+    assert online.shape == smoothed.shape and not np.allclose(online[1:], smoothed[1:])
+    np.testing.assert_allclose(online[0], smoothed[0])
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["num_frames"] == 10 and summary["reliability"]["source"]
     rows = read_csv(tmp_path / "angles.csv")

@@ -342,6 +342,32 @@ class LiveSession:
         span = self.captured[-1] - self.captured[0]
         return (len(self.captured) - 1) / span if span > 0 else self.fps
 
+    def _smoothed(self, joints: np.ndarray, theta: np.ndarray):
+        """``(joints, theta)`` of the session smoother (``smoother=sequence``) on the tracked
+        poses, or ``None`` (``smoother=none``, fewer than 3 frames); the online fit's terms and
+        left/right choices where the engine is the fit."""
+        scfg = self.cfg.get("smoother") or {}
+        if str(scfg.get("name", "none")) != "sequence" or len(theta) < 3:
+            return None
+        from types import SimpleNamespace
+
+        import torch
+
+        from eetorch.pipeline import run_smoother
+
+        b = self.body
+        cam = self.camera.to(device=b.device, dtype=b.dtype)
+        online = SimpleNamespace(theta=np.asarray(theta, dtype=np.float64), joints=joints)
+        engine = self.engine if hasattr(self.engine, "terms") else None
+        term = None if self.keypoints is None else self.keypoints.term
+        th, seconds = run_smoother(self.cfg, b, cam, online, term, engine)
+        with torch.no_grad():
+            js = b.points(torch.as_tensor(th, dtype=b.dtype, device=b.device))
+            js = js[:, b.standard_index].detach().cpu().double().numpy()
+        js[0] = joints[0]
+        self.smoother_seconds = seconds
+        return js, th
+
     def finish(
         self,
         outdir: str | Path,
@@ -355,6 +381,8 @@ class LiveSession:
         """Write the session so far into ``outdir``: ``poses.npz``, ``angles.npz`` and the
         report of :func:`eetorch.exercise.report.write_report` (``report.html``,
         ``angles.csv``, ``repetitions.csv``, ``summary.json``) with the reliability marks.
+        With ``smoother=sequence`` (the live command's default) these are the smoothed poses
+        of the whole session, the causal ones in ``poses_online.npz``.
 
         Args:
             outdir: the run directory.
@@ -374,6 +402,11 @@ class LiveSession:
         outdir = Path(outdir)
         outdir.mkdir(parents=True, exist_ok=True)
         joints, theta = np.stack(self._joints), np.stack(self._theta)
+        smoothed = self._smoothed(joints, theta)
+        if smoothed is not None:  # the statistics from the whole session (conf/smoother)
+            np.savez(outdir / "poses_online.npz", joints3d=joints,
+                     joint_names=np.array(STANDARD_JOINTS))  # fmt: skip
+            joints, theta = smoothed
         np.savez(outdir / "poses.npz", joints3d=joints, joint_names=np.array(STANDARD_JOINTS))
         np.savez(outdir / "angles.npz", theta=theta, dof_names=np.array(self.dof_names))
         fps = self.analysis_fps(live)
