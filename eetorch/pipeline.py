@@ -457,7 +457,16 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     if cfg.get("outputs", {}).get("progress", True):
         from tqdm import tqdm
 
-        bar = tqdm(total=T - 1, desc=f"{cfg['space']['name']} P={P}", unit="frame", mininterval=1.0)
+        bar = tqdm(
+            total=T - 1,
+            desc=(
+                "fit"
+                if str((cfg.get("inference") or {}).get("name", "smc")) == "fit"
+                else f"{cfg['space']['name']} P={P}"
+            ),
+            unit="frame",
+            mininterval=1.0,
+        )
 
     def progress(t: int, seconds: float) -> None:
         if bar is not None:
@@ -479,6 +488,18 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         if float((ecfg.get("depth") or {}).get("weight", 0.0)) > 0:
             kcfg["depth_sigma"] = float(ecfg["depth"].get("sigma", 0.15))
     keypoints = build_keypoints(kcfg, seq, T, view, factor)
+    if str((cfg.get("inference") or {}).get("name", "smc")) == "fit" and keypoints is None:
+        from eetorch.errors import ConfigError
+
+        why = (
+            "MediaPipe is not installed"
+            if kcfg.get("source") == "auto" and not mediapipe_available()
+            else f"keypoints.source={kcfg.get('source')}"
+        )
+        raise ConfigError(
+            f"inference=fit needs the detector's keypoints ({why}): pip install -e "
+            '".[keypoints]", or +experiment=ee25 for the paper\'s filter on the image alone'
+        )
 
     inference = str((cfg.get("inference") or {}).get("name", "smc"))
     if inference == "fit":

@@ -20,7 +20,7 @@ Throughput: frames per second between the second and the last pose out. Latency:
 frame's reading (a file: read ahead when the previous frame's detection is in; a camera: when
 taken) to its pose. The machine's load average (``os.getloadavg``) is recorded around every
 round. Once per resolution (not timed) the live loop's poses are compared with the offline
-causal estimate: :func:`eetorch.inference.smc.track` with :func:`eetorch.pipeline.keypoint_term`
+causal estimate: the same engine run offline (:func:`eetorch.inference.online.run_online`) with :func:`eetorch.pipeline.keypoint_term`
 of :func:`eetorch.detect.mediapipe.detect_keypoints` on the same frames.
 
     python experiments/bench_live.py [SEQ_320x240 SEQ_640x480 ...] [--frames 40] [--rounds 5]
@@ -52,7 +52,7 @@ from eetorch.exercise.live import LiveSession, draw_feedback  # noqa: E402
 from eetorch.stream import CameraFeed, FileFeed  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-MOCAP = ROOT.parent / "main" / "data" / "mocap" / "dev"
+MOCAP = ROOT / "data" / "mocap" / "dev"
 DEFAULT_SEQS = [MOCAP / "cmu_14_04_natural_on_spot", MOCAP / "cmu_13_26_slow_on_spot"]
 
 
@@ -126,21 +126,15 @@ def live_loop(cfg, seq, frames, worker: str, camera: bool) -> dict:
 
 
 def offline_theta(cfg, seq, frames) -> np.ndarray:
-    """The offline causal estimate: track() on keypoint_term(detect_keypoints(frames))."""
-    from eetorch.ik import IKConfig
-    from eetorch.inference.smc import FilterConfig, track
-    from eetorch.likelihood import LikelihoodConfig
-    from eetorch.pipeline import build_space, build_subject, keypoint_term
+    """The offline causal estimate: the live engine (``engine=``, :func:`eetorch.stream.build_engine`)
+    run by :func:`eetorch.inference.online.run_online` on keypoint_term(detect_keypoints(frames))."""
+    from eetorch.inference.online import run_online
+    from eetorch.pipeline import keypoint_term
+    from eetorch.stream import build_engine
 
-    body, theta0, _ = build_subject(cfg, seq.initial_joints)
-    space = build_space(dict(cfg["space"]), body, IKConfig(**dict(cfg["ik"])))
     kp = keypoint_term(cfg["keypoints"], detect_keypoints(frames), seq)
-    res = track(
-        iter(frames), len(frames), space, body, seq.camera.to(dtype=body.dtype), theta0,
-        seq.background, LikelihoodConfig(**dict(cfg["likelihood"])), int(cfg["particles"]),
-        FilterConfig(**dict(cfg["filter"])), seed=int(cfg.get("seed", 0)), keypoints=kp,
-    )  # fmt: skip
-    return res.theta
+    engine, body = build_engine(cfg, seq.camera, seq.initial_joints, seq.background, kp)
+    return run_online(engine, iter(frames), len(frames), body).theta
 
 
 VARIANTS = (

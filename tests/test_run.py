@@ -146,6 +146,28 @@ def test_keypoints_auto_falls_back_without_mediapipe_and_mediapipe_requires_it(
     assert pipeline.build_keypoints({"source": "none"}, seq, 3) is None
 
 
+def test_the_fit_refuses_without_keypoints(short_sequence, tmp_path, monkeypatch):
+    """The online fit has nothing to fit without the detector: one line naming why, before
+    anything is tracked (no silent fallback onto another engine)."""
+    import eetorch.pipeline as pipeline
+    from eetorch.errors import ConfigError
+
+    base = [f"sequence.path={short_sequence}", "sequence.max_frames=3", "outputs.video=false"]
+    with initialize_config_dir(config_dir=CONF, version_base="1.3"):
+        none = OmegaConf.to_container(
+            compose("run", overrides=base + ["keypoints=none"]), resolve=True
+        )
+        auto = OmegaConf.to_container(compose("run", overrides=base), resolve=True)
+    with pytest.raises(
+        ConfigError, match="inference=fit needs the detector's keypoints .keypoints.source=none"
+    ):
+        run_tracking(none, tmp_path / "a")
+    monkeypatch.setattr(pipeline, "mediapipe_available", lambda: False)
+    with pytest.raises(ConfigError, match="MediaPipe is not installed.*\\+experiment=ee25"):
+        run_tracking(auto, tmp_path / "b")
+    assert not (tmp_path / "a" / "poses.npz").exists()
+
+
 def test_the_paper_configurations_are_the_paper_s():
     """+experiment=ee25 / fp5000 and +preset=paper: no keypoints, no annealing, the root held
     by the IK with 5 mm head noise (end-effector space); the default uses all the levers."""
