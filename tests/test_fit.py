@@ -224,3 +224,18 @@ def test_only_disputed_arms_are_flipped(body):
     assert fit._disputed(theta[1:2], kp.frame(1, DT), False) == []
     fit0 = _fit(body, cam, theta[:1], kp2, X[0], flip_threshold=0.0)
     assert fit0._disputed(theta[1:2], fk, False) == ["l", "r"]
+
+
+def test_a_close_second_hypothesis_marks_the_step_unsure(body):
+    """`depth_flip` (the reliability mark): set where another hypothesis comes within
+    `ambiguity` of the best energy; the mirror of exact, asymmetric evidence is far off."""
+    cam, theta, X, kp = _synthetic(body, T=3)
+    steps = {}
+    for amb in (2.0, 1e12):
+        fit = _fit(body, cam, theta[:1], kp, X[0], flips=False, ambiguity=amb)
+        fit.start(None)
+        steps[amb] = fit.step(None)
+    assert not steps[2.0].depth_flip and steps[1e12].depth_flip
+    alone = _fit(body, cam, theta[:1], kp, X[0], flips=False, mirror=False, ambiguity=1e12)
+    alone.start(None)
+    assert not alone.step(None).depth_flip  # one hypothesis: nothing to be unsure between

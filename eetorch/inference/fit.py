@@ -62,6 +62,9 @@ class FitConfig:
             detector disagrees with the depth chosen (0: always).
         calibrate: fraction of frame 0's detector offsets to remove in later frames
             (:mod:`eetorch.energy.calibration`; 0: off). Only where the first pose is known.
+        ambiguity: a step is marked unsure (``TrackStep.depth_flip``) where another hypothesis
+            (the mirror, a flip) comes within this much energy of the best (2: a likelihood
+            ratio of e).
         calibrate_3d: rotate the detector's bone directions of later frames by frame 0's
             rotation of each onto the true one (:meth:`BoneDirections.calibrate`); likewise.
     """
@@ -75,6 +78,7 @@ class FitConfig:
     flip_threshold: float = 0.0
     calibrate: float = 0.0
     calibrate_3d: bool = False
+    ambiguity: float = 2.0
 
 
 class FitTracker:
@@ -189,11 +193,13 @@ class FitTracker:
             energy = energy_of(self.terms, Kinematics(b, theta, jacobian=False), fr)
         k = int(torch.argmin(energy))
         best = theta[k : k + 1]
+        others = torch.cat([energy[:k], energy[k + 1 :]])
+        unsure = bool(others.numel()) and bool((others - energy[k] < cfg.ambiguity).any())
         self.swapped.append(bool(torch.cat(swapped)[k]))
         self.last_hypotheses = int(theta.shape[0])
         self.prev2, self.prev = self.prev, best
         self._t += 1
-        return TrackStep(t, best, math.nan, time.perf_counter() - begin)
+        return TrackStep(t, best, math.nan, time.perf_counter() - begin, unsure)
 
     def _disputed(self, theta: Tensor, fk, swapped: bool) -> list[str]:
         """The arms (``"l"``, ``"r"``) whose flips to propose for the pose ``theta (1, D)``: all

@@ -25,19 +25,22 @@ __all__ = ["TrackResult", "TrackStep", "run_online"]
 
 @dataclass(frozen=True)
 class TrackStep:
-    """One frame of :class:`Tracker`.
+    """One frame of an online engine.
 
     Attributes:
         t: frame index.
         theta: the estimated pose ``(1, D)``.
-        ess: effective sample size of the frame's weights.
-        seconds: tracking time of the frame (features + filter step).
+        ess: effective sample size of the frame's weights (a filter; NaN for the fit).
+        seconds: tracking time of the frame (features + the engine's step).
+        depth_flip: the engine is unsure between hypotheses that look alike in the image (the
+            fit: another hypothesis within ``inference.ambiguity`` of the best energy).
     """
 
     t: int
     theta: Tensor
     ess: float
     seconds: float
+    depth_flip: bool = False
 
 
 @dataclass
