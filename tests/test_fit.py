@@ -239,3 +239,38 @@ def test_a_close_second_hypothesis_marks_the_step_unsure(body):
     alone = _fit(body, cam, theta[:1], kp, X[0], flips=False, mirror=False, ambiguity=1e12)
     alone.start(None)
     assert not alone.step(None).depth_flip  # one hypothesis: nothing to be unsure between
+
+
+def test_frame0_calibration_recovers_a_planted_detector_offset(body):
+    """Detections of points 4 cm off every joint, fixed in the joints' limb frames (a detector
+    that marks the shoulder's outline, not its centre): the offsets measured at frame 0, where the
+    pose is known, equal the planted ones across the view, and calibrated the fit stays on the
+    truth in later frames while uncalibrated it follows the offset points."""
+    from eetorch.energy.calibration import detector_offsets
+    from eetorch.joints import STANDARD_JOINTS
+
+    cam, theta, X, _ = _synthetic(body, T=6)
+    g = torch.Generator().manual_seed(5)
+    # at the joint's depth (in the camera's image plane at frame 0: what a 2-D detection shows)
+    xy = torch.randn((10, 2), generator=g, dtype=DT)
+    planted = torch.cat(
+        [0.04 * xy / xy.norm(dim=-1, keepdim=True), torch.zeros(10, 1, dtype=DT)], -1
+    )
+    planted = planted @ cam.R  # camera axes -> world
+    markers = body.offset_points(STANDARD_JOINTS, theta[:1], planted)
+    moved = markers.points(theta)  # (T, 10, 3): the offset points in every frame
+    uv = cam.project(moved).numpy()
+    kp = KeypointTerm(uv, np.ones((6, 10)), world=(X - X[:, :1]).numpy(), world_weight=1.0,
+                      root=X[:, 0].numpy())  # fmt: skip
+    off = detector_offsets(cam, X[0], kp.frame(0, DT))
+    torch.testing.assert_close(off, planted, atol=1e-6, rtol=0)
+    errors = {}
+    for calibrate in (1.0, 0.0):
+        fit = _fit(body, cam, theta[:1], kp, X[0], flips=False, mirror=False, calibrate=calibrate)
+        fit.start(None)
+        e = []
+        for t in range(1, 6):
+            est = fit.step(None).theta
+            e.append((body.points(est)[0, body.standard_index] - X[t]).norm(dim=-1).mean().item())
+        errors[calibrate] = max(e)
+    assert errors[1.0] < 0.01 and errors[0.0] > 2 * errors[1.0], errors
