@@ -17,10 +17,11 @@ calibrate_3d: false      # rotate the detector's 3-D bone directions by frame 0'
 ambiguity: 2.0           # a frame is marked unsure (live, the report) where another hypothesis comes
                          # within this energy of the best one
 solver:                  # eetorch.inference.solver.SolverConfig
-  iterations: 4            # dev: the same accuracy as 8 (124.2 vs 124.1 mm smoothed), half the time
+  iterations: 3            # dev: the accuracy of 8 (124.5 vs 124.1 mm smoothed, angles 13.9 both),
+                           # a third of the time
   damping: 0.001
   damping_up: 10.0
   damping_down: 0.3
   damping_max: 1.0e8
   eps: 1.0e-6
-  tolerance: 1.0e-4       # stop early once no pose's step moved a DOF by more than this (rad, m)
+  tolerance: 1.0e-3       # stop early once no pose's step moved a DOF by more than this (rad, m)
