@@ -22,7 +22,7 @@ filter :class:`eetorch.inference.smc.Tracker`; :data:`ENGINES` maps a name
 interface plugs in with :func:`register_engine`.
 
 :func:`track_frames` runs a whole sequence through the pipeline and returns the
-:class:`~eetorch.inference.smc.TrackResult` that :func:`eetorch.inference.smc.track` returns
+:class:`~eetorch.inference.online.TrackResult` that :func:`eetorch.inference.smc.track` returns
 (what ``python -m eetorch.run video=`` and ``python -m eetorch.exercise`` need).
 
 Shapes: ``D`` joint angles; frames are uint8 RGB ``(H, W, 3)``.
@@ -759,15 +759,13 @@ def track_frames(
 
     Returns:
         :class:`StreamResult` ``(result, keypoints, wall_seconds_per_frame)``: the
-        :class:`~eetorch.inference.smc.TrackResult` as :func:`~eetorch.inference.smc.track`
+        :class:`~eetorch.inference.online.TrackResult` as :func:`~eetorch.inference.smc.track`
         returns it (``frame_seconds`` the engine's steps; an unreadable frame or a failure
         ends it with ``error``, the frames before kept), the :class:`KeypointTerm` built
         (``None`` without keypoints) and the wall-clock seconds between consecutive poses
         after frame 0 (detection included, as far as it did not overlap).
     """
-    import torch
-
-    from eetorch.inference.smc import TrackResult
+    from eetorch.inference.online import track_result
 
     ks = det = None
     if uses_detector(kcfg):
@@ -807,20 +805,7 @@ def track_frames(
             det.close()
     if np.isnan(ess[0]):
         ess[0] = float(getattr(engine, "num_particles", np.nan))
-    done = np.isfinite(theta).all(axis=1)
-    joints = np.full((num_frames, 10, 3), np.nan)
-    th = torch.as_tensor(theta[done], dtype=body.dtype, device=body.device)
-    with torch.no_grad():
-        joints[done] = body.points(th)[:, body.standard_index].cpu().double().numpy()
-    tracked = secs[1:][np.isfinite(secs[1:])]
-    res = TrackResult(
-        theta=theta,
-        joints=joints,
-        seconds_per_frame=float(tracked.mean()) if tracked.size else 0.0,
-        ess=ess,
-        frame_seconds=secs,
-        error=error,
-    )
+    res = track_result(body, theta, ess, secs, error)
     wall = float(np.mean(np.diff(out_at[1:]))) if len(out_at) > 2 else 0.0
     return StreamResult(res, None if ks is None else ks.term, wall)
 

@@ -20,7 +20,7 @@ from torch import Tensor
 from eetorch.body.model import BodyModel
 from eetorch.errors import InputError
 
-__all__ = ["TrackResult", "TrackStep", "run_online"]
+__all__ = ["TrackResult", "TrackStep", "run_online", "track_result"]
 
 
 @dataclass(frozen=True)
@@ -110,11 +110,19 @@ def run_online(
         secs[t] = res.seconds
         if progress is not None:
             progress(t, res.seconds)
-    dt, dev = body.dtype, body.device
+    return track_result(body, theta, ess, secs, error)
+
+
+def track_result(
+    body: BodyModel, theta: np.ndarray, ess: np.ndarray, secs: np.ndarray, error: str | None
+) -> TrackResult:
+    """The :class:`TrackResult` of tracked poses ``theta (T, D)`` (NaN rows not tracked): their
+    standard joints by forward kinematics, the mean tracking time over frames ``1..``."""
     done = np.isfinite(theta).all(axis=1)
-    joints = np.full((num_frames, 10, 3), np.nan)
-    th = torch.as_tensor(theta[done], dtype=dt, device=dev)
-    joints[done] = body.points(th)[:, body.standard_index].detach().cpu().double().numpy()
+    joints = np.full((theta.shape[0], 10, 3), np.nan)
+    th = torch.as_tensor(theta[done], dtype=body.dtype, device=body.device)
+    with torch.no_grad():
+        joints[done] = body.points(th)[:, body.standard_index].detach().cpu().double().numpy()
     tracked = secs[1:][np.isfinite(secs[1:])]
     return TrackResult(
         theta=theta,
