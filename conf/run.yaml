@@ -60,6 +60,8 @@ init_search:             # the initialisation (eetorch.init.InitConfig)
   max_error: 0.15        # refuse when the reprojection error exceeds this fraction of the
                          # person's image height
   min_iou: 0.3           # refuse when the fitted silhouette overlaps the foreground less
+  proportion_frames: 1   # keypoint start: > 1 takes the body's proportions (torso, shoulders, arms)
+                         # from MediaPipe's 3-D over this many first frames (size: subject.height)
 
 # Data-set sweeps: python -m eetorch.run -m dataset.root=DIR space=ee,fp seed=0,1,2 runs
 # every sequence directory (one with a sequence.json) under DIR, via hydra.sweeper.params.

@@ -95,6 +95,8 @@ class InitConfig:
         max_error: refuse a fit whose reprojection error exceeds this fraction of the
             person's image height.
         min_iou: refuse a silhouette fit overlapping the foreground less than this.
+        proportion_frames: the keypoint start takes the body's proportions from MediaPipe's
+            3-D over this many first frames (1: the height's average proportions).
     """
 
     method: str = "neutral"
@@ -106,10 +108,15 @@ class InitConfig:
     min_height_px: float = 40.0
     max_error: float = 0.15
     min_iou: float = 0.3
+    proportion_frames: int = 1
 
     def __post_init__(self) -> None:
         if self.method not in INIT_METHODS:
             raise ConfigError(f"init must be one of {', '.join(INIT_METHODS)}, got {self.method!r}")
+        if int(self.proportion_frames) < 1:
+            raise ConfigError(
+                f"init_search.proportion_frames={self.proportion_frames} is invalid: must be >= 1"
+            )
         lo, hi = self.pitch_range_deg
         if not (-89.0 < lo <= hi < 89.0):
             raise ConfigError(
@@ -575,6 +582,7 @@ def keypoint_init(
     pitch_deg: float | None = None,
     model_complexity: int = 1,
     num_frames: int = 1,
+    proportion_frames: int = 1,
 ) -> Initialisation:
     """Place and pose the subject from MediaPipe Pose on the first frame(s) (module docstring).
 
@@ -585,6 +593,10 @@ def keypoint_init(
         fit: builds the body model from standard joints (``pipeline.build_subject``).
         pitch_deg: the camera pitch if known, else ``None`` (trunk made vertical).
         model_complexity: MediaPipe's model.
+        proportion_frames: > 1: the body's proportions (torso, shoulder width, upper arms,
+            forearms) from the median of MediaPipe's 3-D over this many first frames, at the
+            size of ``height`` (:func:`eetorch.body.anthropometry.with_proportions`); 1: the
+            height's average proportions.
         num_frames: frames given to MediaPipe (its video mode settles over a few frames);
             the placement uses the first with a detection.
 
@@ -596,12 +608,18 @@ def keypoint_init(
     from eetorch.detect.mediapipe import detect_keypoints, world_from_mediapipe
     from eetorch.ik import IKConfig, solve
 
-    n = max(1, min(int(num_frames), len(frames)))
+    n = max(1, min(max(int(num_frames), int(proportion_frames)), len(frames)))
     kp = detect_keypoints((frames[i] for i in range(n)), model_complexity=model_complexity)
     if not kp.detected.any():
         raise InitialisationError(f"no person found in the first {n} frame(s) by MediaPipe Pose")
     f = int(np.argmax(kp.detected))
     neutral = posture_joints(height, "neutral")
+    if proportion_frames > 1:  # the subject's own proportions, the height's size
+        from eetorch.body.anthropometry import with_proportions
+        from eetorch.detect.mediapipe import _bone_lengths, landmarks_to_standard
+
+        mp = landmarks_to_standard(kp.landmarks_world[kp.detected])[0]
+        neutral = with_proportions(neutral, np.nanmedian(_bone_lengths(mp), axis=0))
     cam0 = replace_pitch(camera, 0.0 if pitch_deg is None else float(pitch_deg))
     pl = world_from_mediapipe(
         kp.landmarks_world[f : f + 1], kp.landmarks_px[f : f + 1, :, :2],
@@ -747,7 +765,10 @@ def initialise(
         cfg = replace(cfg, method="keypoints" if has_mediapipe else "neutral")
     try:
         if cfg.method == "keypoints":
-            init = keypoint_init(frames, camera, height, fit, pitch_deg)
+            init = keypoint_init(
+                frames, camera, height, fit, pitch_deg,
+                proportion_frames=cfg.proportion_frames,
+            )  # fmt: skip
         else:
             if background is None:
                 raise ConfigError(f"init={cfg.method} needs a background estimate")

@@ -13,7 +13,7 @@ with ``<init>`` the start posture searched (``neutral``) or the MediaPipe initia
 size as ``subject.height`` (the height whose anthropometric torso, shoulder and arm lengths
 sum to the ground truth's: a diagnostic of the size-distance trade-off); ``_accurate`` adds
 ``+preset=accurate`` (MediaPipe keypoints as a likelihood term while tracking), also to the
-normal run (``normal_accurate``). The tracker's world differs from the ground truth's, so every run is scored
+normal run (``normal_accurate``); ``_smoothed`` adds the session smoother (``smoother=sequence``). The tracker's world differs from the ground truth's, so every run is scored
 in its own camera frame (the tracker's camera from ``metrics.json`` ``init.camera``, the true
 one from sequence.json):
 
@@ -117,6 +117,8 @@ def overrides(
         ov += ["init_search.max_error=100", "init_search.min_iou=0"]
     if "height" in extra:  # the subject's true size (a diagnostic: a user does not know it)
         ov.append(f"subject.height={height:.4f}")
+    if "smoothed" in extra:  # the session smoother after the online fit (poses.npz smoothed)
+        ov.append("smoother=sequence")
     return ov
 
 

@@ -122,6 +122,33 @@ def posture_joints(height: float = DEFAULT_HEIGHT, posture: str = "neutral") -> 
     return np.array([p[n] for n in STANDARD_JOINTS], dtype=np.float64)
 
 
+def with_proportions(joints: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """The standing posture ``joints (10, 3)`` of :func:`posture_joints` (arms hanging) with
+    the proportions of ``lengths (6,)`` (torso, shoulder width, left and right upper arm, left
+    and right forearm, e.g. a detector's over a few seconds): scaled together so that their sum
+    is that of ``joints`` (the size stays the height's; only the proportions change). The neck
+    and head keep ``joints``' lengths."""
+    from eetorch.detect.mediapipe import _bone_lengths
+
+    ref = _bone_lengths(joints)  # (6,)
+    got = np.asarray(lengths, dtype=np.float64)
+    if got.shape != (6,) or not (np.isfinite(got).all() and (got > 0).all()):
+        return joints
+    L = got * ref.sum() / got.sum()
+    J = {n: np.array(joints[i]) for i, n in enumerate(STANDARD_JOINTS)}
+    torso, width = L[0], L[1]
+    zs = J["pelvis"][2] + torso
+    lift = zs - J["thorax"][2]
+    for n in ("thorax", "neck", "head"):
+        J[n][2] += lift
+    for side, s, ua, fa in (("l", 1.0, L[2], L[4]), ("r", -1.0, L[3], L[5])):
+        y = s * 0.5 * width
+        J[f"{side}_shoulder"] = np.array([0.0, y, zs])
+        J[f"{side}_elbow"] = np.array([0.0, y, zs - ua])
+        J[f"{side}_wrist"] = np.array([0.0, y, zs - ua - fa])
+    return np.array([J[n] for n in STANDARD_JOINTS], dtype=np.float64)
+
+
 def leg_points(height: float = DEFAULT_HEIGHT) -> np.ndarray:
     """Hip, knee and ankle of both legs standing straight (the body model has no legs).
 
