@@ -117,3 +117,24 @@ def test_bad_height(height):
 def test_unknown_posture():
     with pytest.raises(ConfigError, match="init must be one of"):
         posture_joints(1.7, "sitting")
+
+
+def test_with_proportions_keeps_the_size_and_takes_the_proportions():
+    """The standing posture with measured proportions: its six lengths (torso, shoulder width,
+    upper arms, forearms) are the measured ones scaled to the height's sum; the pelvis stays."""
+    import numpy as np
+
+    from eetorch.body.anthropometry import posture_joints, with_proportions
+    from eetorch.detect.mediapipe import _bone_lengths
+
+    base = posture_joints(1.70, "neutral")
+    measured = np.array([0.55, 0.30, 0.31, 0.29, 0.27, 0.25])
+    out = with_proportions(base, measured)
+    got = _bone_lengths(out)
+    np.testing.assert_allclose(
+        got, measured * _bone_lengths(base).sum() / measured.sum(), atol=1e-12
+    )
+    np.testing.assert_allclose(out[0], base[0])
+    bad = measured.copy()
+    bad[2] = np.nan
+    np.testing.assert_array_equal(with_proportions(base, bad), base)  # nothing measured: unchanged
