@@ -133,7 +133,7 @@ def build_fit(
     fc = FitConfig(
         solver=SolverConfig(**dict(icfg.get("solver") or {})),
         **{k: icfg[k] for k in ("velocity", "mirror", "flips", "flip_iterations", "flip_tolerance",
-                                "flip_threshold", "ambiguity") if k in icfg},
+                                "flip_threshold", "ambiguity", "switch_margin") if k in icfg},
         calibrate=float(icfg.get("calibrate", 0.0)) if known_start else 0.0,
         calibrate_3d=bool(icfg.get("calibrate_3d", False)) and known_start,
     )  # fmt: skip

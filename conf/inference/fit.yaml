@@ -14,6 +14,8 @@ flip_threshold: 0.0      # propose an arm's flips only where the detector's 3-D 
 calibrate: 0.0           # fraction of frame 0's detector offsets removed in later frames
                          # (eetorch.energy.calibration); only where the sequence gives the first pose
 calibrate_3d: false      # rotate the detector's 3-D bone directions by frame 0's error of each (same condition)
+switch_margin: 0.0       # hysteresis: energy by which a left/right reading other than the previous
+                         # frame's must win (0: the lowest energy wins)
 ambiguity: 2.0           # a frame is marked unsure (live, the report) where another hypothesis comes
                          # within this energy of the best one
 solver:                  # eetorch.inference.solver.SolverConfig

@@ -62,6 +62,9 @@ class FitConfig:
             detector disagrees with the depth chosen (0: always).
         calibrate: fraction of frame 0's detector offsets to remove in later frames
             (:mod:`eetorch.energy.calibration`; 0: off). Only where the first pose is known.
+        switch_margin: energy by which a hypothesis that reads left and right the other way than
+            the previous frame must win (hysteresis against a detector flickering between its
+            readings; 0: the lowest energy wins).
         ambiguity: a step is marked unsure (``TrackStep.depth_flip``) where another hypothesis
             (the mirror, a flip) comes within this much energy of the best (2: a likelihood
             ratio of e).
@@ -79,6 +82,7 @@ class FitConfig:
     calibrate: float = 0.0
     calibrate_3d: bool = False
     ambiguity: float = 2.0
+    switch_margin: float = 0.0
 
 
 class FitTracker:
@@ -191,11 +195,14 @@ class FitTracker:
         if any(not getattr(term, "least_squares", True) for term in self.terms):
             fr.extra["lr_swap"] = torch.cat(swapped)
             energy = energy_of(self.terms, Kinematics(b, theta, jacobian=False), fr)
+        sw = torch.cat(swapped)
+        if cfg.switch_margin > 0:  # hysteresis: the other left/right reading must win clearly
+            energy = energy + cfg.switch_margin * (sw != self.swapped[-1]).to(energy.dtype)
         k = int(torch.argmin(energy))
         best = theta[k : k + 1]
         others = torch.cat([energy[:k], energy[k + 1 :]])
         unsure = bool(others.numel()) and bool((others - energy[k] < cfg.ambiguity).any())
-        self.swapped.append(bool(torch.cat(swapped)[k]))
+        self.swapped.append(bool(sw[k]))
         self.last_hypotheses = int(theta.shape[0])
         self.prev2, self.prev = self.prev, best
         self._t += 1
