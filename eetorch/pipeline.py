@@ -157,7 +157,6 @@ def run_smoother(cfg: Mapping[str, Any], body, camera, result, keypoints, engine
     kw = {"dtype": body.dtype, "device": body.device}
     begin = time.perf_counter()
     theta = result.theta
-    n = int(np.isfinite(theta).all(axis=1).sum()) if np.isfinite(theta[0]).all() else 0
     done = np.isfinite(theta).all(axis=1)
     n = int(np.argmin(done)) if not done.all() else len(done)
     if n < 3:

@@ -214,3 +214,26 @@ def test_sigma_by_prefix_takes_the_longest_match():
         names, {"root_t": 0.01, "root": 0.02, "elbow": 0.3, "elbow_pronation": 0.1}, 9.0, dtype=DT
     )
     assert s.tolist() == [0.01, 0.02, 9.0, 0.3, 0.1, 9.0]
+
+
+def test_the_frame_cache_is_recomputed_when_the_reading_changes(body):
+    """A term's view of the evidence is computed once per frame, and again (not a stale copy)
+    once the frame's left/right reading or gate centre is replaced."""
+    cam = _camera()
+    theta = _poses(body, 2)
+    frame = _frame(body, cam, theta[:1])
+    term = Reprojection(cam, sigma=0.02, robust="l2", gate=0.0)
+    kin = Kinematics(body, theta, jacobian=False)
+    calls = []
+    orig = term._detections
+    term._detections = lambda fr: calls.append(1) or orig(fr)
+    e0 = term.residuals(kin, frame, False).energy()
+    torch.testing.assert_close(term.residuals(kin, frame, False).energy(), e0)
+    assert len(calls) == 1  # the second evaluation reused the frame's view
+    frame.extra["lr_swap"] = torch.tensor([True, True])
+    e1 = term.residuals(kin, frame, False).energy()
+    fresh = Frame(frame.t, frame.keypoints, extra={"lr_swap": torch.tensor([True, True])})
+    torch.testing.assert_close(
+        e1, Reprojection(cam, 0.02, "l2", gate=0.0).residuals(kin, fresh, False).energy()
+    )
+    assert len(calls) == 2 and not torch.allclose(e0, e1)

@@ -76,7 +76,6 @@ class Frame:
         t: frame index.
         keypoints: the detector's evidence (:class:`FrameKeypoints`), or ``None``.
         prediction: ``(P, D)`` or ``(1, D)`` the dynamics' prediction of the pose, or ``None``.
-        previous: ``(1, D)`` the previous frame's estimate, or ``None``.
         image: the frame's image features (:class:`eetorch.features.FrameFeatures`), or ``None``.
         extra: anything else a term needs (e.g. a gate centre), by name.
     """
@@ -84,9 +83,21 @@ class Frame:
     t: int
     keypoints: FrameKeypoints | None = None
     prediction: Tensor | None = None
-    previous: Tensor | None = None
     image: Any = None
     extra: dict[str, Any] = field(default_factory=dict)
+    _cache: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def cached(self, owner: object, compute):
+        """``compute()`` once per frame for ``owner`` (a term's view of the evidence: gated,
+        left/right read, its detected directions), not once per solver iteration; computed
+        anew when ``extra``'s ``gate_at`` or ``lr_swap`` is replaced by another object."""
+        deps = (self.extra.get("gate_at"), self.extra.get("lr_swap"))
+        hit = self._cache.get(id(owner))
+        if hit is not None and hit[0][0] is deps[0] and hit[0][1] is deps[1]:
+            return hit[1]
+        value = compute()
+        self._cache[id(owner)] = (deps, value)  # deps kept alive: their ids cannot be reused
+        return value
 
 
 @dataclass

@@ -93,10 +93,10 @@ class BoneDirections(LeastSquaresTerm):
         self.correction = torch.where(ok[:, None, None], C, eye)
         self._F0 = F0
 
-    def residuals(self, kin: Kinematics, frame: Frame, jacobian: bool) -> LeastSquares | None:
+    def _detected(self, frame: Frame) -> tuple[Tensor, Tensor]:
+        """The detector's unit directions ``(B, 3)`` or ``(P, B, 3)`` (left and right read as
+        the frame says, frame 0's correction applied) and their confidences (once per frame)."""
         fk = frame.keypoints
-        if fk is None or fk.world is None:
-            return None
         W, conf = fk.world, fk.confidence
         swap = frame.extra.get("lr_swap")
         if swap is not None:
@@ -118,7 +118,13 @@ class BoneDirections(LeastSquaresTerm):
         ok = torch.isfinite(vd).all(-1) & (nd[..., 0] > 1e-6)
         ud = torch.nan_to_num(vd / nd.clamp_min(1e-9))
         c = torch.minimum(conf[..., _A], conf[..., _E])
-        c = torch.where(ok, torch.nan_to_num(c), 0.0)
+        return ud, torch.where(ok, torch.nan_to_num(c), 0.0)
+
+    def residuals(self, kin: Kinematics, frame: Frame, jacobian: bool) -> LeastSquares | None:
+        fk = frame.keypoints
+        if fk is None or fk.world is None:
+            return None
+        ud, c = frame.cached(self, lambda: self._detected(frame))
         v = kin.X[:, _E] - kin.X[:, _A]  # (P, B, 3)
         n = v.norm(dim=-1, keepdim=True).clamp_min(1e-9)
         u = v / n

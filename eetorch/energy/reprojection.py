@@ -77,27 +77,26 @@ class Reprojection(LeastSquaresTerm):
         self.markers = body.offset_points(STANDARD_JOINTS, theta0, offsets)
         self._index = torch.arange(10, device=offsets.device)
 
-    def _detections(self, frame: Frame, P: int) -> tuple[Tensor, Tensor] | None:
+    def _detections(self, frame: Frame) -> tuple[Tensor, Tensor]:
+        """The detections ``(10, 2)`` or ``(P, 10, 2)`` and confidences the term compares with:
+        gated, left and right read as the frame says (computed once per frame)."""
         fk = frame.keypoints
-        if fk is None:
-            return None
         d, c = fk.uv, fk.confidence
         c = torch.where(torch.isfinite(d).all(-1) & (c >= self.min_confidence), c, 0.0)
         gate_at = frame.extra.get("gate_at")
         if gate_at is not None and self.gate_px > 0:
             near = (torch.nan_to_num(d, nan=1e9) - gate_at).norm(dim=-1) <= self.gate_px
             c = c * near.to(c.dtype)
+        d = torch.nan_to_num(d)
         swap = frame.extra.get("lr_swap")
-        d, c = torch.nan_to_num(d), c
         if swap is not None:
             d, c = lr_swapped(d, swap), lr_swapped(c, swap, vector=False)
         return d, c
 
     def residuals(self, kin: Kinematics, frame: Frame, jacobian: bool) -> LeastSquares | None:
-        det = self._detections(frame, kin.P)
-        if det is None:
+        if frame.keypoints is None:
             return None
-        d, c = det
+        d, c = frame.cached(self, lambda: self._detections(frame))
         X, JX = kin.X, kin.JX
         if self.markers is not None:  # the calibrated detector points
             if jacobian:

@@ -37,6 +37,7 @@ from eetorch.body.model import BodyModel
 from eetorch.camera import Camera
 from eetorch.energy.base import Frame, Kinematics, energy_of
 from eetorch.energy.keypoints import KeypointTerm
+from eetorch.energy.reprojection import lr_swapped
 from eetorch.ik import IKConfig
 from eetorch.ik import solve as ik_solve
 from eetorch.inference.hypotheses import ARMS, arm_flips
@@ -119,7 +120,6 @@ class FitTracker:
         self.prev = self.prev2 = self.theta0
         self._ik = IKConfig(method="lm", max_iter=15, tol=1e-3)
         self._std = body.standard_index
-        self.last_hypotheses = 0
         self.swapped: list[bool] = [False]  # per frame: the chosen hypothesis swapped left/right
 
     @property
@@ -153,7 +153,6 @@ class FitTracker:
                 term.calibrate(b, self.theta0, off)
             if term.name == "bones" and self.config.calibrate_3d:
                 term.calibrate(b, self.theta0, off, fk0, X0)
-        self.offsets = off
 
     def prediction(self) -> Tensor:
         """``(1, D)`` the constant-velocity prediction of the next pose, within the limits."""
@@ -176,8 +175,7 @@ class FitTracker:
         detected = fk is not None and fk.detected
         swaps = [False, True] if (cfg.mirror and detected) else [False]
         swap = torch.tensor(swaps, device=b.device)
-        fr = Frame(t, fk, prediction=pred, previous=self.prev, image=image,
-                   extra={"gate_at": gate_at, "lr_swap": swap})  # fmt: skip
+        fr = Frame(t, fk, prediction=pred, image=image, extra={"gate_at": gate_at, "lr_swap": swap})
         res = solve(self.terms, b, pred.expand(len(swaps), -1), fr, cfg.solver)
         thetas, energies, swapped = [res.theta], [res.energy], [swap]
         if cfg.flips and detected:
@@ -203,7 +201,6 @@ class FitTracker:
         others = torch.cat([energy[:k], energy[k + 1 :]])
         unsure = bool(others.numel()) and bool((others - energy[k] < cfg.ambiguity).any())
         self.swapped.append(bool(sw[k]))
-        self.last_hypotheses = int(theta.shape[0])
         self.prev2, self.prev = self.prev, best
         self._t += 1
         return TrackStep(t, best, math.nan, time.perf_counter() - begin, unsure)
@@ -215,9 +212,7 @@ class FitTracker:
         thr = float(self.config.flip_threshold)
         if thr <= 0 or fk.world is None:
             return ["l", "r"]
-        from eetorch.energy.robust import _LR_SWAP
-
-        W = fk.world[list(_LR_SWAP)] if swapped else fk.world
+        W = lr_swapped(fk.world, torch.tensor([swapped]))[0]
         X = self.body.points(theta)[0, self._std]
         out = []
         for side, (s, e, w) in ARMS.items():

@@ -122,9 +122,8 @@ def solve(
         A = A + eye * (1.0 - free)[:, :, None]  # held variables: identity rows
         L, info = torch.linalg.cholesky_ex(A)
         step = -torch.cholesky_solve((free * g)[..., None], L)[..., 0]
-        bad = info != 0
-        if bool(bad.any()):
-            step = torch.where(bad[:, None], torch.zeros_like(step), step)
+        bad = info != 0  # not positive definite: no step (no sync needed)
+        step = torch.where(bad[:, None], torch.zeros_like(step), step)
         trial = torch.maximum(torch.minimum(theta + step * free, hi), lo)
         H_new, g_new, E_new = _linearise(terms, Kinematics(body, trial), frame)
         better = (E_new < E) & ~bad
@@ -136,6 +135,6 @@ def solve(
         lam = torch.where(better, lam * config.damping_down, up)
         done += 1
         moved = torch.where(better[:, None], step * free, torch.zeros_like(step)).abs().amax()
-        if float(moved) < config.tolerance and bool(better.all()):  # one sync per iteration
+        if bool((moved < config.tolerance) & better.all()):  # one sync per iteration
             break
     return SolveResult(theta, E, done)
