@@ -339,13 +339,7 @@ def follow_keypoint_root(kcfg: Mapping[str, Any], kp, seq) -> np.ndarray | None:
     if pl is None:  # the root keeps its own dynamics
         return None
     p = STANDARD_JOINTS.index("pelvis")
-    cfg = RootFollowConfig(
-        threshold=float(kcfg.get("root_threshold", 0.3)),
-        window=int(kcfg.get("root_window", 5)),
-        ramp=int(kcfg.get("root_ramp", 5)),
-        identity=float(kcfg.get("root_identity", 0.3)),
-        depth_threshold=float(kcfg.get("root_depth_threshold", 0.6)),
-    )
+    cfg = RootFollowConfig.from_keypoints(kcfg)
     R = seq.camera.R.detach().cpu().double().numpy()
     root, latched = follow_root(pl.joints3d[:, p], seq.initial_joints[p], cfg, camera_R=R)
     log.info(

@@ -114,13 +114,7 @@ class KeypointStream:
         self.term = StreamingKeypointTerm(**kw)
         self._root_cfg = None
         if follow:
-            self._root_cfg = RootFollowConfig(
-                threshold=float(self.kcfg.get("root_threshold", 0.3)),
-                window=int(self.kcfg.get("root_window", 5)),
-                ramp=int(self.kcfg.get("root_ramp", 5)),
-                identity=float(self.kcfg.get("root_identity", 0.3)),
-                depth_threshold=float(self.kcfg.get("root_depth_threshold", 0.6)),
-            )
+            self._root_cfg = RootFollowConfig.from_keypoints(self.kcfg)
         self._follower = None
         self._anchor: Keypoints | None = None  # the first placed frame (one-scale placement)
         self._anchor_ok = True

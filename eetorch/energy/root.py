@@ -62,6 +62,17 @@ class RootFollowConfig:
     identity: float = 0.3
     depth_threshold: float = 0.6
 
+    @classmethod
+    def from_keypoints(cls, kcfg) -> RootFollowConfig:
+        """The settings ``keypoints.root_*`` of ``conf/keypoints`` (defaults where absent)."""
+        return cls(
+            threshold=float(kcfg.get("root_threshold", 0.3)),
+            window=int(kcfg.get("root_window", 5)),
+            ramp=int(kcfg.get("root_ramp", 5)),
+            identity=float(kcfg.get("root_identity", 0.3)),
+            depth_threshold=float(kcfg.get("root_depth_threshold", 0.6)),
+        )
+
     def __post_init__(self) -> None:
         if not self.threshold > 0:
             raise ValueError(f"root threshold must be > 0, got {self.threshold}")
