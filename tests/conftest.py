@@ -1,5 +1,14 @@
 import pytest
 import torch
+from system import require_shared_data
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_setup(item):
+    """Tests marked ``shared_data`` need ``../shared/data`` (tests/system.py): skipped without it
+    (before their fixtures read it), failed instead under ``EETORCH_REQUIRE_SHARED=1``."""
+    if item.get_closest_marker("shared_data") is not None:
+        require_shared_data()
 
 
 @pytest.fixture(params=[torch.float32, torch.float64], ids=["f32", "f64"])

@@ -1,5 +1,6 @@
-"""System programs some tests need (a browser): skipped with the reason on a machine without
-them, required where CI says so.
+"""What some tests need from outside the checkout: a system program (a browser) or the project's
+shared data (``../shared/data``, the motion-capture clips beside the checkout); skipped with the
+reason on a machine without them, required where CI says so.
 
 A user's machine or a cluster node has no root, so a test that needs a program from the
 system's packages (Debian's ``chromium``) must not fail there: it is skipped, naming the
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import os
 import shutil
+from pathlib import Path
 
 import pytest
 
@@ -35,3 +37,18 @@ def system_program(names: tuple[str, ...], env: str, what: str) -> str:
     if required(env):
         pytest.fail(f"{msg}, but {env}=1 requires it")
     pytest.skip(f"{msg}; install Debian's chromium and set {env}=1 to run this test")
+
+
+SHARED_BVH = Path(__file__).resolve().parents[2] / "shared" / "data" / "bvh"
+"""The CMU clips of the project's shared material (``../shared/data/bvh`` beside the checkout)."""
+
+
+def require_shared_data(env: str = "EETORCH_REQUIRE_SHARED") -> None:
+    """Skip the test (fail with ``env`` set) when :data:`SHARED_BVH` holds no BVH clip: a clone
+    elsewhere (a user's machine) has no ``../shared``; CI has it and requires it."""
+    if SHARED_BVH.is_dir() and any(SHARED_BVH.glob("*.bvh")):
+        return
+    msg = f"the shared motion-capture clips are not beside the checkout ({SHARED_BVH})"
+    if required(env):
+        pytest.fail(f"{msg}, but {env}=1 requires them")
+    pytest.skip(f"{msg}; set {env}=1 where they must be there")

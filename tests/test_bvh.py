@@ -106,6 +106,7 @@ def clips():
 # ---------------------------------------------------------------------------------------
 
 
+@pytest.mark.shared_data
 @pytest.mark.parametrize("clip", CLIPS)
 def test_parse_counts_match_file(clips, clip):
     text = (BVH_DIR / f"{clip}.bvh").read_text()
@@ -154,6 +155,7 @@ def test_fk_arbitrary_channel_orders_match_loop(tmp_path):
     )
 
 
+@pytest.mark.shared_data
 @pytest.mark.parametrize("clip", CLIPS)
 def test_fk_cmu_matches_loop(clips, clip):
     b = clips[clip]
@@ -168,6 +170,7 @@ def test_world_mapping_is_proper_rotation():
     np.testing.assert_array_equal(BVH_TO_WORLD @ [0.0, 1.0, 0.0], [0.0, 0.0, 1.0])  # y up -> z up
 
 
+@pytest.mark.shared_data
 @pytest.mark.parametrize("clip", CLIPS)
 def test_bone_lengths_constant(clips, clip):
     b = clips[clip]
@@ -179,6 +182,7 @@ def test_bone_lengths_constant(clips, clip):
         np.testing.assert_allclose(d, CMU_SCALE * np.linalg.norm(b.offsets[j]), atol=1e-9)
 
 
+@pytest.mark.shared_data
 @pytest.mark.parametrize("clip", CLIPS)
 def test_subject_upright_and_plausible_height(clips, clip):
     b = clips[clip]
@@ -194,6 +198,7 @@ def test_subject_upright_and_plausible_height(clips, clip):
     assert np.abs(np.median(X[:, [b.index("LeftToe_End"), b.index("RightToe_End")], 2])) < 0.15
 
 
+@pytest.mark.shared_data
 @pytest.mark.parametrize("clip", CLIPS)
 def test_left_right_and_facing(clips, clip):
     """The facing direction (right->left shoulder) x up must agree with the toes and the walk."""
@@ -219,6 +224,7 @@ def test_left_right_and_facing(clips, clip):
     assert np.median(np.sum(np.cross(hips, up) * facing, axis=-1)) > 0.8
 
 
+@pytest.mark.shared_data
 def test_rest_pose_orientation(clips):
     b = dataclasses.replace(
         clips["cmu_131_01"], motion=np.zeros((1, clips["cmu_131_01"].motion.shape[1]))
@@ -234,6 +240,7 @@ def test_rest_pose_orientation(clips):
 # ---------------------------------------------------------------------------------------
 
 
+@pytest.mark.shared_data
 def test_standard_joints_definition(clips):
     b = clips["cmu_131_02"]
     X = bvh_global_positions(b)
@@ -259,6 +266,7 @@ def test_standard_joints_definition(clips):
     assert 0.25 < width.mean() < 0.5
 
 
+@pytest.mark.shared_data
 def test_cgspeed_names_picked_automatically(tmp_path):
     text = (BVH_DIR / "cmu_131_01.bvh").read_text()
     for old, new in [
@@ -301,6 +309,7 @@ def test_resample_matches_numpy_interp(src, dst):
     np.testing.assert_allclose(y, ref, atol=1e-12)
 
 
+@pytest.mark.shared_data
 def test_resample_cmu_clip_to_25fps(clips):
     b = clips["cmu_131_03"]
     S = bvh_standard_joints(b)
@@ -389,10 +398,12 @@ def all_clips():
     return {c: parse_bvh(BVH_DIR / f"{c}.bvh") for c in ALL_CLIPS}
 
 
+@pytest.mark.shared_data
 def test_all_fourteen_clips_present():
     assert sorted(CONVENTIONS) == ALL_CLIPS and len(ALL_CLIPS) == 14
 
 
+@pytest.mark.shared_data
 @pytest.mark.parametrize("clip", sorted(CONVENTIONS))
 def test_convention_and_units(all_clips, clip):
     from eetorch.data.bvh import DAZ_SCALE, bvh_convention, bvh_units
@@ -404,6 +415,7 @@ def test_convention_and_units(all_clips, clip):
     np.testing.assert_array_equal(bvh_standard_joints(b), bvh_standard_joints(b, bvh_units(b)))
 
 
+@pytest.mark.shared_data
 @pytest.mark.parametrize("clip", sorted(CONVENTIONS))
 def test_every_clip_plausible_metric_skeleton(all_clips, clip):
     b = all_clips[clip]
@@ -434,6 +446,7 @@ def test_every_clip_plausible_metric_skeleton(all_clips, clip):
     assert np.percentile(np.abs(toes), 25) < 0.15
 
 
+@pytest.mark.shared_data
 @pytest.mark.parametrize("clip", sorted(CONVENTIONS))
 def test_every_clip_left_is_left(all_clips, clip):
     """The facing direction from the shoulder line agrees with the toes, in all namings."""
@@ -453,6 +466,7 @@ def test_every_clip_left_is_left(all_clips, clip):
     assert np.median(np.sum(facing * toe, axis=-1)) > 0.7
 
 
+@pytest.mark.shared_data
 def test_daz_mapping_on_real_file(all_clips):
     from eetorch.data.bvh import DAZ_TO_STANDARD
 
@@ -480,6 +494,7 @@ def test_daz_mapping_on_real_file(all_clips):
     )
 
 
+@pytest.mark.shared_data
 def test_mb_shoulder_is_the_clavicle(all_clips):
     """In the MB naming LeftShoulder sits on the spine (the clavicle's root); LeftArm is the
     gleno-humeral joint that the standard l_shoulder takes."""

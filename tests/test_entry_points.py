@@ -72,6 +72,7 @@ def suite(tmp_path_factory):
 # --------------------------------------------------------------------------------------
 
 
+@pytest.mark.shared_data
 def test_benchmark_skips_what_is_not_an_exercise(suite, tmp_path):
     proc = _entry(tmp_path, "eetorch.exercise.benchmark", str(suite))
     assert proc.returncode == 0, proc.stderr[-3000:]

@@ -64,6 +64,7 @@ def _distance_to_figure(fig, points: np.ndarray) -> np.ndarray:
 # ---------------------------------------------------------------------------------------
 
 
+@pytest.mark.shared_data
 @pytest.mark.parametrize("clip", ONE_PER_CONVENTION + ["cmu_88_10"])
 def test_figure_encloses_ground_truth(bvhs, clip):
     shape = random_shape(np.random.default_rng(3))
@@ -80,6 +81,7 @@ def test_figure_encloses_ground_truth(bvhs, clip):
     assert np.percentile(lowest[..., 2].min(1), 5) == pytest.approx(0.0, abs=0.025)
 
 
+@pytest.mark.shared_data
 def test_ground_truth_is_the_mapped_skeleton(bvhs):
     """joints3d are the convention's standard joints of the scaled skeleton, in metres."""
     b = bvhs["cmu_14_04"]
@@ -105,6 +107,7 @@ def test_module_does_not_import_the_body_model():
         assert not [n for n in names if n.endswith(("BodyModel", "build_figure"))], mod.__name__
 
 
+@pytest.mark.shared_data
 def test_figure_never_builds_a_body_model(bvhs, monkeypatch, tmp_path):
     """A tripwire: constructing eetorch's tracking model during the build fails the test."""
     import eetorch.body.model as model
@@ -119,6 +122,7 @@ def test_figure_never_builds_a_body_model(bvhs, monkeypatch, tmp_path):
     render_mocap_sequence(tmp_path / "s", v, BVH_DIR, max_frames=2)
 
 
+@pytest.mark.shared_data
 def test_changing_bvh_offsets_changes_the_figure(bvhs):
     b = bvhs["cmu_14_04"]
     k = b.index("lHand")  # offset of the wrist from the elbow: the left forearm
@@ -136,6 +140,7 @@ def test_changing_bvh_offsets_changes_the_figure(bvhs):
     np.testing.assert_allclose(f1.cap_b[:, r] - f1.cap_a[:, r], f2.cap_b[:, r] - f2.cap_a[:, r])
 
 
+@pytest.mark.shared_data
 def test_figure_proportions_are_not_the_fitted_models(bvhs):
     """The parts eetorch.body.subject derives by ratio (crown, hand) come from the mocap shape."""
     from eetorch.body.subject import bone_lengths_from_joints
@@ -154,6 +159,7 @@ def test_figure_proportions_are_not_the_fitted_models(bvhs):
         assert abs(hand_fig - bones.l_hand) > 0.005, clip
 
 
+@pytest.mark.shared_data
 def test_shape_changes_ground_truth_and_girth_does_not(bvhs):
     b = bvhs["cmu_13_26"]
     base = mocap_clip(b, 0.0, 1.0, floor=False)
@@ -175,6 +181,7 @@ def test_shape_changes_ground_truth_and_girth_does_not(bvhs):
 # ---------------------------------------------------------------------------------------
 
 
+@pytest.mark.shared_data
 def test_on_spot_keeps_pelvis_fixed_moving_does_not(bvhs):
     b = bvhs["cmu_131_01"]  # a walk of more than 2 m
     spot = mocap_clip(b, 1.0, 6.0, on_spot=True)
@@ -190,6 +197,7 @@ def test_on_spot_keeps_pelvis_fixed_moving_does_not(bvhs):
     )
 
 
+@pytest.mark.shared_data
 def test_slowed_variant_has_twice_the_frames(bvhs):
     b = bvhs["cmu_14_04"]
     nat = mocap_clip(b, 1.0, 3.0, speed=1.0, floor=False)
@@ -245,6 +253,7 @@ def _variant(**kw) -> MocapVariant:
     return MocapVariant(**base)
 
 
+@pytest.mark.shared_data
 def test_no_plate_sequence_loads(tmp_path):
     v = _variant(plate=False, jpeg_quality=70, clutter="moving")
     info = render_mocap_sequence(tmp_path / "np", v, BVH_DIR, max_frames=3)
@@ -265,6 +274,7 @@ def test_no_plate_sequence_loads(tmp_path):
     assert np.all((uv > 0) & (uv < np.asarray(seq.image_size)))
 
 
+@pytest.mark.shared_data
 def test_rendering_is_deterministic_from_the_seed(tmp_path):
     v = _variant(clutter="person", second_clip="cmu_13_26", background_clutter=3)
     for name in ("a", "b"):
@@ -278,6 +288,7 @@ def test_rendering_is_deterministic_from_the_seed(tmp_path):
     assert not np.allclose(seqs["a"].gt_joints, seqs["c"].gt_joints)  # another body shape
 
 
+@pytest.mark.shared_data
 def test_write_suite_layout(tmp_path):
     names = ["dev/cmu_14_04_natural_on_spot", "test/cmu_88_11_slow_on_spot"]
     paths = write_mocap_suite(tmp_path, 0, only=names, max_frames=2, progress=False)
@@ -292,6 +303,7 @@ def test_write_suite_layout(tmp_path):
         assert load_sequence(tmp_path / n).num_frames == 2
 
 
+@pytest.mark.shared_data
 def test_props_support_the_subject():
     """A stool under the sitting pelvis (seat top at the underside of the thighs) and steps
     whose tops are where the climbing feet stand."""
@@ -322,6 +334,7 @@ def test_props_support_the_subject():
     assert all(0.15 < t1 - t0 < 0.25 for t0, t1 in zip([0.0, *tops[:-1]], tops))
 
 
+@pytest.mark.shared_data
 def test_windows_skip_the_discontinuous_first_frame():
     """cmu_14_04's frame 0 is 0.5 m away from frame 1: the chosen window starts after it."""
     from eetorch.data.bvh import bvh_standard_joints, parse_bvh

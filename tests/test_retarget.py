@@ -23,6 +23,7 @@ def cmu():
     return retarget_bvh(BVH, fps=25.0, max_frames=50)
 
 
+@pytest.mark.shared_data
 def test_cmu_targets_are_the_resampled_clip(cmu):
     bvh = parse_bvh(BVH)
     raw = bvh_standard_joints(bvh)
@@ -33,6 +34,7 @@ def test_cmu_targets_are_the_resampled_clip(cmu):
     assert cmu.fps == 25.0 and cmu.source == BVH
 
 
+@pytest.mark.shared_data
 def test_cmu_residual_small_and_reported_correctly(cmu):
     body, theta, joints = cmu  # unpacks as (body, theta, joints)
     assert theta.shape == (50, body.dof)
@@ -52,6 +54,7 @@ def test_cmu_residual_small_and_reported_correctly(cmu):
     assert body.bones.l_upper_arm == pytest.approx(np.linalg.norm(j0[4] - j0[6]))
 
 
+@pytest.mark.shared_data
 def test_cmu_motion_is_continuous(cmu):
     # Warm starts keep the trunk on one IK branch: root and spine angles change little per
     # frame. (The arms' axial rotations can switch branches where the humeral rotation is
@@ -79,6 +82,7 @@ def test_round_trip_of_a_model_motion():
     np.testing.assert_allclose(again, joints, atol=1e-3)
 
 
+@pytest.mark.shared_data
 def test_bad_inputs():
     with pytest.raises(ValueError, match=r"\(T, 10, 3\)"):
         retarget_joints(np.zeros((5, 9, 3)), 25.0)
@@ -90,6 +94,7 @@ def test_bad_inputs():
         retarget_bvh(BVH, max_frames=0)
 
 
+@pytest.mark.shared_data
 def test_retarget_a_daz_clip_in_metres():
     """The Daz clips are in centimetres: the retarget takes the file's own unit by default."""
     from eetorch.data.retarget import retarget_bvh

@@ -248,6 +248,7 @@ def test_theta_input_and_errors(tmp_path):
 # ----------------------------------------------------------------------------- suite
 
 
+@pytest.mark.shared_data
 def test_write_suite_with_bvh(tmp_path):
     paths = write_suite(
         tmp_path / "suite",
@@ -288,6 +289,7 @@ def test_write_suite_with_bvh(tmp_path):
         write_suite(tmp_path / "x", exercises=["nope"], bvh_path=None)
 
 
+@pytest.mark.shared_data
 def test_find_bvh():
     assert find_bvh(None) is None
     assert find_bvh("auto") == BVH.resolve() or find_bvh("auto") == BVH

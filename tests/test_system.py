@@ -30,3 +30,19 @@ def test_missing_program_fails_when_required(monkeypatch, value):
 def test_zero_does_not_require(monkeypatch):
     monkeypatch.setenv("EETORCH_REQUIRE_X", "0")
     assert not required("EETORCH_REQUIRE_X")
+
+
+def test_missing_shared_data_skips_or_fails_when_required(monkeypatch, tmp_path):
+    import system
+
+    monkeypatch.setattr(system, "SHARED_BVH", tmp_path / "nowhere")
+    monkeypatch.delenv("EETORCH_REQUIRE_SHARED", raising=False)
+    with pytest.raises(pytest.skip.Exception, match="shared motion-capture clips"):
+        system.require_shared_data()
+    monkeypatch.setenv("EETORCH_REQUIRE_SHARED", "1")
+    with pytest.raises(pytest.fail.Exception, match="EETORCH_REQUIRE_SHARED=1 requires them"):
+        system.require_shared_data()
+    (tmp_path / "nowhere").mkdir()
+    (tmp_path / "nowhere" / "a.bvh").write_text("HIERARCHY")
+    monkeypatch.setattr(system, "SHARED_BVH", tmp_path / "nowhere")
+    system.require_shared_data()  # present: nothing raised
