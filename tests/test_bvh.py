@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
+from system import SHARED_BVH
 
 from eetorch.data import (
     BVH_TO_WORLD,
@@ -22,7 +23,7 @@ from eetorch.data import (
     resample,
 )
 
-BVH_DIR = Path(__file__).resolve().parents[2] / "shared" / "data" / "bvh"  # ../shared
+BVH_DIR = SHARED_BVH  # ../shared/data/bvh
 CLIPS = ["cmu_131_01", "cmu_131_02", "cmu_131_03"]
 
 TOY = """HIERARCHY

@@ -478,6 +478,7 @@ def test_cli_runs_as_a_module(tmp_path):
 @pytest.mark.parametrize(
     "clip, convention", [("cmu_131_01", "3dsmax"), ("cmu_13_26", "mb"), ("cmu_14_04", "daz")]
 )
+@pytest.mark.shared_data
 def test_bvh_clip_of_each_cmu_naming_renders_where_its_ground_truth_projects(
     tmp_path, clip, convention
 ):

@@ -16,13 +16,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from system import SHARED_BVH
 
 from eetorch.cli import run_command
 from eetorch.joints import STANDARD_JOINTS
 from eetorch.synth.suite import write_suite
 
 ROOT = Path(__file__).resolve().parents[1]
-BVH = ROOT.parent / "shared" / "data" / "bvh" / "cmu_131_01.bvh"
+BVH = SHARED_BVH / "cmu_131_01.bvh"
 
 
 def _entry(tmp_path: Path, module: str, *args: str) -> subprocess.CompletedProcess:

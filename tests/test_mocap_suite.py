@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from system import SHARED_BVH
 
 import eetorch.synth.mocap_figure as mocap_figure_module
 import eetorch.synth.mocap_suite as mocap_suite_module
@@ -30,7 +31,7 @@ from eetorch.synth.mocap_suite import (
     write_mocap_suite,
 )
 
-BVH_DIR = Path(__file__).resolve().parents[2] / "shared" / "data" / "bvh"  # ../shared
+BVH_DIR = SHARED_BVH  # ../shared/data/bvh
 ONE_PER_CONVENTION = ["cmu_131_01", "cmu_13_26", "cmu_14_04"]  # 3dsMax, MB, Daz
 J = STANDARD_JOINTS.index
 

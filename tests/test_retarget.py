@@ -2,19 +2,18 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 import torch
 from scipy.interpolate import interp1d
+from system import SHARED_BVH
 
 from eetorch.body import BodyModel, BoneLengths
 from eetorch.data.bvh import bvh_standard_joints, parse_bvh
 from eetorch.data.retarget import retarget_bvh, retarget_joints
 from eetorch.synth.motions import make_motion
 
-BVH = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "bvh" / "cmu_131_01.bvh"
+BVH = SHARED_BVH / "cmu_131_01.bvh"
 
 
 @pytest.fixture(scope="module")

@@ -14,6 +14,7 @@ import cv2
 import numpy as np
 import pytest
 import torch
+from system import SHARED_BVH
 
 from eetorch.body import STANDARD_JOINTS, BodyModel, BoneLengths
 from eetorch.data import load_sequence
@@ -22,7 +23,7 @@ from eetorch.synth.default import default_key, default_sequence
 from eetorch.synth.suite import find_bvh, render_sequence, write_suite
 
 REPO = Path(__file__).resolve().parents[1]
-BVH = REPO.parent / "shared" / "data" / "bvh" / "cmu_131_01.bvh"
+BVH = SHARED_BVH / "cmu_131_01.bvh"
 W, H = 320, 240
 
 
