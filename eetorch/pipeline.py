@@ -242,8 +242,19 @@ def build_keypoints(
         )
     from eetorch.detect.mediapipe import sequence_keypoints
 
+    follow = {}
+    if bool(kcfg.get("follow_subject", False)):
+        from eetorch.detect.subject import initial_region
+
+        follow = {
+            "follow_subject": True,
+            "subject_region": initial_region(seq.camera, seq.initial_joints),
+        }
     kp = sequence_keypoints(
-        seq, num_frames=num_frames, model_complexity=int(kcfg.get("model_complexity", 1))
+        seq,
+        num_frames=num_frames,
+        model_complexity=int(kcfg.get("model_complexity", 1)),
+        **follow,
     )
     log.info(
         "keypoints: MediaPipe found a person in %d of %d frames", int(kp.detected.sum()), len(kp)

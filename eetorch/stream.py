@@ -432,9 +432,27 @@ def uses_detector(kcfg: Mapping[str, Any] | None) -> bool:
     raise ConfigError('keypoints.source=mediapipe needs MediaPipe: pip install -e ".[keypoints]"')
 
 
+def detector_settings(
+    kcfg: Mapping[str, Any], camera=None, initial_joints=None, factor: float = 1.0
+) -> dict[str, Any]:
+    """:func:`detector_worker`'s settings from ``conf/keypoints``: the model, and with
+    ``follow_subject`` the subject's region in frame 0 (``initial_joints (10, 3)`` projected by
+    the tracking ``camera``, in the detected frames' pixels; the same as an offline run's)."""
+    settings: dict[str, Any] = {"model_complexity": int(kcfg.get("model_complexity", 1))}
+    if bool(kcfg.get("follow_subject", False)):
+        from eetorch.detect.subject import initial_region
+
+        region = None
+        if camera is not None and initial_joints is not None:
+            region = initial_region(camera, initial_joints, factor)
+        settings.update(follow_subject=True, subject_region=region)
+    return settings
+
+
 def detector_worker(mode: str = "thread", **settings: Any) -> DetectorWorker:
-    """MediaPipe Pose (:class:`eetorch.detect.mediapipe.PoseDetector` with ``settings``) run
-    ``mode`` (one of :data:`WORKERS`)."""
+    """MediaPipe Pose (:class:`eetorch.detect.mediapipe.PoseDetector` with ``settings``, or
+    :class:`eetorch.detect.subject.SubjectDetector` with ``follow_subject``) run ``mode`` (one
+    of :data:`WORKERS`)."""
     from functools import partial
 
     from eetorch.detect.mediapipe import PoseDetector
@@ -444,6 +462,14 @@ def detector_worker(mode: str = "thread", **settings: Any) -> DetectorWorker:
         from eetorch.errors import ConfigError
 
         raise ConfigError(f"stream.worker must be one of {', '.join(WORKERS)}, got {mode!r}")
+    if settings.pop("follow_subject", False):
+        from eetorch.detect.subject import SubjectDetector
+
+        region = settings.pop("subject_region", None)
+        return cls(
+            partial(SubjectDetector, None if region is None else np.asarray(region), **settings)
+        )
+    settings.pop("subject_region", None)
     return cls(partial(PoseDetector, **settings))
 
 
@@ -772,8 +798,7 @@ def track_frames(
         from eetorch.detect.stream import KeypointStream
 
         ks = KeypointStream(kcfg, camera, initial_joints, factor)
-        settings = {"model_complexity": int(kcfg.get("model_complexity", 1))}
-        det = detector_worker(worker, **settings)
+        det = detector_worker(worker, **detector_settings(kcfg, camera, initial_joints, factor))
     engine = make_engine(None if ks is None else ks.term)
     D = body.dof
     theta = np.full((num_frames, D), np.nan)

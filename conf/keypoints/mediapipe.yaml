@@ -7,6 +7,9 @@ sigma: 0.02              # detection noise, fraction of the image height (4.8 px
 robust: huber            # l2 | huber | cauchy | geman_mcclure (log(1 + s): a wrong detection costs little)
 weight: 1.0              # factor on the term's log-likelihood
 model_complexity: 1      # MediaPipe Pose model: 0 lite, 1 full, 2 heavy
+follow_subject: true     # keep to the subject (the known first pose, or the first person found) where
+                         # MediaPipe locks onto someone else: detect again in a crop around the
+                         # subject, else no person in that frame (eetorch.detect.subject)
 proposal: 0.5            # end-effector space: fraction of particles whose head/wrist goals are moved
                          # onto the rays through their detections (0 = the dynamics alone)
 min_confidence: 0.5      # detections below this confidence guide no particle

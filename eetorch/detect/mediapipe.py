@@ -297,6 +297,8 @@ def detect_keypoints(
     min_detection_confidence: float = 0.5,
     min_tracking_confidence: float = 0.5,
     smooth_landmarks: bool = True,
+    follow_subject: bool = False,
+    subject_region: tuple[float, float, float] | None = None,
 ) -> Keypoints:
     """Run MediaPipe Pose in video mode over frames.
 
@@ -308,6 +310,11 @@ def detect_keypoints(
         model_complexity: 0 (lite), 1 (full, default, the only one shipped in the wheel) or
             2 (heavy); 0 and 2 need their model file (MediaPipe downloads it).
         min_detection_confidence, min_tracking_confidence, smooth_landmarks: MediaPipe's.
+        follow_subject: keep to the subject where another person is in view
+            (:class:`eetorch.detect.subject.SubjectDetector`).
+        subject_region: the subject's ``(cx, cy, size)`` in frame 0 (pixels; the known first
+            pose's :func:`eetorch.detect.subject.region_of_joints`), or ``None``: the first
+            person found.
 
     Returns:
         :class:`Keypoints` of the ``T`` frames.
@@ -321,12 +328,20 @@ def detect_keypoints(
     vis: list[np.ndarray] = []
     world: list[np.ndarray] = []
     elapsed = 0.0
-    with PoseDetector(
+    kw = dict(
         model_complexity=model_complexity,
         min_detection_confidence=min_detection_confidence,
         min_tracking_confidence=min_tracking_confidence,
         smooth_landmarks=smooth_landmarks,
-    ) as pose:
+    )
+    if follow_subject:
+        from eetorch.detect.subject import SubjectDetector
+
+        region = None if subject_region is None else np.asarray(subject_region, dtype=float)
+        detector = SubjectDetector(region, **kw)
+    else:
+        detector = PoseDetector(**kw)
+    with detector as pose:
         for img in frames:
             a, b, c, secs = pose.landmarks(img)
             px.append(a)
@@ -335,6 +350,11 @@ def detect_keypoints(
             elapsed += secs
     if pose.size is None:
         raise ValueError("no frames given")
+    if follow_subject and pose.recropped:
+        log.info(
+            "keypoints: %d frames' detection was not the subject; the crop around the subject "
+            "found it in %d", pose.recropped, pose.recovered,
+        )  # fmt: skip
     return keypoints_from_landmarks(
         np.stack(px), np.stack(vis), np.stack(world), pose.size, elapsed / len(px), pose.settings
     )
@@ -348,6 +368,7 @@ class PoseDetector:
     Args:
         model_complexity, min_detection_confidence, min_tracking_confidence, smooth_landmarks:
             as in :func:`detect_keypoints`.
+        static_image_mode: detect every frame afresh (no tracking from the previous frame).
 
     Attributes:
         settings: the settings as recorded in :attr:`Keypoints.settings`.
@@ -367,6 +388,7 @@ class PoseDetector:
         min_detection_confidence: float = 0.5,
         min_tracking_confidence: float = 0.5,
         smooth_landmarks: bool = True,
+        static_image_mode: bool = False,
     ) -> None:
         _check_model_available(model_complexity)
         from mediapipe.python.solutions.pose import Pose
@@ -376,10 +398,10 @@ class PoseDetector:
             "min_detection_confidence": float(min_detection_confidence),
             "min_tracking_confidence": float(min_tracking_confidence),
             "smooth_landmarks": bool(smooth_landmarks),
-            "static_image_mode": False,
+            "static_image_mode": bool(static_image_mode),
         }
         self._pose = Pose(
-            static_image_mode=False,
+            static_image_mode=bool(static_image_mode),
             model_complexity=model_complexity,
             smooth_landmarks=smooth_landmarks,
             min_detection_confidence=min_detection_confidence,

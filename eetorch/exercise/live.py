@@ -214,6 +214,7 @@ class LiveSession:
         self.prescription = prescription or default_prescription(self.exercise.name)
         self.fps = float(fps)
         self.camera = camera
+        self.initial_joints = np.asarray(initial_joints, dtype=np.float64)
         self.kcfg = dict(cfg.get("keypoints") or {})
         rel = dict(cfg.get("reliability") or {})
         self.min_confidence = float(rel.get("min_confidence", 0.5))
@@ -250,9 +251,10 @@ class LiveSession:
 
         if self.keypoints is None:
             return nullcontext(None)
-        from eetorch.stream import detector_worker
+        from eetorch.stream import detector_settings, detector_worker
 
-        return detector_worker(worker, model_complexity=int(self.kcfg.get("model_complexity", 1)))
+        settings = detector_settings(self.kcfg, self.camera, self.initial_joints)
+        return detector_worker(worker, **settings)
 
     def frames(
         self, feed, detector=None, pipelined: bool = True, max_frames: int | None = None
