@@ -18,6 +18,7 @@ fps: 25.0
 noise_sigma: 2.0     # additive Gaussian noise, grey levels
 illumination_drift: true
 motion_blur: false
+face: true           # eyes, brows and a mouth on the head (a head turn can be seen)
 
 # Camera in front of the subject.
 camera_distance: 3.2 # metres

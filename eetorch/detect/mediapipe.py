@@ -68,7 +68,7 @@ __all__ = [
     "world_from_mediapipe",
 ]
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2
 """Version of the cached keypoint files; bump it when detection or the file layout changes."""
 
 MEDIAPIPE_LANDMARKS: tuple[str, ...] = (

@@ -115,6 +115,7 @@ def _render(c: dict[str, Any]) -> None:
         noise_sigma=float(c["noise_sigma"]),
         illumination_drift=bool(c["illumination_drift"]),
         motion_blur=bool(c["motion_blur"]),
+        face=bool(c.get("face", False)),
         camera_distance=float(c["camera_distance"]),
         camera_height=float(c["camera_height"]),
         bvh_path=c["bvh"]["path"],

@@ -446,14 +446,27 @@ def _ellipsoid_pattern(code, q, semi_axes, scale) -> np.ndarray:
     c = np.floor(q / scale[:, None])
     f = q / scale[:, None] - c - 0.5
     qn = q / semi_axes
+    hair = (qn[:, 2] > 0.35) | ((qn[:, 0] < -0.25) & (qn[:, 2] > -0.35))
     masks = {
         "solid": np.zeros(q.shape[0], dtype=bool),
         "stripes": (c[:, 2] % 2) == 1,
         "checker": (c.sum(-1) % 2) == 1,
         "dots": _dot(f, f) < 0.09,
-        "hair": (qn[:, 2] > 0.35) | ((qn[:, 0] < -0.25) & (qn[:, 2] > -0.35)),
+        "hair": hair,
+        "face": hair | _face(qn),
     }
     return np.select([code == PATTERNS.index(k) for k in masks], list(masks.values()), False)
+
+
+def _face(qn: np.ndarray) -> np.ndarray:
+    """Eyes, brows and a mouth on the front (local ``+x``) of a head ellipsoid, from the
+    normalised local coordinates ``qn (n, 3)`` (the surface point over the semi-axes)."""
+    front = qn[:, 0] > 0.55
+    y, z = np.abs(qn[:, 1]), qn[:, 2]
+    eyes = (y - 0.36) ** 2 + ((z - 0.1) / 1.3) ** 2 < 0.1**2
+    brows = (np.abs(z - 0.28) < 0.035) & (y > 0.18) & (y < 0.55)
+    mouth = (np.abs(z + 0.45) < 0.04) & (y < 0.26)
+    return front & (eyes | brows | mouth)
 
 
 def render_layers(

@@ -19,12 +19,13 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-PATTERNS: tuple[str, ...] = ("solid", "stripes", "checker", "dots", "hair")
+PATTERNS: tuple[str, ...] = ("solid", "stripes", "checker", "dots", "hair", "face")
 """Known patterns. ``stripes``: bands across the capsule axis (ellipsoid: across local ``z``),
 ``checker``: checkerboard in ``(s, phi)`` (ellipsoid: a 3-D checkerboard), ``dots``: round dots
 on a square lattice, ``hair``: ellipsoids only (a capsule shows its base colour), pattern colour
 on the top (local ``+z``) and back (local ``-x``) of the ellipsoid, whose local ``+x`` is the
-direction the face looks at and ``+z`` the crown."""
+direction the face looks at and ``+z`` the crown; ``face``: ``hair`` plus eyes, brows and a
+mouth in the pattern colour on the front (``+x``), so that a head turn can be seen."""
 
 PART_IDS: dict[str, int] = {
     "torso": 0,
@@ -91,7 +92,7 @@ _HAIRS = [(40, 28, 20), (70, 45, 25), (25, 25, 28), (110, 80, 45)]
 _TROUSERS = [(38, 58, 105), (30, 42, 80), (55, 55, 60), (70, 60, 40)]
 
 
-def default_materials(seed: int = 0) -> dict[int, Material]:
+def default_materials(seed: int = 0, face: bool = False) -> dict[int, Material]:
     """A wardrobe for the parts of :data:`PART_IDS`, chosen deterministically from ``seed``.
 
     A shirt of strongly saturated stripes (torso, shoulders, upper-arm sleeves, same fabric),
@@ -100,6 +101,7 @@ def default_materials(seed: int = 0) -> dict[int, Material]:
 
     Args:
         seed: selects shirt, skin, hair and trouser colours and the stripe width.
+        face: eyes, brows and a mouth on the head (the ``face`` pattern) besides the hair.
 
     Returns:
         ``{part id: Material}`` for every id in :data:`PART_IDS`.
@@ -120,7 +122,7 @@ def default_materials(seed: int = 0) -> dict[int, Material]:
         "l_upper_arm": shirt,
         "r_upper_arm": shirt,
         "neck": skin_m,
-        "head": Material(skin, "hair", hair, 0.05),
+        "head": Material(skin, "face" if face else "hair", hair, 0.05),
         "l_forearm": skin_m,
         "r_forearm": skin_m,
         "l_hand": skin_m,

@@ -255,6 +255,7 @@ def render_sequence(
     illumination_drift: bool = True,
     motion_blur: bool = False,
     blur_samples: int = 3,
+    face: bool = False,
     frame_raised_arms: bool = True,
     shape: FigureShape | None = None,
     name: str | None = None,
@@ -281,6 +282,7 @@ def render_sequence(
         noise_sigma: sensor noise, grey levels.
         illumination_drift: slow global illumination drift.
         motion_blur: average ``blur_samples`` sub-frames over half a frame interval.
+        face: eyes, brows and a mouth on the head (a head turn can be seen), besides the hair.
         frame_raised_arms: also keep the subject's raised arms (overhead reach at frame 0's
             position) in the picture, so that all exercises share one framing.
         shape: figure dimensions.
@@ -337,7 +339,7 @@ def render_sequence(
     camera = _camera(cam, width, height)
 
     background = make_background(width, height, sd["background"])
-    materials = default_materials(sd["materials"])
+    materials = default_materials(sd["materials"], face=face)
     labels = np.empty((T, height, width), dtype=np.int16) if save_labels else None
 
     def frames_iter() -> Iterator[np.ndarray]:
@@ -397,6 +399,7 @@ def render_sequence(
         "noise_sigma": float(noise_sigma),
         "illumination_drift": bool(illumination_drift),
         "motion_blur": bool(motion_blur),
+        "face": bool(face),
         "camera_distance": float(camera_distance),
         "camera_height": float(camera_height),
         "render_seconds": round(seconds, 3),
@@ -466,6 +469,7 @@ def write_suite(
     noise_sigma: float = 2.0,
     illumination_drift: bool = True,
     motion_blur: bool = False,
+    face: bool = False,
     camera_distance: float = 3.2,
     camera_height: float = 1.3,
     bvh_path: str | Path | None = "auto",
@@ -489,7 +493,7 @@ def write_suite(
         size: ``(W, H)`` of every exercise.
         large_size: ``(W, H)`` of the large versions.
         large_exercises: which exercises also get a large version (must be in ``exercises``).
-        noise_sigma, illumination_drift, motion_blur, camera_distance, camera_height: see
+        noise_sigma, illumination_drift, motion_blur, face, camera_distance, camera_height: see
             :func:`render_sequence`.
         bvh_path: see :func:`find_bvh`; when ``"auto"`` finds nothing the BVH sequence is
             skipped with a log message.
@@ -511,6 +515,7 @@ def write_suite(
         noise_sigma=noise_sigma,
         illumination_drift=illumination_drift,
         motion_blur=motion_blur,
+        face=face,
         camera_distance=camera_distance,
         camera_height=camera_height,
         progress=progress,
