@@ -93,6 +93,12 @@ def build_terms(ecfg: Mapping[str, Any], body, camera, initial_joints: np.ndarra
     if (c := on("root")) is not None:
         terms.append(RootPosition(camera, float(c.get("sigma", 0.05)),
                                   float(c.get("sigma_depth", 0.05)), float(c["weight"])))  # fmt: skip
+    if (c := on("head")) is not None:
+        from eetorch.energy.head import HeadOrientation
+
+        terms.append(HeadOrientation(body, camera, float(c.get("sigma", 0.02)),
+                                     str(c.get("robust", "huber")), float(c["weight"]),
+                                     float(c.get("gate", 0.15)), float(body.bones.head)))  # fmt: skip
     if (c := on("depth")) is not None:
         terms.append(PelvisDepth(camera, float(c.get("sigma", 0.15)), str(c.get("robust", "huber")),
                                  float(c["weight"])))  # fmt: skip
@@ -297,6 +303,9 @@ def keypoint_term(kcfg: Mapping[str, Any], kp, seq=None) -> KeypointTerm:
     if str(kcfg.get("root", "fixed")) == "follow" and placeable:
         root = follow_keypoint_root(kcfg, kp, seq)
     spf = float(kp.seconds_per_frame)
+    from eetorch.detect.mediapipe import face_points
+
+    face, face_c = face_points(kp.landmarks_px, kp.visibility)
     return KeypointTerm(
         uv=kp.uv,
         confidence=kp.confidence,
@@ -317,6 +326,8 @@ def keypoint_term(kcfg: Mapping[str, Any], kp, seq=None) -> KeypointTerm:
         root=root,
         refine=int(kcfg.get("refine", 0)),
         refine_spread_min=float(kcfg.get("refine_spread_min", 0.01)),
+        face=face,
+        face_confidence=face_c,
     )
 
 

@@ -241,6 +241,7 @@ _TERMS = {
     "prior": ("weight", "default", "sigma"),
     "root": ("weight", "sigma", "sigma_depth"),
     "depth": ("weight", "sigma", "robust"),
+    "head": ("weight", "sigma", "robust", "gate"),
     "image": ("weight",),
 }
 

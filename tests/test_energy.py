@@ -11,6 +11,7 @@ from eetorch.body import BodyModel
 from eetorch.camera import Camera
 from eetorch.energy.base import Frame, Kinematics, LeastSquares, energy_of, robust_weights
 from eetorch.energy.bones import BONES, BoneDirections, bone_lengths
+from eetorch.energy.head import FACE_OFFSETS, HeadOrientation
 from eetorch.energy.keypoints import FrameKeypoints
 from eetorch.energy.prior import TemporalPrior, sigma_by_prefix
 from eetorch.energy.reprojection import Reprojection, lr_swapped
@@ -52,12 +53,16 @@ def _frame(body, cam, theta, seed=1, world=True, pelvis=True, root=True):
     uv = cam.project(X) + 4.0 * torch.randn((10, 2), generator=g, dtype=DT)
     conf = torch.rand(10, generator=g, dtype=DT) * 0.8 + 0.2
     W = X - X[0] + 0.05 * torch.randn((10, 3), generator=g, dtype=DT) if world else None
+    F = HeadOrientation(body, cam).points(theta)[0]
+    face = cam.project(F) + 3.0 * torch.randn((5, 2), generator=g, dtype=DT)
     fk = FrameKeypoints(
         uv,
         conf,
         world=W,
         pelvis=X[0] + 0.1 if pelvis else None,
         root=X[0] + 0.02 if root else None,
+        face=face,
+        face_confidence=torch.rand(5, generator=g, dtype=DT) * 0.8 + 0.2,
     )
     return Frame(t=3, keypoints=fk, prediction=theta + 0.05)
 
@@ -70,6 +75,7 @@ def _terms(body, cam, robust="cauchy"):
         TemporalPrior(torch.full((body.dof,), 0.2, dtype=DT), weight=0.5),
         RootPosition(cam, sigma=0.05, sigma_depth=0.2),
         PelvisDepth(cam, sigma=0.1, robust=robust),
+        HeadOrientation(body, cam, sigma=0.015, robust=robust, weight=0.9, gate=0.0),
     ]
 
 
@@ -84,7 +90,7 @@ def test_projection_jacobian_against_autograd(dist):
         torch.testing.assert_close(J[i], ref, rtol=1e-9, atol=1e-9)
 
 
-@pytest.mark.parametrize("name", ["reprojection", "bones", "prior", "root", "depth"])
+@pytest.mark.parametrize("name", ["reprojection", "bones", "prior", "root", "depth", "head"])
 def test_term_jacobian_against_autograd_and_finite_differences(body, name):
     """Each term's analytic Jacobian (through the body's geometric Jacobian) equals autograd
     of its residuals, and central finite differences."""
@@ -104,8 +110,8 @@ def test_term_jacobian_against_autograd_and_finite_differences(body, name):
     for p in range(2):
         auto = torch.autograd.functional.jacobian(lambda th: r_of(th[None])[0], theta[p])
         torch.testing.assert_close(ls.J[p], auto, rtol=1e-7, atol=1e-7)
-    h, d = 1e-6, 7  # a spine DOF and an arm DOF, by central differences
-    for dof in (d, body.dof_names.index("l_elbow_flexion")):
+    h, d = 1e-6, 7  # a spine DOF, an arm DOF and the head's turn, by central differences
+    for dof in (d, body.dof_names.index("l_elbow_flexion"), body.dof_names.index("head_rotation")):
         e = torch.zeros_like(theta)
         e[:, dof] = h
         fd = (r_of(theta + e) - r_of(theta - e)) / (2 * h)
@@ -237,3 +243,40 @@ def test_the_frame_cache_is_recomputed_when_the_reading_changes(body):
         e1, Reprojection(cam, 0.02, "l2", gate=0.0).residuals(kin, fresh, False).energy()
     )
     assert len(calls) == 2 and not torch.allclose(e0, e1)
+
+
+def test_face_points_turn_with_the_head(body):
+    """The face points are the head centre plus the face's offsets in the head's frame: at
+    rest the offsets themselves; a head turn of a about the vertical rotates them by a."""
+    cam = _camera()
+    term = HeadOrientation(body, cam, head=float(body.bones.head))
+    theta = body.zero_pose(2)
+    a = 0.4
+    theta[1, body.dof_names.index("head_rotation")] = a
+    F = term.points(theta)
+    H = body.points(theta)[:, body.point_index(("head",))]  # (2, 1, 3)
+    off = torch.tensor(list(FACE_OFFSETS.values()), dtype=DT) * (body.bones.head / 0.10)
+    torch.testing.assert_close(F[0] - H[0], off)
+    Rz = torch.tensor([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]], dtype=DT)
+    torch.testing.assert_close(F[1] - H[1], off @ Rz.T)
+
+
+def test_head_term_sees_a_head_turn_and_reads_left_and_right(body):
+    """Exact face points of a turned head: the term vanishes at the turned pose and not at the
+    straight one; with left and right exchanged, the mirror reading has the eyes and ears
+    exchanged."""
+    cam = _camera()
+    term = HeadOrientation(body, cam, sigma=0.01, robust="l2", gate=0.0)
+    theta = body.zero_pose(2)
+    theta[:, :3] = torch.tensor([0.0, 0.0, 1.0], dtype=DT)
+    theta[0, body.dof_names.index("head_rotation")] = 0.35
+    face = cam.project(term.points(theta[:1]))[0]
+    fk = FrameKeypoints(torch.zeros(10, 2, dtype=DT), torch.zeros(10, dtype=DT), face=face,
+                        face_confidence=torch.ones(5, dtype=DT))  # fmt: skip
+    ls = term.residuals(Kinematics(body, theta, jacobian=False), Frame(1, fk), False)
+    e = (ls.r**2).sum((-1, -2))
+    assert float(e[0]) < 1e-18 and float(e[1]) > 1.0  # 20 deg: 2-5 px at 3 m, f = 300 px
+    sw = Frame(1, fk, extra={"lr_swap": torch.tensor([False, True])})
+    d, _ = term._detections(sw)
+    torch.testing.assert_close(d[1], face[[0, 2, 1, 4, 3]])
+    torch.testing.assert_close(d[0], face)

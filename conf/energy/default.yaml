@@ -30,6 +30,11 @@ root:                    # the pelvis near the latched root of conf/keypoints (e
   weight: 1.0
   sigma: 0.05            # m, across the camera's view
   sigma_depth: 0.05      # m, along it
+head:                    # the head's orientation from the detector's face points (eetorch.energy.head)
+  weight: 0.0
+  sigma: 0.02            # detection noise, fraction of the image height
+  robust: huber
+  gate: 0.15             # face points farther than this from the predicted head count for nothing
 depth:                   # the pelvis's depth near the detector's placed pelvis (0 = off)
   weight: 0.0
   sigma: 0.15

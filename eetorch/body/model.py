@@ -232,6 +232,21 @@ class BodyModel:
             f.balls, f.axes, f.prismatic, ball, new, f.moves[:, idx], walk=f.walk
         )
 
+    def local_offset_points(self, names: tuple[str, ...], offsets: Tensor) -> FusedKinematics:
+        """Kinematics of body points ``names`` each moved by ``offsets (K, 3)`` given in the
+        frame of the ball joint that carries the point (e.g. the face about the head centre:
+        ``x`` forward, ``y`` left, ``z`` up in the rest pose).
+
+        Returns:
+            A :class:`FusedKinematics` of the ``K`` moved points, as :meth:`offset_points`.
+        """
+        f = self._fused
+        idx = self.point_index(names)
+        new = f.point_offset[idx] + offsets.to(f.point_offset)
+        return FusedKinematics(
+            f.balls, f.axes, f.prismatic, f.point_ball[idx], new, f.moves[:, idx], walk=f.walk
+        )
+
     @staticmethod
     def _frame_key(name: str) -> str:
         return name[: -len("_frame")] if name.endswith("_frame") else name

@@ -53,12 +53,14 @@ log = logging.getLogger(__name__)
 __all__ = [
     "CACHE_VERSION",
     "JOINT_RELIABILITY",
+    "FACE_LANDMARKS",
     "MEDIAPIPE_LANDMARKS",
     "STANDARD_FROM_MEDIAPIPE",
     "Keypoints",
     "Placement",
     "PoseDetector",
     "default_keypoint_cache_dir",
+    "face_points",
     "detect_keypoints",
     "keypoint_cache_key",
     "keypoints_from_landmarks",
@@ -181,6 +183,21 @@ def landmarks_to_standard(
     conf = np.clip(rel * np.nan_to_num(vis, nan=0.0), 0.0, 1.0)
     conf = np.where(np.all(np.isfinite(out), axis=-1), conf, 0.0)
     return out, conf
+
+
+FACE_LANDMARKS: tuple[str, ...] = ("nose", "left_eye", "right_eye", "left_ear", "right_ear")
+"""MediaPipe's landmarks of :data:`eetorch.energy.keypoints.FACE_POINTS`, in that order."""
+
+
+def face_points(landmarks_px: np.ndarray, visibility: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The face points of ``T`` frames from raw landmarks ``(T, 33, 3)`` and visibilities
+    ``(T, 33)``: ``(face (T, 5, 2) pixels, confidence (T, 5))`` in :data:`FACE_LANDMARKS`
+    order, NaN and 0 where a point is not finite."""
+    idx = [MEDIAPIPE_LANDMARKS.index(n) for n in FACE_LANDMARKS]
+    face = np.asarray(landmarks_px, dtype=np.float64)[..., idx, :2]
+    conf = np.clip(np.nan_to_num(np.asarray(visibility, dtype=np.float64)[..., idx]), 0.0, 1.0)
+    ok = np.isfinite(face).all(-1)
+    return np.where(ok[..., None], face, np.nan), np.where(ok, conf, 0.0)
 
 
 # --------------------------------------------------------------------------------------

@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from eetorch.detect.mediapipe import Keypoints, keypoints_from_landmarks
+from eetorch.detect.mediapipe import Keypoints, face_points, keypoints_from_landmarks
 from eetorch.energy.keypoints import KeypointTerm
 from eetorch.joints import STANDARD_JOINTS
 
@@ -109,6 +109,8 @@ class KeypointStream:
             world=np.full((cap, n, 3), np.nan) if need else None,
             pelvis=np.full((cap, 3), np.nan) if need else None,
             root=np.full((cap, 3), np.nan) if follow else None,
+            face=np.full((cap, 5, 2), np.nan),
+            face_confidence=np.zeros((cap, 5)),
             seconds_per_frame=0.0,
         )
         self.term = StreamingKeypointTerm(**kw)
@@ -138,6 +140,8 @@ class KeypointStream:
         self._grow(t + 1)
         term.uv[t] = kp.uv[0]
         term.confidence[t] = kp.confidence[0]
+        face, face_c = face_points(kp.landmarks_px, kp.visibility)
+        term.face[t], term.face_confidence[t] = face[0], face_c[0]
         one = self._one_scale(kp) if (self._root_cfg or self.world_scale == "frame0") else None
         if term.world is not None:
             pl = one if self.world_scale == "frame0" else self._place(kp, "bones")
@@ -169,6 +173,8 @@ class KeypointStream:
             ("world", np.nan),
             ("pelvis", np.nan),
             ("root", np.nan),
+            ("face", np.nan),
+            ("face_confidence", 0.0),
         ):
             a = getattr(term, name)
             if a is None:

@@ -16,6 +16,10 @@ import numpy as np
 import torch
 from torch import Tensor
 
+FACE_POINTS: tuple[str, ...] = ("nose", "l_eye", "r_eye", "l_ear", "r_ear")
+"""The face points of :attr:`KeypointTerm.face` (MediaPipe's ``nose``, ``left_eye``,
+``right_eye``, ``left_ear``, ``right_ear``: the subject's left and right)."""
+
 
 @dataclass(frozen=True)
 class FrameKeypoints:
@@ -29,6 +33,9 @@ class FrameKeypoints:
         pelvis: ``(3,)`` the detector's placed pelvis (world), NaN where none; or ``None``.
         root: ``(3,)`` the given pelvis position (the latched root), or ``None`` where the
             root keeps its own dynamics.
+        face: ``(5, 2)`` the detected face points (:data:`FACE_POINTS`) in pixels, NaN where
+            none; ``None`` when no term reads them.
+        face_confidence: ``(5,)`` their confidences, or ``None``.
     """
 
     uv: Tensor
@@ -36,6 +43,8 @@ class FrameKeypoints:
     world: Tensor | None = None
     pelvis: Tensor | None = None
     root: Tensor | None = None
+    face: Tensor | None = None
+    face_confidence: Tensor | None = None
 
     @property
     def detected(self) -> bool:
@@ -79,6 +88,9 @@ class KeypointTerm:
         refine: L-BFGS iterations of :meth:`PoseModel.refine` on each reported pose (0: off).
         refine_spread_min: the smallest width of the refinement's prior per DOF (radians or
             metres), where the particles' spread is narrower (e.g. right after resampling).
+        face: ``(T, 5, 2)`` the detected face points (:data:`FACE_POINTS`, pixels, NaN where
+            none) for the head-orientation term, or ``None``.
+        face_confidence: ``(T, 5)`` their confidences (MediaPipe's visibilities), or ``None``.
     """
 
     uv: np.ndarray
@@ -100,6 +112,8 @@ class KeypointTerm:
     root: np.ndarray | None = None
     refine: int = 0
     refine_spread_min: float = 0.01
+    face: np.ndarray | None = None
+    face_confidence: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(np.shape(self.uv)[0])
@@ -123,12 +137,18 @@ class KeypointTerm:
         if self.root is not None:
             r = np.asarray(self.root[t], dtype=np.float64)
             root = torch.as_tensor(r, **kw) if np.isfinite(r).all() else None
+        face = face_c = None
+        if self.face is not None:
+            face = torch.as_tensor(np.asarray(self.face[t]), **kw)
+            face_c = torch.as_tensor(np.nan_to_num(np.asarray(self.face_confidence[t])), **kw)
         return FrameKeypoints(
             uv=torch.as_tensor(np.asarray(self.uv[t]), **kw),
             confidence=torch.as_tensor(np.nan_to_num(np.asarray(self.confidence[t])), **kw),
             world=world,
             pelvis=pelvis,
             root=root,
+            face=face,
+            face_confidence=face_c,
         )
 
     def frames(self, ts, dtype: torch.dtype = torch.float64, device=None) -> FrameKeypoints:
@@ -149,10 +169,16 @@ class KeypointTerm:
         world = rows(self.world) if self.world is not None and self.world_weight > 0 else None
         pelvis = rows(self.pelvis) if self.pelvis is not None and self.depth_sigma > 0 else None
         root = rows(self.root) if self.root is not None else None
+        face = face_c = None
+        if self.face is not None:
+            face = rows(self.face)
+            face_c = torch.nan_to_num(rows(self.face_confidence, 0.0))
         return FrameKeypoints(
             uv=rows(self.uv),
             confidence=torch.nan_to_num(rows(self.confidence, 0.0)),
             world=world,
             pelvis=pelvis,
             root=root,
+            face=face,
+            face_confidence=face_c,
         )

@@ -51,6 +51,8 @@ class FigureShape:
         thigh_radius, shin_radius: leg capsules.
         ankle_height: height of the ankle joints above the floor.
         foot_back, foot_front, foot_radius: foot capsule from the heel to the toes.
+        nose: a nose (a small skin ellipsoid on the face, part ``neck``), so that the face has
+            a profile as well as the painted features of the ``face`` pattern.
     """
 
     chest_radius: float = 0.088
@@ -74,6 +76,7 @@ class FigureShape:
     foot_back: float = 0.05
     foot_front: float = 0.17
     foot_radius: float = 0.04
+    nose: bool = False
 
 
 @dataclass(frozen=True)
@@ -262,6 +265,9 @@ def build_figure(
     head_axes = np.asarray(sh.head_axes) * s
     head_axes[2] = max(head_axes[2], bones.head_top + 0.005)  # reach the model's crown
     ells.append(("head", pos("head"), rot("head"), head_axes, "head"))
+    if sh.nose:  # on the face (local +x), below the eyes
+        nose_at = at("head", (0.9 * head_axes[0], 0.0, -0.12 * head_axes[2]))
+        ells.append(("nose", nose_at, rot("head"), np.array([0.025, 0.013, 0.024]) * s, "neck"))
     for side in ("l", "r"):
         length = float(getattr(bones, f"{side}_hand"))
         ells.append(

@@ -25,7 +25,7 @@ import math
 import time
 import zlib
 from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import asdict
+from dataclasses import asdict, replace
 from pathlib import Path
 from typing import Any
 
@@ -282,7 +282,8 @@ def render_sequence(
         noise_sigma: sensor noise, grey levels.
         illumination_drift: slow global illumination drift.
         motion_blur: average ``blur_samples`` sub-frames over half a frame interval.
-        face: eyes, brows and a mouth on the head (a head turn can be seen), besides the hair.
+        face: eyes, brows, a mouth and a nose on the head (a head turn can be seen), besides
+            the hair.
         frame_raised_arms: also keep the subject's raised arms (overhead reach at frame 0's
             position) in the picture, so that all exercises share one framing.
         shape: figure dimensions.
@@ -297,6 +298,8 @@ def render_sequence(
         ``out_dir`` as a :class:`~pathlib.Path`.
     """
     body = body or BodyModel(dtype=torch.float64)
+    if face:
+        shape = replace(shape or FigureShape(), nose=True)
     sd = _seeds(seed)
     if isinstance(motion, str):
         params = dict(motion_params or {})
