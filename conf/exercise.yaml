@@ -39,3 +39,8 @@ hydra:
     subdir: ${hydra.job.num}_${exercise}
   job:
     chdir: false
+
+energy:
+  head:
+    weight: 1.0                # the head's turn from the detector's face points (neck rotation,
+                               # the head-turn exercise); off in eetorch.run (conf/energy/default.yaml)

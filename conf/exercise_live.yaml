@@ -51,3 +51,8 @@ hydra:
     dir: outputs/live/${now:%Y-%m-%d_%H-%M-%S}_${exercise}
   job:
     chdir: false
+
+energy:
+  head:
+    weight: 1.0                # the head's turn from the detector's face points (neck rotation,
+                               # the head-turn exercise); off in eetorch.run (conf/energy/default.yaml)

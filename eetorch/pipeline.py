@@ -98,7 +98,8 @@ def build_terms(ecfg: Mapping[str, Any], body, camera, initial_joints: np.ndarra
 
         terms.append(HeadOrientation(body, camera, float(c.get("sigma", 0.02)),
                                      str(c.get("robust", "huber")), float(c["weight"]),
-                                     float(c.get("gate", 0.15)), float(body.bones.head)))  # fmt: skip
+                                     float(c.get("gate", 0.15)), float(body.bones.head),
+                                     str(c.get("moves", "head"))))  # fmt: skip
     if (c := on("depth")) is not None:
         terms.append(PelvisDepth(camera, float(c.get("sigma", 0.15)), str(c.get("robust", "huber")),
                                  float(c["weight"])))  # fmt: skip

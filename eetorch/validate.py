@@ -241,7 +241,7 @@ _TERMS = {
     "prior": ("weight", "default", "sigma"),
     "root": ("weight", "sigma", "sigma_depth"),
     "depth": ("weight", "sigma", "robust"),
-    "head": ("weight", "sigma", "robust", "gate"),
+    "head": ("weight", "sigma", "robust", "gate", "moves"),
     "image": ("weight",),
 }
 
@@ -295,6 +295,7 @@ def _check_inference(cfg: Mapping[str, Any]) -> None:
                 _number(cfg, f"energy.{term}.{key}", 0.0, open_low=True)
         if "robust" in keys:
             _choice(cfg, f"energy.{term}.robust", sorted(ROBUST_LOSSES))
+    _choice(cfg, "energy.head.moves", ("head", "all"))
 
 
 def _check_body_and_ik(cfg: Mapping[str, Any]) -> None:

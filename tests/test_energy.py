@@ -75,7 +75,7 @@ def _terms(body, cam, robust="cauchy"):
         TemporalPrior(torch.full((body.dof,), 0.2, dtype=DT), weight=0.5),
         RootPosition(cam, sigma=0.05, sigma_depth=0.2),
         PelvisDepth(cam, sigma=0.1, robust=robust),
-        HeadOrientation(body, cam, sigma=0.015, robust=robust, weight=0.9, gate=0.0),
+        HeadOrientation(body, cam, sigma=0.015, robust=robust, weight=0.9, gate=0.0, moves="all"),
     ]
 
 
@@ -280,3 +280,20 @@ def test_head_term_sees_a_head_turn_and_reads_left_and_right(body):
     d, _ = term._detections(sw)
     torch.testing.assert_close(d[1], face[[0, 2, 1, 4, 3]])
     torch.testing.assert_close(d[0], face)
+
+
+def test_head_term_moves_only_the_neck_and_head_by_default(body):
+    """``moves="head"``: the Jacobian is the full one in the neck's and head's columns and
+    zero elsewhere; the residuals are the same."""
+    cam = _camera()
+    theta = _poses(body, 2)
+    frame = _frame(body, cam, theta[:1])
+    kin = Kinematics(body, theta)
+    full = HeadOrientation(body, cam, gate=0.0, moves="all").residuals(kin, frame, True)
+    head = HeadOrientation(body, cam, gate=0.0).residuals(kin, frame, True)
+    torch.testing.assert_close(head.r, full.r)
+    cols = [i for i, n in enumerate(body.dof_names) if n.startswith(("neck_", "head_"))]
+    rest = [i for i in range(body.dof) if i not in cols]
+    assert len(cols) == 6
+    torch.testing.assert_close(head.J[..., cols], full.J[..., cols])
+    assert float(head.J[..., rest].abs().max()) == 0.0 and float(full.J[..., rest].abs().max()) > 0

@@ -31,10 +31,14 @@ root:                    # the pelvis near the latched root of conf/keypoints (e
   sigma: 0.05            # m, across the camera's view
   sigma_depth: 0.05      # m, along it
 head:                    # the head's orientation from the detector's face points (eetorch.energy.head)
-  weight: 0.0
-  sigma: 0.02            # detection noise, fraction of the image height
+  weight: 0.0            # off for eetorch.run: on the mocap benchmark it costs 0.3-0.4 deg of angle error
+                         # (dev MPJPE 123.5 -> 115.3 mm, test unchanged; docs/results.md); on (1.0) in
+                         # eetorch.exercise and eetorch.live, where the head's turn is read
+  sigma: 0.01            # detection noise, fraction of the image height (0.02: 120.5 mm; 0.006: 115.8)
   robust: huber
   gate: 0.15             # face points farther than this from the predicted head count for nothing
+  moves: all             # all: the term moves every DOF; head: the neck's and head's angles only
+                         # (dev: 134.5 mm, a spin lost)
 depth:                   # the pelvis's depth near the detector's placed pelvis (0 = off)
   weight: 0.0
   sigma: 0.15

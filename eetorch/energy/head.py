@@ -13,6 +13,10 @@ with the detector's visibility as confidence and a robust loss (the face points 
 or a turned head are less certain than the body's joints). Left/right: ``Frame.extra["lr_swap"]``
 exchanges the eyes and the ears too. Gate: a face point farther than ``gate`` (fraction of the
 image height) from the prediction's projected head counts for nothing.
+
+``moves="head"`` (the default) lets the term move the neck's and the head's joint angles only
+(its Jacobian is zero in every other column): a detector's face points are evidence of where
+the head looks, not of the trunk's or the arms' pose. ``moves="all"`` lets it move every DOF.
 """
 
 from __future__ import annotations
@@ -52,6 +56,7 @@ class HeadOrientation(LeastSquaresTerm):
         weight: factor on the term.
         gate: gate radius about the predicted head, a fraction of the image height (0: off).
         head: the subject's head bone (m; neck top to head centre), which scales the face.
+        moves: ``"head"`` (the neck's and head's DOFs only) or ``"all"``.
     """
 
     name = "head"
@@ -65,7 +70,10 @@ class HeadOrientation(LeastSquaresTerm):
         weight: float = 1.0,
         gate: float = 0.15,
         head: float = 0.10,
+        moves: str = "head",
     ) -> None:
+        if moves not in ("head", "all"):
+            raise ValueError(f"moves must be 'head' or 'all', got {moves!r}")
         self.camera = camera
         self.sigma_px = float(sigma) * float(camera.image_size[1])
         self.robust, self.weight = robust, float(weight)
@@ -74,6 +82,10 @@ class HeadOrientation(LeastSquaresTerm):
         off = torch.tensor([FACE_OFFSETS[n] for n in FACE_POINTS], **kw) * (float(head) / 0.10)
         self.face = body.local_offset_points(("head",) * len(FACE_POINTS), off)
         self._index = torch.arange(len(FACE_POINTS), device=body.device)
+        self._mask = None
+        if moves == "head":
+            m = [n.startswith(("neck_", "head_")) for n in body.dof_names]
+            self._mask = torch.tensor(m, **kw)
 
     def points(self, theta: Tensor) -> Tensor:
         """The model's face points ``(P, 5, 3)`` of poses ``theta (P, D)`` (world)."""
@@ -111,6 +123,8 @@ class HeadOrientation(LeastSquaresTerm):
             X, JX = self.face.points_and_jacobian(kin.theta.detach(), self._index)
             uv, Ju = self.camera.project_and_jacobian(X)  # (P, 5, 2), (P, 5, 2, 3)
             J = torch.einsum("pjab,pjbd->pjad", Ju, JX) / self.sigma_px
+            if self._mask is not None:
+                J = J * self._mask
         else:
             uv, J = self.camera.project(self.face.points(kin.theta)), None
         r = (uv - d) / self.sigma_px
