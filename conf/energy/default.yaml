@@ -23,8 +23,8 @@ prior:                   # temporal prior around the constant-velocity predictio
     neck: 0.05
     head: 0.05
     clavicle: 0.05
-    shoulder: 0.15
-    elbow: 0.15
+    shoulder: 0.11       # dev: 0.15 -> 0.11 angles 13.7 -> 13.3 deg online, MPJPE 135 -> 137 mm
+    elbow: 0.11
     wrist: 0.1
 root:                    # the pelvis near the latched root of conf/keypoints (eetorch.energy.root)
   weight: 1.0
