@@ -7,9 +7,10 @@ iterations: 6            # Gauss-Newton iterations per window
 damping: 0.001           # Levenberg-Marquardt damping (relative to the diagonal)
 window: 600              # frames solved at once; longer sessions in overlapping windows
 overlap: 30
-velocity_weight: 3.0     # > 0: also a velocity prior with conf/energy's prior noise (divided by
-                         # sqrt(weight)): a damped motion, not free constant velocity (0 = off;
-                         # dev: 1 -> 3 angles 12.3 -> 12.0 deg, 10: MPJPE 122 -> 128 mm)
+velocity_weight: 1.0     # > 0: also a velocity prior with conf/energy's prior noise (divided by
+                         # sqrt(weight)): a damped motion, not free constant velocity (0 = off).
+                         # 3 gains 0.2 deg on dev but, with the arms' prior at 0.11, damps a wave
+                         # so much that 1 of 6 is counted (docs/exercise.md)
 default: 0.05            # acceleration noise (rad / frame^2; m for the root translation), unless a
 sigma:                   # prefix below matches (with or without the side)
   root_t: 0.01
