@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import torch
 import pytest
 
 from eetorch.data import load_sequence
@@ -84,3 +85,36 @@ def test_initial_region_is_the_projected_first_pose(two_people):
     np.testing.assert_allclose(r, region_of_joints(uv), atol=0.06)
     half = initial_region(seq.camera, seq.initial_joints, factor=2.0)
     np.testing.assert_allclose(half, np.asarray(r) / 2, atol=0.1)
+
+
+def test_the_stream_detector_follows_as_the_batch_does(two_people):
+    """The live path's detector (``eetorch.stream.detector_settings`` from conf/keypoints, the
+    camera and the first pose, then ``detector_worker``) gives the batch follower's detections
+    frame by frame, bit for bit; with ``follow_subject: false`` it is plain MediaPipe."""
+    from eetorch.camera import Camera
+    from eetorch.detect.subject import SubjectDetector
+    from eetorch.stream import detector_settings, detector_worker
+
+    seq, frames, truth = two_people
+    # a camera and first pose whose projection is the mirrored person's region
+    W = seq.image_size[0]
+    K = np.asarray(seq.camera_dict["K"], dtype=float)
+    R = np.asarray(seq.camera_dict["R"], dtype=float)
+    t = np.asarray(seq.camera_dict["t"], dtype=float)
+    flip = np.diag([-1.0, 1.0, 1.0])  # x -> 2W - 1 - x through the intrinsics
+    K2 = K.copy()
+    K2[0, 2] = 2 * W - 1 - K[0, 2]
+    cam = Camera.from_arrays(K2, flip @ R, flip @ t, None, (2 * W, seq.image_size[1]), torch.float64)
+    region = initial_region(cam, seq.initial_joints)
+    np.testing.assert_allclose(region, region_of_joints(truth["right"][0]), atol=0.06)
+    settings = detector_settings({"follow_subject": True}, cam, seq.initial_joints)
+    assert settings["subject_region"] == region
+    batch = detect_keypoints(frames, follow_subject=True, subject_region=tuple(region))
+    with detector_worker("inline", **settings) as worker:
+        rows = []
+        for f in frames:
+            worker.submit(f)
+            rows.append(worker.result().uv[0])
+        assert isinstance(worker._det, SubjectDetector)
+    np.testing.assert_array_equal(np.stack(rows), batch.uv)
+    assert "subject_region" not in detector_settings({"follow_subject": False}, cam, seq.initial_joints)
