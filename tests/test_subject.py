@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 import numpy as np
-import torch
 import pytest
+import torch
 
 from eetorch.data import load_sequence
 from eetorch.detect.mediapipe import detect_keypoints
@@ -104,7 +104,9 @@ def test_the_stream_detector_follows_as_the_batch_does(two_people):
     flip = np.diag([-1.0, 1.0, 1.0])  # x -> 2W - 1 - x through the intrinsics
     K2 = K.copy()
     K2[0, 2] = 2 * W - 1 - K[0, 2]
-    cam = Camera.from_arrays(K2, flip @ R, flip @ t, None, (2 * W, seq.image_size[1]), torch.float64)
+    cam = Camera.from_arrays(
+        K2, flip @ R, flip @ t, None, (2 * W, seq.image_size[1]), torch.float64
+    )
     region = initial_region(cam, seq.initial_joints)
     np.testing.assert_allclose(region, region_of_joints(truth["right"][0]), atol=0.06)
     settings = detector_settings({"follow_subject": True}, cam, seq.initial_joints)
@@ -117,4 +119,6 @@ def test_the_stream_detector_follows_as_the_batch_does(two_people):
             rows.append(worker.result().uv[0])
         assert isinstance(worker._det, SubjectDetector)
     np.testing.assert_array_equal(np.stack(rows), batch.uv)
-    assert "subject_region" not in detector_settings({"follow_subject": False}, cam, seq.initial_joints)
+    assert "subject_region" not in detector_settings(
+        {"follow_subject": False}, cam, seq.initial_joints
+    )
