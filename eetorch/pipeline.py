@@ -85,7 +85,9 @@ def build_terms(ecfg: Mapping[str, Any], body, camera, initial_joints: np.ndarra
         arms = c.get("sigma_arms")
         terms.append(BoneDirections(lengths, float(c.get("sigma", 0.08)),
                                     str(c.get("robust", "huber")), float(c["weight"]),
-                                    None if arms is None else float(arms)))  # fmt: skip
+                                    None if arms is None else float(arms),
+                                    float(c.get("calibration_max_turn", 45.0)),
+                                    float(c.get("calibration_pose_gate", 0.0))))  # fmt: skip
     if (c := on("prior")) is not None:
         sigma = sigma_by_prefix(body.dof_names, dict(c.get("sigma") or {}),
                                 float(c.get("default", 0.1)), **kw)  # fmt: skip
@@ -143,6 +145,7 @@ def build_fit(
                                 "flip_threshold", "ambiguity", "switch_margin") if k in icfg},
         calibrate=float(icfg.get("calibrate", 0.0)) if known_start else 0.0,
         calibrate_3d=bool(icfg.get("calibrate_3d", False)) and known_start,
+        calibrate_3d_raw=bool(icfg.get("calibrate_3d_raw", True)),
     )  # fmt: skip
     return FitTracker(body, camera, theta0, terms, keypoints, fc, features, hook)
 
@@ -175,13 +178,18 @@ def run_smoother(cfg: Mapping[str, Any], body, camera, result, keypoints, engine
     )
     terms = [t for t in terms if t.name != "prior"]
     swaps = torch.tensor(getattr(engine, "swapped", [False] * n)[:n], device=body.device)
+    cal = getattr(engine, "calibrated", None)  # per frame: the 3-D directions' reading chosen
+    cal = None if cal is None else torch.tensor(cal[:n], device=body.device)
     th = torch.as_tensor(theta[:n], **kw)
     with torch.no_grad():
         gate_at = camera.project(body.points(th)[:, body.standard_index])
 
     def frames(a: int, b: int) -> Frame:
         fk = None if keypoints is None else keypoints.frames(range(a, b), **kw)
-        return Frame(a, fk, extra={"gate_at": gate_at[a:b], "lr_swap": swaps[a:b]})
+        extra = {"gate_at": gate_at[a:b], "lr_swap": swaps[a:b]}
+        if cal is not None:
+            extra["calibrated"] = cal[a:b]
+        return Frame(a, fk, extra=extra)
 
     sigma = sigma_by_prefix(body.dof_names, dict(scfg.get("sigma") or {}),
                             float(scfg.get("default", 0.05)), **kw)  # fmt: skip

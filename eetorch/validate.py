@@ -237,7 +237,14 @@ _SMOOTHER_KEYS = ("name", "iterations", "damping", "window", "overlap", "default
                   "velocity_weight")  # fmt: skip
 _TERMS = {
     "reprojection": ("weight", "sigma", "robust", "gate", "min_confidence"),
-    "bones": ("weight", "sigma", "sigma_arms", "robust"),
+    "bones": (
+        "weight",
+        "sigma",
+        "sigma_arms",
+        "robust",
+        "calibration_max_turn",
+        "calibration_pose_gate",
+    ),
     "prior": ("weight", "default", "sigma"),
     "root": ("weight", "sigma", "sigma_depth"),
     "depth": ("weight", "sigma", "robust"),
@@ -296,6 +303,8 @@ def _check_inference(cfg: Mapping[str, Any]) -> None:
         if "robust" in keys:
             _choice(cfg, f"energy.{term}.robust", sorted(ROBUST_LOSSES))
     _choice(cfg, "energy.head.moves", ("head", "all"))
+    _number(cfg, "energy.bones.calibration_max_turn", 0.0, 180.0)
+    _number(cfg, "energy.bones.calibration_pose_gate", 0.0, 180.0)
 
 
 def _check_body_and_ik(cfg: Mapping[str, Any]) -> None:

@@ -22,6 +22,9 @@ one from sequence.json):
 - ``cam_mm``: MPJPE in camera coordinates without alignment (depth and placement included);
 - ``px``: 2-D error, the estimate projected through the tracker's camera against the ground
   truth projected through the true camera (both are image coordinates);
+- ``angle_deg``, ``elbow_deg``, ``angles_deg``: the clinical angles' mean absolute error
+  (``eetorch.metrics.angle_mae``), each pose in its own world: the trunk inclination of a
+  ``video=`` run is measured against the up direction of the camera pitch it found;
 
 all over frames 1..N-1 and the ten standard joints. Usage (one core)::
 
@@ -46,7 +49,7 @@ from omegaconf import OmegaConf
 
 import eetorch.run  # noqa: F401  (registers the config's resolvers)
 from eetorch.data import load_sequence
-from eetorch.metrics import project_points
+from eetorch.metrics import angle_errors_per_frame, angle_mae, project_points
 from eetorch.pipeline import run_tracking
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -149,7 +152,12 @@ def score(est: np.ndarray, est_cam: dict, gt: np.ndarray, gt_cam: dict) -> dict[
     pa = np.stack([procrustes(a, b) for a, b in zip(e, g)]) - g
     px = project_points(est_cam, est[1:][ok]) - project_points(gt_cam, gt[1:][ok])
     e0, g0 = to_camera(est[0], est_cam), to_camera(gt[0], gt_cam)
+    # the clinical angles, each in its own world (the tracker's up is the one it assumed)
+    ang = angle_mae(angle_errors_per_frame(est[1:][ok], gt[1:][ok]), frames=slice(None))
     return {
+        "angle_deg": ang["angle_mae_deg"],
+        "elbow_deg": ang["elbow_flexion_mae_deg"],
+        "angles_deg": ang["angle_mae_per_angle_deg"],
         "depth0_ratio": float(e0[PELVIS, 2] / g0[PELVIS, 2]),
         "rr_mm": 1e3 * float(np.linalg.norm(rr, axis=-1).mean()),
         "pa_mm": 1e3 * float(np.linalg.norm(pa, axis=-1).mean()),
@@ -289,23 +297,33 @@ def summarise(table: dict, variants) -> None:
     rows = {v: {r["sequence"]: r for r in table.values() if r["variant"] == v} for v in variants}
     seqs = sorted({r["sequence"] for r in table.values()})
     common = [s for s in seqs if all("rr_mm" in rows[v].get(s, {}) for v in variants)]
-    keys = ("rr_mm", "pa_mm", "cam_mm", "px")
-    print("| variant | tracked | refused | rr mm | PA mm | cam mm | 2-D px | depth frame 0 | "
-          f"rr / cam mm on the {len(common)} all tracked |")  # fmt: skip
-    print("|---|---|---|---|---|---|---|---|---|")
+    keys = ("rr_mm", "pa_mm", "cam_mm", "px", "angle_deg", "elbow_deg")
+    print("| variant | tracked | refused | rr mm | PA mm | cam mm | 2-D px | angle deg | "
+          f"elbow deg | depth frame 0 | rr / cam mm on the {len(common)} all tracked |")  # fmt: skip
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for v in variants:
         ok = [r for r in rows[v].values() if "rr_mm" in r]
         refused = sum(1 for r in rows[v].values() if "rr_mm" not in r)
         if not ok:
-            print(f"| {v} | 0 | {refused} | | | | | | |")
+            print(f"| {v} | 0 | {refused} | | | | | | | | |")
             continue
-        m = {k: np.mean([r[k] for r in ok]) for k in keys}
+        m = {k: np.mean([r.get(k, np.nan) for r in ok]) for k in keys}
         c = [rows[v][s] for s in common]
         cc = f"{np.mean([r['rr_mm'] for r in c]):.0f} / {np.mean([r['cam_mm'] for r in c]):.0f}"
         print(
             f"| {v} | {len(ok)} | {refused} | {m['rr_mm']:.0f} | {m['pa_mm']:.0f} | "
-            f"{m['cam_mm']:.0f} | {m['px']:.1f} | {ratio(ok)} | {cc if c else ''} |"
+            f"{m['cam_mm']:.0f} | {m['px']:.1f} | {m['angle_deg']:.1f} | {m['elbow_deg']:.1f} | "
+            f"{ratio(ok)} | {cc if c else ''} |"
         )
+    print()  # the angles one by one: where a video run loses against the normal run
+    names = sorted({k for v in variants for r in rows[v].values() for k in r.get("angles_deg", {})})
+    if names:
+        print("| variant | " + " | ".join(names) + " |")
+        print("|---|" + "---|" * len(names))
+        for v in variants:
+            ok = [r for r in rows[v].values() if "angles_deg" in r]
+            cells = [np.nanmean([r["angles_deg"].get(n) or np.nan for r in ok]) for n in names]
+            print(f"| {v} | " + " | ".join(f"{c:.1f}" for c in cells) + " |")
     print()
     print("| sequence | " + " | ".join(variants) + " |")
     print("|---|" + "---|" * len(variants))

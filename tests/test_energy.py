@@ -3,6 +3,8 @@ weights, the camera's projection Jacobian."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -297,3 +299,70 @@ def test_head_term_moves_only_the_neck_and_head_by_default(body):
     assert len(cols) == 6
     torch.testing.assert_close(head.J[..., cols], full.J[..., cols])
     assert float(head.J[..., rest].abs().max()) == 0.0 and float(full.J[..., rest].abs().max()) > 0
+
+
+def test_axis_angle_is_scipys_rotation_vector():
+    from scipy.spatial.transform import Rotation
+
+    from eetorch.energy.bones import axis_angle
+
+    g = np.random.default_rng(0)
+    axis = g.normal(size=(6, 3))
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    angle = g.uniform(-3.0, 3.0, size=6)
+    R = axis_angle(torch.tensor(axis), torch.tensor(angle)).numpy()
+    np.testing.assert_allclose(
+        R, Rotation.from_rotvec(axis * angle[:, None]).as_matrix(), atol=1e-12
+    )
+
+
+def _calibrated(body, pose_gate: float):
+    """A detector whose left forearm direction is off by a planted 30 deg rotation (fixed in the
+    trunk's axes), calibrated at frame 0 where the true pose is known."""
+    from eetorch.energy.bones import axis_angle, torso_frame
+
+    cam = _camera()
+    theta = _poses(body, 1)
+    X = body.points(theta)[0, body.standard_index]
+    lengths = bone_lengths(X)
+    fore = BONES.index(("l_elbow", "l_wrist"))
+    axis = torch.tensor([0.3, -0.5, 0.8], dtype=DT)
+    bias = axis_angle(axis / axis.norm(), torch.tensor(math.radians(30.0), dtype=DT))
+    F0 = torso_frame(X)
+
+    def detector(Xt):
+        W = (Xt - Xt[0]).clone()
+        F = torso_frame(Xt)
+        d = Xt[8] - Xt[6]  # l_wrist - l_elbow
+        W[8] = W[6] + F @ bias @ F.T @ d
+        return FrameKeypoints(cam.project(Xt), torch.ones(10, dtype=DT), world=W)
+
+    term = BoneDirections(lengths, sigma=0.08, robust="l2", pose_gate=pose_gate)
+    fk0 = detector(X)
+    term.calibrate(body, theta, None, fk0, X)
+    return term, detector, theta, X, fore, F0
+
+
+def test_3d_calibration_removes_a_planted_bias_and_the_pose_gate_limits_it(body):
+    """Frame 0's rotation of the detected forearm onto the true one undoes a bias the detector
+    keeps in the trunk's axes: the same pose later (the whole body turned by 20 deg) has no
+    residual. With a pose gate the correction is whole where the forearm points as in frame 0
+    and none where its detected direction is farther away than the gate."""
+    for gate in (0.0, 20.0):
+        term, detector, theta, X, fore, _ = _calibrated(body, gate)
+        turned = theta.clone()
+        turned[0, body.dof_names.index("root_yaw")] += math.radians(20.0)
+        ls = term.residuals(Kinematics(body, turned, False), Frame(1, detector(
+            body.points(turned)[0, body.standard_index])), False)  # fmt: skip
+        assert ls.r[0, fore].abs().max().item() < 1e-9
+    # the forearm bent elsewhere: with the gate the detector's (biased) direction is kept
+    term, detector, theta, X, fore, _ = _calibrated(body, 20.0)
+    bent = theta.clone()
+    i = body.dof_names.index("l_elbow_flexion")
+    bent[0, i] += math.radians(60.0)
+    bent = body.clamp(bent)
+    Xb = body.points(bent)[0, body.standard_index]
+    fk = detector(Xb)
+    ud, _ = term._detected(Frame(1, fk))
+    raw = fk.world[8] - fk.world[6]
+    torch.testing.assert_close(ud[fore], raw / raw.norm())

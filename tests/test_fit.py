@@ -274,3 +274,40 @@ def test_frame0_calibration_recovers_a_planted_detector_offset(body):
             e.append((body.points(est)[0, body.standard_index] - X[t]).norm(dim=-1).mean().item())
         errors[calibrate] = max(e)
     assert errors[1.0] < 0.01 and errors[0.0] > 2 * errors[1.0], errors
+
+
+def test_3d_calibration_is_chosen_only_where_frame_0s_bias_holds(body):
+    """A detector whose left forearm points 30 deg off in frame 0. Where the bias persists,
+    the fit reads the corrected directions (``calibrated``) and stays on the truth; where it
+    was frame 0's alone, the raw reading wins the frames after it, and the fit stays on the
+    truth, while a fit forced to the correction (``calibrate_3d_raw=False``) is pulled away."""
+    from dataclasses import replace
+
+    from scipy.spatial.transform import Rotation
+
+    cam, theta, X, kp = _synthetic(body, T=6)
+    R = Rotation.from_rotvec(np.radians(30.0) * np.array([0.0, 0.6, 0.8])).as_matrix()
+
+    def biased(frames):
+        world = kp.world.copy()
+        for t in frames:  # l_wrist about l_elbow
+            world[t, 8] = world[t, 6] + R @ (world[t, 8] - world[t, 6])
+        return replace(kp, world=world)
+
+    def run(kpb, **cfg):
+        fit = _fit(body, cam, theta[:1], kpb, X[0], flips=False, mirror=False,
+                   calibrate_3d=True, **cfg)  # fmt: skip
+        fit.start(None)
+        e = []  # the left forearm's direction error, degrees
+        for t in range(1, 6):
+            Xe = body.points(fit.step(None).theta)[0, body.standard_index]
+            u, v = Xe[8] - Xe[6], X[t, 8] - X[t, 6]
+            e.append(np.degrees(np.arccos(float(u @ v / (u.norm() * v.norm())))))
+        return max(e), fit.calibrated
+
+    err, chosen = run(biased(range(6)))
+    assert chosen == [True] * 6 and err < 2.0, (err, chosen)
+    err, chosen = run(biased([0]))
+    assert chosen == [True] + [False] * 5 and err < 2.0, (err, chosen)
+    forced, chosen = run(biased([0]), calibrate_3d_raw=False)
+    assert chosen is None and forced > 3 * err, (forced, err)

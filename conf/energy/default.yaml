@@ -12,6 +12,10 @@ bones:                   # the detector's 3-D bone directions (eetorch.energy.bo
   sigma: 0.08            # metres at the bone's end: the trunk (pelvis-thorax-head, clavicles)
   sigma_arms: 0.08       # the same for the upper arms and forearms
   robust: huber
+  calibration_max_turn: 45.0   # inference.calibrate_3d: frame 0's correction holds while the detector's
+                               # trunk has turned by less than this (deg)
+  calibration_pose_gate: 0.0   # ... scaled down to none where a bone's detected direction (trunk axes)
+                               # is this far from frame 0's (deg; 0: the whole correction everywhere)
 prior:                   # temporal prior around the constant-velocity prediction (eetorch.energy.prior)
   weight: 1.0
   default: 0.1           # rad (m for the root translation) per frame, unless a prefix below matches

@@ -90,10 +90,11 @@ class Frame:
     def cached(self, owner: object, compute):
         """``compute()`` once per frame for ``owner`` (a term's view of the evidence: gated,
         left/right read, its detected directions), not once per solver iteration; computed
-        anew when ``extra``'s ``gate_at`` or ``lr_swap`` is replaced by another object."""
-        deps = (self.extra.get("gate_at"), self.extra.get("lr_swap"))
+        anew when ``extra``'s ``gate_at``, ``lr_swap`` or ``calibrated`` is replaced by another
+        object."""
+        deps = tuple(self.extra.get(k) for k in ("gate_at", "lr_swap", "calibrated"))
         hit = self._cache.get(id(owner))
-        if hit is not None and hit[0][0] is deps[0] and hit[0][1] is deps[1]:
+        if hit is not None and all(a is b for a, b in zip(hit[0], deps)):
             return hit[1]
         value = compute()
         self._cache[id(owner)] = (deps, value)  # deps kept alive: their ids cannot be reused

@@ -52,6 +52,12 @@ class BoneDirections(LeastSquaresTerm):
         robust, weight: loss and factor.
         sigma_arms: the same for the upper arms and forearms (default ``sigma``): a learnt
             detector's trunk orientation is far more reliable than its forearms' depth.
+        max_turn: degrees; frame 0's correction (:meth:`calibrate`) holds while the detector's
+            trunk has turned by less than this from frame 0's.
+        pose_gate: degrees (0: off); the correction of a bone is scaled down, from all of it
+            where the bone's detected direction in the detector's trunk axes is frame 0's to
+            none where it is ``pose_gate`` away: the detector's error is a bias of the pose
+            it was measured in, not of every pose.
     """
 
     name = "bones"
@@ -63,6 +69,8 @@ class BoneDirections(LeastSquaresTerm):
         robust: str = "huber",
         weight: float = 1.0,
         sigma_arms: float | None = None,
+        max_turn: float = 45.0,
+        pose_gate: float = 0.0,
     ) -> None:
         self.lengths = lengths
         arms = torch.tensor(["shoulder" in a or "elbow" in a for a, _ in BONES])
@@ -71,7 +79,8 @@ class BoneDirections(LeastSquaresTerm):
         self.sigma = torch.where(arms, s_arm, float(sigma)).to(lengths)  # (B,)
         self.robust, self.weight = robust, float(weight)
         self.correction: Tensor | None = None  # (B, 3, 3): frame 0's rotation of each direction
-        self.max_turn = 45.0  # degrees: the correction holds for views this near frame 0's
+        self.max_turn = float(max_turn)  # degrees: the correction holds near frame 0's view
+        self.pose_gate = float(pose_gate)
 
     def calibrate(self, body, theta0: Tensor, offsets: Tensor, fk0=None, X0: Tensor | None = None):
         """Frame 0's rotation of each detected direction onto the true one (where the first
@@ -92,10 +101,18 @@ class BoneDirections(LeastSquaresTerm):
         eye = torch.eye(3, dtype=u.dtype, device=u.device).expand_as(R)
         self.correction = torch.where(ok[:, None, None], C, eye)
         self._F0 = F0
+        # for the pose gate: frame 0's detected directions and the corrections' axes and
+        # angles, all in the detector's trunk axes
+        self._v0 = _unit(torch.nan_to_num(v) @ F0)  # (B, 3): F0^T v
+        axis = torch.linalg.cross(torch.nan_to_num(v), u, dim=-1)
+        angle = torch.atan2(axis.norm(dim=-1), (torch.nan_to_num(v) * u).sum(-1))
+        self._axis0 = _unit(axis) @ F0
+        self._angle0 = torch.where(ok, angle, 0.0)
 
     def _detected(self, frame: Frame) -> tuple[Tensor, Tensor]:
         """The detector's unit directions ``(B, 3)`` or ``(P, B, 3)`` (left and right read as
-        the frame says, frame 0's correction applied) and their confidences (once per frame)."""
+        the frame says, frame 0's correction applied where ``extra["calibrated"]`` (``(P,)``
+        bool, default all) says so) and their confidences (once per frame)."""
         fk = frame.keypoints
         W, conf = fk.world, fk.confidence
         swap = frame.extra.get("lr_swap")
@@ -109,8 +126,19 @@ class BoneDirections(LeastSquaresTerm):
             # only for views near frame 0's, where the bias was measured: the trunk turned by
             # less than max_turn (the cosine of the rotation angle of F0^T F)
             cos = (torch.diagonal(self._F0.transpose(-1, -2) @ F, dim1=-2, dim2=-1).sum(-1) - 1) / 2
-            good = (good & (cos >= math.cos(math.radians(self.max_turn))))[..., None, None]
-            Rt = F[..., None, :, :] @ self.correction @ F[..., None, :, :].transpose(-1, -2)
+            good = good & (cos >= math.cos(math.radians(self.max_turn)))
+            use = frame.extra.get("calibrated")  # (P,) per hypothesis: read with the correction
+            if use is not None:
+                good = good & use
+            good = good[..., None, None]
+            if self.pose_gate > 0:  # scaled by the bone's nearness to its frame-0 direction
+                vt = _unit(torch.nan_to_num(vd) @ F)  # F^T vd, trunk axes
+                ang = torch.rad2deg(torch.acos((vt * self._v0).sum(-1).clamp(-1.0, 1.0)))
+                w = (1.0 - ang / self.pose_gate).clamp(0.0, 1.0)  # (B,) or (P, B)
+                C = axis_angle(self._axis0, w * self._angle0)
+            else:
+                C = self.correction
+            Rt = F[..., None, :, :] @ C @ F[..., None, :, :].transpose(-1, -2)
             eye = torch.eye(3, dtype=vd.dtype, device=vd.device)
             Rt = torch.where(good[..., None, :, :] if good.ndim > 2 else good, Rt, eye)
             vd = (Rt @ vd[..., None])[..., 0]
@@ -146,6 +174,24 @@ def torso_frame(X: Tensor) -> Tensor:
     y = _unit(y - (y * z).sum(-1, keepdim=True) * z)
     x = torch.linalg.cross(y, z, dim=-1)
     return torch.stack([x, y, z], dim=-1)
+
+
+def axis_angle(axis: Tensor, angle: Tensor) -> Tensor:
+    """Rotations ``(..., 3, 3)`` by ``angle (...)`` radians about unit ``axis (..., 3)``
+    (Rodrigues)."""
+    x, y, z = axis.unbind(-1)
+    zero = torch.zeros_like(x)
+    K = torch.stack(
+        [
+            torch.stack([zero, -z, y], -1),
+            torch.stack([z, zero, -x], -1),
+            torch.stack([-y, x, zero], -1),
+        ],
+        -2,
+    )
+    a = angle[..., None, None]
+    eye = torch.eye(3, dtype=axis.dtype, device=axis.device)
+    return eye + torch.sin(a) * K + (1.0 - torch.cos(a)) * (K @ K)
 
 
 def _unit(v: Tensor) -> Tensor:

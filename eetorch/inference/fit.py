@@ -71,6 +71,10 @@ class FitConfig:
             ratio of e).
         calibrate_3d: rotate the detector's bone directions of later frames by frame 0's
             rotation of each onto the true one (:meth:`BoneDirections.calibrate`); likewise.
+        calibrate_3d_raw: with ``calibrate_3d``, keep the detector's directions as they are as
+            a hypothesis too, and let the energy choose per frame between the two readings
+            of the detector (biased as at frame 0, or not): where the bias of frame 0 does
+            not hold, the corrected directions disagree with the 2-D keypoints.
     """
 
     solver: SolverConfig = field(default_factory=SolverConfig)
@@ -82,6 +86,7 @@ class FitConfig:
     flip_threshold: float = 0.0
     calibrate: float = 0.0
     calibrate_3d: bool = False
+    calibrate_3d_raw: bool = True
     ambiguity: float = 2.0
     switch_margin: float = 0.0
 
@@ -121,6 +126,9 @@ class FitTracker:
         self._ik = IKConfig(method="lm", max_iter=15, tol=1e-3)
         self._std = body.standard_index
         self.swapped: list[bool] = [False]  # per frame: the chosen hypothesis swapped left/right
+        # per frame: the chosen hypothesis read the detector's 3-D directions with frame 0's
+        # correction (None: no 3-D calibration, every frame reads them so)
+        self.calibrated: list[bool] | None = None
 
     @property
     def t(self) -> int:
@@ -136,7 +144,15 @@ class FitTracker:
         self.prev = self.prev2 = self.theta0
         self._t = 1
         self.swapped = [False]
+        self.calibrated = [True] if self._two_readings() else None
         return self.theta0
+
+    def _two_readings(self) -> bool:
+        """Whether the 3-D directions are read both ways (calibrated and raw) per frame."""
+        cfg = self.config
+        return bool(cfg.calibrate_3d and cfg.calibrate_3d_raw) and any(
+            getattr(term, "correction", None) is not None for term in self.terms
+        )
 
     def _calibrate(self) -> None:
         """Frame 0's detector offsets into the reprojection terms (see :attr:`FitConfig.calibrate`)."""
@@ -174,24 +190,30 @@ class FitTracker:
         gate_at = self.camera.project(b.points(pred)[:, self._std])[0]
         detected = fk is not None and fk.detected
         swaps = [False, True] if (cfg.mirror and detected) else [False]
-        swap = torch.tensor(swaps, device=b.device)
-        fr = Frame(t, fk, prediction=pred, image=image, extra={"gate_at": gate_at, "lr_swap": swap})
-        res = solve(self.terms, b, pred.expand(len(swaps), -1), fr, cfg.solver)
-        thetas, energies, swapped = [res.theta], [res.energy], [swap]
+        two = self.calibrated is not None and detected
+        cal = torch.tensor([True] * len(swaps) + [False] * len(swaps) if two else [True] * len(swaps),
+                           device=b.device)  # fmt: skip
+        swap = torch.tensor(swaps * (2 if two else 1), device=b.device)
+        extra = {"gate_at": gate_at, "lr_swap": swap, "calibrated": cal}
+        fr = Frame(t, fk, prediction=pred, image=image, extra=extra)
+        res = solve(self.terms, b, pred.expand(len(swap), -1), fr, cfg.solver)
+        thetas, energies, swapped, readings = [res.theta], [res.energy], [swap], [cal]
         if cfg.flips and detected:
             k = int(torch.argmin(res.energy))
             sides = self._disputed(res.theta[k : k + 1], fk, bool(swap[k]))
             flipped = self._flips(res.theta[k : k + 1], sides) if sides else None
             if flipped is not None:
                 s = swap[k].expand(flipped.shape[0])
-                fr.extra["lr_swap"] = s
+                c = cal[k].expand(flipped.shape[0])
+                fr.extra["lr_swap"], fr.extra["calibrated"] = s, c
                 sub = SolverConfig(**{**cfg.solver.__dict__, "iterations": cfg.flip_iterations})
                 r2 = solve(self.terms, b, flipped, fr, sub)
                 thetas.append(r2.theta), energies.append(r2.energy), swapped.append(s)
+                readings.append(c)
         theta = torch.cat(thetas)
         energy = torch.cat(energies)
         if any(not getattr(term, "least_squares", True) for term in self.terms):
-            fr.extra["lr_swap"] = torch.cat(swapped)
+            fr.extra["lr_swap"], fr.extra["calibrated"] = torch.cat(swapped), torch.cat(readings)
             energy = energy_of(self.terms, Kinematics(b, theta, jacobian=False), fr)
         sw = torch.cat(swapped)
         if cfg.switch_margin > 0:  # hysteresis: the other left/right reading must win clearly
@@ -201,6 +223,8 @@ class FitTracker:
         others = torch.cat([energy[:k], energy[k + 1 :]])
         unsure = bool(others.numel()) and bool((others - energy[k] < cfg.ambiguity).any())
         self.swapped.append(bool(sw[k]))
+        if self.calibrated is not None:
+            self.calibrated.append(bool(torch.cat(readings)[k]))
         self.prev2, self.prev = self.prev, best
         self._t += 1
         return TrackStep(t, best, math.nan, time.perf_counter() - begin, unsure)
