@@ -13,7 +13,10 @@ flip_threshold: 0.0      # propose an arm's flips only where the detector's 3-D 
                          # arm or forearm differs from the fit's by more than this (deg; 0 = always)
 calibrate: 0.0           # fraction of frame 0's detector offsets removed in later frames
                          # (eetorch.energy.calibration); only where the sequence gives the first pose
-calibrate_3d: false      # rotate the detector's 3-D bone directions by frame 0's error of each (same condition)
+calibrate_3d: true       # rotate the detector's 3-D bone directions by frame 0's error of each (same
+                         # condition; dev smoothed angles 11.8 -> 10.5 deg, test 13.6 -> 13.0)
+calibrate_3d_raw: true   # ... and read them uncorrected too, as a hypothesis of its own: the energy
+                         # chooses per frame (without it a spinning subject is lost, dev 94 -> 308 mm)
 switch_margin: 0.0       # hysteresis: energy by which a left/right reading other than the previous
                          # frame's must win (0: the lowest energy wins)
 ambiguity: 2.0           # a frame is marked unsure (live, the report) where another hypothesis comes
