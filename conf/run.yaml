@@ -62,6 +62,9 @@ init_search:             # the initialisation (eetorch.init.InitConfig)
   min_iou: 0.3           # refuse when the fitted silhouette overlaps the foreground less
   proportion_frames: 1   # keypoint start: > 1 takes the body's proportions (torso, shoulders, arms)
                          # from MediaPipe's 3-D over this many first frames (size: subject.height)
+  pitch_frames: 100      # keypoint start without camera.pitch_deg: the pitch makes the trunk upright
+                         # in the median over this many first frames (1: frame 0 alone; dev: trunk
+                         # inclination 5.4 -> 4.1 deg, angles 14.0 -> 13.7). Live: frame 0 alone
 
 # Data-set sweeps: python -m eetorch.run -m dataset.root=DIR space=ee,fp seed=0,1,2 runs
 # every sequence directory (one with a sequence.json) under DIR, via hydra.sweeper.params.

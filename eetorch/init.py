@@ -97,6 +97,8 @@ class InitConfig:
         min_iou: refuse a silhouette fit overlapping the foreground less than this.
         proportion_frames: the keypoint start takes the body's proportions from MediaPipe's
             3-D over this many first frames (1: the height's average proportions).
+        pitch_frames: the keypoint start's camera pitch (when not given) makes the trunk
+            upright in the median over this many first frames, not in frame 0 alone (1).
     """
 
     method: str = "neutral"
@@ -109,14 +111,16 @@ class InitConfig:
     max_error: float = 0.15
     min_iou: float = 0.3
     proportion_frames: int = 1
+    pitch_frames: int = 1
 
     def __post_init__(self) -> None:
         if self.method not in INIT_METHODS:
             raise ConfigError(f"init must be one of {', '.join(INIT_METHODS)}, got {self.method!r}")
-        if int(self.proportion_frames) < 1:
-            raise ConfigError(
-                f"init_search.proportion_frames={self.proportion_frames} is invalid: must be >= 1"
-            )
+        for key in ("proportion_frames", "pitch_frames"):
+            if int(getattr(self, key)) < 1:
+                raise ConfigError(
+                    f"init_search.{key}={getattr(self, key)} is invalid: must be >= 1"
+                )
         lo, hi = self.pitch_range_deg
         if not (-89.0 < lo <= hi < 89.0):
             raise ConfigError(
@@ -583,6 +587,8 @@ def keypoint_init(
     model_complexity: int = 1,
     num_frames: int = 1,
     proportion_frames: int = 1,
+    pitch_frames: int = 1,
+    pitch_range_deg: tuple[float, float] = (-90.0, 90.0),
 ) -> Initialisation:
     """Place and pose the subject from MediaPipe Pose on the first frame(s) (module docstring).
 
@@ -599,6 +605,12 @@ def keypoint_init(
             height's average proportions.
         num_frames: frames given to MediaPipe (its video mode settles over a few frames);
             the placement uses the first with a detection.
+        pitch_frames: > 1: the pitch (when not given) is the median over the detected frames
+            among this many first ones of the pitch that makes each frame's trunk upright
+            (each frame placed as frame 0 is): a subject leaning in frame 0 no longer tilts
+            the whole world.
+        pitch_range_deg: the found pitch is clamped to this range (``init_search``'s: a
+            camera looking down by 47 deg is a subject bent over, not the camera).
 
     Raises:
         InitialisationError: MediaPipe finds no person.
@@ -608,7 +620,7 @@ def keypoint_init(
     from eetorch.detect.mediapipe import detect_keypoints, world_from_mediapipe
     from eetorch.ik import IKConfig, solve
 
-    n = max(1, min(max(int(num_frames), int(proportion_frames)), len(frames)))
+    n = max(1, min(max(int(num_frames), int(proportion_frames), int(pitch_frames)), len(frames)))
     kp = detect_keypoints((frames[i] for i in range(n)), model_complexity=model_complexity)
     if not kp.detected.any():
         raise InitialisationError(f"no person found in the first {n} frame(s) by MediaPipe Pose")
@@ -641,6 +653,29 @@ def keypoint_init(
         C = cam0.center.numpy()
         up = joints[STANDARD_JOINTS.index("neck")] - joints[STANDARD_JOINTS.index("pelvis")]
         p = math.atan2(up[1], up[2])
+        if pitch_frames > 1:  # the median over the first frames, each placed as frame f
+            det = np.flatnonzero(kp.detected[: int(pitch_frames)])
+            pls = world_from_mediapipe(
+                kp.landmarks_world[det], kp.landmarks_px[det, :, :2], kp.visibility[det], cam0,
+                neutral, scale="bones", fill=None,
+            )  # fmt: skip
+            u = pls.joints3d[:, STANDARD_JOINTS.index("neck")] - pls.joints3d[:, 0]
+            ps = np.arctan2(u[:, 1], u[:, 2])
+            ps = ps[np.isfinite(ps)]
+            if len(ps):
+                p = float(np.median(ps))
+            pitch_source = f"trunk, median of {len(ps)} frames"
+        lo, hi = (math.radians(float(v)) for v in pitch_range_deg)
+        if not lo <= p <= hi:
+            log.warning(
+                "initialisation: the trunk gives a camera pitch of %.1f deg, outside "
+                "init_search.pitch_range_deg [%g, %g]: clamped (a leaning subject?); give "
+                "camera.pitch_deg= if the camera's tilt is known",
+                math.degrees(p),
+                *pitch_range_deg,
+            )
+            p = min(max(p, lo), hi)
+            pitch_source += ", clamped to init_search.pitch_range_deg"
         M = _pitch_matrix(torch.tensor([p], dtype=torch.float64))[0].numpy()
         joints = C + (joints - C) @ M
         cam = replace_pitch(cam0, math.degrees(p))
@@ -767,7 +802,8 @@ def initialise(
         if cfg.method == "keypoints":
             init = keypoint_init(
                 frames, camera, height, fit, pitch_deg,
-                proportion_frames=cfg.proportion_frames,
+                proportion_frames=cfg.proportion_frames, pitch_frames=cfg.pitch_frames,
+                pitch_range_deg=cfg.pitch_range_deg,
             )  # fmt: skip
         else:
             if background is None:

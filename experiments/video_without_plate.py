@@ -13,7 +13,8 @@ with ``<init>`` the start posture searched (``neutral``) or the MediaPipe initia
 size as ``subject.height`` (the height whose anthropometric torso, shoulder and arm lengths
 sum to the ground truth's: a diagnostic of the size-distance trade-off); ``_accurate`` adds
 ``+preset=accurate`` (MediaPipe keypoints as a likelihood term while tracking), also to the
-normal run (``normal_accurate``); ``_smoothed`` adds the session smoother (``smoother=sequence``). The tracker's world differs from the ground truth's, so every run is scored
+normal run (``normal_accurate``); ``_smoothed`` adds the session smoother (``smoother=sequence``); ``_pitchN`` finds the camera
+pitch from the median trunk of the first N frames (``init_search.pitch_frames=N``). The tracker's world differs from the ground truth's, so every run is scored
 in its own camera frame (the tracker's camera from ``metrics.json`` ``init.camera``, the true
 one from sequence.json):
 
@@ -122,6 +123,9 @@ def overrides(
         ov.append(f"subject.height={height:.4f}")
     if "smoothed" in extra:  # the session smoother after the online fit (poses.npz smoothed)
         ov.append("smoother=sequence")
+    for e in extra:  # pitchN: the start's pitch from the median trunk of the first N frames
+        if e.startswith("pitch") and e[5:].isdigit():
+            ov.append(f"init_search.pitch_frames={int(e[5:])}")
     return ov
 
 

@@ -184,6 +184,27 @@ def test_keypoint_init(walk):
     np.testing.assert_allclose(auto.joints, res.joints)
 
 
+def test_keypoint_start_pitch_is_the_median_over_the_first_frames():
+    """A first frame seen 13 deg steeper than the 11 after it (as a subject leaning in frame 0
+    looks to the camera): frame 0 alone sets the pitch by its own trunk; the median over the
+    first 12 frames is within a few degrees of what the 11 others give alone."""
+    x = np.linspace(0.0, 0.3, 12)
+    tilted, _, _, _ = render(x[:1], 3.0, 0.0, -18.0)
+    level, _, _, _ = render(x[1:], 3.0, 0.0, -5.0)
+    cam, _ = camera_from_config({"hfov_deg": 60.0, "height": 1.2}, (W, H))
+
+    def pitch(frames, n):
+        res = initialise(frames, InitConfig(method="keypoints", pitch_frames=n), cam, 1.70, fit)
+        return res.pitch_deg, res.details["pitch_source"]
+
+    one, src1 = pitch(tilted + level, 1)
+    many, src = pitch(tilted + level, 12)
+    others, _ = pitch(level, 11)
+    assert src1 == "trunk" and src == "trunk, median of 12 frames"
+    assert abs(many - others) < 3.0, (many, others)
+    assert abs(one - many) > 7.0, (one, many)
+
+
 # --------------------------------------------------------------------------------------
 # Refusals and bad input
 # --------------------------------------------------------------------------------------
