@@ -142,7 +142,8 @@ def build_fit(
     fc = FitConfig(
         solver=SolverConfig(**dict(icfg.get("solver") or {})),
         **{k: icfg[k] for k in ("velocity", "mirror", "flips", "flip_iterations", "flip_tolerance",
-                                "flip_threshold", "ambiguity", "switch_margin") if k in icfg},
+                                "flip_threshold", "ambiguity", "ambiguity_m", "switch_margin")
+           if k in icfg},
         calibrate=float(icfg.get("calibrate", 0.0)) if known_start else 0.0,
         calibrate_3d=bool(icfg.get("calibrate_3d", False)) and known_start,
         calibrate_3d_raw=bool(icfg.get("calibrate_3d_raw", True)),

@@ -311,3 +311,28 @@ def test_3d_calibration_is_chosen_only_where_frame_0s_bias_holds(body):
     assert chosen == [True] + [False] * 5 and err < 2.0, (err, chosen)
     forced, chosen = run(biased([0]), calibrate_3d_raw=False)
     assert chosen is None and forced > 3 * err, (forced, err)
+
+
+def test_the_other_3d_reading_marks_a_step_unsure_only_where_it_moves_a_joint(body):
+    """With both 3-D readings and every alternative counted as close (ambiguity 1e12), the
+    other reading marks the step unsure only where its pose puts a joint farther than
+    ``ambiguity_m`` from the best one: never where the detector is exact (the readings are
+    the same), with a 30 deg forearm bias at a threshold of 0.1 mm, and not at 5 cm, where the
+    exact 2-D keeps both readings' poses together."""
+    from dataclasses import replace
+
+    from scipy.spatial.transform import Rotation
+
+    cam, theta, X, kp = _synthetic(body, T=3)
+    R = Rotation.from_rotvec(np.radians(30.0) * np.array([0.0, 0.6, 0.8])).as_matrix()
+    world = kp.world.copy()
+    for t in range(3):
+        world[t, 8] = world[t, 6] + R @ (world[t, 8] - world[t, 6])
+    marks = {}
+    for name, k, m in (("exact", kp, 1e-4), ("biased", replace(kp, world=world), 1e-4),
+                       ("biased_5cm", replace(kp, world=world), 0.05)):  # fmt: skip
+        fit = _fit(body, cam, theta[:1], k, X[0], flips=False, mirror=False, calibrate_3d=True,
+                   ambiguity=1e12, ambiguity_m=m)  # fmt: skip
+        fit.start(None)
+        marks[name] = fit.step(None).depth_flip
+    assert marks == {"exact": False, "biased": True, "biased_5cm": False}, marks

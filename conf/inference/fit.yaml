@@ -21,6 +21,7 @@ switch_margin: 0.0       # hysteresis: energy by which a left/right reading othe
                          # frame's must win (0: the lowest energy wins)
 ambiguity: 2.0           # a frame is marked unsure (live, the report) where another hypothesis comes
                          # within this energy of the best one
+ambiguity_m: 0.05        # ... the other 3-D reading only where it moves a joint by more than this (m)
 solver:                  # eetorch.inference.solver.SolverConfig
   iterations: 3            # dev: the accuracy of 8 (124.5 vs 124.1 mm smoothed, angles 13.9 both),
                            # a third of the time

@@ -69,6 +69,9 @@ class FitConfig:
         ambiguity: a step is marked unsure (``TrackStep.depth_flip``) where another hypothesis
             (the mirror, a flip) comes within this much energy of the best (2: a likelihood
             ratio of e).
+        ambiguity_m: the other reading of the detector's 3-D directions (``calibrate_3d_raw``)
+            counts for that mark only where it puts a joint farther than this (metres) from
+            the best pose's: two readings that agree on the pose are no ambiguity.
         calibrate_3d: rotate the detector's bone directions of later frames by frame 0's
             rotation of each onto the true one (:meth:`BoneDirections.calibrate`); likewise.
         calibrate_3d_raw: with ``calibrate_3d``, keep the detector's directions as they are as
@@ -88,6 +91,7 @@ class FitConfig:
     calibrate_3d: bool = False
     calibrate_3d_raw: bool = True
     ambiguity: float = 2.0
+    ambiguity_m: float = 0.05
     switch_margin: float = 0.0
 
 
@@ -220,8 +224,15 @@ class FitTracker:
             energy = energy + cfg.switch_margin * (sw != self.swapped[-1]).to(energy.dtype)
         k = int(torch.argmin(energy))
         best = theta[k : k + 1]
-        others = torch.cat([energy[:k], energy[k + 1 :]])
-        unsure = bool(others.numel()) and bool((others - energy[k] < cfg.ambiguity).any())
+        close = energy - energy[k] < cfg.ambiguity
+        close[k] = False
+        rd = torch.cat(readings)
+        same = (sw == sw[k]) & (rd != rd[k])  # the other 3-D reading of the same left/right
+        if bool((close & same).any()):  # ... counts only where it puts a joint elsewhere
+            X = b.points(theta[close & same])[:, self._std]
+            far = (X - b.points(best)[:, self._std]).norm(dim=-1).amax(-1) > cfg.ambiguity_m
+            close[close & same] = far
+        unsure = bool(close.any())
         self.swapped.append(bool(sw[k]))
         if self.calibrated is not None:
             self.calibrated.append(bool(torch.cat(readings)[k]))
