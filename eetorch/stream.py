@@ -490,7 +490,9 @@ class Engine(Protocol):
 
 EngineFactory = Callable[..., Any]
 ENGINES: dict[str, EngineFactory] = {}
-"""Engine name -> factory ``(cfg, body, theta0, camera, background, keypoints) -> engine``."""
+"""Engine name -> factory ``(cfg, body, theta0, camera, background, keypoints, known_start) ->
+engine``; ``known_start``: ``theta0`` is a sequence's known first pose (not the detector's), so
+an engine may calibrate the detector on it."""
 
 
 def register_engine(name: str, factory: EngineFactory) -> None:
@@ -498,7 +500,9 @@ def register_engine(name: str, factory: EngineFactory) -> None:
     ENGINES[name] = factory
 
 
-def _smc_engine(cfg: Mapping[str, Any], body, theta0, camera, background, keypoints):
+def _smc_engine(
+    cfg: Mapping[str, Any], body, theta0, camera, background, keypoints, known_start=False
+):
     """The particle filter of ``conf/run.yaml`` (``space``, ``likelihood``, ``filter``, ...)."""
     from eetorch.ik import IKConfig
     from eetorch.inference.smc import FilterConfig, Tracker
@@ -523,16 +527,19 @@ def _smc_engine(cfg: Mapping[str, Any], body, theta0, camera, background, keypoi
 register_engine("smc", _smc_engine)
 
 
-def _fit_engine(cfg: Mapping[str, Any], body, theta0, camera, background, keypoints):
-    """The online fit of ``conf/inference/fit.yaml`` over ``conf/energy`` (the default); the start
-    pose is the detector's, so nothing is calibrated at frame 0."""
+def _fit_engine(
+    cfg: Mapping[str, Any], body, theta0, camera, background, keypoints, known_start=False
+):
+    """The online fit of ``conf/inference/fit.yaml`` over ``conf/energy`` (the default); the
+    detector is calibrated at frame 0 only where the start pose is known (``known_start``: a
+    sequence's, not the detector's), as :func:`eetorch.pipeline.run_tracking` does."""
     import torch
 
     from eetorch.pipeline import build_fit
 
     with torch.no_grad():
         joints = body.points(theta0)[0, body.standard_index].detach().cpu().double().numpy()
-    return build_fit(cfg, body, camera, theta0, background, keypoints, joints, known_start=False)
+    return build_fit(cfg, body, camera, theta0, background, keypoints, joints, known_start)
 
 
 register_engine("fit", _fit_engine)
@@ -544,8 +551,10 @@ def build_engine(
     initial_joints: np.ndarray,
     background: np.ndarray | None = None,
     keypoints=None,
+    known_start: bool = False,
 ):
-    """The engine ``cfg["engine"]`` (default ``smc``) for the subject of ``initial_joints``.
+    """The engine ``cfg["engine"]`` (default ``smc``) for the subject of ``initial_joints``
+    (``known_start``: they are a sequence's known first pose, see :data:`ENGINES`).
 
     Returns:
         ``(engine, body)``: the body model (:func:`eetorch.pipeline.build_subject`) turns the
@@ -560,7 +569,7 @@ def build_engine(
         raise ConfigError(f"engine={name} is invalid: choose one of {', '.join(sorted(ENGINES))}")
     body, theta0, _ = build_subject(cfg, initial_joints)
     cam = camera.to(device=body.device, dtype=body.dtype)
-    return ENGINES[name](cfg, body, theta0, cam, background, keypoints), body
+    return ENGINES[name](cfg, body, theta0, cam, background, keypoints, known_start), body
 
 
 # --------------------------------------------------------------------------------------

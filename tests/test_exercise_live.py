@@ -308,3 +308,32 @@ def test_report_marks_repetitions_the_tracker_was_unsure_of():
     assert summ["frames_unsure"] == 4 and summ["repetitions_unsure"] == [2]
     assert summ["frames_by_reason"] == {"l_arm_lost": 3, "out_of_frame": 1, "no_person": 1}
     assert unsure_repetitions(s, None) == {} and reliability_summary(s, None) is None
+
+
+def test_a_sequences_known_start_calibrates_the_live_fit_as_offline(short_sequence):
+    """With a sequence directory the live fit calibrates the detector at frame 0 as the offline
+    run does (the two 3-D readings), and its poses equal the offline causal estimate of the same
+    engine on the same frames bit for bit; from a found start (``known_start=False``) nothing
+    is calibrated."""
+    pytest.importorskip("mediapipe")
+    from eetorch.detect.mediapipe import detect_keypoints
+    from eetorch.inference.online import run_online
+    from eetorch.pipeline import keypoint_term
+    from eetorch.stream import FileFeed, build_engine
+
+    cfg = live_cfg()
+    seq = load_sequence(short_sequence)
+    frames = [seq.frames[t] for t in range(6)]
+    got = {}
+    for known in (True, False):
+        live = LiveSession(cfg, seq.camera, seq.initial_joints, "shoulder_abduction", seq.fps,
+                           seq.background, known_start=known)  # fmt: skip
+        with live.detector("inline") as det:
+            theta = [o.theta for o in live.frames(FileFeed(iter(frames), seq.fps), det, False)]
+        got[known] = (np.stack([np.asarray(t).reshape(-1) for t in theta]), live.engine.calibrated)
+    assert got[True][1] is not None and len(got[True][1]) == len(frames)
+    assert got[False][1] is None
+    kp = keypoint_term(cfg["keypoints"], detect_keypoints(frames), seq)
+    engine, body = build_engine(cfg, seq.camera, seq.initial_joints, seq.background, kp, True)
+    np.testing.assert_array_equal(run_online(engine, iter(frames), len(frames), body).theta,
+                                  got[True][0])  # fmt: skip

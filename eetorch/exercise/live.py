@@ -188,6 +188,9 @@ class LiveSession:
         fps: the source's frame rate (the counter's smoothing window).
         background: the empty scene ``(H, W, 3)`` uint8, or ``None``.
         prescription: the target (default: the catalogue's).
+        known_start: ``initial_joints`` are a sequence's known first pose, not found by the
+            detector: the default engine calibrates the detector on it, as ``python -m
+            eetorch.run`` does on the same sequence.
 
     Example:
         >>> live = LiveSession(cfg, camera, joints0, "shoulder_abduction", 25.0)  # doctest: +SKIP
@@ -206,6 +209,7 @@ class LiveSession:
         fps: float,
         background: np.ndarray | None = None,
         prescription: Prescription | None = None,
+        known_start: bool = False,
     ):
         from eetorch.stream import build_engine, uses_detector
 
@@ -225,7 +229,9 @@ class LiveSession:
 
             self.keypoints = KeypointStream(self.kcfg, camera, initial_joints)
         term = None if self.keypoints is None else self.keypoints.term
-        self.engine, self.body = build_engine(cfg, camera, initial_joints, background, term)
+        self.engine, self.body = build_engine(
+            cfg, camera, initial_joints, background, term, known_start
+        )
         self.dof_names = list(self.body.dof_names)
         self.counter = ExerciseCounter(self.exercise, self.fps)
         # what the report needs, per frame (no images kept)
@@ -775,7 +781,7 @@ def run_live(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
                                   found.details["start_frame"])  # fmt: skip
     live_src = bool(feed.live)
     dropped_at_start = int(feed.dropped)
-    session = LiveSession(cfg, camera, joints0, ex, fps, background, pres)
+    session = LiveSession(cfg, camera, joints0, ex, fps, background, pres, found is None)
     show, mirror, record = _display_settings(cfg)
     st = dict(cfg.get("stream") or {})
     worker, pipelined = str(st.get("worker", "thread")), bool(st.get("pipelined", True))
