@@ -99,7 +99,7 @@ class ReplayCapture:
 def live_loop(cfg, seq, frames, worker: str, camera: bool) -> dict:
     """One pass of the live loop (LiveSession + overlay) over the frames."""
     live = LiveSession(cfg, seq.camera, seq.initial_joints, "shoulder_abduction", seq.fps,
-                       seq.background, known_start=True)  # fmt: skip
+                       seq.background)  # fmt: skip
     if camera:
         feed = CameraFeed(ReplayCapture(frames, seq.fps), seq.fps)
     else:
@@ -133,7 +133,7 @@ def offline_theta(cfg, seq, frames) -> np.ndarray:
     from eetorch.stream import build_engine
 
     kp = keypoint_term(cfg["keypoints"], detect_keypoints(frames), seq)
-    engine, body = build_engine(cfg, seq.camera, seq.initial_joints, seq.background, kp, True)
+    engine, body = build_engine(cfg, seq.camera, seq.initial_joints, seq.background, kp)
     return run_online(engine, iter(frames), len(frames), body).theta
 
 
