@@ -231,8 +231,8 @@ SMOOTHERS = ("none", "sequence")
 """``smoother.name`` values (``conf/smoother/*.yaml``)."""
 
 _FIT_KEYS = ("name", "velocity", "mirror", "flips", "flip_iterations", "flip_tolerance",
-             "flip_threshold", "calibrate", "calibrate_3d", "calibrate_3d_raw", "ambiguity", "ambiguity_m", "switch_margin",
-             "solver")  # fmt: skip
+             "flip_threshold", "calibrate", "calibrate_3d", "calibrate_3d_raw", "ambiguity",
+             "ambiguity_m", "switch_margin", "solver")  # fmt: skip
 _SMOOTHER_KEYS = ("name", "iterations", "damping", "window", "overlap", "default", "sigma",
                   "velocity_weight")  # fmt: skip
 _TERMS = {

@@ -326,7 +326,8 @@ def summarise(table: dict, variants) -> None:
         print("|---|" + "---|" * len(names))
         for v in variants:
             ok = [r for r in rows[v].values() if "angles_deg" in r]
-            cells = [np.nanmean([r["angles_deg"].get(n) or np.nan for r in ok]) for n in names]
+            cells = [np.nanmean([np.nan if r["angles_deg"].get(n) is None else r["angles_deg"][n]
+                                 for r in ok]) for n in names]  # fmt: skip
             print(f"| {v} | " + " | ".join(f"{c:.1f}" for c in cells) + " |")
     print()
     print("| sequence | " + " | ".join(variants) + " |")

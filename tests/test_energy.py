@@ -301,33 +301,22 @@ def test_head_term_moves_only_the_neck_and_head_by_default(body):
     assert float(head.J[..., rest].abs().max()) == 0.0 and float(full.J[..., rest].abs().max()) > 0
 
 
-def test_axis_angle_is_scipys_rotation_vector():
-    from scipy.spatial.transform import Rotation
-
-    from eetorch.energy.bones import axis_angle
-
-    g = np.random.default_rng(0)
-    axis = g.normal(size=(6, 3))
-    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
-    angle = g.uniform(-3.0, 3.0, size=6)
-    R = axis_angle(torch.tensor(axis), torch.tensor(angle)).numpy()
-    np.testing.assert_allclose(
-        R, Rotation.from_rotvec(axis * angle[:, None]).as_matrix(), atol=1e-12
-    )
-
-
 def _calibrated(body, pose_gate: float):
     """A detector whose left forearm direction is off by a planted 30 deg rotation (fixed in the
     trunk's axes), calibrated at frame 0 where the true pose is known."""
-    from eetorch.energy.bones import axis_angle, torso_frame
+    from scipy.spatial.transform import Rotation
+
+    from eetorch.energy.bones import torso_frame
 
     cam = _camera()
     theta = _poses(body, 1)
     X = body.points(theta)[0, body.standard_index]
     lengths = bone_lengths(X)
     fore = BONES.index(("l_elbow", "l_wrist"))
-    axis = torch.tensor([0.3, -0.5, 0.8], dtype=DT)
-    bias = axis_angle(axis / axis.norm(), torch.tensor(math.radians(30.0), dtype=DT))
+    axis = np.array([0.3, -0.5, 0.8])
+    bias = torch.tensor(
+        Rotation.from_rotvec(math.radians(30.0) * axis / np.linalg.norm(axis)).as_matrix()
+    )
     F0 = torso_frame(X)
 
     def detector(Xt):
@@ -355,6 +344,12 @@ def test_3d_calibration_removes_a_planted_bias_and_the_pose_gate_limits_it(body)
         ls = term.residuals(Kinematics(body, turned, False), Frame(1, detector(
             body.points(turned)[0, body.standard_index])), False)  # fmt: skip
         assert ls.r[0, fore].abs().max().item() < 1e-9
+    # the gate's rotation at full weight (the forearm as in frame 0) is frame 0's correction
+    term, detector, theta, X, fore, _ = _calibrated(body, 20.0)
+    ud, _ = term._detected(Frame(1, detector(X)))
+    ungated, _ = _calibrated(body, 0.0)[0]._detected(Frame(1, detector(X)))
+    torch.testing.assert_close(ud, ungated)
+    torch.testing.assert_close(ud[fore], (X[8] - X[6]) / (X[8] - X[6]).norm())
     # the forearm bent elsewhere: with the gate the detector's (biased) direction is kept
     term, detector, theta, X, fore, _ = _calibrated(body, 20.0)
     bent = theta.clone()

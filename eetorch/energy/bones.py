@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 
 import torch
+from kornia.geometry.conversions import axis_angle_to_rotation_matrix
 from torch import Tensor
 
 from eetorch.energy.base import Frame, Kinematics, LeastSquares, LeastSquaresTerm
@@ -135,7 +136,7 @@ class BoneDirections(LeastSquaresTerm):
                 vt = _unit(torch.nan_to_num(vd) @ F)  # F^T vd, trunk axes
                 ang = torch.rad2deg(torch.acos((vt * self._v0).sum(-1).clamp(-1.0, 1.0)))
                 w = (1.0 - ang / self.pose_gate).clamp(0.0, 1.0)  # (B,) or (P, B)
-                C = axis_angle(self._axis0, w * self._angle0)
+                C = axis_angle_to_rotation_matrix(self._axis0 * (w * self._angle0)[..., None])
             else:
                 C = self.correction
             Rt = F[..., None, :, :] @ C @ F[..., None, :, :].transpose(-1, -2)
@@ -174,24 +175,6 @@ def torso_frame(X: Tensor) -> Tensor:
     y = _unit(y - (y * z).sum(-1, keepdim=True) * z)
     x = torch.linalg.cross(y, z, dim=-1)
     return torch.stack([x, y, z], dim=-1)
-
-
-def axis_angle(axis: Tensor, angle: Tensor) -> Tensor:
-    """Rotations ``(..., 3, 3)`` by ``angle (...)`` radians about unit ``axis (..., 3)``
-    (Rodrigues)."""
-    x, y, z = axis.unbind(-1)
-    zero = torch.zeros_like(x)
-    K = torch.stack(
-        [
-            torch.stack([zero, -z, y], -1),
-            torch.stack([z, zero, -x], -1),
-            torch.stack([-y, x, zero], -1),
-        ],
-        -2,
-    )
-    a = angle[..., None, None]
-    eye = torch.eye(3, dtype=axis.dtype, device=axis.device)
-    return eye + torch.sin(a) * K + (1.0 - torch.cos(a)) * (K @ K)
 
 
 def _unit(v: Tensor) -> Tensor:

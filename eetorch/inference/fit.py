@@ -216,17 +216,16 @@ class FitTracker:
                 readings.append(c)
         theta = torch.cat(thetas)
         energy = torch.cat(energies)
+        sw, rd = torch.cat(swapped), torch.cat(readings)
         if any(not getattr(term, "least_squares", True) for term in self.terms):
-            fr.extra["lr_swap"], fr.extra["calibrated"] = torch.cat(swapped), torch.cat(readings)
+            fr.extra["lr_swap"], fr.extra["calibrated"] = sw, rd
             energy = energy_of(self.terms, Kinematics(b, theta, jacobian=False), fr)
-        sw = torch.cat(swapped)
         if cfg.switch_margin > 0:  # hysteresis: the other left/right reading must win clearly
             energy = energy + cfg.switch_margin * (sw != self.swapped[-1]).to(energy.dtype)
         k = int(torch.argmin(energy))
         best = theta[k : k + 1]
         close = energy - energy[k] < cfg.ambiguity
         close[k] = False
-        rd = torch.cat(readings)
         same = (sw == sw[k]) & (rd != rd[k])  # the other 3-D reading of the same left/right
         if bool((close & same).any()):  # ... counts only where it puts a joint elsewhere
             X = b.points(theta[close & same])[:, self._std]
@@ -235,7 +234,7 @@ class FitTracker:
         unsure = bool(close.any())
         self.swapped.append(bool(sw[k]))
         if self.calibrated is not None:
-            self.calibrated.append(bool(torch.cat(readings)[k]))
+            self.calibrated.append(bool(rd[k]))
         self.prev2, self.prev = self.prev, best
         self._t += 1
         return TrackStep(t, best, math.nan, time.perf_counter() - begin, unsure)
