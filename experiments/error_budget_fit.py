@@ -59,7 +59,7 @@ def scores(est: np.ndarray, gt: np.ndarray, camera) -> dict:
     }
 
 
-def budget(path: Path, cfg: dict, frames: int) -> dict:
+def budget(path: Path, cfg: dict, frames: int, rows=ROWS) -> dict:
     seq = load_sequence(path)
     T = min(seq.num_frames, frames)
     gt = seq.gt_joints[:T]
@@ -92,6 +92,8 @@ def budget(path: Path, cfg: dict, frames: int) -> dict:
     }
     frames_ = [seq.frames[t] for t in range(T)]
     for name, k in variants.items():
+        if name not in rows:
+            continue
         engine = pl.build_fit(cfg, body, camera, theta0, None, k, seq.initial_joints)
         res = run_online(engine, iter(frames_), T, body)
         est = res.joints.copy()
@@ -117,6 +119,7 @@ def main(argv=None) -> int:
     ap.add_argument("sequences", nargs="+", type=Path)
     ap.add_argument("--frames", type=int, default=100)
     ap.add_argument("--out", type=Path, default=Path("outputs/error_budget/fit"))
+    ap.add_argument("--rows", default=",".join(ROWS), help="comma-separated rows to run")
     ap.add_argument("overrides", nargs="*", default=[])
     a, extra = ap.parse_known_args(argv)
     torch.set_num_threads(1)
@@ -126,14 +129,18 @@ def main(argv=None) -> int:
     c.pop("hydra", None)
     cfg = OmegaConf.to_container(OmegaConf.create(c), resolve=True)
     a.out.mkdir(parents=True, exist_ok=True)
+    names = [n for n in ROWS if n in a.rows.split(",") or n == "mediapipe"]
+    if "smoothed" in names and "fit" not in names:
+        names.insert(1, "fit")
     rows = []
     for path in a.sequences:
-        r = budget(path, cfg, a.frames)
+        r = budget(path, cfg, a.frames, names)
         rows.append(r)
-        print(r["sequence"], {k: round(r[k]["mpjpe"], 1) for k in ROWS}, flush=True)
+        print(r["sequence"], {k: (round(r[k]["mpjpe"]), round(r[k]["angle"], 1)) for k in names},
+              flush=True)  # fmt: skip
     keys = ("mpjpe", "pa", "angle", "elbow")
     print("| row | " + " | ".join(keys) + " |\n|---|" + "---|" * len(keys))
-    for name in ROWS:
+    for name in names:
         vals = [np.mean([r[name][k] for r in rows]) for k in keys]
         print(f"| {name} | " + " | ".join(f"{v:.1f}" for v in vals) + " |")
     (a.out / "budget.json").write_text(

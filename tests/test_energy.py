@@ -361,3 +361,23 @@ def test_3d_calibration_removes_a_planted_bias_and_the_pose_gate_limits_it(body)
     ud, _ = term._detected(Frame(1, fk))
     raw = fk.world[8] - fk.world[6]
     torch.testing.assert_close(ud[fore], raw / raw.norm())
+
+
+def test_one_kinematic_walk_serves_the_face_points_too(body):
+    """The head term's face points from the batch's own walk equal a walk of their own, and
+    the standard joints equal BodyModel.points_and_jacobian."""
+    cam = _camera()
+    theta = _poses(body, P=4, seed=3)
+    kin = Kinematics(body, theta)
+    X, JX = body.points_and_jacobian(theta, body.standard_index)
+    torch.testing.assert_close(kin.X, X, rtol=0, atol=1e-12)
+    torch.testing.assert_close(kin.JX, JX, rtol=0, atol=1e-12)
+    face = HeadOrientation(body, cam).face
+    idx = torch.arange(5)
+    F, JF = kin.points_and_jacobian_of(face, idx)
+    F0, JF0 = face.points_and_jacobian(theta, idx)
+    torch.testing.assert_close(F, F0, rtol=0, atol=1e-12)
+    torch.testing.assert_close(JF, JF0, rtol=0, atol=1e-12)
+    assert face.shares_walk(body.fused_kinematics)
+    other = BodyModel(body.bones, dtype=body.dtype).fused_kinematics
+    assert not face.shares_walk(other)

@@ -127,7 +127,31 @@ class FusedKinematics:
         """Points ``(P, K, 3)`` and geometric Jacobian ``(P, K, 3, D)`` of points ``index``."""
         if self._walk_name == "balls":
             return self._points_and_jacobian_balls(theta, index)
-        o, R, axis = self._walk_levels(theta)  # (3, C, P), (3, 3, C, P), (3, D, P)
+        return self.points_and_jacobian_from(self._walk_levels(theta), index)
+
+    def shares_walk(self, other: FusedKinematics) -> bool:
+        """Whether ``other``'s level walk (:meth:`walk_state`) serves this kernel too: the same
+        tree and axes (e.g. :meth:`BodyModel.local_offset_points` of the same body), only the
+        points differ."""
+        return (
+            self._walk_name == "levels"
+            and other._walk_name == "levels"
+            and (self.balls is other.balls and self.axes is other.axes or self is other)
+        )
+
+    def walk_state(self, theta: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """The level walk of ``theta (P, D)`` (origins, rotations, DOF axes; see
+        :meth:`points_and_jacobian_from`), to compute several point sets from one walk."""
+        if self._walk_name != "levels":
+            raise ValueError("walk_state needs the level walk")
+        return self._walk_levels(theta)
+
+    def points_and_jacobian_from(
+        self, state: tuple[Tensor, Tensor, Tensor], index: Tensor
+    ) -> tuple[Tensor, Tensor]:
+        """:meth:`points_and_jacobian` of points ``index`` from a :meth:`walk_state` of this
+        kernel or of one it :meth:`shares_walk` with."""
+        o, R, axis = state  # (3, C, P), (3, 3, C, P), (3, D, P)
         ch = self._lv_point[index]
         p = o[:, ch] + _mv(R[:, :, ch], self._lv_point_off[:, index])  # (3, K, P)
         origin = o[:, self._lv_dof_chunk]  # (3, D, P): through the DOF's ball joint's origin

@@ -162,6 +162,12 @@ class BodyModel:
         self._moves = mask.to(self.device)
         self._fused = self._build_fused()
 
+    @property
+    def fused_kinematics(self) -> FusedKinematics | None:
+        """The fused kernel behind :meth:`points` and :meth:`points_and_jacobian` (``None`` with
+        ``fk_backend="pk"``)."""
+        return None if self.fk_backend == "pk" else self._fused
+
     def _build_fused(self) -> FusedKinematics:
         pts = _point_parents(self.bones, self.spine_segments)
         balls = ball_joints(self.spine_segments)

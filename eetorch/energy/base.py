@@ -58,10 +58,26 @@ class Kinematics:
     def __init__(self, body: BodyModel, theta: Tensor, jacobian: bool = True) -> None:
         self.body, self.theta = body, theta
         idx = body.standard_index
-        if jacobian:
+        self._state = None  # the kinematic walk, shared with other point sets
+        fused = body.fused_kinematics
+        if jacobian and fused is not None and fused.walk == "levels":
+            body._check(theta)
+            self._state = fused.walk_state(theta.detach())
+            self.X, self.JX = fused.points_and_jacobian_from(self._state, idx)
+        elif jacobian:
             self.X, self.JX = body.points_and_jacobian(theta, idx)
         else:
             self.X, self.JX = body.points(theta)[:, idx], None
+
+    def points_and_jacobian_of(self, kernel, index: Tensor) -> tuple[Tensor, Tensor]:
+        """Points ``(P, K, 3)`` and Jacobian ``(P, K, 3, D)`` of ``kernel``'s points ``index``
+        (a :class:`~eetorch.body.kernel.FusedKinematics` of the same body, such as
+        :meth:`BodyModel.local_offset_points`) at these poses: from this batch's own
+        kinematic walk where the kernel shares it, else from a walk of its own."""
+        fused = self.body.fused_kinematics
+        if self._state is not None and kernel.shares_walk(fused):
+            return kernel.points_and_jacobian_from(self._state, index)
+        return kernel.points_and_jacobian(self.theta.detach(), index)
 
     @property
     def P(self) -> int:

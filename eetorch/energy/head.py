@@ -120,7 +120,7 @@ class HeadOrientation(LeastSquaresTerm):
             return None
         d, c = frame.cached(self, lambda: self._detections(frame))
         if jacobian:
-            X, JX = self.face.points_and_jacobian(kin.theta.detach(), self._index)
+            X, JX = kin.points_and_jacobian_of(self.face, self._index)
             uv, Ju = self.camera.project_and_jacobian(X)  # (P, 5, 2), (P, 5, 2, 3)
             J = torch.einsum("pjab,pjbd->pjad", Ju, JX) / self.sigma_px
             if self._mask is not None:
