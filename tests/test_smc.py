@@ -375,6 +375,34 @@ def test_same_seed_same_results_different_seed_different():
         assert not all(torch.equal(ra.estimate, rc.estimate) for ra, rc in zip(a, c))
 
 
+def test_an_observation_given_as_a_future_is_awaited_after_the_propagation():
+    """A Future of the observation gives the same steps as the observation itself, and is
+    awaited only once the particles have been propagated (so it can be computed meanwhile)."""
+    from concurrent.futures import Future
+
+    class Strict(Future):
+        def result(self, timeout=None):
+            assert self.done(), "the observation was awaited before the propagation"
+            return super().result(timeout)
+
+    obs = walk_observations(4)
+    plain = ParticleFilter(RandomWalk(), 50, generator=_gen(3)).run(obs)
+    model = RandomWalk()
+    pf = ParticleFilter(model, 50, generator=_gen(3))
+    orig = model.propagate
+    for y, ref in zip(obs, plain):
+        fut = Strict()
+
+        def propagate(state, t, generator, _fut=fut, _y=y):
+            out = orig(state, t, generator)
+            _fut.set_result(_y)  # the observation arrives once the particles have moved
+            return out
+
+        model.propagate = propagate
+        res = pf.step(fut)
+        assert torch.equal(res.estimate, ref.estimate) and res.ess == ref.ess
+
+
 def test_reset_restarts():
     obs = walk_observations(3)
     pf = ParticleFilter(RandomWalk(), 50, generator=_gen(1), t0=10)

@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Iterable, Iterator, Mapping
+from concurrent.futures import Future
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
@@ -96,6 +97,18 @@ class StepResult:
     resampled: bool
     ancestors: Tensor | None
     max_log_likelihood: float
+
+
+class _Observation:
+    """An observation, or a :class:`~concurrent.futures.Future` of one, awaited at first use."""
+
+    def __init__(self, observation: Any) -> None:
+        self._obs = observation
+
+    def value(self) -> Any:
+        if isinstance(self._obs, Future):
+            self._obs = self._obs.result()
+        return self._obs
 
 
 def _select(state: State, ancestors: Tensor) -> State:
@@ -261,7 +274,10 @@ class ParticleFilter:
         """Propagate, weight, estimate and (maybe) resample for one observation.
 
         Args:
-            observation: whatever ``model.log_likelihood`` accepts for frame :attr:`t`.
+            observation: whatever ``model.log_likelihood`` accepts for frame :attr:`t`, or a
+                :class:`concurrent.futures.Future` of it: it is awaited only once the particles
+                have been propagated (the propagation does not read it), so that it can be
+                computed meanwhile.
 
         Returns:
             The step's :class:`StepResult`.
@@ -273,6 +289,7 @@ class ParticleFilter:
         """
         t, P = self._t, self.num_particles
         state, lw_prev, uniform = self.state, self._lw, self._uniform
+        observation = _Observation(observation)
         log_evidence = 0.0
         for k in range(self.num_stages):
             part = {"part": k} if self.partitioned else {}
@@ -329,9 +346,9 @@ class ParticleFilter:
             max_log_likelihood=max_ll,
         )
 
-    def _loglik(self, state: State, observation: Any, t: int, part: dict) -> Tensor:
+    def _loglik(self, state: State, observation: _Observation, t: int, part: dict) -> Tensor:
         P = self.num_particles
-        loglik = self.model.log_likelihood(state, observation, t, **part)
+        loglik = self.model.log_likelihood(state, observation.value(), t, **part)
         if not isinstance(loglik, Tensor) or loglik.shape != (P,):
             shape = tuple(loglik.shape) if isinstance(loglik, Tensor) else type(loglik).__name__
             raise ValueError(f"model.log_likelihood() must return shape ({P},), got {shape}")

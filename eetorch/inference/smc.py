@@ -403,11 +403,24 @@ class Tracker:
         self._bg = None if background is None else image_to_tensor(background, dt, dev)
         self.model: PoseModel | None = None
         self.pf: ParticleFilter | None = None
+        self._pool = None  # the thread that computes a frame's features (see step)
 
     @property
     def t(self) -> int:
         """Index of the next frame (0 before :meth:`start`)."""
         return 0 if self.pf is None else self.pf.t
+
+    def _features(self, frame: np.ndarray):
+        lk, b = self.likelihood, self.body
+        with torch.no_grad():
+            img = image_to_tensor(frame, b.dtype, b.device)
+            return compute_features(img, self._bg, lk.bg_threshold, lk.bg_scale, lk.gradient)
+
+    def close(self) -> None:
+        """Stop the features' thread (a later :meth:`step` starts it again)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+            self._pool = None
 
     def start(self, frame0: np.ndarray) -> Tensor:
         """Learn the appearance in frame 0 at the known pose; returns that pose ``(1, D)``."""
@@ -435,10 +448,14 @@ class Tracker:
         """Track the next frame (uint8 RGB ``(H, W, 3)``)."""
         if self.pf is None:
             raise RuntimeError("Tracker.step before Tracker.start(frame0)")
-        lk, b = self.likelihood, self.body
-        img = image_to_tensor(frame, b.dtype, b.device)
         begin = time.perf_counter()
-        feats = compute_features(img, self._bg, lk.bg_threshold, lk.bg_scale, lk.gradient)
+        # the frame's image features are computed in a thread while the particles propagate
+        # (the propagation does not read the frame): the same poses, less time per frame
+        if self._pool is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="eetorch-features")
+        feats = self._pool.submit(self._features, frame)
         t = self.pf.t
         res = self.pf.step(feats)
         theta = res.estimate.detach()
