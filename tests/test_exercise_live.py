@@ -337,3 +337,25 @@ def test_a_sequences_known_start_calibrates_the_live_fit_as_offline(short_sequen
     engine, body = build_engine(cfg, seq.camera, seq.initial_joints, seq.background, kp, True)
     np.testing.assert_array_equal(run_online(engine, iter(frames), len(frames), body).theta,
                                   got[True][0])  # fmt: skip
+
+
+def test_exercise_on_a_video_reads_no_other_sequence(clip, tmp_path):
+    """``python -m eetorch.exercise video=...``: a user's video has no sequence behind it, so
+    no ground truth is read (not the embedded default sequence's, which once was, and failed on
+    a length other than its 100 frames), and the report's stills are the video's own frames."""
+    import eetorch.exercise.__main__  # noqa: F401  (the exercise config's resolvers)
+    from eetorch.exercise.__main__ import run_exercise
+    from eetorch.exercise.analysis import load_run
+
+    with initialize_config_dir(config_dir=CONF, version_base="1.3"):
+        cfg = compose("exercise", overrides=[f"video={clip}", "exercise=shoulder_abduction",
+                                             "outputs.progress=false", "report.stills=1",
+                                             "report.all_angles=false"])  # fmt: skip
+    cfg = OmegaConf.to_container(cfg, resolve=True)
+    summary = run_exercise(cfg, tmp_path)
+    assert summary["num_frames"] == 10
+    assert summary["meta"]["sequence"] is None and summary.get("truth") is None
+    res = load_run(tmp_path / "tracking")
+    assert res["sequence_path"] is None and res["video"] == Path(str(clip))
+    page = (tmp_path / "report.html").read_text()
+    assert "No frames available for stills" not in page

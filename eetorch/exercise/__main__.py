@@ -97,6 +97,26 @@ def _run(run_dir: Path) -> dict[str, Any]:
     return res
 
 
+def _video_stills_source(res: Mapping[str, Any]):
+    """``(frames, camera, fps)`` of a ``video=`` run (:func:`load_run`'s ``res``): the video's
+    frames and the camera its start assumed and found (``metrics.json`` ``init.camera``);
+    ``(None, None, fps)`` where the video cannot be read any more or no camera is recorded."""
+    from eetorch.camera import Camera
+    from eetorch.data.video import open_frames
+    from eetorch.errors import InputError
+
+    try:
+        frames, fps = open_frames(res["video"])
+    except InputError as err:
+        log.warning("no stills in the report: %s", err)
+        return None, None, None
+    cam = (res["metrics"].get("init") or {}).get("camera")
+    if not cam:
+        return None, None, fps
+    camera = Camera.from_arrays(cam["K"], cam["R"], cam["t"], cam.get("dist"), frames.image_size)
+    return frames, camera, fps
+
+
 def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     """Analyse one exercise session and write its report (see the module docstring).
 
@@ -154,13 +174,21 @@ def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
             yaml.safe_dump(dict(cfg, sequence=seq_cfg), sort_keys=False), encoding="utf-8"
         )
         res = load_run(run_dir)
-        seq_path = resolve_sequence_path((cfg.get("sequence") or {}).get("path"))
+        seq_path = None  # a user's video has no sequence (not the embedded default's)
+        if not cfg.get("video"):
+            seq_path = resolve_sequence_path((cfg.get("sequence") or {}).get("path"))
         source = f"Poses tracked here ({cfg['space']['name']}, {cfg['particles']} particles)."
     seq = None
     if seq_path is not None and Path(seq_path).is_dir():
         seq = load_sequence(seq_path)
     T = res["joints"].shape[0]
-    fps = float(cfg["fps"]) if cfg.get("fps") else (seq.fps if seq is not None else None)
+    frames = camera = None  # the stills' frames and camera
+    video_fps = None
+    if seq is not None:
+        frames, camera = seq.frames, seq.camera
+    elif res.get("video") is not None:  # the video's frames, the camera its start assumed
+        frames, camera, video_fps = _video_stills_source(res)
+    fps = float(cfg["fps"]) if cfg.get("fps") else (seq.fps if seq is not None else video_fps)
     if fps is None:
         raise ConfigError(f"fps=null is invalid: the sequence of {run_dir} is not available")
     meta = {
@@ -189,8 +217,8 @@ def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         session,
         truth,
         match,
-        frames=None if seq is None else seq.frames,
-        camera=None if seq is None else seq.camera,
+        frames=frames,
+        camera=camera,
         stills=int(rcfg.get("stills", 4)),
         all_angles=bool(rcfg.get("all_angles", True)),
     )

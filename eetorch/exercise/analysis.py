@@ -119,9 +119,10 @@ def load_run(run_dir: str | Path) -> dict[str, Any]:
 
     Returns:
         ``{"joints" (T, 10, 3), "theta" (T, D) or None, "dof_names", "metrics" (dict),
-        "sequence_path" (Path or None)}``. The sequence comes from the run's resolved
-        config: ``.hydra/config.yaml`` (a ``python -m eetorch.run`` run) or ``config.yaml``
-        (written by ``python -m eetorch.exercise`` beside the runs it tracks).
+        "sequence_path" (Path or None), "video" (Path or None)}``. The sequence comes from
+        the run's resolved config: ``.hydra/config.yaml`` (a ``python -m eetorch.run`` run) or
+        ``config.yaml`` (written by ``python -m eetorch.exercise`` beside the runs it tracks);
+        a run of ``video=`` has its video and no sequence (nor ground truth).
     """
     run_dir = Path(run_dir)
     poses = run_dir / "poses.npz"
@@ -136,7 +137,7 @@ def load_run(run_dir: str | Path) -> dict[str, Any]:
     metrics = {}
     if (run_dir / "metrics.json").is_file():
         metrics = json.loads((run_dir / "metrics.json").read_text(encoding="utf-8"))
-    seq_path = None
+    seq_path = video = None
     cfg_file = run_dir / ".hydra" / "config.yaml"
     if not cfg_file.is_file():
         cfg_file = run_dir / "config.yaml"
@@ -145,7 +146,9 @@ def load_run(run_dir: str | Path) -> dict[str, Any]:
 
         cfg = yaml.safe_load(cfg_file.read_text(encoding="utf-8")) or {}
         seq = cfg.get("sequence") or {}
-        if seq.get("path"):
+        if cfg.get("video"):  # a user's video: no sequence directory behind it (and no truth)
+            video = Path(str(cfg["video"])).expanduser()
+        elif seq.get("path"):
             seq_path = Path(seq["path"]).expanduser()
         elif "sequence" in cfg:  # the embedded default sequence
             from eetorch.synth.default import default_sequence
@@ -157,6 +160,7 @@ def load_run(run_dir: str | Path) -> dict[str, Any]:
         "dof_names": dof,
         "metrics": metrics,
         "sequence_path": seq_path,
+        "video": video,
     }
 
 
