@@ -61,9 +61,12 @@ def build_space(space: Mapping[str, Any], body, ik: IKConfig):
     raise ValueError(f"space.name must be 'ee' or 'fp', got {space['name']!r}")
 
 
-def build_terms(ecfg: Mapping[str, Any], body, camera, initial_joints: np.ndarray) -> list:
+def build_terms(
+    ecfg: Mapping[str, Any], body, camera, initial_joints: np.ndarray, background=None
+) -> list:
     """The energy's terms of ``conf/energy`` (a weight of 0 leaves a term out), on the body's
-    device and dtype; the bones' lengths from the initial pose."""
+    device and dtype; the bones' lengths from the initial pose; ``background`` ``(H, W, 3)``
+    uint8, the empty scene of the silhouette term (``None``: it measures nothing)."""
     from eetorch.energy.bones import BoneDirections, bone_lengths
     from eetorch.energy.prior import TemporalPrior, sigma_by_prefix
     from eetorch.energy.reprojection import Reprojection
@@ -105,6 +108,15 @@ def build_terms(ecfg: Mapping[str, Any], body, camera, initial_joints: np.ndarra
     if (c := on("depth")) is not None:
         terms.append(PelvisDepth(camera, float(c.get("sigma", 0.15)), str(c.get("robust", "huber")),
                                  float(c["weight"])))  # fmt: skip
+    if (c := on("silhouette")) is not None:
+        from eetorch.energy.silhouette import Silhouette
+
+        terms.append(Silhouette(camera, background, float(c.get("threshold", 0.1)),
+                                float(c.get("sigma", 0.02)), str(c.get("robust", "huber")),
+                                float(c["weight"]), int(c.get("samples", 4)),
+                                int(c.get("open_px", 1)), float(c.get("cover", 0.0)),
+                                int(c.get("stride", 4)), float(c.get("gate", 0.1)),
+                                str(c.get("parts", "all"))))  # fmt: skip
     return terms
 
 
@@ -128,7 +140,7 @@ def build_fit(
 
     icfg = dict(cfg.get("inference") or {})
     ecfg = dict(cfg.get("energy") or {})
-    terms = build_terms(ecfg, body, camera, initial_joints)
+    terms = build_terms(ecfg, body, camera, initial_joints, background)
     features = hook = None
     w_img = float((ecfg.get("image") or {}).get("weight", 0.0))
     if w_img > 0:

@@ -250,6 +250,18 @@ _TERMS = {
     "depth": ("weight", "sigma", "robust"),
     "head": ("weight", "sigma", "robust", "gate", "moves"),
     "image": ("weight",),
+    "silhouette": (
+        "weight",
+        "threshold",
+        "sigma",
+        "robust",
+        "samples",
+        "open_px",
+        "cover",
+        "stride",
+        "gate",
+        "parts",
+    ),
 }
 
 
@@ -305,6 +317,13 @@ def _check_inference(cfg: Mapping[str, Any]) -> None:
     _choice(cfg, "energy.head.moves", ("head", "all"))
     _number(cfg, "energy.bones.calibration_max_turn", 0.0, 180.0)
     _number(cfg, "energy.bones.calibration_pose_gate", 0.0, 180.0)
+    _number(cfg, "energy.silhouette.threshold", 0.0, 1.0, open_low=True)
+    _number(cfg, "energy.silhouette.samples", 2.0)
+    _number(cfg, "energy.silhouette.open_px", 0.0)
+    _number(cfg, "energy.silhouette.cover", 0.0)
+    _number(cfg, "energy.silhouette.stride", 1.0)
+    _number(cfg, "energy.silhouette.gate", 0.0, open_low=True)
+    _choice(cfg, "energy.silhouette.parts", ("all", "arms"))
 
 
 def _check_body_and_ik(cfg: Mapping[str, Any]) -> None:

@@ -381,3 +381,108 @@ def test_one_kinematic_walk_serves_the_face_points_too(body):
     assert face.shares_walk(body.fused_kinematics)
     other = BodyModel(body.bones, dtype=body.dtype).fused_kinematics
     assert not face.shares_walk(other)
+
+
+def test_silhouette_jacobian_against_autograd_and_finite_differences(body):
+    """On a linear distance map (where the map's central differences are its exact gradient
+    and bilinear interpolation is exact) the silhouette term's analytic Jacobian equals
+    autograd through ``grid_sample`` and central finite differences."""
+    from eetorch.energy.silhouette import Silhouette
+
+    cam = _camera((0.05, -0.01, 0.0, 0.0, 0.0))
+    theta = _poses(body, 2)
+    term = Silhouette(cam, None, sigma=0.02, robust="huber", samples=3, cover=10.0)
+    H, W = 240, 320
+    yy, xx = torch.meshgrid(torch.arange(H, dtype=DT), torch.arange(W, dtype=DT), indexing="ij")
+    d = 0.3 * xx - 0.2 * yy + 80.0
+    dmap = torch.stack([d, torch.full_like(d, 0.3), torch.full_like(d, -0.2)])
+    # silhouette pixels for the coverage: some beyond the limbs, some on them
+    q = torch.tensor([[20.0, 30.0], [300.0, 200.0], [160.0, 60.0], [100.0, 120.0]], dtype=DT)
+    frame = Frame(t=3, extra={"silhouette": (dmap, q)})
+    ls = term.residuals(Kinematics(body, theta), frame, jacobian=True)
+    assert ls.r.shape == (2, 28, 1) and ls.J.shape == (2, 28, 1, body.dof)
+    assert bool((ls.r[:, 24:] > 0).any())
+
+    def r_of(th):
+        kin = Kinematics.__new__(Kinematics)
+        kin.body, kin.theta = body, th
+        kin.X, kin.JX = body.points(th)[:, body.standard_index], None
+        return term.residuals(kin, frame, jacobian=False).r
+
+    uv = cam.project(body.points(theta)[:, body.standard_index])
+    assert bool(
+        ((uv[..., 0] > 0) & (uv[..., 0] < W - 1) & (uv[..., 1] > 0) & (uv[..., 1] < H - 1)).all()
+    )
+    for p in range(2):
+        auto = torch.autograd.functional.jacobian(lambda th: r_of(th[None])[0], theta[p])
+        torch.testing.assert_close(ls.J[p], auto, rtol=1e-7, atol=1e-7)
+    h = 1e-6
+    for dof in (7, body.dof_names.index("l_elbow_flexion")):
+        e = torch.zeros_like(theta)
+        e[:, dof] = h
+        fd = (r_of(theta + e) - r_of(theta - e)) / (2 * h)
+        torch.testing.assert_close(ls.J[..., dof], fd, rtol=1e-5, atol=1e-6)
+
+
+def test_silhouette_distance_map_against_scipy():
+    """The map is the Euclidean distance to the nearest foreground pixel (scipy's exact
+    transform), zero on the silhouette; nothing where the frame equals the background."""
+    from scipy import ndimage
+
+    from eetorch.energy.silhouette import distance_map
+
+    rng = np.random.default_rng(0)
+    bg = rng.integers(0, 200, (60, 80, 3), dtype=np.uint8)
+    frame = bg.copy()
+    frame[20:40, 30:45] = 255  # the subject
+    frame[5, 70] = 255  # one pixel of noise: opened away
+    m = distance_map(frame, bg, threshold=0.1, open_px=1)
+    fg = np.zeros((60, 80), bool)
+    fg[20:40, 30:45] = True
+    ref = ndimage.distance_transform_edt(~fg)
+    assert np.all(m[0][fg] == 0)
+    np.testing.assert_allclose(m[0], ref, atol=0.05)
+    gy, gx = np.gradient(ref)
+    np.testing.assert_allclose(m[1], gx, atol=0.05)
+    np.testing.assert_allclose(m[2], gy, atol=0.05)
+    assert distance_map(bg, bg) is None
+
+
+def test_silhouette_pulls_a_limb_back_into_the_subjects_silhouette(body):
+    """A rendered silhouette of a pose (its limbs drawn thick) and a start with the left arm
+    raised out of it: the solver on the silhouette term alone (both ways) and a weak prior
+    brings the forearm back inside, and its energy falls to near zero; the frame's evidence
+    comes from :meth:`Silhouette.prepare` of a frame against its background."""
+    import cv2
+
+    from eetorch.energy.silhouette import SEGMENTS, Silhouette
+    from eetorch.inference.solver import SolverConfig, solve
+    from eetorch.joints import STANDARD_JOINTS
+
+    cam = _camera()
+    true = _poses(body, 1, seed=4)
+    a = body.dof_names.index("l_shoulder_abduction")
+    true[0, a] = 1.3  # the left arm out to the side
+    true = body.clamp(true)
+    uv = cam.project(body.points(true)[0, body.standard_index]).numpy()
+    bg = np.full((240, 320, 3), 90, np.uint8)
+    frame = bg.copy()
+    for j, e in SEGMENTS:
+        pa, pe = uv[STANDARD_JOINTS.index(j)], uv[STANDARD_JOINTS.index(e)]
+        cv2.line(frame, tuple(int(round(v)) for v in pa), tuple(int(round(v)) for v in pe),
+                 (230, 200, 180), 7)  # fmt: skip
+    term = Silhouette(cam, bg, sigma=0.02, robust="huber", cover=10.0, gate=0.4)
+    start = true.clone()
+    start[0, a] = 2.0  # ... started higher, out of the silhouette
+    start = body.clamp(start)
+    ev = term.prepare(frame)
+    fr = Frame(t=1, prediction=start, extra={"silhouette": ev})
+    e0 = term.residuals(Kinematics(body, start), fr, jacobian=False).energy()
+    prior = TemporalPrior(torch.full((body.dof,), 1.0, dtype=DT), weight=1.0)
+    res = solve([term, prior], body, start, fr, SolverConfig(iterations=15))
+    e1 = term.residuals(Kinematics(body, res.theta), fr, jacobian=False).energy()
+    assert float(e0) > 5.0 and float(e1) < 0.1 * float(e0)
+    w = body.standard_index[STANDARD_JOINTS.index("l_wrist")]
+    d0 = (cam.project(body.points(start)[0, w]) - cam.project(body.points(true)[0, w])).norm()
+    d1 = (cam.project(body.points(res.theta)[0, w]) - cam.project(body.points(true)[0, w])).norm()
+    assert float(d1) < 0.5 * float(d0)

@@ -336,3 +336,41 @@ def test_the_other_3d_reading_marks_a_step_unsure_only_where_it_moves_a_joint(bo
         fit.start(None)
         marks[name] = fit.step(None).depth_flip
     assert marks == {"exact": False, "biased": True, "biased_5cm": False}, marks
+
+
+def test_fit_reads_the_silhouette_of_each_frame(body):
+    """Frames that show only the subject's silhouette (its limbs drawn against a plain
+    background) and no detections: the fit with the silhouette term follows the raised arms
+    (the term's evidence is prepared from each frame), the prior alone does not."""
+    import cv2
+
+    from eetorch.energy.silhouette import SEGMENTS, Silhouette
+    from eetorch.joints import STANDARD_JOINTS
+
+    cam, theta, X, _ = _synthetic(body)
+    bg = np.full((240, 320, 3), 90, np.uint8)
+
+    def render(t):
+        uv = cam.project(X[t]).numpy()
+        img = bg.copy()
+        for a, e in SEGMENTS:
+            pa, pe = uv[STANDARD_JOINTS.index(a)], uv[STANDARD_JOINTS.index(e)]
+            cv2.line(img, tuple(int(round(v)) for v in pa), tuple(int(round(v)) for v in pe),
+                     (230, 200, 180), 7)  # fmt: skip
+        return img
+
+    errs = {}
+    for name, extra in (("prior", []), ("silhouette", [Silhouette(cam, bg, cover=10.0)])):
+        terms = [TemporalPrior(torch.full((body.dof,), 0.2, dtype=DT))] + extra
+        fit = FitTracker(body, cam, theta[:1], terms, None, FitConfig(flips=False))
+        fit.start(render(0))
+        e = []
+        for t in range(1, len(theta)):
+            est = fit.step(render(t)).theta
+            Xe = body.points(est)[0, body.standard_index]
+            e.append((cam.project(Xe) - cam.project(X[t])).norm(dim=-1).max().item())
+        errs[name] = e
+    # the silhouette does not fix where a joint lies along its limb: the fit lags, but at a
+    # third of the prior's lag (the largest projected joint error, px)
+    assert all(s < 0.5 * p for s, p in zip(errs["silhouette"][3:], errs["prior"][3:])), errs
+    assert errs["silhouette"][-1] < 0.4 * errs["prior"][-1], errs

@@ -49,3 +49,15 @@ depth:                   # the pelvis's depth near the detector's placed pelvis 
   robust: huber
 image:                   # the paper's image likelihood, to choose between hypotheses (0 = off)
   weight: 0.0
+silhouette:              # every limb inside the background-subtracted silhouette (eetorch.energy.silhouette)
+  weight: 0.0
+  threshold: 0.1         # foreground where max_c |frame - background| exceeds this (of 255)
+  sigma: 0.02            # px of distance outside the silhouette, fraction of the image height
+  robust: huber
+  samples: 4             # points per limb
+  open_px: 1             # opening of the mask against sensor noise (px)
+  cover: 0.0             # the silhouette's pixels covered by the limbs, as this many groups (0 = off)
+  stride: 4              # grid of the silhouette's pixels for the coverage (px)
+  gate: 0.1              # silhouette pixels farther than this from the predicted limbs are not the
+                         # subject's (fraction of the image height)
+  parts: all             # all: every limb inside the silhouette; arms: the arms only

@@ -199,6 +199,9 @@ class FitTracker:
                            device=b.device)  # fmt: skip
         swap = torch.tensor(swaps * (2 if two else 1), device=b.device)
         extra = {"gate_at": gate_at, "lr_swap": swap, "calibrated": cal}
+        for term in self.terms:  # the terms that read the image prepare their evidence
+            if hasattr(term, "prepare"):
+                extra[term.name] = term.prepare(frame)
         fr = Frame(t, fk, prediction=pred, image=image, extra=extra)
         res = solve(self.terms, b, pred.expand(len(swap), -1), fr, cfg.solver)
         thetas, energies, swapped, readings = [res.theta], [res.energy], [swap], [cal]
