@@ -56,3 +56,10 @@ energy:
   head:
     weight: 1.0                # the head's turn from the detector's face points (neck rotation,
                                # the head-turn exercise); off in eetorch.run (conf/energy/default.yaml)
+inference:
+  solver:
+    iterations: 2              # live: two solver iterations instead of eetorch.run's three (dev:
+                               # online 139.4 vs 138.5 mm, angles 11.9 vs 11.8 deg; the live loop
+                               # 0.92-0.87x -> 0.96-0.98x MediaPipe's frame rate, latency
+                               # 1.9-2.1x -> 1.7x; docs/exercise.md); eetorch.run
+                               # inference.solver.iterations=2 gives the live poses offline

@@ -404,6 +404,13 @@ def test_world_placement_bone_scale_follows_size_changes(method):
     assert np.all(err[1:] > 0.05)  # 5 cm and more off where the size changed
     # still on the rays of the detections: the 2-D fit is exact either way
     assert np.all(f0.reprojection_px < 1e-5)
+    # a stream places its later frames one at a time at frame 0's factor: the same placement
+    for f in range(1, 4):
+        one = world_from_mediapipe(X_mp[f : f + 1], uv[f : f + 1], None, cam, init,
+                                   method=method, scale=float(f0.scale[0]))  # fmt: skip
+        np.testing.assert_array_equal(one.landmarks3d[0], f0.landmarks3d[f])
+    with pytest.raises(ValueError, match="positive"):
+        world_from_mediapipe(X_mp, uv, None, cam, init, scale=-1.0)
 
 
 def test_energy_lr_symmetric():

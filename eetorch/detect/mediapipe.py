@@ -35,6 +35,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import math
 import os
 import tempfile
 import time
@@ -774,7 +775,7 @@ def world_from_mediapipe(
     initial_joints: np.ndarray,
     *,
     method: str = "translation",
-    scale: str = "frame0",
+    scale: str | float = "frame0",
     min_visibility: float = 0.5,
     fill: str | None = "hold",
 ) -> Placement:
@@ -814,7 +815,8 @@ def world_from_mediapipe(
         initial_joints: ``(10, 3)`` world positions of the standard joints in frame 0 (the
             sequence's initial pose).
         method: ``"translation"`` or ``"pnp"``.
-        scale: ``"frame0"`` or ``"bones"``.
+        scale: ``"frame0"``, ``"bones"``, or a number: that factor for every frame (e.g. an
+            earlier frame-0 placement's, to place a stream's later frames one at a time).
         min_visibility: landmarks below it are not used for the placement.
         fill: ``"hold"`` repeats the last placed frame where there is no detection (frames
             before the first detection take the first one); ``None`` leaves NaN.
@@ -824,8 +826,11 @@ def world_from_mediapipe(
     """
     if method not in ("pnp", "translation"):
         raise ValueError(f"method must be 'pnp' or 'translation', got {method!r}")
-    if scale not in ("frame0", "bones"):
-        raise ValueError(f"scale must be 'frame0' or 'bones', got {scale!r}")
+    fixed = None if isinstance(scale, str) else float(scale)
+    if fixed is None and scale not in ("frame0", "bones"):
+        raise ValueError(f"scale must be 'frame0', 'bones' or a number, got {scale!r}")
+    if fixed is not None and not (math.isfinite(fixed) and fixed > 0):
+        raise ValueError(f"a given scale must be a positive number, got {scale!r}")
     if fill not in ("hold", None):
         raise ValueError(f"fill must be 'hold' or None, got {fill!r}")
     Xw = np.asarray(landmarks_world, dtype=np.float64)
@@ -862,7 +867,9 @@ def world_from_mediapipe(
     pelvis_mp = landmarks_to_standard(Xw[f0])[0][STANDARD_JOINTS.index("pelvis")]  # mid-hips
     z0 = (Rs[f0] @ pelvis_mp + ts[f0])[2]
     d0 = (Rc @ init[STANDARD_JOINTS.index("pelvis")] + tc)[2]
-    if scale == "frame0":
+    if fixed is not None:
+        scales = np.where(placed, fixed, np.nan)
+    elif scale == "frame0":
         if not (z0 > 0 and d0 > 0):
             raise ValueError(f"pelvis depths must be positive (placed {z0}, known {d0})")
         scales = np.where(placed, d0 / z0, np.nan)

@@ -120,6 +120,7 @@ class KeypointStream:
         self._follower = None
         self._anchor: Keypoints | None = None  # the first placed frame (one-scale placement)
         self._anchor_ok = True
+        self._anchor_scale = float("nan")  # its factor d_0 / z_0 (scale="frame0")
         self._detect_s = 0.0
         self.rows = 0
 
@@ -183,18 +184,18 @@ class KeypointStream:
             b[:cap] = a
             object.__setattr__(term, name, b)
 
-    def _place(self, kp: Keypoints, scale: str, anchor: Keypoints | None = None):
+    def _place(self, kp: Keypoints, scale: str | float):
         """The standard joints ``(1, 10, 3)`` of ``kp`` placed by
-        :func:`~eetorch.detect.mediapipe.world_from_mediapipe` (with ``anchor`` as the frame
-        that sets one scale), or ``None`` where it cannot be placed."""
+        :func:`~eetorch.detect.mediapipe.world_from_mediapipe` at ``scale`` (``"frame0"``
+        for the anchor, whose factor is kept for later frames; ``"bones"``; a factor), or
+        ``None`` where it cannot be placed."""
         from eetorch.detect.mediapipe import world_from_mediapipe
 
-        a = [kp] if anchor is None else [anchor, kp]
         try:
             pl = world_from_mediapipe(
-                np.concatenate([k.landmarks_world for k in a]),
-                np.concatenate([k.landmarks_px[..., :2] for k in a]),
-                np.concatenate([k.visibility for k in a]),
+                kp.landmarks_world,
+                kp.landmarks_px[..., :2],
+                kp.visibility,
                 self.camera,
                 self.initial_joints,
                 scale=scale,
@@ -204,6 +205,8 @@ class KeypointStream:
             return None
         if not pl.placed[-1]:
             return None
+        if scale == "frame0":
+            self._anchor_scale = float(pl.scale[-1])
         return pl.joints3d[-1:]
 
     def _one_scale(self, kp: Keypoints):
@@ -218,7 +221,8 @@ class KeypointStream:
             if not self._anchor_ok:
                 log.warning("keypoints: MediaPipe's 3-D pose cannot be placed at one scale")
             return pl
-        return self._place(kp, "frame0", self._anchor)
+        # the anchor's factor, d_0 / z_0 of its placement, is the same for every later frame
+        return self._place(kp, self._anchor_scale)
 
     def _root(self, t: int, one) -> np.ndarray:
         """Row ``t`` of the latched root (:func:`eetorch.energy.root.follow_root`, causally)."""
