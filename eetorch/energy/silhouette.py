@@ -29,14 +29,19 @@ not) each give
 with ``c_g`` the point of limb ``g``'s projected segment nearest ``q_n`` and ``rho_g`` the
 limb's projected radius (:data:`RADII` m at its depth); its Jacobian moves the nearest limb's
 end points, ``-n ((1 - s) J_a + s J_e)`` with ``n`` the unit direction to ``q_n`` and ``s`` the
-nearest point's place along the segment, less the radius's change with the limb's depth. Each pixel has the confidence ``cover / N`` (the
-whole coverage counts as ``cover`` groups, however many pixels the silhouette has): a
-silhouette that reaches farther than the model's arm pulls the arm out, which the one-sided
-distance cannot (an arm drawn too short, pointing in depth, lies inside the silhouette).
+nearest point's place along the segment, less the radius's change with the limb's depth.
+Each pixel has the confidence ``cover / N`` (the whole coverage counts as ``cover`` groups,
+however many pixels the silhouette has): a silhouette that reaches farther than the model's
+arm pulls the arm out, which the one-sided distance cannot (an arm drawn too short, pointing
+in depth, lies inside the silhouette).
 
 Evidence per frame: :meth:`Silhouette.prepare` (the map and its gradient, ``(3, H, W)``, and
 the foreground pixels), which the fit stores in ``Frame.extra["silhouette"]``; in a frame
 without it, or without a background, the term measures nothing.
+
+Off by default (``energy.silhouette.weight: 0``): on the mocap benchmark it aligns the limbs in
+the image but does not tell which way they point in depth, an arm folded within the
+silhouette's mass costs it nothing, and the angle error rises (docs/results.md).
 """
 
 from __future__ import annotations
