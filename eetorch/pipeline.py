@@ -148,7 +148,8 @@ def build_fit(
         from eetorch.inference.smc import image_to_tensor
 
         bg = None if background is None else image_to_tensor(background, body.dtype, body.device)
-        img = ImageLikelihood(body, camera, LikelihoodConfig(**dict(cfg["likelihood"])), bg, w_img)
+        img = ImageLikelihood(body, camera, LikelihoodConfig(**dict(cfg["likelihood"])), bg, w_img,
+                              bool((ecfg.get("image") or {}).get("solve", False)))  # fmt: skip
         terms.append(img)
         features, hook = img.features, img.learn
     fc = FitConfig(

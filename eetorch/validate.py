@@ -249,7 +249,7 @@ _TERMS = {
     "root": ("weight", "sigma", "sigma_depth"),
     "depth": ("weight", "sigma", "robust"),
     "head": ("weight", "sigma", "robust", "gate", "moves"),
-    "image": ("weight",),
+    "image": ("weight", "solve"),
     "silhouette": (
         "weight",
         "threshold",

@@ -374,3 +374,56 @@ def test_fit_reads_the_silhouette_of_each_frame(body):
     # third of the prior's lag (the largest projected joint error, px)
     assert all(s < 0.5 * p for s, p in zip(errs["silhouette"][3:], errs["prior"][3:])), errs
     assert errs["silhouette"][-1] < 0.4 * errs["prior"][-1], errs
+
+
+def test_image_term_in_the_solve_has_the_gradient_of_its_energy(short_sequence):
+    """The paper's likelihood as a least-squares term (``solve=True``): ``w r^2`` is
+    ``-2 w log l`` of its smooth form, its Jacobian matches central finite differences of the
+    residual, and a few solver steps from a perturbed pose (with a temporal prior about it)
+    lower the image energy."""
+    from eetorch.body import BodyModel
+    from eetorch.data import load_sequence
+    from eetorch.energy.base import Frame, Kinematics
+    from eetorch.energy.image import ImageLikelihood
+    from eetorch.inference.solver import SolverConfig, solve
+    from eetorch.likelihood import LikelihoodConfig
+    from eetorch.synth.motions import make_motion
+
+    body = BodyModel(dtype=DT)
+    theta = make_motion("shoulder_abduction", body, fps=25.0)[:40]
+    seq = load_sequence(short_sequence)
+    cam = seq.camera.to(dtype=DT)
+    from eetorch.inference.smc import image_to_tensor
+
+    bg = image_to_tensor(seq.background, DT, body.device)
+    term = ImageLikelihood(body, cam, LikelihoodConfig(), bg, weight=0.5, solve=True)
+    term.learn(seq.frames[0], theta[:1])
+    t = 20
+    fr = Frame(t, image=term.features(seq.frames[t]))
+    g = torch.Generator().manual_seed(0)
+    arm = [
+        body.dof_names.index(n)
+        for n in ("l_shoulder_abduction", "l_elbow_flexion", "spine_1_rotation")
+    ]
+    th = theta[t : t + 1].repeat(2, 1)
+    th[:, arm] += 0.15 * torch.randn((2, len(arm)), generator=g, dtype=DT)
+    th = body.clamp(th)
+    ls = term.residuals(Kinematics(body, th), fr, jacobian=True)
+    torch.testing.assert_close(
+        ls.energy(), -2.0 * term.log_density(Kinematics(body, th, False), fr)
+    )
+    h = 1e-6
+    for d in arm:
+        e = torch.zeros_like(th)
+        e[:, d] = h
+        rp = term.residuals(Kinematics(body, th + e, False), fr, jacobian=False).r
+        rm = term.residuals(Kinematics(body, th - e, False), fr, jacobian=False).r
+        torch.testing.assert_close(ls.J[..., d], (rp - rm) / (2 * h), rtol=1e-3, atol=1e-4)
+    # the solve sees one residual per pose: with the temporal prior beside it (as in the fit)
+    # its normal equations are regular
+    fr.prediction = th
+    prior = TemporalPrior(torch.full((body.dof,), 0.2, dtype=DT))
+    res = solve([term, prior], body, th, fr, SolverConfig(iterations=5))
+    e0 = term.residuals(Kinematics(body, th, False), fr, jacobian=False).energy()
+    e1 = term.residuals(Kinematics(body, res.theta, False), fr, jacobian=False).energy()
+    assert bool((e1 < e0).all()), (e0, e1)

@@ -49,6 +49,8 @@ depth:                   # the pelvis's depth near the detector's placed pelvis 
   robust: huber
 image:                   # the paper's image likelihood, to choose between hypotheses (0 = off)
   weight: 0.0
+  solve: false           # true: inside the solve too, in its smooth form (a residual sqrt(2 E / T),
+                         # its Jacobian by autograd; eetorch.energy.image)
 silhouette:              # every limb inside the background-subtracted silhouette (eetorch.energy.silhouette)
   weight: 0.0
   threshold: 0.1         # foreground where max_c |frame - background| exceeds this (of 255)
