@@ -108,6 +108,12 @@ def build_terms(
     if (c := on("depth")) is not None:
         terms.append(PelvisDepth(camera, float(c.get("sigma", 0.15)), str(c.get("robust", "huber")),
                                  float(c["weight"])))  # fmt: skip
+    if (c := on("pelvis")) is not None:
+        from eetorch.energy.pelvis import PelvisOrientation
+
+        terms.append(PelvisOrientation(body, float(c.get("sigma", 0.08)),
+                                       str(c.get("robust", "huber")), float(c["weight"]),
+                                       float(c.get("width", 0.18))))  # fmt: skip
     if (c := on("silhouette")) is not None:
         from eetorch.energy.silhouette import Silhouette
 
@@ -326,9 +332,12 @@ def keypoint_term(kcfg: Mapping[str, Any], kp, seq=None) -> KeypointTerm:
     if str(kcfg.get("root", "fixed")) == "follow" and placeable:
         root = follow_keypoint_root(kcfg, kp, seq)
     spf = float(kp.seconds_per_frame)
-    from eetorch.detect.mediapipe import face_points
+    from eetorch.detect.mediapipe import face_points, hip_directions
 
     face, face_c = face_points(kp.landmarks_px, kp.visibility)
+    hips = hips_c = None
+    if seq is not None:  # the hip line in the world frame, for the pelvis-orientation term
+        hips, hips_c = hip_directions(kp.landmarks_world, kp.visibility, seq.camera)
     return KeypointTerm(
         uv=kp.uv,
         confidence=kp.confidence,
@@ -351,6 +360,8 @@ def keypoint_term(kcfg: Mapping[str, Any], kp, seq=None) -> KeypointTerm:
         refine_spread_min=float(kcfg.get("refine_spread_min", 0.01)),
         face=face,
         face_confidence=face_c,
+        hips=hips,
+        hips_confidence=hips_c,
     )
 
 

@@ -250,6 +250,7 @@ _TERMS = {
     "depth": ("weight", "sigma", "robust"),
     "head": ("weight", "sigma", "robust", "gate", "moves"),
     "image": ("weight", "solve"),
+    "pelvis": ("weight", "sigma", "robust", "width"),
     "silhouette": (
         "weight",
         "threshold",

@@ -15,6 +15,7 @@ from eetorch.energy.base import Frame, Kinematics, LeastSquares, energy_of, robu
 from eetorch.energy.bones import BONES, BoneDirections, bone_lengths
 from eetorch.energy.head import FACE_OFFSETS, HeadOrientation
 from eetorch.energy.keypoints import FrameKeypoints
+from eetorch.energy.pelvis import PelvisOrientation
 from eetorch.energy.prior import TemporalPrior, sigma_by_prefix
 from eetorch.energy.reprojection import Reprojection, lr_swapped
 from eetorch.energy.robust import _LR_SWAP, ROBUST_DERIVATIVES, ROBUST_LOSSES
@@ -65,6 +66,8 @@ def _frame(body, cam, theta, seed=1, world=True, pelvis=True, root=True):
         root=X[0] + 0.02 if root else None,
         face=face,
         face_confidence=torch.rand(5, generator=g, dtype=DT) * 0.8 + 0.2,
+        hips=torch.nn.functional.normalize(torch.randn(3, generator=g, dtype=DT), dim=0),
+        hips_confidence=torch.tensor(0.7, dtype=DT),
     )
     return Frame(t=3, keypoints=fk, prediction=theta + 0.05)
 
@@ -78,6 +81,7 @@ def _terms(body, cam, robust="cauchy"):
         RootPosition(cam, sigma=0.05, sigma_depth=0.2),
         PelvisDepth(cam, sigma=0.1, robust=robust),
         HeadOrientation(body, cam, sigma=0.015, robust=robust, weight=0.9, gate=0.0, moves="all"),
+        PelvisOrientation(body, sigma=0.1, robust=robust, weight=1.1),
     ]
 
 
@@ -92,7 +96,9 @@ def test_projection_jacobian_against_autograd(dist):
         torch.testing.assert_close(J[i], ref, rtol=1e-9, atol=1e-9)
 
 
-@pytest.mark.parametrize("name", ["reprojection", "bones", "prior", "root", "depth", "head"])
+@pytest.mark.parametrize(
+    "name", ["reprojection", "bones", "prior", "root", "depth", "head", "pelvis"]
+)
 def test_term_jacobian_against_autograd_and_finite_differences(body, name):
     """Each term's analytic Jacobian (through the body's geometric Jacobian) equals autograd
     of its residuals, and central finite differences."""
@@ -486,3 +492,28 @@ def test_silhouette_pulls_a_limb_back_into_the_subjects_silhouette(body):
     d0 = (cam.project(body.points(start)[0, w]) - cam.project(body.points(true)[0, w])).norm()
     d1 = (cam.project(body.points(res.theta)[0, w]) - cam.project(body.points(true)[0, w])).norm()
     assert float(d1) < 0.5 * float(d0)
+
+
+def test_pelvis_term_sees_the_pelvis_turn_and_reads_left_and_right(body):
+    """The hip line turns with the root's yaw, not with the spine's rotation: at the true pose
+    the residual vanishes; a turned trunk on a still pelvis keeps it zero, a turned root does
+    not; the left/right-swapped reading scores the reversed line."""
+    theta = body.zero_pose(1)
+    term = PelvisOrientation(body, sigma=0.08)
+    H = term.hips.points(theta)[0]
+    u = (H[0] - H[1]) / (H[0] - H[1]).norm()
+    fk = FrameKeypoints(torch.zeros(10, 2, dtype=DT), torch.ones(10, dtype=DT), hips=u,
+                        hips_confidence=torch.tensor(1.0, dtype=DT))  # fmt: skip
+    trunk = theta.clone()
+    for n in body.dof_names:
+        if n.startswith("spine_") and n.endswith("_rotation"):
+            trunk[0, body.dof_names.index(n)] = 0.2
+    root = theta.clone()
+    root[0, body.dof_names.index("root_yaw")] = 0.3
+    poses = torch.cat([theta, body.clamp(trunk), root])
+    e = term.residuals(Kinematics(body, poses, False), Frame(1, fk), jacobian=False).energy()
+    # a yaw of 0.3 rad: |r| = (L / sigma) 2 sin(0.15) = 0.67
+    assert float(e[0]) < 1e-20 and float(e[1]) < 1e-20 and float(e[2]) > 0.4
+    fr = Frame(1, fk, extra={"lr_swap": torch.tensor([True])})
+    e_sw = term.residuals(Kinematics(body, theta, False), fr, jacobian=False).energy()
+    assert float(e_sw[0]) > 5.0  # the reversed line: |r| = 2 L / sigma = 4.5 (Huber: 8)

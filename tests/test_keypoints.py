@@ -369,6 +369,25 @@ def test_world_placement_recovers_known_pose(method, dist):
     assert np.all(pl.reprojection_px < 1e-5)
 
 
+def test_hip_directions_are_the_world_hip_line():
+    """MediaPipe's camera-aligned world landmarks (the translation-only model): their hip line
+    rotated into the world is the true one; the confidence is the lower hip's visibility."""
+    from eetorch.detect.mediapipe import MEDIAPIPE_LANDMARKS, hip_directions
+
+    cam, X, X_mp, uv, Rq, tq, s_true = _constructed("translation", False)
+    il, ir = MEDIAPIPE_LANDMARKS.index("left_hip"), MEDIAPIPE_LANDMARKS.index("right_hip")
+    vis = np.full((len(X), 33), 0.9)
+    vis[1, ir] = 0.3
+    X_mp = X_mp.copy()
+    X_mp[2, il] = np.nan
+    u, c = hip_directions(X_mp, vis, cam)
+    ref = X[:, il] - X[:, ir]
+    ref /= np.linalg.norm(ref, axis=-1, keepdims=True)
+    np.testing.assert_allclose(u[[0, 1, 3]], ref[[0, 1, 3]], atol=1e-9)
+    assert np.isnan(u[2]).all() and c[2] == 0.0
+    np.testing.assert_allclose(c[[0, 1, 3]], [0.9, 0.3, 0.9])
+
+
 def test_world_placement_low_visibility_and_missing_frames():
     cam, X, X_mp, uv, Rq, tq, s_true = _constructed("pnp", False, T=4, seed=1)
     vis = np.ones((4, 33))

@@ -43,6 +43,11 @@ head:                    # the head's orientation from the detector's face point
   gate: 0.15             # face points farther than this from the predicted head count for nothing
   moves: all             # all: the term moves every DOF; head: the neck's and head's angles only
                          # (dev: 134.5 mm, a spin lost)
+pelvis:                  # the pelvis's orientation from the detector's hip line (eetorch.energy.pelvis):
+  weight: 0.0            # without it only the shoulders see the heading, and a trunk turn is shared
+  sigma: 0.08            # between the root's yaw and the spine (m at a hip)
+  robust: huber
+  width: 0.18            # hip width (m) between the hip joints' centres
 depth:                   # the pelvis's depth near the detector's placed pelvis (0 = off)
   weight: 0.0
   sigma: 0.15

@@ -55,6 +55,7 @@ __all__ = [
     "CACHE_VERSION",
     "JOINT_RELIABILITY",
     "FACE_LANDMARKS",
+    "hip_directions",
     "MEDIAPIPE_LANDMARKS",
     "STANDARD_FROM_MEDIAPIPE",
     "Keypoints",
@@ -199,6 +200,27 @@ def face_points(landmarks_px: np.ndarray, visibility: np.ndarray) -> tuple[np.nd
     conf = np.clip(np.nan_to_num(np.asarray(visibility, dtype=np.float64)[..., idx]), 0.0, 1.0)
     ok = np.isfinite(face).all(-1)
     return np.where(ok[..., None], face, np.nan), np.where(ok, conf, 0.0)
+
+
+def hip_directions(
+    landmarks_world: np.ndarray, visibility: np.ndarray, camera: Any
+) -> tuple[np.ndarray, np.ndarray]:
+    """The direction of the hip line (right hip to left hip) of ``T`` frames, from MediaPipe's
+    world landmarks ``(T, 33, 3)`` (camera-aligned axes, as the translation-only placement of
+    :func:`world_from_mediapipe` takes them) rotated into the world frame of ``camera``:
+    ``(unit directions (T, 3), confidence (T,))``, the confidence the smaller of the two
+    hips' visibilities; NaN and 0 where a hip is not finite."""
+    _, Rc, _, _ = _cam_arrays(camera)
+    il, ir = MEDIAPIPE_LANDMARKS.index("left_hip"), MEDIAPIPE_LANDMARKS.index("right_hip")
+    X = np.asarray(landmarks_world, dtype=np.float64)
+    v = X[..., il, :] - X[..., ir, :]  # camera axes
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    ok = np.isfinite(v).all(-1) & (n[..., 0] > 1e-6)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        u = (v / n) @ Rc  # R^T v: world axes
+    vis = np.nan_to_num(np.asarray(visibility, dtype=np.float64))
+    conf = np.clip(np.minimum(vis[..., il], vis[..., ir]), 0.0, 1.0)
+    return np.where(ok[..., None], u, np.nan), np.where(ok, conf, 0.0)
 
 
 # --------------------------------------------------------------------------------------

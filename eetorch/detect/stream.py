@@ -33,7 +33,12 @@ from typing import Any
 
 import numpy as np
 
-from eetorch.detect.mediapipe import Keypoints, face_points, keypoints_from_landmarks
+from eetorch.detect.mediapipe import (
+    Keypoints,
+    face_points,
+    hip_directions,
+    keypoints_from_landmarks,
+)
 from eetorch.energy.keypoints import KeypointTerm
 from eetorch.joints import STANDARD_JOINTS
 
@@ -111,6 +116,8 @@ class KeypointStream:
             root=np.full((cap, 3), np.nan) if follow else None,
             face=np.full((cap, 5, 2), np.nan),
             face_confidence=np.zeros((cap, 5)),
+            hips=np.full((cap, 3), np.nan),
+            hips_confidence=np.zeros(cap),
             seconds_per_frame=0.0,
         )
         self.term = StreamingKeypointTerm(**kw)
@@ -143,6 +150,8 @@ class KeypointStream:
         term.confidence[t] = kp.confidence[0]
         face, face_c = face_points(kp.landmarks_px, kp.visibility)
         term.face[t], term.face_confidence[t] = face[0], face_c[0]
+        hips, hips_c = hip_directions(kp.landmarks_world, kp.visibility, self.camera)
+        term.hips[t], term.hips_confidence[t] = hips[0], hips_c[0]
         one = self._one_scale(kp) if (self._root_cfg or self.world_scale == "frame0") else None
         if term.world is not None:
             pl = one if self.world_scale == "frame0" else self._place(kp, "bones")
@@ -176,6 +185,8 @@ class KeypointStream:
             ("root", np.nan),
             ("face", np.nan),
             ("face_confidence", 0.0),
+            ("hips", np.nan),
+            ("hips_confidence", 0.0),
         ):
             a = getattr(term, name)
             if a is None:

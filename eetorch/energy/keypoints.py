@@ -36,6 +36,9 @@ class FrameKeypoints:
         face: ``(5, 2)`` the detected face points (:data:`FACE_POINTS`) in pixels, NaN where
             none; ``None`` when no term reads them.
         face_confidence: ``(5,)`` their confidences, or ``None``.
+        hips: ``(3,)`` the detector's hip line (right hip to left hip) as a unit direction in
+            the world frame, NaN where none; ``None`` when no term reads it.
+        hips_confidence: ``()`` its confidence, or ``None``.
     """
 
     uv: Tensor
@@ -45,6 +48,8 @@ class FrameKeypoints:
     root: Tensor | None = None
     face: Tensor | None = None
     face_confidence: Tensor | None = None
+    hips: Tensor | None = None
+    hips_confidence: Tensor | None = None
 
     @property
     def detected(self) -> bool:
@@ -91,6 +96,10 @@ class KeypointTerm:
         face: ``(T, 5, 2)`` the detected face points (:data:`FACE_POINTS`, pixels, NaN where
             none) for the head-orientation term, or ``None``.
         face_confidence: ``(T, 5)`` their confidences (MediaPipe's visibilities), or ``None``.
+        hips: ``(T, 3)`` the detected hip line's unit direction in the world frame
+            (:func:`eetorch.detect.mediapipe.hip_directions`) for the pelvis-orientation term,
+            or ``None``.
+        hips_confidence: ``(T,)`` its confidences, or ``None``.
     """
 
     uv: np.ndarray
@@ -114,6 +123,8 @@ class KeypointTerm:
     refine_spread_min: float = 0.01
     face: np.ndarray | None = None
     face_confidence: np.ndarray | None = None
+    hips: np.ndarray | None = None
+    hips_confidence: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(np.shape(self.uv)[0])
@@ -141,6 +152,10 @@ class KeypointTerm:
         if self.face is not None:
             face = torch.as_tensor(np.asarray(self.face[t]), **kw)
             face_c = torch.as_tensor(np.nan_to_num(np.asarray(self.face_confidence[t])), **kw)
+        hips = hips_c = None
+        if self.hips is not None:
+            hips = torch.as_tensor(np.asarray(self.hips[t]), **kw)
+            hips_c = torch.as_tensor(float(np.nan_to_num(self.hips_confidence[t])), **kw)
         return FrameKeypoints(
             uv=torch.as_tensor(np.asarray(self.uv[t]), **kw),
             confidence=torch.as_tensor(np.nan_to_num(np.asarray(self.confidence[t])), **kw),
@@ -149,6 +164,8 @@ class KeypointTerm:
             root=root,
             face=face,
             face_confidence=face_c,
+            hips=hips,
+            hips_confidence=hips_c,
         )
 
     def frames(self, ts, dtype: torch.dtype = torch.float64, device=None) -> FrameKeypoints:
@@ -173,6 +190,10 @@ class KeypointTerm:
         if self.face is not None:
             face = rows(self.face)
             face_c = torch.nan_to_num(rows(self.face_confidence, 0.0))
+        hips = hips_c = None
+        if self.hips is not None:
+            hips = rows(self.hips)
+            hips_c = torch.nan_to_num(rows(self.hips_confidence, 0.0))
         return FrameKeypoints(
             uv=rows(self.uv),
             confidence=torch.nan_to_num(rows(self.confidence, 0.0)),
@@ -181,4 +202,6 @@ class KeypointTerm:
             root=root,
             face=face,
             face_confidence=face_c,
+            hips=hips,
+            hips_confidence=hips_c,
         )

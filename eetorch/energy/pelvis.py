@@ -1,0 +1,83 @@
+"""The pelvis's orientation from the detector's hips.
+
+The standard joints put the pelvis at one point, which a turn of the pelvis about the vertical
+does not move, so without this term only the shoulders see the body's heading, and a turn of
+the trunk (the thorax against the pelvis, the trunk-rotation exercise) is shared at random
+between the root's yaw and the spine. The detector's hip line sees it: per frame the unit
+direction ``u^det`` from its right hip to its left hip in the world frame
+(:func:`eetorch.detect.mediapipe.hip_directions`), against the model's
+
+    r = L (u(theta) - u^det) / sigma,    u = (H_l - H_r) / |H_l - H_r|,
+
+a group of three with the hips' confidence and a robust loss, ``H_l``, ``H_r`` two points of
+the pelvis segment ``L / 2`` to its left and right (``L`` the hip width), so ``sigma`` is in
+metres at a hip. Jacobian: ``L / sigma (I - u u^T) / |v| (J_l - J_r)``, as the bone directions'
+(:mod:`eetorch.energy.bones`). Left/right: ``Frame.extra["lr_swap"]`` reverses the detected
+direction for the poses read with the sides exchanged.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from eetorch.energy.base import Frame, Kinematics, LeastSquares, LeastSquaresTerm
+
+__all__ = ["PelvisOrientation"]
+
+
+class PelvisOrientation(LeastSquaresTerm):
+    """The hip-line term (see the module docstring).
+
+    Args:
+        body: the subject's body model (the hips move with its pelvis).
+        sigma: noise of the direction, metres at a hip.
+        robust: loss name (:data:`eetorch.energy.robust.ROBUST_LOSSES`).
+        weight: factor on the term.
+        width: the hip width ``L`` (m, between the hip joints' centres).
+    """
+
+    name = "pelvis"
+
+    def __init__(
+        self, body, sigma: float = 0.08, robust: str = "huber", weight: float = 1.0,
+        width: float = 0.18,
+    ) -> None:  # fmt: skip
+        kw = {"dtype": body.dtype, "device": body.device}
+        off = torch.tensor([[0.0, 0.5 * width, 0.0], [0.0, -0.5 * width, 0.0]], **kw)
+        self.hips = body.local_offset_points(("pelvis", "pelvis"), off)
+        self._index = torch.arange(2, device=body.device)
+        self.scale = float(width) / float(sigma)
+        self.robust, self.weight = robust, float(weight)
+
+    def _detected(self, frame: Frame) -> tuple[Tensor, Tensor]:
+        """The detected direction ``(1, 3)`` or ``(P, 1, 3)`` and confidence, read as the
+        frame's left/right says (once per frame)."""
+        fk = frame.keypoints
+        u, c = fk.hips, fk.hips_confidence
+        ok = torch.isfinite(u).all(-1)
+        u, c = torch.nan_to_num(u)[..., None, :], torch.where(ok, c, 0.0)[..., None]
+        swap = frame.extra.get("lr_swap")
+        if swap is not None:
+            u = torch.where(swap.reshape(-1, 1, 1), -u, u)
+        return u, c
+
+    def residuals(self, kin: Kinematics, frame: Frame, jacobian: bool) -> LeastSquares | None:
+        fk = frame.keypoints
+        if fk is None or fk.hips is None:
+            return None
+        ud, c = frame.cached(self, lambda: self._detected(frame))
+        if jacobian:
+            H, JH = kin.points_and_jacobian_of(self.hips, self._index)
+        else:
+            H, JH = self.hips.points(kin.theta), None
+        v = (H[:, 0] - H[:, 1])[:, None]  # (P, 1, 3)
+        n = v.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+        u = v / n
+        r = self.scale * (u - ud)
+        J = None
+        if jacobian:
+            proj = torch.eye(3, dtype=u.dtype, device=u.device) - u[..., :, None] * u[..., None, :]
+            dv = (JH[:, 0] - JH[:, 1])[:, None]  # (P, 1, 3, D)
+            J = (self.scale / n)[..., None] * (proj @ dv)
+        return LeastSquares(r, J, c, self.robust, self.weight)
