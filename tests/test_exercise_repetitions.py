@@ -155,6 +155,26 @@ def test_modes_bilateral_alternating_axial():
     del zero
 
 
+def test_alternating_sides_take_turns():
+    """An alternating exercise: a smaller rise of the other arm during a repetition (the other
+    arm seen moving with it) is not a repetition of its own; turns that follow each other,
+    even touching in time, and equal rises of both arms together all count."""
+    ex = get_exercise("reach_across")
+    right = bumps([0, 90, 0, 90])
+    left = bumps([90, 40, 90, 0])  # the 40 rides on the right arm's first repetition
+    res = exercise_repetitions({"l_shoulder_flexion": left, "r_shoulder_flexion": right}, FPS, ex)
+    assert [r.side for r in res.repetitions] == ["l", "r", "l", "r"]
+    assert [r.rom for r in res.repetitions] == pytest.approx([90, 90, 90, 90], abs=1)
+    # the same without the follow-through: the same four
+    plain = bumps([90, 0, 90, 0])
+    res2 = exercise_repetitions({"l_shoulder_flexion": plain, "r_shoulder_flexion": right}, FPS, ex)
+    assert res2.count == 4
+    # both arms raised together, equally: neither covers the other
+    both = bumps([90, 90])
+    res3 = exercise_repetitions({"l_shoulder_flexion": both, "r_shoulder_flexion": both}, FPS, ex)
+    assert res3.count == 4
+
+
 def _true_repetitions(name):
     from eetorch.synth.motions import EXERCISES
 

@@ -10,7 +10,9 @@ Modes:
 - ``bilateral``: both sides move together; repetitions are counted on the mean of the two
   sides' curves, and each repetition reports both sides (range of motion, peak, symmetry).
 - ``alternating``: the sides take turns; each side is counted on its own and the
-  repetitions are merged in time order (each belongs to one side).
+  repetitions are merged in time order (each belongs to one side); a smaller rise of one side
+  that the other side's repetition covers in time is not a repetition of its own (the other
+  arm seen moving with it).
 - ``unilateral``: one side (``side``, overridable) is counted.
 - ``axial``: a single signed angle (``+`` to the left) whose turns go to either side; a
   repetition is one turn away from neutral and back (counted on the absolute angle), and

@@ -282,7 +282,7 @@ def exercise_repetitions(
             reps += rs
             partial += ps
             curves[name] = y
-        reps.sort(key=lambda r: r.peak)
+        reps = _one_side_at_a_time(sorted(reps, key=lambda r: r.peak))
         partial.sort()
     else:  # bilateral
         ln, rn = exercise.carriers()
@@ -303,6 +303,28 @@ def exercise_repetitions(
     for i, r in enumerate(reps):
         r.index = i + 1
     return ExerciseRepetitions(exercise, reps, curves, partial, float(fps))
+
+
+def _one_side_at_a_time(reps: list, overlap: float = 0.5, ratio: float = 0.6) -> list:
+    """An alternating exercise's repetitions ``reps`` (time order) without those that the
+    other side's repetition covers: where two repetitions of different sides overlap in time
+    by more than ``overlap`` of the shorter one and the smaller range of motion is under
+    ``ratio`` of the larger, the smaller is the other arm seen moving with it (the detector's
+    confusion of crossing arms, or a follow-through), not a turn of its own."""
+    drop = set()
+    for i, a in enumerate(reps):
+        for j in range(i + 1, len(reps)):
+            b = reps[j]
+            if a.side == b.side:
+                continue
+            shared = min(a.end, b.end) - max(a.start, b.start)
+            shorter = min(a.end - a.start, b.end - b.start)
+            if shorter <= 0 or shared <= overlap * shorter:
+                continue
+            small, big = (a, b) if a.rom < b.rom else (b, a)
+            if small.rom < ratio * big.rom:
+                drop.add(id(small))
+    return [r for r in reps if id(r) not in drop]
 
 
 class RepetitionCounter:
