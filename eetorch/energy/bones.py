@@ -23,7 +23,7 @@ from eetorch.energy.base import Frame, Kinematics, LeastSquares, LeastSquaresTer
 from eetorch.energy.reprojection import lr_swapped
 from eetorch.joints import STANDARD_JOINTS
 
-__all__ = ["BONES", "BoneDirections"]
+__all__ = ["BONES", "BoneDirections", "direction_residuals"]
 
 BONES: tuple[tuple[str, str], ...] = (
     ("pelvis", "thorax"),
@@ -155,16 +155,24 @@ class BoneDirections(LeastSquaresTerm):
             return None
         ud, c = frame.cached(self, lambda: self._detected(frame))
         v = kin.X[:, _E] - kin.X[:, _A]  # (P, B, 3)
-        n = v.norm(dim=-1, keepdim=True).clamp_min(1e-9)
-        u = v / n
-        scale = (self.lengths / self.sigma)[:, None]  # (B, 1)
-        r = scale * (u - ud)
-        J = None
-        if jacobian:
-            proj = torch.eye(3, dtype=u.dtype, device=u.device) - u[..., :, None] * u[..., None, :]
-            dv = kin.JX[:, _E] - kin.JX[:, _A]  # (P, B, 3, D)
-            J = (scale / n)[..., None] * (proj @ dv)
+        dv = kin.JX[:, _E] - kin.JX[:, _A] if jacobian else None  # (P, B, 3, D)
+        r, J = direction_residuals(v, dv, ud, (self.lengths / self.sigma)[:, None])
         return LeastSquares(r, J, c, self.robust, self.weight)
+
+
+def direction_residuals(
+    v: Tensor, dv: Tensor | None, ud: Tensor, scale: Tensor | float
+) -> tuple[Tensor, Tensor | None]:
+    """Residuals ``scale (u - ud)`` ``(P, G, 3)`` of the directions ``u = v / |v|`` of vectors
+    ``v (P, G, 3)`` against unit directions ``ud`` (broadcast), and their Jacobian
+    ``scale / |v| (I - u u^T) dv`` ``(P, G, 3, D)`` from ``dv (P, G, 3, D)`` (``None``: none)."""
+    n = v.norm(dim=-1, keepdim=True).clamp_min(1e-9)
+    u = v / n
+    r = scale * (u - ud)
+    if dv is None:
+        return r, None
+    proj = torch.eye(3, dtype=u.dtype, device=u.device) - u[..., :, None] * u[..., None, :]
+    return r, (scale / n)[..., None] * (proj @ dv)
 
 
 def torso_frame(X: Tensor) -> Tensor:

@@ -12,7 +12,7 @@ direction ``u^det`` from its right hip to its left hip in the world frame
 a group of three with the hips' confidence and a robust loss, ``H_l``, ``H_r`` two points of
 the pelvis segment ``L / 2`` to its left and right (``L`` the hip width), so ``sigma`` is in
 metres at a hip. Jacobian: ``L / sigma (I - u u^T) / |v| (J_l - J_r)``, as the bone directions'
-(:mod:`eetorch.energy.bones`). Left/right: ``Frame.extra["lr_swap"]`` reverses the detected
+(:func:`eetorch.energy.bones.direction_residuals`). Left/right: ``Frame.extra["lr_swap"]`` reverses the detected
 direction for the poses read with the sides exchanged.
 """
 
@@ -22,6 +22,7 @@ import torch
 from torch import Tensor
 
 from eetorch.energy.base import Frame, Kinematics, LeastSquares, LeastSquaresTerm
+from eetorch.energy.bones import direction_residuals
 
 __all__ = ["PelvisOrientation"]
 
@@ -72,12 +73,6 @@ class PelvisOrientation(LeastSquaresTerm):
         else:
             H, JH = self.hips.points(kin.theta), None
         v = (H[:, 0] - H[:, 1])[:, None]  # (P, 1, 3)
-        n = v.norm(dim=-1, keepdim=True).clamp_min(1e-9)
-        u = v / n
-        r = self.scale * (u - ud)
-        J = None
-        if jacobian:
-            proj = torch.eye(3, dtype=u.dtype, device=u.device) - u[..., :, None] * u[..., None, :]
-            dv = (JH[:, 0] - JH[:, 1])[:, None]  # (P, 1, 3, D)
-            J = (self.scale / n)[..., None] * (proj @ dv)
+        dv = None if JH is None else (JH[:, 0] - JH[:, 1])[:, None]  # (P, 1, 3, D)
+        r, J = direction_residuals(v, dv, ud, self.scale)
         return LeastSquares(r, J, c, self.robust, self.weight)
