@@ -56,15 +56,6 @@ energy:
   head:
     weight: 1.0                # the head's turn from the detector's face points (neck rotation,
                                # the head-turn exercise); off in eetorch.run (conf/energy/default.yaml)
-  prior:
-    sigma:
-      root_yaw: 0.01           # rad per frame (eetorch.run: 0.05): an exercise is done on the spot, and
-                               # nothing the detector gives sees the pelvis's yaw (its hip line turns
-                               # with its shoulders), so a trunk turn goes to the spine, where the
-                               # trunk-rotation angle is read, not to the root (trunk-rotation render:
-                               # range-of-motion error 20.7 -> 15.1 deg; the other exercises unchanged).
-                               # Slow turns of the whole body (under about 15 deg/s) still follow;
-                               # a subject who walks or spins does not (mocap dev 139 -> 159 mm)
 inference:
   solver:
     iterations: 2              # live: two solver iterations instead of eetorch.run's three (dev:
