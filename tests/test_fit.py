@@ -66,12 +66,13 @@ def test_solver_finds_the_linear_least_squares_solution_within_bounds(body):
     term = _Goal(A, b)
     cfg = SolverConfig(iterations=60, damping=1e-6)
     res = solve([term], body, body.zero_pose(2), Frame(1), cfg)
-    lo, hi = body.lower.numpy(), body.upper.numpy()
+    lo, hi = body.fit_lower.numpy(), body.fit_upper.numpy()  # the root's yaw is free
     ref = least_squares(
         lambda x: A.numpy() @ x - b.numpy(), np.clip(np.zeros(D), lo, hi), bounds=(lo, hi),
         xtol=1e-14, ftol=1e-14, gtol=1e-14,
     )  # fmt: skip
-    assert (res.theta >= body.lower - 1e-12).all() and (res.theta <= body.upper + 1e-12).all()
+    lo_t, hi_t = body.fit_lower - 1e-12, body.fit_upper + 1e-12
+    assert (res.theta >= lo_t).all() and (res.theta <= hi_t).all()
     np.testing.assert_allclose(res.theta[0].numpy(), ref.x, atol=1e-5)
     np.testing.assert_allclose(res.energy[0].item(), 2 * ref.cost, rtol=1e-6)
 
@@ -173,6 +174,36 @@ def test_fit_follows_exact_evidence(body):
         Xe = body.points(est)[0, body.standard_index]
         errs.append((Xe - X[t]).norm(dim=-1).mean().item())
     assert max(errs) < 0.01, errs  # within 1 cm of the truth every frame
+
+
+def test_fit_follows_a_subject_who_turns_past_the_yaws_range(body):
+    """A subject turning from 150 to 300 deg of heading: the root's yaw is periodic, so the fit
+    keeps turning past 180 deg (the URDF range's end) and stays on the truth. With the yaw
+    stopped at 180 deg (the same fit on the URDF's limits) the spine's and clavicles' axial
+    rotation take the rest of the turn until they too reach their limits, and the fit falls
+    behind."""
+
+    def run(b):
+        cam, theta, X, kp = _synthetic(b, T=31)
+        yaw = b.dof_names.index("root_yaw")
+        theta[:, yaw] = torch.deg2rad(torch.linspace(150.0, 300.0, len(theta), dtype=DT))
+        X = b.points(theta)[:, b.standard_index]
+        kp = KeypointTerm(cam.project(X).numpy(), np.ones((len(X), 10)),
+                          world=(X - X[:, :1]).numpy(), world_weight=1.0, root=X[:, 0].numpy())  # fmt: skip
+        fit = _fit(b, cam, theta[:1], kp, X[0], flips=False, mirror=False)
+        fit.start(np.zeros((240, 320, 3), np.uint8))
+        est = torch.cat([theta[:1]] + [fit.step(np.zeros((240, 320, 3), np.uint8)).theta
+                                       for _ in range(1, len(theta))])  # fmt: skip
+        err = (b.points(est)[:, b.standard_index] - X).norm(dim=-1).mean(-1)
+        return err, float(torch.rad2deg(est[-1, yaw]))
+
+    err, yaw = run(body)
+    assert err.max() < 0.01, err
+    assert yaw > 200.0
+    stopped = BodyModel(dtype=DT)
+    stopped.fit_lower, stopped.fit_upper = stopped.lower, stopped.upper
+    err_stopped, yaw_stopped = run(stopped)
+    assert yaw_stopped <= 180.0 + 1e-9 and err_stopped[-1] > 0.03, err_stopped
 
 
 def test_mirror_hypothesis_undoes_a_swapped_detection(body):

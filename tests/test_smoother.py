@@ -97,6 +97,21 @@ def test_windows_give_nearly_the_same_trajectory():
     assert acceleration_energy(whole, sig) < acceleration_energy(Y, sig)
 
 
+def test_the_roots_yaw_is_smoothed_past_its_range():
+    """A heading observed from 150 to 250 deg: the root's yaw is periodic, so the smoothed
+    trajectory follows it past 180 deg (a clamped yaw would stop there, 70 deg short)."""
+    body = BodyModel(dtype=DT)
+    T, D = 40, body.dof
+    yaw = body.dof_names.index("root_yaw")
+    Y = body.zero_pose(T).clone()
+    Y[:, yaw] = torch.deg2rad(torch.linspace(150.0, 250.0, T, dtype=DT))
+    frames = lambda a, b: Frame(a, extra={"y": Y[a:b]})  # noqa: E731
+    sig = torch.full((D,), 0.01, dtype=DT)
+    out = smooth([_Observed(0.02)], body, Y.clone(), frames, sig, SmootherConfig(iterations=2))
+    np.testing.assert_allclose(torch.rad2deg(out[:, yaw]).numpy(),
+                               torch.rad2deg(Y[:, yaw]).numpy(), atol=0.5)  # fmt: skip
+
+
 @pytest.mark.parametrize("T", [3, 5])
 def test_prior_bands_are_the_normal_matrix_of_second_differences(T):
     sigma = np.array([0.5, 2.0])

@@ -103,6 +103,9 @@ def make_urdf(bones: BoneLengths, spine_segments: int = 5) -> str:
 # kernel walked ball joint by ball joint; "pk": the pytorch-kinematics chain.
 FK_BACKENDS = ("fused", "fused_balls", "pk")
 
+# DOFs whose range is a representation's, not a joint limit (see ``BodyModel.fit_lower``)
+PERIODIC_DOFS = ("root_yaw",)
+
 
 @dataclass
 class BodyModel:
@@ -114,6 +117,10 @@ class BodyModel:
         chain: the pytorch-kinematics chain.
         dof_names: names of the D degrees of freedom, in state order.
         lower, upper: joint limits ``(D,)`` (radians, metres for the root translation).
+        fit_lower, fit_upper: the same with the root's yaw unbounded ``(D,)``: a heading is
+            periodic, and its URDF range (-180..180 deg) is a representation's, not a joint's.
+            The optimisers (:mod:`eetorch.inference`) use these, so that a subject who spins
+            past the range's end keeps turning; the paper's filters keep ``lower``/``upper``.
         limbs: limbs of the image model.
         point_names: names of the J body points returned by :meth:`points`.
     """
@@ -134,6 +141,10 @@ class BodyModel:
         lo, hi = self.chain.get_joint_limits()
         self.lower = torch.as_tensor(lo, dtype=self.dtype, device=self.device)
         self.upper = torch.as_tensor(hi, dtype=self.dtype, device=self.device)
+        heading = torch.tensor([n in PERIODIC_DOFS for n in self.dof_names], device=self.device)
+        inf = torch.full_like(self.lower, float("inf"))
+        self.fit_lower = torch.where(heading, -inf, self.lower)
+        self.fit_upper = torch.where(heading, inf, self.upper)
         self.point_names: tuple[str, ...] = POINTS
         f2i = self.chain.frame_to_idx
         name_of_frame = {self._frame_key(k): v for k, v in f2i.items()}
@@ -300,6 +311,11 @@ class BodyModel:
     def clamp(self, theta: Tensor) -> Tensor:
         """Project joint angles ``(P, D)`` onto the joint limits."""
         return torch.maximum(torch.minimum(theta, self.upper), self.lower)
+
+    def fit_clamp(self, theta: Tensor) -> Tensor:
+        """Project joint angles ``(P, D)`` onto the joint limits, the root's yaw left free
+        (``fit_lower``/``fit_upper``)."""
+        return torch.maximum(torch.minimum(theta, self.fit_upper), self.fit_lower)
 
     def to(self, device=None, dtype=None) -> BodyModel:
         """A copy of the model on another device / dtype."""

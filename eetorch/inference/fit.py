@@ -177,7 +177,7 @@ class FitTracker:
     def prediction(self) -> Tensor:
         """``(1, D)`` the constant-velocity prediction of the next pose, within the limits."""
         v = float(self.config.velocity)
-        return self.body.clamp(self.prev + v * (self.prev - self.prev2))
+        return self.body.fit_clamp(self.prev + v * (self.prev - self.prev2))
 
     @torch.no_grad()
     def step(self, frame: np.ndarray) -> TrackStep:
@@ -278,8 +278,8 @@ class FitTracker:
             lambda th: b.points(th)[:, self._std],
             goals,
             th0,
-            b.lower,
-            b.upper,
+            b.fit_lower,
+            b.fit_upper,
             self._ik,
         )
         keep = res.error <= self.config.flip_tolerance

@@ -123,7 +123,7 @@ def _window(terms, body, theta: Tensor, frame: Frame, sigma: Tensor, sigma_v: Te
             held: int, cfg: SmootherConfig) -> Tensor:  # fmt: skip
     """Smooth ``theta (T, D)`` (the first ``held`` frames fixed) on one window's ``frame``."""
     T, D = theta.shape
-    lo, hi = body.lower, body.upper
+    lo, hi = body.fit_lower, body.fit_upper  # the root's yaw free, as in the online fit
     s_np = sigma.detach().cpu().double().numpy()
     prior = _prior_bands(T, s_np)
     v_np = None if sigma_v is None else sigma_v.detach().cpu().double().numpy()

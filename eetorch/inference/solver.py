@@ -102,10 +102,11 @@ def solve(
 ) -> SolveResult:
     """Minimise the energy of ``terms`` from ``theta0 (P, D)`` (see the module docstring).
 
-    ``lower``/``upper`` ``(D,)`` or ``(P, D)`` default to the body's joint limits.
+    ``lower``/``upper`` ``(D,)`` or ``(P, D)`` default to the body's joint limits with the
+    root's yaw free (:attr:`eetorch.body.model.BodyModel.fit_lower`).
     """
-    lo = body.lower if lower is None else lower
-    hi = body.upper if upper is None else upper
+    lo = body.fit_lower if lower is None else lower
+    hi = body.fit_upper if upper is None else upper
     theta = torch.maximum(torch.minimum(theta0.detach(), hi), lo)
     P, D = theta.shape
     terms = [t for t in terms if getattr(t, "least_squares", True)]
