@@ -44,3 +44,7 @@ energy:
   head:
     weight: 1.0                # the head's turn from the detector's face points (neck rotation,
                                # the head-turn exercise); off in eetorch.run (conf/energy/default.yaml)
+  pelvis:
+    weight: 0.0                # the hip line's heading, on in eetorch.run: the exercise renders'
+                               # trunk rotation is read worse with it (range-of-motion error 20.7 ->
+                               # 23.5 deg, counts the same) and it costs the live loop 2 ms a frame

@@ -44,8 +44,12 @@ head:                    # the head's orientation from the detector's face point
   moves: all             # all: the term moves every DOF; head: the neck's and head's angles only
                          # (dev: 134.5 mm, a spin lost)
 pelvis:                  # the pelvis's orientation from the detector's hip line (eetorch.energy.pelvis):
-  weight: 0.0            # without it only the shoulders see the heading, and a trunk turn is shared
-  sigma: 0.08            # between the root's yaw and the spine (m at a hip)
+  weight: 1.0            # without it only the shoulders see the heading, and a trunk turn is shared
+                         # between the root's yaw and the spine; with the yaw free past +-180 deg
+                         # (2026-12-22) it holds a spinning subject's heading (dev online 150.0 ->
+                         # 134.0 mm, 12.0 -> 11.4 deg; test 156.6 -> 155.8 mm, 13.9 -> 14.0 deg;
+                         # docs/results.md); conf/exercise*.yaml turn it off
+  sigma: 0.08            # m at a hip
   robust: huber
   width: 0.18            # hip width (m) between the hip joints' centres
 depth:                   # the pelvis's depth near the detector's placed pelvis (0 = off)
