@@ -173,6 +173,20 @@ def test_alternating_sides_take_turns():
     both = bumps([90, 90])
     res3 = exercise_repetitions({"l_shoulder_flexion": both, "r_shoulder_flexion": both}, FPS, ex)
     assert res3.count == 4
+    # the streaming counter (the live count) applies the same rule, causally
+    for lt, rt, want in ((left, right, 4), (plain, right, 4), (both, both, 4)):
+        c = ExerciseCounter(ex, FPS)
+        for a, b in zip(lt, rt):
+            c.update({"l_shoulder_flexion": a, "r_shoulder_flexion": b})
+        c.flush()
+        assert c.count == want
+        assert c.last_rom == pytest.approx(90, abs=2)
+    # without the rule the follow-through would count as a fifth
+    sides = [RepetitionCounter(ex.min_rom, c.counters["l_shoulder_flexion"]._buf.maxlen)
+             for _ in range(2)]  # fmt: skip
+    for a, b in zip(left, right):
+        sides[0].update(a), sides[1].update(b)
+    assert sides[0].count + sides[1].count == 5
 
 
 def _true_repetitions(name):

@@ -301,10 +301,7 @@ class LiveSession:
             n, u = self._since_rep
             self.unsure_reps += u > self.max_unsure_fraction * n
             self._since_rep = [0, 0]
-        last_rom = None
-        roms = [c.last_rom for c in self.counter.counters.values() if c.last_rom is not None]
-        if roms:
-            last_rom = roms[-1]
+        last_rom = self.counter.last_rom
         analysis = time.perf_counter() - a0
         self._joints.append(joints[0])
         self._theta.append(th[0])
@@ -847,6 +844,7 @@ def run_live(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         if show:
             cv2.destroyAllWindows()
     n = len(session)
+    session.counter.flush()  # an alternating exercise's last repetitions, still held back
     tm = {k: np.asarray(v) for k, v in session.timings.items()}
 
     def ms(key: str, skip: int = 1) -> float | None:

@@ -357,16 +357,21 @@ class RepetitionCounter:
         self.last_rom: float | None = None
         self.last_peak: float | None = None
         self.value: float = float("nan")
+        self.t = -1  # index of the last sample fed (NaN samples included)
+        self.low_t = 0  # sample index of the running minimum: where a repetition starts
+        self.last_span: tuple[int, int] | None = None  # (start, end) of the last repetition
 
     def update(self, angle: float) -> bool:
         """Feed one sample (NaN is skipped); True when this sample completes a repetition."""
+        self.t += 1
         if not np.isfinite(angle):
             return False
         self._buf.append(float(angle))
         v = sum(self._buf) / len(self._buf)
         self.value = v
         if not self.rising:
-            self.low = min(self.low, v)
+            if v < self.low:
+                self.low, self.low_t = v, self.t
             if v >= self.low + self.min_rom:
                 self.rising, self.high = True, v
             return False
@@ -374,7 +379,8 @@ class RepetitionCounter:
         if v <= self.high - self.min_rom:
             self.count += 1
             self.last_rom, self.last_peak = self.high - self.low, self.high
-            self.rising, self.low = False, v
+            self.last_span = (self.low_t, self.t)
+            self.rising, self.low, self.low_t = False, v, self.t
             return True
         return False
 
@@ -382,20 +388,35 @@ class RepetitionCounter:
 class ExerciseCounter:
     """Streaming counter of a catalogue exercise over its carrier angles (constant memory).
 
+    An alternating exercise applies the rule of :func:`exercise_repetitions` causally: a
+    repetition of one side is held back while the other side has a repetition under way that
+    began before it ended, and dropped where an overlapping repetition of the other side
+    covers it (:func:`_one_side_at_a_time`: more than ``overlap`` of the shorter in time, less
+    than ``ratio`` of its range of motion). Starts and ends are the counters' troughs and
+    completions, not the offline onsets, so the overlap is measured a little wider.
+
     Args:
         exercise: the catalogue entry.
         fps: frame rate (sets the smoothing window from ``exercise.smooth_s``; the moving
             average is half the Savitzky-Golay window, which lags by a quarter of it).
     """
 
-    def __init__(self, exercise: Exercise, fps: float):
+    def __init__(self, exercise: Exercise, fps: float, overlap: float = 0.5, ratio: float = 0.6):
         self.exercise = exercise
         w = max(1, int(round(0.5 * exercise.smooth_s * fps)))
         names = ("both",) if exercise.mode == "bilateral" else exercise.carriers()
         self.counters = {n: RepetitionCounter(exercise.min_rom, w) for n in names}
+        self.overlap, self.ratio = float(overlap), float(ratio)
+        self._alternating = exercise.mode == "alternating"
+        # alternating: (carrier, start, end, rom, peak) of the repetitions held back / counted
+        self._pending: list[tuple[str, int, int, float, float]] = []
+        self._counted: deque[tuple[str, int, int, float, float]] = deque(maxlen=8)
+        self._n_counted = 0
 
     @property
     def count(self) -> int:
+        if self._alternating:
+            return self._n_counted
         return sum(c.count for c in self.counters.values())
 
     def signal(self, angles: Mapping[str, float]) -> dict[str, float]:
@@ -409,16 +430,67 @@ class ExerciseCounter:
         return {n: float(angles[n]) for n in e.carriers()}
 
     def update(self, angles: Mapping[str, float]) -> bool:
-        """Feed one frame's clinical angles; True when a repetition was completed."""
+        """Feed one frame's clinical angles; True when a repetition was counted."""
         done = False
         for n, v in self.signal(angles).items():
-            done |= self.counters[n].update(v)
+            c = self.counters[n]
+            if c.update(v):
+                done = True
+                if self._alternating:
+                    self._pending.append((n, *c.last_span, float(c.last_rom), float(c.last_peak)))
+        if self._alternating:
+            done = self._resolve(final=False)
         return done
+
+    def flush(self) -> bool:
+        """Decide the repetitions still held back (the end of a session); True if any counted."""
+        return self._resolve(final=True) if self._alternating else False
+
+    def _covered(self, rep, others) -> bool:
+        """Whether an overlapping repetition of another side among ``others`` covers ``rep``."""
+        _, a0, a1, rom, _ = rep
+        for n, b0, b1, brom, _ in others:
+            if n == rep[0]:
+                continue
+            shared, shorter = min(a1, b1) - max(a0, b0), min(a1 - a0, b1 - b0)
+            if shorter > 0 and shared > self.overlap * shorter and rom < self.ratio * brom:
+                return True
+        return False
+
+    def _resolve(self, final: bool) -> bool:
+        counted = False
+        keep = []
+        for rep in sorted(self._pending, key=lambda r: r[2]):
+            n, _, end, _, _ = rep
+            waiting = not final and any(
+                c.rising and c.low_t < end for m, c in self.counters.items() if m != n
+            )
+            if waiting:
+                keep.append(rep)
+                continue
+            if not self._covered(rep, [*self._counted, *self._pending]):
+                self._counted.append(rep)
+                self._n_counted += 1
+                counted = True
+        self._pending = [r for r in self._pending if r in keep]
+        return counted
+
+    def _last(self, key: str, column: int) -> float | None:
+        """The last counted repetition's ``key`` (``last_peak``, ``last_rom``)."""
+        if self._alternating:
+            return self._counted[-1][column] if self._counted else None
+        vals = [getattr(c, key) for c in self.counters.values() if getattr(c, key) is not None]
+        return vals[-1] if vals else None
 
     @property
     def last_peak(self) -> float | None:
-        peaks = [c.last_peak for c in self.counters.values() if c.last_peak is not None]
-        return peaks[-1] if peaks else None
+        """The peak angle of the last repetition counted."""
+        return self._last("last_peak", 4)
+
+    @property
+    def last_rom(self) -> float | None:
+        """The range of motion of the last repetition counted."""
+        return self._last("last_rom", 3)
 
 
 __all__ = [
