@@ -47,6 +47,48 @@ def test_level_walk_equals_ball_walk(dtype, n_spine, P):
     assert J1.abs().amax() > 0.1 and (J1 == 0).any()  # non-trivial, with structural zeros
 
 
+def _walk_apart(fk, theta):
+    """The level walk with rotations and translations composed apart (``o = o_p + W_p s``,
+    ``W = W_p R``): the straightforward form of the kernel's affine products."""
+    from eetorch.body.kernel import _mm, _mv
+
+    P, C = theta.shape[0], fk._lv_offsets.shape[1]
+    th = theta.index_select(1, fk._lv_slot_dof).T.contiguous()
+    eye = torch.eye(3, dtype=theta.dtype).view(3, 3, 1, 1)
+    R = (eye + torch.sin(th) * fk._lv_K + (1 - torch.cos(th)) * fk._lv_K2).view(3, 3, C, 3, P)
+    pre2 = _mm(R[:, :, :, 0], R[:, :, :, 1])
+    rloc = _mm(pre2, R[:, :, :, 2])
+    a = fk._lv_axes
+    u = torch.stack([a[0].expand(3, C, P), _mv(R[:, :, :, 0], a[1]), _mv(pre2, a[2])], 2)
+    shift = (u * (th.view(C, 3, P) * fk._lv_prism)).sum(2) + fk._lv_offsets
+    Os, Ws, Wps, W, o = [], [], [], None, None
+    for start, end, gather in fk._levels:
+        n = end - start
+        if W is None:
+            W, o, Wp = rloc[:, :, start:end], shift[:, start:end], eye.expand(3, 3, n, P)
+        else:
+            if gather is None:
+                Wp, op = W, o
+            elif isinstance(gather, str):
+                Wp, op = W.expand(3, 3, n, P), o.expand(3, n, P)
+            else:
+                Wp, op = W[:, :, gather], o[:, gather]
+            o, W = op + _mv(Wp, shift[:, start:end]), _mm(Wp, rloc[:, :, start:end])
+        Os.append(o), Ws.append(W), Wps.append(Wp)
+    axis = _mv(torch.cat(Wps, 2).unsqueeze(3), u).reshape(3, 3 * C, P)
+    return torch.cat(Os, 1), torch.cat(Ws, 2), axis[:, fk._lv_dof_slot]
+
+
+@pytest.mark.parametrize("P", [1, 4, 25, 100])
+def test_level_walks_affine_products_equal_composing_apart_bit_for_bit(dtype, P):
+    """The kernel composes each level as one affine product; its origins, rotations and axes
+    equal rotating and translating apart bit for bit (the paper's runs do not change)."""
+    body = BodyModel(dtype=dtype)
+    th = _poses(body, P, P)
+    for got, want in zip(body._fused._walk_levels(th), _walk_apart(body._fused, th)):
+        assert got.shape == want.shape and torch.equal(got, want)
+
+
 def test_level_walk_gradient_and_moves():
     body = BodyModel(dtype=torch.float64)
     th = _poses(body, 3, 7).requires_grad_(True)

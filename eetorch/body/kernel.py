@@ -209,6 +209,8 @@ class FusedKinematics:
         self._lv_axes = ax.permute(1, 2, 0).unsqueeze(-1).contiguous()  # (3 slots, 3, C, 1)
         self._lv_prism = (is_prism & real).to(dev, dt).unsqueeze(-1)  # (C, 3 slots, 1)
         self._lv_offsets = offsets.T.contiguous().unsqueeze(-1)  # (3, C, 1)
+        self._lv_affine_row = torch.zeros(1, 4, 1, 1, dtype=dt, device=dev)  # (0 0 0 1)
+        self._lv_affine_row[0, 3] = 1.0
         self._lv_dof_chunk = torch.tensor(dof_chunk, dtype=torch.long, device=dev)
         # world axis of DOF d is the (slot) axis of its chunk rotated by the chunk's parent
         dof_slot = [0] * D
@@ -260,29 +262,33 @@ class FusedKinematics:
         u = torch.stack([a[0].expand(3, C, P), _mv(R1, a[1]), _mv(pre2, a[2])], 2)
         shift = (u * (th.view(C, 3, P) * self._lv_prism)).sum(2)
         shift = shift + self._lv_offsets  # (3, C, P) origin of each chunk in its parent frame
-        Os, Ws, Wps = [], [], []
-        W_prev = o_prev = None
+        # each chunk's local transform as one affine (3, 4, C, P), translation the 4th column;
+        # (4, 4, C, P) with the row (0 0 0 1) to compose: a level is then one product whose
+        # sum runs over the rotation's three terms and then the parent's origin, the same
+        # operations in the same order as rotating and translating apart (bit for bit)
+        loc = torch.cat([rloc, shift.unsqueeze(1)], 1)
+        loc4 = torch.cat([loc, self._lv_affine_row.expand(1, 4, C, P)], 0)
+        As, Wps = [], []
+        A_prev = None
         for start, end, gather in self._levels:
             n = end - start
-            if W_prev is None:  # the root level hangs off the world
-                W, o = rloc[:, :, start:end], shift[:, start:end]
-                Wp = eye.expand(3, 3, n, P)
+            if A_prev is None:  # the root level hangs off the world
+                A = loc[:, :, start:end]
+                Wps.append(eye.expand(3, 3, n, P))
             else:
                 if gather is None:
-                    Wp, op = W_prev, o_prev
+                    Ap = A_prev
                 elif isinstance(gather, str):
-                    Wp, op = W_prev.expand(3, 3, n, P), o_prev.expand(3, n, P)
+                    Ap = A_prev.expand(3, 4, n, P)
                 else:
-                    Wp, op = W_prev[:, :, gather], o_prev[:, gather]
-                o = op + _mv(Wp, shift[:, start:end])
-                W = _mm(Wp, rloc[:, :, start:end])
-            Os.append(o)
-            Ws.append(W)
-            Wps.append(Wp)
-            W_prev, o_prev = W, o
-        o_all, W_all, Wpar = torch.cat(Os, 1), torch.cat(Ws, 2), torch.cat(Wps, 2)
+                    Ap = A_prev[:, :, gather]
+                A = (Ap.unsqueeze(2) * loc4[:, :, start:end].unsqueeze(0)).sum(1)
+                Wps.append(Ap[:, :3])
+            As.append(A)
+            A_prev = A
+        A_all, Wpar = torch.cat(As, 2), torch.cat(Wps, 2)  # (3, 4, C, P), (3, 3, C, P)
         axis = _mv(Wpar.unsqueeze(3), u).reshape(3, 3 * C, P)  # (3, 3C, P), chunk-major
-        return o_all, W_all, axis[:, self._lv_dof_slot]
+        return A_all[:, 3], A_all[:, :3], axis[:, self._lv_dof_slot]
 
     # ------------------------------------------------------------------ the ball walk
     def _walk(self, theta: Tensor):
