@@ -60,6 +60,11 @@ energy:
     weight: 0.0                # the hip line's heading, on in eetorch.run: the exercise renders'
                                # trunk rotation is read worse with it (range-of-motion error 20.7 ->
                                # 23.5 deg, counts the same) and it costs the live loop 2 ms a frame
+ik:
+  max_iter: 2                  # live, the paper's filter (+experiment=ee25; the fit does not use
+                               # conf/ik): two IK iterations instead of eetorch.run's five (dev, 3
+                               # seeds: MPJPE 281 vs 290 mm, angles 29.1 vs 29.8 deg; 14.7 -> 11.1 ms
+                               # a frame; docs/exercise.md); eetorch.run ik.max_iter=2 gives them offline
 inference:
   solver:
     iterations: 2              # live: two solver iterations instead of eetorch.run's three (dev:
