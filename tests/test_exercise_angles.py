@@ -232,3 +232,13 @@ def test_trunk_inclination_and_elevation_against_the_trunk_axis(tilt):
         shoulder_elevation(p, "left")
     with pytest.raises(ValueError, match="side must be 'l' or 'r'"):
         elbow_flexion(p, "x")
+
+
+def test_the_fast_vector_helpers_equal_numpys_bit_for_bit():
+    """The per-frame helpers of the live loop: the same numbers as np.cross and np.linalg.norm."""
+    from eetorch.exercise.angles import _cross, _unit
+
+    rng = np.random.default_rng(5)
+    a, b = rng.normal(size=(2, 40, 3))
+    assert np.array_equal(_cross(a, b), np.cross(a, b))
+    assert np.array_equal(_unit(a), a / np.linalg.norm(a, axis=-1, keepdims=True))

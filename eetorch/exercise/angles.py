@@ -79,9 +79,17 @@ _J = {n: i for i, n in enumerate(STANDARD_JOINTS)}
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    n = np.sqrt(np.add.reduce(v * v, axis=-1, keepdims=True))  # np.linalg.norm's own sum
     with np.errstate(invalid="ignore", divide="ignore"):
         return v / n
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross products of ``(..., 3)`` vectors: the operations of ``np.cross`` without its
+    per-call overhead (the live loop calls these for one frame at a time)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -107,7 +115,7 @@ def trunk_frame(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     z = _unit(joints[:, _J["thorax"]] - joints[:, _J["pelvis"]])
     lat = joints[:, _J["l_shoulder"]] - joints[:, _J["r_shoulder"]]
     y = _unit(lat - _dot(lat, z)[:, None] * z)
-    x = np.cross(y, z)
+    x = _cross(y, z)
     return x, y, z
 
 
@@ -116,7 +124,7 @@ def _horizontal_heading(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     lat = joints[:, _J["l_shoulder"]] - joints[:, _J["r_shoulder"]]
     lat = lat * np.array([1.0, 1.0, 0.0])
     left = _unit(lat)
-    fwd = np.cross(left, np.array([0.0, 0.0, 1.0]))
+    fwd = _cross(left, np.broadcast_to([0.0, 0.0, 1.0], left.shape))
     return fwd, left
 
 
@@ -170,7 +178,7 @@ def shoulder_angles(joints: np.ndarray, side: str) -> dict[str, np.ndarray]:
     r = _unit(r - _dot(r, h)[:, None] * h)
     e = _unit(f - _dot(f, h)[:, None] * h)
     elbow = elbow_flexion(joints, side)
-    rot = s * _deg(np.arctan2(_dot(np.cross(r, e), h), _dot(r, e)))
+    rot = s * _deg(np.arctan2(_dot(_cross(r, e), h), _dot(r, e)))
     ok = (elbow >= MIN_ROTATION_ELBOW_DEG) & (1.0 - hz >= 0.05)
     rot = np.where(ok, rot, np.nan)
     return {
