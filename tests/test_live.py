@@ -71,11 +71,16 @@ def test_streaming_keypoints_equal_offline_row_by_row(clip, variant):
     kcfg = {**KCFG, **variant}
     off = keypoint_term(kcfg, kp, seq)
     ks = KeypointStream(kcfg, seq.camera, seq.initial_joints, capacity=3)  # grows twice
+    bare = KeypointStream(kcfg, seq.camera, seq.initial_joints, capacity=3, hips=False)
     with PoseDetector() as det:
         for t, f in enumerate(frames):
-            assert ks.push(det(f)) == t
+            d = det(f)
+            assert ks.push(d) == t and bare.push(d) == t
             assert len(ks.term) == t + 1 and ks.term.frame(t + 1) is None  # nothing ahead
     assert_rows_equal(off, ks.term, len(frames))
+    # without the hip-line term no frame computes the hips; the rest is the same
+    assert bare.term.hips is None and np.isfinite(ks.term.hips[: len(frames)]).any()
+    np.testing.assert_array_equal(bare.term.uv, ks.term.uv)
     assert off.root is None or np.isfinite(off.root).all()  # the root is defined throughout
     assert not np.isfinite(ks.term.uv[5]).any() and (ks.term.confidence[5] == 0).all()
 

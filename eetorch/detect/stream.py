@@ -70,6 +70,8 @@ class KeypointStream:
         factor: the detections are made on frames ``1 / factor`` the size of the tracked
             ones (:func:`eetorch.data.resize.resize_keypoints`; 1: the same frames).
         capacity: rows allocated at first (doubled when full).
+        hips: whether to read the detector's hip line (the pelvis-orientation term,
+            ``energy.pelvis``); without it ``term.hips`` is ``None`` and no frame computes it.
 
     Attributes:
         term: the :class:`StreamingKeypointTerm` to give the engine; row ``t`` exists once
@@ -89,6 +91,7 @@ class KeypointStream:
         initial_joints: np.ndarray,
         factor: float = 1.0,
         capacity: int = 256,
+        hips: bool = True,
     ) -> None:
         from dataclasses import fields
 
@@ -116,8 +119,8 @@ class KeypointStream:
             root=np.full((cap, 3), np.nan) if follow else None,
             face=np.full((cap, 5, 2), np.nan),
             face_confidence=np.zeros((cap, 5)),
-            hips=np.full((cap, 3), np.nan),
-            hips_confidence=np.zeros(cap),
+            hips=np.full((cap, 3), np.nan) if hips else None,
+            hips_confidence=np.zeros(cap) if hips else None,
             seconds_per_frame=0.0,
         )
         self.term = StreamingKeypointTerm(**kw)
@@ -150,8 +153,9 @@ class KeypointStream:
         term.confidence[t] = kp.confidence[0]
         face, face_c = face_points(kp.landmarks_px, kp.visibility)
         term.face[t], term.face_confidence[t] = face[0], face_c[0]
-        hips, hips_c = hip_directions(kp.landmarks_world, kp.visibility, self.camera)
-        term.hips[t], term.hips_confidence[t] = hips[0], hips_c[0]
+        if term.hips is not None:
+            hips, hips_c = hip_directions(kp.landmarks_world, kp.visibility, self.camera)
+            term.hips[t], term.hips_confidence[t] = hips[0], hips_c[0]
         one = self._one_scale(kp) if (self._root_cfg or self.world_scale == "frame0") else None
         if term.world is not None:
             pl = one if self.world_scale == "frame0" else self._place(kp, "bones")

@@ -227,7 +227,9 @@ class LiveSession:
         if uses_detector(self.kcfg):
             from eetorch.detect.stream import KeypointStream
 
-            self.keypoints = KeypointStream(self.kcfg, camera, initial_joints)
+            pelvis = dict((cfg.get("energy") or {}).get("pelvis") or {})
+            hips = float(pelvis.get("weight", 0.0)) > 0  # only the hip-line term reads them
+            self.keypoints = KeypointStream(self.kcfg, camera, initial_joints, hips=hips)
         term = None if self.keypoints is None else self.keypoints.term
         self.engine, self.body = build_engine(
             cfg, camera, initial_joints, background, term, known_start
