@@ -205,7 +205,7 @@ def run_smoother(cfg: Mapping[str, Any], body, camera, result, keypoints, engine
         gate_at = camera.project(body.points(th)[:, body.standard_index])
 
     def frames(a: int, b: int) -> Frame:
-        fk = None if keypoints is None else keypoints.frames(range(a, b), **kw)
+        fk = None if keypoints is None else keypoints.frames(range(a, b), session=True, **kw)
         extra = {"gate_at": gate_at[a:b], "lr_swap": swaps[a:b]}
         if cal is not None:
             extra["calibrated"] = cal[a:b]
@@ -326,11 +326,11 @@ def keypoint_term(kcfg: Mapping[str, Any], kp, seq=None) -> KeypointTerm:
         world[~pl.placed] = np.nan  # held frames are not observations
         pelvis = pl.joints3d[:, p].copy()
         pelvis[~pl.placed] = np.nan
-    root = None
+    root = session = None
     if str(kcfg.get("root", "fixed")) not in ("fixed", "follow"):
         raise ValueError(f"keypoints.root must be 'fixed' or 'follow', got {kcfg.get('root')!r}")
     if str(kcfg.get("root", "fixed")) == "follow" and placeable:
-        root = follow_keypoint_root(kcfg, kp, seq)
+        root, session = follow_keypoint_root(kcfg, kp, seq, session=True)
     spf = float(kp.seconds_per_frame)
     from eetorch.detect.mediapipe import face_points, hip_directions
 
@@ -362,6 +362,7 @@ def keypoint_term(kcfg: Mapping[str, Any], kp, seq=None) -> KeypointTerm:
         face_confidence=face_c,
         hips=hips,
         hips_confidence=hips_c,
+        session_root=session,
     )
 
 
@@ -385,15 +386,17 @@ def _placed(kp, seq, what: str, **kw):
         return None
 
 
-def follow_keypoint_root(kcfg: Mapping[str, Any], kp, seq) -> np.ndarray | None:
+def follow_keypoint_root(kcfg: Mapping[str, Any], kp, seq, session: bool = False):
     """The latched root ``(T, 3)`` of :mod:`eetorch.energy.root` from the detector's placed pelvis
     (one scale from the known depth of frame 0) and the settings ``keypoints.root_*``;
-    ``None`` where no detection can be placed."""
-    from eetorch.energy.root import RootFollowConfig, follow_root
+    ``None`` where no detection can be placed. ``session``: ``(root, session_root)``, the
+    second the smoother's (:func:`eetorch.energy.root.session_root`, half window
+    ``keypoints.root_session_window``; ``None`` where that is 0)."""
+    from eetorch.energy.root import RootFollowConfig, follow_root, session_root
 
     pl = _placed(kp, seq, "the latched root", scale="frame0", fill=None)
     if pl is None:  # the root keeps its own dynamics
-        return None
+        return (None, None) if session else None
     p = STANDARD_JOINTS.index("pelvis")
     cfg = RootFollowConfig.from_keypoints(kcfg)
     R = seq.camera.R.detach().cpu().double().numpy()
@@ -404,7 +407,13 @@ def follow_keypoint_root(kcfg: Mapping[str, Any], kp, seq) -> np.ndarray | None:
         if latched is None
         else f"follows the subject from frame {latched}",
     )
-    return root
+    if not session:
+        return root
+    half = int(kcfg.get("root_session_window", 0))
+    late = None
+    if half > 0:
+        late = session_root(pl.joints3d[:, p], root, latched, half_window=half, ramp=cfg.ramp)
+    return root, late
 
 
 def resolve_sequence_path(path: str | None) -> Path:

@@ -5,7 +5,7 @@ import pytest
 import torch
 
 from eetorch.body import BodyModel
-from eetorch.energy.root import RootFollowConfig, RootFollower, follow_root
+from eetorch.energy.root import RootFollowConfig, RootFollower, follow_root, session_root
 from eetorch.ik import IKConfig
 from eetorch.joints import STANDARD_JOINTS
 from eetorch.spaces import EndEffectorSpace, FullPoseSpace
@@ -36,6 +36,31 @@ def test_follows_a_walk_with_the_line_through_the_recent_detections():
         ref = np.array([np.polyval(np.polyfit(ts, obs[ts, k], 1), f) for k in range(3)])
         np.testing.assert_allclose(root[f], ref, atol=1e-9)
     assert np.abs(root[latched + 5 :] - walk[latched + 5 :]).max() < 0.05
+
+
+def test_session_root_is_the_centred_median_after_the_latch_and_less_noisy_than_the_causal():
+    T, h = 90, 6
+    t = np.arange(T, dtype=np.float64)
+    walk = X0 + np.outer(t, [0.0, 0.03, 0.0])
+    rng = np.random.default_rng(2)
+    obs = walk + rng.standard_t(3, size=walk.shape) * 0.04  # heavy-tailed placement noise
+    obs[0] = X0
+    obs[50] = np.nan  # a frame without a detection
+    cfg = RootFollowConfig(threshold=0.3, window=5, ramp=3)
+    root, latched = follow_root(obs, X0, cfg)
+    late = session_root(obs, root, latched, half_window=h, ramp=cfg.ramp)
+    np.testing.assert_array_equal(late[:latched], root[:latched])  # before the latch: the same
+    for f in range(latched + cfg.ramp, T):  # plain reference: the median of the finite rows
+        w = obs[max(latched, f - h) : f + h + 1]
+        ref = np.median(w[~np.isnan(w).any(axis=1)], axis=0)
+        np.testing.assert_allclose(late[f], ref, atol=1e-12)
+    after = slice(latched + cfg.ramp, T - h)
+    err_late = np.linalg.norm(late[after] - walk[after], axis=1).mean()
+    err_causal = np.linalg.norm(root[after] - walk[after], axis=1).mean()
+    assert err_late < 0.7 * err_causal
+    still, never = follow_root(X0 + 0.01 * rng.normal(size=(40, 3)), X0, cfg)
+    assert never is None
+    np.testing.assert_array_equal(session_root(obs[:40], still, never), still)
 
 
 def test_another_person_in_frame_zero_is_never_followed():

@@ -100,6 +100,8 @@ class KeypointTerm:
             (:func:`eetorch.detect.mediapipe.hip_directions`) for the pelvis-orientation term,
             or ``None``.
         hips_confidence: ``(T,)`` its confidences, or ``None``.
+        session_root: ``(T, 3)`` the given pelvis position for the session smoother, which may
+            look ahead (:func:`eetorch.energy.root.session_root`), or ``None`` (``root`` then).
     """
 
     uv: np.ndarray
@@ -125,6 +127,7 @@ class KeypointTerm:
     face_confidence: np.ndarray | None = None
     hips: np.ndarray | None = None
     hips_confidence: np.ndarray | None = None
+    session_root: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(np.shape(self.uv)[0])
@@ -168,10 +171,13 @@ class KeypointTerm:
             hips_confidence=hips_c,
         )
 
-    def frames(self, ts, dtype: torch.dtype = torch.float64, device=None) -> FrameKeypoints:
+    def frames(
+        self, ts, dtype: torch.dtype = torch.float64, device=None, session: bool = False
+    ) -> FrameKeypoints:
         """The evidence of frames ``ts`` stacked ``(T, ...)`` (a whole session's, for the
         smoother): the fields of :meth:`frame` with a leading frame axis, NaN rows (and
-        confidence 0) where a frame has no detection or no given root."""
+        confidence 0) where a frame has no detection or no given root; ``session``: the root
+        is :attr:`session_root` where one is given."""
         ts = np.asarray(ts, dtype=np.int64)
         n = len(self)
         inside = (ts >= 0) & (ts < n)
@@ -185,7 +191,8 @@ class KeypointTerm:
 
         world = rows(self.world) if self.world is not None and self.world_weight > 0 else None
         pelvis = rows(self.pelvis) if self.pelvis is not None and self.depth_sigma > 0 else None
-        root = rows(self.root) if self.root is not None else None
+        given = self.session_root if session and self.session_root is not None else self.root
+        root = rows(given) if given is not None else None
         face = face_c = None
         if self.face is not None:
             face = rows(self.face)

@@ -39,7 +39,14 @@ from eetorch.joints import STANDARD_JOINTS
 
 _PELVIS = STANDARD_JOINTS.index("pelvis")
 
-__all__ = ["PelvisDepth", "RootFollowConfig", "RootFollower", "RootPosition", "follow_root"]
+__all__ = [
+    "PelvisDepth",
+    "RootFollowConfig",
+    "RootFollower",
+    "RootPosition",
+    "follow_root",
+    "session_root",
+]
 
 
 @dataclass(frozen=True)
@@ -179,6 +186,42 @@ def follow_root(
     for t in range(1, len(obs)):
         out[t] = f.update(obs[t])
     return out, f.latched_at
+
+
+def session_root(
+    observed: np.ndarray,
+    root: np.ndarray,
+    latched_at: int | None,
+    half_window: int = 12,
+    ramp: int = 5,
+) -> np.ndarray:
+    """The latched root for the session smoother, which may look ahead: from the latch on, the
+    centred median of the placed pelvis over ``2 half_window + 1`` frames (none before the
+    latch) instead of the causal line through the last few, blended in from the initial pelvis
+    over ``ramp`` frames as the causal root is; before the latch the causal root's rows.
+
+    Args:
+        observed: ``(T, 3)`` the detector's placed pelvis per frame, NaN without a detection.
+        root: ``(T, 3)`` the causal latched root of :func:`follow_root` for ``observed``.
+        latched_at: its first following frame, or ``None`` (``root`` is then returned).
+        half_window: frames on each side of the median (0: ``root``).
+        ramp: frames of the blend (:attr:`RootFollowConfig.ramp`).
+
+    Returns:
+        ``(T, 3)``; a frame whose window holds no detection keeps the causal root.
+    """
+    obs = np.asarray(observed, dtype=np.float64)
+    out = np.array(root, dtype=np.float64, copy=True)
+    if latched_at is None or half_window < 1:
+        return out
+    init = out[0].copy()
+    for t in range(int(latched_at), len(obs)):
+        w = obs[max(int(latched_at), t - half_window) : t + half_window + 1]
+        w = w[np.isfinite(w).all(axis=1)]
+        if len(w):
+            a = min(1.0, (t - latched_at + 1) / float(max(1, ramp)))
+            out[t] = (1.0 - a) * init + a * np.median(w, axis=0)
+    return out
 
 
 class RootPosition(LeastSquaresTerm):
