@@ -49,12 +49,13 @@ def test_session_root_is_the_centred_median_after_the_latch_and_less_noisy_than_
     cfg = RootFollowConfig(threshold=0.3, window=5, ramp=3)
     root, latched = follow_root(obs, X0, cfg)
     late = session_root(obs, root, latched, half_window=h, ramp=cfg.ramp)
-    np.testing.assert_array_equal(late[:latched], root[:latched])  # before the latch: the same
-    for f in range(latched + cfg.ramp, T):  # plain reference: the median of the finite rows
-        w = obs[max(latched, f - h) : f + h + 1]
+    start = latched - h  # the look-ahead median departs half a window earlier
+    np.testing.assert_array_equal(late[:start], root[:start])  # before: the initial pelvis
+    for f in range(start + cfg.ramp, T):  # plain reference: the median of the finite rows
+        w = obs[max(start, f - h) : f + h + 1]
         ref = np.median(w[~np.isnan(w).any(axis=1)], axis=0)
         np.testing.assert_allclose(late[f], ref, atol=1e-12)
-    after = slice(latched + cfg.ramp, T - h)
+    after = slice(start + cfg.ramp, T - h)
     err_late = np.linalg.norm(late[after] - walk[after], axis=1).mean()
     err_causal = np.linalg.norm(root[after] - walk[after], axis=1).mean()
     assert err_late < 0.7 * err_causal

@@ -31,9 +31,9 @@ root_threshold: 0.3      # metres the median of the recent detected pelvis posit
 root_depth_threshold: 0.6  # ... or along it (the detector's depth is the noisy part)
 root_window: 5           # detections in the causal median (latch) and the line it follows
 root_ramp: 5             # frames over which the root blends into the detected pelvis
-root_session_window: 12  # > 0: the session smoother's root looks ahead: from the latch on, the centred
-                         # median of the placed pelvis over this many frames each side
-                         # (eetorch.energy.root.session_root); 0: the causal root
+root_session_window: 12  # > 0: the session smoother's root looks ahead: the centred median of the placed
+                         # pelvis over this many frames each side, from as many frames before the
+                         # latch on (eetorch.energy.root.session_root); 0: the causal root
 root_identity: 0.3       # frame 0's detected pelvis farther than this (m) from the known one: another
                          # person; the root never follows
 refine: 5                # > 0: L-BFGS iterations that refine each reported pose on the keypoint terms,

@@ -195,10 +195,12 @@ def session_root(
     half_window: int = 12,
     ramp: int = 5,
 ) -> np.ndarray:
-    """The latched root for the session smoother, which may look ahead: from the latch on, the
-    centred median of the placed pelvis over ``2 half_window + 1`` frames (none before the
-    latch) instead of the causal line through the last few, blended in from the initial pelvis
-    over ``ramp`` frames as the causal root is; before the latch the causal root's rows.
+    """The latched root for the session smoother, which may look ahead: from ``half_window``
+    frames before the latch on (where a centred median would have departed), the centred
+    median of the placed pelvis over ``2 half_window + 1`` frames (none before that start)
+    instead of the causal line through the last few, blended in from the initial pelvis over
+    ``ramp`` frames as the causal root is; before that start the causal root's rows (the
+    initial pelvis).
 
     Args:
         observed: ``(T, 3)`` the detector's placed pelvis per frame, NaN without a detection.
@@ -215,11 +217,12 @@ def session_root(
     if latched_at is None or half_window < 1:
         return out
     init = out[0].copy()
-    for t in range(int(latched_at), len(obs)):
-        w = obs[max(int(latched_at), t - half_window) : t + half_window + 1]
+    start = max(1, int(latched_at) - half_window)  # a look-ahead median departs that much earlier
+    for t in range(start, len(obs)):
+        w = obs[max(start, t - half_window) : t + half_window + 1]
         w = w[np.isfinite(w).all(axis=1)]
         if len(w):
-            a = min(1.0, (t - latched_at + 1) / float(max(1, ramp)))
+            a = min(1.0, (t - start + 1) / float(max(1, ramp)))
             out[t] = (1.0 - a) * init + a * np.median(w, axis=0)
     return out
 
