@@ -77,6 +77,7 @@ def test_command_tracks_and_writes_every_output(tracked):
     disk = json.loads((s / "summary.json").read_text())
     assert disk["count"] == summary["count"] and disk["num_frames"] == 10
     assert disk["truth"]["true_count"] == 0  # 10 frames: the arms are still on the way up
+    assert disk["meta"]["view"] is None  # abduction: no elbow carrier, nothing about the view
     page = (s / "report.html").read_text()
     assert assert_self_contained(page) == 2 + 2  # curve, all angles, two stills
     assert "Shoulder abduction: exercise report" in page and "Patient: anna" in page

@@ -137,6 +137,7 @@ def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     from eetorch.exercise.analysis import analyse, load_run, load_truth, match_truth
     from eetorch.exercise.catalogue import get_exercise
     from eetorch.exercise.report import summary_dict, write_report
+    from eetorch.exercise.view import view_check
     from eetorch.pipeline import resolve_sequence_path
 
     det = dict(cfg.get("detection") or {})
@@ -203,6 +204,8 @@ def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         },
     }
     session = analyse(res["joints"], fps, ex, pres, res["theta"], res["dof_names"], meta=meta)
+    R = None if camera is None else camera.R.detach().cpu().double().numpy()
+    session.meta["view"] = view_check(session.joints, session.angles, session.exercise, R)
     truth = match = None
     if cfg.get("truth", True) and seq is not None:
         gt = load_truth(seq, T)
@@ -225,6 +228,9 @@ def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     summary = summary_dict(session, match)
     for m in session.comparison.messages:
         log.info("%s", m)
+    for v in (session.meta["view"] or {}).values():
+        if v["advice"]:
+            log.warning("%s", v["advice"])
     if match is not None:
         log.info(
             "against the truth: %d counted, %d true, ROM error mean %s deg",

@@ -408,6 +408,8 @@ def render_html(
     who = f"Patient: {html.escape(str(p.patient or meta.get('patient') or 'not given'))}. "
     src = html.escape(str(meta.get("source", "")))
     msgs = "".join(f"<li>{html.escape(m)}</li>" for m in s.comparison.messages)
+    view = [v["advice"] for v in (meta.get("view") or {}).values() if v.get("advice")]
+    msgs += "".join(f'<li class="view">{html.escape(m)}</li>' for m in view)
     keys = [
         "repetition",
         "side",

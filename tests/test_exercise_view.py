@@ -1,0 +1,84 @@
+"""Whether the camera sees the bend (eetorch.exercise.view): the arm's bending plane against the
+image plane, from planted arms whose plane is built at a known angle."""
+
+import numpy as np
+import pytest
+
+from eetorch.exercise.angles import clinical_angles
+from eetorch.exercise.catalogue import get_exercise
+from eetorch.exercise.view import bending_plane_angle, view_check
+from eetorch.joints import STANDARD_JOINTS
+
+# the camera looks along the world's +y (its rows: image x, image y, optical axis)
+R = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+
+
+def _rot_z(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def arms(plane_deg, flexion_deg, T=40):
+    """Standard joints ``(T, 10, 3)``: both upper arms hanging, the forearms bent by
+    ``flexion_deg (T,)`` in a vertical plane turned by ``plane_deg`` about the vertical from
+    the image plane (0: the forearm swings sideways across the view, 90: towards the camera)."""
+    J = {n: i for i, n in enumerate(STANDARD_JOINTS)}
+    X = np.zeros((T, 10, 3))
+    X[:, J["pelvis"]] = [0.0, 0.0, 1.0]
+    X[:, J["thorax"]] = [0.0, 0.0, 1.45]
+    X[:, J["neck"]] = [0.0, 0.0, 1.5]
+    X[:, J["head"]] = [0.0, 0.0, 1.65]
+    flex = np.radians(np.broadcast_to(flexion_deg, (T,)))
+    turn = _rot_z(np.radians(plane_deg))
+    for side, x in (("l", -0.2), ("r", 0.2)):
+        sh = np.array([x, 0.0, 1.4])
+        el = sh + [0.0, 0.0, -0.3]
+        # in the plane x-z (the image plane) the forearm turns from straight down towards +x
+        fore = np.stack([np.sin(flex), np.zeros(T), -np.cos(flex)], axis=1) * 0.25
+        X[:, J[f"{side}_shoulder"]] = sh
+        X[:, J[f"{side}_elbow"]] = el
+        X[:, J[f"{side}_wrist"]] = el + fore @ turn.T
+    return X
+
+
+@pytest.mark.parametrize("plane", [0.0, 30.0, 45.0, 72.0, 90.0])
+def test_bending_plane_angle_is_the_planted_one(plane):
+    X = arms(plane, np.linspace(20.0, 120.0, 40))
+    for side in ("l", "r"):
+        np.testing.assert_allclose(bending_plane_angle(X, side, R), plane, atol=1e-6)
+    # the angle is the view's: the same arm seen by a camera turned by 30 deg about the
+    # vertical reads 30 deg less (or more), as the plain geometry says
+    turned = R @ _rot_z(np.radians(30.0)).T
+    got = bending_plane_angle(X, "r", turned)
+    ref = abs(((plane - 30.0) + 90.0) % 180.0 - 90.0)
+    np.testing.assert_allclose(got, ref, atol=1e-6)
+
+
+def test_a_straight_arm_has_no_plane():
+    X = arms(90.0, np.r_[np.zeros(5), np.full(5, 40.0)], T=10)
+    a = bending_plane_angle(X, "l", R)
+    assert np.isnan(a[:5]).all() and np.isfinite(a[5:]).all()
+
+
+def test_view_check_advises_a_side_view_only_where_the_elbow_bends_towards_the_camera():
+    flexion = 20.0 + 50.0 * (1 - np.cos(np.linspace(0, 6 * np.pi, 120)))
+    ex = get_exercise("elbow_flexion")
+    towards = arms(85.0, flexion, T=120)
+    res = view_check(towards, clinical_angles(towards), ex, R)
+    assert set(res) == {"l_elbow_flexion", "r_elbow_flexion"}
+    for v in res.values():
+        assert v["plane_deg"] == pytest.approx(85.0, abs=1e-6)
+        assert v["frames"] == 120 and "side" in v["advice"]
+    across = arms(20.0, flexion, T=120)
+    res = view_check(across, clinical_angles(across), ex, R)
+    assert all(v["advice"] is None and v["plane_deg"] == pytest.approx(20.0) for v in res.values())
+    # frames with the elbow nearly straight do not count
+    few = view_check(towards, {**clinical_angles(towards), "l_elbow_flexion": np.zeros(120)}, ex, R)
+    assert few["l_elbow_flexion"]["frames"] == 0 and few["l_elbow_flexion"]["advice"] is None
+
+
+def test_view_check_has_nothing_to_say_without_a_camera_or_an_elbow_carrier():
+    X = arms(85.0, np.full(30, 60.0), T=30)
+    angles = clinical_angles(X)
+    assert view_check(X, angles, get_exercise("elbow_flexion"), None) is None
+    assert view_check(X, angles, get_exercise("shoulder_abduction"), R) is None
