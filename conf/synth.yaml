@@ -23,6 +23,7 @@ face: true           # eyes, brows and a mouth on the head (a head turn can be s
 # Camera in front of the subject.
 camera_distance: 3.2 # metres
 camera_height: 1.3   # metres above the floor
+camera_azimuth: 0.0  # degrees round the subject from its front, positive to its left (90: its left side)
 
 # Motion-capture sequence: path to a BVH file, "auto" (../shared/data/bvh/cmu_131_01.bvh
 # next to the repository; skipped with a log message when absent) or null (none).

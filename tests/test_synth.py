@@ -197,6 +197,27 @@ def test_look_at_against_a_hand_built_rotation():
         look_at([0, 0, 0], [0, 0, 1])
 
 
+def test_camera_azimuth_turns_the_camera_round_the_subject(tmp_path):
+    kw = dict(frames=2, seed=2, progress=False, noise_sigma=0.0, width=160, height=120)
+    front = load_sequence(render_sequence(tmp_path / "f", "elbow_flexion", **kw))
+    side = load_sequence(render_sequence(tmp_path / "s", "elbow_flexion", camera_azimuth=90, **kw))
+    pelvis = front.gt_joints[0, 0]
+    np.testing.assert_allclose(side.gt_joints, front.gt_joints)  # the same subject and motion
+
+    def to_camera(seq):
+        R, t = np.asarray(seq.camera_dict["R"]), np.asarray(seq.camera_dict["t"])
+        d = (-R.T @ t - pelvis)[:2]
+        return d / np.linalg.norm(d)
+
+    f, s = to_camera(front), to_camera(side)
+    assert f @ s == pytest.approx(0.0, abs=0.03)  # a quarter turn round the subject
+    assert f[0] * s[1] - f[1] * s[0] > 0  # anticlockwise seen from above: the subject's left
+    # seen from its left side the subject's two shoulders nearly overlap in the image
+    uv = project_cv2(side, side.gt_joints[0])
+    uv_front = project_cv2(front, front.gt_joints[0])
+    assert abs(uv[4, 0] - uv[5, 0]) < 0.3 * abs(uv_front[4, 0] - uv_front[5, 0])
+
+
 def test_sizes_share_the_camera(tmp_path):
     kw = dict(frames=3, seed=2, progress=False, noise_sigma=0.0)
     a = load_sequence(render_sequence(tmp_path / "s", "waving", width=320, height=240, **kw))

@@ -91,7 +91,8 @@ def view_check(
             advice = (
                 f"The {_SIDES[side]} elbow bent towards the camera (its bending plane "
                 f"{med:.0f} deg from the image plane, median of {plane.size} frames): from this "
-                "view elbow flexion reads low; film it from the side or at 45 degrees."
+                "view elbow flexion reads low; film it from that arm's side, or at 30-45 "
+                "degrees for both arms."
             )
         out[c] = {"plane_deg": med, "frames": int(plane.size), "advice": advice}
     return out

@@ -66,6 +66,7 @@ def check_synth_config(c: dict[str, Any]) -> None:
     _number(c, "noise_sigma", 0.0)
     _number(c, "camera_distance", 0.0, open_low=True)
     _number(c, "camera_height", -math.inf)
+    _number(c, "camera_azimuth", -360.0, 360.0)
     if c["bvh"]["path"] not in (None, "auto"):
         _path(c, "bvh.path", "no such BVH file", kind="file")
     _int(c, "bvh.frames", 1, null=True)
@@ -118,6 +119,7 @@ def _render(c: dict[str, Any]) -> None:
         face=bool(c.get("face", False)),
         camera_distance=float(c["camera_distance"]),
         camera_height=float(c["camera_height"]),
+        camera_azimuth=float(c.get("camera_azimuth", 0.0)),
         bvh_path=c["bvh"]["path"],
         bvh_frames=c["bvh"]["frames"],
         progress=bool(c["progress"]),

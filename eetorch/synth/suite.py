@@ -250,6 +250,7 @@ def render_sequence(
     motion_params: Mapping[str, Any] | None = None,
     camera_distance: float = 3.2,
     camera_height: float = 1.3,
+    camera_azimuth: float = 0.0,
     seed: int = 0,
     noise_sigma: float = 2.0,
     illumination_drift: bool = True,
@@ -278,6 +279,8 @@ def render_sequence(
         motion_params: extra keyword parameters of the exercise.
         camera_distance: metres from the subject (2.5 to 4 is sensible).
         camera_height: metres above the floor.
+        camera_azimuth: degrees about the vertical from the subject's front (frame 0's facing)
+            to the camera, positive to the subject's left (90: filmed from the left side).
         seed: wardrobe, background, noise, drift and secondary motion.
         noise_sigma: sensor noise, grey levels.
         illumination_drift: slow global illumination drift.
@@ -335,7 +338,11 @@ def render_sequence(
     if frame_raised_arms:
         up = build_figure(body, _raised_arms(body, theta[:1]), shape).bounding_points()
         pts, radii = np.concatenate([pts, up[0][0]]), np.concatenate([radii, up[1]])
-    facing = figure.cap_ref[0, figure.cap_names.index("pelvis")]
+    facing = np.asarray(figure.cap_ref[0, figure.cap_names.index("pelvis")], dtype=np.float64)
+    if camera_azimuth:  # the camera turned about the vertical, round the subject
+        a = np.radians(float(camera_azimuth))
+        c, s_ = np.cos(a), np.sin(a)
+        facing = np.array([c * facing[0] - s_ * facing[1], s_ * facing[0] + c * facing[1], 0.0])
     cam = frame_camera(
         pts, radii, facing, width, height, camera_distance, camera_height, anchor=joints[:, 0]
     )
@@ -405,6 +412,7 @@ def render_sequence(
         "face": bool(face),
         "camera_distance": float(camera_distance),
         "camera_height": float(camera_height),
+        "camera_azimuth": float(camera_azimuth),
         "render_seconds": round(seconds, 3),
     }
     (out / "synth.json").write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
@@ -475,6 +483,7 @@ def write_suite(
     face: bool = False,
     camera_distance: float = 3.2,
     camera_height: float = 1.3,
+    camera_azimuth: float = 0.0,
     bvh_path: str | Path | None = "auto",
     bvh_frames: int | None = 200,
     progress: bool = True,
@@ -496,8 +505,8 @@ def write_suite(
         size: ``(W, H)`` of every exercise.
         large_size: ``(W, H)`` of the large versions.
         large_exercises: which exercises also get a large version (must be in ``exercises``).
-        noise_sigma, illumination_drift, motion_blur, face, camera_distance, camera_height: see
-            :func:`render_sequence`.
+        noise_sigma, illumination_drift, motion_blur, face, camera_distance, camera_height,
+            camera_azimuth: see :func:`render_sequence`.
         bvh_path: see :func:`find_bvh`; when ``"auto"`` finds nothing the BVH sequence is
             skipped with a log message.
         bvh_frames: frames of the BVH sequence (``None``: the whole clip).
@@ -521,6 +530,7 @@ def write_suite(
         face=face,
         camera_distance=camera_distance,
         camera_height=camera_height,
+        camera_azimuth=camera_azimuth,
         progress=progress,
         overwrite=overwrite,
     )
