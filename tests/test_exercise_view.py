@@ -6,7 +6,7 @@ import pytest
 
 from eetorch.exercise.angles import clinical_angles
 from eetorch.exercise.catalogue import get_exercise
-from eetorch.exercise.view import bending_plane_angle, view_check
+from eetorch.exercise.view import bending_plane_angle, raising_plane_angle, view_check
 from eetorch.joints import STANDARD_JOINTS
 
 # the camera looks along the world's +y (its rows: image x, image y, optical axis)
@@ -75,6 +75,44 @@ def test_view_check_advises_a_side_view_only_where_the_elbow_bends_towards_the_c
     # frames with the elbow nearly straight do not count
     few = view_check(towards, {**clinical_angles(towards), "l_elbow_flexion": np.zeros(120)}, ex, R)
     assert few["l_elbow_flexion"]["frames"] == 0 and few["l_elbow_flexion"]["advice"] is None
+
+
+def raised(plane_deg, elevation_deg, T=40):
+    """Standard joints ``(T, 10, 3)``: both arms straight, raised by ``elevation_deg (T,)``
+    from hanging in a vertical plane turned by ``plane_deg`` from the image plane (0: raised
+    sideways, as in abduction seen from the front; 90: forwards towards the camera)."""
+    X = arms(0.0, np.zeros(T), T)
+    J = {n: i for i, n in enumerate(STANDARD_JOINTS)}
+    lift = np.radians(np.broadcast_to(elevation_deg, (T,)))
+    turn = _rot_z(np.radians(plane_deg))
+    for side, sign in (("l", -1.0), ("r", 1.0)):
+        up = np.stack([sign * np.sin(lift), np.zeros(T), -np.cos(lift)], axis=1) @ turn.T
+        sh = X[:, J[f"{side}_shoulder"]]
+        X[:, J[f"{side}_elbow"]] = sh + 0.3 * up
+        X[:, J[f"{side}_wrist"]] = sh + 0.55 * up
+    return X
+
+
+@pytest.mark.parametrize("plane", [0.0, 40.0, 90.0])
+def test_raising_plane_angle_is_the_planted_one(plane):
+    X = raised(plane, np.linspace(20.0, 150.0, 40))
+    for side in ("l", "r"):
+        np.testing.assert_allclose(raising_plane_angle(X, side, R), plane, atol=1e-6)
+    hanging = raised(plane, np.zeros(5), T=5)
+    assert np.isnan(raising_plane_angle(hanging, "l", R)).all()
+
+
+def test_view_check_advises_a_side_view_for_a_forward_raise_seen_from_the_front():
+    lift = 20.0 + 60.0 * (1 - np.cos(np.linspace(0, 4 * np.pi, 100)))
+    ex = get_exercise("shoulder_flexion")
+    front = raised(88.0, lift, T=100)
+    angles = {"l_shoulder_flexion": lift, "r_shoulder_flexion": lift}
+    res = view_check(front, angles, ex, R)
+    assert all(
+        "side" in v["advice"] and v["plane_deg"] == pytest.approx(88.0) for v in res.values()
+    )
+    seen_side_on = view_check(raised(10.0, lift, T=100), angles, ex, R)
+    assert all(v["advice"] is None for v in seen_side_on.values())
 
 
 def test_view_check_has_nothing_to_say_without_a_camera_or_an_elbow_carrier():
