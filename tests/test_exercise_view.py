@@ -6,7 +6,12 @@ import pytest
 
 from eetorch.exercise.angles import clinical_angles
 from eetorch.exercise.catalogue import get_exercise
-from eetorch.exercise.view import bending_plane_angle, raising_plane_angle, view_check
+from eetorch.exercise.view import (
+    ViewMonitor,
+    bending_plane_angle,
+    raising_plane_angle,
+    view_check,
+)
 from eetorch.joints import STANDARD_JOINTS
 
 # the camera looks along the world's +y (its rows: image x, image y, optical axis)
@@ -120,3 +125,43 @@ def test_view_check_has_nothing_to_say_without_a_camera_or_an_elbow_carrier():
     angles = clinical_angles(X)
     assert view_check(X, angles, get_exercise("elbow_flexion"), None) is None
     assert view_check(X, angles, get_exercise("shoulder_abduction"), R) is None
+
+
+def test_view_monitor_hints_live_once_enough_bent_frames_point_at_the_camera():
+    ex = get_exercise("elbow_flexion")
+    flexion = np.r_[np.full(10, 5.0), np.full(40, 80.0)]  # 10 straight frames, then bent
+    towards, across = arms(85.0, flexion, T=50), arms(10.0, flexion, T=50)
+    for X, expect in ((towards, True), (across, False)):
+        mon = ViewMonitor(ex, R, window=30, min_frames=20, every=1)
+        angles = clinical_angles(X)
+        hints = [mon.update(X[t], {k: v[t] for k, v in angles.items()}) for t in range(50)]
+        if expect:  # the first bent frames do not count; the 20th bent frame (t = 29) does
+            assert all(h is None for h in hints[:29]) and all(h for h in hints[29:])
+            assert "left side" in hints[-1]
+        else:
+            assert all(h is None for h in hints)
+    # the running median follows a change of view: turned side-on, the hint goes
+    mon = ViewMonitor(ex, R, window=30, min_frames=20)
+    X = np.concatenate([towards, across])
+    angles = clinical_angles(X)
+    hints = [mon.update(X[t], {k: v[t] for k, v in angles.items()}) for t in range(100)]
+    assert hints[49] and hints[-1] is None
+    assert view_check(towards, clinical_angles(towards), ex, R)["l_elbow_flexion"]["advice"]
+
+
+def test_view_monitor_planes_equal_the_array_functions_on_random_poses():
+    rng = np.random.default_rng(4)
+    X = rng.normal(size=(50, 10, 3))
+    turned = R @ _rot_z(0.7).T
+    for name, fn in (
+        ("elbow_flexion", bending_plane_angle),
+        ("shoulder_flexion", raising_plane_angle),
+    ):
+        ex = get_exercise(name)
+        mon = ViewMonitor(ex, turned)
+        for side in "lr":
+            if f"{side}_{name}" not in mon.carriers:
+                continue
+            ref = fn(X, side, turned)
+            got = np.array([mon._plane(X[t], f"{side}_{name}") for t in range(50)])
+            np.testing.assert_allclose(got, ref, atol=1e-9)

@@ -149,6 +149,8 @@ class LiveFrame:
         track_s, detect_s, wait_s: the engine's time, the detector's, and how long the loop
             waited for the detection; ``analysis_s``: pose, angles, counter and flags.
         image: the frame as tracked (not kept by the session).
+        hint: advice on where to stand (:class:`eetorch.exercise.view.ViewMonitor`: the
+            elbow or the raised arm bends towards the camera), or ``None``.
     """
 
     t: int
@@ -173,6 +175,7 @@ class LiveFrame:
     wait_s: float
     analysis_s: float
     image: np.ndarray | None = None
+    hint: str | None = None
 
 
 class LiveSession:
@@ -236,6 +239,10 @@ class LiveSession:
         )
         self.dof_names = list(self.body.dof_names)
         self.counter = ExerciseCounter(self.exercise, self.fps)
+        from eetorch.exercise.view import ViewMonitor
+
+        R = camera.R.detach().cpu().double().numpy()
+        self.view = ViewMonitor(self.exercise, R, window=max(1, int(round(3 * self.fps))))
         # what the report needs, per frame (no images kept)
         self._joints: list[np.ndarray] = []
         self._theta: list[np.ndarray] = []
@@ -304,6 +311,7 @@ class LiveSession:
             self.unsure_reps += u > self.max_unsure_fraction * n
             self._since_rep = [0, 0]
         last_rom = self.counter.last_rom
+        hint = self.view.update(joints[0], angles)
         analysis = time.perf_counter() - a0
         self._joints.append(joints[0])
         self._theta.append(th[0])
@@ -338,6 +346,7 @@ class LiveSession:
             reliability=self.keypoints is not None,
             dropped=s.source.dropped,
             image=s.source.image,
+            hint=hint,
             **vals,
         )
 
@@ -503,7 +512,8 @@ def draw_feedback(
     The skeleton (an unsure arm in orange), the exercise's angle as a number and a dial
     against the target, the repetition count against the prescription (and how many were
     unsure), the last repetition's range of motion against the target, a cue when an arm is
-    lost or the person leaves the picture, and the latency in the corner. A ``?`` marks an
+    lost or the person leaves the picture (else, in smaller type, where to stand when the
+    bend is towards the camera: :attr:`LiveFrame.hint`), and the latency in the corner. A ``?`` marks an
     angle the tracker is unsure of.
 
     Args:
@@ -573,8 +583,14 @@ def draw_feedback(
     if out.dropped:
         lat += f"  dropped {out.dropped}"
     _text(img, lat, (6, H - 8), 0.8 * s, _WHITE)
-    # the cue: the first flag that matters, big, in the middle
+    # the cue: the first flag that matters, big, in the middle; else where to stand
     cue = next((_CUES[f] for f in FLAGS if f in out.flags), None)
+    if cue is None and out.hint:
+        cs = min(
+            0.8 * s,
+            0.9 * W / max(1, cv2.getTextSize(out.hint, cv2.FONT_HERSHEY_SIMPLEX, 1, 1)[0][0]),
+        )
+        _text(img, out.hint, (6, int(2.3 * line) + int(1.4 * line)), cs, _ORANGE)
     if cue is not None:
         cs = min(
             1.1 * s, 0.9 * W / max(1, cv2.getTextSize(cue, cv2.FONT_HERSHEY_SIMPLEX, 1, 2)[0][0])
