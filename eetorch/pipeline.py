@@ -330,7 +330,7 @@ def keypoint_term(kcfg: Mapping[str, Any], kp, seq=None) -> KeypointTerm:
     if str(kcfg.get("root", "fixed")) not in ("fixed", "follow"):
         raise ValueError(f"keypoints.root must be 'fixed' or 'follow', got {kcfg.get('root')!r}")
     if str(kcfg.get("root", "fixed")) == "follow" and placeable:
-        root, session = follow_keypoint_root(kcfg, kp, seq, session=True)
+        root, session = follow_keypoint_root(kcfg, kp, seq)
     spf = float(kp.seconds_per_frame)
     from eetorch.detect.mediapipe import face_points, hip_directions
 
@@ -386,17 +386,17 @@ def _placed(kp, seq, what: str, **kw):
         return None
 
 
-def follow_keypoint_root(kcfg: Mapping[str, Any], kp, seq, session: bool = False):
-    """The latched root ``(T, 3)`` of :mod:`eetorch.energy.root` from the detector's placed pelvis
-    (one scale from the known depth of frame 0) and the settings ``keypoints.root_*``;
-    ``None`` where no detection can be placed. ``session``: ``(root, session_root)``, the
-    second the smoother's (:func:`eetorch.energy.root.session_root`, half window
-    ``keypoints.root_session_window``; ``None`` where that is 0)."""
+def follow_keypoint_root(kcfg: Mapping[str, Any], kp, seq):
+    """``(root, session_root)``: the latched root ``(T, 3)`` of :mod:`eetorch.energy.root` from
+    the detector's placed pelvis (one scale from the known depth of frame 0) and the settings
+    ``keypoints.root_*``, and the session smoother's (:func:`eetorch.energy.root.session_root`,
+    half window ``keypoints.root_session_window``; ``None`` where that is 0); both ``None``
+    where no detection can be placed."""
     from eetorch.energy.root import RootFollowConfig, follow_root, session_root
 
     pl = _placed(kp, seq, "the latched root", scale="frame0", fill=None)
     if pl is None:  # the root keeps its own dynamics
-        return (None, None) if session else None
+        return None, None
     p = STANDARD_JOINTS.index("pelvis")
     cfg = RootFollowConfig.from_keypoints(kcfg)
     R = seq.camera.R.detach().cpu().double().numpy()
@@ -407,8 +407,6 @@ def follow_keypoint_root(kcfg: Mapping[str, Any], kp, seq, session: bool = False
         if latched is None
         else f"follows the subject from frame {latched}",
     )
-    if not session:
-        return root
     half = int(kcfg.get("root_session_window", 0))
     late = None
     if half > 0:

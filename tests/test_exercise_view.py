@@ -150,18 +150,24 @@ def test_view_monitor_hints_live_once_enough_bent_frames_point_at_the_camera():
 
 
 def test_view_monitor_planes_equal_the_array_functions_on_random_poses():
+    # the monitor measures its frames in batches: every bent frame's plane, in order, as the
+    # array function gives it for the whole session
     rng = np.random.default_rng(4)
-    X = rng.normal(size=(50, 10, 3))
+    X = rng.normal(size=(53, 10, 3))
     turned = R @ _rot_z(0.7).T
     for name, fn in (
         ("elbow_flexion", bending_plane_angle),
         ("shoulder_flexion", raising_plane_angle),
     ):
         ex = get_exercise(name)
-        mon = ViewMonitor(ex, turned)
-        for side in "lr":
-            if f"{side}_{name}" not in mon.carriers:
-                continue
-            ref = fn(X, side, turned)
-            got = np.array([mon._plane(X[t], f"{side}_{name}") for t in range(50)])
-            np.testing.assert_allclose(got, ref, atol=1e-9)
+        mon = ViewMonitor(ex, turned, window=100, every=5)
+        angles = {c: rng.uniform(0.0, 60.0, 53) for c in mon.carriers}
+        for t in range(53):
+            mon.update(X[t], {c: a[t] for c, a in angles.items()})
+        mon.update(
+            X[0], {c: 0.0 for c in mon.carriers}
+        )  # frame 54, none bent: the batch is measured
+        mon.update(X[0], {c: 0.0 for c in mon.carriers})  # frame 55: ... on the 5th frame
+        for c in mon.carriers:
+            ref = fn(X, c[0], turned)[angles[c] > 15.0]
+            np.testing.assert_allclose(list(mon._planes[c]), ref[np.isfinite(ref)], atol=1e-12)

@@ -137,7 +137,7 @@ def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     from eetorch.exercise.analysis import analyse, load_run, load_truth, match_truth
     from eetorch.exercise.catalogue import get_exercise
     from eetorch.exercise.report import summary_dict, write_report
-    from eetorch.exercise.view import view_check
+    from eetorch.exercise.view import check_session
     from eetorch.pipeline import resolve_sequence_path
 
     det = dict(cfg.get("detection") or {})
@@ -205,7 +205,7 @@ def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     }
     session = analyse(res["joints"], fps, ex, pres, res["theta"], res["dof_names"], meta=meta)
     R = None if camera is None else camera.R.detach().cpu().double().numpy()
-    session.meta["view"] = view_check(session.joints, session.angles, session.exercise, R)
+    check_session(session, R, log)
     truth = match = None
     if cfg.get("truth", True) and seq is not None:
         gt = load_truth(seq, T)
@@ -228,9 +228,6 @@ def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     summary = summary_dict(session, match)
     for m in session.comparison.messages:
         log.info("%s", m)
-    for v in (session.meta["view"] or {}).values():
-        if v["advice"]:
-            log.warning("%s", v["advice"])
     if match is not None:
         log.info(
             "against the truth: %d counted, %d true, ROM error mean %s deg",

@@ -430,13 +430,9 @@ class LiveSession:
             joints, fps, self.exercise, self.prescription, theta, self.dof_names,
             meta=dict(meta or {}),
         )  # fmt: skip
-        from eetorch.exercise.view import view_check
+        from eetorch.exercise.view import check_session
 
-        R = self.camera.R.detach().cpu().double().numpy()
-        session.meta["view"] = view_check(session.joints, session.angles, self.exercise, R)
-        for v in (session.meta["view"] or {}).values():
-            if v["advice"]:
-                log.warning("%s", v["advice"])
+        check_session(session, self.view.R, log)
         reliability = None
         if self.keypoints is not None:
             reliability = {

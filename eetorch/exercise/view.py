@@ -16,7 +16,6 @@ Shapes: ``T`` frames, standard joints ``(T, 10, 3)`` in the world frame.
 
 from __future__ import annotations
 
-import math
 from collections import deque
 from typing import Any
 
@@ -27,6 +26,7 @@ from eetorch.joints import STANDARD_JOINTS
 
 __all__ = [
     "ViewMonitor",
+    "check_session",
     "bending_plane_angle",
     "plane_angle",
     "raising_plane_angle",
@@ -130,16 +130,25 @@ def view_check(
     return out
 
 
-def _cross(a, b) -> tuple[float, float, float]:
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+def check_session(session, camera_R: np.ndarray | None, log=None) -> dict[str, Any] | None:
+    """:func:`view_check` of an analysed session (:class:`eetorch.exercise.analysis.Session`)
+    into its ``meta["view"]`` (the report and ``summary.json`` read it there), each advice also
+    a warning on ``log``; returns it."""
+    view = view_check(session.joints, session.angles, session.exercise, camera_R)
+    session.meta["view"] = view
+    for v in (view or {}).values():
+        if v["advice"] and log is not None:
+            log.warning("%s", v["advice"])
+    return view
 
 
 class ViewMonitor:
     """:func:`view_check` frame by frame, for a live session: the median plane of each
     carrier over its last ``window`` frames above ``min_flexion``, and a short hint for the
     screen while it is beyond ``max_plane_deg`` (after at least ``min_frames`` such frames).
-    The median is taken every ``every`` frames (the hint holds in between); one frame's plane
-    is plain arithmetic (no array calls), so that the live loop hardly notices it.
+    The frames are kept and measured together every ``every`` frames (one call of the array
+    functions for all of them; the hint holds in between), so that the live loop hardly
+    notices it.
 
     Args:
         exercise: the catalogue entry (no carrier of :func:`view_check`'s: never a hint).
@@ -149,11 +158,6 @@ class ViewMonitor:
         every: frames between two medians.
         min_flexion, max_plane_deg: as :func:`view_check`.
     """
-
-    _SEGMENTS = {  # the plane's two segments as (from, to) joint pairs, per carrier angle
-        "elbow_flexion": (("shoulder", "elbow"), ("elbow", "wrist")),
-        "shoulder_flexion": (("thorax", "pelvis"), ("shoulder", "elbow")),
-    }
 
     def __init__(
         self,
@@ -165,49 +169,35 @@ class ViewMonitor:
         min_flexion: float = 15.0,
         max_plane_deg: float = 70.0,
     ) -> None:
-        self.axis = tuple(float(x) for x in np.asarray(camera_R, dtype=np.float64)[2])
+        self.R = np.asarray(camera_R, dtype=np.float64)
         self.carriers = [c for c in exercise.carriers() if c[2:] in _PLANES]
         self.min_frames, self.min_flexion = int(min_frames), float(min_flexion)
         self.every, self.max_plane_deg = max(1, int(every)), float(max_plane_deg)
         self._planes = {c: deque(maxlen=int(window)) for c in self.carriers}
-        self._index = {}
-        for c in self.carriers:
-            (a0, a1), (b0, b1) = self._SEGMENTS[c[2:]]
-            name = lambda j, side=c[0]: j if j in ("thorax", "pelvis") else f"{side}_{j}"  # noqa: E731
-            self._index[c] = tuple(STANDARD_JOINTS.index(name(j)) for j in (a0, a1, b0, b1))
+        self._new: dict[str, list[np.ndarray]] = {c: [] for c in self.carriers}
         self._n, self._hint = 0, None
-
-    def _plane(self, X: np.ndarray, c: str) -> float:
-        i0, i1, j0, j1 = self._index[c]
-        p = X.tolist()
-        a = [p[i1][k] - p[i0][k] for k in range(3)]
-        b = [p[j1][k] - p[j0][k] for k in range(3)]
-        n = _cross(a, b)
-        nn = math.sqrt(n[0] ** 2 + n[1] ** 2 + n[2] ** 2)
-        la = math.sqrt(a[0] ** 2 + a[1] ** 2 + a[2] ** 2)
-        lb = math.sqrt(b[0] ** 2 + b[1] ** 2 + b[2] ** 2)
-        if not nn > math.sin(math.radians(5.0)) * la * lb:
-            return math.nan
-        ax = _cross(n, self.axis)
-        s = math.sqrt(ax[0] ** 2 + ax[1] ** 2 + ax[2] ** 2)
-        return math.degrees(math.atan2(s, abs(sum(n[k] * self.axis[k] for k in range(3)))))
 
     def update(self, joints: np.ndarray, angles: dict[str, float]) -> str | None:
         """Add one frame (standard joints ``(10, 3)``, its clinical angles); the hint, or
         ``None``."""
-        X = np.asarray(joints, dtype=np.float64)
         for c in self.carriers:
-            if angles.get(c, math.nan) > self.min_flexion:
-                a = self._plane(X, c)
-                if a == a:  # not NaN
-                    self._planes[c].append(a)
+            if angles.get(c, float("nan")) > self.min_flexion:
+                self._new[c].append(np.asarray(joints, dtype=np.float64))
         self._n += 1
-        if self._n % self.every == 0 or self._n == 1:
-            self._hint = None
-            for c in self.carriers:
-                q = self._planes[c]
-                if len(q) >= self.min_frames and float(np.median(q)) > self.max_plane_deg:
-                    side = _SIDES[c[0]]
-                    self._hint = f"Turn your {side} side to the camera: the bend is hard to see"
-                    break
+        if self._n % self.every and self._n != 1:
+            return self._hint
+        self._hint = None
+        for c in self.carriers:
+            if self._new[c]:
+                plane = _PLANES[c[2:]][0](np.stack(self._new[c]), c[0], self.R)
+                self._planes[c].extend(plane[np.isfinite(plane)].tolist())
+                self._new[c].clear()
+            q = self._planes[c]
+            if (
+                self._hint is None
+                and len(q) >= self.min_frames
+                and np.median(q) > self.max_plane_deg
+            ):
+                side = _SIDES[c[0]]
+                self._hint = f"Turn your {side} side to the camera: the bend is hard to see"
         return self._hint
