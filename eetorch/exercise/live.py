@@ -509,8 +509,8 @@ def draw_feedback(
     against the target, the repetition count against the prescription (and how many were
     unsure), the last repetition's range of motion against the target, a cue when an arm is
     lost or the person leaves the picture (else, in smaller type, where to stand when the
-    bend is towards the camera: :attr:`LiveFrame.hint`), and the latency in the corner. A ``?`` marks an
-    angle the tracker is unsure of.
+    bend is towards the camera: :attr:`LiveFrame.hint`), and the latency in the corner. A
+    ``?`` marks an angle the tracker is unsure of.
 
     Args:
         frame: RGB ``(H, W, 3)`` uint8, as tracked (not modified).

@@ -46,7 +46,7 @@ from eetorch.synth.mocap_figure import (
     random_shape,
 )
 from eetorch.synth.scene import Material, make_background, wardrobe
-from eetorch.synth.suite import _camera, frame_camera
+from eetorch.synth.suite import _camera, frame_camera, turned_facing
 
 log = logging.getLogger(__name__)
 
@@ -576,14 +576,7 @@ def render_mocap_sequence(
 
     W, H = v.size
     facing = clip.facing()
-    az = np.radians(v.azimuth)
-    view = np.array(
-        [
-            np.cos(az) * facing[0] - np.sin(az) * facing[1],
-            np.sin(az) * facing[0] + np.cos(az) * facing[1],
-            0.0,
-        ]
-    )  # from the subject towards the camera
+    view = turned_facing(facing, v.azimuth)  # from the subject towards the camera
     pts, radii = figure.bounding_points()
     cam = frame_camera(
         pts.reshape(-1, 3), np.tile(radii, T), view, W, H, v.camera_distance, v.camera_height,

@@ -87,6 +87,20 @@ def look_at(eye: Sequence[float], target: Sequence[float], up=(0.0, 0.0, 1.0)):
     return R, -R @ eye
 
 
+def turned_facing(facing: Sequence[float], azimuth_deg: float) -> np.ndarray:
+    """``facing`` ``(3,)`` turned by ``azimuth_deg`` about the vertical (anticlockwise seen
+    from above; its ``z`` dropped): the horizontal direction from the subject towards a camera
+    that stands ``azimuth_deg`` round from the subject's front."""
+    az = np.radians(float(azimuth_deg))
+    return np.array(
+        [
+            np.cos(az) * facing[0] - np.sin(az) * facing[1],
+            np.sin(az) * facing[0] + np.cos(az) * facing[1],
+            0.0,
+        ]
+    )
+
+
 def frame_camera(
     points: np.ndarray,
     radii: np.ndarray,
@@ -338,11 +352,9 @@ def render_sequence(
     if frame_raised_arms:
         up = build_figure(body, _raised_arms(body, theta[:1]), shape).bounding_points()
         pts, radii = np.concatenate([pts, up[0][0]]), np.concatenate([radii, up[1]])
-    facing = np.asarray(figure.cap_ref[0, figure.cap_names.index("pelvis")], dtype=np.float64)
+    facing = figure.cap_ref[0, figure.cap_names.index("pelvis")]
     if camera_azimuth:  # the camera turned about the vertical, round the subject
-        a = np.radians(float(camera_azimuth))
-        c, s_ = np.cos(a), np.sin(a)
-        facing = np.array([c * facing[0] - s_ * facing[1], s_ * facing[0] + c * facing[1], 0.0])
+        facing = turned_facing(facing, camera_azimuth)
     cam = frame_camera(
         pts, radii, facing, width, height, camera_distance, camera_height, anchor=joints[:, 0]
     )
@@ -605,6 +617,7 @@ __all__ = [
     "find_bvh",
     "frame_camera",
     "look_at",
+    "turned_facing",
     "render_frames",
     "render_sequence",
     "write_suite",
