@@ -472,7 +472,7 @@ class ExerciseCounter:
                 self._counted.append(rep)
                 self._n_counted += 1
                 counted = True
-        self._pending = [r for r in self._pending if r in keep]
+        self._pending = keep
         return counted
 
     def _last(self, key: str, column: int) -> float | None:
