@@ -12,7 +12,10 @@ Reads the run directories of ``eetorch.run -m ... smoother=sequence`` (``poses.n
 4. how often the upper arm's and forearm's depth sign is wrong (the run, MediaPipe);
 5. MediaPipe's bone-direction error in its trunk axes within 45 deg of frame 0's view: as
    detected, after frame 0's correction, after the best constant rotation of the session (an
-   oracle), and after frame 0's correction from a start pose turned by 5-20 deg.
+   oracle), and after frame 0's correction from a start pose turned by 5-20 deg;
+6. the run against its own detector, per arm bone and frame: how much of the run's
+   bone-direction error lies in frames where the detector's direction is within 15 deg of
+   the truth and the run's beyond 30 (what a better use of the detector could win at most).
 
     python experiments/detector_errors.py outputs/multirun/dev_fit outputs/multirun/test_fit [--which poses.npz]
 
@@ -101,6 +104,7 @@ def main() -> None:
     runs = sorted(d for s in args.sweeps for d in s.iterdir() if (d / "metrics.json").is_file())
     rng = np.random.default_rng(0)
     offs, rows_plane, flex, signs, bones = [], [], [], [], {k: [] for k in range(5)}
+    own = []  # 6.: (the run's, the detector's) bone-direction error per arm bone and frame
     for run in runs:
         name, seq, G, E, kp, T, names = load(run, args.which)
         R = seq.camera.R.detach().cpu().double().numpy()
@@ -131,6 +135,10 @@ def main() -> None:
                 ze = unit((E[1:, i1] - E[1:, i0]) @ R.T)[:, 2]
                 zm = unit(W[:, LM.index(f"{side}_{mj1}")] - W[:, LM.index(f"{side}_{mj0}")])[:, 2]
                 signs.append((j0, np.c_[zt, ze, zm, np.abs(a[fl] - b[fl])]))
+                ut = unit((G[1:, i1] - G[1:, i0]) @ R.T)
+                ue = unit((E[1:, i1] - E[1:, i0]) @ R.T)
+                um = unit(W[:, LM.index(f"{side}_{mj1}")] - W[:, LM.index(f"{side}_{mj0}")])
+                own.append(np.c_[angle(ue, ut), angle(um, ut)])
         # 5. the session constant, in the detector's trunk axes
         pl = pipeline._placed(kp, seq, "the analysis", scale="bones")
         Wp = pl.joints3d[:T].copy()
@@ -194,6 +202,15 @@ def main() -> None:
     for k, bname in enumerate(ARM_BONES):
         r = np.mean(bones[k], 0)
         print(f"   {bname:8s} " + " / ".join(f"{x:.1f}" for x in r))
+    O = np.concatenate(own)
+    O = O[np.isfinite(O).all(1)]
+    lose, both = (O[:, 0] > 30) & (O[:, 1] < 15), (O[:, 0] > 30) & (O[:, 1] > 30)
+    win = (O[:, 0] < 15) & (O[:, 1] > 30)
+    print(f"6. arm-bone directions ({len(O)} bone-frames): the run {O[:, 0].mean():.1f} deg, "
+          f"MediaPipe {O[:, 1].mean():.1f}; the run beyond 30 deg where MediaPipe is within 15 "
+          f"in {lose.mean():.1%} of them, carrying {O[lose, 0].sum() / O[:, 0].sum():.1%} of the "
+          f"run's error; both beyond 30 in {both.mean():.1%} ({O[both, 0].sum() / O[:, 0].sum():.1%}); "
+          f"the run within 15 where MediaPipe is beyond 30 in {win.mean():.1%}")  # fmt: skip
 
 
 if __name__ == "__main__":
