@@ -96,8 +96,10 @@ def build_terms(
                                 float(c.get("default", 0.1)), **kw)  # fmt: skip
         terms.append(TemporalPrior(sigma, float(c["weight"])))
     if (c := on("root")) is not None:
+        sv = c.get("sigma_vertical")
         terms.append(RootPosition(camera, float(c.get("sigma", 0.05)),
-                                  float(c.get("sigma_depth", 0.05)), float(c["weight"])))  # fmt: skip
+                                  float(c.get("sigma_depth", 0.05)), float(c["weight"]),
+                                  None if sv is None else float(sv)))  # fmt: skip
     if (c := on("head")) is not None:
         from eetorch.energy.head import HeadOrientation
 

@@ -246,7 +246,7 @@ _TERMS = {
         "calibration_pose_gate",
     ),
     "prior": ("weight", "default", "sigma"),
-    "root": ("weight", "sigma", "sigma_depth"),
+    "root": ("weight", "sigma", "sigma_depth", "sigma_vertical"),
     "depth": ("weight", "sigma", "robust"),
     "head": ("weight", "sigma", "robust", "gate", "moves"),
     "image": ("weight", "solve"),

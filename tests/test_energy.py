@@ -72,6 +72,12 @@ def _frame(body, cam, theta, seed=1, world=True, pelvis=True, root=True):
     return Frame(t=3, keypoints=fk, prediction=theta + 0.05)
 
 
+class _GroundRoot(RootPosition):
+    """The root term in the ground's axes, under a name of its own for the parametrised tests."""
+
+    name = "root_ground"
+
+
 def _terms(body, cam, robust="cauchy"):
     X0 = body.points(body.zero_pose(1))[0, body.standard_index]
     return [
@@ -79,6 +85,7 @@ def _terms(body, cam, robust="cauchy"):
         BoneDirections(bone_lengths(X0), sigma=0.08, robust=robust, weight=1.3),
         TemporalPrior(torch.full((body.dof,), 0.2, dtype=DT), weight=0.5),
         RootPosition(cam, sigma=0.05, sigma_depth=0.2),
+        _GroundRoot(cam, sigma=0.05, sigma_depth=0.2, sigma_vertical=0.1),
         PelvisDepth(cam, sigma=0.1, robust=robust),
         HeadOrientation(body, cam, sigma=0.015, robust=robust, weight=0.9, gate=0.0, moves="all"),
         PelvisOrientation(body, sigma=0.1, robust=robust, weight=1.1),
@@ -97,7 +104,7 @@ def test_projection_jacobian_against_autograd(dist):
 
 
 @pytest.mark.parametrize(
-    "name", ["reprojection", "bones", "prior", "root", "depth", "head", "pelvis"]
+    "name", ["reprojection", "bones", "prior", "root", "root_ground", "depth", "head", "pelvis"]
 )
 def test_term_jacobian_against_autograd_and_finite_differences(body, name):
     """Each term's analytic Jacobian (through the body's geometric Jacobian) equals autograd
@@ -517,3 +524,35 @@ def test_pelvis_term_sees_the_pelvis_turn_and_reads_left_and_right(body):
     fr = Frame(1, fk, extra={"lr_swap": torch.tensor([True])})
     e_sw = term.residuals(Kinematics(body, theta, False), fr, jacobian=False).energy()
     assert float(e_sw[0]) > 5.0  # the reversed line: |r| = 2 L / sigma = 4.5 (Huber: 8)
+
+
+@pytest.mark.parametrize("pitch_deg", [0.0, -25.0])
+def test_root_in_the_grounds_axes_is_a_plain_decomposition(body, pitch_deg):
+    """With ``sigma_vertical`` the root term's residual is the pelvis's offset from the root
+    split, with numpy, into the horizontal across the view, the horizontal along it and the
+    vertical, each over its own noise: a vertical offset costs only the vertical noise, however
+    the camera is pitched (the camera's axes would charge a pitched camera's depth noise)."""
+    a = math.radians(pitch_deg)
+    Rx = np.array([[1.0, 0.0, 0.0], [0.0, math.cos(a), -math.sin(a)], [0.0, math.sin(a), math.cos(a)]])
+    R = Rx @ np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # looking along +y
+    cam = Camera.from_arrays([[300.0, 0.0, 160.0], [0.0, 300.0, 120.0], [0.0, 0.0, 1.0]], R,
+                             [0.0, 1.1, 3.0], (0.0,) * 5, (320, 240), dtype=DT)  # fmt: skip
+    term = RootPosition(cam, sigma=0.05, sigma_depth=0.2, sigma_vertical=0.1)
+    theta = _poses(body, 2)
+    X = body.points(theta)[:, body.standard_index]
+    root = X[0, 0] + torch.tensor([0.03, -0.04, 0.05], dtype=DT)
+    fk = FrameKeypoints(torch.zeros(10, 2, dtype=DT), torch.zeros(10, dtype=DT), root=root)
+    ls = term.residuals(Kinematics(body, theta, jacobian=False), Frame(t=1, keypoints=fk), False)
+    view = R[2] * np.array([1.0, 1.0, 0.0])  # the optical axis, horizontal
+    view /= np.linalg.norm(view)
+    across = np.cross([0.0, 0.0, 1.0], view)
+    for p in range(2):
+        d = (X[p, 0] - root).numpy()
+        ref = [d @ across / 0.05, d @ view / 0.2, d[2] / 0.1]
+        np.testing.assert_allclose(ls.r[p, 0].numpy(), ref, rtol=1e-12, atol=1e-12)
+    # a purely vertical offset costs (dz / sigma_vertical)^2 and nothing else
+    up = X[:1, 0] - torch.tensor([0.0, 0.0, 0.2], dtype=DT)
+    fk = FrameKeypoints(torch.zeros(10, 2, dtype=DT), torch.zeros(10, dtype=DT), root=up[0])
+    kin = Kinematics(body, theta[:1], jacobian=False)
+    r = term.residuals(kin, Frame(t=1, keypoints=fk), False).r[0, 0]
+    torch.testing.assert_close(r, torch.tensor([0.0, 0.0, 2.0], dtype=DT), rtol=0, atol=1e-12)

@@ -34,6 +34,11 @@ root:                    # the pelvis near the latched root of conf/keypoints (e
   weight: 1.0
   sigma: 0.05            # m, across the camera's view
   sigma_depth: 0.05      # m, along it
+  sigma_vertical: 0.1    # m: the ground's axes (world +z up): across and along the view's horizontal
+                         # direction (sigma, sigma_depth) and vertical (this), so that the pelvis of a
+                         # subject on the spot may sit down, squat or jump, which the 2-D sees; null:
+                         # the camera's axes, vertical under sigma (test online 155.8 -> 150.3 mm, lost
+                         # 38 -> 34 %, smoothed 133.9 -> 129.7; sit-to-stand 181 -> 141; docs/results.md)
 head:                    # the head's orientation from the detector's face points (eetorch.energy.head)
   weight: 0.0            # off for eetorch.run: on the mocap benchmark it costs 0.3-0.4 deg of angle error
                          # (dev MPJPE 123.5 -> 115.3 mm, test unchanged; docs/results.md); on (1.0) in

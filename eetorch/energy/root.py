@@ -232,16 +232,30 @@ class RootPosition(LeastSquaresTerm):
 
     ``R_c`` is the camera's rotation and ``S = diag(1/sigma, 1/sigma, 1/sigma_depth)``: the
     pelvis may move across the camera's view (the 2-D keypoints see that) more freely than
-    along it (they hardly see depth). ``root`` is the latched root of :func:`follow_root` for
-    the frame (:attr:`FrameKeypoints.root`); without one the term measures nothing.
+    along it (they hardly see depth). With ``sigma_vertical`` the axes are the ground's instead
+    (world ``+z`` up): across the view's horizontal direction (``sigma``), along it
+    (``sigma_depth``) and vertical (``sigma_vertical``; a subject on the spot may squat or jump,
+    which the 2-D sees). ``root`` is the latched root of :func:`follow_root` for the frame
+    (:attr:`FrameKeypoints.root`); without one the term measures nothing.
     """
 
     name = "root"
 
-    def __init__(self, camera, sigma: float = 0.05, sigma_depth: float = 0.05, weight: float = 1.0):
+    def __init__(self, camera, sigma: float = 0.05, sigma_depth: float = 0.05, weight: float = 1.0,
+                 sigma_vertical: float | None = None):  # fmt: skip
         dt, dev = camera.R.dtype, camera.R.device
-        s = torch.tensor([sigma, sigma, sigma_depth], dtype=dt, device=dev)
-        self.A = camera.R / s[:, None]  # (3, 3)
+        if sigma_vertical is None:
+            s = torch.tensor([sigma, sigma, sigma_depth], dtype=dt, device=dev)
+            self.A = camera.R / s[:, None]  # (3, 3)
+        else:
+            up = torch.tensor([0.0, 0.0, 1.0], dtype=dt, device=dev)
+            view = camera.R[2] - (camera.R[2] @ up) * up
+            if float(view.norm()) < 1e-6:  # a camera looking straight down: any horizontal axis
+                view = camera.R[1] - (camera.R[1] @ up) * up
+            view = view / view.norm()
+            axes = torch.stack([torch.linalg.cross(up, view), view, up])  # across, along, up
+            s = torch.tensor([sigma, sigma_depth, sigma_vertical], dtype=dt, device=dev)
+            self.A = axes / s[:, None]
         self.weight, self.robust = float(weight), "l2"
 
     def residuals(self, kin: Kinematics, frame: Frame, jacobian: bool) -> LeastSquares | None:
