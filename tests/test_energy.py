@@ -533,7 +533,9 @@ def test_root_in_the_grounds_axes_is_a_plain_decomposition(body, pitch_deg):
     vertical, each over its own noise: a vertical offset costs only the vertical noise, however
     the camera is pitched (the camera's axes would charge a pitched camera's depth noise)."""
     a = math.radians(pitch_deg)
-    Rx = np.array([[1.0, 0.0, 0.0], [0.0, math.cos(a), -math.sin(a)], [0.0, math.sin(a), math.cos(a)]])
+    Rx = np.array(
+        [[1.0, 0.0, 0.0], [0.0, math.cos(a), -math.sin(a)], [0.0, math.sin(a), math.cos(a)]]
+    )
     R = Rx @ np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # looking along +y
     cam = Camera.from_arrays([[300.0, 0.0, 160.0], [0.0, 300.0, 120.0], [0.0, 0.0, 1.0]], R,
                              [0.0, 1.1, 3.0], (0.0,) * 5, (320, 240), dtype=DT)  # fmt: skip
