@@ -306,7 +306,7 @@ def _check_inference(cfg: Mapping[str, Any]) -> None:
     for term, keys in _TERMS.items():
         _unknown(cfg, f"energy.{term}", keys)
         _number(cfg, f"energy.{term}.weight", 0.0)
-        for key in ("sigma", "sigma_arms", "sigma_depth", "default"):
+        for key in ("sigma", "sigma_arms", "sigma_depth", "sigma_vertical", "default"):
             v = _get(cfg, f"energy.{term}.{key}")
             if isinstance(v, Mapping):  # per-DOF noise by name prefix
                 for prefix in v:

@@ -368,6 +368,7 @@ def test_shipped_configs_pass(overrides):
         ("ik.method=newton", "ik.method=newton", "lm, gp"),
         ("body.fk_backend=gpu", "body.fk_backend=gpu", "fused, fused_balls, pk"),
         ("keypoints.proposal=2", "keypoints.proposal=2", "[0, 1]"),
+        ("energy.root.sigma_vertical=0", "energy.root.sigma_vertical=0", "> 0"),
         ("video=/no/such/clip.mp4", "video=/no/such/clip.mp4", "no such video file"),
         ("+likelihood.bin=8", "likelihood.bin", "is not a setting of likelihood; its settings: "),
         ("+space.sigma_rot=0.1", "space.sigma_rot", "is not a setting of space; its settings: "),
