@@ -228,15 +228,16 @@ def session_root(
 
 
 class RootPosition(LeastSquaresTerm):
-    """The pelvis near the given root: ``r = S R_c (X_pelvis - root)``, one group of three.
+    """The pelvis near the given root: ``r = S B (X_pelvis - root)``, one group of three.
 
-    ``R_c`` is the camera's rotation and ``S = diag(1/sigma, 1/sigma, 1/sigma_depth)``: the
-    pelvis may move across the camera's view (the 2-D keypoints see that) more freely than
-    along it (they hardly see depth). With ``sigma_vertical`` the axes are the ground's instead
+    ``B`` holds three orthonormal axes (rows) and ``S`` their inverse noises. Without
+    ``sigma_vertical``, ``B = R_c`` (the camera's rotation) and ``S = diag(1/sigma, 1/sigma,
+    1/sigma_depth)``: the pelvis may move across the camera's view (the 2-D keypoints see that)
+    more freely than along it (they hardly see depth). With it, the axes are the ground's
     (world ``+z`` up): across the view's horizontal direction (``sigma``), along it
-    (``sigma_depth``) and vertical (``sigma_vertical``; a subject on the spot may squat or jump,
-    which the 2-D sees). ``root`` is the latched root of :func:`follow_root` for the frame
-    (:attr:`FrameKeypoints.root`); without one the term measures nothing.
+    (``sigma_depth``) and vertical (``sigma_vertical``: a subject on the spot may sit down,
+    squat or jump, which the 2-D sees). ``root`` is the latched root of :func:`follow_root` for
+    the frame (:attr:`FrameKeypoints.root`); without one the term measures nothing.
     """
 
     name = "root"
