@@ -131,13 +131,10 @@ def main() -> None:
                 ("elbow", "wrist", "elbow", "wrist"),
             ):
                 i0, i1 = names.index(f"{sd}_{j0}"), names.index(f"{sd}_{j1}")
-                zt = unit((G[1:, i1] - G[1:, i0]) @ R.T)[:, 2]
-                ze = unit((E[1:, i1] - E[1:, i0]) @ R.T)[:, 2]
-                zm = unit(W[:, LM.index(f"{side}_{mj1}")] - W[:, LM.index(f"{side}_{mj0}")])[:, 2]
-                signs.append((j0, np.c_[zt, ze, zm, np.abs(a[fl] - b[fl])]))
-                ut = unit((G[1:, i1] - G[1:, i0]) @ R.T)
+                ut = unit((G[1:, i1] - G[1:, i0]) @ R.T)  # the truth, the run, MediaPipe
                 ue = unit((E[1:, i1] - E[1:, i0]) @ R.T)
                 um = unit(W[:, LM.index(f"{side}_{mj1}")] - W[:, LM.index(f"{side}_{mj0}")])
+                signs.append((j0, np.c_[ut[:, 2], ue[:, 2], um[:, 2], np.abs(a[fl] - b[fl])]))
                 own.append(np.c_[angle(ue, ut), angle(um, ut)])
         # 5. the session constant, in the detector's trunk axes
         pl = pipeline._placed(kp, seq, "the analysis", scale="bones")
