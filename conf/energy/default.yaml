@@ -37,8 +37,9 @@ root:                    # the pelvis near the latched root of conf/keypoints (e
   sigma_vertical: 0.1    # m: the ground's axes (world +z up): across and along the view's horizontal
                          # direction (sigma, sigma_depth) and vertical (this), so that the pelvis of a
                          # subject on the spot may sit down, squat or jump, which the 2-D sees; null:
-                         # the camera's axes, vertical under sigma (test online 155.8 -> 150.3 mm, lost
-                         # 38 -> 34 %, smoothed 133.9 -> 129.7; sit-to-stand 181 -> 141; docs/results.md)
+                         # the camera's axes, vertical under sigma (test online / smoothed: 155.8 / 133.9
+                         # -> 150.3 / 129.7 mm, angles 14.0 / 13.0 -> 13.8 / 12.9 deg (MediaPipe 185 mm,
+                         # 16.2 deg), lost 38 -> 34 %; sit-to-stand 181 -> 141 mm; docs/results.md)
 head:                    # the head's orientation from the detector's face points (eetorch.energy.head)
   weight: 0.0            # off for eetorch.run: on the mocap benchmark it costs 0.3-0.4 deg of angle error
                          # (dev MPJPE 123.5 -> 115.3 mm, test unchanged; docs/results.md); on (1.0) in
