@@ -203,7 +203,7 @@ def body():
     return BodyModel(dtype=torch.float64)
 
 
-@pytest.mark.parametrize("name", sorted(CATALOGUE))
+@pytest.mark.parametrize("name", sorted(n for n in CATALOGUE if CATALOGUE[n].mode != "whole"))
 def test_benchmark_exercises_from_ground_truth_poses(body, name):
     """Every exercise of the benchmark, its ground-truth poses (FK of the motion): exact counts."""
     from eetorch.synth.motions import make_motion

@@ -71,7 +71,7 @@ def test_command_tracks_and_writes_every_output(tracked):
     assert (s / "tracking" / "poses.npz").is_file()  # run_tracking's own outputs
     with open(s / "angles.csv") as f:
         rows = list(csv.reader(f))
-    assert rows[0] == ["frame", "time_s", "repetition", *ANGLE_NAMES]
+    assert rows[0] == ["frame", "time_s", "repetition", *ANGLE_NAMES, "pelvis_height"]
     assert len(rows) == 11 and rows[-1][0] == "9"
     assert float(rows[1][rows[0].index("l_shoulder_abduction")]) == pytest.approx(8.0, abs=0.5)
     disk = json.loads((s / "summary.json").read_text())

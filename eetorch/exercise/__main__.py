@@ -230,10 +230,11 @@ def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         log.info("%s", m)
     if match is not None:
         log.info(
-            "against the truth: %d counted, %d true, ROM error mean %s deg",
+            "against the truth: %d counted, %d true, ROM error mean %s %s",
             match["count"],
             match["true_count"],
             "n/a" if match["rom_abs_error_mean"] is None else f"{match['rom_abs_error_mean']:.1f}",
+            session.exercise.unit,
         )
     if patient:
         entry = history.entry_from_summary(summary, patient, cfg.get("date"), paths["report"])

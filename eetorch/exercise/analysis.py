@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from eetorch.exercise.angles import clinical_angles
+from eetorch.exercise.angles import body_measures, clinical_angles
 from eetorch.exercise.catalogue import Exercise, get_exercise
 from eetorch.exercise.prescription import (
     Comparison,
@@ -39,7 +39,8 @@ class Session:
         exercise: the catalogue entry (with any detection overrides).
         fps: frame rate.
         joints: the standard joints ``(T, 10, 3)`` it was computed from.
-        angles: the clinical angles ``{name: (T,)}``.
+        angles: the clinical angles ``{name: (T,)}`` (degrees) and the body measures
+            (:data:`eetorch.exercise.angles.BODY_MEASURES`, centimetres).
         reps: the repetitions.
         prescription: the prescription judged against (the catalogue default if none).
         comparison: the judgement.
@@ -85,7 +86,7 @@ def analyse(
         raise ValueError(
             f"the prescription is for {prescription.exercise!r}, the session is {ex.name!r}"
         )
-    angles = clinical_angles(joints, theta, dof_names)
+    angles = {**clinical_angles(joints, theta, dof_names), **body_measures(joints)}
     reps = exercise_repetitions(angles, fps, ex)
     return Session(
         exercise=ex,

@@ -68,6 +68,15 @@ ANGLE_INFO: dict[str, str] = {
 }
 """What each angle measures (without its side prefix), for tables and plots."""
 
+BODY_MEASURES: tuple[str, ...] = ("pelvis_height",)
+"""The whole-body measures :func:`body_measures` returns (centimetres; exercises counted on them,
+e.g. the sit-to-stand, carry them like an angle)."""
+
+MEASURE_INFO: dict[str, str] = {
+    "pelvis_height": "cm: the pelvis (between the hip joints) above the floor (world z = 0)",
+}
+"""What each body measure measures, for tables and plots."""
+
 MIN_PLANE_FRACTION = 0.5
 """A planar shoulder angle is reported where the humerus's projection onto its plane is at
 least this fraction of its length (0.5: the arm within 60 degrees of that plane)."""
@@ -340,6 +349,21 @@ def clinical_angles(
     return {k: out[k] for k in ANGLE_NAMES}
 
 
+def pelvis_height(joints: np.ndarray) -> np.ndarray:
+    """``(T,)`` the pelvis joint's height above the floor in centimetres: ``100 z`` of the
+    standard joints ``(T, 10, 3)`` (world frame, metres, floor at ``z = 0``, ``+z`` up; NaN where
+    the pelvis is)."""
+    joints = np.asarray(joints, dtype=np.float64)
+    if joints.ndim != 3 or joints.shape[1:] != (len(STANDARD_JOINTS), 3):
+        raise ValueError(f"joints must be (T, {len(STANDARD_JOINTS)}, 3), got {joints.shape}")
+    return 100.0 * joints[:, _J["pelvis"], 2]
+
+
+def body_measures(joints: np.ndarray) -> dict[str, np.ndarray]:
+    """Every measure of :data:`BODY_MEASURES`, each ``(T,)``, of standard joints ``(T, 10, 3)``."""
+    return {"pelvis_height": pelvis_height(joints)}
+
+
 def angles_table(angles: Mapping[str, np.ndarray]) -> np.ndarray:
     """The angles as one array ``(T, len(ANGLE_NAMES))`` in :data:`ANGLE_NAMES` order."""
     return np.stack([np.asarray(angles[k], dtype=np.float64) for k in ANGLE_NAMES], axis=1)
@@ -348,11 +372,15 @@ def angles_table(angles: Mapping[str, np.ndarray]) -> np.ndarray:
 __all__ = [
     "ANGLE_INFO",
     "ANGLE_NAMES",
+    "BODY_MEASURES",
+    "MEASURE_INFO",
     "MIN_PLANE_FRACTION",
     "MIN_ROTATION_ELBOW_DEG",
     "angles_table",
+    "body_measures",
     "clinical_angles",
     "elbow_flexion",
+    "pelvis_height",
     "shoulder_angles",
     "shoulder_elevation",
     "spine_dofs",

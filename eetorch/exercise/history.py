@@ -165,7 +165,11 @@ def plot(entries: list[dict[str, Any]], path: str | Path, title: str = "") -> Pa
             alpha=0.6,
             label=f"{ex} prescribed",
         )
-    a1.set_ylabel("range of motion (deg)")
+    from eetorch.exercise.catalogue import CATALOGUE
+
+    names = {e["exercise"] for e in entries}
+    units = sorted({CATALOGUE[ex].unit if ex in CATALOGUE else "deg" for ex in names})
+    a1.set_ylabel(f"range of motion ({' or '.join(units)})")
     a2.set_ylabel("repetitions")
     a1.set_title(title or "progress")
     for a in (a1, a2):

@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from eetorch.exercise.angles import ANGLE_NAMES, clinical_angles
+from eetorch.exercise.angles import ANGLE_NAMES, BODY_MEASURES, body_measures, clinical_angles
 from eetorch.exercise.catalogue import Exercise, get_exercise
 from eetorch.exercise.prescription import Prescription, default_prescription
 from eetorch.exercise.repetitions import ExerciseCounter
@@ -295,8 +295,8 @@ class LiveSession:
         theta = s.theta
         joints = self.body.points(theta)[:, self.body.standard_index].double().cpu().numpy()
         th = theta.double().cpu().numpy()
-        a = clinical_angles(joints, th, self.dof_names)
-        angles = {k: float(a[k][0]) for k in ANGLE_NAMES}
+        a = {**clinical_angles(joints, th, self.dof_names), **body_measures(joints)}
+        angles = {k: float(a[k][0]) for k in (*ANGLE_NAMES, *BODY_MEASURES)}
         new = bool(self.counter.update(angles))
         sig = self.counter.signal(angles)
         vals = [v for v in sig.values() if np.isfinite(v)]
@@ -557,11 +557,13 @@ def draw_feedback(
         mark = "?" if name in out.unsure else ""
         parts.append(f"{side}{'--' if not np.isfinite(v) else f'{v:.0f}'}{mark}")
     col = _ORANGE if out.unsure else (255, 255, 0)
-    _text(img, "  ".join(parts) + f"   target {p.target_angle:.0f}", (6, int(1.9 * line)), s, col)
+    unit = "" if exercise.unit == "deg" else f" {exercise.unit}"
+    _text(img, "  ".join(parts) + f"   target {p.target_angle:.0f}{unit}", (6, int(1.9 * line)), s,
+          col)  # fmt: skip
     # the dial with the angle in it, and the last range of motion against the prescription
     r = max(24, int(min(W, H) / 7))
     centre = (W - r - 10, H - int(0.5 * line) - 4)
-    top = max(180.0, 1.1 * p.target_angle)
+    top = max(180.0, 1.1 * p.target_angle) if exercise.unit == "deg" else 120.0  # cm
     _dial(img, centre, r, out.carrier, p.target_angle, p.tolerance, top)
     val = "--" if not np.isfinite(out.carrier) else f"{out.carrier:.0f}{'?' if out.unsure else ''}"
     big = 1.3 * s
@@ -569,7 +571,7 @@ def draw_feedback(
     _text(img, val, (centre[0] - tw // 2, centre[1] - int(0.12 * r)), big, col, 2)
     if out.last_rom is not None:
         ok = out.last_rom >= p.target_angle - p.tolerance
-        txt = f"last ROM {out.last_rom:.0f}/{p.target_angle:.0f}"
+        txt = f"last ROM {out.last_rom:.0f}/{p.target_angle:.0f}{unit}"
         tw = cv2.getTextSize(txt, cv2.FONT_HERSHEY_SIMPLEX, 0.8 * s, 1)[0][0]
         _text(img, txt, (W - tw - 6, centre[1] - r - 8), 0.8 * s, _GREEN if ok else _ORANGE)
     if out.new_repetition:

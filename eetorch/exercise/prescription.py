@@ -5,8 +5,9 @@ A prescription is a small YAML file::
     exercise: shoulder_abduction   # a catalogue name
     sets: 2                        # sets of ...
     repetitions: 10                # ... repetitions each
-    target_angle: 90               # degrees the carrier angle should reach at each peak
-    tolerance: 10                  # degrees short of the target that still count as reached
+    target_angle: 90               # degrees the carrier angle should reach at each peak (the
+                                   # sit-to-stand: cm the pelvis should rise by at each stand)
+    tolerance: 10                  # degrees (cm) short of the target that still count as reached
     tempo: 3.0                     # seconds per repetition (optional)
     tempo_tolerance: 0.5           # fraction of the tempo either way (optional, default 0.5)
     rest: 8.0                      # a pause longer than this many seconds starts a new set
@@ -191,11 +192,15 @@ def compare(reps: ExerciseRepetitions, prescription: Prescription) -> Comparison
 
     verdicts: list[Verdict] = []
     limb = "arm"
+    unit = ex.unit_word
+    # a whole-body measure is judged by its rise: its height depends on where the camera
+    # puts the floor (a user's video assumes it), its rise does not
+    verb = "rose by" if ex.mode == "whole" else "reached"
     for r, s_idx in zip(reps.repetitions, set_of):
         sides = (
             [(s, v["peak_angle"]) for s, v in r.sides.items()]
             if r.sides
-            else [(r.side, abs(r.peak_angle))]
+            else [(r.side, r.rom if ex.mode == "whole" else abs(r.peak_angle))]
         )
         for side, peak in sides:
             if p.side != "both" and side != p.side:
@@ -208,18 +213,13 @@ def compare(reps: ExerciseRepetitions, prescription: Prescription) -> Comparison
             who = f" ({SIDE_WORDS.get(side, side)} {limb})" if side in SIDE_WORDS else ""
             if ex.mode == "axial" and side in SIDE_WORDS:
                 who = f" (to the {SIDE_WORDS[side]})"
+            did = f"Repetition {r.index}{who} {verb} {_fmt(peak)} {unit} of {_fmt(p.target_angle)}"
             if reached and short <= 0:
-                msg = f"Repetition {r.index}{who} reached {_fmt(peak)} degrees of {_fmt(p.target_angle)}: well done."
+                msg = f"{did}: well done."
             elif reached:
-                msg = (
-                    f"Repetition {r.index}{who} reached {_fmt(peak)} degrees of "
-                    f"{_fmt(p.target_angle)}: close enough ({_fmt(short)} short)."
-                )
+                msg = f"{did}: close enough ({_fmt(short)} short)."
             else:
-                msg = (
-                    f"Repetition {r.index}{who} reached {_fmt(peak)} degrees of "
-                    f"{_fmt(p.target_angle)}: {_fmt(short)} degrees short."
-                )
+                msg = f"{did}: {_fmt(short)} {unit} short."
             if tempo_ok is False:
                 word = "too fast" if r.duration_s < p.tempo else "too slow"
                 msg += (
@@ -253,11 +253,11 @@ def compare(reps: ExerciseRepetitions, prescription: Prescription) -> Comparison
     if verdicts:
         good = sum(v.reached for v in verdicts)
         if good == len(verdicts):
-            lines.append(f"Every repetition reached the target of {_fmt(p.target_angle)} degrees.")
+            lines.append(f"Every repetition reached the target of {_fmt(p.target_angle)} {unit}.")
         else:
             lines.append(
                 f"{good} of {len(verdicts)} reached the target of {_fmt(p.target_angle)} "
-                f"degrees (within {_fmt(p.tolerance)})."
+                f"{unit} (within {_fmt(p.tolerance)})."
             )
     sym = reps.symmetry()
     if sym["difference"] is not None and abs(sym["difference"]) >= 5.0 and ex.mode != "axial":

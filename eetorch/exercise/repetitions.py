@@ -96,6 +96,7 @@ def find_repetitions(
     min_interval_s: float = 0.5,
     side: str = "",
     rom: str = "rise",
+    until: str = "return",
 ) -> tuple[list[Repetition], np.ndarray, list[int]]:
     """Segment the repetitions of one angle curve (the angle rises at each repetition).
 
@@ -109,6 +110,9 @@ def find_repetitions(
         rom: ``"rise"``: range of motion is the peak minus the trough before it;
             ``"swing"``: the smaller of rise and fall (onset and return are then measured
             from the higher of the two troughs).
+        until: ``"return"``: a movement is a repetition once it has come back (else it is
+            partial); ``"peak"``: once it has reached its peak (the last one may end there,
+            at the curve's end: a stand of the chair-stand test counts without sitting down).
 
     Returns:
         ``(repetitions, smoothed (T,), partial)``: the repetitions in time order (index from
@@ -143,9 +147,12 @@ def find_repetitions(
         rise, fall = y[p] - y[a], y[p] - y[b]
         if rise < min_rom:
             continue  # a shoulder on a larger movement
-        if fall < min_rom:
+        if fall < min_rom and until != "peak":
             partial.append(int(p))
             continue
+        unreturned = fall < min_rom  # until="peak": the curve ends at (or near) the peak
+        if unreturned:
+            b = T - 1
         lo_a, lo_b = y[a], y[b]
         if rom == "swing":
             lo_a = lo_b = max(y[a], y[b])
@@ -153,7 +160,8 @@ def find_repetitions(
         seg = y[a : p + 1]
         start = a + int(np.flatnonzero(seg <= lo_a + ONSET_FRACTION * (y[p] - lo_a))[-1])
         seg = y[p : b + 1]
-        end = p + int(np.flatnonzero(seg <= lo_b + ONSET_FRACTION * (y[p] - lo_b))[0])
+        back = np.flatnonzero(seg <= lo_b + ONSET_FRACTION * (y[p] - lo_b))
+        end = T - 1 if unreturned else p + int(back[0])
         reps.append(
             Repetition(
                 index=len(reps) + 1,
@@ -181,8 +189,8 @@ class ExerciseRepetitions:
     Attributes:
         exercise: the catalogue entry.
         repetitions: in time order, index from 1; ``side`` is ``"both"`` for bilateral
-            repetitions (with ``sides`` holding each side's figures), ``"l"``/``"r"``
-            otherwise (for axial exercises: the side turned to).
+            repetitions (with ``sides`` holding each side's figures) and for those of a whole-body
+            measure, ``"l"``/``"r"`` otherwise (for axial exercises: the side turned to).
         curves: the smoothed curves the counting used, by name.
         partial: peak frames of unfinished movements.
         fps: the frame rate of the curves.
@@ -249,7 +257,8 @@ def exercise_repetitions(
     """Count and measure the repetitions of ``exercise`` in clinical angle curves.
 
     Args:
-        angles: ``{name: (T,)}`` (see :func:`eetorch.exercise.angles.clinical_angles`).
+        angles: ``{name: (T,)}`` (see :func:`eetorch.exercise.angles.clinical_angles`; with
+            :func:`eetorch.exercise.angles.body_measures` for a whole-body exercise).
         fps: frame rate.
         exercise: the catalogue entry (its carrier angles must be in ``angles``).
     """
@@ -262,6 +271,7 @@ def exercise_repetitions(
         smooth_s=exercise.smooth_s,
         min_interval_s=exercise.min_interval_s,
         rom=exercise.rom,
+        until=exercise.until,
     )
     curves: dict[str, np.ndarray] = {}
     if exercise.mode == "axial":
@@ -271,9 +281,10 @@ def exercise_repetitions(
         curves[exercise.angle] = signed
         for r in reps:
             r.side = "l" if signed[r.peak] >= 0 else "r"
-    elif exercise.mode == "unilateral":
+    elif exercise.mode in ("unilateral", "whole"):
         name = exercise.carriers()[0]
-        reps, y, partial = find_repetitions(angles[name], side=exercise.side, **kw)
+        side = exercise.side if exercise.mode == "unilateral" else "both"
+        reps, y, partial = find_repetitions(angles[name], side=side, **kw)
         curves[name] = y
     elif exercise.mode == "alternating":
         reps, partial = [], []
@@ -300,6 +311,9 @@ def exercise_repetitions(
                 s: _side_figures(c, r, lo, hi, exercise.rom) for s, c in (("l", yl), ("r", yr))
             }
             r.peak_angle = max(r.sides["l"]["peak_angle"], r.sides["r"]["peak_angle"])
+    if exercise.min_rom_fraction > 0 and reps:  # an incomplete movement is no repetition
+        big = max(r.rom for r in reps)
+        reps = [r for r in reps if r.rom >= exercise.min_rom_fraction * big]
     for i, r in enumerate(reps):
         r.index = i + 1
     return ExerciseRepetitions(exercise, reps, curves, partial, float(fps))
@@ -384,6 +398,17 @@ class RepetitionCounter:
             return True
         return False
 
+    def finish(self) -> bool:
+        """End of the stream for a movement counted at its peak (``until="peak"``): a rise of
+        ``min_rom`` under way is counted; True if one was."""
+        if not self.rising:
+            return False
+        self.count += 1
+        self.last_rom, self.last_peak = self.high - self.low, self.high
+        self.last_span = (self.low_t, self.t)
+        self.rising = False
+        return True
+
 
 class ExerciseCounter:
     """Streaming counter of a catalogue exercise over its carrier angles (constant memory).
@@ -412,12 +437,24 @@ class ExerciseCounter:
         self._pending: list[tuple[str, int, int, float, float]] = []
         self._counted: deque[tuple[str, int, int, float, float]] = deque(maxlen=8)
         self._n_counted = 0
+        self._max_rom = 0.0  # min_rom_fraction: the largest range of motion counted so far
+        self._dropped = 0  # ... and the movements below its fraction of it, not counted
 
     @property
     def count(self) -> int:
         if self._alternating:
             return self._n_counted
-        return sum(c.count for c in self.counters.values())
+        return sum(c.count for c in self.counters.values()) - self._dropped
+
+    def _keep(self, c: RepetitionCounter) -> bool:
+        """Whether the movement ``c`` just completed counts (``min_rom_fraction``: causally,
+        against the largest range of motion counted before it)."""
+        rom, frac = float(c.last_rom), self.exercise.min_rom_fraction
+        if frac > 0 and rom < frac * self._max_rom:
+            self._dropped += 1
+            return False
+        self._max_rom = max(self._max_rom, rom)
+        return True
 
     def signal(self, angles: Mapping[str, float]) -> dict[str, float]:
         """The value each counter is fed from one frame's angles."""
@@ -434,7 +471,7 @@ class ExerciseCounter:
         done = False
         for n, v in self.signal(angles).items():
             c = self.counters[n]
-            if c.update(v):
+            if c.update(v) and self._keep(c):
                 done = True
                 if self._alternating:
                     self._pending.append((n, *c.last_span, float(c.last_rom), float(c.last_peak)))
@@ -443,7 +480,10 @@ class ExerciseCounter:
         return done
 
     def flush(self) -> bool:
-        """Decide the repetitions still held back (the end of a session); True if any counted."""
+        """Decide the repetitions still held back (the end of a session: for an exercise
+        counted at its peak, ``until="peak"``, the rise under way too); True if any counted."""
+        if self.exercise.until == "peak":
+            return any([c.finish() and self._keep(c) for c in self.counters.values()])
         return self._resolve(final=True) if self._alternating else False
 
     def _covered(self, rep, others) -> bool:

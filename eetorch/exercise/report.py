@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from eetorch.exercise.analysis import Session
-from eetorch.exercise.angles import ANGLE_INFO, ANGLE_NAMES
+from eetorch.exercise.angles import ANGLE_INFO, ANGLE_NAMES, BODY_MEASURES, MEASURE_INFO
 
 SIDE_COLOURS = {"l": "#1f77b4", "r": "#d62728", "both": "#2ca02c", "": "#2ca02c"}
 
@@ -134,8 +134,9 @@ def repetition_rows(
 
 
 def write_angles_csv(path: Path, s: Session, reliability: dict | None = None) -> Path:
-    """``angles.csv``: one row per frame, time and every clinical angle (empty: NaN); with
-    ``reliability`` a last column ``unsure``: why the tracker was unsure of the frame."""
+    """``angles.csv``: one row per frame, time, every clinical angle (degrees) and body measure
+    (:data:`BODY_MEASURES`, centimetres; empty: NaN); with ``reliability`` a last column
+    ``unsure``: why the tracker was unsure of the frame."""
     T = s.joints.shape[0]
     rep_of = np.zeros(T, dtype=int)
     for r in s.reps.repetitions:
@@ -143,13 +144,14 @@ def write_angles_csv(path: Path, s: Session, reliability: dict | None = None) ->
     why = list((reliability or {}).get("reasons") or [])
     with open(path, "w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
-        w.writerow(["frame", "time_s", "repetition", *ANGLE_NAMES] + (["unsure"] if why else []))
+        cols = [*ANGLE_NAMES, *(k for k in BODY_MEASURES if k in s.angles)]
+        w.writerow(["frame", "time_s", "repetition", *cols] + (["unsure"] if why else []))
         for t in range(T):
             w.writerow(
                 [t, f"{t / s.fps:.4f}", rep_of[t]]
                 + [
                     ("" if not np.isfinite(s.angles[k][t]) else f"{s.angles[k][t]:.3f}")
-                    for k in ANGLE_NAMES
+                    for k in cols
                 ]
                 + ([why[t] if t < len(why) else ""] if why else [])
             )
@@ -207,6 +209,7 @@ def summary_dict(
             "min_interval_s": s.exercise.min_interval_s,
             "rom": s.exercise.rom,
             "side": s.exercise.side,
+            "unit": s.exercise.unit,
         },
         "meta": s.meta,
     }
@@ -276,7 +279,8 @@ def plot_carrier(s: Session, truth: Session | None = None, unsure: np.ndarray | 
         )  # fmt: skip
     p = s.prescription
     sign = -1 if s.exercise.mode == "axial" else 1
-    for sg in (1, -1) if sign < 0 else (1,):
+    # a whole-body measure's target is a rise, not a level of the curve: no band
+    for sg in () if s.exercise.mode == "whole" else (1, -1) if sign < 0 else (1,):
         ax.axhline(sg * p.target_angle, color="k", lw=1.0, ls=":")
         ax.axhspan(
             sg * (p.target_angle - p.tolerance),
@@ -286,7 +290,7 @@ def plot_carrier(s: Session, truth: Session | None = None, unsure: np.ndarray | 
             lw=0,
         )
     ax.set_xlabel("time (s)")
-    ax.set_ylabel(f"{s.exercise.angle.replace('_', ' ')} (deg)")
+    ax.set_ylabel(f"{s.exercise.angle.replace('_', ' ')} ({s.exercise.unit})")
     ax.set_title(f"{s.exercise.name.replace('_', ' ')}: {s.reps.count} repetitions")
     ax.grid(alpha=0.3)
     ax.legend(loc="upper right", fontsize=8, ncol=2)
@@ -426,6 +430,7 @@ def render_html(
         "reached",
         "tempo_ok",
     ]
+    u = s.exercise.unit
     heads = [
         "rep",
         "side",
@@ -434,9 +439,9 @@ def render_html(
         "duration (s)",
         "up (s)",
         "down (s)",
-        "start (deg)",
-        "peak (deg)",
-        "ROM (deg)",
+        f"start ({u})",
+        f"peak ({u})",
+        f"ROM ({u})",
         "target",
         "short by",
         "reached",
@@ -483,8 +488,8 @@ def render_html(
         truth_html = (
             f"<h2>Against the ground truth</h2><p>Repetitions counted {e['count']}, true "
             f"{e['true_count']} (unmatched true repetitions: {e['unmatched']}). Range of motion "
-            f"error per repetition: mean {fmt(e['rom_abs_error_mean'])} deg, max "
-            f"{fmt(e['rom_abs_error_max'])} deg; peak error mean {fmt(e['peak_abs_error_mean'])} deg.</p>"
+            f"error per repetition: mean {fmt(e['rom_abs_error_mean'])} {u}, max "
+            f"{fmt(e['rom_abs_error_max'])} {u}; peak error mean {fmt(e['peak_abs_error_mean'])} {u}.</p>"
         )
     stills_html = "".join(
         f'<figure style="display:inline-block;margin:0"><img alt="frame {t}" src="data:image/png;base64,{b}">'
@@ -495,7 +500,7 @@ def render_html(
         stills_html = "<p class=meta>No frames available for stills.</p>"
     defs = "".join(
         f"<tr><td class=l>{html.escape(k.replace('_', ' '))}</td><td class=l>{html.escape(v)}</td></tr>"
-        for k, v in ANGLE_INFO.items()
+        for k, v in {**ANGLE_INFO, **MEASURE_INFO}.items()
     )
     all_html = (
         f'<h2>All clinical angles</h2><img alt="all angles" src="data:image/png;base64,{all_png}">'
@@ -513,9 +518,9 @@ def render_html(
 Counted on {html.escape(", ".join(s.exercise.carriers()))}. {src}</p>
 <h2>How it went</h2>
 <div class="box"><ul>{msgs}</ul></div>
-<p>Prescription: {p.sets} x {p.repetitions} repetitions, target {p.target_angle:.0f} deg
-(tolerance {p.tolerance:.0f} deg){tempo}.</p>
-<h2>Angle over time</h2>
+<p>Prescription: {p.sets} x {p.repetitions} repetitions, target {p.target_angle:.0f} {u}
+(tolerance {p.tolerance:.0f} {u}){tempo}.</p>
+<h2>{"Angle" if u == "deg" else html.escape(s.exercise.angle.replace("_", " ").capitalize())} over time</h2>
 <img alt="angle curve" src="data:image/png;base64,{carrier_png}">
 <h2>Repetitions</h2>
 {rel_html}

@@ -1,0 +1,136 @@
+"""The sit-to-stand (the chair-stand test): counted on the pelvis's height above the floor."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import numpy as np
+import pytest
+from system import SHARED_BVH, require_shared_data
+
+from eetorch.exercise.analysis import analyse
+from eetorch.exercise.angles import body_measures, pelvis_height
+from eetorch.exercise.catalogue import get_exercise
+from eetorch.exercise.prescription import Prescription
+from eetorch.exercise.repetitions import ExerciseCounter, find_repetitions
+from eetorch.exercise.report import write_report
+from eetorch.joints import STANDARD_JOINTS
+
+FPS = 25.0
+PELVIS = STANDARD_JOINTS.index("pelvis")
+
+
+def chair_stands(n: int = 5, seated: float = 0.50, standing: float = 0.90, seed: int = 0):
+    """Standard joints ``(T, 10, 3)`` of ``n`` stands from a chair (a raised-cosine rise of
+    1.2 s, 1 s standing, a raised-cosine sit of 1.2 s, 1 s seated), ending standing (the
+    five-times sit-to-stand test stops there), the rest of the body rigid above the pelvis."""
+    rise = seated + (standing - seated) * 0.5 * (1 - np.cos(np.linspace(0, np.pi, 30)))
+    z = [np.full(25, seated)]
+    for k in range(n):
+        z += [rise, np.full(25, standing)]
+        if k < n - 1:
+            z += [rise[::-1], np.full(25, seated)]
+    z = np.concatenate(z)
+    rng = np.random.default_rng(seed)
+    offsets = rng.normal(0, 0.2, (len(STANDARD_JOINTS), 3))
+    offsets[PELVIS] = 0.0
+    joints = np.zeros((z.size, len(STANDARD_JOINTS), 3)) + offsets
+    joints[:, :, 2] += z[:, None]
+    return joints
+
+
+def test_pelvis_height_is_the_pelvis_height_in_centimetres():
+    rng = np.random.default_rng(1)
+    J = rng.normal(0, 1, (7, len(STANDARD_JOINTS), 3))
+    np.testing.assert_allclose(pelvis_height(J), 100 * J[:, PELVIS, 2])
+    assert set(body_measures(J)) == {"pelvis_height"}
+    with pytest.raises(ValueError, match="joints must be"):
+        pelvis_height(J[:, :5])
+
+
+def test_five_stands_are_counted_the_last_one_without_sitting_down():
+    J = chair_stands(5)
+    s = analyse(J, FPS, "sit_to_stand")
+    assert s.reps.count == 5 and s.reps.partial == []
+    assert [r.rom for r in s.reps.repetitions] == pytest.approx([40.0] * 5, abs=1.0)
+    assert [r.peak_angle for r in s.reps.repetitions] == pytest.approx([90.0] * 5, abs=1.0)
+    assert s.reps.repetitions[-1].end == J.shape[0] - 1  # the last stand ends the session
+    # counted at its return instead, the last stand is only a partial movement
+    ex = get_exercise("sit_to_stand", until="return")
+    reps, _, partial = find_repetitions(
+        s.angles["pelvis_height"], FPS, ex.min_rom, ex.smooth_s, ex.min_interval_s
+    )
+    assert len(reps) == 4 and len(partial) == 1
+    # 1 cm of jitter on every joint changes nothing
+    rng = np.random.default_rng(0)
+    jit = J + rng.normal(0, 0.01, J.shape)
+    assert analyse(jit, FPS, "sit_to_stand").reps.count == 5
+    # the streaming counter: four stands at the sitting down, the fifth at the session's end
+    c = ExerciseCounter(s.exercise, FPS)
+    for v in s.angles["pelvis_height"]:
+        c.update({"pelvis_height": v})
+    assert c.count == 4
+    assert c.flush() and c.count == 5
+    assert c.last_peak == pytest.approx(90.0, abs=1.0)
+
+
+def test_a_shift_on_the_seat_is_no_stand():
+    """A 15 cm rise while seated (half of the 40 cm stands, beyond the 10 cm hysteresis) is not
+    counted, offline or streaming; without ``min_rom_fraction`` it would be."""
+    J = chair_stands(3)
+    T = J.shape[0]
+    bump = np.zeros(T)
+    i = 110  # seated (frames 110-134) between the first and the second stand
+    bump[i : i + 25] = 0.15 * np.sin(np.linspace(0, np.pi, 25))
+    J[:, :, 2] += bump[:, None]
+    s = analyse(J, FPS, "sit_to_stand")
+    assert s.reps.count == 3
+    loose = get_exercise("sit_to_stand", min_rom_fraction=0.0)
+    assert analyse(J, FPS, loose).reps.count == 4
+    c = ExerciseCounter(s.exercise, FPS)
+    for v in s.angles["pelvis_height"]:
+        c.update({"pelvis_height": v})
+    c.flush()
+    assert c.count == 3
+    with pytest.raises(ValueError, match="min_rom_fraction"):
+        get_exercise("sit_to_stand", min_rom_fraction=1.5)
+
+
+def test_the_messages_and_the_report_speak_centimetres(tmp_path):
+    J = chair_stands(3)
+    p = Prescription("sit_to_stand", target_angle=45.0, repetitions=3, tolerance=3.0)
+    s = analyse(J, FPS, "sit_to_stand", prescription=p)
+    # judged by the rise (40 cm), not by the height reached (90 cm)
+    assert s.comparison.verdicts[0].message == "Repetition 1 rose by 40 cm of 45: 5 cm short."
+    assert "0 of 3 reached the target of 45 cm (within 3)." in s.comparison.messages
+    s2 = analyse(J, FPS, "sit_to_stand")  # the catalogue's target: a 35 cm rise
+    assert s2.comparison.messages[1] == "Every repetition reached the target of 35 cm."
+    assert not any("degree" in m for m in s.comparison.messages)
+    paths = write_report(tmp_path, s, all_angles=False)
+    html = paths["report"].read_text()
+    assert "peak (cm)" in html and "target 45 cm" in html
+    with open(paths["angles"]) as f:
+        rows = list(csv.reader(f))
+    col = rows[0].index("pelvis_height")
+    assert float(rows[1][col]) == pytest.approx(50.0, abs=1e-3)
+    summary = json.loads(paths["summary"].read_text())
+    assert summary["count"] == 3 and summary["exercise_settings"]["unit"] == "cm"
+
+
+@pytest.mark.parametrize("clip", ["cmu_14_27", "cmu_14_31", "cmu_14_32"])
+def test_the_stands_of_the_motion_capture(clip):
+    """The CMU sit-to-stand clips (whole, at 25 fps): as many stands as the true pelvis height
+    crosses the midpoint of its range upwards (an independent count)."""
+    require_shared_data()
+    from eetorch.data.bvh import parse_bvh
+    from eetorch.synth.mocap_figure import mocap_clip
+
+    bvh = parse_bvh(SHARED_BVH / f"{clip}.bvh")
+    J = mocap_clip(bvh, 0.0, (bvh.num_frames - 1) / bvh.fps, fps=FPS).standard
+    z = J[:, PELVIS, 2]
+    mid = 0.5 * (z.min() + z.max())
+    ups = int(np.sum((z[:-1] < mid) & (z[1:] >= mid)))
+    s = analyse(J, FPS, "sit_to_stand")
+    assert s.reps.count == ups >= 1
+    assert all(r.peak_angle > 85 for r in s.reps.repetitions)  # standing, every time
