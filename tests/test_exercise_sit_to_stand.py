@@ -114,8 +114,12 @@ def test_the_messages_and_the_report_speak_centimetres(tmp_path):
         rows = list(csv.reader(f))
     col = rows[0].index("pelvis_height")
     assert float(rows[1][col]) == pytest.approx(50.0, abs=1e-3)
+    assert "3 stands: fewer than five, so no five-times sit-to-stand time." in html
     summary = json.loads(paths["summary"].read_text())
     assert summary["count"] == 3 and summary["exercise_settings"]["unit"] == "cm"
+    assert (
+        len(summary["chair_stand"]["up_s"]) == 3 and summary["chair_stand"]["five_stands_s"] is None
+    )
 
 
 @pytest.mark.parametrize("clip", ["cmu_14_27", "cmu_14_31", "cmu_14_32"])
@@ -134,3 +138,35 @@ def test_the_stands_of_the_motion_capture(clip):
     s = analyse(J, FPS, "sit_to_stand")
     assert s.reps.count == ups >= 1
     assert all(r.peak_angle > 85 for r in s.reps.repetitions)  # standing, every time
+
+
+def test_the_chair_stand_tests_times_and_counts():
+    """The five-times sit-to-stand time and the 30-second count against the generator's own
+    timing: each stand's rise starts 110 frames after the last (4.4 s), a raised cosine over 30
+    frames is 10 % up at 0.205 of it (the onset), halfway at 0.5 and 90 % up at 0.795."""
+    from eetorch.exercise.chair_stand import chair_stand
+
+    x10, x90 = (np.arccos(1 - 2 * f) / np.pi for f in (0.1, 0.9))
+    onset0 = 25 + 30 * x10
+    s = analyse(chair_stands(5), FPS, "sit_to_stand")
+    cs = chair_stand(s.reps)
+    want_up = [(25 + 110 * k + 30 * x90 - onset0) / FPS for k in range(5)]
+    # within two frames (the times are frames of the smoothed curve), the intervals exact
+    assert cs.start_s == pytest.approx(onset0 / FPS, abs=0.08)
+    assert cs.up_s == pytest.approx(want_up, abs=0.08)
+    assert np.diff(cs.up_s) == pytest.approx([4.4] * 4, abs=0.041)
+    assert cs.five_stands_s == pytest.approx(want_up[4], abs=0.08)
+    assert cs.stands_in_30_s is None  # 20.8 s: too short for the 30-second test
+    assert (
+        cs.messages()[0]
+        == f"Five stands took {cs.five_stands_s:.1f} seconds (the five-times sit-to-stand test)."
+    )
+    # eight stands over 34 s: the halfway points at 0.35 + 4.4 k s, seven of them within 30 s
+    s8 = analyse(chair_stands(8), FPS, "sit_to_stand")
+    cs8 = chair_stand(s8.reps)
+    assert cs8.halfway_s == pytest.approx(
+        [(40 + 110 * k - onset0) / FPS for k in range(8)], abs=0.05
+    )
+    assert cs8.stands_in_30_s == 7
+    assert chair_stand(analyse(chair_stands(3), FPS, "sit_to_stand").reps).five_stands_s is None
+    assert chair_stand(analyse(chair_stands(3), FPS, "shoulder_abduction").reps) is None

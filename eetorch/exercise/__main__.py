@@ -136,6 +136,7 @@ def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     from eetorch.exercise import history
     from eetorch.exercise.analysis import analyse, load_run, load_truth, match_truth
     from eetorch.exercise.catalogue import get_exercise
+    from eetorch.exercise.chair_stand import chair_stand
     from eetorch.exercise.report import summary_dict, write_report
     from eetorch.exercise.view import check_session
     from eetorch.pipeline import resolve_sequence_path
@@ -227,6 +228,9 @@ def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     )
     summary = summary_dict(session, match)
     for m in session.comparison.messages:
+        log.info("%s", m)
+    cs = chair_stand(session.reps)
+    for m in cs.messages() if cs is not None else []:
         log.info("%s", m)
     if match is not None:
         log.info(

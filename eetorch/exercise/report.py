@@ -22,6 +22,7 @@ import numpy as np
 
 from eetorch.exercise.analysis import Session
 from eetorch.exercise.angles import ANGLE_INFO, ANGLE_NAMES, BODY_MEASURES, MEASURE_INFO
+from eetorch.exercise.chair_stand import chair_stand
 
 SIDE_COLOURS = {"l": "#1f77b4", "r": "#d62728", "both": "#2ca02c", "": "#2ca02c"}
 
@@ -213,6 +214,9 @@ def summary_dict(
         },
         "meta": s.meta,
     }
+    cs = chair_stand(s.reps)
+    if cs is not None:  # the sit-to-stand: the chair-stand tests' outcomes
+        out["chair_stand"] = cs.to_dict()
     if truth_match is not None:
         out["truth"] = truth_match
     if reliability:
@@ -411,7 +415,9 @@ def render_html(
     when = meta.get("date") or datetime.now().strftime("%Y-%m-%d %H:%M")
     who = f"Patient: {html.escape(str(p.patient or meta.get('patient') or 'not given'))}. "
     src = html.escape(str(meta.get("source", "")))
-    msgs = "".join(f"<li>{html.escape(m)}</li>" for m in s.comparison.messages)
+    cs = chair_stand(s.reps)
+    lines = [*s.comparison.messages, *(cs.messages() if cs is not None else [])]
+    msgs = "".join(f"<li>{html.escape(m)}</li>" for m in lines)
     view = [v["advice"] for v in (meta.get("view") or {}).values() if v.get("advice")]
     msgs += "".join(f'<li class="view">{html.escape(m)}</li>' for m in view)
     keys = [
