@@ -62,3 +62,21 @@ def test_bad_names_and_lines(tmp_path):
     with pytest.raises(ValueError, match="no sessions"):
         history.plot([], tmp_path / "e.png")
     assert np.isfinite(1.0)
+
+
+def test_the_chair_stand_outcomes_go_into_the_history(tmp_path):
+    """A sit-to-stand session's five-stand time and 30-second count are history fields and
+    table columns; a history without them keeps its table."""
+    d = tmp_path / "hist"
+    for day, t5, n30 in (("2026-01-01T09:00:00", 14.2, 9), ("2026-01-08T09:00:00", 12.5, None)):
+        s = summary(10, 40.0, "sit_to_stand")
+        s["chair_stand"] = {"five_stands_s": t5, "stands_in_30_s": n30}
+        history.append(d, "Bo", history.entry_from_summary(s, "Bo", day))
+    got = history.load(d, "Bo")
+    assert [e["five_stands_s"] for e in got] == [14.2, 12.5]
+    assert [e["stands_in_30_s"] for e in got] == [9, None]
+    lines = history.table(got).splitlines()
+    assert lines[0].endswith("5 stands s in 30 s")
+    assert lines[1].endswith("14.2       9") and lines[2].endswith("12.5     n/a")
+    plain = history.table([history.entry_from_summary(summary(6, 60.0), "Bo", "2026-01-01")])
+    assert "5 stands" not in plain

@@ -64,6 +64,9 @@ def entry_from_summary(
         "target_angle": pres.get("target_angle"),
         "tolerance": pres.get("tolerance"),
         "duration_mean_s": summary.get("duration_mean_s"),
+        # the sit-to-stand: the chair-stand tests' outcomes (eetorch.exercise.chair_stand)
+        "five_stands_s": (summary.get("chair_stand") or {}).get("five_stands_s"),
+        "stands_in_30_s": (summary.get("chair_stand") or {}).get("stands_in_30_s"),
         "report": None if report is None else str(report),
     }
 
@@ -184,14 +187,22 @@ def plot(entries: list[dict[str, Any]], path: str | Path, title: str = "") -> Pa
 
 def table(entries: list[dict[str, Any]]) -> str:
     """The sessions as a plain-text table."""
+    stands = any(e.get("five_stands_s") is not None or e.get("stands_in_30_s") is not None
+                 for e in entries)  # fmt: skip
     head = f"{'date':19s}  {'exercise':24s} {'reps':>4s} {'of':>4s} {'ROM mean':>8s} {'ROM max':>8s} {'target':>6s}"
+    if stands:  # the sit-to-stand's chair-stand tests
+        head += f" {'5 stands s':>10s} {'in 30 s':>7s}"
     rows = [head]
     f = lambda v: "   n/a" if v is None else f"{v:8.1f}"  # noqa: E731
     for e in entries:
-        rows.append(
+        row = (
             f"{e['date'][:19]:19s}  {e['exercise']:24s} {e['count']:4d} {e.get('prescribed') or 0:4d} "
             f"{f(e.get('rom_mean'))} {f(e.get('rom_max'))} {f(e.get('target_angle'))[2:]:>6s}"
         )
+        if stands:
+            n30 = e.get("stands_in_30_s")
+            row += f" {f(e.get('five_stands_s')):>10s} {'n/a' if n30 is None else n30:>7}"
+        rows.append(row)
     return "\n".join(rows)
 
 
