@@ -170,3 +170,23 @@ def test_the_chair_stand_tests_times_and_counts():
     assert cs8.stands_in_30_s == 7
     assert chair_stand(analyse(chair_stands(3), FPS, "sit_to_stand").reps).five_stands_s is None
     assert chair_stand(analyse(chair_stands(3), FPS, "shoulder_abduction").reps) is None
+
+
+def test_the_example_prescription_reads():
+    from pathlib import Path
+
+    from eetorch.exercise.prescription import load_prescription
+
+    path = (
+        Path(__file__).resolve().parents[1]
+        / "conf"
+        / "exercise_prescriptions"
+        / "sit_to_stand.yaml"
+    )
+    p = load_prescription(path)
+    assert (p.exercise, p.repetitions, p.target_angle) == ("sit_to_stand", 5, 35.0)
+    s = analyse(chair_stands(5), FPS, "sit_to_stand", prescription=p)
+    assert s.comparison.messages[:2] == [
+        "You did 5 of 5 repetitions (1 set of 5 prescribed; 1 set done).",
+        "Every repetition reached the target of 35 cm.",
+    ]
