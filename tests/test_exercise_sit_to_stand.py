@@ -190,3 +190,32 @@ def test_the_example_prescription_reads():
         "You did 5 of 5 repetitions (1 set of 5 prescribed; 1 set done).",
         "Every repetition reached the target of 35 cm.",
     ]
+
+
+def test_the_live_dial_of_a_stand_has_no_target_tick(short_sequence):
+    """The sit-to-stand's target is a rise, not a height: the live dial (the pelvis's height)
+    draws no target tick, where an angle's dial does."""
+    import eetorch.exercise.live as live_mod
+    from eetorch.data import load_sequence
+
+    seq = load_sequence(short_sequence)
+    frame = np.zeros_like(np.asarray(seq.frames[0]))  # black: only the overlay is coloured
+    base = dict(
+        t=3, index=3, joints=seq.initial_joints, theta=np.zeros(3), carrier=60.0, count=1,
+        unsure_count=0, new_repetition=False, last_peak=None, last_rom=None, target=35.0,
+        reliability=True, dropped=0, latency_s=0.1, track_s=0.1, detect_s=0.02, wait_s=0.0,
+        analysis_s=0.002, flags=(), unsure=(),
+    )  # fmt: skip
+
+    def red(ex, angles):
+        img = live_mod.draw_feedback(
+            frame, live_mod.LiveFrame(**base, angles=angles), seq.camera, get_exercise(ex)
+        )
+        H, W = img.shape[:2]
+        dial = img[H // 2 :, W // 2 :]  # the dial sits in the lower right corner
+        return int(((dial[..., 0] > 200) & (dial[..., 1] < 80) & (dial[..., 2] < 80)).sum())
+
+    assert (
+        red("shoulder_abduction", {"l_shoulder_abduction": 60.0, "r_shoulder_abduction": 60.0}) > 0
+    )
+    assert red("sit_to_stand", {"pelvis_height": 60.0}) == 0

@@ -471,8 +471,11 @@ def _text(img, s: str, org, scale: float, color, thick: int = 1) -> None:
     cv2.putText(img, s, org, cv2.FONT_HERSHEY_SIMPLEX, scale, color, thick, cv2.LINE_AA)
 
 
-def _dial(img, centre, radius: int, value: float, target: float, tolerance: float, top: float):
-    """A half-circle gauge: the current angle's arc, the target's tick (degrees, 0..``top``)."""
+def _dial(
+    img, centre, radius: int, value: float, target: float | None, tolerance: float, top: float
+):
+    """A half-circle gauge: the current angle's arc, the target's tick (degrees, 0..``top``;
+    ``target`` ``None``: no tick, the arc green)."""
     import cv2
 
     def at(deg: float) -> tuple[int, int]:  # 0 at the left end, ``top`` at the right
@@ -483,9 +486,11 @@ def _dial(img, centre, radius: int, value: float, target: float, tolerance: floa
     cv2.ellipse(img, centre, (radius, radius), 0, 180, 360, _GREY, th, cv2.LINE_AA)
     if np.isfinite(value):
         end = 180 + 180 * float(np.clip(value / top, 0.0, 1.0))
-        col = _GREEN if value >= target - tolerance else _ORANGE
+        col = _GREEN if target is None or value >= target - tolerance else _ORANGE
         cv2.ellipse(img, centre, (radius, radius), 0, 180, end, col, th, cv2.LINE_AA)
         cv2.line(img, centre, at(value), _WHITE, max(1, th // 2), cv2.LINE_AA)
+    if target is None:
+        return
     x, y = at(target)
     cx, cy = centre
     cv2.line(
@@ -564,7 +569,9 @@ def draw_feedback(
     r = max(24, int(min(W, H) / 7))
     centre = (W - r - 10, H - int(0.5 * line) - 4)
     top = max(180.0, 1.1 * p.target_angle) if exercise.unit == "deg" else 120.0  # cm
-    _dial(img, centre, r, out.carrier, p.target_angle, p.tolerance, top)
+    # a whole-body measure's target is a rise, not a level of the dial's height: no tick
+    tick = None if exercise.mode == "whole" else p.target_angle
+    _dial(img, centre, r, out.carrier, tick, p.tolerance, top)
     val = "--" if not np.isfinite(out.carrier) else f"{out.carrier:.0f}{'?' if out.unsure else ''}"
     big = 1.3 * s
     tw = cv2.getTextSize(val, cv2.FONT_HERSHEY_SIMPLEX, big, 2)[0][0]

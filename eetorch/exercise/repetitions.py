@@ -7,7 +7,8 @@ the angle rose at least ``min_rom`` degrees from the trough before it and falls 
 much to the trough after it (or the curve's end). That is a hysteresis: jitter smaller
 than ``min_rom`` never starts or ends a repetition. A movement that never comes back (the
 sequence ends on the way down less than ``min_rom``) is not a repetition; it is reported
-as ``partial``.
+as ``partial`` (unless the exercise counts a movement at its peak, ``until="peak"``: the
+sit-to-stand's last stand).
 
 Each repetition runs from its onset (the last frame before the peak within 10 % of its
 rise above the trough before it) to its return (the first frame after the peak within 10 %
@@ -125,6 +126,8 @@ def find_repetitions(
         raise ValueError(f"fps must be positive, got {fps}")
     if not min_rom > 0:
         raise ValueError(f"min_rom must be positive, got {min_rom}")
+    if until not in ("return", "peak"):
+        raise ValueError(f"until must be 'return' or 'peak', got {until!r}")
     y = smooth(angle, fps, smooth_s)
     T = y.size
     if T < 3 or not np.isfinite(y).all():
