@@ -172,9 +172,13 @@ def build_fit(
     return FitTracker(body, camera, theta0, terms, keypoints, fc, features, hook)
 
 
-def run_smoother(cfg: Mapping[str, Any], body, camera, result, keypoints, engine=None):
+def run_smoother(
+    cfg: Mapping[str, Any], body, camera, result, keypoints, engine=None, known_start: bool = True
+):
     """The session smoother (:func:`eetorch.inference.smoother.smooth`, ``conf/smoother``) on
-    the online ``result``'s poses; returns ``(theta (T, D), seconds)``.
+    the online ``result``'s poses; returns ``(theta (T, D), seconds)``. ``known_start``: frame
+    0 is the sequence's known pose and is held; else (a video's start found by the detector) it
+    is smoothed with the rest.
 
     The terms are the online fit's (``engine``, with its frame-0 calibration and its
     left/right choices) or those of ``conf/energy``; the temporal prior is replaced by the
@@ -224,7 +228,8 @@ def run_smoother(cfg: Mapping[str, Any], body, camera, result, keypoints, engine
     sc = SmootherConfig(**{k: scfg[k] for k in ("iterations", "damping", "window", "overlap")
                            if k in scfg})  # fmt: skip
     with torch.no_grad():
-        out = smooth(terms, body, th, frames, sigma, sc, sigma_v=sigma_v).cpu().double().numpy()
+        out = smooth(terms, body, th, frames, sigma, sc, sigma_v=sigma_v,
+                     hold_first=known_start).cpu().double().numpy()  # fmt: skip
     full = theta.copy()
     full[:n] = out
     return full, time.perf_counter() - begin
@@ -604,15 +609,18 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     online = None
     if smoother == "sequence":
         online = (result.theta.copy(), est.copy())
+        free0 = init is not None and bool((cfg.get("smoother") or {}).get("free_start", False))
         smoothed_theta, smoother_seconds = run_smoother(
-            cfg, body, camera, result, keypoints, engine if inference == "fit" else None
-        )
+            cfg, body, camera, result, keypoints, engine if inference == "fit" else None,
+            known_start=not free0,
+        )  # fmt: skip
         result.theta[:] = smoothed_theta
         done = np.isfinite(smoothed_theta).all(axis=1)
         th = torch.as_tensor(smoothed_theta[done], dtype=body.dtype, device=body.device)
         est = est.copy()
         est[done] = body.points(th)[:, body.standard_index].detach().cpu().double().numpy()
-        est[0] = seq.initial_joints
+        if not free0:
+            est[0] = seq.initial_joints
     elif smoother != "none":
         raise ValueError(f"smoother.name must be 'none' or 'sequence', got {smoother!r}")
     metrics = score(est)

@@ -234,7 +234,7 @@ _FIT_KEYS = ("name", "velocity", "mirror", "flips", "flip_iterations", "flip_tol
              "flip_threshold", "calibrate", "calibrate_3d", "calibrate_3d_raw", "ambiguity",
              "ambiguity_m", "switch_margin", "solver")  # fmt: skip
 _SMOOTHER_KEYS = ("name", "iterations", "damping", "window", "overlap", "default", "sigma",
-                  "velocity_weight")  # fmt: skip
+                  "velocity_weight", "free_start")  # fmt: skip
 _TERMS = {
     "reprojection": ("weight", "sigma", "robust", "gate", "min_confidence"),
     "bones": (
@@ -298,6 +298,9 @@ def _check_inference(cfg: Mapping[str, Any]) -> None:
         _number(cfg, "smoother.damping", 0.0)
         _number(cfg, "smoother.default", 0.0, open_low=True)
         _number(cfg, "smoother.velocity_weight", 0.0)
+        free = _get(cfg, "smoother.free_start")
+        if free is not _MISSING and not isinstance(free, bool):
+            raise _bad("smoother.free_start", free, "must be true or false")
         for prefix in _get(cfg, "smoother.sigma") or {}:
             _number(cfg, f"smoother.sigma.{prefix}", 0.0, open_low=True)
     from eetorch.energy.robust import ROBUST_LOSSES

@@ -123,6 +123,8 @@ def overrides(
         ov.append(f"subject.height={height:.4f}")
     if "smoothed" in extra:  # the session smoother after the online fit (poses.npz smoothed)
         ov.append("smoother=sequence")
+    if "held" in extra:  # ... holding the found start (smoother.free_start=false)
+        ov.append("smoother.free_start=false")
     for e in extra:  # pitchN: the start's pitch from the median trunk of the first N frames
         if e.startswith("pitch") and e[5:].isdigit():
             ov.append(f"init_search.pitch_frames={int(e[5:])}")

@@ -383,6 +383,14 @@ def test_check_run_config_names_key_value_and_range(override, value, allowed):
     assert msg.startswith(f"{value} is invalid: ") or value.count("=") == 0
 
 
+def test_the_smoothers_free_start_is_a_flag():
+    with pytest.raises(
+        ConfigError, match=r"^smoother.free_start=maybe is invalid: must be true or false"
+    ):
+        check_run_config(_cfg("smoother=sequence", "smoother.free_start=maybe"))
+    check_run_config(_cfg("smoother=sequence", "smoother.free_start=false"))
+
+
 def test_fp_space_settings_are_checked():
     with pytest.raises(ConfigError, match=r"space.limits=wrap is invalid: .*reflect, clamp"):
         check_run_config(_cfg("space=fp", "space.limits=wrap"))

@@ -71,7 +71,7 @@ def test_video_without_sequence_runs_to_the_end_and_writes_the_report(clip, tmp_
     online = np.load(tmp_path / "poses_online.npz")["joints3d"]
     smoothed = np.load(tmp_path / "poses.npz")["joints3d"]
     assert online.shape == smoothed.shape and not np.allclose(online[1:], smoothed[1:])
-    np.testing.assert_allclose(online[0], smoothed[0])
+    assert not np.allclose(online[0], smoothed[0])  # a found start is smoothed too (free_start)
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["num_frames"] == 10 and summary["reliability"]["source"]
     rows = read_csv(tmp_path / "angles.csv")

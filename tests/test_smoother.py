@@ -166,3 +166,48 @@ def test_smoother_lowers_the_error_of_a_noisy_online_fit_on_a_rendered_sequence(
     e_sm = mpjpe_per_frame(js, gt)[1:].mean()
     assert e_sm < 0.85 * e_on, (e_on, e_sm)
     np.testing.assert_allclose(smoothed[0], online.theta[0])  # frame 0 held
+
+
+def test_a_found_start_is_smoothed_a_known_one_held(short_sequence):
+    """The online fit started from a wrong first pose (every arm DOF 0.3 rad off, as a start
+    found by the detector may be): with ``known_start=False`` the smoother moves frame 0 towards
+    the truth the later frames' evidence tells; with the default it keeps it exactly."""
+    from eetorch.data import load_sequence
+    from eetorch.energy.keypoints import KeypointTerm
+    from eetorch.inference.online import run_online
+    from eetorch.metrics import mpjpe_per_frame, project_points
+    from eetorch.pipeline import build_fit, build_subject, run_smoother
+
+    seq = load_sequence(short_sequence)
+    T, gt = seq.num_frames, seq.gt_joints
+    uv = project_points(seq.camera, gt)
+    kp = KeypointTerm(uv, np.ones((T, 10)), world=gt - gt[:, :1], world_weight=1.0,
+                      root=gt[:, 0].copy())  # fmt: skip
+    cfg = {
+        "body": {"spine_segments": 5, "hand_ratio": 0.7, "head_top_ratio": 1.2},
+        "dtype": "float64",
+        "inference": {"name": "fit", "mirror": False, "solver": {"iterations": 4}},
+        "energy": {
+            "reprojection": {"weight": 1.0, "sigma": 0.02, "gate": 0.0},
+            "bones": {"weight": 1.0, "sigma": 0.08},
+            "prior": {"weight": 1.0, "default": 0.15},
+            "root": {"weight": 1.0, "sigma": 0.05, "sigma_depth": 0.05},
+        },
+        "smoother": {"name": "sequence", "iterations": 6, "default": 0.03, "velocity_weight": 1.0},
+    }
+    body, theta0, _ = build_subject(cfg, seq.initial_joints)
+    arms = [i for i, n in enumerate(body.dof_names) if n[2:].startswith(("shoulder", "elbow"))]
+    wrong = theta0.clone()
+    wrong[0, arms] += 0.3
+    wrong = body.fit_clamp(wrong)
+    cam = seq.camera.to(dtype=body.dtype)
+    engine = build_fit(cfg, body, cam, wrong, None, kp, seq.initial_joints, known_start=False)
+    online = run_online(engine, iter(seq.frames), T, body)
+    held, _ = run_smoother(cfg, body, cam, online, kp, engine)
+    free, _ = run_smoother(cfg, body, cam, online, kp, engine, known_start=False)
+    np.testing.assert_allclose(held[0], online.theta[0])
+    with torch.no_grad():
+        j_free = body.points(torch.as_tensor(free))[:, body.standard_index].numpy()
+    e_start = mpjpe_per_frame(online.joints[:1], gt[:1])[0]
+    e_free = mpjpe_per_frame(j_free[:1], gt[:1])[0]
+    assert e_free < 0.7 * e_start, (e_start, e_free)

@@ -7,6 +7,9 @@ iterations: 6            # Gauss-Newton iterations per window
 damping: 0.001           # Levenberg-Marquardt damping (relative to the diagonal)
 window: 600              # frames solved at once; longer sessions in overlapping windows
 overlap: 30
+free_start: true         # a start found by the detector (video=, live without a sequence) is smoothed
+                         # with the rest; a sequence's known first pose is held (test video, smoothed,
+                         # first 100 frames: angles 16.3 -> 16.2 deg, PA-MPJPE 71 both; dev 13.7 -> 13.6)
 velocity_weight: 1.0     # > 0: also a velocity prior with conf/energy's prior noise (divided by
                          # sqrt(weight)): a damped motion, not free constant velocity (0 = off).
                          # 3 gains 0.2 deg on dev but, with the arms' prior at 0.11, damps a wave

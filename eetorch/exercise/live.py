@@ -234,6 +234,7 @@ class LiveSession:
             hips = float(pelvis.get("weight", 0.0)) > 0  # only the hip-line term reads them
             self.keypoints = KeypointStream(self.kcfg, camera, initial_joints, hips=hips)
         term = None if self.keypoints is None else self.keypoints.term
+        self.known_start = bool(known_start)
         self.engine, self.body = build_engine(
             cfg, camera, initial_joints, background, term, known_start
         )
@@ -376,11 +377,13 @@ class LiveSession:
         online = SimpleNamespace(theta=np.asarray(theta, dtype=np.float64), joints=joints)
         engine = self.engine if hasattr(self.engine, "terms") else None
         term = None if self.keypoints is None else self.keypoints.term
-        th, seconds = run_smoother(self.cfg, b, cam, online, term, engine)
+        held = self.known_start or not bool(scfg.get("free_start", False))
+        th, seconds = run_smoother(self.cfg, b, cam, online, term, engine, known_start=held)
         with torch.no_grad():
             js = b.points(torch.as_tensor(th, dtype=b.dtype, device=b.device))
             js = js[:, b.standard_index].detach().cpu().double().numpy()
-        js[0] = joints[0]
+        if held:
+            js[0] = joints[0]
         self.smoother_seconds = seconds
         return js, th
 
