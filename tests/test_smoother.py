@@ -127,6 +127,21 @@ def test_prior_bands_are_the_normal_matrix_of_second_differences(T):
         np.testing.assert_allclose(bands[k, : T * D - k], np.diagonal(M, -k), atol=1e-12)
 
 
+FIT_CFG = {
+    "body": {"spine_segments": 5, "hand_ratio": 0.7, "head_top_ratio": 1.2},
+    "dtype": "float64",
+    "inference": {"name": "fit", "mirror": False, "solver": {"iterations": 4}},
+    "energy": {
+        "reprojection": {"weight": 1.0, "sigma": 0.02, "gate": 0.0},
+        "bones": {"weight": 1.0, "sigma": 0.08},
+        "prior": {"weight": 1.0, "default": 0.15},
+        "root": {"weight": 1.0, "sigma": 0.05, "sigma_depth": 0.05},
+    },
+    "smoother": {"name": "sequence", "iterations": 6, "default": 0.03, "velocity_weight": 1.0},
+}
+"""The online fit and the session smoother of the rendered-sequence tests below."""
+
+
 def test_smoother_lowers_the_error_of_a_noisy_online_fit_on_a_rendered_sequence(short_sequence):
     """Noisy detections of a rendered exercise (3 px, 3 cm of 3-D noise): the session smoother
     (through the pipeline's run_smoother) is nearer the truth than the online fit it starts from."""
@@ -143,18 +158,7 @@ def test_smoother_lowers_the_error_of_a_noisy_online_fit_on_a_rendered_sequence(
     uv = project_points(seq.camera, gt) + rng.normal(0, 3.0, (T, 10, 2))
     world = gt - gt[:, :1] + rng.normal(0, 0.03, (T, 10, 3))
     kp = KeypointTerm(uv, np.ones((T, 10)), world=world, world_weight=1.0, root=gt[:, 0].copy())
-    cfg = {
-        "body": {"spine_segments": 5, "hand_ratio": 0.7, "head_top_ratio": 1.2},
-        "dtype": "float64",
-        "inference": {"name": "fit", "mirror": False, "solver": {"iterations": 4}},
-        "energy": {
-            "reprojection": {"weight": 1.0, "sigma": 0.02, "gate": 0.0},
-            "bones": {"weight": 1.0, "sigma": 0.08},
-            "prior": {"weight": 1.0, "default": 0.15},
-            "root": {"weight": 1.0, "sigma": 0.05, "sigma_depth": 0.05},
-        },
-        "smoother": {"name": "sequence", "iterations": 6, "default": 0.03, "velocity_weight": 1.0},
-    }
+    cfg = FIT_CFG
     body, theta0, _ = build_subject(cfg, seq.initial_joints)
     cam = seq.camera.to(dtype=body.dtype)
     engine = build_fit(cfg, body, cam, theta0, None, kp, seq.initial_joints)
@@ -183,18 +187,7 @@ def test_a_found_start_is_smoothed_a_known_one_held(short_sequence):
     uv = project_points(seq.camera, gt)
     kp = KeypointTerm(uv, np.ones((T, 10)), world=gt - gt[:, :1], world_weight=1.0,
                       root=gt[:, 0].copy())  # fmt: skip
-    cfg = {
-        "body": {"spine_segments": 5, "hand_ratio": 0.7, "head_top_ratio": 1.2},
-        "dtype": "float64",
-        "inference": {"name": "fit", "mirror": False, "solver": {"iterations": 4}},
-        "energy": {
-            "reprojection": {"weight": 1.0, "sigma": 0.02, "gate": 0.0},
-            "bones": {"weight": 1.0, "sigma": 0.08},
-            "prior": {"weight": 1.0, "default": 0.15},
-            "root": {"weight": 1.0, "sigma": 0.05, "sigma_depth": 0.05},
-        },
-        "smoother": {"name": "sequence", "iterations": 6, "default": 0.03, "velocity_weight": 1.0},
-    }
+    cfg = FIT_CFG
     body, theta0, _ = build_subject(cfg, seq.initial_joints)
     arms = [i for i, n in enumerate(body.dof_names) if n[2:].startswith(("shoulder", "elbow"))]
     wrong = theta0.clone()
