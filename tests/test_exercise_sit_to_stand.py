@@ -66,13 +66,17 @@ def test_five_stands_are_counted_the_last_one_without_sitting_down():
     rng = np.random.default_rng(0)
     jit = J + rng.normal(0, 0.01, J.shape)
     assert analyse(jit, FPS, "sit_to_stand").reps.count == 5
-    # the streaming counter: four stands at the sitting down, the fifth at the session's end
+    # the streaming counter counts each stand standing: stand k is up at frame 55 + 110 k and
+    # counted within 0.8 s (the moving average's lag and STALL_S), not at the next sit
     c = ExerciseCounter(s.exercise, FPS)
+    counts = []
     for v in s.angles["pelvis_height"]:
         c.update({"pelvis_height": v})
-    assert c.count == 4
-    assert c.flush() and c.count == 5
-    assert c.last_peak == pytest.approx(90.0, abs=1.0)
+        counts.append(c.count)
+    for k in range(5):
+        assert counts[55 + 110 * k - 1] == k and counts[55 + 110 * k + 20] == k + 1, k
+    assert c.count == 5 and not c.flush() and c.count == 5
+    assert c.last_rom == pytest.approx(40.0, abs=1.5)
 
 
 def test_a_shift_on_the_seat_is_no_stand():
@@ -219,3 +223,31 @@ def test_the_live_dial_of_a_stand_has_no_target_tick(short_sequence):
         red("shoulder_abduction", {"l_shoulder_abduction": 60.0, "r_shoulder_abduction": 60.0}) > 0
     )
     assert red("sit_to_stand", {"pelvis_height": 60.0}) == 0
+
+
+def test_a_stand_that_pauses_half_way_is_one_stand_live_and_offline():
+    """A full stand, then one that pauses for a second 15 cm up before it goes on: the pause is
+    no stand of its own (under half the largest rise) and the whole rise is counted once, at
+    its top, live and offline."""
+    seated, standing = 0.50, 0.90
+    ramp = lambda a, b, n: a + (b - a) * 0.5 * (1 - np.cos(np.linspace(0, np.pi, n)))  # noqa: E731
+    z = np.concatenate([
+        np.full(25, seated), ramp(seated, standing, 30), np.full(25, standing),
+        ramp(standing, seated, 30), np.full(25, seated),
+        ramp(seated, seated + 0.15, 15), np.full(25, seated + 0.15),  # the pause
+        ramp(seated + 0.15, standing, 20), np.full(30, standing),
+    ])  # fmt: skip
+    J = np.zeros((z.size, len(STANDARD_JOINTS), 3))
+    J[:, :, 2] = z[:, None]
+    s = analyse(J, FPS, "sit_to_stand")
+    assert s.reps.count == 2
+    assert s.reps.repetitions[1].rom == pytest.approx(40.0, abs=1.5)
+    c = ExerciseCounter(s.exercise, FPS)
+    counts = []
+    for v in s.angles["pelvis_height"]:
+        c.update({"pelvis_height": v})
+        counts.append(c.count)
+    pause_end = 25 + 30 + 25 + 30 + 25 + 15 + 25
+    assert counts[pause_end - 1] == 1  # the pause stalled, but was taken back
+    assert c.count == 2 and not c.flush()
+    assert c.last_rom == pytest.approx(40.0, abs=2.0)

@@ -35,6 +35,10 @@ from eetorch.exercise.catalogue import Exercise
 ONSET_FRACTION = 0.1
 """A repetition starts (ends) where the angle is within this fraction of its rise (fall)."""
 
+STALL_S = 0.4
+"""The streaming counter counts a movement counted at its peak (``until="peak"``: a stand)
+once its running maximum has not grown for this many seconds."""
+
 
 @dataclass
 class Repetition:
@@ -350,11 +354,16 @@ class RepetitionCounter:
     The angle is smoothed by a moving average over ``window`` samples; the counter waits
     at a running minimum until the angle has risen ``min_rom`` above it (a repetition
     under way), then follows the running maximum until the angle has fallen ``min_rom``
-    below it (the repetition is counted, with its range of motion ``max - min``).
+    below it (the repetition is counted, with its range of motion ``max - min``). With
+    ``stall > 0`` a repetition is counted at its top instead: once the running maximum has
+    not grown for ``stall`` samples (a stand is counted standing, not at the next sit), and
+    the fall only re-arms the counter.
 
     Args:
         min_rom: hysteresis in degrees.
         window: moving-average length in samples (1: none).
+        stall: samples without a new maximum that count a repetition at its top (0: at the
+            fall).
 
     Example:
         >>> c = RepetitionCounter(20.0)
@@ -362,10 +371,13 @@ class RepetitionCounter:
         >>> c.count
     """
 
-    def __init__(self, min_rom: float, window: int = 5):
+    def __init__(self, min_rom: float, window: int = 5, stall: int = 0):
         if not min_rom > 0:
             raise ValueError(f"min_rom must be positive, got {min_rom}")
         self.min_rom = float(min_rom)
+        self.stall = max(0, int(stall))
+        self.high_t = 0  # sample index of the running maximum
+        self.counted_up = False  # stall: this movement was counted at its top
         self._buf: deque[float] = deque(maxlen=max(1, int(window)))
         self.count = 0
         self.rising = False
@@ -390,25 +402,39 @@ class RepetitionCounter:
             if v < self.low:
                 self.low, self.low_t = v, self.t
             if v >= self.low + self.min_rom:
-                self.rising, self.high = True, v
+                self.rising, self.high, self.high_t, self.counted_up = True, v, self.t, False
             return False
-        self.high = max(self.high, v)
-        if v <= self.high - self.min_rom:
-            self.count += 1
-            self.last_rom, self.last_peak = self.high - self.low, self.high
-            self.last_span = (self.low_t, self.t)
-            self.rising, self.low, self.low_t = False, v, self.t
+        if v > self.high:
+            self.high, self.high_t = v, self.t
+        if self.stall and not self.counted_up and self.t - self.high_t == self.stall:
+            self._count()  # at its top: the maximum has stalled
+            self.counted_up = True
             return True
+        if v <= self.high - self.min_rom:
+            done = not self.counted_up
+            if done:
+                self._count()
+            self.rising, self.low, self.low_t = False, v, self.t
+            return done
         return False
 
-    def finish(self) -> bool:
-        """End of the stream for a movement counted at its peak (``until="peak"``): a rise of
-        ``min_rom`` under way is counted; True if one was."""
-        if not self.rising:
-            return False
+    def _count(self) -> None:
         self.count += 1
         self.last_rom, self.last_peak = self.high - self.low, self.high
         self.last_span = (self.low_t, self.t)
+
+    def uncount(self) -> None:
+        """Take back the repetition just counted at its top (``stall``): it is counted again
+        where the movement goes on to a higher top, or at its fall."""
+        self.count -= 1
+        self.counted_up = False
+
+    def finish(self) -> bool:
+        """End of the stream for a movement counted at its peak (``until="peak"``): a rise of
+        ``min_rom`` under way and not yet counted is counted; True if one was."""
+        if not self.rising or self.counted_up:
+            return False
+        self._count()
         self.rising = False
         return True
 
@@ -433,7 +459,10 @@ class ExerciseCounter:
         self.exercise = exercise
         w = max(1, int(round(0.5 * exercise.smooth_s * fps)))
         names = ("both",) if exercise.mode == "bilateral" else exercise.carriers()
-        self.counters = {n: RepetitionCounter(exercise.min_rom, w) for n in names}
+        # a movement counted at its peak (until="peak"): at its top, once it has stalled
+        # for STALL_S, not at the return
+        stall = int(round(STALL_S * fps)) if exercise.until == "peak" else 0
+        self.counters = {n: RepetitionCounter(exercise.min_rom, w, stall) for n in names}
         self.overlap, self.ratio = float(overlap), float(ratio)
         self._alternating = exercise.mode == "alternating"
         # alternating: (carrier, start, end, rom, peak) of the repetitions held back / counted
@@ -454,7 +483,10 @@ class ExerciseCounter:
         against the largest range of motion counted before it)."""
         rom, frac = float(c.last_rom), self.exercise.min_rom_fraction
         if frac > 0 and rom < frac * self._max_rom:
-            self._dropped += 1
+            if c.counted_up:  # counted at a top: it may still go on higher
+                c.uncount()
+            else:
+                self._dropped += 1
             return False
         self._max_rom = max(self._max_rom, rom)
         return True
