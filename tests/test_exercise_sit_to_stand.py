@@ -251,3 +251,39 @@ def test_a_stand_that_pauses_half_way_is_one_stand_live_and_offline():
     assert counts[pause_end - 1] == 1  # the pause stalled, but was taken back
     assert c.count == 2 and not c.flush()
     assert c.last_rom == pytest.approx(40.0, abs=2.0)
+
+
+def test_the_live_chair_stand_clock_reads():
+    from eetorch.exercise.chair_stand import live_text
+
+    assert live_text(None, ()) == "stand up to start the clock"
+    assert live_text(12.34, (1.0, 4.5, 8.0)) == "12.3 s: 3 in 30 s"
+    five = (1.0, 3.0, 5.0, 7.0, 9.5, 12.0)
+    assert live_text(14.0, five) == "14.0 s: 6 in 30 s   5 stands 9.5 s"
+    # after 30 s the count stops at the stands up by then
+    assert live_text(33.0, (*five, 28.0, 31.0)) == "7 in 30 s   5 stands 9.5 s"
+
+
+def test_a_live_session_of_stands_keeps_the_clock():
+    """The live session's chair-stand clock (``LiveSession._stand_clock``, fed by its counter as
+    each tracked frame does): the stands' tops 4.4 s apart as generated, the clock from the first
+    stand's onset, nothing for an angle's exercise."""
+    import eetorch.exercise.live as live_mod
+
+    def session(name):
+        s = live_mod.LiveSession.__new__(live_mod.LiveSession)  # the counter's part only
+        s.exercise, s.fps = get_exercise(name), FPS
+        s.counter = ExerciseCounter(s.exercise, FPS)
+        s._stand0, s._stands = None, []
+        return s
+
+    z = 100 * chair_stands(5)[:, PELVIS, 2]
+    s = session("sit_to_stand")
+    clocks = [s._stand_clock(s.counter.update({"pelvis_height": float(v)})) for v in z]
+    assert len(s._stands) == 5
+    assert np.diff(s._stands) == pytest.approx([4.4] * 4, abs=0.05)
+    first = next(i for i, c in enumerate(clocks) if c is not None)  # counted at the first top
+    assert 55 <= first <= 75 and clocks[first] == pytest.approx(s._stands[0], abs=0.5)
+    assert clocks[-1] == pytest.approx((len(z) - 1 - s._stand0) / FPS)
+    a = session("shoulder_abduction")
+    assert a._stand_clock(True) is None and a._stands == []

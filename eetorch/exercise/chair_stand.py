@@ -24,7 +24,7 @@ import numpy as np
 
 from eetorch.exercise.repetitions import ExerciseRepetitions
 
-__all__ = ["ChairStand", "chair_stand"]
+__all__ = ["ChairStand", "chair_stand", "live_text"]
 
 UP_FRACTION = 0.9
 """A stand is up where the pelvis has risen by this fraction of its rise."""
@@ -103,3 +103,15 @@ def chair_stand(reps: ExerciseRepetitions) -> ChairStand | None:
         stands_in_30_s=int(sum(h <= 30.0 for h in half)) if session >= 30.0 else None,
         session_s=session,
     )
+
+
+def live_text(clock_s: float | None, stands_s: list[float] | tuple[float, ...]) -> str:
+    """The chair-stand tests as the live overlay writes them: ``clock_s`` seconds since the
+    first stand began (``None``: none yet) and each stand's time on that clock (its top)."""
+    if clock_s is None:
+        return "stand up to start the clock"
+    n30 = sum(t <= 30.0 for t in stands_s)
+    parts = [f"{min(clock_s, 30.0):.1f} s: {n30} in 30 s" if clock_s < 30.0 else f"{n30} in 30 s"]
+    if len(stands_s) >= 5:
+        parts.append(f"5 stands {stands_s[4]:.1f} s")
+    return "   ".join(parts)

@@ -151,6 +151,9 @@ class LiveFrame:
         image: the frame as tracked (not kept by the session).
         hint: advice on where to stand (:class:`eetorch.exercise.view.ViewMonitor`: the
             elbow or the raised arm bends towards the camera), or ``None``.
+        clock_s, stands_s: the sit-to-stand's chair-stand clock (:mod:`eetorch.exercise.chair_stand`):
+            seconds since the first stand began (``None`` before) and each counted stand's top
+            on it.
     """
 
     t: int
@@ -176,6 +179,8 @@ class LiveFrame:
     analysis_s: float
     image: np.ndarray | None = None
     hint: str | None = None
+    clock_s: float | None = None
+    stands_s: tuple[float, ...] = ()
 
 
 class LiveSession:
@@ -240,6 +245,8 @@ class LiveSession:
         )
         self.dof_names = list(self.body.dof_names)
         self.counter = ExerciseCounter(self.exercise, self.fps)
+        self._stand0: int | None = None  # whole-body exercises: the first stand's onset sample
+        self._stands: list[float] = []  # ... and each stand's top, seconds from it
         from eetorch.exercise.view import ViewMonitor
 
         R = camera.R.detach().cpu().double().numpy()
@@ -289,6 +296,19 @@ class LiveSession:
         finally:
             stream.close()
 
+    def _stand_clock(self, new: bool) -> float | None:
+        """A whole-body exercise's chair-stand clock after the counter's update of this frame
+        (``new``: it counted a stand): seconds since the first stand's onset (``None`` before,
+        and for other exercises); each stand's top is kept on it (:attr:`_stands`)."""
+        if self.exercise.mode != "whole":
+            return None
+        c = next(iter(self.counter.counters.values()))
+        if new:
+            if self._stand0 is None:
+                self._stand0 = c.last_span[0]
+            self._stands.append((c.high_t - self._stand0) / self.fps)
+        return None if self._stand0 is None else (c.t - self._stand0) / self.fps
+
     @torch.no_grad()
     def _analyse(self, s) -> LiveFrame:
         """Pose, clinical angles, counter and reliability of one :class:`StreamStep`."""
@@ -312,6 +332,7 @@ class LiveSession:
             self.unsure_reps += u > self.max_unsure_fraction * n
             self._since_rep = [0, 0]
         last_rom = self.counter.last_rom
+        clock = self._stand_clock(new)
         hint = self.view.update(joints[0], angles)
         analysis = time.perf_counter() - a0
         self._joints.append(joints[0])
@@ -348,6 +369,8 @@ class LiveSession:
             dropped=s.source.dropped,
             image=s.source.image,
             hint=hint,
+            clock_s=clock,
+            stands_s=tuple(self._stands),
             **vals,
         )
 
@@ -566,8 +589,13 @@ def draw_feedback(
         parts.append(f"{side}{'--' if not np.isfinite(v) else f'{v:.0f}'}{mark}")
     col = _ORANGE if out.unsure else (255, 255, 0)
     unit = "" if exercise.unit == "deg" else f" {exercise.unit}"
-    _text(img, "  ".join(parts) + f"   target {p.target_angle:.0f}{unit}", (6, int(1.9 * line)), s,
-          col)  # fmt: skip
+    clock = ""
+    if exercise.mode == "whole":  # the chair-stand tests' clock
+        from eetorch.exercise.chair_stand import live_text
+
+        clock = "   " + live_text(out.clock_s, out.stands_s)
+    _text(img, "  ".join(parts) + f"   target {p.target_angle:.0f}{unit}{clock}",
+          (6, int(1.9 * line)), s, col)  # fmt: skip
     # the dial with the angle in it, and the last range of motion against the prescription
     r = max(24, int(min(W, H) / 7))
     centre = (W - r - 10, H - int(0.5 * line) - 4)
