@@ -172,13 +172,18 @@ def build_fit(
     return FitTracker(body, camera, theta0, terms, keypoints, fc, features, hook)
 
 
+def smoother_holds_start(cfg: Mapping[str, Any], known_start: bool) -> bool:
+    """Whether the session smoother holds frame 0: a sequence's known first pose always, a start
+    found by the detector only with ``smoother.free_start: false``."""
+    return bool(known_start) or not bool((cfg.get("smoother") or {}).get("free_start", True))
+
+
 def run_smoother(
     cfg: Mapping[str, Any], body, camera, result, keypoints, engine=None, known_start: bool = True
 ):
     """The session smoother (:func:`eetorch.inference.smoother.smooth`, ``conf/smoother``) on
     the online ``result``'s poses; returns ``(theta (T, D), seconds)``. ``known_start``: frame
-    0 is the sequence's known pose and is held; else (a video's start found by the detector) it
-    is smoothed with the rest.
+    0 is held (see :func:`smoother_holds_start`); else it is smoothed with the rest.
 
     The terms are the online fit's (``engine``, with its frame-0 calibration and its
     left/right choices) or those of ``conf/energy``; the temporal prior is replaced by the
@@ -609,17 +614,17 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     online = None
     if smoother == "sequence":
         online = (result.theta.copy(), est.copy())
-        free0 = init is not None and bool((cfg.get("smoother") or {}).get("free_start", False))
+        held = smoother_holds_start(cfg, init is None)
         smoothed_theta, smoother_seconds = run_smoother(
             cfg, body, camera, result, keypoints, engine if inference == "fit" else None,
-            known_start=not free0,
+            known_start=held,
         )  # fmt: skip
         result.theta[:] = smoothed_theta
         done = np.isfinite(smoothed_theta).all(axis=1)
         th = torch.as_tensor(smoothed_theta[done], dtype=body.dtype, device=body.device)
         est = est.copy()
         est[done] = body.points(th)[:, body.standard_index].detach().cpu().double().numpy()
-        if not free0:
+        if held:
             est[0] = seq.initial_joints
     elif smoother != "none":
         raise ValueError(f"smoother.name must be 'none' or 'sequence', got {smoother!r}")

@@ -48,6 +48,7 @@ import torch
 
 from eetorch.exercise.angles import ANGLE_NAMES, BODY_MEASURES, body_measures, clinical_angles
 from eetorch.exercise.catalogue import Exercise, get_exercise
+from eetorch.exercise.chair_stand import live_text
 from eetorch.exercise.prescription import Prescription, default_prescription
 from eetorch.exercise.repetitions import ExerciseCounter
 from eetorch.joints import STANDARD_JOINTS
@@ -393,14 +394,14 @@ class LiveSession:
 
         import torch
 
-        from eetorch.pipeline import run_smoother
+        from eetorch.pipeline import run_smoother, smoother_holds_start
 
         b = self.body
         cam = self.camera.to(device=b.device, dtype=b.dtype)
         online = SimpleNamespace(theta=np.asarray(theta, dtype=np.float64), joints=joints)
         engine = self.engine if hasattr(self.engine, "terms") else None
         term = None if self.keypoints is None else self.keypoints.term
-        held = self.known_start or not bool(scfg.get("free_start", False))
+        held = smoother_holds_start(self.cfg, self.known_start)
         th, seconds = run_smoother(self.cfg, b, cam, online, term, engine, known_start=held)
         with torch.no_grad():
             js = b.points(torch.as_tensor(th, dtype=b.dtype, device=b.device))
@@ -591,8 +592,6 @@ def draw_feedback(
     unit = "" if exercise.unit == "deg" else f" {exercise.unit}"
     clock = ""
     if exercise.mode == "whole":  # the chair-stand tests' clock
-        from eetorch.exercise.chair_stand import live_text
-
         clock = "   " + live_text(out.clock_s, out.stands_s)
     _text(img, "  ".join(parts) + f"   target {p.target_angle:.0f}{unit}{clock}",
           (6, int(1.9 * line)), s, col)  # fmt: skip

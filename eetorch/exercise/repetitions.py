@@ -166,9 +166,11 @@ def find_repetitions(
             rise = fall = y[p] - lo_a
         seg = y[a : p + 1]
         start = a + int(np.flatnonzero(seg <= lo_a + ONSET_FRACTION * (y[p] - lo_a))[-1])
-        seg = y[p : b + 1]
-        back = np.flatnonzero(seg <= lo_b + ONSET_FRACTION * (y[p] - lo_b))
-        end = T - 1 if unreturned else p + int(back[0])
+        if unreturned:
+            end = T - 1
+        else:
+            seg = y[p : b + 1]
+            end = p + int(np.flatnonzero(seg <= lo_b + ONSET_FRACTION * (y[p] - lo_b))[0])
         reps.append(
             Repetition(
                 index=len(reps) + 1,
