@@ -5,7 +5,9 @@ The benchmark's three sit-to-stand clips (``cmu_14_27``: a high stool; ``cmu_14_
 motion-capture suite's renderer (``eetorch.synth.mocap_suite``), then analysed with
 ``python -m eetorch.exercise exercise=sit_to_stand`` twice: from the sequence (the known start,
 the calibrated camera) and as a user's video (``video=<mp4>``: the camera assumed, the start
-found by MediaPipe). Each session is scored against the same exercise analysed on the true
+found by MediaPipe); beside them MediaPipe Pose alone on the same frames (its 3-D placed in the
+sequence's world with one scale from frame 0's true depth, ``experiments/mediapipe_baseline.py``,
+the same knowledge the sequence's run has). Each session is scored against the same exercise analysed on the true
 joints: the stands counted and true, the rise (seated to standing) and peak errors of the
 matched stands, and the tracked pelvis height against the truth over all frames (mean error,
 correlation; for a video after removing the mean offset, since its floor is assumed).
@@ -29,6 +31,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from exercise_video import write_mp4  # noqa: E402
+from mediapipe_baseline import run_sequence  # noqa: E402
 
 CLIPS = {"cmu_14_27": 17.0, "cmu_14_31": 16.8, "cmu_14_32": 19.4}
 """Clip -> the seconds rendered (from 0.5 s: the clips' first frame jumps)."""
@@ -71,12 +74,18 @@ def exercise(args: list[str], run: Path, rerun: bool) -> bool:
 
 
 def score(seq, run: Path, video: bool) -> dict:
-    """The session of ``run`` against the truth of ``seq``."""
-    from eetorch.exercise.analysis import analyse, load_run, load_truth, match_truth
+    """The session of ``run`` (an exercise run, or MediaPipe's ``poses.npz``) against the truth
+    of ``seq``."""
+    from eetorch.exercise.analysis import analyse, load_run, load_truth, match_truth, to_standard
 
-    res = load_run(run / "tracking")
-    s = analyse(res["joints"], seq.fps, "sit_to_stand", None, res["theta"], res["dof_names"])
-    gt = load_truth(seq, res["joints"].shape[0])
+    if (run / "tracking").is_dir():
+        res = load_run(run / "tracking")
+        joints, extra = res["joints"], (res["theta"], res["dof_names"])
+    else:  # MediaPipe alone: its placed joints, no model angles
+        p = np.load(run / "poses.npz")
+        joints, extra = to_standard(p["joints3d"], p["joint_names"]), (None, None)
+    s = analyse(joints, seq.fps, "sit_to_stand", None, *extra)
+    gt = load_truth(seq, joints.shape[0])
     truth = analyse(gt["joints"], seq.fps, "sit_to_stand", s.prescription)
     m = match_truth(s, truth)
     z, zt = s.angles["pelvis_height"], truth.angles["pelvis_height"]
@@ -110,6 +119,10 @@ def main() -> int:
             run = a.out / ("runs" if how == "known start" else "video") / clip
             if exercise(args, run, a.rerun):
                 rows.append({"clip": clip, "input": how, **score(seq, run, how == "video")})
+        mp = a.out / "mediapipe"
+        if a.rerun or not (mp / d.name / "poses.npz").is_file():
+            run_sequence(d, mp)
+        rows.append({"clip": clip, "input": "MediaPipe alone", **score(seq, mp / d.name, False)})
     (a.out / "rows.json").write_text(json.dumps(rows, indent=1))
 
     def f(v):
