@@ -10,7 +10,7 @@ defaults:
   - override /smoother: sequence   # the report at the end: the whole session smoothed
   - _self_
 
-engine: ${inference.name}  # the tracking engine (eetorch.stream.ENGINES): fit, the online fit (the
+engine: ${inference.name}  # the tracking engine (eetorch.session.stream.ENGINES): fit, the online fit (the
                          # default, conf/inference/fit.yaml), or smc, the particle filter
                          # (+experiment=ee25: the paper's)
 source: null             # a camera index (0) or a video file / frame folder; null: sequence.path's

@@ -1,5 +1,5 @@
 # Main tracking job: python -m eetorch.run space=ee particles=25 [sequence.path=DIR] [seed=S]
-# Every group maps onto a dataclass of the library; eetorch/pipeline.py builds them.
+# Every group maps onto a dataclass of the library; eetorch/session/pipeline.py builds them.
 defaults:
   - space: ee
   - sequence: default
@@ -49,7 +49,7 @@ init: auto               # start: keypoints (MediaPipe Pose on frame 0, any post
                          # on the benchmark, docs/video.md) | neutral (standing, arms at the sides) |
                          # tpose (arms out sideways) -- the postures found by a silhouette search --
                          # | auto: keypoints where MediaPipe is installed, else neutral
-init_search:             # the initialisation (eetorch.init.InitConfig)
+init_search:             # the initialisation (eetorch.session.init.InitConfig)
   yaw_range_deg: 90      # yaw searched within +- this of facing the camera (a silhouette does
                          # not tell front from back)
   pitch_range_deg: [-30, 15]   # camera pitch searched when camera.pitch_deg is null

@@ -15,10 +15,10 @@ from typing import Any
 
 import numpy as np
 
+from eetorch.angles import elbow_flexion, shoulder_elevation, trunk_inclination
 from eetorch.camera import Camera
 from eetorch.data.sequence import STANDARD_JOINTS
 from eetorch.exercise.analysis import to_standard
-from eetorch.exercise.angles import elbow_flexion, shoulder_elevation, trunk_inclination
 
 __all__ = [
     "ARM_JOINTS",
@@ -249,12 +249,12 @@ def evaluated_angles(
 ) -> dict[str, np.ndarray]:
     """The clinical angles of :data:`EVALUATED_ANGLES` of every frame, in degrees.
 
-    One definition per angle, those of :mod:`eetorch.exercise.angles`: elbow flexion
-    (:func:`~eetorch.exercise.angles.elbow_flexion`, the angle between the upper arm, elbow
+    One definition per angle, those of :mod:`eetorch.angles`: elbow flexion
+    (:func:`~eetorch.angles.elbow_flexion`, the angle between the upper arm, elbow
     minus shoulder, and the forearm, wrist minus elbow; 0 straight), shoulder elevation (the
-    ISB thoraco-humeral elevation :func:`~eetorch.exercise.angles.shoulder_elevation`, the
+    ISB thoraco-humeral elevation :func:`~eetorch.angles.shoulder_elevation`, the
     angle between the upper arm and the trunk's downward axis, pelvis minus thorax) and
-    trunk inclination (:func:`~eetorch.exercise.angles.trunk_inclination`, the angle between
+    trunk inclination (:func:`~eetorch.angles.trunk_inclination`, the angle between
     thorax minus pelvis and the world's ``+z``).
 
     Args:

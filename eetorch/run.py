@@ -1,6 +1,6 @@
 """Entry point: ``python -m eetorch.run space=ee particles=25 [sequence.path=DIR] [seed=S]``.
 
-A thin Hydra wrapper around :func:`eetorch.pipeline.run_tracking`.
+A thin Hydra wrapper around :func:`eetorch.session.pipeline.run_tracking`.
 
 When the input is wrong (an :class:`~eetorch.errors.InputError`: a sequence that breaks the
 format, a setting out of range; or a Hydra configuration error: an unknown config group
@@ -68,7 +68,9 @@ def main(cfg: DictConfig) -> float | None:
         log.info("skipped: complete results in %s", hc.runtime.output_dir)
         return done["mpjpe_mm"]
     check_run_config(job)  # one line for particles=0 etc. (scalar settings before torch loads)
-    from eetorch.pipeline import run_tracking  # also checks, for callers other than this one
+    from eetorch.session.pipeline import (
+        run_tracking,  # also checks, for callers other than this one
+    )
 
     metrics = run_tracking(job, hc.runtime.output_dir)
     if metrics.get("error"):

@@ -415,7 +415,7 @@ def default_threads(launcher: Mapping[str, Any] | None, cores: int | None = None
 def prepare_job(
     cfg: dict[str, Any], launcher: Mapping[str, Any] | None, multirun: bool
 ) -> dict[str, Any]:
-    """The job's configuration as :func:`eetorch.pipeline.run_tracking` takes it.
+    """The job's configuration as :func:`eetorch.session.pipeline.run_tracking` takes it.
 
     Sets ``threads`` (when null) from :func:`default_threads`, and checks the data-set keys:
     ``dataset.root`` needs a multirun (``-m``), and then ``sequence.path`` is one of its

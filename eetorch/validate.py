@@ -1,7 +1,7 @@
 """Checks of a run's configuration before anything is built or read.
 
 :func:`check_run_config` looks at the settings of ``conf/run.yaml`` (as the plain dict that
-:func:`eetorch.pipeline.run_tracking` takes) and raises :class:`~eetorch.errors.ConfigError`
+:func:`eetorch.session.pipeline.run_tracking` takes) and raises :class:`~eetorch.errors.ConfigError`
 for the first one that cannot work, naming the key, its value and what is allowed, so that
 ``particles=0`` or ``device=cuda`` on a machine without a GPU fails at once with one line
 instead of deep inside the filter. Only cheap checks are made: types, ranges, names of the

@@ -20,7 +20,7 @@ Throughput: frames per second between the second and the last pose out. Latency:
 frame's reading (a file: read ahead when the previous frame's detection is in; a camera: when
 taken) to its pose. The machine's load average (``os.getloadavg``) is recorded around every
 round. Once per resolution (not timed) the live loop's poses are compared with the offline
-causal estimate: the same engine run offline (:func:`eetorch.inference.online.run_online`) with :func:`eetorch.pipeline.keypoint_term`
+causal estimate: the same engine run offline (:func:`eetorch.inference.online.run_online`) with :func:`eetorch.session.pipeline.keypoint_term`
 of :func:`eetorch.detect.mediapipe.detect_keypoints` on the same frames.
 
     python experiments/bench_live.py [SEQ_320x240 SEQ_640x480 ...] [--frames 40] [--rounds 5]
@@ -49,7 +49,7 @@ import eetorch.live  # noqa: E402, F401  (the config resolvers)
 from eetorch.data import load_sequence  # noqa: E402
 from eetorch.detect.mediapipe import PoseDetector, detect_keypoints  # noqa: E402
 from eetorch.exercise.live import LiveSession, draw_feedback  # noqa: E402
-from eetorch.stream import CameraFeed, FileFeed  # noqa: E402
+from eetorch.session.stream import CameraFeed, FileFeed  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 MOCAP = ROOT / "data" / "mocap" / "dev"
@@ -126,11 +126,11 @@ def live_loop(cfg, seq, frames, worker: str, camera: bool) -> dict:
 
 
 def offline_theta(cfg, seq, frames) -> np.ndarray:
-    """The offline causal estimate: the live engine (``engine=``, :func:`eetorch.stream.build_engine`)
+    """The offline causal estimate: the live engine (``engine=``, :func:`eetorch.session.stream.build_engine`)
     run by :func:`eetorch.inference.online.run_online` on keypoint_term(detect_keypoints(frames))."""
     from eetorch.inference.online import run_online
-    from eetorch.pipeline import keypoint_term
-    from eetorch.stream import build_engine
+    from eetorch.session.pipeline import keypoint_term
+    from eetorch.session.stream import build_engine
 
     kp = keypoint_term(cfg["keypoints"], detect_keypoints(frames), seq)
     engine, body = build_engine(cfg, seq.camera, seq.initial_joints, seq.background, kp)

@@ -34,7 +34,6 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from eetorch import pipeline  # noqa: E402
 from eetorch.data import load_sequence  # noqa: E402
 from eetorch.detect.mediapipe import MEDIAPIPE_LANDMARKS as LM  # noqa: E402
 from eetorch.detect.mediapipe import sequence_keypoints  # noqa: E402
@@ -43,6 +42,7 @@ from eetorch.energy.bones import BONES, torso_frame  # noqa: E402
 from eetorch.exercise.view import bending_plane_angle  # noqa: E402
 from eetorch.joints import STANDARD_JOINTS as SJ  # noqa: E402
 from eetorch.metrics import evaluated_angles  # noqa: E402
+from eetorch.session import pipeline  # noqa: E402
 
 ARM_BONES = {"l_upper": 4, "r_upper": 5, "l_fore": 6, "r_fore": 7}  # indices into BONES
 _A = [SJ.index(a) for a, _ in BONES]

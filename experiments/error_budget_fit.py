@@ -32,7 +32,6 @@ from hydra import compose, initialize_config_dir  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
 import eetorch.run  # noqa: E402, F401  (the config resolvers)
-from eetorch import pipeline as pl  # noqa: E402
 from eetorch.data import load_sequence  # noqa: E402
 from eetorch.detect.mediapipe import sequence_keypoints, world_from_mediapipe  # noqa: E402
 from eetorch.inference.online import run_online  # noqa: E402
@@ -43,6 +42,7 @@ from eetorch.metrics import (  # noqa: E402
     error_metrics,
     project_points,  # noqa: E402
 )
+from eetorch.session import pipeline as pl  # noqa: E402
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 ROWS = ("mediapipe", "fit", "oracle_2d", "oracle_3d", "oracle_root", "oracle_all", "smoothed")

@@ -51,7 +51,7 @@ from omegaconf import OmegaConf
 import eetorch.run  # noqa: F401  (registers the config's resolvers)
 from eetorch.data import load_sequence
 from eetorch.metrics import angle_errors_per_frame, angle_mae, project_points
-from eetorch.pipeline import run_tracking
+from eetorch.session.pipeline import run_tracking
 
 ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "outputs" / "video_without_plate"
@@ -259,8 +259,8 @@ def foreground_check(split: str, frames: int, samples: int = 25) -> None:
     person: IoU 0.02). The reference is the same likelihood mask against the plate.
     """
     from eetorch.background import median_background
-    from eetorch.init import _foreground
     from eetorch.likelihood import LikelihoodConfig
+    from eetorch.session.init import _foreground
 
     lk = LikelihoodConfig()
     rows = []

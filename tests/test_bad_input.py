@@ -399,7 +399,7 @@ def test_fp_space_settings_are_checked():
 
 
 def test_run_tracking_checks_the_config_first(tmp_path):
-    from eetorch.pipeline import run_tracking
+    from eetorch.session.pipeline import run_tracking
 
     with pytest.raises(ConfigError, match="particles=0"):
         run_tracking(_cfg("particles=0", f"sequence.path={tmp_path}/nope"), tmp_path / "out")

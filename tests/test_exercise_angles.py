@@ -5,7 +5,7 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation as Rot
 
-from eetorch.exercise.angles import ANGLE_NAMES, clinical_angles
+from eetorch.angles import ANGLE_NAMES, clinical_angles
 from eetorch.joints import STANDARD_JOINTS
 
 J = {n: i for i, n in enumerate(STANDARD_JOINTS)}
@@ -216,7 +216,7 @@ def test_matches_body_model_joint_angles():
 def test_trunk_inclination_and_elevation_against_the_trunk_axis(tilt):
     """Trunk inclination is the trunk axis against +z in any direction; shoulder elevation is
     the humerus against the downward trunk axis, whichever way the trunk leans."""
-    from eetorch.exercise.angles import elbow_flexion, shoulder_elevation, trunk_inclination
+    from eetorch.angles import elbow_flexion, shoulder_elevation, trunk_inclination
 
     axis = Rot.from_euler("z", 40, degrees=True).apply(X)  # a diagonal, horizontal axis
     lean = Rot.from_rotvec(axis * np.radians(tilt))
@@ -236,7 +236,7 @@ def test_trunk_inclination_and_elevation_against_the_trunk_axis(tilt):
 
 def test_the_fast_vector_helpers_equal_numpys_bit_for_bit():
     """The per-frame helpers of the live loop: the same numbers as np.cross and np.linalg.norm."""
-    from eetorch.exercise.angles import _cross, _unit
+    from eetorch.angles import _cross, _unit
 
     rng = np.random.default_rng(5)
     a, b = rng.normal(size=(2, 40, 3))

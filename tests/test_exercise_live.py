@@ -168,7 +168,7 @@ def test_bad_source_is_one_line_and_exit_status_2(source, message, tmp_path):
 
 
 def detection(conf=None, uv=None, detected=True):
-    from eetorch.detect.stream import _no_detection
+    from eetorch.session.detector import _no_detection
 
     kp = _no_detection(1, (320, 240))
     c = np.full((1, 10), 0.9) if conf is None else np.asarray(conf, dtype=float)[None]
@@ -257,7 +257,7 @@ def reachable_bytes(obj, seen=None) -> int:
 def test_session_keeps_no_images(short_sequence):
     """Per frame the session keeps its pose and marks for the report (a few hundred bytes),
     never the image (230 kB): the negative control keeps every frame."""
-    from eetorch.stream import FileFeed
+    from eetorch.session.stream import FileFeed
 
     cfg = live_cfg("particles=4", "+experiment=ee25", "particles=4")
     seq = load_sequence(short_sequence)
@@ -318,8 +318,8 @@ def test_a_sequences_known_start_calibrates_the_live_fit_as_offline(short_sequen
     pytest.importorskip("mediapipe")
     from eetorch.detect.mediapipe import detect_keypoints
     from eetorch.inference.online import run_online
-    from eetorch.pipeline import keypoint_term
-    from eetorch.stream import FileFeed, build_engine
+    from eetorch.session.pipeline import keypoint_term
+    from eetorch.session.stream import FileFeed, build_engine
 
     cfg = live_cfg()
     seq = load_sequence(short_sequence)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import torch
 
-from eetorch.exercise.angles import clinical_angles
+from eetorch.angles import clinical_angles
 from eetorch.exercise.catalogue import CATALOGUE, get_exercise
 from eetorch.exercise.repetitions import (
     ExerciseCounter,

@@ -18,9 +18,9 @@ from omegaconf import OmegaConf
 from system import system_program
 
 import eetorch.exercise.__main__  # noqa: F401  (registers the config resolvers)
+from eetorch.angles import ANGLE_NAMES
 from eetorch.exercise.__main__ import run_exercise
 from eetorch.exercise.analysis import analyse, match_truth
-from eetorch.exercise.angles import ANGLE_NAMES
 from eetorch.exercise.prescription import Prescription
 from eetorch.exercise.report import write_report
 

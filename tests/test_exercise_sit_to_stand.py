@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from system import SHARED_BVH, require_shared_data
 
+from eetorch.angles import body_measures, pelvis_height
 from eetorch.exercise.analysis import analyse
-from eetorch.exercise.angles import body_measures, pelvis_height
 from eetorch.exercise.catalogue import get_exercise
 from eetorch.exercise.prescription import Prescription
 from eetorch.exercise.repetitions import ExerciseCounter, find_repetitions

@@ -4,7 +4,7 @@ image plane, from planted arms whose plane is built at a known angle."""
 import numpy as np
 import pytest
 
-from eetorch.exercise.angles import clinical_angles
+from eetorch.angles import clinical_angles
 from eetorch.exercise.catalogue import get_exercise
 from eetorch.exercise.view import (
     ViewMonitor,

@@ -1,6 +1,6 @@
-"""The streaming pipeline (eetorch.stream) and the causal keypoint evidence (eetorch.detect.stream).
+"""The streaming pipeline (eetorch.session.stream) and the causal keypoint evidence (eetorch.session.detector).
 
-References: the offline builder (eetorch.pipeline.keypoint_term on detect_keypoints of the same
+References: the offline builder (eetorch.session.pipeline.keypoint_term on detect_keypoints of the same
 frames), the offline tracker (eetorch.inference.smc.track), the sequential loop (no worker), and
 for the camera a fake capture that releases numbered frames at a fixed rate.
 """
@@ -15,10 +15,10 @@ import yaml
 
 from eetorch.data import load_sequence
 from eetorch.detect.mediapipe import PoseDetector, detect_keypoints
-from eetorch.detect.stream import KeypointStream
 from eetorch.inference.smc import TrackStep
-from eetorch.pipeline import keypoint_term
-from eetorch.stream import (
+from eetorch.session.detector import KeypointStream
+from eetorch.session.pipeline import keypoint_term
+from eetorch.session.stream import (
     CameraFeed,
     DetectorWorker,
     FileFeed,
@@ -118,8 +118,8 @@ def test_pipelined_equals_sequential_and_offline(clip):
     """The worker's run gives the poses of the loop without one, bit for bit, and both those of
     the offline tracker on the offline keypoints of the same frames."""
     from eetorch.inference.smc import track
-    from eetorch.pipeline import build_subject
-    from eetorch.stream import _smc_engine
+    from eetorch.session.pipeline import build_subject
+    from eetorch.session.stream import _smc_engine
 
     seq, frames, kp = clip
     cfg = tracker_cfg()
@@ -160,8 +160,8 @@ def test_resized_view_as_run_tracking_would_call_it(clip):
     tracking on the view; the poses of the offline path (build_keypoints' resize, track)."""
     from eetorch.data.resize import resize_keypoints, tracking_view
     from eetorch.inference.smc import track
-    from eetorch.pipeline import build_subject
-    from eetorch.stream import _smc_engine, resized
+    from eetorch.session.pipeline import build_subject
+    from eetorch.session.stream import _smc_engine, resized
 
     seq, frames, kp = clip
     view, f = tracking_view(seq, 160)
@@ -203,7 +203,7 @@ def test_unreadable_frame_keeps_the_frames_before(clip):
         def step(self, f):
             return TrackStep(0, torch.ones(1, body.dof), 1.0, 0.0)
 
-    from eetorch.pipeline import build_subject
+    from eetorch.session.pipeline import build_subject
 
     body = build_subject(tracker_cfg(), seq.initial_joints)[0]
     res, _, _ = track_frames(broken(), 8, lambda k: Engine(), body)
@@ -309,7 +309,7 @@ def test_paced_camera_takes_the_newest_frame_and_counts_drops(with_detector):
 
 
 def test_camera_that_cannot_be_opened_is_an_input_error():
-    from eetorch.stream import SourceError, open_source
+    from eetorch.session.stream import SourceError, open_source
 
     with pytest.raises(SourceError, match="camera 97 cannot be opened"):
         open_source(97)

@@ -21,7 +21,6 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 import eetorch.run  # noqa: F401  (registers the config resolvers)
-from eetorch.pipeline import run_tracking
 from eetorch.report import (
     load_runs,
     mean_std,
@@ -30,6 +29,7 @@ from eetorch.report import (
     write_report,
 )
 from eetorch.report import main as report_main
+from eetorch.session.pipeline import run_tracking
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = {"ee": ["space=ee"], "ee_d1": ["space=ee", "space.damping=1.0"], "fp": ["space=fp"]}

@@ -64,7 +64,7 @@ def test_a_run_at_half_resolution_tracks_like_the_full_one(short_sequence, tmp_p
     from omegaconf import OmegaConf
 
     import eetorch.run  # noqa: F401  (config resolvers)
-    from eetorch.pipeline import run_tracking
+    from eetorch.session.pipeline import run_tracking
 
     conf = str(__import__("pathlib").Path(__file__).resolve().parents[1] / "conf")
     seq = load_sequence(short_sequence)

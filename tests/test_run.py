@@ -16,7 +16,7 @@ from eetorch.data import REQUIRED_METRIC_KEYS, SequenceFormatError
 from eetorch.ik import IKConfig
 from eetorch.inference.smc import FilterConfig
 from eetorch.likelihood import LikelihoodConfig
-from eetorch.pipeline import build_space, run_tracking
+from eetorch.session.pipeline import build_space, run_tracking
 
 CONF = str(Path(__file__).resolve().parents[1] / "conf")
 ROOT = Path(__file__).resolve().parents[1]
@@ -132,7 +132,7 @@ def test_keypoints_auto_falls_back_without_mediapipe_and_mediapipe_requires_it(
 ):
     """MediaPipe's absence cannot be produced with it installed: the availability check is
     replaced, and the two sources react as documented."""
-    import eetorch.pipeline as pipeline
+    import eetorch.session.pipeline as pipeline
     from eetorch.data import load_sequence
     from eetorch.errors import ConfigError
 
@@ -149,7 +149,7 @@ def test_keypoints_auto_falls_back_without_mediapipe_and_mediapipe_requires_it(
 def test_the_fit_refuses_without_keypoints(short_sequence, tmp_path, monkeypatch):
     """The online fit has nothing to fit without the detector: one line naming why, before
     anything is tracked (no silent fallback onto another engine)."""
-    import eetorch.pipeline as pipeline
+    import eetorch.session.pipeline as pipeline
     from eetorch.errors import ConfigError
 
     base = [f"sequence.path={short_sequence}", "sequence.max_frames=3", "outputs.video=false"]

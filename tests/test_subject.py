@@ -88,12 +88,12 @@ def test_initial_region_is_the_projected_first_pose(two_people):
 
 
 def test_the_stream_detector_follows_as_the_batch_does(two_people):
-    """The live path's detector (``eetorch.stream.detector_settings`` from conf/keypoints, the
+    """The live path's detector (``eetorch.session.stream.detector_settings`` from conf/keypoints, the
     camera and the first pose, then ``detector_worker``) gives the batch follower's detections
     frame by frame, bit for bit; with ``follow_subject: false`` it is plain MediaPipe."""
     from eetorch.camera import Camera
     from eetorch.detect.subject import SubjectDetector
-    from eetorch.stream import detector_settings, detector_worker
+    from eetorch.session.stream import detector_settings, detector_worker
 
     seq, frames, truth = two_people
     # a camera and first pose whose projection is the mirrored person's region

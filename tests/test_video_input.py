@@ -1,4 +1,4 @@
-"""A user's video without plate, calibration or start pose: eetorch.data.video and eetorch.init.
+"""A user's video without plate, calibration or start pose: eetorch.data.video and eetorch.session.init.
 
 The figure is rendered by eetorch.synth (solid capsules, a different shape model from the
 initialisation's) at a known camera, position and yaw; the initialisation must find them.
@@ -17,7 +17,8 @@ import torch
 from eetorch.body.anthropometry import posture_joints
 from eetorch.body.subject import fit_subject
 from eetorch.data.video import VideoInputError, camera_from_config, open_frames, video_sequence
-from eetorch.init import (
+from eetorch.joints import STANDARD_JOINTS
+from eetorch.session.init import (
     InitConfig,
     InitialisationError,
     _pitch_matrix,
@@ -26,7 +27,6 @@ from eetorch.init import (
     scene_camera,
     silhouette_init,
 )
-from eetorch.joints import STANDARD_JOINTS
 from eetorch.synth.figure import build_figure
 from eetorch.synth.scene import default_materials, make_background
 from eetorch.synth.suite import look_at, render_frames

@@ -3,8 +3,8 @@
 :func:`open_frames` opens a video file (anything OpenCV reads) or a folder of image files
 (sorted by name) as a lazy :class:`~eetorch.data.FrameSource`, with the frame count and
 frame rate checked. :func:`video_sequence` adds the camera (a calibration file, or the
-scene assumption of :mod:`eetorch.init` from a field of view and a camera height) and the
-initial pose found by :func:`eetorch.init.initialise`; the background plate is ``None`` and
+scene assumption of :mod:`eetorch.session.init` from a field of view and a camera height) and the
+initial pose found by :func:`eetorch.session.init.initialise`; the background plate is ``None`` and
 ground truth is absent.
 """
 
@@ -113,13 +113,13 @@ def camera_from_config(cam: Mapping[str, Any], image_size: tuple[int, int]) -> t
 
     ``camera.file`` (a calibration file read by :func:`eetorch.data.calibration.read_camera`)
     gives the intrinsics and distortion; otherwise ``camera.hfov_deg`` does. The camera is
-    placed by the scene assumption (:func:`eetorch.init.scene_camera`) at ``camera.height``
+    placed by the scene assumption (:func:`eetorch.session.init.scene_camera`) at ``camera.height``
     with ``camera.pitch_deg`` (``None``: found by the initialisation; 0 until then).
 
     Returns:
         ``(camera float64, source)`` with source ``"file"`` or ``"hfov"``.
     """
-    from eetorch.init import intrinsics_from_hfov, scene_camera
+    from eetorch.session.init import intrinsics_from_hfov, scene_camera
 
     dist = None
     if cam.get("file"):
@@ -156,7 +156,7 @@ def find_start(
     where: str = "video",
 ):
     """The camera of ``conf/run.yaml`` ``camera`` and the start pose found in the first
-    frame(s) (:func:`eetorch.init.initialise`), for any frames: a video's, or a live
+    frame(s) (:func:`eetorch.session.init.initialise`), for any frames: a video's, or a live
     camera's first frame.
 
     Args:
@@ -167,10 +167,10 @@ def find_start(
         where: names the input in messages.
 
     Returns:
-        The :class:`eetorch.init.Initialisation`, ``details["camera_source"]`` ``"file"`` or
+        The :class:`eetorch.session.init.Initialisation`, ``details["camera_source"]`` ``"file"`` or
         ``"hfov"``.
     """
-    from eetorch.init import initialise
+    from eetorch.session.init import initialise
 
     size = getattr(frames, "image_size", None)
     if size is None:
@@ -210,7 +210,7 @@ def video_sequence(
         path: video file or frame folder.
         camera: ``conf/run.yaml`` ``camera`` (file, hfov_deg, height, pitch_deg).
         subject: ``conf/run.yaml`` ``subject`` (height).
-        init: :class:`eetorch.init.InitConfig`.
+        init: :class:`eetorch.session.init.InitConfig`.
         fit: builds the body from standard joints (``pipeline.build_subject``).
         background: ``median`` (the empty scene estimated from the video) or ``none``.
         background_samples: frames of the median.
@@ -220,7 +220,7 @@ def video_sequence(
     Returns:
         ``(sequence, initialisation)``: ``sequence.background`` is ``None`` (no plate; the
         tracker estimates the scene as the initialisation did), ``gt_joints`` ``None``,
-        ``initial_joints`` and ``camera`` those found (:class:`eetorch.init.Initialisation`).
+        ``initial_joints`` and ``camera`` those found (:class:`eetorch.session.init.Initialisation`).
     """
     from eetorch.background import median_background
 

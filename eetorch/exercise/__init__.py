@@ -1,6 +1,6 @@
 """Exercise analysis for physiotherapy on top of the tracker.
 
-- :mod:`~eetorch.exercise.angles`: clinical joint angles from poses (goniometer definitions).
+- :mod:`~eetorch.angles`: clinical joint angles from poses (goniometer definitions).
 - :mod:`~eetorch.exercise.catalogue`: the exercises and the angle that carries each.
 - :mod:`~eetorch.exercise.repetitions`: repetition segmentation, ROM, tempo, symmetry;
   a streaming counter.
@@ -15,7 +15,7 @@ Commands: ``python -m eetorch.exercise`` (analyse a sequence or a run),
 ``docs/exercise.md``.
 """
 
-from eetorch.exercise.angles import ANGLE_NAMES, clinical_angles
+from eetorch.angles import ANGLE_NAMES, clinical_angles
 from eetorch.exercise.catalogue import CATALOGUE, Exercise, get_exercise
 from eetorch.exercise.prescription import Prescription, compare, load_prescription
 from eetorch.exercise.repetitions import (

@@ -1,7 +1,7 @@
 """``python -m eetorch.exercise sequence.path=DIR exercise=NAME [prescription=FILE] [run=DIR]``.
 
 A thin Hydra wrapper (``conf/exercise.yaml``) around :func:`run_exercise`: track the
-sequence with :func:`eetorch.pipeline.run_tracking` (or read an existing run with
+sequence with :func:`eetorch.session.pipeline.run_tracking` (or read an existing run with
 ``run=DIR``), analyse the exercise, compare with the prescription (and with the ground
 truth when the sequence has one), write report.html, angles.csv, repetitions.csv and
 summary.json, and append the session to the patient's history.
@@ -42,7 +42,7 @@ OmegaConf.register_new_resolver(
 
 def check_exercise_config(cfg: Mapping[str, Any]) -> None:
     """Raise :class:`~eetorch.errors.ConfigError` for the first exercise setting that cannot
-    work (the tracking settings are checked by :func:`eetorch.pipeline.run_tracking`)."""
+    work (the tracking settings are checked by :func:`eetorch.session.pipeline.run_tracking`)."""
     from eetorch.exercise.catalogue import CATALOGUE
     from eetorch.validate import _choice, _int, _number, _path
 
@@ -139,7 +139,7 @@ def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     from eetorch.exercise.chair_stand import chair_stand
     from eetorch.exercise.report import summary_dict, write_report
     from eetorch.exercise.view import check_session
-    from eetorch.pipeline import resolve_sequence_path
+    from eetorch.session.pipeline import resolve_sequence_path
 
     det = dict(cfg.get("detection") or {})
     ex = get_exercise(str(cfg["exercise"]), **det)
@@ -162,7 +162,7 @@ def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         seq_path = res["sequence_path"]
         source = f"Poses from the tracking run {run_dir}."
     else:
-        from eetorch.pipeline import run_tracking
+        from eetorch.session.pipeline import run_tracking
 
         run_dir = outdir / "tracking"
         log.info("tracking into %s", run_dir)

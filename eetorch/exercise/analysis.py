@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from eetorch.exercise.angles import body_measures, clinical_angles
+from eetorch.angles import body_measures, clinical_angles
 from eetorch.exercise.catalogue import Exercise, get_exercise
 from eetorch.exercise.prescription import (
     Comparison,
@@ -40,7 +40,7 @@ class Session:
         fps: frame rate.
         joints: the standard joints ``(T, 10, 3)`` it was computed from.
         angles: the clinical angles ``{name: (T,)}`` (degrees) and the body measures
-            (:data:`eetorch.exercise.angles.BODY_MEASURES`, centimetres).
+            (:data:`eetorch.angles.BODY_MEASURES`, centimetres).
         reps: the repetitions.
         prescription: the prescription judged against (the catalogue default if none).
         comparison: the judgement.

@@ -1,7 +1,7 @@
 """The exercise catalogue: for every exercise, the angle (or body measure) that carries it.
 
-An :class:`Exercise` names the clinical angle (:mod:`eetorch.exercise.angles`, without the
-side prefix) or the whole-body measure (:data:`eetorch.exercise.angles.BODY_MEASURES`) whose
+An :class:`Exercise` names the clinical angle (:mod:`eetorch.angles`, without the
+side prefix) or the whole-body measure (:data:`eetorch.angles.BODY_MEASURES`) whose
 rise and return make one repetition, how the sides take part, and the detection settings that
 suit its speed and size. The names of the upper-body exercises are those of
 :data:`eetorch.synth.motions.EXERCISES` (the synthetic exercise suite); the sit-to-stand is

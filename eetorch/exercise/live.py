@@ -1,11 +1,11 @@
 """Live feedback: the tracker on a camera or a video as it plays, with the exercise drawn on it.
 
-:class:`LiveSession` puts together the streaming pieces of :mod:`eetorch.stream`: the engine
+:class:`LiveSession` puts together the streaming pieces of :mod:`eetorch.session.stream`: the engine
 (``engine=``, default the keypoint-anchored particle filter of ``conf/run.yaml``), the causal
-keypoint evidence (:class:`eetorch.detect.stream.KeypointStream`) and, per frame, the pose's
+keypoint evidence (:class:`eetorch.session.detector.KeypointStream`) and, per frame, the pose's
 clinical angles, the repetition counter (:class:`ExerciseCounter`) and the reliability marks
 (:func:`frame_flags`). :meth:`LiveSession.frames` runs a source through the pipeline
-(:func:`eetorch.stream.run_stream`: the detector in a worker beside the tracker) and yields a
+(:func:`eetorch.session.stream.run_stream`: the detector in a worker beside the tracker) and yields a
 :class:`LiveFrame` per tracked frame; :meth:`LiveSession.finish` writes the session's
 report (:func:`eetorch.exercise.report.write_report`, the one ``python -m eetorch.exercise``
 writes, with the reliability marks) from the poses so far.
@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from eetorch.exercise.angles import ANGLE_NAMES, BODY_MEASURES, body_measures, clinical_angles
+from eetorch.angles import ANGLE_NAMES, BODY_MEASURES, body_measures, clinical_angles
 from eetorch.exercise.catalogue import Exercise, get_exercise
 from eetorch.exercise.chair_stand import live_text
 from eetorch.exercise.prescription import Prescription, default_prescription
@@ -220,7 +220,7 @@ class LiveSession:
         prescription: Prescription | None = None,
         known_start: bool = False,
     ):
-        from eetorch.stream import build_engine, uses_detector
+        from eetorch.session.stream import build_engine, uses_detector
 
         self.cfg = cfg
         self.exercise = get_exercise(exercise) if isinstance(exercise, str) else exercise
@@ -234,7 +234,7 @@ class LiveSession:
         self.max_unsure_fraction = float(rel.get("max_unsure_fraction", 0.1))
         self.keypoints = None
         if uses_detector(self.kcfg):
-            from eetorch.detect.stream import KeypointStream
+            from eetorch.session.detector import KeypointStream
 
             pelvis = dict((cfg.get("energy") or {}).get("pelvis") or {})
             hips = float(pelvis.get("weight", 0.0)) > 0  # only the hip-line term reads them
@@ -269,13 +269,13 @@ class LiveSession:
         return len(self._joints)
 
     def detector(self, worker: str = "thread"):
-        """The detector's worker (:func:`eetorch.stream.detector_worker`), or a no-op context
+        """The detector's worker (:func:`eetorch.session.stream.detector_worker`), or a no-op context
         without keypoints; the caller closes it."""
         from contextlib import nullcontext
 
         if self.keypoints is None:
             return nullcontext(None)
-        from eetorch.stream import detector_settings, detector_worker
+        from eetorch.session.stream import detector_settings, detector_worker
 
         settings = detector_settings(self.kcfg, self.camera, self.initial_joints)
         return detector_worker(worker, **settings)
@@ -283,9 +283,9 @@ class LiveSession:
     def frames(
         self, feed, detector=None, pipelined: bool = True, max_frames: int | None = None
     ) -> Iterator[LiveFrame]:
-        """Track ``feed``'s frames (:func:`eetorch.stream.run_stream`), one :class:`LiveFrame`
+        """Track ``feed``'s frames (:func:`eetorch.session.stream.run_stream`), one :class:`LiveFrame`
         each; ``detector`` from :meth:`detector` (needed with keypoints)."""
-        from eetorch.stream import run_stream
+        from eetorch.session.stream import run_stream
 
         stream = run_stream(
             feed, self.engine, keypoints=self.keypoints, detector=detector,
@@ -394,7 +394,7 @@ class LiveSession:
 
         import torch
 
-        from eetorch.pipeline import run_smoother, smoother_holds_start
+        from eetorch.session.pipeline import run_smoother, smoother_holds_start
 
         b = self.body
         cam = self.camera.to(device=b.device, dtype=b.dtype)
@@ -697,10 +697,10 @@ class _Prepend:
 
 
 def _init_config(cfg: Mapping[str, Any]):
-    """``init`` and ``init_search`` as :class:`eetorch.init.InitConfig`; the silhouette
+    """``init`` and ``init_search`` as :class:`eetorch.session.init.InitConfig`; the silhouette
     postures are refused (they need the empty scene, which a stream does not have)."""
     from eetorch.errors import ConfigError
-    from eetorch.init import InitConfig
+    from eetorch.session.init import InitConfig
 
     search = dict(cfg.get("init_search") or {})
     if "pitch_range_deg" in search:
@@ -718,10 +718,10 @@ def _start(cfg: Mapping[str, Any], init, feed):
     """The camera and the start pose from the first frame of ``feed`` (no sequence given):
     ``camera.*``, ``subject.height``, ``init`` as ``python -m eetorch.run video=``."""
     from eetorch.data.video import find_start
-    from eetorch.init import InitialisationError
     from eetorch.likelihood import LikelihoodConfig
-    from eetorch.pipeline import build_subject
-    from eetorch.stream import SourceError
+    from eetorch.session.init import InitialisationError
+    from eetorch.session.pipeline import build_subject
+    from eetorch.session.stream import SourceError
 
     cam = cfg.get("camera") or {}
     cam = {"file": cam} if isinstance(cam, str) else dict(cam)
@@ -795,7 +795,7 @@ def run_live(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     from eetorch.data import load_sequence
     from eetorch.errors import ConfigError, InputError, StoppedEarlyError
     from eetorch.exercise.prescription import load_prescription
-    from eetorch.stream import FileFeed, open_source
+    from eetorch.session.stream import FileFeed, open_source
 
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)

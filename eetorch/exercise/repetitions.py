@@ -266,8 +266,8 @@ def exercise_repetitions(
     """Count and measure the repetitions of ``exercise`` in clinical angle curves.
 
     Args:
-        angles: ``{name: (T,)}`` (see :func:`eetorch.exercise.angles.clinical_angles`; with
-            :func:`eetorch.exercise.angles.body_measures` for a whole-body exercise).
+        angles: ``{name: (T,)}`` (see :func:`eetorch.angles.clinical_angles`; with
+            :func:`eetorch.angles.body_measures` for a whole-body exercise).
         fps: frame rate.
         exercise: the catalogue entry (its carrier angles must be in ``angles``).
     """

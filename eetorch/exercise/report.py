@@ -20,8 +20,8 @@ from typing import Any
 
 import numpy as np
 
+from eetorch.angles import ANGLE_INFO, ANGLE_NAMES, BODY_MEASURES, MEASURE_INFO
 from eetorch.exercise.analysis import Session
-from eetorch.exercise.angles import ANGLE_INFO, ANGLE_NAMES, BODY_MEASURES, MEASURE_INFO
 from eetorch.exercise.chair_stand import chair_stand
 
 SIDE_COLOURS = {"l": "#1f77b4", "r": "#d62728", "both": "#2ca02c", "": "#2ca02c"}

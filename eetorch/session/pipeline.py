@@ -440,14 +440,14 @@ def load_input(cfg: Mapping[str, Any]):
     ``sequence.path`` (a sequence directory, or the embedded default).
 
     Returns:
-        ``(sequence, initialisation)``; the :class:`eetorch.init.Initialisation` of a video
+        ``(sequence, initialisation)``; the :class:`eetorch.session.init.Initialisation` of a video
         (``None`` for a sequence directory, whose ``initial_pose`` is known).
     """
     seq_cfg = cfg["sequence"]
     if not cfg.get("video"):
         return load_sequence(resolve_sequence_path(seq_cfg.get("path"))), None
     from eetorch.data.video import video_sequence
-    from eetorch.init import InitConfig
+    from eetorch.session.init import InitConfig
 
     search = dict(cfg.get("init_search") or {})
     if "pitch_range_deg" in search:

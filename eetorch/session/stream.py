@@ -5,7 +5,7 @@ detection to the keypoint evidence and tracking the frame. :func:`run_stream` ov
 the detector runs in its own worker (:class:`DetectorWorker`, a thread or a process) and
 detects frame ``t + 1`` while frame ``t`` is tracked, so the throughput approaches the slower
 stage instead of their sum. The keypoint evidence is built causally
-(:class:`eetorch.detect.stream.KeypointStream`): row ``t`` is appended when frame ``t``'s
+(:class:`eetorch.session.detector.KeypointStream`): row ``t`` is appended when frame ``t``'s
 detection arrives, before the engine's step that tracks frame ``t`` reads it through
 ``KeypointTerm.frame(t)``, so the poses are those of the offline tracker on the same
 detections.
@@ -411,9 +411,9 @@ class ProcessDetector(DetectorWorker):
 
 def uses_detector(kcfg: Mapping[str, Any] | None) -> bool:
     """Whether ``conf/keypoints`` asks for the detector, as
-    :func:`eetorch.pipeline.build_keypoints` decides: ``source: none`` no; ``auto`` where
+    :func:`eetorch.session.pipeline.build_keypoints` decides: ``source: none`` no; ``auto`` where
     MediaPipe is installed (else a warning and no); ``mediapipe`` yes (else a ConfigError)."""
-    from eetorch.pipeline import mediapipe_available
+    from eetorch.session.pipeline import mediapipe_available
 
     source = str((kcfg or {}).get("source", "none"))
     if source in ("none", "None"):
@@ -507,7 +507,7 @@ def _smc_engine(
     from eetorch.ik import IKConfig
     from eetorch.inference.smc import FilterConfig, Tracker
     from eetorch.likelihood import LikelihoodConfig
-    from eetorch.pipeline import build_space
+    from eetorch.session.pipeline import build_space
 
     space = build_space(dict(cfg["space"]), body, IKConfig(**dict(cfg["ik"])))
     return Tracker(
@@ -532,10 +532,10 @@ def _fit_engine(
 ):
     """The online fit of ``conf/inference/fit.yaml`` over ``conf/energy`` (the default); the
     detector is calibrated at frame 0 only where the start pose is known (``known_start``: a
-    sequence's, not the detector's), as :func:`eetorch.pipeline.run_tracking` does."""
+    sequence's, not the detector's), as :func:`eetorch.session.pipeline.run_tracking` does."""
     import torch
 
-    from eetorch.pipeline import build_fit
+    from eetorch.session.pipeline import build_fit
 
     with torch.no_grad():
         joints = body.points(theta0)[0, body.standard_index].detach().cpu().double().numpy()
@@ -557,10 +557,10 @@ def build_engine(
     (``known_start``: they are a sequence's known first pose, see :data:`ENGINES`).
 
     Returns:
-        ``(engine, body)``: the body model (:func:`eetorch.pipeline.build_subject`) turns the
+        ``(engine, body)``: the body model (:func:`eetorch.session.pipeline.build_subject`) turns the
         engine's poses into joints.
     """
-    from eetorch.pipeline import build_subject
+    from eetorch.session.pipeline import build_subject
 
     name = str(cfg.get("engine") or "smc")
     if name not in ENGINES:
@@ -699,7 +699,7 @@ def run_stream(
         feed: a :class:`FileFeed`, a :class:`CameraFeed` (or anything with their ``next``,
             ``live``).
         engine: :class:`Engine` (reads its keypoints from ``keypoints.term``).
-        keypoints: the :class:`~eetorch.detect.stream.KeypointStream` the engine reads, or
+        keypoints: the :class:`~eetorch.session.detector.KeypointStream` the engine reads, or
             ``None`` (an engine without keypoints: no detector runs).
         detector: the detector's worker (needed with ``keypoints``).
         view: the frame the engine tracks from the frame the detector sees (e.g. a resize),
@@ -804,7 +804,7 @@ def track_frames(
 
     ks = det = None
     if uses_detector(kcfg):
-        from eetorch.detect.stream import KeypointStream
+        from eetorch.session.detector import KeypointStream
 
         ks = KeypointStream(kcfg, camera, initial_joints, factor)
         det = detector_worker(worker, **detector_settings(kcfg, camera, initial_joints, factor))
