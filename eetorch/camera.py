@@ -7,10 +7,16 @@ applied to the normalised coordinates before ``K``.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
+from typing import Any
 
+import numpy as np
 import torch
 from torch import Tensor
+
+from eetorch.errors import ConfigError
 
 
 @dataclass(frozen=True)
@@ -143,3 +149,112 @@ class Camera:
     def depth(self, X: Tensor) -> Tensor:
         """Depth along the optical axis of world points ``(..., 3)`` -> ``(...)``."""
         return self.world_to_camera(X)[..., 2]
+
+
+def camera_arrays(camera: Camera | Mapping[str, Any]) -> tuple[np.ndarray, ...]:
+    def arr(x):
+        if hasattr(x, "detach"):
+            x = x.detach().cpu().numpy()
+        return np.asarray(x, dtype=np.float64)
+
+    if isinstance(camera, Mapping):
+        dist = camera.get("dist")
+        return (
+            arr(camera["K"]).reshape(3, 3),
+            arr(camera["R"]).reshape(3, 3),
+            arr(camera["t"]).reshape(3),
+            np.zeros(5) if dist is None else arr(dist).reshape(5),
+        )
+    return arr(camera.K), arr(camera.R), arr(camera.t), arr(camera.dist)
+
+
+def project_points(camera: Camera | Mapping[str, Any], X: np.ndarray) -> np.ndarray:
+    """Project world points to pixels, as :meth:`eetorch.camera.Camera.project` does.
+
+    ``x_c = R X + t``, normalised coordinates ``x_c[:2] / max(x_c[2], 1e-6)``, OpenCV
+    distortion ``(k1, k2, p1, p2, k3)``, then ``K``.
+
+    Args:
+        camera: a :class:`~eetorch.camera.Camera` or a dict with ``K, R, t`` (and ``dist``).
+        X: ``(..., 3)`` world points.
+
+    Returns:
+        ``(..., 2)`` pixel coordinates.
+    """
+    K, R, t, dist = camera_arrays(camera)
+    X = np.asarray(X, dtype=np.float64)
+    if X.shape[-1] != 3:
+        raise ValueError(f"X must have shape (..., 3), got {X.shape}")
+    xc = X @ R.T + t
+    xn = xc[..., :2] / np.maximum(xc[..., 2:3], 1e-6)
+    if np.any(dist != 0):
+        k1, k2, p1, p2, k3 = dist
+        x, y = xn[..., 0], xn[..., 1]
+        r2 = x * x + y * y
+        radial = 1 + k1 * r2 + k2 * r2**2 + k3 * r2**3
+        xn = np.stack(
+            [
+                x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x),
+                y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y,
+            ],
+            axis=-1,
+        )
+    return xn @ K[:2, :2].T + K[:2, 2]
+
+
+def detection_rays(camera: Camera, uv: np.ndarray) -> np.ndarray:
+    """Normalised, undistorted image coordinates ``(..., 2)`` of pixels ``uv (..., 2)`` (NaN kept)."""
+    import cv2
+
+    pts = np.asarray(uv, dtype=np.float64).reshape(-1, 1, 2)
+    K = camera.K.detach().cpu().double().numpy()
+    dist = camera.dist.detach().cpu().double().numpy()
+    good = np.isfinite(pts).all(-1)[:, 0]
+    out = np.full(pts.shape, np.nan)
+    if good.any():
+        out[good] = cv2.undistortPoints(pts[good], K, dist)
+    return out.reshape(np.shape(uv))
+
+
+def intrinsics_from_hfov(image_size: tuple[int, int], hfov_deg: float) -> np.ndarray:
+    """``K (3, 3)`` of a pinhole with horizontal field of view ``hfov_deg`` over the width.
+
+    Principal point at the image centre ``((W - 1) / 2, (H - 1) / 2)`` (pixel centres at
+    integers), square pixels: ``f = (W / 2) / tan(hfov / 2)``.
+    """
+    if not 1.0 <= float(hfov_deg) <= 170.0:
+        raise ConfigError(f"camera.hfov_deg must be in [1, 170] degrees, got {hfov_deg!r}")
+    w, h = image_size
+    f = 0.5 * w / math.tan(math.radians(float(hfov_deg)) / 2.0)
+    return np.array([[f, 0.0, (w - 1) / 2.0], [0.0, f, (h - 1) / 2.0], [0.0, 0.0, 1.0]])
+
+
+def _level_rotation(pitch_rad: float) -> np.ndarray:
+    """World-to-camera rotation of a camera looking along world ``+y`` pitched up by ``pitch``."""
+    s, c = math.sin(pitch_rad), math.cos(pitch_rad)
+    return np.array([[1.0, 0.0, 0.0], [0.0, s, -c], [0.0, c, s]])
+
+
+def scene_camera(
+    K: np.ndarray,
+    image_size: tuple[int, int],
+    height: float,
+    pitch_deg: float = 0.0,
+    dist: np.ndarray | None = None,
+) -> Camera:
+    """The camera of the scene assumption (module docstring), float64 on the CPU.
+
+    Args:
+        K: ``(3, 3)`` intrinsics.
+        image_size: ``(width, height)`` pixels.
+        height: optical centre above the floor (m).
+        pitch_deg: tilt of the optical axis, positive up.
+        dist: ``(5,)`` OpenCV distortion or ``None``.
+    """
+    if not 0.05 <= float(height) <= 20.0:
+        raise ConfigError(
+            f"camera.height must be in metres above the floor (0.05-20), got {height!r}"
+        )
+    R = _level_rotation(math.radians(float(pitch_deg)))
+    C = np.array([0.0, 0.0, float(height)])
+    return Camera.from_arrays(K, R, -R @ C, dist, tuple(image_size), dtype=torch.float64)

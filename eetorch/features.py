@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor
@@ -199,3 +200,10 @@ def compute_features(
             diff = F.interpolate(diff, size=size, mode="area")
         fg = (diff[0, 0] > bg_threshold).to(image.dtype)
     return FrameFeatures(stack, fg)
+
+
+def image_to_tensor(frame: np.ndarray, dtype: torch.dtype, device) -> Tensor:
+    """uint8 RGB ``(H, W, 3)`` to float ``(3, H, W)`` in ``[0, 1]``."""
+    return (
+        torch.from_numpy(np.ascontiguousarray(frame)).to(device).permute(2, 0, 1).to(dtype) / 255.0
+    )

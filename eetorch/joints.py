@@ -3,6 +3,12 @@
 A module of its own (no heavy imports) so that the data layer and the body model share it.
 """
 
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
 STANDARD_JOINTS: tuple[str, ...] = (
     "pelvis",
     "thorax",
@@ -15,3 +21,13 @@ STANDARD_JOINTS: tuple[str, ...] = (
     "l_wrist",
     "r_wrist",
 )
+
+
+def to_standard(joints3d: np.ndarray, names: Sequence[str]) -> np.ndarray:
+    """Reorder ``(T, J, 3)`` named joints into :data:`STANDARD_JOINTS` order (NaN if absent)."""
+    names = [str(n) for n in names]
+    out = np.full((joints3d.shape[0], len(STANDARD_JOINTS), 3), np.nan)
+    for k, n in enumerate(STANDARD_JOINTS):
+        if n in names:
+            out[:, k] = joints3d[:, names.index(n)]
+    return out

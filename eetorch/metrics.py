@@ -16,9 +16,10 @@ from typing import Any
 import numpy as np
 
 from eetorch.angles import elbow_flexion, shoulder_elevation, trunk_inclination
-from eetorch.camera import Camera
-from eetorch.data.sequence import STANDARD_JOINTS
-from eetorch.exercise.analysis import to_standard
+from eetorch.camera import Camera, project_points
+from eetorch.camera import camera_arrays as _camera_arrays
+from eetorch.data.sequence import STANDARD_JOINTS, to_jsonable
+from eetorch.joints import to_standard
 
 __all__ = [
     "ARM_JOINTS",
@@ -98,57 +99,6 @@ def per_joint_error(est: np.ndarray, gt: np.ndarray, frames: slice = slice(1, No
     mask = _present(g)
     d = np.linalg.norm(np.where(mask[..., None], e - g, 0.0), axis=-1)
     return _masked_mean(d, mask, axis=0)
-
-
-def _camera_arrays(camera: Camera | Mapping[str, Any]) -> tuple[np.ndarray, ...]:
-    def arr(x):
-        if hasattr(x, "detach"):
-            x = x.detach().cpu().numpy()
-        return np.asarray(x, dtype=np.float64)
-
-    if isinstance(camera, Mapping):
-        dist = camera.get("dist")
-        return (
-            arr(camera["K"]).reshape(3, 3),
-            arr(camera["R"]).reshape(3, 3),
-            arr(camera["t"]).reshape(3),
-            np.zeros(5) if dist is None else arr(dist).reshape(5),
-        )
-    return arr(camera.K), arr(camera.R), arr(camera.t), arr(camera.dist)
-
-
-def project_points(camera: Camera | Mapping[str, Any], X: np.ndarray) -> np.ndarray:
-    """Project world points to pixels, as :meth:`eetorch.camera.Camera.project` does.
-
-    ``x_c = R X + t``, normalised coordinates ``x_c[:2] / max(x_c[2], 1e-6)``, OpenCV
-    distortion ``(k1, k2, p1, p2, k3)``, then ``K``.
-
-    Args:
-        camera: a :class:`~eetorch.camera.Camera` or a dict with ``K, R, t`` (and ``dist``).
-        X: ``(..., 3)`` world points.
-
-    Returns:
-        ``(..., 2)`` pixel coordinates.
-    """
-    K, R, t, dist = _camera_arrays(camera)
-    X = np.asarray(X, dtype=np.float64)
-    if X.shape[-1] != 3:
-        raise ValueError(f"X must have shape (..., 3), got {X.shape}")
-    xc = X @ R.T + t
-    xn = xc[..., :2] / np.maximum(xc[..., 2:3], 1e-6)
-    if np.any(dist != 0):
-        k1, k2, p1, p2, k3 = dist
-        x, y = xn[..., 0], xn[..., 1]
-        r2 = x * x + y * y
-        radial = 1 + k1 * r2 + k2 * r2**2 + k3 * r2**3
-        xn = np.stack(
-            [
-                x * radial + 2 * p1 * x * y + p2 * (r2 + 2 * x * x),
-                y * radial + p1 * (r2 + 2 * y * y) + 2 * p2 * x * y,
-            ],
-            axis=-1,
-        )
-    return xn @ K[:2, :2].T + K[:2, 2]
 
 
 def mpjpe_2d_per_frame(
@@ -344,25 +294,6 @@ def jitter(est: np.ndarray) -> float:
     acc = np.linalg.norm(est[2:] - 2.0 * est[1:-1] + est[:-2], axis=-1)
     acc = acc[np.isfinite(acc)]  # NaN estimates are skipped
     return float(acc.mean()) if acc.size else math.nan
-
-
-def to_jsonable(x: Any) -> Any:
-    """Convert numpy scalars/arrays to plain python, non-finite floats to ``None``."""
-    if isinstance(x, Mapping):
-        return {str(k): to_jsonable(v) for k, v in x.items()}
-    if hasattr(x, "detach"):
-        x = x.detach().cpu().numpy()
-    if isinstance(x, np.ndarray):
-        return to_jsonable(x.tolist())
-    if isinstance(x, (list, tuple)):
-        return [to_jsonable(v) for v in x]
-    if isinstance(x, (bool, np.bool_)):
-        return bool(x)
-    if isinstance(x, (int, np.integer)):
-        return int(x)
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(float(x)) else None
-    return x
 
 
 def _nanmean_or_none(x: np.ndarray) -> float | None:

@@ -94,12 +94,10 @@ def write_calibration(seq, path: Path) -> Path:
 def equivalent_height(joints: np.ndarray) -> float:
     """The ``subject.height`` whose anthropometric torso, shoulder and arm lengths sum to
     those of ``joints (10, 3)`` (the ground truth's frame 0)."""
-    from eetorch.body.anthropometry import posture_joints
-    from eetorch.detect.mediapipe import (
-        _bone_lengths,  # torso, shoulder width, upper arms, forearms
-    )
+    from eetorch.body.anthropometry import bone_lengths, posture_joints
 
-    return 1.70 * _bone_lengths(joints).sum() / _bone_lengths(posture_joints(1.70)).sum()
+    # torso, shoulder width, upper arms, forearms
+    return 1.70 * bone_lengths(joints).sum() / bone_lengths(posture_joints(1.70)).sum()
 
 
 def overrides(

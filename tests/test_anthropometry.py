@@ -124,8 +124,8 @@ def test_with_proportions_keeps_the_size_and_takes_the_proportions():
     upper arms, forearms) are the measured ones scaled to the height's sum; the pelvis stays."""
     import numpy as np
 
+    from eetorch.body.anthropometry import bone_lengths as _bone_lengths
     from eetorch.body.anthropometry import posture_joints, with_proportions
-    from eetorch.detect.mediapipe import _bone_lengths
 
     base = posture_joints(1.70, "neutral")
     measured = np.array([0.55, 0.30, 0.31, 0.29, 0.27, 0.25])

@@ -16,7 +16,7 @@ import torch
 
 from eetorch.body.anthropometry import posture_joints
 from eetorch.body.subject import fit_subject
-from eetorch.data.video import VideoInputError, camera_from_config, open_frames, video_sequence
+from eetorch.data.video import VideoInputError, camera_from_config, open_frames
 from eetorch.joints import STANDARD_JOINTS
 from eetorch.session.init import (
     InitConfig,
@@ -27,6 +27,7 @@ from eetorch.session.init import (
     scene_camera,
     silhouette_init,
 )
+from eetorch.session.video import video_sequence
 from eetorch.synth.figure import build_figure
 from eetorch.synth.scene import default_materials, make_background
 from eetorch.synth.suite import look_at, render_frames

@@ -128,9 +128,7 @@ def with_proportions(joints: np.ndarray, lengths: np.ndarray) -> np.ndarray:
     and right forearm, e.g. a detector's over a few seconds): scaled together so that their sum
     is that of ``joints`` (the size stays the height's; only the proportions change). The neck
     and head keep ``joints``' lengths."""
-    from eetorch.detect.mediapipe import _bone_lengths
-
-    ref = _bone_lengths(joints)  # (6,)
+    ref = bone_lengths(joints)  # (6,)
     got = np.asarray(lengths, dtype=np.float64)
     if got.shape != (6,) or not (np.isfinite(got).all() and (got > 0).all()):
         return joints
@@ -163,3 +161,23 @@ def leg_points(height: float = DEFAULT_HEIGHT) -> np.ndarray:
         out[k, :, 1] = s * 0.5 * f["hip_width"] * H
         out[k, :, 2] = [f["hip"] * H, f["knee"] * H, f["ankle"] * H]
     return out
+
+
+MEASURED_BONES: tuple[tuple[int, int], ...] = tuple(
+    (STANDARD_JOINTS.index(a), STANDARD_JOINTS.index(b))
+    for a, b in (
+        ("pelvis", "thorax"),
+        ("l_shoulder", "r_shoulder"),
+        ("l_shoulder", "l_elbow"),
+        ("r_shoulder", "r_elbow"),
+        ("l_elbow", "l_wrist"),
+        ("r_elbow", "r_wrist"),
+    )
+)
+
+
+def bone_lengths(joints: np.ndarray) -> np.ndarray:
+    """``(..., 10, 3)`` standard joints -> ``(..., 6)`` lengths of :data:`MEASURED_BONES` (torso,
+    shoulder width, left and right upper arm, left and right forearm)."""
+    a, b = zip(*MEASURED_BONES)
+    return np.linalg.norm(joints[..., list(a), :] - joints[..., list(b), :], axis=-1)

@@ -890,8 +890,6 @@ def write_results(
         raise ValueError(
             f"metrics num_frames is {metrics['num_frames']}, joints3d has {j3.shape[0]} frames"
         )
-    from eetorch.metrics import to_jsonable  # local: eetorch.metrics imports this module
-
     text = json.dumps(to_jsonable(dict(metrics)), indent=2, allow_nan=False)  # fails before I/O
     out.mkdir(parents=True, exist_ok=True)
     names_arr = np.asarray(names, dtype=str)
@@ -912,3 +910,22 @@ def write_results(
             if os.path.exists(tmp):
                 os.unlink(tmp)
     return out
+
+
+def to_jsonable(x: Any) -> Any:
+    """Convert numpy scalars/arrays to plain python, non-finite floats to ``None``."""
+    if isinstance(x, Mapping):
+        return {str(k): to_jsonable(v) for k, v in x.items()}
+    if hasattr(x, "detach"):
+        x = x.detach().cpu().numpy()
+    if isinstance(x, np.ndarray):
+        return to_jsonable(x.tolist())
+    if isinstance(x, (list, tuple)):
+        return [to_jsonable(v) for v in x]
+    if isinstance(x, (bool, np.bool_)):
+        return bool(x)
+    if isinstance(x, (int, np.integer)):
+        return int(x)
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(float(x)) else None
+    return x

@@ -46,6 +46,7 @@ from typing import Any
 
 import numpy as np
 
+from eetorch.body.anthropometry import bone_lengths
 from eetorch.errors import InputError
 from eetorch.joints import STANDARD_JOINTS
 
@@ -705,7 +706,7 @@ class Placement:
 
 
 def _cam_arrays(camera: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    from eetorch.metrics import _camera_arrays
+    from eetorch.camera import camera_arrays as _camera_arrays
 
     return _camera_arrays(camera)
 
@@ -768,25 +769,6 @@ def _place_frame(
         (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_COUNT, 100, 1e-12),
     )
     return cv2.Rodrigues(rvec)[0], tvec.reshape(3)
-
-
-_BONES = tuple(
-    (STANDARD_JOINTS.index(a), STANDARD_JOINTS.index(b))
-    for a, b in (
-        ("pelvis", "thorax"),
-        ("l_shoulder", "r_shoulder"),
-        ("l_shoulder", "l_elbow"),
-        ("r_shoulder", "r_elbow"),
-        ("l_elbow", "l_wrist"),
-        ("r_elbow", "r_wrist"),
-    )
-)
-
-
-def _bone_lengths(joints: np.ndarray) -> np.ndarray:
-    """``(..., 10, 3)`` standard joints -> ``(..., 6)`` lengths of :data:`_BONES`."""
-    a, b = zip(*_BONES)
-    return np.linalg.norm(joints[..., list(a), :] - joints[..., list(b), :], axis=-1)
 
 
 def world_from_mediapipe(
@@ -896,8 +878,8 @@ def world_from_mediapipe(
             raise ValueError(f"pelvis depths must be positive (placed {z0}, known {d0})")
         scales = np.where(placed, d0 / z0, np.nan)
     else:
-        known = _bone_lengths(init).sum()
-        mine = _bone_lengths(landmarks_to_standard(Xw)[0]).sum(-1)  # (T,)
+        known = bone_lengths(init).sum()
+        mine = bone_lengths(landmarks_to_standard(Xw)[0]).sum(-1)  # (T,)
         with np.errstate(invalid="ignore", divide="ignore"):
             scales = np.where(placed & (mine > 0), known / mine, np.nan)
         placed = placed & np.isfinite(scales)
@@ -914,7 +896,7 @@ def world_from_mediapipe(
                 last = f
             else:
                 lm3[f] = lm3[last]
-    from eetorch.metrics import project_points
+    from eetorch.camera import project_points
 
     reproj = np.linalg.norm(project_points(camera, lm3) - uv, axis=-1)  # (T, 33)
     m = placed[:, None] & (vis >= min_visibility) & np.isfinite(reproj)

@@ -33,7 +33,7 @@ def detector_offsets(
     """World offsets ``(10, 3)`` from the true joints ``joints (10, 3)`` of frame 0 to where the
     detector saw them (frame 0's evidence ``fk``), times ``fraction``; 0 where a joint was not
     detected or its offset exceeds ``max_offset`` metres (a wrong detection, not a bias)."""
-    from eetorch.inference.smc import detection_rays
+    from eetorch.camera import detection_rays
 
     uv = fk.uv.detach().cpu().double().numpy()
     rays = torch.as_tensor(detection_rays(camera, uv), dtype=joints.dtype, device=joints.device)

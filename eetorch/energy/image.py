@@ -59,7 +59,7 @@ class ImageLikelihood:
 
     def features(self, frame: np.ndarray):
         """The frame's image features (computed once per frame, shared by all poses)."""
-        from eetorch.inference.smc import image_to_tensor
+        from eetorch.features import image_to_tensor
 
         c = self.config
         img = image_to_tensor(frame, self.body.dtype, self.body.device)

@@ -28,7 +28,7 @@ from eetorch.exercise.prescription import (
     default_prescription,
 )
 from eetorch.exercise.repetitions import ExerciseRepetitions, exercise_repetitions
-from eetorch.joints import STANDARD_JOINTS
+from eetorch.joints import to_standard
 
 
 @dataclass
@@ -98,16 +98,6 @@ def analyse(
         comparison=compare(reps, prescription),
         meta=dict(meta or {}),
     )
-
-
-def to_standard(joints3d: np.ndarray, names: SequenceABC[str]) -> np.ndarray:
-    """Reorder ``(T, J, 3)`` named joints into :data:`STANDARD_JOINTS` order (NaN if absent)."""
-    names = [str(n) for n in names]
-    out = np.full((joints3d.shape[0], len(STANDARD_JOINTS), 3), np.nan)
-    for k, n in enumerate(STANDARD_JOINTS):
-        if n in names:
-            out[:, k] = joints3d[:, names.index(n)]
-    return out
 
 
 def _npz(path: Path) -> dict[str, np.ndarray]:

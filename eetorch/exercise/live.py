@@ -717,7 +717,7 @@ def _init_config(cfg: Mapping[str, Any]):
 def _start(cfg: Mapping[str, Any], init, feed):
     """The camera and the start pose from the first frame of ``feed`` (no sequence given):
     ``camera.*``, ``subject.height``, ``init`` as ``python -m eetorch.run video=``."""
-    from eetorch.data.video import find_start
+    from eetorch.session.video import find_start
     from eetorch.likelihood import LikelihoodConfig
     from eetorch.session.init import InitialisationError
     from eetorch.session.pipeline import build_subject

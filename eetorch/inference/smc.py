@@ -45,10 +45,10 @@ from torch import Tensor
 
 from eetorch.body.model import BodyModel
 from eetorch.body.skeleton import STANDARD_JOINTS
-from eetorch.camera import Camera
+from eetorch.camera import Camera, detection_rays
 from eetorch.energy.keypoints import FrameKeypoints, KeypointTerm
 from eetorch.energy.robust import ROBUST_LOSSES, keypoint_energy
-from eetorch.features import FrameFeatures, compute_features
+from eetorch.features import FrameFeatures, compute_features, image_to_tensor
 from eetorch.filter.smc import ParticleFilter
 from eetorch.inference.online import TrackResult, TrackStep, run_online
 from eetorch.likelihood import (
@@ -84,32 +84,11 @@ def joint_partition(joint_names: tuple[str, ...], partitions: tuple[str, ...]) -
 _TORSO_JOINTS = ("pelvis", "thorax", "neck", "head", "l_shoulder", "r_shoulder")
 
 
-def detection_rays(camera: Camera, uv: np.ndarray) -> np.ndarray:
-    """Normalised, undistorted image coordinates ``(..., 2)`` of pixels ``uv (..., 2)`` (NaN kept)."""
-    import cv2
-
-    pts = np.asarray(uv, dtype=np.float64).reshape(-1, 1, 2)
-    K = camera.K.detach().cpu().double().numpy()
-    dist = camera.dist.detach().cpu().double().numpy()
-    good = np.isfinite(pts).all(-1)[:, 0]
-    out = np.full(pts.shape, np.nan)
-    if good.any():
-        out[good] = cv2.undistortPoints(pts[good], K, dist)
-    return out.reshape(np.shape(uv))
-
-
 def limb_segments(body: BodyModel, camera: Camera, theta: Tensor) -> Tensor:
     """Projected limb segments ``(P, L, 2, 2)`` (start, end pixels) of poses ``theta (P, D)``."""
     pts = body.points(theta)  # (P, J, 3)
     li = body.limb_index()  # (L, 2)
     return camera.project(pts[:, li])  # (P, L, 2, 2)
-
-
-def image_to_tensor(frame: np.ndarray, dtype: torch.dtype, device) -> Tensor:
-    """uint8 RGB ``(H, W, 3)`` to float ``(3, H, W)`` in ``[0, 1]``."""
-    return (
-        torch.from_numpy(np.ascontiguousarray(frame)).to(device).permute(2, 0, 1).to(dtype) / 255.0
-    )
 
 
 @dataclass

@@ -45,8 +45,8 @@ import cv2
 import numpy as np
 import torch
 
-from eetorch.body.anthropometry import POSTURES, leg_points, posture_joints
-from eetorch.camera import Camera
+from eetorch.body.anthropometry import POSTURES, bone_lengths, leg_points, posture_joints
+from eetorch.camera import Camera, intrinsics_from_hfov, scene_camera
 from eetorch.errors import ConfigError, InputError
 from eetorch.joints import STANDARD_JOINTS
 from eetorch.likelihood import LikelihoodConfig
@@ -180,50 +180,6 @@ class Initialisation:
 # --------------------------------------------------------------------------------------
 
 
-def intrinsics_from_hfov(image_size: tuple[int, int], hfov_deg: float) -> np.ndarray:
-    """``K (3, 3)`` of a pinhole with horizontal field of view ``hfov_deg`` over the width.
-
-    Principal point at the image centre ``((W - 1) / 2, (H - 1) / 2)`` (pixel centres at
-    integers), square pixels: ``f = (W / 2) / tan(hfov / 2)``.
-    """
-    if not 1.0 <= float(hfov_deg) <= 170.0:
-        raise ConfigError(f"camera.hfov_deg must be in [1, 170] degrees, got {hfov_deg!r}")
-    w, h = image_size
-    f = 0.5 * w / math.tan(math.radians(float(hfov_deg)) / 2.0)
-    return np.array([[f, 0.0, (w - 1) / 2.0], [0.0, f, (h - 1) / 2.0], [0.0, 0.0, 1.0]])
-
-
-def _level_rotation(pitch_rad: float) -> np.ndarray:
-    """World-to-camera rotation of a camera looking along world ``+y`` pitched up by ``pitch``."""
-    s, c = math.sin(pitch_rad), math.cos(pitch_rad)
-    return np.array([[1.0, 0.0, 0.0], [0.0, s, -c], [0.0, c, s]])
-
-
-def scene_camera(
-    K: np.ndarray,
-    image_size: tuple[int, int],
-    height: float,
-    pitch_deg: float = 0.0,
-    dist: np.ndarray | None = None,
-) -> Camera:
-    """The camera of the scene assumption (module docstring), float64 on the CPU.
-
-    Args:
-        K: ``(3, 3)`` intrinsics.
-        image_size: ``(width, height)`` pixels.
-        height: optical centre above the floor (m).
-        pitch_deg: tilt of the optical axis, positive up.
-        dist: ``(5,)`` OpenCV distortion or ``None``.
-    """
-    if not 0.05 <= float(height) <= 20.0:
-        raise ConfigError(
-            f"camera.height must be in metres above the floor (0.05-20), got {height!r}"
-        )
-    R = _level_rotation(math.radians(float(pitch_deg)))
-    C = np.array([0.0, 0.0, float(height)])
-    return Camera.from_arrays(K, R, -R @ C, dist, tuple(image_size), dtype=torch.float64)
-
-
 def _camera_height(camera: Camera) -> float:
     return float(camera.center[2])
 
@@ -338,8 +294,7 @@ def _world_points(fig_points: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
 def _foreground(frame: np.ndarray, background: np.ndarray, lk: LikelihoodConfig) -> np.ndarray:
     """The likelihood's 0/1 foreground mask ``(h, w)`` of ``frame`` against ``background``
     (its threshold, at half resolution)."""
-    from eetorch.features import compute_features
-    from eetorch.inference.smc import image_to_tensor
+    from eetorch.features import compute_features, image_to_tensor
 
     img = image_to_tensor(frame, torch.float32, "cpu")
     bg = image_to_tensor(background, torch.float32, "cpu")
@@ -628,10 +583,10 @@ def keypoint_init(
     neutral = posture_joints(height, "neutral")
     if proportion_frames > 1:  # the subject's own proportions, the height's size
         from eetorch.body.anthropometry import with_proportions
-        from eetorch.detect.mediapipe import _bone_lengths, landmarks_to_standard
+        from eetorch.detect.mediapipe import landmarks_to_standard
 
         mp = landmarks_to_standard(kp.landmarks_world[kp.detected])[0]
-        neutral = with_proportions(neutral, np.nanmedian(_bone_lengths(mp), axis=0))
+        neutral = with_proportions(neutral, np.nanmedian(bone_lengths(mp), axis=0))
     cam0 = replace_pitch(camera, 0.0 if pitch_deg is None else float(pitch_deg))
     pl = world_from_mediapipe(
         kp.landmarks_world[f : f + 1], kp.landmarks_px[f : f + 1, :, :2],

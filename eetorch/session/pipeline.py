@@ -153,7 +153,7 @@ def build_fit(
     w_img = float((ecfg.get("image") or {}).get("weight", 0.0))
     if w_img > 0:
         from eetorch.energy.image import ImageLikelihood
-        from eetorch.inference.smc import image_to_tensor
+        from eetorch.features import image_to_tensor
 
         bg = None if background is None else image_to_tensor(background, body.dtype, body.device)
         img = ImageLikelihood(body, camera, LikelihoodConfig(**dict(cfg["likelihood"])), bg, w_img,
@@ -446,7 +446,7 @@ def load_input(cfg: Mapping[str, Any]):
     seq_cfg = cfg["sequence"]
     if not cfg.get("video"):
         return load_sequence(resolve_sequence_path(seq_cfg.get("path"))), None
-    from eetorch.data.video import video_sequence
+    from eetorch.session.video import video_sequence
     from eetorch.session.init import InitConfig
 
     search = dict(cfg.get("init_search") or {})
