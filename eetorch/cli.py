@@ -19,6 +19,7 @@ prints the traceback instead. Any other exception is a bug and keeps its traceba
 from __future__ import annotations
 
 import argparse
+import contextlib
 import functools
 import logging
 import os
@@ -29,7 +30,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from eetorch.errors import ConfigError, InputError, StoppedEarlyError
+from eetorch.errors import ConfigError, InputError, StoppedEarlyError, WriteError, disk_full
 
 __all__ = ["EXIT_INPUT", "HydraEntry", "existing_dir", "one_line", "resolved", "run_command"]
 
@@ -38,7 +39,19 @@ EXIT_INPUT = 2
 
 _VERBOSE_OVERRIDE = re.compile(r"^\+{0,2}verbose=(true|yes|on|1)$", re.IGNORECASE)
 _ANY_VERBOSE = re.compile(r"^\+{0,2}verbose=", re.IGNORECASE)
-_REPORTED = (InputError, StoppedEarlyError)  # raised by eetorch: one line
+_REPORTED = (InputError, StoppedEarlyError, WriteError)  # raised by eetorch: one line
+
+
+@contextlib.contextmanager
+def _full_disk_as_write_error():
+    """A write refused by a full file system (ENOSPC, EDQUOT, EFBIG) as a :class:`WriteError`
+    naming the file: one line and exit 2, never a traceback nor exit 0."""
+    try:
+        yield
+    except OSError as err:
+        if disk_full(err) and not isinstance(err, WriteError):
+            raise WriteError(err.filename or "a result file", err) from err
+        raise
 
 
 def one_line(err: BaseException) -> str:
@@ -126,7 +139,8 @@ class HydraEntry:
 
             self.verbose = bool(cfg.get("verbose", False))
             try:
-                return fn(cfg)
+                with _full_disk_as_write_error():
+                    return fn(cfg)
             except _REPORTED as err:
                 if HydraConfig.get().mode == RunMode.MULTIRUN:
                     self.failed_jobs.append(one_line(err))
@@ -217,8 +231,9 @@ def run_command(
     )
     args = parser.parse_args(argv)
     try:
-        return body(args)
-    except InputError as err:
+        with _full_disk_as_write_error():
+            return body(args)
+    except (InputError, WriteError) as err:
         return _print_error(prog, err, args.verbose)
 
 

@@ -7,7 +7,10 @@ traceback. Every reader and check of user input raises a subclass of :class:`Inp
 
 from __future__ import annotations
 
-__all__ = ["ConfigError", "InputError", "StoppedEarlyError"]
+import errno
+from pathlib import Path
+
+__all__ = ["DISK_FULL", "ConfigError", "InputError", "StoppedEarlyError", "WriteError", "disk_full"]
 
 
 class InputError(ValueError):
@@ -21,3 +24,28 @@ class ConfigError(InputError):
 class StoppedEarlyError(Exception):
     """Tracking stopped before the last frame (e.g. at a frame that cannot be read); the
     frames tracked before it are written. ``python -m eetorch.run`` prints it as one line."""
+
+
+class WriteError(OSError):
+    """A result could not be written (a full disk, a file-size limit, an I/O error): the
+    command lines print it as one line and exit 2 (:mod:`eetorch.cli`), as for bad input.
+
+    ``str()`` is one line naming the file: ``"<path>: could not be written (<reason>)"``;
+    ``errno``, ``strerror`` and ``filename`` are those of the failure.
+    """
+
+    def __init__(self, path: str | Path, err: BaseException) -> None:
+        reason = getattr(err, "strerror", None) or str(err) or type(err).__name__
+        super().__init__(getattr(err, "errno", None), " ".join(str(reason).split()), str(path))
+
+    def __str__(self) -> str:
+        return f"{self.filename}: could not be written ({self.strerror})"
+
+
+DISK_FULL = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
+"""The errnos of a file system that takes no more: full, over quota, over a file-size limit."""
+
+
+def disk_full(err: BaseException) -> bool:
+    """Whether ``err`` is a write refused by a full file system (:data:`DISK_FULL`)."""
+    return isinstance(err, OSError) and err.errno in DISK_FULL

@@ -73,8 +73,11 @@ def write_overlay_video(
         gt: ground-truth joints ``(T, 10, 3)`` or ``None``.
 
     A frame that cannot be read (an :class:`~eetorch.errors.InputError` of the frame source)
-    ends the video there, with a warning.
+    ends the video there, with a warning. H.264 in fragmented MP4 (:mod:`eetorch.data.encode`):
+    a file system that takes no more raises :class:`~eetorch.errors.WriteError` naming it.
     """
+    from eetorch.data.encode import VideoWriter
+
     path = Path(path)
     uv_est = project_numpy(camera, est)
     uv_gt = None if gt is None else project_numpy(camera, gt)
@@ -101,15 +104,13 @@ def write_overlay_video(
                     right, "truth (red)", (4, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1
                 )
                 panel = np.concatenate([left, right], axis=1)
-            if writer is None:
+            if writer is None:  # H.264, fragmented: readable up to its last second after any stop
                 h, w = panel.shape[:2]
-                writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
-                if not writer.isOpened():
-                    raise OSError(f"{path}: OpenCV cannot open a video writer (mp4v)")
-            writer.write(cv2.cvtColor(panel, cv2.COLOR_RGB2BGR))
+                writer = VideoWriter(path, fps, (w, h))
+            writer.write(panel)
     finally:
         if writer is not None:
-            writer.release()
+            writer.close()
     return path
 
 

@@ -125,7 +125,9 @@ def test_mirrored_display_leaves_every_number_unchanged(clip, tmp_path):
     g1 = (f1[band, :, 1] > 180) & (f1[band, :, 0] < 60) & (f1[band, :, 2] < 60)
     g2 = (f2[band, :, 1] > 180) & (f2[band, :, 0] < 60) & (f2[band, :, 2] < 60)
     assert g1.sum() > 20
-    assert (g1[:, ::-1] & g2).sum() > 0.6 * g1.sum() > (g1 & g2).sum()
+    # H.264 (4:2:0) moves a thin line's colour by up to a pixel: matched within one pixel
+    d2 = cv2.dilate(g2.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    assert (g1[:, ::-1] & d2).sum() > 0.6 * g1.sum() > (g1 & g2).sum()
 
 
 def test_sequence_directory_is_still_an_explicit_choice(short_sequence, tmp_path):

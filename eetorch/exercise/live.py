@@ -717,11 +717,11 @@ def _init_config(cfg: Mapping[str, Any]):
 def _start(cfg: Mapping[str, Any], init, feed):
     """The camera and the start pose from the first frame of ``feed`` (no sequence given):
     ``camera.*``, ``subject.height``, ``init`` as ``python -m eetorch.run video=``."""
-    from eetorch.session.video import find_start
     from eetorch.likelihood import LikelihoodConfig
     from eetorch.session.init import InitialisationError
     from eetorch.session.pipeline import build_subject
     from eetorch.session.stream import SourceError
+    from eetorch.session.video import find_start
 
     cam = cfg.get("camera") or {}
     cam = {"file": cam} if isinstance(cam, str) else dict(cam)
@@ -793,6 +793,7 @@ def run_live(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     import cv2
 
     from eetorch.data import load_sequence
+    from eetorch.data.encode import VideoWriter
     from eetorch.errors import ConfigError, InputError, StoppedEarlyError
     from eetorch.exercise.prescription import load_prescription
     from eetorch.session.stream import FileFeed, open_source
@@ -880,13 +881,10 @@ def run_live(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
                             break
                     if record:
                         t1 = time.perf_counter()
-                        if writer is None:
+                        if writer is None:  # survives any stop up to its last second
                             h, w = img.shape[:2]
-                            writer = cv2.VideoWriter(
-                                str(outdir / "live.mp4"), cv2.VideoWriter_fourcc(*"mp4v"),
-                                float(fps), (w, h),
-                            )  # fmt: skip
-                        writer.write(cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+                            writer = VideoWriter(outdir / "live.mp4", float(fps), (w, h))
+                        writer.write(img)
                         enc.append(time.perf_counter() - t1)
                 if max_frames and out is not None and out.t + 1 >= int(max_frames):
                     stopped = f"max_frames={int(max_frames)}"
@@ -900,7 +898,7 @@ def run_live(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         wall = time.perf_counter() - t_start
         feed.close()
         if writer is not None:
-            writer.release()
+            writer.close()
         if show:
             cv2.destroyAllWindows()
     n = len(session)

@@ -446,8 +446,8 @@ def load_input(cfg: Mapping[str, Any]):
     seq_cfg = cfg["sequence"]
     if not cfg.get("video"):
         return load_sequence(resolve_sequence_path(seq_cfg.get("path"))), None
-    from eetorch.session.video import video_sequence
     from eetorch.session.init import InitConfig
+    from eetorch.session.video import video_sequence
 
     search = dict(cfg.get("init_search") or {})
     if "pitch_range_deg" in search:
