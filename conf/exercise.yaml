@@ -7,12 +7,13 @@ defaults:
   - override /smoother: sequence   # statistics after the session: the whole session smoothed
   - _self_
 
-exercise: shoulder_abduction   # a name of eetorch.exercise.catalogue.CATALOGUE
+exercise: shoulder_abduction   # a name of eetorch.catalogue.CATALOGUE
 prescription: null             # path to a prescription YAML (conf/exercise_prescriptions/ has examples)
 run: null                      # an existing tracking run directory: analyse its poses.npz/angles.npz
-patient: null                  # append the session to this patient's history (null: the prescription's patient, else none)
-history_dir: outputs/exercise/history
-date: null                     # session date for the history (ISO 8601; null = now)
+patient: null                  # the session enters this patient's record (null: the prescription's patient, else none)
+records: null                  # the record (SQLite): null = $EETORCH_RECORDS, else the user's data directory (docs/record.md)
+history_dir: null              # retired (the record replaced the JSON Lines histories): set, it is refused with a pointer
+date: null                     # the session's date and time (ISO 8601; null = now)
 fps: null                      # frame rate when a run's sequence cannot be found (else the sequence's)
 truth: true                    # also analyse the sequence's ground truth, when it has one, and compare
 

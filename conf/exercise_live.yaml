@@ -17,8 +17,10 @@ source: null             # a camera index (0) or a video file / frame folder; nu
                          # own frames (one of the two must be given)
 exercise: shoulder_abduction
 prescription: null       # a prescription file (conf/exercise_prescriptions/); null: the catalogue's
-patient: null
-date: null
+patient: null            # the patient: the session enters their record (no patient, no record)
+records: null            # the record (SQLite): null = $EETORCH_RECORDS, else the user's data
+                         # directory (python -m eetorch.clinic; docs/record.md)
+date: null               # the session's date and time (ISO 8601; null: now)
 threads: 1               # torch threads of the tracker (the detector runs beside it)
 max_frames: null         # stop after this many frames (null: the whole source, or until quit)
 display:
@@ -40,7 +42,7 @@ report:
   stills: 4              # overlay stills in report.html (a video source; none from a camera)
   all_angles: true
 
-detection:               # overrides of the exercise's counter (eetorch.exercise.catalogue)
+detection:               # overrides of the exercise's counter (eetorch.catalogue)
   min_rom: null
   smooth_s: null
   min_interval_s: null

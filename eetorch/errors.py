@@ -8,9 +8,19 @@ traceback. Every reader and check of user input raises a subclass of :class:`Inp
 from __future__ import annotations
 
 import errno
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["DISK_FULL", "ConfigError", "InputError", "StoppedEarlyError", "WriteError", "disk_full"]
+__all__ = [
+    "DISK_FULL",
+    "ConfigError",
+    "InputError",
+    "StoppedEarlyError",
+    "WriteError",
+    "disk_full",
+    "writing",
+]
 
 
 class InputError(ValueError):
@@ -49,3 +59,15 @@ DISK_FULL = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
 def disk_full(err: BaseException) -> bool:
     """Whether ``err`` is a write refused by a full file system (:data:`DISK_FULL`)."""
     return isinstance(err, OSError) and err.errno in DISK_FULL
+
+
+@contextmanager
+def writing(path: str | Path) -> Iterator[None]:
+    """Within the block, a write refused by a full file system (:func:`disk_full`) is a
+    :class:`WriteError` naming ``path``."""
+    try:
+        yield
+    except OSError as err:
+        if disk_full(err) and not isinstance(err, WriteError):
+            raise WriteError(path, err) from err
+        raise

@@ -8,7 +8,9 @@ start pose that cannot be found, a setting out of range, an unknown option) is o
 ``eetorch.live: error: <what>`` on stderr and exit status 2, as for ``python -m eetorch.run``;
 ``verbose=true`` prints the traceback instead. A frame that cannot be read mid-stream ends the
 session: everything tracked before it is written first (live.json, the report), then the one
-line and exit status 2.
+line and exit status 2. SIGTERM, SIGHUP and Ctrl-C end the session as quitting does (its
+frames analysed and written, the record told how it ended); one of them before the first frame
+is tracked is one line and exit status 128 + the signal's number.
 """
 
 from __future__ import annotations
@@ -52,7 +54,13 @@ def main(cfg: DictConfig) -> int | None:
 def cli() -> int:
     """``python -m eetorch.live``: :func:`main` with bad input as one line and exit status 2
     (:class:`eetorch.cli.HydraEntry`)."""
-    return ENTRY.cli(main)
+    from eetorch.session.signals import SessionStopped
+
+    try:
+        return ENTRY.cli(main)
+    except SessionStopped as s:  # before the first frame: nothing tracked, nothing to write
+        print(f"eetorch.live: {s} before the first frame was tracked", file=sys.stderr)
+        return 128 + s.signum
 
 
 if __name__ == "__main__":

@@ -29,7 +29,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-from eetorch.errors import ConfigError
+from eetorch.errors import ConfigError, WriteError, disk_full
 
 HASH_EXCLUDE: tuple[str, ...] = ("threads", "outputs.progress", "resume", "dataset", "verbose")
 """Configuration keys that do not enter :func:`config_hash`: they change neither the
@@ -162,7 +162,12 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     )
     os.close(fd)
     try:
-        yield Path(tmp)
+        try:
+            yield Path(tmp)
+        except OSError as err:  # a full disk names the file the user asked for, not the temporary
+            if disk_full(err) or isinstance(err, WriteError):
+                raise WriteError(path, err) from err
+            raise
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600

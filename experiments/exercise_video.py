@@ -49,9 +49,9 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "outputs" / "exercise" / "video")
     ap.add_argument("--rerun", action="store_true", help="track again where a run exists")
     a, overrides = ap.parse_known_args()
+    from eetorch.catalogue import get_exercise
     from eetorch.data import load_sequence
     from eetorch.exercise.analysis import analyse, load_run, load_truth, match_truth
-    from eetorch.exercise.catalogue import get_exercise
 
     suite = json.loads((a.suite / "suite.json").read_text())
     rows = []

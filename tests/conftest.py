@@ -1,6 +1,15 @@
+import os
+import tempfile
+
 import pytest
 import torch
 from system import require_shared_data
+
+# No test writes the user's own session record: every session of the suite (and of the
+# commands it runs) that names a patient goes into a scratch record unless it names its own.
+os.environ["EETORCH_RECORDS"] = os.path.join(
+    tempfile.mkdtemp(prefix="eetorch-records-"), "records.sqlite"
+)
 
 
 @pytest.hookimpl(tryfirst=True)

@@ -181,7 +181,7 @@ def detection(conf=None, uv=None, detected=True):
 
 
 def test_reliability_flags():
-    from eetorch.exercise.catalogue import get_exercise
+    from eetorch.catalogue import get_exercise
     from eetorch.joints import STANDARD_JOINTS as J
 
     assert frame_flags(detection(), (320, 240)) == ()
@@ -210,7 +210,7 @@ def test_reliability_flags():
 
 def test_overlay_marks_unsure_angles_and_cues(short_sequence):
     seq = load_sequence(short_sequence)
-    from eetorch.exercise.catalogue import get_exercise
+    from eetorch.catalogue import get_exercise
 
     ex = get_exercise("shoulder_abduction")
     base = dict(

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from eetorch.exercise.catalogue import get_exercise
+from eetorch.catalogue import get_exercise
 from eetorch.exercise.prescription import (
     Prescription,
     compare,

@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from eetorch.angles import clinical_angles
-from eetorch.exercise.catalogue import CATALOGUE, get_exercise
+from eetorch.catalogue import CATALOGUE, get_exercise
 from eetorch.exercise.repetitions import (
     ExerciseCounter,
     RepetitionCounter,

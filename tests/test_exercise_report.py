@@ -55,7 +55,7 @@ def tracked(short_sequence, tmp_path_factory):
         "outputs.progress=false",
         "exercise=shoulder_abduction",
         "patient=anna",
-        f"history_dir={out / 'history'}",
+        f"records={out / 'records.sqlite'}",
         "date=2026-01-02T10:00:00",
         "report.stills=2",
     )
@@ -81,8 +81,15 @@ def test_command_tracks_and_writes_every_output(tracked):
     page = (s / "report.html").read_text()
     assert assert_self_contained(page) == 2 + 2  # curve, all angles, two stills
     assert "Shoulder abduction: exercise report" in page and "Patient: anna" in page
-    hist = (out / "history" / "anna.jsonl").read_text().splitlines()
-    assert len(hist) == 1 and json.loads(hist[0])["date"] == "2026-01-02T10:00:00"
+    from eetorch.clinic.record import Record
+
+    with Record.open(out / "records.sqlite", create=False) as rec:  # the session in the record
+        (row,) = rec.sessions("anna")
+    assert row["ended"] == "end_of_source" and row["source"] == "sequence"
+    assert row["local_date"] == "2026-01-02" and row["count"] == summary["count"]
+    assert row["run_dir"] == str(s / "tracking") and row["report"] == str(s / "report.html")
+    sid = (s / "tracking" / "session_id").read_text().strip()
+    assert row["id"] == sid and row["frames"] == 10
 
 
 def test_run_dir_analyses_without_tracking(tracked):

@@ -10,8 +10,8 @@ import pytest
 from system import SHARED_BVH, require_shared_data
 
 from eetorch.angles import body_measures, pelvis_height
+from eetorch.catalogue import get_exercise
 from eetorch.exercise.analysis import analyse
-from eetorch.exercise.catalogue import get_exercise
 from eetorch.exercise.prescription import Prescription
 from eetorch.exercise.repetitions import ExerciseCounter, find_repetitions
 from eetorch.exercise.report import write_report

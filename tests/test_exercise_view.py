@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from eetorch.angles import clinical_angles
-from eetorch.exercise.catalogue import get_exercise
+from eetorch.catalogue import get_exercise
 from eetorch.exercise.view import (
     ViewMonitor,
     bending_plane_angle,

@@ -38,7 +38,7 @@ import numpy as np
 import torch
 
 from eetorch.camera import Camera
-from eetorch.errors import InputError
+from eetorch.errors import InputError, WriteError
 from eetorch.joints import STANDARD_JOINTS
 
 __all__ = [
@@ -899,10 +899,13 @@ def write_results(
             ("poses.npz", lambda f: np.savez(f, joints3d=j3, joint_names=names_arr)),
             ("metrics.json", lambda f: f.write(text.encode("utf-8"))),
         ):
-            fd, tmp = tempfile.mkstemp(dir=out, prefix=f".{fname}.", suffix=".tmp")
-            tmps.append(tmp)
-            with os.fdopen(fd, "wb") as f:
-                write(f)
+            try:
+                fd, tmp = tempfile.mkstemp(dir=out, prefix=f".{fname}.", suffix=".tmp")
+                tmps.append(tmp)
+                with os.fdopen(fd, "wb") as f:
+                    write(f)
+            except OSError as err:  # a full disk: one line naming the file
+                raise WriteError(out / fname, err) from err
         os.replace(tmps[0], out / "poses.npz")
         os.replace(tmps[1], out / "metrics.json")
     finally:

@@ -1,7 +1,7 @@
 """Exercise analysis for physiotherapy on top of the tracker.
 
 - :mod:`~eetorch.angles`: clinical joint angles from poses (goniometer definitions).
-- :mod:`~eetorch.exercise.catalogue`: the exercises and the angle that carries each.
+- :mod:`~eetorch.catalogue`: the exercises and the angle that carries each.
 - :mod:`~eetorch.exercise.repetitions`: repetition segmentation, ROM, tempo, symmetry;
   a streaming counter.
 - :mod:`~eetorch.exercise.prescription`: prescriptions (YAML) and the comparison in words.
@@ -16,7 +16,7 @@ Commands: ``python -m eetorch.exercise`` (analyse a sequence or a run),
 """
 
 from eetorch.angles import ANGLE_NAMES, clinical_angles
-from eetorch.exercise.catalogue import CATALOGUE, Exercise, get_exercise
+from eetorch.catalogue import CATALOGUE, Exercise, get_exercise
 from eetorch.exercise.prescription import Prescription, compare, load_prescription
 from eetorch.exercise.repetitions import (
     ExerciseCounter,

@@ -21,6 +21,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # must precede torch (see e
 import json  # noqa: E402
 import logging  # noqa: E402
 import sys  # noqa: E402
+import time  # noqa: E402
 from collections.abc import Mapping  # noqa: E402
 from datetime import datetime  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -43,10 +44,10 @@ OmegaConf.register_new_resolver(
 def check_exercise_config(cfg: Mapping[str, Any]) -> None:
     """Raise :class:`~eetorch.errors.ConfigError` for the first exercise setting that cannot
     work (the tracking settings are checked by :func:`eetorch.session.pipeline.run_tracking`)."""
-    from eetorch.exercise.catalogue import CATALOGUE
+    from eetorch.catalogue import CATALOGUE
     from eetorch.validate import _choice, _int, _number, _path
 
-    _choice(cfg, "exercise", sorted(CATALOGUE), " (eetorch.exercise.catalogue)")
+    _choice(cfg, "exercise", sorted(CATALOGUE), " (eetorch.catalogue)")
     det = cfg.get("detection") or {}
     for key, open_low in (("min_rom", True), ("smooth_s", False), ("min_interval_s", False)):
         if det.get(key) is not None:
@@ -132,12 +133,12 @@ def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
             (:class:`~eetorch.errors.ConfigError` for a setting), before anything is written.
     """
     check_exercise_config(cfg)  # before torch loads
+    from eetorch.catalogue import get_exercise
     from eetorch.data import load_sequence
-    from eetorch.exercise import history
     from eetorch.exercise.analysis import analyse, load_run, load_truth, match_truth
-    from eetorch.exercise.catalogue import get_exercise
     from eetorch.exercise.chair_stand import chair_stand
     from eetorch.exercise.report import summary_dict, write_report
+    from eetorch.exercise.session_record import SessionSink
     from eetorch.exercise.view import check_session
     from eetorch.session.pipeline import resolve_sequence_path
 
@@ -150,23 +151,42 @@ def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
             f"not exercise={ex.name}"
         )
     patient = cfg.get("patient") or (pres.patient if pres else None)
-    history_dir = cfg.get("history_dir") or history.DEFAULT_DIR
-    if patient:
-        history.history_file(history_dir, patient)  # a name without usable characters fails here
+    if cfg.get("history_dir"):
+        raise ConfigError(
+            "history_dir= is retired: every session of a patient enters the record (records=PATH;"
+            " python -m eetorch.clinic), and old histories are imported with "
+            "python -m eetorch.clinic import DIR/*.jsonl"
+        )
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
 
     if cfg.get("run"):
         run_dir = Path(cfg["run"]).expanduser()
         res = _run(run_dir)
+        sink = SessionSink(
+            cfg, run_dir, patient=patient, exercise=ex.name, source="run", input=str(run_dir),
+            prescription=None if pres is None else pres.to_dict(),
+        )  # fmt: skip
         seq_path = res["sequence_path"]
         source = f"Poses from the tracking run {run_dir}."
     else:
         from eetorch.session.pipeline import run_tracking
 
         run_dir = outdir / "tracking"
+        run_dir.mkdir(parents=True, exist_ok=True)
+        sink = SessionSink(
+            cfg, run_dir, patient=patient, exercise=ex.name,
+            source="video" if cfg.get("video") else "sequence",
+            input=str(cfg.get("video") or (cfg.get("sequence") or {}).get("path") or "default"),
+            prescription=None if pres is None else pres.to_dict(),
+        )  # fmt: skip
         log.info("tracking into %s", run_dir)
-        run_tracking(cfg, run_dir)
+        try:
+            run_tracking(cfg, run_dir)
+        except BaseException as err:  # the record says the session failed, then the error
+            sink.finish(ended="error", summary=None, duration_s=None, frames=None, error=f"{err}")
+            raise
         import yaml
 
         seq_cfg = dict(cfg.get("sequence") or {})
@@ -240,11 +260,12 @@ def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
             "n/a" if match["rom_abs_error_mean"] is None else f"{match['rom_abs_error_mean']:.1f}",
             session.exercise.unit,
         )
-    if patient:
-        entry = history.entry_from_summary(summary, patient, cfg.get("date"), paths["report"])
-        hf = history.append(history_dir, patient, entry)
-        log.info("appended to the history %s", hf)
-    log.info("report: %s", paths["report"])
+    sink.finish(
+        ended="end_of_source", summary=summary, duration_s=T / fps, frames=T,
+        report=paths["report"],
+    )  # fmt: skip
+    log.info("report: %s (%.1f s)", paths["report"], time.perf_counter() - t0)
+    sink.raise_deferred()
     return summary
 
 

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from eetorch.angles import body_measures, clinical_angles
-from eetorch.exercise.catalogue import Exercise, get_exercise
+from eetorch.catalogue import Exercise, get_exercise
 from eetorch.exercise.prescription import (
     Comparison,
     Prescription,

@@ -63,7 +63,7 @@ def exercise_sequences(suite: Path) -> list[tuple[Path, dict[str, Any]]]:
         InputError: ``suite`` is not a directory, a ``synth.json`` is malformed, or the suite
             has no exercise sequence.
     """
-    from eetorch.exercise.catalogue import CATALOGUE
+    from eetorch.catalogue import CATALOGUE
 
     existing_dir(suite, "a synthetic suite: python -m eetorch.synth out=SUITE")
     found, skipped = [], 0

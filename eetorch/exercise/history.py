@@ -168,7 +168,7 @@ def plot(entries: list[dict[str, Any]], path: str | Path, title: str = "") -> Pa
             alpha=0.6,
             label=f"{ex} prescribed",
         )
-    from eetorch.exercise.catalogue import CATALOGUE
+    from eetorch.catalogue import CATALOGUE
 
     names = {e["exercise"] for e in entries}
     units = sorted({CATALOGUE[ex].unit if ex in CATALOGUE else "deg" for ex in names})

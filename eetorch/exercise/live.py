@@ -47,7 +47,7 @@ import numpy as np
 import torch
 
 from eetorch.angles import ANGLE_NAMES, BODY_MEASURES, body_measures, clinical_angles
-from eetorch.exercise.catalogue import Exercise, get_exercise
+from eetorch.catalogue import Exercise, get_exercise
 from eetorch.exercise.chair_stand import live_text
 from eetorch.exercise.prescription import Prescription, default_prescription
 from eetorch.exercise.repetitions import ExerciseCounter
@@ -446,12 +446,17 @@ class LiveSession:
         outdir.mkdir(parents=True, exist_ok=True)
         joints, theta = np.stack(self._joints), np.stack(self._theta)
         smoothed = self._smoothed(joints, theta)
+        from eetorch.errors import writing
+
+        names = np.array(STANDARD_JOINTS)
         if smoothed is not None:  # the statistics from the whole session (conf/smoother)
-            np.savez(outdir / "poses_online.npz", joints3d=joints,
-                     joint_names=np.array(STANDARD_JOINTS))  # fmt: skip
+            with writing(outdir / "poses_online.npz"):
+                np.savez(outdir / "poses_online.npz", joints3d=joints, joint_names=names)
             joints, theta = smoothed
-        np.savez(outdir / "poses.npz", joints3d=joints, joint_names=np.array(STANDARD_JOINTS))
-        np.savez(outdir / "angles.npz", theta=theta, dof_names=np.array(self.dof_names))
+        with writing(outdir / "poses.npz"):
+            np.savez(outdir / "poses.npz", joints3d=joints, joint_names=names)
+        with writing(outdir / "angles.npz"):
+            np.savez(outdir / "angles.npz", theta=theta, dof_names=np.array(self.dof_names))
         fps = self.analysis_fps(live)
         session = analyse(
             joints, fps, self.exercise, self.prescription, theta, self.dof_names,
@@ -781,21 +786,43 @@ def _display_settings(cfg: Mapping[str, Any]) -> tuple[bool, bool, bool]:
     return show, bool(d.get("mirror", False)), record
 
 
+_STOPPED_BY = {
+    "terminated": "terminated (SIGTERM)",
+    "hangup": "hang-up (SIGHUP)",
+    "interrupted": "interrupted (Ctrl-C)",
+}
+
+
 def run_live(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     """The live command (module docstring); returns what it writes to ``live.json``.
+
+    SIGTERM, SIGHUP and Ctrl-C end the session as quitting does
+    (:func:`eetorch.session.signals.stop_on_signals`): the frames tracked so far are analysed,
+    smoothed and written, and the record says how it ended.
 
     Raises:
         eetorch.errors.InputError: no input named, a camera or video that cannot be read,
             a start pose that cannot be found (before anything is tracked); a frame that
             cannot be read mid-stream after the frames before it are written
             (:class:`eetorch.errors.StoppedEarlyError`).
+        eetorch.clinic.record.RecordError: the patient's record cannot be opened or written
+            (after the session's own files are written).
     """
+    from eetorch.session.signals import stop_on_signals
+
+    with stop_on_signals() as stop:
+        return _run_live(cfg, outdir, stop)
+
+
+def _run_live(cfg: Mapping[str, Any], outdir: str | Path, stop) -> dict[str, Any]:
     import cv2
 
     from eetorch.data import load_sequence
     from eetorch.data.encode import VideoWriter
-    from eetorch.errors import ConfigError, InputError, StoppedEarlyError
+    from eetorch.errors import ConfigError, InputError, StoppedEarlyError, WriteError, writing
     from eetorch.exercise.prescription import load_prescription
+    from eetorch.exercise.session_record import SessionSink
+    from eetorch.session.signals import SessionStopped
     from eetorch.session.stream import FileFeed, open_source
 
     outdir = Path(outdir)
@@ -859,8 +886,15 @@ def run_live(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         "displayed": bool(show),
         "mirror": mirror,
     }
+    patient = cfg.get("patient") or (pres.patient if pres else None)
+    sink = SessionSink(
+        cfg, outdir, patient=patient, exercise=ex.name,
+        source="camera" if live_src else ("sequence" if source is None else "video"),
+        input=str(source if source is not None else seq_path),
+        prescription=session.prescription.to_dict(),
+    )  # fmt: skip
     writer, enc, out = None, [], None
-    stopped, error = "end of the source", None
+    stopped, ended, error = "end of the source", "end_of_source", None
     t_start = time.perf_counter()
     max_frames = cfg.get("max_frames") or (cfg.get("sequence") or {}).get("max_frames")
     try:
@@ -877,7 +911,7 @@ def run_live(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
                     if show:
                         cv2.imshow("eetorch", cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
                         if cv2.waitKey(1) & 0xFF in (27, ord("q")):
-                            stopped = "quit (q or Esc)"
+                            stopped, ended = "quit (q or Esc)", "quit"
                             break
                     if record:
                         t1 = time.perf_counter()
@@ -887,18 +921,26 @@ def run_live(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
                         writer.write(img)
                         enc.append(time.perf_counter() - t1)
                 if max_frames and out is not None and out.t + 1 >= int(max_frames):
-                    stopped = f"max_frames={int(max_frames)}"
+                    stopped, ended = f"max_frames={int(max_frames)}", "max_frames"
+                elif live_src and ended == "end_of_source":  # a camera does not end by itself
+                    stopped, ended = "camera lost (no frames)", "camera_lost"
             finally:
                 frames.close()
+    except SessionStopped as s:  # SIGTERM, SIGHUP, Ctrl-C: as quitting
+        stopped, ended = _STOPPED_BY[s.ending], s.ending
     except KeyboardInterrupt:
-        stopped = "interrupted (Ctrl-C)"
-    except InputError as err:  # a frame that cannot be read: keep what was tracked
-        stopped, error = "error", str(err)
+        stopped, ended = "interrupted (Ctrl-C)", "interrupted"
+    except (InputError, WriteError) as err:  # an unreadable frame, a full disk: keep the rest
+        stopped, ended, error = "error", "error", str(err)
     finally:
+        stop.disarm()  # from here on a signal is noted, not obeyed: the session is written
         wall = time.perf_counter() - t_start
         feed.close()
         if writer is not None:
-            writer.close()
+            try:
+                writer.close()
+            except WriteError as err:  # the recording's last fragment: said, the rest kept
+                stopped, ended, error = "error", "error", error or str(err)
         if show:
             cv2.destroyAllWindows()
     n = len(session)
@@ -912,6 +954,7 @@ def run_live(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     report.update(
         frames=n,
         stopped=stopped,
+        ended=ended,
         error=error,
         count=session.counter.count,
         unsure_repetitions=session.unsure_reps,
@@ -933,18 +976,31 @@ def run_live(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         f"({report['engine']}, {report['space']}, {report['particles']} particles).",
         "run_dir": str(outdir),
         "sequence": report["sequence"],
-        "patient": cfg.get("patient") or (pres.patient if pres else None),
+        "patient": patient,
         "date": cfg.get("date"),
         "live": {k: report[k] for k in ("frames", "stopped", "dropped", "live_fps")},
     }
-    summary = session.finish(
-        outdir, live=live_src, frames=stills_frames, meta=meta,
-        stills=int(rcfg.get("stills", 4)), all_angles=bool(rcfg.get("all_angles", True)),
+    summary = None
+    try:
+        summary = session.finish(
+            outdir, live=live_src, frames=stills_frames, meta=meta,
+            stills=int(rcfg.get("stills", 4)), all_angles=bool(rcfg.get("all_angles", True)),
+        )  # fmt: skip
+        report["report_count"] = None if summary is None else summary["count"]
+        report["report"] = None if summary is None else str(outdir / "report.html")
+        report["analysis_fps"] = session.analysis_fps(live_src)
+        with writing(outdir / "live.json"):
+            (outdir / "live.json").write_text(json.dumps(report, indent=2) + "\n", "utf-8")
+    except OSError as err:  # a full disk: the record still says what was done, then one line
+        sink.finish(
+            ended=ended, summary=summary, duration_s=wall, frames=n, error=f"{err}",
+            report=None if summary is None else outdir / "report.html",
+        )  # fmt: skip
+        raise
+    sink.finish(
+        ended=ended, summary=summary, duration_s=wall, frames=n, error=error,
+        report=report["report"],
     )  # fmt: skip
-    report["report_count"] = None if summary is None else summary["count"]
-    report["report"] = None if summary is None else str(outdir / "report.html")
-    report["analysis_fps"] = session.analysis_fps(live_src)
-    (outdir / "live.json").write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
     log.info(
         "live: %d frames (%s), %d repetitions live (%d unsure), %s fps, latency %s ms, "
         "%d frames dropped; report %s",
@@ -955,4 +1011,5 @@ def run_live(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     )  # fmt: skip
     if error is not None:
         raise StoppedEarlyError(f"{error} (the {n} frames before it are written in {outdir})")
+    sink.raise_deferred()
     return report

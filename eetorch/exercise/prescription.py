@@ -26,7 +26,7 @@ from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
-from eetorch.exercise.catalogue import CATALOGUE, get_exercise
+from eetorch.catalogue import CATALOGUE, get_exercise
 from eetorch.exercise.repetitions import ExerciseRepetitions
 
 SIDE_WORDS = {"l": "left", "r": "right"}

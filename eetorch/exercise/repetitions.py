@@ -30,7 +30,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from eetorch.exercise.catalogue import Exercise
+from eetorch.catalogue import Exercise
 
 ONSET_FRACTION = 0.1
 """A repetition starts (ends) where the angle is within this fraction of its rise (fall)."""

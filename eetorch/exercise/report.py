@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from eetorch.angles import ANGLE_INFO, ANGLE_NAMES, BODY_MEASURES, MEASURE_INFO
+from eetorch.errors import writing
 from eetorch.exercise.analysis import Session
 from eetorch.exercise.chair_stand import chair_stand
 
@@ -576,13 +577,14 @@ def write_report(
     outdir.mkdir(parents=True, exist_ok=True)
     rows = repetition_rows(s, truth_match, reliability)
     summary = summary_dict(s, truth_match, reliability)
-    paths = {
-        "angles": write_angles_csv(outdir / "angles.csv", s, reliability),
-        "repetitions": write_repetitions_csv(outdir / "repetitions.csv", rows),
-    }
-    (outdir / "summary.json").write_text(
-        json.dumps(summary, indent=2, default=_json_default) + "\n", encoding="utf-8"
-    )
+    with writing(outdir / "angles.csv"):
+        paths = {"angles": write_angles_csv(outdir / "angles.csv", s, reliability)}
+    with writing(outdir / "repetitions.csv"):
+        paths["repetitions"] = write_repetitions_csv(outdir / "repetitions.csv", rows)
+    with writing(outdir / "summary.json"):
+        (outdir / "summary.json").write_text(
+            json.dumps(summary, indent=2, default=_json_default) + "\n", encoding="utf-8"
+        )
     paths["summary"] = outdir / "summary.json"
     st = []
     if frames is not None and camera is not None and stills > 0:
@@ -597,7 +599,8 @@ def write_report(
         st,
         truth_match,
     )
-    (outdir / "report.html").write_text(page, encoding="utf-8")
+    with writing(outdir / "report.html"):
+        (outdir / "report.html").write_text(page, encoding="utf-8")
     paths["report"] = outdir / "report.html"
     return paths
 

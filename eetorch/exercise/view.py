@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from eetorch.exercise.catalogue import Exercise
+from eetorch.catalogue import Exercise
 from eetorch.joints import STANDARD_JOINTS
 
 __all__ = [

@@ -25,6 +25,7 @@ from eetorch.body.skeleton import STANDARD_JOINTS, default_limbs
 from eetorch.body.subject import fit_subject
 from eetorch.data import load_sequence, write_results
 from eetorch.energy.keypoints import KeypointTerm
+from eetorch.errors import WriteError
 from eetorch.ik import IKConfig
 from eetorch.inference.online import TrackResult, run_online
 from eetorch.inference.smc import FilterConfig, track
@@ -682,6 +683,8 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
                 viz.write_overlay_video(
                     tmp, islice(iter(seq.frames), T), est, seq.camera, seq.fps, gt
                 )
+    except WriteError:  # a full disk: the results before it are on disk; one line, exit 2
+        raise
     except Exception as err:  # the results are already on disk
         log.error("could not write the video or plots: %s", err)
 

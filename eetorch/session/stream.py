@@ -192,11 +192,19 @@ class CameraFeed:
                 self._ended = True
                 self._cond.notify_all()
 
+    stall_s = 5.0
+    """A camera that gives no frame for this long is lost (unplugged, hung): the session stops."""
+
     def next(self) -> SourceFrame | None:
         """The newest frame not yet taken, waiting for one if there is none; ``None`` once the
-        camera has stopped delivering."""
+        camera has stopped delivering (it failed to read, or gave nothing for :attr:`stall_s`)."""
         with self._cond:
+            deadline = time.perf_counter() + self.stall_s
             while self._newest is None and not self._ended:
+                if time.perf_counter() > deadline:
+                    log.warning("%s gave no frame for %.0f s: lost", self.name, self.stall_s)
+                    self._ended = True
+                    break
                 self._cond.wait(0.5)
             if self._newest is None:
                 return None
