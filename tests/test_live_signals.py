@@ -122,3 +122,39 @@ def test_after_sigkill_the_record_is_intact_and_the_next_session_records(clip, t
     assert rows["first"]["ended"] == rows["last"]["ended"] == "max_frames"
     assert rows["killed"]["ended"] == "unknown"  # opened at the start, never finished
     assert rows["first"]["frames"] == rows["last"]["frames"] == 20
+
+
+class _StallingCamera:
+    """A camera (the capture interface of ``cv2.VideoCapture``) that gives three frames and
+    then hangs, as an unplugged or frozen webcam does; there is no real camera here."""
+
+    def __init__(self):
+        import threading
+
+        import numpy as np
+
+        self.frame, self.n, self.released = np.zeros((24, 32, 3), np.uint8), 0, threading.Event()
+
+    def read(self):
+        self.n += 1
+        if self.n <= 3:
+            return True, self.frame
+        self.released.wait(30)  # hangs until released
+        return False, None
+
+    def release(self):
+        self.released.set()
+
+
+def test_a_camera_that_stops_delivering_is_lost_not_a_hang():
+    from eetorch.session.stream import CameraFeed
+
+    feed = CameraFeed(_StallingCamera(), 25.0, "camera 0")
+    feed.stall_s = 0.5
+    got = []
+    t0 = time.monotonic()
+    while (f := feed.next()) is not None:
+        got.append(f.index)
+    assert time.monotonic() - t0 < 5  # the session ends: it does not wait for ever
+    assert 1 <= len(got) <= 3 and got == sorted(got)
+    feed.close()
