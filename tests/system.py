@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import os
 import shutil
+import subprocess
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -52,3 +54,62 @@ def require_shared_data(env: str = "EETORCH_REQUIRE_SHARED") -> None:
     if required(env):
         pytest.fail(f"{msg}, but {env}=1 requires them")
     pytest.skip(f"{msg}; set {env}=1 where they must be there")
+
+
+CHROMIUM = ("chromium", "chromium-browser")
+"""The names headless Chromium goes by on ``PATH``."""
+
+
+def chromium_exe() -> str:
+    """Headless Chromium's path (skipped without it; failed with ``EETORCH_REQUIRE_BROWSER=1``)."""
+    return system_program(CHROMIUM, "EETORCH_REQUIRE_BROWSER", "headless Chromium")
+
+
+def chromium_run(exe: str, url: str, *flags: str) -> subprocess.CompletedProcess:
+    """Run headless Chromium ``exe`` on ``url`` with ``flags`` (``--screenshot=...``,
+    ``--dump-dom``, ...) in a new profile, offline; stdout and stderr captured as text."""
+    with tempfile.TemporaryDirectory() as profile:
+        return subprocess.run(
+            [
+                exe,
+                "--headless",
+                "--no-sandbox",
+                "--disable-gpu",
+                "--disable-background-networking",
+                "--disable-component-update",
+                "--disable-sync",
+                "--no-first-run",
+                f"--user-data-dir={profile}",
+                *flags,
+                url,
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+
+
+def chromium_screenshot(exe: str, page: Path, png: Path, size: str = "1200,1600") -> list[str]:
+    """Load ``page`` in headless Chromium, screenshot it to ``png``; returns its console messages
+    and failed loads (what a page that works says nothing of)."""
+    r = chromium_run(
+        exe, page.resolve().as_uri(), "--enable-logging=stderr", "--v=0",
+        f"--window-size={size}", f"--screenshot={png}",
+    )  # fmt: skip
+    assert png.is_file(), r.stderr[-2000:]
+    return [
+        ln
+        for ln in r.stderr.splitlines()
+        if ":CONSOLE" in ln or "Failed to load resource" in ln or "ERR_FILE_NOT_FOUND" in ln
+    ]
+
+
+def blank(png: Path) -> bool:
+    """A screenshot is blank when (almost) every pixel has the page's background colour."""
+    import cv2
+    import numpy as np
+
+    img = cv2.imread(str(png))
+    bg = np.median(img.reshape(-1, 3), axis=0)
+    differs = np.abs(img.astype(float) - bg).max(axis=2) > 30
+    return differs.mean() < 0.02

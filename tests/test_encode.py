@@ -17,7 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from system import system_program
+from system import chromium_exe, chromium_run
 
 from eetorch.data.encode import VideoWriter, WriteError, open_writer
 
@@ -320,27 +320,13 @@ def chromium_video(exe: str, video: Path) -> dict:
     saw after ``loadeddata`` (or ``error``), read from ``--dump-dom``."""
     page = video.parent / "page.html"
     page.write_text(PAGE)
-    with tempfile.TemporaryDirectory() as profile:
-        r = subprocess.run(
-            [
-                exe,
-                "--headless",
-                "--no-sandbox",
-                "--disable-gpu",
-                "--disable-background-networking",
-                "--disable-component-update",
-                "--disable-sync",
-                "--no-first-run",
-                f"--user-data-dir={profile}",
-                "--allow-file-access-from-files",  # the canvas may read the file's pixels
-                "--virtual-time-budget=10000",
-                "--dump-dom",
-                f"{page.resolve().as_uri()}#{video.name}",
-            ],
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
+    r = chromium_run(
+        exe,
+        f"{page.resolve().as_uri()}#{video.name}",
+        "--allow-file-access-from-files",  # the canvas may read the file's pixels
+        "--virtual-time-budget=10000",
+        "--dump-dom",
+    )
     dom = r.stdout
     assert '<pre id="out">' in dom, r.stderr[-2000:]
     text = dom.split('<pre id="out">', 1)[1].split("</pre>", 1)[0]
@@ -349,9 +335,7 @@ def chromium_video(exe: str, video: Path) -> dict:
 
 
 def test_chromium_plays_the_recording_and_a_killed_one(tmp_path):
-    exe = system_program(
-        ("chromium", "chromium-browser"), "EETORCH_REQUIRE_BROWSER", "headless Chromium"
-    )
+    exe = chromium_exe()
     w, h, colour = 161, 121, (200, 60, 40)
     (tmp_path / "done").mkdir()
     (tmp_path / "killed").mkdir()

@@ -1,82 +1,75 @@
-"""Progress history: JSON lines appended per patient, loaded in date order, plotted."""
+"""A patient's progress (eetorch.exercise.history): a view of the session record, in the order of
+the sessions' start, one exercise or all, plotted; the retired --dir says where the history went."""
 
-import json
+from datetime import datetime, timedelta, timezone
 
 import cv2
-import numpy as np
 import pytest
+from test_clinic_record import abduction_summary, open_and_finish, stand_summary
 
+from eetorch.clinic.record import Record
 from eetorch.exercise import history
 
-
-def summary(count, rom, exercise="shoulder_abduction"):
-    return {
-        "exercise": exercise,
-        "count": count,
-        "rom_mean": rom,
-        "rom_max": rom + 5,
-        "peak_max": rom + 10,
-        "rom_by_side": {"l": [rom], "r": [rom]},
-        "symmetry": {"difference": float("nan")},
-        "prescription": {"sets": 2, "repetitions": 5, "target_angle": 90.0, "tolerance": 10.0},
-        "comparison": {"reached": count, "judged": 2 * count},
-        "duration_mean_s": 2.5,
-    }
+CET = timezone(timedelta(hours=1))
 
 
-def test_append_load_plot_and_command(tmp_path, capsys):
-    d = tmp_path / "hist"
-    days = ["2026-01-03T09:00:00", "2026-01-01T09:00:00", "2026-01-02T09:00:00"]
-    for day, (c, rom) in zip(days, [(9, 80.0), (6, 60.0), (8, 70.0)]):
-        history.append(d, "Anna M.", history.entry_from_summary(summary(c, rom), "Anna M.", day))
-    history.append(
-        d, "Anna M.", history.entry_from_summary(summary(4, 30.0, "head_turn"), "Anna M.", days[0])
-    )
-    f = d / "Anna_M.jsonl"
-    lines = f.read_text().splitlines()
-    assert len(lines) == 4
-    first = json.loads(lines[0])  # NaN is written as null (valid JSON)
-    assert first["symmetry"]["difference"] is None and first["prescribed"] == 10
-    got = history.load(d, "Anna M.", "shoulder_abduction")
-    assert [e["date"][:10] for e in got] == ["2026-01-01", "2026-01-02", "2026-01-03"]
-    assert [e["count"] for e in got] == [6, 8, 9]
-    assert len(history.load(d, "Anna M.")) == 4
-    png = history.plot(history.load(d, "Anna M."), tmp_path / "p.png")
-    img = cv2.imread(str(png))
+@pytest.fixture
+def record(tmp_path):
+    path = tmp_path / "records.sqlite"
+    with Record.open(path) as rec:
+        # started out of order: the view orders them by their start
+        for k, (day, rom) in enumerate(((3, 80.0), (1, 60.0), (2, 70.0))):
+            open_and_finish(rec, f"a{k}", patient="Anna M.", summary=abduction_summary(
+                (rom,) * 3, (rom - 5,) * 3), started=datetime(2026, 1, day, 9, 0, tzinfo=CET))  # fmt: skip
+        s = {**abduction_summary(), "exercise": "head_turn"}
+        open_and_finish(rec, "h0", patient="Anna M.", summary=s,
+                        started=datetime(2026, 1, 2, 18, 0, tzinfo=CET))  # fmt: skip
+        for k, day in enumerate((1, 8)):
+            open_and_finish(rec, f"b{k}", patient="Bo", summary=stand_summary(),
+                            started=datetime(2026, 1, day, 9, 0, tzinfo=CET))  # fmt: skip
+    return path
+
+
+def test_the_table_and_plot_are_the_record_in_order(record, tmp_path, capsys):
+    out = tmp_path / "p.png"
+    assert history.main(["Anna M.", "--records", str(record), "--out", str(out)]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].startswith("date") and lines[-1] == f"plot: {out}"
+    rows = lines[1:-1]
+    assert [r[:16] for r in rows] == [
+        "2026-01-01 09:00", "2026-01-02 09:00", "2026-01-02 18:00", "2026-01-03 09:00",
+    ]  # fmt: skip
+    # the mean over both sides (rom, rom - 5): 57.5, 67.5, 77.5; 3 of 10 prescribed; 90 deg
+    assert rows[0].split()[2:9] == ["shoulder_abduction", "3", "10", "57.5", "60.0", "90.0", "deg"]
+    assert rows[2].split()[2] == "head_turn"
+    img = cv2.imread(str(out))
     assert img.shape[0] > 300 and img.std() > 10
-    assert history.main(["Anna M.", "--dir", str(d)]) == 0
-    out = capsys.readouterr().out
-    assert "2026-01-01T09:00:00  shoulder_abduction" in out and "plot:" in out
-    assert (d / "Anna_M_progress.png").is_file()
-    assert history.main(["Nobody", "--dir", str(d)]) == 2  # bad input (eetorch.cli)
+    assert history.main(["Anna M.", "--records", str(record), "--exercise", "head_turn",
+                         "--out", str(out)]) == 0  # fmt: skip
+    assert len(capsys.readouterr().out.splitlines()) == 3
 
 
-def test_bad_names_and_lines(tmp_path):
+def test_the_chair_stand_outcomes_are_columns(record, tmp_path, capsys):
+    assert history.main(["Bo", "--records", str(record), "--out", str(tmp_path / "b.png")]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].endswith("5 stands s in 30 s")
+    assert lines[1].split()[-2:] == ["11.8", "n/a"] and " cm " in lines[1]
+    plain = {"started": "2026-01-01T09:00:00+01:00", "exercise": "head_turn", "count": 1}
+    assert "5 stands" not in history.table([plain])
+
+
+def test_bad_input_is_one_line(record, tmp_path, capsys):
+    assert history.main(["Nobody", "--records", str(record)]) == 2
+    assert "no patient 'Nobody'" in capsys.readouterr().err
+    assert history.main(["Bo", "--records", str(record), "--exercise", "head_turn"]) == 2
+    assert "'Bo' has no sessions of it" in capsys.readouterr().err
+    assert history.main(["Bo", "--records", str(tmp_path / "none.sqlite")]) == 2
+    assert "no such record" in capsys.readouterr().err
+    assert not (tmp_path / "none.sqlite").exists()  # a view makes no record
+    assert history.main(["Bo", "--records", str(record), "--dir", "old/hist"]) == 2
+    err = capsys.readouterr().err
+    assert "--dir old/hist: retired" in err and "eetorch.clinic import old/hist/*.jsonl" in err
     with pytest.raises(ValueError, match="no usable characters"):
-        history.history_file(tmp_path, "///")
-    (tmp_path / "x.jsonl").write_text(
-        '{"date": "2026-01-01", "exercise": "a", "count": 1}\nnot json\n'
-    )
-    with pytest.raises(ValueError, match=r"x.jsonl:2"):
-        history.load(tmp_path, "x")
+        history.progress_file("///")
     with pytest.raises(ValueError, match="no sessions"):
         history.plot([], tmp_path / "e.png")
-    assert np.isfinite(1.0)
-
-
-def test_the_chair_stand_outcomes_go_into_the_history(tmp_path):
-    """A sit-to-stand session's five-stand time and 30-second count are history fields and
-    table columns; a history without them keeps its table."""
-    d = tmp_path / "hist"
-    for day, t5, n30 in (("2026-01-01T09:00:00", 14.2, 9), ("2026-01-08T09:00:00", 12.5, None)):
-        s = summary(10, 40.0, "sit_to_stand")
-        s["chair_stand"] = {"five_stands_s": t5, "stands_in_30_s": n30}
-        history.append(d, "Bo", history.entry_from_summary(s, "Bo", day))
-    got = history.load(d, "Bo")
-    assert [e["five_stands_s"] for e in got] == [14.2, 12.5]
-    assert [e["stands_in_30_s"] for e in got] == [9, None]
-    lines = history.table(got).splitlines()
-    assert lines[0].endswith("5 stands s in 30 s")
-    assert lines[1].endswith("14.2       9") and lines[2].endswith("12.5     n/a")
-    plain = history.table([history.entry_from_summary(summary(6, 60.0), "Bo", "2026-01-01")])
-    assert "5 stands" not in plain

@@ -5,17 +5,13 @@ import csv
 import functools
 import json
 import re
-import subprocess
-import tempfile
 from pathlib import Path
 
-import cv2
-import numpy as np
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
-from system import system_program
+from system import blank, chromium_exe, chromium_screenshot
 
 import eetorch.exercise.__main__  # noqa: F401  (registers the config resolvers)
 from eetorch.angles import ANGLE_NAMES
@@ -150,52 +146,10 @@ def test_report_tables_match_the_session(report_dir):
 # ----------------------------------------------------------------------------- Chromium
 
 
-def chromium(exe: str, page: Path, png: Path) -> list[str]:
-    """Load ``page`` in headless Chromium ``exe``, screenshot it; returns its console messages."""
-    with tempfile.TemporaryDirectory() as profile:
-        r = subprocess.run(
-            [
-                exe,
-                "--headless",
-                "--no-sandbox",
-                "--disable-gpu",
-                "--disable-background-networking",
-                "--disable-component-update",
-                "--disable-sync",
-                "--no-first-run",
-                f"--user-data-dir={profile}",
-                "--enable-logging=stderr",
-                "--v=0",
-                "--window-size=1200,1600",
-                f"--screenshot={png}",
-                page.resolve().as_uri(),
-            ],
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
-    assert png.is_file(), r.stderr[-2000:]
-    return [
-        ln
-        for ln in r.stderr.splitlines()
-        if ":CONSOLE" in ln or "Failed to load resource" in ln or "ERR_FILE_NOT_FOUND" in ln
-    ]
-
-
-def blank(png: Path) -> bool:
-    """A screenshot is blank when (almost) every pixel has the page's background colour."""
-    img = cv2.imread(str(png))
-    bg = np.median(img.reshape(-1, 3), axis=0)
-    differs = np.abs(img.astype(float) - bg).max(axis=2) > 30
-    return differs.mean() < 0.02
-
-
 def test_chromium_loads_the_report_without_console_errors(report_dir, tmp_path):
-    exe = system_program(
-        ("chromium", "chromium-browser"), "EETORCH_REQUIRE_BROWSER", "headless Chromium"
-    )
+    exe = chromium_exe()
     out, _ = report_dir
-    msgs = chromium(exe, out / "report.html", tmp_path / "shot.png")
+    msgs = chromium_screenshot(exe, out / "report.html", tmp_path / "shot.png")
     assert msgs == []
     assert not blank(tmp_path / "shot.png")
     # the checks can fail: a page with a console error, and a blank page
@@ -203,6 +157,6 @@ def test_chromium_loads_the_report_without_console_errors(report_dir, tmp_path):
     bad.write_text(
         '<!DOCTYPE html><html><body><script>console.error("boom")</script></body></html>'
     )
-    msgs = chromium(exe, bad, tmp_path / "bad.png")
+    msgs = chromium_screenshot(exe, bad, tmp_path / "bad.png")
     assert any("boom" in m for m in msgs)
     assert blank(tmp_path / "bad.png")

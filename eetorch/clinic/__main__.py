@@ -9,6 +9,7 @@ Commands:
   adherence.
 - ``forget PATIENT``: erase the patient and everything of theirs.
 - ``patients``: the patients, their sessions and their last.
+- ``page --out DIR [--today YYYY-MM-DD]``: the clinic's static site (:mod:`eetorch.clinic.page`).
 
 Bad input (a damaged record, an unknown patient, a plan that is not valid) is one line
 ``eetorch.clinic: error: ...`` and exit status 2 (:mod:`eetorch.cli`; ``--verbose``: the
@@ -175,6 +176,29 @@ def _cmd_patients(a: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_page(a: argparse.Namespace) -> int:
+    from datetime import date
+
+    from eetorch.clinic.page import build_page
+
+    today = None
+    if a.today is not None:
+        try:
+            today = date.fromisoformat(a.today)
+        except ValueError:
+            raise InputError(f"--today {a.today!r}: not a date (YYYY-MM-DD)") from None
+    with _open(a) as rec:
+        out = build_page(rec, a.out, today=today)
+    n = len(out["patients"])
+    flagged = sum(1 for f in out["flags"].values() if f)
+    missing = f", {out['missing']} not found" if out["missing"] else ""
+    print(
+        f"{out['index']}: {n} patient{'s' if n != 1 else ''}, {flagged} with flags, "
+        f"{out['reports']} report{'s' if out['reports'] != 1 else ''} copied{missing}"
+    )
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m eetorch.clinic [--records PATH] COMMAND ...``; returns the exit status."""
     ap = argparse.ArgumentParser(
@@ -202,6 +226,12 @@ def main(argv: list[str] | None = None) -> int:
     p.set_defaults(fn=_cmd_forget)
     p = sub.add_parser("patients", help="the patients")
     p.set_defaults(fn=_cmd_patients)
+    p = sub.add_parser("page", help="write the clinic's static site (index.html, a page each)")
+    p.add_argument("--out", required=True, metavar="DIR", help="the site's folder")
+    p.add_argument(
+        "--today", default=None, metavar="YYYY-MM-DD", help="the day it is (default: today)"
+    )
+    p.set_defaults(fn=_cmd_page)
     return run_command(PROG, ap, lambda a: a.fn(a), argv)
 
 

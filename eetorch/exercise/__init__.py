@@ -7,7 +7,7 @@
 - :mod:`~eetorch.exercise.prescription`: prescriptions (YAML) and the comparison in words.
 - :mod:`~eetorch.exercise.analysis`: a whole session from poses or a run directory.
 - :mod:`~eetorch.exercise.report`: report.html, angles.csv, repetitions.csv, summary.json.
-- :mod:`~eetorch.exercise.history`: the per-patient progress history.
+- :mod:`~eetorch.exercise.history`: a patient's progress, a view of the session record.
 - :mod:`~eetorch.exercise.live`: the streaming tracker with live feedback.
 
 Commands: ``python -m eetorch.exercise`` (analyse a sequence or a run),

@@ -4,7 +4,7 @@ A thin Hydra wrapper (``conf/exercise.yaml``) around :func:`run_exercise`: track
 sequence with :func:`eetorch.session.pipeline.run_tracking` (or read an existing run with
 ``run=DIR``), analyse the exercise, compare with the prescription (and with the ground
 truth when the sequence has one), write report.html, angles.csv, repetitions.csv and
-summary.json, and append the session to the patient's history.
+summary.json, and record the session in the patient's record (:mod:`eetorch.clinic`).
 
 Bad input (an unknown exercise, a missing or malformed prescription or run directory, a
 setting out of range, an unknown config group option) is one line

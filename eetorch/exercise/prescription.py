@@ -12,7 +12,7 @@ A prescription is a small YAML file::
     tempo_tolerance: 0.5           # fraction of the tempo either way (optional, default 0.5)
     rest: 8.0                      # a pause longer than this many seconds starts a new set
     side: both                     # both | l | r (optional: which side(s) are judged)
-    patient: anna                  # optional: the history the session is appended to
+    patient: anna                  # optional: the patient whose record the session enters
 
 Every field but ``exercise`` and ``target_angle`` has a default. :func:`compare` judges
 every repetition (each side of a bilateral one) and writes the verdicts as sentences a
