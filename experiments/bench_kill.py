@@ -116,6 +116,7 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=Path("outputs/bench_kill"))
     ap.add_argument("--seed", type=int, default=0)
     a = ap.parse_args()
+    a.out = a.out.resolve()  # the record keeps run directories as absolute paths
     a.out.mkdir(parents=True, exist_ok=True)
     rng = random.Random(a.seed)
     clip = make_clip(a.out / "clip.mp4")

@@ -75,3 +75,31 @@ def test_live_names_the_recording_it_could_not_write(keypoints_cached, tmp_path)
     proc = _run(tmp_path, 6_000, "eetorch.live", *args)
     line = _one_line(proc, "eetorch.live")  # the recording, then the report: the first one said
     assert str(run) in line, line  # a file of the session, named
+
+
+@pytest.mark.slow
+def test_exercise_names_the_report_it_could_not_write(keypoints_cached, tmp_path):
+    """The analysis of an existing run (no tracking): the report, with its pictures inline,
+    is the largest file; the smaller ones are written whole before it, none half-written."""
+    run = tmp_path / "run"
+    proc = _run(tmp_path, 1 << 40, "eetorch.run", f"sequence.path={keypoints_cached}",
+                "sequence.max_frames=12", "outputs.plots=false", "outputs.video=false",
+                f"hydra.run.dir={run}")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    records = tmp_path / "records.sqlite"
+    out = tmp_path / "exercise"
+    args = [f"run={run}", "exercise=shoulder_abduction", "patient=anna", f"records={records}",
+            f"hydra.run.dir={out}"]  # fmt: skip
+    proc = _run(tmp_path, 200_000, "eetorch.exercise", *args)  # the report is ~1 MB
+    line = _one_line(proc, "eetorch.exercise")
+    assert str(out / "report.html") in line, line
+    assert not (out / "report.html").exists()  # no damaged report under its name
+    for f in out.iterdir():  # what was written is whole: no temporary file left behind
+        assert ".tmp" not in f.name, f
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["exercise"] == "shoulder_abduction"
+    from eetorch.clinic.record import Record
+
+    with Record.open(records, create=False) as rec:  # the session says it ended in error
+        (row,) = rec.sessions("anna")
+    assert row["ended"] == "error" and "could not be written" in (row["error"] or ""), row

@@ -118,6 +118,84 @@ def _video_stills_source(res: Mapping[str, Any]):
     return frames, camera, fps
 
 
+def _analyse_and_report(cfg, ex, pres, res, seq_path, run_dir, source, patient, outdir,
+                        done: dict[str, Any]) -> dict[str, Path]:  # fmt: skip
+    """The analysis of a session's poses and its report (:func:`run_exercise`'s second half).
+
+    ``done`` is filled as the work goes: ``frames``, ``fps`` and ``duration_s`` once known,
+    ``summary`` once analysed (before the report's files are written), so that a session whose
+    report cannot be written (a full disk) still records its figures. Returns the report's
+    paths (:func:`eetorch.exercise.report.write_report`)."""
+    from eetorch.data import load_sequence
+    from eetorch.exercise.analysis import analyse, load_truth, match_truth
+    from eetorch.exercise.chair_stand import chair_stand
+    from eetorch.exercise.report import summary_dict, write_report
+    from eetorch.exercise.view import check_session
+
+    seq = None
+    if seq_path is not None and Path(seq_path).is_dir():
+        seq = load_sequence(seq_path)
+    T = res["joints"].shape[0]
+    frames = camera = None  # the stills' frames and camera
+    video_fps = None
+    if seq is not None:
+        frames, camera = seq.frames, seq.camera
+    elif res.get("video") is not None:  # the video's frames, the camera its start assumed
+        frames, camera, video_fps = _video_stills_source(res)
+    fps = float(cfg["fps"]) if cfg.get("fps") else (seq.fps if seq is not None else video_fps)
+    if fps is None:
+        raise ConfigError(f"fps=null is invalid: the sequence of {run_dir} is not available")
+    done.update(frames=T, fps=fps, duration_s=T / fps)
+    meta = {
+        "source": source,
+        "run_dir": str(run_dir),
+        "sequence": None if seq is None else str(seq.path),
+        "date": cfg.get("date"),
+        "patient": patient,
+        "tracking_metrics": {
+            k: res["metrics"].get(k)
+            for k in ("mpjpe_mm", "frames_per_second", "particles", "space", "lost_frames")
+        },
+    }
+    session = analyse(res["joints"], fps, ex, pres, res["theta"], res["dof_names"], meta=meta)
+    R = None if camera is None else camera.R.detach().cpu().double().numpy()
+    check_session(session, R, log)
+    truth = match = None
+    if cfg.get("truth", True) and seq is not None:
+        gt = load_truth(seq, T)
+        if gt is not None:
+            truth = analyse(
+                gt["joints"], fps, ex, session.prescription, gt["theta"], gt["dof_names"]
+            )
+            match = match_truth(session, truth)
+    done["summary"] = summary_dict(session, match)
+    rcfg = cfg.get("report") or {}
+    paths = write_report(
+        outdir,
+        session,
+        truth,
+        match,
+        frames=frames,
+        camera=camera,
+        stills=int(rcfg.get("stills", 4)),
+        all_angles=bool(rcfg.get("all_angles", True)),
+    )
+    for m in session.comparison.messages:
+        log.info("%s", m)
+    cs = chair_stand(session.reps)
+    for m in cs.messages() if cs is not None else []:
+        log.info("%s", m)
+    if match is not None:
+        log.info(
+            "against the truth: %d counted, %d true, ROM error mean %s %s",
+            match["count"],
+            match["true_count"],
+            "n/a" if match["rom_abs_error_mean"] is None else f"{match['rom_abs_error_mean']:.1f}",
+            session.exercise.unit,
+        )
+    return paths
+
+
 def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     """Analyse one exercise session and write its report (see the module docstring).
 
@@ -134,12 +212,8 @@ def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     """
     check_exercise_config(cfg)  # before torch loads
     from eetorch.catalogue import get_exercise
-    from eetorch.data import load_sequence
-    from eetorch.exercise.analysis import analyse, load_run, load_truth, match_truth
-    from eetorch.exercise.chair_stand import chair_stand
-    from eetorch.exercise.report import summary_dict, write_report
+    from eetorch.exercise.analysis import load_run
     from eetorch.exercise.session_record import SessionSink
-    from eetorch.exercise.view import check_session
     from eetorch.session.pipeline import resolve_sequence_path
 
     det = dict(cfg.get("detection") or {})
@@ -200,66 +274,16 @@ def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         if not cfg.get("video"):
             seq_path = resolve_sequence_path((cfg.get("sequence") or {}).get("path"))
         source = f"Poses tracked here ({cfg['space']['name']}, {cfg['particles']} particles)."
-    seq = None
-    if seq_path is not None and Path(seq_path).is_dir():
-        seq = load_sequence(seq_path)
-    T = res["joints"].shape[0]
-    frames = camera = None  # the stills' frames and camera
-    video_fps = None
-    if seq is not None:
-        frames, camera = seq.frames, seq.camera
-    elif res.get("video") is not None:  # the video's frames, the camera its start assumed
-        frames, camera, video_fps = _video_stills_source(res)
-    fps = float(cfg["fps"]) if cfg.get("fps") else (seq.fps if seq is not None else video_fps)
-    if fps is None:
-        raise ConfigError(f"fps=null is invalid: the sequence of {run_dir} is not available")
-    meta = {
-        "source": source,
-        "run_dir": str(run_dir),
-        "sequence": None if seq is None else str(seq.path),
-        "date": cfg.get("date"),
-        "patient": patient,
-        "tracking_metrics": {
-            k: res["metrics"].get(k)
-            for k in ("mpjpe_mm", "frames_per_second", "particles", "space", "lost_frames")
-        },
-    }
-    session = analyse(res["joints"], fps, ex, pres, res["theta"], res["dof_names"], meta=meta)
-    R = None if camera is None else camera.R.detach().cpu().double().numpy()
-    check_session(session, R, log)
-    truth = match = None
-    if cfg.get("truth", True) and seq is not None:
-        gt = load_truth(seq, T)
-        if gt is not None:
-            truth = analyse(
-                gt["joints"], fps, ex, session.prescription, gt["theta"], gt["dof_names"]
-            )
-            match = match_truth(session, truth)
-    rcfg = cfg.get("report") or {}
-    paths = write_report(
-        outdir,
-        session,
-        truth,
-        match,
-        frames=frames,
-        camera=camera,
-        stills=int(rcfg.get("stills", 4)),
-        all_angles=bool(rcfg.get("all_angles", True)),
-    )
-    summary = summary_dict(session, match)
-    for m in session.comparison.messages:
-        log.info("%s", m)
-    cs = chair_stand(session.reps)
-    for m in cs.messages() if cs is not None else []:
-        log.info("%s", m)
-    if match is not None:
-        log.info(
-            "against the truth: %d counted, %d true, ROM error mean %s %s",
-            match["count"],
-            match["true_count"],
-            "n/a" if match["rom_abs_error_mean"] is None else f"{match['rom_abs_error_mean']:.1f}",
-            session.exercise.unit,
-        )
+    done: dict[str, Any] = {}  # what the analysis has computed so far
+    try:
+        paths = _analyse_and_report(cfg, ex, pres, res, seq_path, run_dir, source, patient,
+                                    outdir, done)  # fmt: skip
+    except BaseException as err:  # the record keeps what was computed, and says it failed
+        sink.finish(ended="error", summary=done.get("summary"),
+                    duration_s=done.get("duration_s"), frames=done.get("frames"),
+                    error=f"{err}")  # fmt: skip
+        raise
+    summary, T, fps = done["summary"], done["frames"], done["fps"]
     sink.finish(
         ended="end_of_source", summary=summary, duration_s=T / fps, frames=T,
         report=paths["report"],

@@ -21,9 +21,9 @@ from typing import Any
 import numpy as np
 
 from eetorch.angles import ANGLE_INFO, ANGLE_NAMES, BODY_MEASURES, MEASURE_INFO
-from eetorch.errors import writing
 from eetorch.exercise.analysis import Session
 from eetorch.exercise.chair_stand import chair_stand
+from eetorch.sweep import atomic_path
 
 SIDE_COLOURS = {"l": "#1f77b4", "r": "#d62728", "both": "#2ca02c", "": "#2ca02c"}
 
@@ -577,15 +577,18 @@ def write_report(
     outdir.mkdir(parents=True, exist_ok=True)
     rows = repetition_rows(s, truth_match, reliability)
     summary = summary_dict(s, truth_match, reliability)
-    with writing(outdir / "angles.csv"):
-        paths = {"angles": write_angles_csv(outdir / "angles.csv", s, reliability)}
-    with writing(outdir / "repetitions.csv"):
-        paths["repetitions"] = write_repetitions_csv(outdir / "repetitions.csv", rows)
-    with writing(outdir / "summary.json"):
-        (outdir / "summary.json").write_text(
+    # each file whole or not at all: a full disk is a WriteError naming it, and leaves no
+    # half-written file under its name (eetorch.sweep.atomic_path)
+    paths = {"angles": outdir / "angles.csv", "repetitions": outdir / "repetitions.csv",
+             "summary": outdir / "summary.json"}  # fmt: skip
+    with atomic_path(paths["angles"]) as tmp:
+        write_angles_csv(tmp, s, reliability)
+    with atomic_path(paths["repetitions"]) as tmp:
+        write_repetitions_csv(tmp, rows)
+    with atomic_path(paths["summary"]) as tmp:
+        tmp.write_text(
             json.dumps(summary, indent=2, default=_json_default) + "\n", encoding="utf-8"
         )
-    paths["summary"] = outdir / "summary.json"
     st = []
     if frames is not None and camera is not None and stills > 0:
         tj = truth.joints if truth is not None else None
@@ -599,9 +602,9 @@ def write_report(
         st,
         truth_match,
     )
-    with writing(outdir / "report.html"):
-        (outdir / "report.html").write_text(page, encoding="utf-8")
     paths["report"] = outdir / "report.html"
+    with atomic_path(paths["report"]) as tmp:
+        tmp.write_text(page, encoding="utf-8")
     return paths
 
 
