@@ -1,6 +1,7 @@
 """``python -m eetorch.clinic`` (as a real process where its exit and stderr matter) and the import
 of the JSON Lines histories (eetorch.clinic.jsonl)."""
 
+import json
 import os
 import re
 import subprocess
@@ -12,7 +13,6 @@ import pytest
 from eetorch.clinic.__main__ import main
 from eetorch.clinic.jsonl import import_jsonl
 from eetorch.clinic.record import Record
-from eetorch.exercise import history
 
 
 def clinic(records, *args, env_records=None):
@@ -47,19 +47,43 @@ def summary(count, rom, exercise="shoulder_abduction"):
     }
 
 
+def legacy_line(s, patient, date, report):
+    """A line of a JSON Lines history as eetorch.exercise wrote it before the record (the
+    writer is retired; its format is what the import must read)."""
+    comp, pres = s.get("comparison", {}), s.get("prescription", {})
+    entry = {
+        "date": date,
+        "patient": patient,
+        "exercise": s["exercise"],
+        "count": int(s["count"]),
+        "prescribed": int(pres.get("sets", 1)) * int(pres.get("repetitions", 0)),
+        "reached": comp.get("reached"),
+        "judged": comp.get("judged"),
+        "rom_mean": s.get("rom_mean"),
+        "rom_max": s.get("rom_max"),
+        "peak_max": s.get("peak_max"),
+        "rom_by_side": s.get("rom_by_side"),
+        "symmetry": s.get("symmetry"),
+        "target_angle": pres.get("target_angle"),
+        "tolerance": pres.get("tolerance"),
+        "duration_mean_s": s.get("duration_mean_s"),
+        "five_stands_s": None,
+        "stands_in_30_s": None,
+        "report": report,
+    }
+    return json.dumps(entry, sort_keys=True, allow_nan=False)
+
+
 def write_history(folder, patient="Anna M."):
-    """Three sessions through eetorch.exercise.history itself, then a line without a count and
-    a torn last line (a write cut short)."""
-    for day, (c, rom) in zip((3, 1, 2), ((9, 80.0), (6, 60.0), (8, 70.0))):
-        e = history.entry_from_summary(
-            summary(c, rom),
-            patient,
-            f"2026-01-0{day}T09:00:00",
-            report=f"outputs/exercise/{day}/report.html",
-        )
-        history.append(folder, patient, e)
-    f = history.history_file(folder, patient)
+    """Three sessions as the retired history writer appended them (Anna_M..jsonl), then a line
+    without a count and a torn last line (a write cut short)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    f = folder / (re.sub(r"[^A-Za-z0-9_.-]+", "_", patient).strip("._") + ".jsonl")
     with open(f, "a") as out:
+        for day, (c, rom) in zip((3, 1, 2), ((9, 80.0), (6, 60.0), (8, 70.0))):
+            report = f"outputs/exercise/{day}/report.html"
+            out.write(legacy_line(summary(c, rom), patient, f"2026-01-0{day}T09:00:00", report))
+            out.write("\n")
         out.write('{"date": "2026-01-04T09:00:00", "patient": "Anna M.", "exercise": "x"}\n')
         out.write('{"date": "2026-01-05T09:00:00", "patient": "Anna M.", "exerc')
     return f
@@ -235,8 +259,8 @@ def test_the_other_commands(tmp_path, capsys):
     assert capsys.readouterr().out.strip() == "no sessions of head_turn"
     assert main([*args, "sessions"]) == 0
     assert capsys.readouterr().out.splitlines()[0].split()[:3] == ["date", "patient", "exercise"]
-    assert main([*args, "import", str(tmp_path / "bundle.zip")]) == 2
-    assert "cannot import a .zip; known: .jsonl" in capsys.readouterr().err
+    assert main([*args, "import", str(tmp_path / "history.csv")]) == 2
+    assert "cannot import a .csv; known: .jsonl, .zip" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exit_:
         main([*args, "unknown-command"])  # argparse's own error
     assert exit_.value.code == 2

@@ -21,6 +21,7 @@ from eetorch.exercise.prescription import Prescription
 from eetorch.exercise.report import write_report
 
 CONF = str(Path(__file__).resolve().parents[1] / "conf")
+ROOT = Path(__file__).resolve().parents[1]
 FPS = 25.0
 
 
@@ -96,6 +97,32 @@ def test_run_dir_analyses_without_tracking(tracked):
     assert not (out / "again" / "tracking").exists()
     a = (out / "session" / "angles.csv").read_text()
     assert (out / "again" / "angles.csv").read_text() == a
+
+
+def test_a_damaged_record_is_one_line_and_the_session_files_are_written(tracked, tmp_path):
+    """A record file that is damaged costs the session nothing of its own: the command says so
+    in one line naming the record (exit 2) after the report, angles and summary are written."""
+    import os
+    import subprocess
+    import sys
+
+    _, out, _ = tracked
+    bad = tmp_path / "records.sqlite"
+    bad.write_bytes(b"SQLite format 3\x00" + b"\x00" * 84 + b"torn" * 500)
+    before = bad.read_bytes()
+    r = subprocess.run(
+        [sys.executable, "-m", "eetorch.exercise", f"run={out / 'session' / 'tracking'}",
+         "exercise=shoulder_abduction", "patient=anna", f"records={bad}", "report.stills=0",
+         f"hydra.run.dir={tmp_path / 'session'}"],
+        capture_output=True, text=True, timeout=600,
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+    )  # fmt: skip
+    assert r.returncode == 2, r.stderr[-2000:]
+    errors = [ln for ln in r.stderr.splitlines() if ln.startswith("eetorch.exercise: error: ")]
+    assert len(errors) == 1 and str(bad) in errors[0] and "Traceback" not in r.stderr, r.stderr
+    for f in ("report.html", "angles.csv", "repetitions.csv", "summary.json"):
+        assert (tmp_path / "session" / f).stat().st_size > 0, f
+    assert bad.read_bytes() == before  # the damaged file is left as it was, for whoever mends it
 
 
 @functools.cache

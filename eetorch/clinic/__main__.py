@@ -2,12 +2,19 @@
 
 Commands:
 
-- ``import PATH...``: import JSON Lines histories (``.jsonl``); a line per file (added, already
-  there, refused), each refused line named on stderr; exit status 1 if any line was refused.
+- ``import PATH...``: import JSON Lines histories (``.jsonl``) and bundles (``.zip``,
+  :func:`eetorch.clinic.export.import_bundle`); a line per file (added, already there,
+  refused), each refused line of a history named on stderr; exit status 1 if any line was
+  refused. A bundle that does not fit its schema is refused whole: one line, exit status 2.
+- ``export PATIENT --out FILE [--csv | --fhir] [--pseudonym] [--videos]``, or ``export --all
+  --out DIR ...``: the patient's bundle (a zip of their sessions and reports, no video unless
+  ``--videos``), a CSV table, or a FHIR bundle of Observations; ``--pseudonym``: the record's
+  pseudonym instead of the name (:mod:`eetorch.clinic.export`).
 - ``sessions [PATIENT] [--exercise NAME]``: the sessions as a table.
 - ``plan PATIENT [FILE.yaml]``: store the patient's plan (with FILE); print it and this week's
   adherence.
-- ``forget PATIENT``: erase the patient and everything of theirs.
+- ``forget PATIENT``: erase the patient and everything of theirs (the copies of their reports
+  that imports made too).
 - ``patients``: the patients, their sessions and their last.
 - ``page --out DIR [--today YYYY-MM-DD]``: the clinic's static site (:mod:`eetorch.clinic.page`).
 
@@ -40,7 +47,14 @@ def _import_jsonl(rec: Record, path: Path) -> tuple[int, int, int]:
     return import_jsonl(rec, path)
 
 
+def _import_bundle(rec: Record, path: Path) -> tuple[int, int, int]:
+    from eetorch.clinic.export import import_bundle
+
+    return import_bundle(rec, path)
+
+
 IMPORTERS[".jsonl"] = _import_jsonl
+IMPORTERS[".zip"] = _import_bundle
 
 
 def _importer(path: Path) -> Callable[[Record, Path], tuple[int, int, int]]:
@@ -158,8 +172,43 @@ def _cmd_plan(a: argparse.Namespace) -> int:
 
 def _cmd_forget(a: argparse.Namespace) -> int:
     with _open(a) as rec:
+        copies = rec.imported_reports(a.patient)
+        files = sum(1 for f in copies.rglob("*") if f.is_file()) if copies.is_dir() else 0
         n = rec.forget(a.patient)
-    print(f"{a.patient}: forgotten ({n} session{'s' if n != 1 else ''} erased)")
+    removed = f", {files} report file{'s' if files != 1 else ''} removed" if files else ""
+    print(f"{a.patient}: forgotten ({n} session{'s' if n != 1 else ''} erased{removed})")
+    return 0
+
+
+def _cmd_export(a: argparse.Namespace) -> int:
+    from eetorch.clinic import export
+
+    kind = "csv" if a.csv else "fhir" if a.fhir else "bundle"
+    if (a.patient is None) == (not a.all):
+        raise InputError("export: give PATIENT or --all (not both)")
+    if a.videos and kind != "bundle":
+        raise InputError(f"--videos: only for a bundle, not with --{kind}")
+    write = {"bundle": export.export_bundle, "csv": export.export_csv, "fhir": export.export_fhir}
+    opts = {"pseudonym": a.pseudonym, **({"videos": a.videos} if kind == "bundle" else {})}
+    out = Path(a.out)
+    with _open(a) as rec:
+        if a.all:
+            if out.exists() and not out.is_dir():
+                raise InputError(f"{out}: not a folder (with --all, --out takes a folder)")
+            done = []
+            for p in rec.patients():
+                label = p["pseudonym"] if a.pseudonym else p["name"]
+                target = out / export.export_file_name(label, kind)
+                done.append(write[kind](rec, p["name"], target, **opts))
+        else:
+            done = [write[kind](rec, a.patient, out, **opts)]
+    what = {"bundle": "bundle", "csv": "CSV table", "fhir": "FHIR bundle"}[kind]
+    for ex in done:
+        files = f", {ex.files} files" if kind == "bundle" else ""
+        n = ex.sessions
+        print(f"{ex.path}: {what} of {ex.label}, {n} session{'s' if n != 1 else ''}{files}")
+    if a.all and not done:
+        print("no patients")
     return 0
 
 
@@ -210,7 +259,7 @@ def main(argv: list[str] | None = None) -> int:
         help=f"the record file (default $EETORCH_RECORDS or {default_records_path()})",
     )
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    p = sub.add_parser("import", help="import JSON Lines histories (.jsonl)")
+    p = sub.add_parser("import", help="import JSON Lines histories (.jsonl) and bundles (.zip)")
     p.add_argument("paths", nargs="+", metavar="PATH")
     p.set_defaults(fn=_cmd_import)
     p = sub.add_parser("sessions", help="the sessions as a table")
@@ -221,6 +270,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("patient", metavar="PATIENT")
     p.add_argument("file", nargs="?", default=None, metavar="FILE.yaml")
     p.set_defaults(fn=_cmd_plan)
+    p = sub.add_parser("export", help="write a patient's sessions to send: a bundle, CSV, FHIR")
+    p.add_argument("patient", nargs="?", default=None, metavar="PATIENT")
+    p.add_argument("--all", action="store_true", help="every patient, a file each in --out")
+    p.add_argument("--out", required=True, metavar="FILE", help="the file (--all: the folder)")
+    kind = p.add_mutually_exclusive_group()
+    kind.add_argument("--csv", action="store_true", help="a table, one row per session")
+    kind.add_argument("--fhir", action="store_true", help="a FHIR R4B Bundle of Observations")
+    p.add_argument("--pseudonym", action="store_true", help="the pseudonym instead of the name")
+    p.add_argument("--videos", action="store_true", help="a bundle: the videos too")
+    p.set_defaults(fn=_cmd_export)
     p = sub.add_parser("forget", help="erase a patient and everything of theirs")
     p.add_argument("patient", metavar="PATIENT")
     p.set_defaults(fn=_cmd_forget)

@@ -1,6 +1,6 @@
 """Import the per-patient JSON Lines histories (:mod:`eetorch.exercise.history`) into the record.
 
-Each line (:func:`eetorch.exercise.history.entry_from_summary`) becomes a session of source
+Each line (as eetorch.exercise wrote them before the record) becomes a session of source
 ``history``: its ``date`` the start (a date without offset is taken in this computer's local
 time), ended ``unknown`` (unless the line says how it ended), its figures the session's columns
 and its ``rom_by_side`` the repetitions (no peaks: the history has none). The session's id is

@@ -33,6 +33,7 @@ import json
 import math
 import os
 import secrets
+import shutil
 import sqlite3
 import threading
 import time
@@ -798,15 +799,26 @@ class Record:
 
         return self._read(read)
 
+    def imported_reports(self, patient: str) -> Path:
+        """The folder that imports copy the patient's reports into (a bundle's, by
+        :func:`eetorch.clinic.export.import_bundle`): ``<the record's folder>/<its stem>-reports/
+        <16 hex digits>/``, the digits those of the SHA-256 of the name, so that no name is on
+        the disk and no bundle chooses the path. It need not exist."""
+        name = _patient_name(patient, self.path)
+        digest = hashlib.sha256(f"eetorch-patient/{name}".encode()).hexdigest()[:16]
+        return self.path.parent / f"{self.path.stem}-reports" / digest
+
     def forget(self, patient: str) -> int:
         """Erase the patient: their sessions, repetitions, plan and name (the deleted content
-        zeroed in the file, the write-ahead log folded in where no one is reading).
+        zeroed in the file, the write-ahead log folded in where no one is reading), then the
+        copies of their reports that imports made (:meth:`imported_reports`).
 
         Returns:
             The sessions removed.
 
         Raises:
-            RecordError: no such patient.
+            RecordError: no such patient, or the copies cannot be removed (the record has
+                forgotten the patient already).
         """
         name = _patient_name(patient, self.path)
 
@@ -827,6 +839,14 @@ class Record:
 
         n = self._write(write)
         self._read(lambda c: c.execute("PRAGMA wal_checkpoint(TRUNCATE)").fetchone())
+        copies = self.imported_reports(name)
+        if copies.exists():
+            try:
+                shutil.rmtree(copies)
+            except OSError as err:
+                raise RecordError(
+                    f"{copies}: cannot remove the copies of {name!r}'s reports ({err.strerror})"
+                ) from None
         return n
 
     # plans
