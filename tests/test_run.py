@@ -127,22 +127,21 @@ def test_command_line_and_sweep(short_sequence, tmp_path):
     assert len(runs) == 2 and runs[0].endswith("p3_s0") and runs[1].endswith("p5_s0")
 
 
-def test_keypoints_auto_falls_back_without_mediapipe_and_mediapipe_requires_it(
-    short_sequence, monkeypatch, caplog
-):
-    """MediaPipe's absence cannot be produced with it installed: the availability check is
-    replaced, and the two sources react as documented."""
+def test_keypoints_auto_and_mediapipe_both_refuse_without_mediapipe(short_sequence, monkeypatch):
+    """MediaPipe's absence cannot be produced in this process with it installed: the
+    availability check is replaced (tests/test_python_version.py blocks the real import in a
+    process of its own). Neither source falls back quietly; ``none`` is no detector."""
     import eetorch.session.pipeline as pipeline
     from eetorch.data import load_sequence
     from eetorch.errors import ConfigError
 
     seq = load_sequence(short_sequence)
     monkeypatch.setattr(pipeline, "mediapipe_available", lambda: False)
-    with caplog.at_level("WARNING", logger="eetorch"):
-        assert pipeline.build_keypoints({"source": "auto"}, seq, 3) is None
-    assert "MediaPipe is not installed" in caplog.text and "+experiment=ee25" in caplog.text
-    with pytest.raises(ConfigError, match="keypoints.source=mediapipe needs MediaPipe"):
-        pipeline.build_keypoints({"source": "mediapipe"}, seq, 3)
+    for source in ("auto", "mediapipe"):
+        with pytest.raises(
+            ConfigError, match=f"keypoints.source={source}.*needs MediaPipe.*\\+experiment=ee25"
+        ):
+            pipeline.build_keypoints({"source": source}, seq, 3)
     assert pipeline.build_keypoints({"source": "none"}, seq, 3) is None
 
 

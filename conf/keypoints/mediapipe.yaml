@@ -1,8 +1,8 @@
 # 2-D keypoints from MediaPipe Pose (pip install -e ".[keypoints]"), detected once per sequence
 # and cached ($EETORCH_CACHE/keypoints or ~/.cache/eetorch/keypoints); their reprojection error
 # is one more likelihood term (eetorch.energy.keypoints.KeypointTerm).
-source: auto             # auto: MediaPipe if installed, else no keypoint term (with a warning);
-                         # mediapipe: fail without it
+source: auto             # auto, mediapipe: MediaPipe Pose, refused in one line where it cannot be
+                         # imported (its wheel exists up to Python 3.12); none: no detector
 sigma: 0.02              # detection noise, fraction of the image height (4.8 px at 240 px)
 robust: huber            # l2 | huber | cauchy | geman_mcclure (log(1 + s): a wrong detection costs little)
 weight: 1.0              # factor on the term's log-likelihood

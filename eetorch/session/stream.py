@@ -419,9 +419,9 @@ class ProcessDetector(DetectorWorker):
 
 def uses_detector(kcfg: Mapping[str, Any] | None) -> bool:
     """Whether ``conf/keypoints`` asks for the detector, as
-    :func:`eetorch.session.pipeline.build_keypoints` decides: ``source: none`` no; ``auto`` where
-    MediaPipe is installed (else a warning and no); ``mediapipe`` yes (else a ConfigError)."""
-    from eetorch.session.pipeline import mediapipe_available
+    :func:`eetorch.session.pipeline.build_keypoints` decides: ``source: none`` no; ``auto`` and
+    ``mediapipe`` yes, and a ConfigError where MediaPipe is not installed (no quiet fallback)."""
+    from eetorch.session.pipeline import mediapipe_available, mediapipe_missing
 
     source = str((kcfg or {}).get("source", "none"))
     if source in ("none", "None"):
@@ -432,12 +432,9 @@ def uses_detector(kcfg: Mapping[str, Any] | None) -> bool:
         raise ConfigError(f"keypoints.source must be 'auto', 'none' or 'mediapipe', got {source!r}")
     if mediapipe_available():
         return True
-    if source == "auto":
-        log.warning("keypoints: MediaPipe is not installed, tracking without its keypoints")
-        return False
     from eetorch.errors import ConfigError
 
-    raise ConfigError('keypoints.source=mediapipe needs MediaPipe: pip install -e ".[keypoints]"')
+    raise ConfigError(mediapipe_missing(source))
 
 
 def detector_settings(
