@@ -80,7 +80,7 @@ def _reference_fk(bvh, frame: int, scale: float) -> np.ndarray:
         axes, angles = "", []
         for ch, v in zip(bvh.channels[j], row):
             if ch.endswith("position"):
-                trans["XYZ".index(ch[0])] += v
+                trans["XYZ".index(ch[0])] = v  # a position channel replaces the OFFSET's coordinate
             else:
                 axes += ch[0]
                 angles.append(v)
@@ -512,3 +512,192 @@ def test_mb_shoulder_is_the_clavicle(all_clips):
         np.testing.assert_allclose(
             S[:, STANDARD_JOINTS.index("thorax")], X[:, b.index("Neck1")], atol=1e-12
         )
+
+
+# ---------------------------------------------------------------------------------------
+# Position channels replace the OFFSET; what that leaves unchanged on CMU
+# ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.shared_data
+def test_cmu_position_channels_only_on_a_zero_offset_root(all_clips):
+    """Replacing the OFFSET's coordinate and adding to it agree on every CMU clip: position
+    channels sit only on the root, whose OFFSET is zero (so the standard joints are those
+    the adding reader gave, bit for bit)."""
+    for clip, b in all_clips.items():
+        with_pos = [j for j in range(b.num_joints) if any(c.endswith("position") for c in b.channels[j])]  # fmt: skip
+        assert with_pos == [0], clip
+        np.testing.assert_array_equal(b.offsets[0], 0.0, err_msg=clip)
+
+
+def _skeleton_bvh(path, joints, frames=2, six=False, prefix=""):
+    """A BVH from ``[(name, parent name or None, offset)]`` (``"<parent>_End"`` names an End
+    Site, as parse_bvh names them; a leaf joint gets a zero End Site); every joint rotates ``ZYX``, the root also translates. ``six``: six channels on
+    every joint whose positions repeat the OFFSETs (as the Bandai-Namco files do)."""
+    kids: dict = {}
+    for n, par, off in joints:
+        kids.setdefault(par, []).append((n, off))
+    lines, row = ["HIERARCHY"], []
+
+    def block(name, off, depth, root=False, parent=None):
+        ind = "  " * depth
+        if name == f"{parent}_End":
+            lines.extend([f"{ind}End Site", f"{ind}{{", f"{ind}  OFFSET {' '.join(map(str, off))}", f"{ind}}}"])  # fmt: skip
+            return
+        lines.extend([f"{ind}{'ROOT' if root else 'JOINT'} {prefix}{name}", f"{ind}{{",
+                      f"{ind}  OFFSET {' '.join(map(str, off))}"])  # fmt: skip
+        if root or six:
+            lines.append(f"{ind}  CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation")  # fmt: skip
+            row.extend([*off, 0, 0, 0])
+        else:
+            lines.append(f"{ind}  CHANNELS 3 Zrotation Yrotation Xrotation")
+            row.extend([0, 0, 0])
+        for k, o in kids.get(name, []):
+            block(k, o, depth + 1, parent=name)
+        if name not in kids:  # a leaf joint (Mixamo's HeadTop_End): a zero End Site
+            lines.extend([f"{ind}  End Site", f"{ind}  {{", f"{ind}    OFFSET 0 0 0", f"{ind}  }}"])  # fmt: skip
+        lines.append(f"{ind}}}")
+
+    ((root, off),) = kids[None]
+    block(root, off, 0, root=True)
+    lines += ["MOTION", f"Frames: {frames}", "Frame Time: 0.04"]
+    lines += [" ".join(f"{v:g}" for v in row)] * frames
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def _limbs(names):
+    """Arms (T-pose, along +-x) and legs of a rig, names from a per-side template."""
+    out = []
+    for side, sx in (("Left", 1), ("Right", -1)):
+        s = {"Side": side, "S": side[0], "s": side[0].lower()}
+        chest, collar, arm, fore, hand = (n.format(**s) for n in names["arm"])
+        out += [(collar, chest, (sx * 3, 10, 0)), (arm, collar, (sx * 12, 0, 0)),
+                (fore, arm, (sx * 28, 0, 0)), (hand, fore, (sx * 25, 0, 0)),
+                (f"{hand}_End", hand, (sx * 8, 0, 0))]  # fmt: skip
+        root, up, low, foot, toe = (n.format(**s) for n in names["leg"])
+        out += [(up, root, (sx * 9, -5, 0)), (low, up, (0, -42, 0)), (foot, low, (0, -40, 0)),
+                (toe, foot, (0, -6, 12)), (f"{toe}_End", toe, (0, 0, 5))]  # fmt: skip
+    return out
+
+
+_RIGS = {
+    # Mixamo: Hips -> Spine -> Spine1 -> Spine2 -> Neck -> Head -> HeadTop_End
+    "mixamo": [("Hips", None, (0, 100, 0)), ("Spine", "Hips", (0, 10, 0)),
+               ("Spine1", "Spine", (0, 12, 0)), ("Spine2", "Spine1", (0, 12, 0)),
+               ("Neck", "Spine2", (0, 14, 0)), ("Head", "Neck", (0, 9, 0)),
+               ("HeadTop_End", "Head", (0, 18, 0))]
+    + _limbs({"arm": ("Spine2", "{Side}Shoulder", "{Side}Arm", "{Side}ForeArm", "{Side}Hand"),
+              "leg": ("Hips", "{Side}UpLeg", "{Side}Leg", "{Side}Foot", "{Side}ToeBase")}),
+    # LAFAN1: the same names without HeadTop_End (a zero End Site), toes LeftToe
+    "lafan1": [("Hips", None, (0, 100, 0)), ("Spine", "Hips", (0, 10, 0)),
+               ("Spine1", "Spine", (0, 12, 0)), ("Spine2", "Spine1", (0, 12, 0)),
+               ("Neck", "Spine2", (0, 14, 0)), ("Head", "Neck", (0, 9, 0)),
+               ("Head_End", "Head", (0, 0, 0))]
+    + _limbs({"arm": ("Spine2", "{Side}Shoulder", "{Side}Arm", "{Side}ForeArm", "{Side}Hand"),
+              "leg": ("Hips", "{Side}UpLeg", "{Side}Leg", "{Side}Foot", "{Side}Toe")}),
+    # Bandai-Namco: joint_Root -> Hips -> Spine -> Chest -> Neck -> Head (zero End Site)
+    "bandai": [("joint_Root", None, (0, 0, 0)), ("Hips", "joint_Root", (0, 100, 0)),
+               ("Spine", "Hips", (0, 12, 0)), ("Chest", "Spine", (0, 22, 0)),
+               ("Neck", "Chest", (0, 14, 0)), ("Head", "Neck", (0, 9, 0)),
+               ("Head_End", "Head", (0, 0, 0))]
+    + _limbs({"arm": ("Chest", "Shoulder_{S}", "UpperArm_{S}", "LowerArm_{S}", "Hand_{S}"),
+              "leg": ("Hips", "UpperLeg_{S}", "LowerLeg_{S}", "Foot_{S}", "Toes_{S}")}),
+}  # fmt: skip
+
+_GH = {"mixamo": "{Side}Arm", "lafan1": "{Side}Arm", "bandai": "UpperArm_{S}"}
+
+
+@pytest.mark.parametrize("naming", sorted(_RIGS))
+def test_other_namings_recognised_and_mapped(tmp_path, naming):
+    from eetorch.data.bvh import HEAD_TOP_M, bvh_convention, bvh_units
+
+    prefix = "mixamorig:" if naming == "mixamo" else ""
+    p = _skeleton_bvh(tmp_path / f"{naming}.bvh", _RIGS[naming], six=naming == "bandai", prefix=prefix)  # fmt: skip
+    b = parse_bvh(p)
+    assert bvh_convention(b) == naming and bvh_units(b) == 0.01
+    S = bvh_standard_joints(b)[0]
+    # rest pose by hand (cm -> m, BVH y up -> world z up; BVH +x, the subject's left, -> +x)
+    pos = {}
+    for n, par, off in _RIGS[naming]:
+        pos[n] = np.asarray(off, float) + (pos[par] if par else 0.0)
+    w = {n: _to_world(0.01 * v) for n, v in pos.items()}
+    J = STANDARD_JOINTS.index
+    side = {"Side": "Left", "S": "L"}
+    np.testing.assert_allclose(S[J("l_shoulder")], w[_GH[naming].format(**side)], atol=1e-12)
+    np.testing.assert_allclose(S[J("thorax")], w["Neck"], atol=1e-12)
+    np.testing.assert_allclose(S[J("neck")], w["Head"], atol=1e-12)
+    top = w["HeadTop_End"] if naming == "mixamo" else w["Head"] + [0, 0, HEAD_TOP_M]
+    np.testing.assert_allclose(S[J("head")], (w["Head"] + top) / 2, atol=1e-12)
+    assert S[J("l_shoulder"), 0] > 0 > S[J("r_shoulder"), 0]  # the subject's left is +x
+    if naming == "bandai":  # positions repeating the OFFSETs: replaced, not added
+        np.testing.assert_allclose(S[J("pelvis"), 2], 0.01 * (100 - 5), atol=1e-12)
+
+
+def test_mixamo_before_lafan1_and_unknown_namespace(tmp_path):
+    from eetorch.data.bvh import bvh_convention, joint_lookup
+
+    lafan = parse_bvh(_skeleton_bvh(tmp_path / "l.bvh", _RIGS["lafan1"]))
+    assert bvh_convention(lafan) == "lafan1"  # no HeadTop_End: not Mixamo
+    rig = parse_bvh(_skeleton_bvh(tmp_path / "v.bvh", _RIGS["mixamo"], prefix="Subject:"))
+    assert bvh_convention(rig) == "mixamo"
+    assert joint_lookup(rig)["LeftArm"] == rig.names.index("Subject:LeftArm")
+
+
+@pytest.mark.shared_data
+def test_write_bvh_round_trip(tmp_path, all_clips):
+    from eetorch.data.bvh import write_bvh
+
+    for clip in ("cmu_131_01", "cmu_13_26", "cmu_14_04"):
+        b = all_clips[clip]
+        back = parse_bvh(write_bvh(b, tmp_path / f"{clip}.bvh"))
+        assert back.names == b.names and back.channels == b.channels
+        np.testing.assert_allclose(back.offsets, b.offsets, atol=1e-6)
+        np.testing.assert_allclose(bvh_standard_joints(back), bvh_standard_joints(b), atol=1e-5)
+
+
+@pytest.mark.shared_data
+def test_mapping_file_on_renamed_skeleton(tmp_path, all_clips):
+    """A skeleton of no known naming (every joint renamed) with a mapping file gives the
+    standard joints of the original clip, bit for bit."""
+    from eetorch.data.bvh import CMU_TO_STANDARD, bvh_convention
+    from eetorch.data.joint_mapping import read_joint_mapping
+
+    text = (BVH_DIR / "cmu_131_01.bvh").read_text()
+    text = re.sub(r"(ROOT|JOINT) (\w+)", r"\1 J_\2", text)
+    p = tmp_path / "renamed.bvh"
+    p.write_text(text)
+    renamed = parse_bvh(p)
+    assert bvh_convention(renamed) is None
+    lines = ["units: cmu", "joints:"]
+    for n, src in CMU_TO_STANDARD.items():
+        names = [f"J_{s}" for s in src]
+        lines.append(f"  {n}: [{', '.join(names)}]")
+    m = tmp_path / "map.yaml"
+    m.write_text("\n".join(lines) + "\n")
+    mapping = read_joint_mapping(m)
+    assert mapping.scale == CMU_SCALE
+    S = bvh_standard_joints(renamed, scale=mapping.scale, mapping=mapping.joints)
+    np.testing.assert_array_equal(S, bvh_standard_joints(all_clips["cmu_131_01"]))
+
+
+@pytest.mark.parametrize(
+    ("text", "words"),
+    [
+        ("pelvis: Hips\n", "lacks the standard joints thorax, neck"),
+        ("joints: {pelvis: Hips}\nextra: 1\n", "unknown key 'extra'"),
+        ("units: furlong\n", "units must be a positive number"),
+        ("elbow: X\n", "'elbow' is not a standard joint"),
+        ("- a\n- b\n", "a mapping of standard joints"),
+        ("pelvis: [a\n", "not valid YAML"),
+    ],
+)
+def test_malformed_mapping_file_refused_in_one_line(tmp_path, text, words):
+    from eetorch.data.joint_mapping import JointMappingError, read_joint_mapping
+
+    p = tmp_path / "m.yaml"
+    p.write_text(text)
+    with pytest.raises(JointMappingError) as e:
+        read_joint_mapping(p)
+    msg = str(e.value)
+    assert "\n" not in msg and msg.startswith(f"{p}: ") and words in msg, msg

@@ -509,7 +509,7 @@ def test_bvh_bad_inputs(tmp_path):
     p = tmp_path / "odd.bvh"
     p.write_text("HIERARCHY\nROOT Pelvis\n{\n OFFSET 0 0 0\n CHANNELS 3 Xposition Yposition Zposition\n"
                  " End Site\n {\n  OFFSET 0 1 0\n }\n}\nMOTION\nFrames: 2\nFrame Time: 0.04\n0 0 0\n0 0 0\n")  # fmt: skip
-    with pytest.raises(InputError, match="none of the CMU namings"):
+    with pytest.raises(InputError, match="none of the known namings"):
         convert_bvh(p, tmp_path / "o")
     with pytest.raises(InputError, match="motion must be one of"):
         convert_bvh(p, tmp_path / "o", motion="dance")

@@ -13,7 +13,12 @@
   npz, with the videos; cameras in :mod:`~eetorch.convert.h36m_cameras`) -> one sequence per
   subject, action and camera;
 - ``bvh`` (:mod:`~eetorch.convert.bvh`): a BVH clip rendered by the mocap benchmark's
-  renderer -> one sequence.
+  renderer -> one sequence;
+- ``amc`` (:mod:`~eetorch.convert.bvh`): an Acclaim motion (AMC + its ASF) rendered the
+  same way -> one sequence;
+- ``keraal`` and ``c3d --mapping hdm05`` (:mod:`~eetorch.convert.joint_centres`): joint
+  centres estimated from KERAAL targets or HDM05 markers, a video and its calibration -> one
+  sequence.
 
 Shared parts: :mod:`~eetorch.convert.trc` (OpenSim marker files),
 :mod:`~eetorch.convert.keypoint_sets` (HALPE_26, COCO_17, BODY_25, BlazePose-33 -> the
@@ -21,9 +26,10 @@ standard joints), :mod:`~eetorch.convert.lab` (up axis, time alignment, frames, 
 See ``docs/data.md``.
 """
 
-from eetorch.convert.bvh import convert_bvh
+from eetorch.convert.bvh import convert_amc, convert_bvh
 from eetorch.convert.c3d import convert_c3d, read_c3d, read_marker_mapping
 from eetorch.convert.h36m import convert_h36m
+from eetorch.convert.joint_centres import convert_hdm05, convert_keraal
 from eetorch.convert.keypoint_sets import (
     KEYPOINT_SETS,
     STANDARD_FROM_KEYPOINTS,
@@ -43,9 +49,12 @@ __all__ = [
     "TRC_TO_CALIBRATION",
     "TRCFormatError",
     "align_to_frames",
+    "convert_amc",
     "convert_bvh",
     "convert_c3d",
     "convert_h36m",
+    "convert_hdm05",
+    "convert_keraal",
     "convert_pose2sim",
     "convert_table",
     "detect_keypoint_set",

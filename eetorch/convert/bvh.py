@@ -1,4 +1,5 @@
-"""BVH motion capture -> a rendered sequence (the mocap benchmark's renderer, one clip).
+"""BVH and Acclaim (ASF/AMC) motion capture -> a rendered sequence (the mocap benchmark's
+renderer, one clip).
 
 A thin wrapper of :func:`eetorch.synth.mocap_suite.render_mocap_sequence`: the clip (any of
 the three CMU namings of ``../shared/data/bvh``, :func:`eetorch.data.bvh.bvh_convention`:
@@ -7,17 +8,35 @@ camera at ``camera_height`` metres, ``camera_distance`` metres in front of the s
 (``azimuth`` degrees from its mean facing), with a background plate unless ``plate`` is
 false. Ground truth is the skeleton's standard joints (:data:`eetorch.data.bvh.STANDARD_MAPPINGS`),
 ``initial_pose`` its frame 0; ``synth.json`` records the rendering.
+
+:func:`convert_amc` renders an Acclaim motion (an AMC and its subject's ASF, CMU's own
+format): :func:`eetorch.data.acclaim.read_acclaim` makes it a BVH in the 3dsMax naming,
+written to a temporary folder and rendered as above.
+
+A skeleton of another naming is refused in one line: the mocap figure is built from the CMU
+namings' joints only. Mixamo, LAFAN1 and Bandai-Namco skeletons are recognised
+(:func:`eetorch.data.bvh.bvh_convention`; their standard joints are read) but cannot be
+rendered yet.
 """
 
 from __future__ import annotations
 
 import os
+import tempfile
 from pathlib import Path
 
-from eetorch.data.bvh import BVHFormatError, bvh_convention, parse_bvh
+from eetorch.data.bvh import (
+    CMU_NAMINGS,
+    NAMING_TITLES,
+    STANDARD_MAPPINGS,
+    BVHFormatError,
+    bvh_convention,
+    parse_bvh,
+    write_bvh,
+)
 from eetorch.errors import InputError
 
-__all__ = ["MOTIONS", "convert_bvh"]
+__all__ = ["MOTIONS", "convert_amc", "convert_bvh", "naming_refusal"]
 
 MOTIONS: dict[str, str] = {
     "on_spot": "natural_on_spot",
@@ -78,10 +97,9 @@ def convert_bvh(
         clip = parse_bvh(p)
     except BVHFormatError as e:
         raise InputError(str(e)) from None
-    if bvh_convention(clip) is None:
-        raise InputError(
-            f"{p}: the skeleton follows none of the CMU namings (3dsMax, MotionBuilder, Daz)"
-        )
+    refusal = naming_refusal(clip)
+    if refusal:
+        raise InputError(f"{p}: {refusal}")
     total = (clip.num_frames - 1) / clip.fps
     if seconds is None:
         seconds, start = total, 0.0 if start is None else start
@@ -106,3 +124,62 @@ def convert_bvh(
         out, variant, p.parent, fps=float(fps), max_frames=max_frames, overwrite=overwrite
     )
     return out
+
+
+def naming_refusal(clip) -> str | None:
+    """Why the mocap figure cannot be built from this skeleton (``None``: it can)."""
+    conv = bvh_convention(clip)
+    cmu = ", ".join(NAMING_TITLES[n] for n in CMU_NAMINGS)
+    if conv is None:
+        known = ", ".join(NAMING_TITLES[n] for n in STANDARD_MAPPINGS)
+        return (
+            f"the skeleton follows none of the known namings ({known}); the mocap figure "
+            f"is built from the CMU namings only ({cmu}): convert it to one of those (its "
+            "standard joints can be read with a joint mapping file: "
+            "eetorch.data.joint_mapping.read_joint_mapping)"
+        )
+    if conv not in CMU_NAMINGS:
+        return (
+            f"a {NAMING_TITLES[conv]} skeleton: its standard joints are read "
+            f"(eetorch.data.bvh.bvh_standard_joints), but the mocap figure is built from "
+            f"the CMU namings only ({cmu})"
+        )
+    return None
+
+
+def convert_amc(
+    amc: str | os.PathLike,
+    out: str | os.PathLike,
+    *,
+    asf: str | os.PathLike | None = None,
+    source_fps: float | None = None,
+    **options,
+) -> Path:
+    """Render an Acclaim motion (AMC with its ASF) into the sequence directory ``out``.
+
+    Args:
+        amc: the ``.amc`` file.
+        out: the sequence directory.
+        asf: its subject's skeleton (default: ``<subject>.asf`` beside the AMC, the subject
+            being the AMC's name up to its first ``_``, as CMU names them: ``13_29.amc`` ->
+            ``13.asf``).
+        source_fps: the AMC's frame rate (not in the file; default CMU's 120).
+        **options: as :func:`convert_bvh` (``fps``, ``seconds``, ``start``, ``motion`` ...).
+
+    Raises:
+        InputError: missing files, a malformed ASF or AMC (one line naming the file, line and
+            field), bad options.
+    """
+    from eetorch.data.acclaim import CMU_AMC_FPS, read_acclaim
+
+    a = Path(amc)
+    if not a.is_file() or a.suffix.lower() != ".amc":
+        raise InputError(f"{a}: AMC file not found (a .amc file)")
+    s = Path(asf) if asf is not None else a.with_name(f"{a.stem.split('_', 1)[0]}.asf")
+    if not s.is_file():
+        raise InputError(f"{s}: ASF skeleton not found (give it with --asf FILE)")
+    rate = CMU_AMC_FPS if source_fps is None else float(source_fps)
+    clip = read_acclaim(s, a, fps=rate)
+    with tempfile.TemporaryDirectory(prefix="eetorch-amc-") as tmp:
+        bvh = write_bvh(clip, Path(tmp) / f"{a.stem}.bvh")
+        return convert_bvh(bvh, out, **options)

@@ -6,9 +6,14 @@
     python -m eetorch.convert c3d trial.c3d data/lab/trial_cam1 --mapping markers.yaml \\
         --video cam1.mp4 --calibration cam1.yml
     python -m eetorch.convert bvh ../shared/data/bvh/cmu_14_04.bvh data/bvh/cmu_14_04
+    python -m eetorch.convert amc ../shared/data/exercises/13_29.amc data/amc/13_29 --seconds 5
     python -m eetorch.convert h36m /data/h36m data/h36m --subjects S9,S11 --every 5
     python -m eetorch.convert table skeleton.csv data/physio/p01 --mapping kinect.yaml \\
         --video rgb.mp4 --calibration rgb.yml
+    python -m eetorch.convert keraal G3-Vicon-CTK-P1T1-Unknown-C-0.txt data/keraal/ctk \\
+        --video rgb.mp4 --calibration rgb.yml
+    python -m eetorch.convert c3d HDM_bd_05-01_01_120.c3d data/hdm05/bd --mapping hdm05 \\
+        --video cam.mp4 --calibration cam.yml
 
 Bad input (a missing file, a malformed calibration, a TRC without the markers a keypoint
 set needs ...) is printed as one line, ``eetorch.convert: error: <message>``, with exit
@@ -75,6 +80,21 @@ def _tag_option(p: argparse.ArgumentParser) -> None:
                    help="a sequence.json tag (repeatable), e.g. --tag patient=p01")  # fmt: skip
 
 
+def _render_options(p: argparse.ArgumentParser) -> None:
+    """Options of the subcommands that render motion capture (``bvh``, ``amc``)."""
+    p.add_argument("--fps", type=float, default=25.0)
+    p.add_argument("--seconds", type=float, help="window of the clip, seconds (default: all)")
+    p.add_argument("--start", type=float, help="window start, seconds")
+    p.add_argument("--motion", choices=("on_spot", "moving", "slow"), default="on_spot")
+    p.add_argument("--size", type=_size, default=(320, 240), help="WIDTHxHEIGHT")
+    p.add_argument("--azimuth", type=float, default=0.0, help="degrees from the subject's facing")
+    p.add_argument("--camera-height", type=float, default=1.3, help="metres")
+    p.add_argument("--camera-distance", type=float, default=3.2, help="metres")
+    p.add_argument("--no-plate", action="store_true", help="no background.png")
+    p.add_argument("--seed", type=int, default=0, help="appearance seed")
+    p.add_argument("--max-frames", type=int, default=None)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``python -m eetorch.convert``."""
     ap = argparse.ArgumentParser(
@@ -104,7 +124,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("src", help="the .c3d file")
     p.add_argument("out", help="the sequence directory")
-    p.add_argument("--mapping", required=True, help="marker-to-joint mapping (YAML or JSON)")
+    p.add_argument("--mapping", required=True,
+                   help="marker-to-joint mapping (YAML or JSON), or hdm05: the joint centres "
+                        "estimated from HDM05's marker set")  # fmt: skip
     p.add_argument("--video", required=True, help="the camera's video")
     p.add_argument("--calibration", required=True, help="the camera's calibration file")
     p.add_argument("--camera", help="camera name in a multi-camera calibration file")
@@ -143,20 +165,35 @@ def build_parser() -> argparse.ArgumentParser:
     _lab_options(p)
     p.set_defaults(up=None)
 
+    p = sub.add_parser(
+        "keraal",
+        parents=[common],
+        help="a KERAAL target table + one camera's video -> one sequence",
+    )
+    p.add_argument("src", help="the KERAAL Vicon table (.txt)")
+    p.add_argument("out", help="the sequence directory")
+    p.add_argument("--video", required=True, help="the camera's video")
+    p.add_argument("--calibration", required=True, help="the camera's calibration file")
+    p.add_argument("--camera", help="camera name in a multi-camera calibration file")
+    p.add_argument("--table-fps", type=float, default=None,
+                   help="the table's frame rate (not in the file; default 60)")  # fmt: skip
+    _tag_option(p)
+    _lab_options(p)
+
     p = sub.add_parser("bvh", parents=[common], help="render a BVH clip to a sequence")
     p.add_argument("src", help="the .bvh file")
     p.add_argument("out", help="the sequence directory")
-    p.add_argument("--fps", type=float, default=25.0)
-    p.add_argument("--seconds", type=float, help="window of the clip, seconds (default: all)")
-    p.add_argument("--start", type=float, help="window start, seconds")
-    p.add_argument("--motion", choices=("on_spot", "moving", "slow"), default="on_spot")
-    p.add_argument("--size", type=_size, default=(320, 240), help="WIDTHxHEIGHT")
-    p.add_argument("--azimuth", type=float, default=0.0, help="degrees from the subject's facing")
-    p.add_argument("--camera-height", type=float, default=1.3, help="metres")
-    p.add_argument("--camera-distance", type=float, default=3.2, help="metres")
-    p.add_argument("--no-plate", action="store_true", help="no background.png")
-    p.add_argument("--seed", type=int, default=0, help="appearance seed")
-    p.add_argument("--max-frames", type=int, default=None)
+    _render_options(p)
+
+    p = sub.add_parser(
+        "amc", parents=[common], help="render an Acclaim motion (AMC + its ASF) to a sequence"
+    )
+    p.add_argument("src", help="the .amc file")
+    p.add_argument("out", help="the sequence directory")
+    p.add_argument("--asf", help="the subject's skeleton (default: <subject>.asf beside the AMC)")
+    p.add_argument("--source-fps", type=float, default=None,
+                   help="the AMC's frame rate (not in the file; default CMU's 120)")  # fmt: skip
+    _render_options(p)
     return ap
 
 
@@ -178,6 +215,17 @@ def _run(a: argparse.Namespace) -> list:
             every=a.every, poses=a.poses, keypoints2d=a.keypoints2d, fps=a.fps,
             max_frames=a.max_frames, frames=a.frames, overwrite=a.overwrite,
         )  # fmt: skip
+    if a.format in ("keraal", "c3d") and (a.format == "keraal" or a.mapping == "hdm05"):
+        from eetorch.convert.joint_centres import convert_hdm05, convert_keraal
+
+        lab = dict(
+            video=a.video, calibration=a.calibration, camera=a.camera, up=a.up,
+            time_offset=a.time_offset, fps=a.fps, max_frames=a.max_frames, frames=a.frames,
+            overwrite=a.overwrite, every=a.every, tags=dict(a.tag),
+        )  # fmt: skip
+        if a.format == "keraal":
+            return [convert_keraal(a.src, a.out, table_fps=a.table_fps, **lab)]
+        return [convert_hdm05(a.src, a.out, **lab)]
     if a.format in ("c3d", "table"):
         if a.format == "c3d":
             from eetorch.convert.c3d import convert_c3d as convert
@@ -190,14 +238,16 @@ def _run(a: argparse.Namespace) -> list:
             max_frames=a.max_frames, frames=a.frames, overwrite=a.overwrite, every=a.every,
             tags=dict(a.tag),
         )]  # fmt: skip
-    from eetorch.convert.bvh import convert_bvh
+    from eetorch.convert.bvh import convert_amc, convert_bvh
 
-    return [convert_bvh(
-        a.src, a.out, fps=a.fps, seconds=a.seconds, start=a.start, motion=a.motion,
-        size=a.size, azimuth=a.azimuth, camera_height=a.camera_height,
-        camera_distance=a.camera_distance, plate=not a.no_plate, seed=a.seed,
-        max_frames=a.max_frames, overwrite=a.overwrite,
-    )]  # fmt: skip
+    render = dict(
+        fps=a.fps, seconds=a.seconds, start=a.start, motion=a.motion, size=a.size,
+        azimuth=a.azimuth, camera_height=a.camera_height, camera_distance=a.camera_distance,
+        plate=not a.no_plate, seed=a.seed, max_frames=a.max_frames, overwrite=a.overwrite,
+    )  # fmt: skip
+    if a.format == "amc":
+        return [convert_amc(a.src, a.out, asf=a.asf, source_fps=a.source_fps, **render)]
+    return [convert_bvh(a.src, a.out, **render)]
 
 
 class _Stderr(logging.StreamHandler):

@@ -3,8 +3,13 @@
 BVH conventions used here (those of the CMU conversions and most exporters):
 
 - A joint's position is its parent's position plus the parent's global rotation applied to
-  the joint's local translation ``OFFSET + (Xposition, Yposition, Zposition)`` (the position
-  channels, usually only on the root; missing ones are zero).
+  the joint's local translation: its ``OFFSET``, except that a position channel
+  (``Xposition``, ``Yposition``, ``Zposition``; usually only on the root) *replaces* the
+  OFFSET's coordinate on its axis. That is how the files that put positions on joints with
+  a non-zero OFFSET mean them: LAFAN1's root OFFSET is its first frame's position and its
+  own reader (``lafan1/extract.py``) overwrites it with the channels; Bandai-Namco's files
+  carry six channels on every joint whose positions repeat the OFFSETs. For the CMU
+  conversions (root OFFSET zero, no other position channels) adding and replacing agree.
 - A joint's local rotation is the product of its rotation channels *in the order listed*,
   e.g. ``Zrotation Yrotation Xrotation`` gives ``Rz(a) @ Ry(b) @ Rx(c)`` (intrinsic
   rotations, scipy's uppercase ``"ZYX"``); angles are in degrees. Its global rotation is
@@ -21,8 +26,8 @@ positions are mapped by the proper rotation :data:`BVH_TO_WORLD` (``+90`` degree
 so a CMU subject in its rest pose faces ``-y`` in the world with its left towards ``+x``.
 Units: :data:`CMU_SCALE` (0.056444) converts CMU units to metres (CMU mocap FAQ).
 
-Naming conventions (:func:`bvh_convention`). The CMU conversions come in three namings, each
-with its own units (:func:`bvh_units`):
+Naming conventions (:func:`bvh_convention`), each with its own units (:func:`bvh_units`).
+The CMU conversions come in three namings:
 
 - ``"3dsmax"`` (cgspeed "3dsMax-friendly": ``LeftHip``, ``lowerneck``, ``LeftCollar`` ->
   ``LeftShoulder`` (gleno-humeral) -> ``LeftElbow`` -> ``LeftWrist``), CMU units;
@@ -33,10 +38,34 @@ with its own units (:func:`bvh_units`):
   ``lCollar`` -> ``lShldr`` (gleno-humeral) -> ``lForeArm`` -> ``lHand``, ``lButtock`` ->
   ``lThigh`` (hip joint) -> ``lShin`` -> ``lFoot``), centimetres (not stated in the files; a
   generic figure about 1.6 m tall, standing hip height about 0.84 m, only fits centimetres).
+
+Three more from outside CMU (centimetres each; the joint names checked on the data sets'
+own files, see docs/data.md):
+
+- ``"mixamo"`` (Adobe Mixamo rigs: ``Hips``, ``Spine``, ``Spine1``, ``Spine2``, ``Neck``,
+  ``Head``, ``HeadTop_End``, ``LeftShoulder`` (clavicle) -> ``LeftArm`` -> ``LeftForeArm``
+  -> ``LeftHand``, ``LeftUpLeg`` -> ``LeftLeg`` -> ``LeftFoot`` -> ``LeftToeBase``), with or
+  without the ``mixamorig:`` prefix (any ``namespace:`` prefix is matched, :func:`joint_lookup`);
+- ``"lafan1"`` (Ubisoft La Forge's LAFAN1: ``Hips``, ``LeftUpLeg``, ``LeftLeg``,
+  ``LeftFoot``, ``LeftToe``, ``Spine``, ``Spine1``, ``Spine2``, ``Neck``, ``Head``,
+  ``LeftShoulder`` -> ``LeftArm`` -> ``LeftForeArm`` -> ``LeftHand``; End Sites at zero
+  OFFSET);
+- ``"bandai"`` (Bandai-Namco Research Motiondataset: ``joint_Root`` -> ``Hips`` ->
+  ``Spine`` -> ``Chest`` -> ``Neck`` -> ``Head``; ``Chest`` -> ``Shoulder_L`` (clavicle) ->
+  ``UpperArm_L`` -> ``LowerArm_L`` -> ``Hand_L``; ``Hips`` -> ``UpperLeg_L`` ->
+  ``LowerLeg_L`` -> ``Foot_L`` -> ``Toes_L``; six channels on every joint, End Sites at zero
+  OFFSET).
+
+LAFAN1 and Bandai-Namco skeletons end at the ``Head`` joint (the base of the skull): the top
+of the head is taken :data:`HEAD_TOP_M` beyond it, along the head's own continuation of its
+neck bone (:func:`with_head_top`), so that the standard ``head`` is, as for CMU, halfway
+from the base of the skull to that top. Any other skeleton takes a mapping of its own
+(``mapping=``, :mod:`eetorch.data.joint_mapping` reads one from a file).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 from collections.abc import Mapping
@@ -46,25 +75,36 @@ from pathlib import Path
 import numpy as np
 
 from eetorch.data.sequence import STANDARD_JOINTS
+from eetorch.errors import InputError, writing
 
 __all__ = [
+    "BANDAI_TO_STANDARD",
     "BVH",
     "BVH_TO_WORLD",
     "BVH_UNITS",
     "CMU_CGSPEED_TO_STANDARD",
+    "CMU_NAMINGS",
     "CMU_SCALE",
     "CMU_TO_STANDARD",
     "DAZ_SCALE",
     "DAZ_TO_STANDARD",
+    "HEAD_TOPS",
+    "HEAD_TOP_M",
+    "LAFAN1_TO_STANDARD",
+    "MIXAMO_TO_STANDARD",
+    "NAMING_TITLES",
     "STANDARD_MAPPINGS",
     "BVHFormatError",
+    "bvh_convention",
     "bvh_forward_kinematics",
     "bvh_global_positions",
-    "bvh_convention",
     "bvh_standard_joints",
     "bvh_units",
+    "joint_lookup",
     "parse_bvh",
     "resample",
+    "with_head_top",
+    "write_bvh",
 ]
 
 CMU_SCALE = 0.056444
@@ -133,15 +173,99 @@ DAZ_TO_STANDARD: dict[str, tuple[str, ...]] = {
 }
 """Standard joint -> BVH joints averaged, for the Daz naming of CMU BVH files."""
 
+MIXAMO_TO_STANDARD: dict[str, tuple[str, ...]] = {
+    # Mixamo: Hips -> Spine -> Spine1 -> Spine2 -> Neck (the root of the neck, level with the
+    # clavicles' outer ends) -> Head (base of the skull) -> HeadTop_End (top of the head);
+    # Spine2 -> LeftShoulder (clavicle) -> LeftArm (gleno-humeral) -> LeftForeArm -> LeftHand.
+    "pelvis": ("LeftUpLeg", "RightUpLeg"),
+    "thorax": ("Neck",),
+    "neck": ("Head",),
+    "head": ("Head", "HeadTop_End"),
+    "l_shoulder": ("LeftArm",),
+    "r_shoulder": ("RightArm",),
+    "l_elbow": ("LeftForeArm",),
+    "r_elbow": ("RightForeArm",),
+    "l_wrist": ("LeftHand",),
+    "r_wrist": ("RightHand",),
+}
+"""Standard joint -> BVH joints averaged, for Mixamo rigs (``mixamorig:`` prefix or none)."""
+
+LAFAN1_TO_STANDARD: dict[str, tuple[str, ...]] = {
+    # LAFAN1: Hips -> Spine -> Spine1 -> Spine2 -> Neck -> Head; Spine2 -> LeftShoulder
+    # (clavicle) -> LeftArm -> LeftForeArm -> LeftHand; Head_End: see with_head_top.
+    "pelvis": ("LeftUpLeg", "RightUpLeg"),
+    "thorax": ("Neck",),
+    "neck": ("Head",),
+    "head": ("Head", "Head_End"),
+    "l_shoulder": ("LeftArm",),
+    "r_shoulder": ("RightArm",),
+    "l_elbow": ("LeftForeArm",),
+    "r_elbow": ("RightForeArm",),
+    "l_wrist": ("LeftHand",),
+    "r_wrist": ("RightHand",),
+}
+"""Standard joint -> BVH joints averaged, for Ubisoft La Forge's LAFAN1."""
+
+BANDAI_TO_STANDARD: dict[str, tuple[str, ...]] = {
+    # Bandai-Namco Research Motiondataset: Hips -> Spine -> Chest -> Neck -> Head; Chest ->
+    # Shoulder_L (clavicle) -> UpperArm_L -> LowerArm_L -> Hand_L; Head_End: with_head_top.
+    "pelvis": ("UpperLeg_L", "UpperLeg_R"),
+    "thorax": ("Neck",),
+    "neck": ("Head",),
+    "head": ("Head", "Head_End"),
+    "l_shoulder": ("UpperArm_L",),
+    "r_shoulder": ("UpperArm_R",),
+    "l_elbow": ("LowerArm_L",),
+    "r_elbow": ("LowerArm_R",),
+    "l_wrist": ("Hand_L",),
+    "r_wrist": ("Hand_R",),
+}
+"""Standard joint -> BVH joints averaged, for the Bandai-Namco Research Motiondataset."""
+
 STANDARD_MAPPINGS: dict[str, Mapping[str, tuple[str, ...]]] = {
     "3dsmax": CMU_TO_STANDARD,
     "mb": CMU_CGSPEED_TO_STANDARD,
     "daz": DAZ_TO_STANDARD,
+    "mixamo": MIXAMO_TO_STANDARD,
+    "lafan1": LAFAN1_TO_STANDARD,
+    "bandai": BANDAI_TO_STANDARD,
 }
-"""Naming convention (:func:`bvh_convention`) -> standard-joint mapping."""
+"""Naming convention (:func:`bvh_convention`) -> standard-joint mapping, in the order tried."""
 
-BVH_UNITS: dict[str, float] = {"3dsmax": CMU_SCALE, "mb": CMU_SCALE, "daz": DAZ_SCALE}
+CMU_NAMINGS: tuple[str, ...] = ("3dsmax", "mb", "daz")
+"""The namings of the CMU conversions (the ones the mocap figure's landmarks know)."""
+
+NAMING_TITLES: dict[str, str] = {
+    "3dsmax": "CMU 3dsMax",
+    "mb": "CMU MotionBuilder",
+    "daz": "CMU Daz",
+    "mixamo": "Mixamo",
+    "lafan1": "LAFAN1",
+    "bandai": "Bandai-Namco",
+}
+"""Naming convention -> its name for people (messages, docs)."""
+
+BVH_UNITS: dict[str, float] = {
+    "3dsmax": CMU_SCALE,
+    "mb": CMU_SCALE,
+    "daz": DAZ_SCALE,
+    "mixamo": 0.01,  # centimetres (Mixamo's FBX unit, kept by its BVH exports)
+    "lafan1": 0.01,  # centimetres (standing hip height about 92)
+    "bandai": 0.01,  # centimetres (standing hip height about 94)
+}
 """Naming convention -> metres per BVH unit."""
+
+HEAD_TOP_M = 0.10
+"""Metres from the base of the skull (``Head``) to the top of the head where a skeleton has
+no head End Site of its own (LAFAN1, Bandai-Namco): the length of the head bone of the CMU
+skeletons (``head`` of subject 13's ASF: 1.78 units, 0.10 m), so that the standard ``head``
+lies 5 cm above the base of the skull as it does for CMU."""
+
+HEAD_TOPS: dict[str, tuple[str, str]] = {
+    "lafan1": ("Head", "Head_End"),
+    "bandai": ("Head", "Head_End"),
+}
+"""Naming convention -> (head joint, its End Site) completed by :func:`with_head_top`."""
 
 _CHANNELS = {
     "xposition": "Xposition",
@@ -154,7 +278,7 @@ _CHANNELS = {
 _TOKEN_RE = re.compile(r"[{}]|[^\s{}]+")
 
 
-class BVHFormatError(ValueError):
+class BVHFormatError(InputError):
     """A malformed BVH file; the message gives ``file:line``."""
 
 
@@ -442,7 +566,7 @@ def bvh_forward_kinematics(bvh: BVH, scale: float = 1.0) -> tuple[np.ndarray, np
             col = bvh.motion[:, c0 + k]
             axis = ch[0]
             if ch.endswith("position"):
-                local_t[:, "XYZ".index(axis)] += scale * col
+                local_t[:, "XYZ".index(axis)] = scale * col  # replaces the OFFSET's coordinate
             else:
                 local_R = local_R @ _axis_rotation(axis, col)
         p = bvh.parents[j]
@@ -472,16 +596,44 @@ def bvh_global_positions(bvh: BVH, scale: float | None = None) -> np.ndarray:
     return X @ BVH_TO_WORLD.T
 
 
+def joint_lookup(bvh: BVH) -> dict[str, int]:
+    """Joint name -> index, each name also without a ``namespace:`` prefix.
+
+    ``mixamorig:LeftArm`` is found as ``LeftArm`` too (Mixamo's prefix, Vicon's
+    ``Subject:``), unless the bare name is itself a joint or two prefixed joints share it.
+    """
+    out = {n: k for k, n in enumerate(bvh.names)}
+    bare: dict[str, list[int]] = {}
+    for k, n in enumerate(bvh.names):
+        if ":" in n:
+            bare.setdefault(n.rsplit(":", 1)[1], []).append(k)
+    for n, ks in bare.items():
+        if n not in out and len(ks) == 1:
+            out[n] = ks[0]
+    return out
+
+
+def _required(conv: str) -> set[str]:
+    """The joints a skeleton of naming ``conv`` must have (head tops completed excepted)."""
+    need = {n for src in STANDARD_MAPPINGS[conv].values() for n in src}
+    if conv in HEAD_TOPS:
+        need.discard(HEAD_TOPS[conv][1])
+    return need
+
+
 def bvh_convention(bvh: BVH) -> str | None:
-    """The naming convention of a skeleton: ``"3dsmax"``, ``"mb"``, ``"daz"`` or ``None``.
+    """The naming convention of a skeleton: a key of :data:`STANDARD_MAPPINGS` or ``None``.
 
     The first convention of :data:`STANDARD_MAPPINGS` whose standard-joint mapping names only
-    joints the skeleton has (the 3dsMax mapping is tried first: its ``LeftShoulder`` is the
-    upper arm, whereas in the MB naming it is the clavicle and ``LeftArm`` the upper arm).
+    joints the skeleton has (:func:`joint_lookup`: a ``namespace:`` prefix is ignored; a head
+    End Site that :func:`with_head_top` completes is not required). The 3dsMax mapping is
+    tried first: its ``LeftShoulder`` is the upper arm, whereas in the MB naming it is the
+    clavicle and ``LeftArm`` the upper arm; Mixamo (which has ``HeadTop_End``) before LAFAN1
+    (which has not, and otherwise the same names).
     """
-    have = set(bvh.names)
-    for name, m in STANDARD_MAPPINGS.items():
-        if all(set(src) <= have for src in m.values()):
+    have = set(joint_lookup(bvh))
+    for name in STANDARD_MAPPINGS:
+        if _required(name) <= have:
             return name
     return None
 
@@ -498,11 +650,54 @@ def bvh_units(bvh: BVH) -> float:
     return BVH_UNITS[conv]
 
 
+def with_head_top(bvh: BVH, head: str, top: str, scale: float) -> BVH:
+    """The skeleton with an End Site ``top`` under joint ``head`` at :data:`HEAD_TOP_M`.
+
+    For skeletons that end at the base of the skull (LAFAN1, Bandai-Namco: an End Site at
+    zero OFFSET, or none). The top is placed along ``head``'s own OFFSET direction, i.e.
+    the head is taken to continue its neck bone in the head's frame: true of rigs whose
+    bones run along one local axis (LAFAN1, Bandai-Namco: OFFSETs ``(L, 0, 0)``) and of rigs
+    whose rest pose stands upright (Mixamo, CMU). A non-zero End Site already there is kept.
+
+    Args:
+        bvh: the skeleton; ``head`` and ``top`` are names as :func:`joint_lookup` finds them.
+        scale: metres per BVH unit.
+
+    Returns:
+        ``bvh`` itself when ``top`` exists with a non-zero OFFSET, else a copy with it set or
+        added (an added End Site comes last; ``motion`` is shared).
+    """
+    look = joint_lookup(bvh)
+    h = look[head]
+    direction = bvh.offsets[h]
+    n = float(np.linalg.norm(direction))
+    off = (HEAD_TOP_M / scale) * (direction / n if n > 0 else np.array([0.0, 1.0, 0.0]))
+    k = look.get(top)
+    if k is None:  # an End Site of its own, under another name
+        ends = [j for j in np.flatnonzero(bvh.parents == h) if bvh.is_end_site[j]]
+        k = int(ends[0]) if ends else None
+    if k is not None:
+        if np.linalg.norm(bvh.offsets[k]) > 1e-9:
+            return bvh
+        offsets = bvh.offsets.copy()
+        offsets[k] = off
+        return dataclasses.replace(bvh, offsets=offsets)
+    return dataclasses.replace(
+        bvh,
+        names=[*bvh.names, top],
+        parents=np.append(bvh.parents, h),
+        offsets=np.vstack([bvh.offsets, off]),
+        channels=[*bvh.channels, ()],
+        channel_start=np.append(bvh.channel_start, bvh.motion.shape[1]),
+        is_end_site=np.append(bvh.is_end_site, True),
+    )
+
+
 def _pick_mapping(bvh: BVH) -> Mapping[str, tuple[str, ...]]:
     conv = bvh_convention(bvh)
     if conv is not None:
         return STANDARD_MAPPINGS[conv]
-    have = set(bvh.names)
+    have = set(joint_lookup(bvh))
     missing = sorted({n for src in CMU_TO_STANDARD.values() for n in src} - have)
     raise KeyError(
         f"{bvh.path}: no known joint mapping fits this skeleton (CMU_TO_STANDARD lacks "
@@ -519,24 +714,94 @@ def bvh_standard_joints(
 
     Args:
         bvh: the parsed file.
-        scale: metres per BVH unit; ``None``: :func:`bvh_units` of the naming convention.
-        mapping: standard joint name -> BVH joint names whose positions are averaged; by
-            default that of the skeleton's naming convention (:func:`bvh_convention`:
-            :data:`CMU_TO_STANDARD`, :data:`CMU_CGSPEED_TO_STANDARD` or
-            :data:`DAZ_TO_STANDARD`).
+        scale: metres per BVH unit; ``None``: :func:`bvh_units` of the naming convention
+            (CMU's for a skeleton of no known naming).
+        mapping: standard joint name -> BVH joint names whose positions are averaged (a
+            ``namespace:`` prefix may be left out, :func:`joint_lookup`); by default that of
+            the skeleton's naming convention (:func:`bvh_convention`, :data:`STANDARD_MAPPINGS`;
+            for LAFAN1 and Bandai-Namco the head's top is completed by :func:`with_head_top`).
 
     Returns:
         ``(T, 10, 3)`` positions in metres in :data:`STANDARD_JOINTS` order.
+
+    Raises:
+        KeyError: no mapping given and none known fits, or the mapping lacks a standard
+            joint or names a joint the skeleton does not have.
     """
+    conv = bvh_convention(bvh) if mapping is None else None
     mapping = _pick_mapping(bvh) if mapping is None else mapping
     missing = [n for n in STANDARD_JOINTS if n not in mapping]
     if missing:
         raise KeyError(f"mapping lacks standard joints: {', '.join(missing)}")
     if scale is None:
         scale = bvh_units(bvh) if bvh_convention(bvh) is not None else CMU_SCALE
+    if conv in HEAD_TOPS:
+        bvh = with_head_top(bvh, *HEAD_TOPS[conv], scale)
+    look = joint_lookup(bvh)
+    absent = sorted({s for n in STANDARD_JOINTS for s in mapping[n] if s not in look})
+    if absent:
+        raise KeyError(f"{bvh.path}: the skeleton has no joint named {', '.join(absent)}")
     X = bvh_global_positions(bvh, scale)
-    cols = [X[:, [bvh.index(s) for s in mapping[n]]].mean(axis=1) for n in STANDARD_JOINTS]
+    cols = [X[:, [look[s] for s in mapping[n]]].mean(axis=1) for n in STANDARD_JOINTS]
     return np.stack(cols, axis=1)
+
+
+def write_bvh(bvh: BVH, path: str | os.PathLike, precision: int = 6) -> Path:
+    """Write a :class:`BVH` as a BVH file (what :func:`parse_bvh` reads back).
+
+    End Sites (``is_end_site``) are written as ``End Site`` blocks, their names dropped
+    (:func:`parse_bvh` names them ``<parent>_End`` again).
+
+    Args:
+        bvh: the skeleton and motion; parents precede children.
+        path: the file to write.
+        precision: decimals of OFFSETs and channel values.
+
+    Returns:
+        The path written.
+    """
+    p = Path(path)
+    children: dict[int, list[int]] = {}
+    for j, par in enumerate(bvh.parents):
+        children.setdefault(int(par), []).append(j)
+    lines = ["HIERARCHY"]
+
+    def block(j: int, depth: int) -> None:
+        ind = "\t" * depth
+        if bvh.is_end_site[j]:
+            lines.append(f"{ind}End Site")
+        else:
+            lines.append(f"{ind}{'ROOT' if bvh.parents[j] < 0 else 'JOINT'} {bvh.names[j]}")
+        lines.append(f"{ind}{{")
+        off = " ".join(f"{v:.{precision}f}" for v in bvh.offsets[j])
+        lines.append(f"{ind}\tOFFSET {off}")
+        if not bvh.is_end_site[j]:
+            lines.append(
+                f"{ind}\tCHANNELS {len(bvh.channels[j])} {' '.join(bvh.channels[j])}".rstrip()
+            )
+            for c in children.get(j, []):
+                block(c, depth + 1)
+        lines.append(f"{ind}}}")
+
+    for r in children.get(-1, []):
+        block(r, 0)
+    # the columns in the order the hierarchy is written (depth first), as parse_bvh reads them
+    order: list[int] = []
+
+    def walk(j: int) -> None:
+        c0 = int(bvh.channel_start[j])
+        order.extend(range(c0, c0 + len(bvh.channels[j])))
+        for c in children.get(j, []):
+            walk(c)
+
+    for r in children.get(-1, []):
+        walk(r)
+    lines += ["MOTION", f"Frames: {bvh.num_frames}", f"Frame Time: {bvh.frame_time:.9g}"]
+    m = bvh.motion[:, order]
+    lines += [" ".join(f"{v:.{precision}f}" for v in row) for row in m]
+    with writing(p):
+        p.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return p
 
 
 def resample(positions: np.ndarray, src_fps: float, dst_fps: float) -> np.ndarray:
