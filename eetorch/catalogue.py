@@ -21,14 +21,30 @@ Modes:
   repetition is one turn away from neutral and back (counted on the absolute angle), and
   it belongs to the side it turned to.
 - ``whole``: a measure of the whole body (the pelvis's height); a repetition is one rise and
-  return of it (the sit-to-stand: standing up and sitting down again), side ``"both"``.
+  return of it (the sit-to-stand: standing up and sitting down again), side ``"both"``; the
+  chair-stand tests' outcomes are read from it (:mod:`eetorch.exercise.chair_stand`).
+- ``single``: one carrier without sides, an angle (the trunk's flexion of a toe touch) or a
+  body measure (the pelvis's height of a squat); a repetition is one rise and return of it
+  (``direction="fall"``: one fall and return), side ``"both"``; no chair-stand test.
+
+The exercises of the captured sessions (``../shared/data/exercises/README.md``: jumping jacks,
+toe touches, knee raises, marching, squats) need angles of the legs: hip abduction, hip and
+knee flexion. The ten standard joints (:data:`eetorch.joints.STANDARD_JOINTS`) end at the
+pelvis and have no hips, knees or ankles, so such an exercise is counted on what they do show
+and its entry says so (:attr:`Exercise.proxy`): jumping jacks on the arms' elevation (the legs'
+abduction is not measured), squats on the pelvis's height (its fall in cm, not the knee's
+angle), knee raises and marching on the forward swing of the arm opposite the raised knee (a
+count, not the hip's range of motion; a patient who holds on to a chair and does not swing the
+arms is not counted). :func:`catalogue_labels` maps the mocap6 label names of those sessions
+(:data:`MOCAP6_EXERCISES`) to catalogue exercises and names the labels it skips.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from typing import Any
 
-MODES = ("bilateral", "alternating", "unilateral", "axial", "whole")
+MODES = ("bilateral", "alternating", "unilateral", "axial", "whole", "single")
 UNITS = {"deg": "degrees", "cm": "cm"}
 """An exercise's unit -> the word of the patient's messages."""
 
@@ -66,6 +82,18 @@ class Exercise:
             counted before it).
         unit: the carrier's unit, a key of :data:`UNITS` (``"deg"``; ``"cm"`` for the
             pelvis's height); ranges, peaks, targets and tolerances are in it.
+        direction: ``"rise"``: the carrier rises and returns at each repetition; ``"fall"``: it
+            falls and returns (the squat's pelvis height); the counters count the carrier's
+            negative, the figures are the carrier's own (the peak is the lowest point, the range
+            of motion the fall, positive).
+        contralateral: an ``alternating`` exercise counted on the limb opposite the one
+            exercised (knee raises on the opposite arm's swing): a repetition of the left
+            carrier is the right side's.
+        limb: the limb the sides of the patient's messages name (``"arm"``, ``"leg"``).
+        proxy: where the exercise's clinical angle is not in the standard joints: which angle
+            that is and what the carrier measures instead (empty: the carrier is it).
+        note: one sentence for the patient on what is measured (empty: none), the comparison's
+            second line.
     """
 
     name: str
@@ -81,6 +109,11 @@ class Exercise:
     until: str = "return"
     min_rom_fraction: float = 0.0
     unit: str = "deg"
+    direction: str = "rise"
+    contralateral: bool = False
+    limb: str = "arm"
+    proxy: str = ""
+    note: str = ""
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -95,6 +128,21 @@ class Exercise:
             raise ValueError(f"until must be 'return' or 'peak', got {self.until!r}")
         if self.unit not in UNITS:
             raise ValueError(f"unit must be one of {tuple(UNITS)}, got {self.unit!r}")
+        if self.direction not in ("rise", "fall"):
+            raise ValueError(f"direction must be 'rise' or 'fall', got {self.direction!r}")
+        if self.contralateral and self.mode != "alternating":
+            raise ValueError(f"contralateral needs mode 'alternating', got {self.mode!r}")
+        if self.direction == "fall" and self.mode not in ("single", "whole", "unilateral"):
+            raise ValueError(
+                f"direction 'fall' needs mode single, whole or unilateral, got {self.mode!r}"
+            )
+
+    @property
+    def judged_by_rom(self) -> bool:
+        """Whether a repetition is judged by its range of motion (a whole-body measure's rise, a
+        falling carrier's fall: independent of where the camera puts the floor) rather than
+        by its peak."""
+        return self.mode == "whole" or self.direction == "fall"
 
     @property
     def unit_word(self) -> str:
@@ -103,7 +151,7 @@ class Exercise:
 
     def carriers(self) -> tuple[str, ...]:
         """The angle names the exercise is counted on (one per side that takes part)."""
-        if self.mode in ("axial", "whole"):
+        if self.mode in ("axial", "whole", "single"):
             return (self.angle,)
         if self.mode == "unilateral":
             return (f"{self.side}_{self.angle}",)
@@ -209,9 +257,153 @@ CATALOGUE: dict[str, Exercise] = {
             min_rom_fraction=0.5,
             unit="cm",
         ),
+        Exercise(
+            "jumping_jacks",
+            "shoulder_elevation",
+            "bilateral",
+            min_rom=30.0,
+            smooth_s=0.2,
+            min_interval_s=0.3,
+            description="Jumping jacks: jump the feet apart raising both arms above the head, "
+            "and back together",
+            target=150.0,
+            proxy="hip abduction (the legs' jump apart) needs hips and ankles, which the "
+            "standard joints lack: counted and measured on the arms' thoraco-humeral elevation "
+            "(ISB, in any plane: overhead the arms leave the frontal plane)",
+            note="Jumping jacks are counted from your arms: raise them above your head every "
+            "time. The camera does not measure your legs.",
+        ),
+        Exercise(
+            "toe_touch",
+            "trunk_flexion",
+            "single",
+            min_rom=30.0,
+            smooth_s=0.4,
+            min_interval_s=1.0,
+            description="Bend forward to touch the toes with both hands, knees straight, and "
+            "come back up",
+            target=80.0,
+            proxy="the trunk's forward inclination (pelvis-thorax axis against the vertical): "
+            "the spine's and the hips' flexion together, as an inclinometer on the back reads "
+            "it; the hips' share needs the thighs, which the standard joints lack",
+        ),
+        Exercise(
+            "toe_touch_one_hand",
+            "trunk_flexion",
+            "single",
+            min_rom=30.0,
+            smooth_s=0.4,
+            min_interval_s=1.0,
+            description="Bend forward to touch the opposite foot with one hand, the left and "
+            "the right hand in turn (each bend is one repetition)",
+            target=80.0,
+            proxy="as toe_touch; which hand reached down is not told apart (side both)",
+        ),
+        Exercise(
+            "knee_raise",
+            "shoulder_flexion",
+            "alternating",
+            min_rom=25.0,
+            min_interval_s=0.5,
+            description="Standing knee raises, the left and the right knee in turn, the "
+            "opposite arm swinging forward",
+            target=45.0,
+            contralateral=True,
+            limb="leg",
+            proxy="hip flexion needs the hips and knees, which the standard joints lack: "
+            "counted on the forward swing (shoulder flexion) of the arm opposite the raised "
+            "knee; the range of motion is the arm's, not the hip's",
+            note="Knee raises are counted from your arms: swing the opposite arm forward with "
+            "each knee. The camera does not measure your hips or knees.",
+        ),
+        Exercise(
+            "marching",
+            "shoulder_flexion",
+            "alternating",
+            min_rom=20.0,
+            min_interval_s=0.4,
+            description="Marching on the spot (or forward), high knees, the arms swinging",
+            target=30.0,
+            contralateral=True,
+            limb="leg",
+            proxy="as knee_raise: counted on the opposite arm's forward swing, not the hip's "
+            "flexion",
+            note="Marching is counted from your arms: swing the opposite arm forward with each "
+            "step. The camera does not measure your hips or knees.",
+        ),
+        Exercise(
+            "squat",
+            "pelvis_height",
+            "single",
+            min_rom=10.0,
+            smooth_s=0.5,
+            min_interval_s=1.0,
+            description="Squats: bend the knees and hips to lower the pelvis, and stand up "
+            "again; counted on the pelvis's height above the floor",
+            target=30.0,
+            unit="cm",
+            direction="fall",
+            proxy="knee flexion needs the knees and ankles, which the standard joints lack: "
+            "measured by how far the pelvis goes down (cm) and comes back",
+            note="Squats are measured by how far your hips go down, in cm. The camera does not "
+            "measure your knees.",
+        ),
     )
 }
 """Exercise name -> :class:`Exercise`."""
+
+
+MOCAP6_EXERCISES: dict[str, str] = {
+    "JumpJack": "jumping_jacks",
+    "Squat": "squat",
+    "KneeRaise": "knee_raise",
+    "ArmCircle": "arm_circles",
+    "Twist": "trunk_rotation",
+    "ToeTouchOneHand": "toe_touch_one_hand",
+    "ToeTouchTwoHands": "toe_touch",
+}
+"""mocap6 label name (:data:`eetorch.data.labels.MOCAP6_CODES`) -> catalogue exercise. The
+others (``Jog``, ``Box``, ``UpDown``, ``SideReach``, ``SideBend``) are no exercise of the
+catalogue: :func:`catalogue_labels` skips them."""
+
+
+def catalogue_exercise(label: str) -> str | None:
+    """The catalogue exercise of a segment's label: a mocap6 name (:data:`MOCAP6_EXERCISES`)
+    or a catalogue name itself (the YAML segments of other clips, ``marching``); ``None`` for a
+    motion the catalogue has no exercise for."""
+    label = str(label).strip()
+    if label in CATALOGUE:
+        return label
+    return MOCAP6_EXERCISES.get(label)
+
+
+def catalogue_labels(segments) -> tuple[list[tuple[Any, str]], list[str]]:
+    """Sort labelled segments into those of catalogue exercises and the labels skipped.
+
+    Args:
+        segments: labels (``str``) or labelled segments (anything with an ``exercise``
+            attribute: :class:`eetorch.data.labels.Segment`), in time order.
+
+    Returns:
+        ``(kept, skipped)``: ``kept`` the ``(segment, exercise name)`` pairs of the segments
+        whose label :func:`catalogue_exercise` maps, in their order; ``skipped`` the labels of
+        the others, each once, in order of first appearance (``["Jog", "UpDown"]``).
+
+    Example:
+        >>> kept, skipped = catalogue_labels(["JumpJack", "Jog", "Squat", "Jog"])
+        >>> [e for _, e in kept], skipped
+        (['jumping_jacks', 'squat'], ['Jog'])
+    """
+    kept: list[tuple[Any, str]] = []
+    skipped: list[str] = []
+    for seg in segments:
+        label = seg if isinstance(seg, str) else seg.exercise
+        name = catalogue_exercise(label)
+        if name is not None:
+            kept.append((seg, name))
+        elif str(label) not in skipped:
+            skipped.append(str(label))
+    return kept, skipped
 
 
 def get_exercise(name: str, **overrides) -> Exercise:
@@ -221,4 +413,13 @@ def get_exercise(name: str, **overrides) -> Exercise:
     return CATALOGUE[name].with_overrides(**overrides)
 
 
-__all__ = ["CATALOGUE", "MODES", "UNITS", "Exercise", "get_exercise"]
+__all__ = [
+    "CATALOGUE",
+    "MOCAP6_EXERCISES",
+    "MODES",
+    "UNITS",
+    "Exercise",
+    "catalogue_exercise",
+    "catalogue_labels",
+    "get_exercise",
+]

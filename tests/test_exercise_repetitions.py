@@ -15,6 +15,7 @@ from eetorch.exercise.repetitions import (
     exercise_repetitions,
     find_repetitions,
 )
+from eetorch.synth.motions import EXERCISES as SYNTH_EXERCISES
 
 FPS = 25.0
 
@@ -95,7 +96,7 @@ def test_errors():
     with pytest.raises(ValueError, match="min_rom"):
         find_repetitions(np.zeros(10), FPS, 0)
     with pytest.raises(KeyError, match="unknown exercise"):
-        get_exercise("jumping_jacks")
+        get_exercise("no_such_exercise")
     with pytest.raises(KeyError, match="carrier"):
         exercise_repetitions({"x": np.zeros(5)}, FPS, get_exercise("waving"))
 
@@ -203,7 +204,9 @@ def body():
     return BodyModel(dtype=torch.float64)
 
 
-@pytest.mark.parametrize("name", sorted(n for n in CATALOGUE if CATALOGUE[n].mode != "whole"))
+# the exercises the synthetic suite animates (the sit-to-stand and the captured sessions'
+# exercises have no render: tests/test_exercise_sit_to_stand.py, tests/test_catalogue_captured.py)
+@pytest.mark.parametrize("name", sorted(n for n in CATALOGUE if n in SYNTH_EXERCISES))
 def test_benchmark_exercises_from_ground_truth_poses(body, name):
     """Every exercise of the benchmark, its ground-truth poses (FK of the motion): exact counts."""
     from eetorch.synth.motions import make_motion

@@ -191,16 +191,18 @@ def compare(reps: ExerciseRepetitions, prescription: Prescription) -> Comparison
     reps_per_set = [set_of.count(s) for s in range(1, sets_done + 1)]
 
     verdicts: list[Verdict] = []
-    limb = "arm"
+    limb = ex.limb
     unit = ex.unit_word
-    # a whole-body measure is judged by its rise: its height depends on where the camera
-    # puts the floor (a user's video assumes it), its rise does not
-    verb = "rose by" if ex.mode == "whole" else "reached"
+    # a whole-body measure is judged by its rise (a falling carrier by its fall): its height
+    # depends on where the camera puts the floor (a user's video assumes it), its rise does not
+    verb = (
+        "rose by" if ex.mode == "whole" else "went down by" if ex.direction == "fall" else "reached"
+    )
     for r, s_idx in zip(reps.repetitions, set_of):
         sides = (
             [(s, v["peak_angle"]) for s, v in r.sides.items()]
             if r.sides
-            else [(r.side, r.rom if ex.mode == "whole" else abs(r.peak_angle))]
+            else [(r.side, r.rom if ex.judged_by_rom else abs(r.peak_angle))]
         )
         for side, peak in sides:
             if p.side != "both" and side != p.side:
@@ -214,6 +216,12 @@ def compare(reps: ExerciseRepetitions, prescription: Prescription) -> Comparison
             if ex.mode == "axial" and side in SIDE_WORDS:
                 who = f" (to the {SIDE_WORDS[side]})"
             did = f"Repetition {r.index}{who} {verb} {_fmt(peak)} {unit} of {_fmt(p.target_angle)}"
+            if ex.contralateral and side in SIDE_WORDS:  # counted on the other arm's swing
+                arm = SIDE_WORDS["r" if side == "l" else "l"]
+                did = (
+                    f"Repetition {r.index}{who}: your {arm} arm swung to {_fmt(peak)} {unit} "
+                    f"of {_fmt(p.target_angle)}"
+                )
             if reached and short <= 0:
                 msg = f"{did}: well done."
             elif reached:
@@ -259,12 +267,18 @@ def compare(reps: ExerciseRepetitions, prescription: Prescription) -> Comparison
                 f"{good} of {len(verdicts)} reached the target of {_fmt(p.target_angle)} "
                 f"{unit} (within {_fmt(p.tolerance)})."
             )
+    if ex.note:
+        lines.append(ex.note)
     sym = reps.symmetry()
     if sym["difference"] is not None and abs(sym["difference"]) >= 5.0 and ex.mode != "axial":
         lo, hi = ("left", "right") if sym["difference"] < 0 else ("right", "left")
-        lines.append(
-            f"Your {lo} arm moved on average {abs(sym['difference']):.0f} degrees less than your {hi}."
-        )
+        diff = f"{abs(sym['difference']):.0f} {unit}"
+        if ex.contralateral:
+            lines.append(
+                f"With your {lo} {limb} your arm swung on average {diff} less than with your {hi}."
+            )
+        else:
+            lines.append(f"Your {lo} {limb} moved on average {diff} less than your {hi}.")
     if reps.partial:
         lines.append(
             f"{len(reps.partial)} movement(s) at the end were not finished (no return to the start)."

@@ -18,6 +18,12 @@ before it. Tempo: duration, rise and return times in seconds.
 Streaming (:class:`RepetitionCounter`): the same hysteresis, causal and in constant
 memory (a running moving average and two running extremes), for live feedback.
 
+A falling carrier (``Exercise.direction == "fall"``: the squat's pelvis height) is counted on
+its negative, offline and streaming; the repetitions' values and curves are the carrier's own
+(the peak is the lowest point, the range of motion the fall). A ``contralateral`` exercise
+(knee raises on the opposite arm's swing) labels each repetition with the side opposite its
+carrier's.
+
 Shapes: ``T`` frames.
 """
 
@@ -26,7 +32,7 @@ from __future__ import annotations
 import warnings
 from collections import deque
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
@@ -199,7 +205,8 @@ class ExerciseRepetitions:
         exercise: the catalogue entry.
         repetitions: in time order, index from 1; ``side`` is ``"both"`` for bilateral
             repetitions (with ``sides`` holding each side's figures) and for those of a whole-body
-            measure, ``"l"``/``"r"`` otherwise (for axial exercises: the side turned to).
+            measure or a single carrier, ``"l"``/``"r"`` otherwise (for axial exercises: the
+            side turned to; for contralateral ones: the side exercised, opposite the carrier's).
         curves: the smoothed curves the counting used, by name.
         partial: peak frames of unfinished movements.
         fps: the frame rate of the curves.
@@ -274,6 +281,10 @@ def exercise_repetitions(
     missing = [c for c in exercise.carriers() if c not in angles]
     if missing:
         raise KeyError(f"angles lack the carrier angles {missing} of {exercise.name!r}")
+    if exercise.direction == "fall":  # counted on the negative, the figures its own
+        neg = {c: -np.asarray(angles[c], dtype=np.float64) for c in exercise.carriers()}
+        res = exercise_repetitions({**angles, **neg}, fps, replace(exercise, direction="rise"))
+        return _negated(res, exercise)
     kw = dict(
         fps=fps,
         min_rom=exercise.min_rom,
@@ -290,7 +301,7 @@ def exercise_repetitions(
         curves[exercise.angle] = signed
         for r in reps:
             r.side = "l" if signed[r.peak] >= 0 else "r"
-    elif exercise.mode in ("unilateral", "whole"):
+    elif exercise.mode in ("unilateral", "whole", "single"):
         name = exercise.carriers()[0]
         side = exercise.side if exercise.mode == "unilateral" else "both"
         reps, y, partial = find_repetitions(angles[name], side=side, **kw)
@@ -304,6 +315,9 @@ def exercise_repetitions(
             curves[name] = y
         reps = _one_side_at_a_time(sorted(reps, key=lambda r: r.peak))
         partial.sort()
+        if exercise.contralateral:  # the left carrier counts the right side's repetitions
+            for r in reps:
+                r.side = _OTHER[r.side]
     else:  # bilateral
         ln, rn = exercise.carriers()
         with warnings.catch_warnings():  # frames where neither side is observable stay NaN
@@ -326,6 +340,21 @@ def exercise_repetitions(
     for i, r in enumerate(reps):
         r.index = i + 1
     return ExerciseRepetitions(exercise, reps, curves, partial, float(fps))
+
+
+_OTHER = {"l": "r", "r": "l"}
+
+
+def _negated(res: ExerciseRepetitions, exercise: Exercise) -> ExerciseRepetitions:
+    """The repetitions counted on a falling carrier's negative, with the carrier's own figures:
+    start, peak (the lowest point) and end values and the curves negated back; ranges of motion
+    (the falls) stay positive."""
+    for r in res.repetitions:
+        r.start_angle, r.peak_angle, r.end_angle = -r.start_angle, -r.peak_angle, -r.end_angle
+        for v in r.sides.values():
+            v["peak_angle"], v["start_angle"] = -v["peak_angle"], -v["start_angle"]
+    curves = {k: -v for k, v in res.curves.items()}
+    return ExerciseRepetitions(exercise, res.repetitions, curves, res.partial, res.fps)
 
 
 def _one_side_at_a_time(reps: list, overlap: float = 0.5, ratio: float = 0.6) -> list:
@@ -467,6 +496,7 @@ class ExerciseCounter:
         self.counters = {n: RepetitionCounter(exercise.min_rom, w, stall) for n in names}
         self.overlap, self.ratio = float(overlap), float(ratio)
         self._alternating = exercise.mode == "alternating"
+        self._fall = exercise.direction == "fall"  # the counters are fed the negative
         # alternating: (carrier, start, end, rom, peak) of the repetitions held back / counted
         self._pending: list[tuple[str, int, int, float, float]] = []
         self._counted: deque[tuple[str, int, int, float, float]] = deque(maxlen=8)
@@ -508,7 +538,7 @@ class ExerciseCounter:
         done = False
         for n, v in self.signal(angles).items():
             c = self.counters[n]
-            if c.update(v) and self._keep(c):
+            if c.update(-v if self._fall else v) and self._keep(c):
                 done = True
                 if self._alternating:
                     self._pending.append((n, *c.last_span, float(c.last_rom), float(c.last_peak)))
@@ -561,8 +591,19 @@ class ExerciseCounter:
 
     @property
     def last_peak(self) -> float | None:
-        """The peak angle of the last repetition counted."""
-        return self._last("last_peak", 4)
+        """The peak angle of the last repetition counted (a falling carrier's lowest value)."""
+        v = self._last("last_peak", 4)
+        return -v if self._fall and v is not None else v
+
+    @property
+    def last_side(self) -> str | None:
+        """The side of the last repetition counted (``"l"``, ``"r"``: the exercised side of
+        a ``contralateral`` exercise, the carrier's other), ``None`` where the sides are not
+        counted apart or none was counted."""
+        if not self._alternating or not self._counted:
+            return None
+        side = self._counted[-1][0][0]
+        return _OTHER[side] if self.exercise.contralateral else side
 
     @property
     def last_rom(self) -> float | None:
