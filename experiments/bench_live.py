@@ -48,7 +48,8 @@ from omegaconf import OmegaConf  # noqa: E402
 import eetorch.live  # noqa: E402, F401  (the config resolvers)
 from eetorch.data import load_sequence  # noqa: E402
 from eetorch.detect.mediapipe import PoseDetector, detect_keypoints  # noqa: E402
-from eetorch.exercise.live import LiveSession, draw_feedback  # noqa: E402
+from eetorch.exercise.live import LiveSession  # noqa: E402
+from eetorch.exercise.overlay import draw_feedback  # noqa: E402
 from eetorch.session.stream import CameraFeed, FileFeed  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]

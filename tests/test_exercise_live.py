@@ -18,13 +18,9 @@ import eetorch.live  # noqa: F401  (registers the config resolvers)
 from eetorch.data import load_sequence
 from eetorch.errors import ConfigError
 from eetorch.exercise import live as live_mod
-from eetorch.exercise.live import (
-    LiveSession,
-    draw_feedback,
-    frame_flags,
-    run_live,
-    unsure_angles,
-)
+from eetorch.exercise.live import LiveSession, run_live
+from eetorch.exercise.overlay import draw_feedback
+from eetorch.exercise.reliability import frame_flags, unsure_angles
 
 ROOT = Path(__file__).resolve().parents[1]
 CONF = str(ROOT / "conf")

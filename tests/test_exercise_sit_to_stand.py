@@ -201,6 +201,7 @@ def test_the_live_dial_of_a_stand_has_no_target_tick(short_sequence):
     draws no target tick, where an angle's dial does."""
     import eetorch.exercise.live as live_mod
     from eetorch.data import load_sequence
+    from eetorch.exercise.overlay import draw_feedback
 
     seq = load_sequence(short_sequence)
     frame = np.zeros_like(np.asarray(seq.frames[0]))  # black: only the overlay is coloured
@@ -212,7 +213,7 @@ def test_the_live_dial_of_a_stand_has_no_target_tick(short_sequence):
     )  # fmt: skip
 
     def red(ex, angles):
-        img = live_mod.draw_feedback(
+        img = draw_feedback(
             frame, live_mod.LiveFrame(**base, angles=angles), seq.camera, get_exercise(ex)
         )
         H, W = img.shape[:2]

@@ -9,6 +9,8 @@
 - :mod:`~eetorch.exercise.report`: report.html, angles.csv, repetitions.csv, summary.json.
 - :mod:`~eetorch.exercise.history`: a patient's progress, a view of the session record.
 - :mod:`~eetorch.exercise.live`: the streaming tracker with live feedback.
+- :mod:`~eetorch.exercise.overlay`: the live feedback drawn on the frame.
+- :mod:`~eetorch.exercise.reliability`: the per-frame reliability flags.
 
 Commands: ``python -m eetorch.exercise`` (analyse a sequence or a run),
 ``python -m eetorch.exercise.history PATIENT``, ``python -m eetorch.live``. See

@@ -1,33 +1,39 @@
 """Live feedback: the tracker on a camera or a video as it plays, with the exercise drawn on it.
 
-:class:`LiveSession` puts together the streaming pieces of :mod:`eetorch.session.stream`: the engine
-(``engine=``, default the keypoint-anchored particle filter of ``conf/run.yaml``), the causal
-keypoint evidence (:class:`eetorch.session.detector.KeypointStream`) and, per frame, the pose's
-clinical angles, the repetition counter (:class:`ExerciseCounter`) and the reliability marks
-(:func:`frame_flags`). :meth:`LiveSession.frames` runs a source through the pipeline
-(:func:`eetorch.session.stream.run_stream`: the detector in a worker beside the tracker) and yields a
-:class:`LiveFrame` per tracked frame; :meth:`LiveSession.finish` writes the session's
-report (:func:`eetorch.exercise.report.write_report`, the one ``python -m eetorch.exercise``
-writes, with the reliability marks) from the poses so far.
+Where a frame goes (``python -m eetorch.live``, :func:`run_live`):
 
-Reliability (:func:`frame_flags`), from the detector's view of the frame and the engine's
-step: ``no_person`` (the detector sees nobody), ``l_arm_lost`` / ``r_arm_lost`` (a shoulder,
-elbow or wrist below the detector's ``min_confidence`` or outside the picture),
-``low_confidence`` (the ten joints' mean confidence below it), ``out_of_frame`` (the head or a
-shoulder detected outside the picture: the person is leaving it) and ``depth_flip`` (the engine's step
-reports an unresolved front/back ambiguity, ``TrackStep.depth_flip``; the particle filter does
-not report it). An angle is unsure when a flag concerns its side (arm flags) or the whole
-body (the others); a repetition is unsure when more than ``max_unsure_fraction`` of its frames
-are. Without a detector (``keypoints=none``, the paper's filter) there are no marks.
+1. **source**: :func:`_open_input` opens it (:func:`eetorch.session.stream.open_source`: a
+   :class:`~eetorch.session.stream.CameraFeed` or a video's
+   :class:`~eetorch.session.stream.FileFeed`; a sequence's frames); without a sequence
+   :func:`_start` finds the camera and the start pose in the first frames
+   (:func:`eetorch.session.video.find_start`).
+2. **detector worker and engine**: :meth:`LiveSession.frames` runs the feed through
+   :func:`eetorch.session.stream.run_stream`: the detector in its worker
+   (:meth:`LiveSession.detector`, :func:`eetorch.session.stream.detector_worker`) detects frame
+   ``t + 1`` while the engine (:func:`eetorch.session.stream.build_engine`) tracks frame ``t``
+   on the causal keypoint evidence (:class:`eetorch.session.detector.KeypointStream`).
+3. **analysis**: :meth:`LiveSession._analyse` turns the step into a :class:`LiveFrame`: the
+   pose's clinical angles (:mod:`eetorch.angles`), the repetition counter
+   (:class:`eetorch.exercise.repetitions.ExerciseCounter`), the reliability marks
+   (:mod:`eetorch.exercise.reliability`) and where to stand (:mod:`eetorch.exercise.view`).
+4. **per-frame sinks**: in :func:`_run_live`'s loop, :meth:`_Screen.show` draws the overlay
+   (:func:`eetorch.exercise.overlay.draw_feedback`), shows it in a window and/or records
+   ``live.mp4`` (:class:`eetorch.data.encode.VideoWriter`).
+5. **session sinks**, at the end of the source or on quitting (q, Esc, Ctrl-C, SIGTERM,
+   SIGHUP): :meth:`LiveSession.finish` smooths the session (``smoother=sequence``:
+   :func:`eetorch.session.pipeline.run_smoother`) and writes the poses and the report
+   (:func:`eetorch.exercise.report.write_report`); ``live.json``; the patient's record
+   (:class:`eetorch.exercise.session_record.SessionSink`).
 
-``python -m eetorch.live`` (:func:`run_live`, ``conf/exercise_live.yaml``): ``source=0`` (a
-camera) or ``source=clip.mp4`` with nothing else finds the camera from ``camera.*``, the
-subject from ``subject.height`` and the start pose in the first frame (``init=auto``, as
-``python -m eetorch.run video=``); ``sequence.path=DIR`` instead takes a sequence's calibrated
-camera, known start pose and plate (and its frames without ``source``). It shows the overlay
-(:func:`draw_feedback`) in a window where OpenCV has a GUI and a display exists, else records
-``live.mp4``; quitting (q, Esc, Ctrl-C) or the end of the source writes ``live.json``, the
-report and the poses of the frames tracked so far.
+``python -m eetorch.live`` (``conf/exercise_live.yaml``): ``source=0`` (a camera) or
+``source=clip.mp4`` with nothing else finds the camera from ``camera.*``, the subject from
+``subject.height`` and the start pose in the first frame (``init=auto``, as ``python -m
+eetorch.run video=``); ``sequence.path=DIR`` instead takes a sequence's calibrated camera,
+known start pose and plate (and its frames without ``source``). It shows the overlay in a
+window where OpenCV has a GUI and a display exists, else records ``live.mp4``; quitting or the
+end of the source writes ``live.json``, the report and the poses of the frames tracked so far.
+The engine is ``engine=`` (default the keypoint-anchored particle filter of ``conf/run.yaml``);
+without a detector (``keypoints=none``, the paper's filter) there are no reliability marks.
 
 Shapes: ``T`` frames so far, ``D`` joint angles, ``(H, W, 3)`` uint8 RGB frames.
 """
@@ -48,82 +54,15 @@ import torch
 
 from eetorch.angles import ANGLE_NAMES, BODY_MEASURES, body_measures, clinical_angles
 from eetorch.catalogue import Exercise, get_exercise
-from eetorch.exercise.chair_stand import live_text
+from eetorch.exercise.overlay import draw_feedback
 from eetorch.exercise.prescription import Prescription, default_prescription
+from eetorch.exercise.reliability import frame_flags, unsure_angles
 from eetorch.exercise.repetitions import ExerciseCounter
 from eetorch.joints import STANDARD_JOINTS
 
 log = logging.getLogger("eetorch.live")
 
-__all__ = [
-    "FLAGS",
-    "LiveFrame",
-    "LiveSession",
-    "draw_feedback",
-    "frame_flags",
-    "run_live",
-    "unsure_angles",
-]
-
-FLAGS = ("no_person", "l_arm_lost", "r_arm_lost", "low_confidence", "out_of_frame", "depth_flip")
-"""The reliability flags of a frame (module docstring)."""
-
-_ARM = {
-    s: [STANDARD_JOINTS.index(f"{s}_{j}") for j in ("shoulder", "elbow", "wrist")] for s in "lr"
-}
-_IN_VIEW = [STANDARD_JOINTS.index(n) for n in ("head", "l_shoulder", "r_shoulder")]
-_CUES = {
-    "no_person": "Step into the picture",
-    "out_of_frame": "Move back: you are leaving the picture",
-    "l_arm_lost": "Left arm not seen",
-    "r_arm_lost": "Right arm not seen",
-    "low_confidence": "Hard to see you: more light, face the camera",
-    "depth_flip": "Unsure whether the arm is in front or behind",
-}
-
-
-def frame_flags(
-    detection, image_size: tuple[int, int], min_confidence: float = 0.5, step=None
-) -> tuple[str, ...]:
-    """The reliability flags (:data:`FLAGS`) of one frame.
-
-    Args:
-        detection: the detector's :class:`~eetorch.detect.mediapipe.Keypoints` of the frame
-            (one frame), or ``None`` (no detector: no flags from it).
-        image_size: ``(width, height)`` of the detected frame.
-        min_confidence: a joint below this confidence counts as not seen.
-        step: the engine's ``TrackStep`` (its ``depth_flip``, where the engine reports one).
-    """
-    flags: list[str] = []
-    if detection is not None:
-        conf = np.asarray(detection.confidence[0], dtype=np.float64)
-        if not bool(np.asarray(detection.detected).any()):
-            flags.append("no_person")
-        else:
-            uv = np.asarray(detection.uv[0])
-            w, h = image_size
-            inside = (uv[:, 0] >= 0) & (uv[:, 0] < w) & (uv[:, 1] >= 0) & (uv[:, 1] < h)
-            seen = (conf >= min_confidence) & inside
-            flags += [f"{s}_arm_lost" for s in "lr" if not seen[_ARM[s]].all()]
-            if float(conf.mean()) < min_confidence:
-                flags.append("low_confidence")
-            if not inside[_IN_VIEW].all():
-                flags.append("out_of_frame")
-    if step is not None and bool(getattr(step, "depth_flip", False)):
-        flags.append("depth_flip")
-    return tuple(flags)
-
-
-def unsure_angles(flags: tuple[str, ...], exercise: Exercise) -> tuple[str, ...]:
-    """The exercise's carrier angles that ``flags`` make unsure (an arm's flag its side's
-    angles; the other flags every angle)."""
-    body = any(f for f in flags if not f.endswith("_arm_lost"))
-    out = []
-    for name in exercise.carriers():
-        side = name[0] if name[:2] in ("l_", "r_") else None
-        if body or (side is not None and f"{side}_arm_lost" in flags):
-            out.append(name)
-    return tuple(out)
+__all__ = ["LiveFrame", "LiveSession", "run_live"]
 
 
 @dataclass
@@ -143,8 +82,9 @@ class LiveFrame:
         new_repetition: this frame completed a repetition.
         last_peak, last_rom: the last completed repetition's peak angle and range of motion.
         target: the prescription's target angle.
-        flags: the reliability flags (:func:`frame_flags`); ``unsure`` the carriers they
-            make unsure; ``reliability`` whether there was a detector to judge by.
+        flags: the reliability flags (:func:`~eetorch.exercise.reliability.frame_flags`);
+            ``unsure`` the carriers they make unsure; ``reliability`` whether there was a
+            detector to judge by.
         dropped: source frames skipped before this one (a camera ahead of the loop).
         latency_s: from reading the frame to its pose.
         track_s, detect_s, wait_s: the engine's time, the detector's, and how long the loop
@@ -481,176 +421,6 @@ class LiveSession:
 
 
 # --------------------------------------------------------------------------------------
-# The overlay
-# --------------------------------------------------------------------------------------
-
-_GREEN, _ORANGE, _RED, _WHITE, _GREY = (
-    (0, 220, 0),
-    (255, 160, 0),
-    (230, 40, 40),
-    (255, 255, 255),
-    (90, 90, 90),
-)
-
-
-def _text(img, s: str, org, scale: float, color, thick: int = 1) -> None:
-    """Text on a dark box (readable on any background)."""
-    import cv2
-
-    (w, h), base = cv2.getTextSize(s, cv2.FONT_HERSHEY_SIMPLEX, scale, thick)
-    x, y = org
-    cv2.rectangle(img, (x - 2, y - h - 2), (x + w + 2, y + base), (0, 0, 0), -1)
-    cv2.putText(img, s, org, cv2.FONT_HERSHEY_SIMPLEX, scale, color, thick, cv2.LINE_AA)
-
-
-def _dial(
-    img, centre, radius: int, value: float, target: float | None, tolerance: float, top: float
-):
-    """A half-circle gauge: the current angle's arc, the target's tick (degrees, 0..``top``;
-    ``target`` ``None``: no tick, the arc green)."""
-    import cv2
-
-    def at(deg: float) -> tuple[int, int]:  # 0 at the left end, ``top`` at the right
-        a = np.pi * (1.0 - float(np.clip(deg / top, 0.0, 1.0)))
-        return int(centre[0] + radius * np.cos(a)), int(centre[1] - radius * np.sin(a))
-
-    th = max(2, radius // 6)
-    cv2.ellipse(img, centre, (radius, radius), 0, 180, 360, _GREY, th, cv2.LINE_AA)
-    if np.isfinite(value):
-        end = 180 + 180 * float(np.clip(value / top, 0.0, 1.0))
-        col = _GREEN if target is None or value >= target - tolerance else _ORANGE
-        cv2.ellipse(img, centre, (radius, radius), 0, 180, end, col, th, cv2.LINE_AA)
-        cv2.line(img, centre, at(value), _WHITE, max(1, th // 2), cv2.LINE_AA)
-    if target is None:
-        return
-    x, y = at(target)
-    cx, cy = centre
-    cv2.line(
-        img, (x, y), (int(cx + 1.25 * (x - cx)), int(cy + 1.25 * (y - cy))), _RED, th, cv2.LINE_AA
-    )
-
-
-def draw_feedback(
-    frame: np.ndarray,
-    out: LiveFrame,
-    camera,
-    exercise: Exercise,
-    prescription: Prescription | None = None,
-    *,
-    mirror: bool = False,
-    fps: float | None = None,
-) -> np.ndarray:
-    """The overlay the patient sees.
-
-    The skeleton (an unsure arm in orange), the exercise's angle as a number and a dial
-    against the target, the repetition count against the prescription (and how many were
-    unsure), the last repetition's range of motion against the target, a cue when an arm is
-    lost or the person leaves the picture (else, in smaller type, where to stand when the
-    bend is towards the camera: :attr:`LiveFrame.hint`), and the latency in the corner. A
-    ``?`` marks an angle the tracker is unsure of.
-
-    Args:
-        frame: RGB ``(H, W, 3)`` uint8, as tracked (not modified).
-        out: this frame's :class:`LiveFrame`.
-        camera: the tracking camera.
-        exercise: the exercise.
-        prescription: the prescription (target, tolerance, repetitions); default the
-            catalogue's.
-        mirror: show the image mirrored (as a mirror does for the patient); the numbers,
-            and which arm is called left, stay the subject's own.
-        fps: the loop's frame rate to show beside the latency.
-
-    Returns:
-        The annotated RGB image.
-    """
-    import cv2
-
-    from eetorch.viz import draw_skeleton
-
-    p = prescription or default_prescription(exercise.name)
-    img = np.ascontiguousarray(frame[:, ::-1] if mirror else frame).copy()
-    H, W = img.shape[:2]
-    uv = camera.project(torch.as_tensor(out.joints[None], dtype=camera.K.dtype)).numpy()[0]
-    if mirror:
-        uv[:, 0] = (W - 1) - uv[:, 0]
-    draw_skeleton(img, uv, _GREEN)
-    th = max(1, W // 200)
-    for s in "lr":
-        if f"{s}_arm_lost" in out.flags and np.isfinite(uv).all():
-            a, b, c = (tuple(int(round(v)) for v in uv[j]) for j in _ARM[s])
-            cv2.line(img, a, b, _ORANGE, th + 1, cv2.LINE_AA)
-            cv2.line(img, b, c, _ORANGE, th + 1, cv2.LINE_AA)
-    s = max(0.45, W / 700)
-    line = int(30 * s)
-    cv2.rectangle(img, (0, 0), (W, int(2.3 * line)), (0, 0, 0), -1)
-    reps = f"reps {out.count}/{p.repetitions}"
-    if out.unsure_count:
-        reps += f" ({out.unsure_count}?)"
-    _text(img, f"{exercise.name.replace('_', ' ')}   {reps}", (6, int(0.9 * line)), s, _WHITE)
-    parts = []
-    for name in exercise.carriers():
-        v = out.angles.get(name, float("nan"))
-        side = {"l": "left ", "r": "right "}.get(name[0], "") if name[:2] in ("l_", "r_") else ""
-        mark = "?" if name in out.unsure else ""
-        parts.append(f"{side}{'--' if not np.isfinite(v) else f'{v:.0f}'}{mark}")
-    col = _ORANGE if out.unsure else (255, 255, 0)
-    unit = "" if exercise.unit == "deg" else f" {exercise.unit}"
-    clock = ""
-    if exercise.mode == "whole":  # the chair-stand tests' clock
-        clock = "   " + live_text(out.clock_s, out.stands_s)
-    _text(img, "  ".join(parts) + f"   target {p.target_angle:.0f}{unit}{clock}",
-          (6, int(1.9 * line)), s, col)  # fmt: skip
-    # the dial with the angle in it, and the last range of motion against the prescription
-    r = max(24, int(min(W, H) / 7))
-    centre = (W - r - 10, H - int(0.5 * line) - 4)
-    top = max(180.0, 1.1 * p.target_angle) if exercise.unit == "deg" else 120.0  # cm
-    # a whole-body measure's target is a rise, not a level of the dial's height: no tick
-    tick = None if exercise.mode == "whole" else p.target_angle
-    _dial(img, centre, r, out.carrier, tick, p.tolerance, top)
-    val = "--" if not np.isfinite(out.carrier) else f"{out.carrier:.0f}{'?' if out.unsure else ''}"
-    big = 1.3 * s
-    tw = cv2.getTextSize(val, cv2.FONT_HERSHEY_SIMPLEX, big, 2)[0][0]
-    _text(img, val, (centre[0] - tw // 2, centre[1] - int(0.12 * r)), big, col, 2)
-    if out.last_rom is not None:
-        ok = out.last_rom >= p.target_angle - p.tolerance
-        txt = f"last ROM {out.last_rom:.0f}/{p.target_angle:.0f}{unit}"
-        tw = cv2.getTextSize(txt, cv2.FONT_HERSHEY_SIMPLEX, 0.8 * s, 1)[0][0]
-        _text(img, txt, (W - tw - 6, centre[1] - r - 8), 0.8 * s, _GREEN if ok else _ORANGE)
-    if out.new_repetition:
-        cv2.circle(img, (W - 14, int(0.9 * line)), max(5, line // 4), _GREEN, -1)
-    # the latency in the corner
-    lat = f"latency {1e3 * out.latency_s:.0f} ms" + (f"  {fps:.1f} fps" if fps else "")
-    if out.dropped:
-        lat += f"  dropped {out.dropped}"
-    _text(img, lat, (6, H - 8), 0.8 * s, _WHITE)
-    # the cue: the first flag that matters, big, in the middle; else where to stand
-    cue = next((_CUES[f] for f in FLAGS if f in out.flags), None)
-    if cue is None and out.hint:
-        cs = min(
-            0.8 * s,
-            0.9 * W / max(1, cv2.getTextSize(out.hint, cv2.FONT_HERSHEY_SIMPLEX, 1, 1)[0][0]),
-        )
-        _text(img, out.hint, (6, int(2.3 * line) + int(1.4 * line)), cs, _ORANGE)
-    if cue is not None:
-        cs = min(
-            1.1 * s, 0.9 * W / max(1, cv2.getTextSize(cue, cv2.FONT_HERSHEY_SIMPLEX, 1, 2)[0][0])
-        )
-        size = cv2.getTextSize(cue, cv2.FONT_HERSHEY_SIMPLEX, cs, 2)[0]
-        x0, y0 = max(0, (W - size[0]) // 2 - 8), H // 2 - size[1]
-        cv2.rectangle(img, (x0, y0 - 8), (min(W, x0 + size[0] + 16), y0 + size[1] + 8), _RED, -1)
-        _text(img, cue, (x0 + 8, y0 + size[1]), cs, _WHITE, 2)
-    if not out.reliability:
-        _text(
-            img,
-            "no detector: no reliability marks",
-            (6, int(2.3 * line) + int(0.6 * line)),
-            0.6 * s,
-            _GREY,
-        )
-    return img
-
-
-# --------------------------------------------------------------------------------------
 # The command
 # --------------------------------------------------------------------------------------
 
@@ -786,6 +556,56 @@ def _display_settings(cfg: Mapping[str, Any]) -> tuple[bool, bool, bool]:
     return show, bool(d.get("mirror", False)), record
 
 
+class _Screen:
+    """The frame's sinks in the loop: the overlay (:func:`eetorch.exercise.overlay.draw_feedback`)
+    drawn on it, shown in a window and/or recorded to ``path`` (``live.mp4``,
+    :class:`eetorch.data.encode.VideoWriter`: fragmented MP4, it survives any stop up to its
+    last second). :meth:`close` closes the recording (``WriteError`` where its last fragment
+    cannot be written) and the window."""
+
+    def __init__(self, session: LiveSession, window: bool, mirror: bool, record: bool, path, fps):
+        from eetorch.data.encode import VideoWriter  # before the first frame is tracked
+
+        self._writer_type = VideoWriter
+        self.session, self.window, self.mirror, self.record = session, window, mirror, record
+        self.path, self.fps = Path(path), float(fps)
+        self.writer = None
+        self.encode_s: list[float] = []  # the recording's time per frame
+
+    def show(self, out: LiveFrame, elapsed: float) -> bool:
+        """Draw, show and record one frame ``elapsed`` seconds into the loop; ``True`` when
+        the patient quits (q or Esc in the window)."""
+        import cv2
+
+        s = self.session
+        rate = (out.t + 1) / elapsed if elapsed > 0 else None
+        img = draw_feedback(
+            out.image, out, s.camera, s.exercise, s.prescription, mirror=self.mirror, fps=rate
+        )
+        if self.window:
+            cv2.imshow("eetorch", cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
+            if cv2.waitKey(1) & 0xFF in (27, ord("q")):
+                return True
+        if self.record:
+            t1 = time.perf_counter()
+            if self.writer is None:
+                h, w = img.shape[:2]
+                self.writer = self._writer_type(self.path, self.fps, (w, h))
+            self.writer.write(img)
+            self.encode_s.append(time.perf_counter() - t1)
+        return False
+
+    def close(self) -> None:
+        try:
+            if self.writer is not None:
+                self.writer.close()
+        finally:
+            if self.window:
+                import cv2
+
+                cv2.destroyAllWindows()
+
+
 _STOPPED_BY = {
     "terminated": "terminated (SIGTERM)",
     "hangup": "hang-up (SIGHUP)",
@@ -814,16 +634,46 @@ def run_live(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         return _run_live(cfg, outdir, stop)
 
 
-def _run_live(cfg: Mapping[str, Any], outdir: str | Path, stop) -> dict[str, Any]:
-    import cv2
-
+def _open_input(cfg: Mapping[str, Any], source, seq_path):
+    """The source (:func:`eetorch.session.stream.open_source`, or a sequence's frames) and what
+    the session starts from: ``(feed, camera, initial_joints, background, image_size, found,
+    stills)``; ``found`` the start found in the first frames (:func:`_start`), ``None`` for a
+    sequence's known start; ``stills`` indexable frames for the report's stills, or ``None``."""
     from eetorch.data import load_sequence
-    from eetorch.data.encode import VideoWriter
+    from eetorch.session.stream import FileFeed, open_source
+
+    found, stills_frames = None, None
+    if seq_path:
+        seq = load_sequence(Path(str(seq_path)).expanduser())
+        camera, joints0, background, size = (
+            seq.camera,
+            seq.initial_joints,
+            seq.background,
+            seq.image_size,
+        )
+        if source is None:
+            feed = FileFeed(iter(seq.frames), seq.fps, str(seq.path))
+            stills_frames = seq.frames
+        else:  # the sequence's calibrated pixels, the source's own rate
+            feed = open_source(source, size=tuple(size), fps=cfg.get("video_fps"))
+    else:
+        init = _init_config(cfg)
+        found, feed = _start(cfg, init, open_source(source, fps=cfg.get("video_fps")))
+        camera, joints0, background = found.camera, found.joints, None
+        size = tuple(camera.image_size)
+        if not feed.live:
+            from eetorch.data.video import open_frames
+
+            stills_frames = _From(open_frames(str(source), cfg.get("video_fps"))[0],
+                                  found.details["start_frame"])  # fmt: skip
+    return feed, camera, joints0, background, size, found, stills_frames
+
+
+def _run_live(cfg: Mapping[str, Any], outdir: str | Path, stop) -> dict[str, Any]:
     from eetorch.errors import ConfigError, InputError, StoppedEarlyError, WriteError, writing
     from eetorch.exercise.prescription import load_prescription
     from eetorch.exercise.session_record import SessionSink
     from eetorch.session.signals import SessionStopped
-    from eetorch.session.stream import FileFeed, open_source
 
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
@@ -839,31 +689,10 @@ def _run_live(cfg: Mapping[str, Any], outdir: str | Path, stop) -> dict[str, Any
         torch.set_num_threads(int(cfg["threads"]))
     ex = get_exercise(str(cfg["exercise"]), **dict(cfg.get("detection") or {}))
     pres = load_prescription(cfg["prescription"]) if cfg.get("prescription") else None
-    found, stills_frames = None, None
-    if seq_path:
-        seq = load_sequence(Path(str(seq_path)).expanduser())
-        camera, joints0, background, size = (
-            seq.camera,
-            seq.initial_joints,
-            seq.background,
-            seq.image_size,
-        )
-        if source is None:
-            feed = FileFeed(iter(seq.frames), seq.fps, str(seq.path))
-            stills_frames = seq.frames
-        else:  # the sequence's calibrated pixels, the source's own rate
-            feed = open_source(source, size=tuple(size), fps=cfg.get("video_fps"))
-        fps = feed.fps
-    else:
-        init = _init_config(cfg)
-        found, feed = _start(cfg, init, open_source(source, fps=cfg.get("video_fps")))
-        camera, joints0, background = found.camera, found.joints, None
-        size, fps = tuple(camera.image_size), feed.fps
-        if not feed.live:
-            from eetorch.data.video import open_frames
-
-            stills_frames = _From(open_frames(str(source), cfg.get("video_fps"))[0],
-                                  found.details["start_frame"])  # fmt: skip
+    feed, camera, joints0, background, size, found, stills_frames = _open_input(
+        cfg, source, seq_path
+    )
+    fps = feed.fps
     live_src = bool(feed.live)
     dropped_at_start = int(feed.dropped)
     session = LiveSession(cfg, camera, joints0, ex, fps, background, pres, found is None)
@@ -893,7 +722,8 @@ def _run_live(cfg: Mapping[str, Any], outdir: str | Path, stop) -> dict[str, Any
         input=str(source if source is not None else seq_path),
         prescription=session.prescription.to_dict(),
     )  # fmt: skip
-    writer, enc, out = None, [], None
+    screen = _Screen(session, show, mirror, record, outdir / "live.mp4", fps)
+    out = None
     stopped, ended, error = "end of the source", "end_of_source", None
     t_start = time.perf_counter()
     max_frames = cfg.get("max_frames") or (cfg.get("sequence") or {}).get("max_frames")
@@ -901,25 +731,10 @@ def _run_live(cfg: Mapping[str, Any], outdir: str | Path, stop) -> dict[str, Any
         with session.detector(worker) as det:
             frames = session.frames(feed, det, pipelined, max_frames)
             try:
-                for out in frames:
-                    elapsed = time.perf_counter() - t_start
-                    rate = (out.t + 1) / elapsed if elapsed > 0 else None
-                    img = draw_feedback(
-                        out.image, out, session.camera, ex, session.prescription,
-                        mirror=mirror, fps=rate,
-                    )  # fmt: skip
-                    if show:
-                        cv2.imshow("eetorch", cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
-                        if cv2.waitKey(1) & 0xFF in (27, ord("q")):
-                            stopped, ended = "quit (q or Esc)", "quit"
-                            break
-                    if record:
-                        t1 = time.perf_counter()
-                        if writer is None:  # survives any stop up to its last second
-                            h, w = img.shape[:2]
-                            writer = VideoWriter(outdir / "live.mp4", float(fps), (w, h))
-                        writer.write(img)
-                        enc.append(time.perf_counter() - t1)
+                for out in frames:  # the frame's way: the module docstring
+                    if screen.show(out, time.perf_counter() - t_start):
+                        stopped, ended = "quit (q or Esc)", "quit"
+                        break
                 if max_frames and out is not None and out.t + 1 >= int(max_frames):
                     stopped, ended = f"max_frames={int(max_frames)}", "max_frames"
                 elif live_src and ended == "end_of_source":  # a camera does not end by itself
@@ -936,13 +751,10 @@ def _run_live(cfg: Mapping[str, Any], outdir: str | Path, stop) -> dict[str, Any
         stop.disarm()  # from here on a signal is noted, not obeyed: the session is written
         wall = time.perf_counter() - t_start
         feed.close()
-        if writer is not None:
-            try:
-                writer.close()
-            except WriteError as err:  # the recording's last fragment: said, the rest kept
-                stopped, ended, error = "error", "error", error or str(err)
-        if show:
-            cv2.destroyAllWindows()
+        try:
+            screen.close()
+        except WriteError as err:  # the recording's last fragment: said, the rest kept
+            stopped, ended, error = "error", "error", error or str(err)
     n = len(session)
     session.counter.flush()  # an alternating exercise's last repetitions, still held back
     tm = {k: np.asarray(v) for k, v in session.timings.items()}
@@ -966,9 +778,9 @@ def _run_live(cfg: Mapping[str, Any], outdir: str | Path, stop) -> dict[str, Any
         detect_ms_median=ms("detect_s", 0),
         wait_ms_median=ms("wait_s"),
         analysis_ms_median=ms("analysis_s", 0),
-        encode_ms_per_frame=1e3 * float(np.mean(enc)) if enc else None,
+        encode_ms_per_frame=1e3 * float(np.mean(screen.encode_s)) if screen.encode_s else None,
         load_average=list(os.getloadavg()),
-        recorded=str(outdir / "live.mp4") if record and writer is not None else None,
+        recorded=str(screen.path) if screen.writer is not None else None,
     )
     rcfg = dict(cfg.get("report") or {})
     meta = {
