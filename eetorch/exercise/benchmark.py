@@ -146,11 +146,195 @@ def tracked_rows(runs: Path, names: list[str]) -> list[dict]:
     return rows
 
 
+# ----------------------------------------------------------------------------- captured suite
+
+CAPTURED_GENERATOR = "synth-exercises-1"
+"""``suite.json`` ``generator`` of the captured-exercise suite (``python -m eetorch.synth
+--config-name synth_exercises``): its sessions carry their truth, counted from the capture."""
+
+
+def captured_suite(suite: Path) -> dict[str, Any] | None:
+    """The captured suite's ``suite.json``, or ``None`` for a suite of another kind."""
+    f = suite / "suite.json"
+    if not f.is_file():
+        return None
+    d = _json_object(f)
+    if d.get("generator") != CAPTURED_GENERATOR:
+        return None
+    if not isinstance(d.get("sessions"), list):
+        raise InputError(f"{f}: no sessions list")
+    return d
+
+
+def score_session(session: dict[str, Any], reps, method: str, input_: str) -> dict[str, Any]:
+    """One row of ``benchmark.json``: a session's truth (``suite.json``) against measured
+    repetitions (:class:`eetorch.exercise.repetitions.ExerciseRepetitions`).
+
+    Each true repetition and side is matched to the measured repetition of that side (of
+    ``"both"`` for a bilateral or single carrier) whose peak lies in the true repetition's
+    window (``start_s`` to ``end_s``), the nearest in time to the true peak; each measured
+    repetition is matched at most once. Unmatched: ``rom`` and ``peak`` are ``None``.
+    """
+    t = session["truth"]
+    fps = float(session["fps"])
+    measured = []  # (side, peak time, rom, peak)
+    for r in reps.repetitions:
+        if r.sides:
+            for sd, v in r.sides.items():
+                measured.append((sd, v["peak"] / fps, v["rom"], v["peak_angle"], r.index))
+        else:
+            measured.append((r.side, r.peak_time_s, r.rom, r.peak_angle, r.index))
+    from eetorch.catalogue import get_exercise
+
+    axial = get_exercise(session["exercise"]).mode == "axial"  # the counter's peak: the turn's size
+    used: set[tuple[str, int]] = set()
+    sides = []
+    for tr in t["repetitions"]:
+        for ts in tr["sides"]:
+            peak_s = ts["peak_frame"] / fps
+            cands = [m for m in measured if m[0] == ts["side"] and (m[0], m[4]) not in used
+                     and tr["start_s"] <= m[1] <= tr["end_s"]]  # fmt: skip
+            best = min(cands, key=lambda m: abs(m[1] - peak_s)) if cands else None
+            if best is not None:
+                used.add((best[0], best[4]))
+            sides.append(
+                {
+                    "rep": tr["rep"],
+                    "side": ts["side"],
+                    "rom_true": ts["rom"],
+                    "rom": None if best is None else float(best[2]),
+                    "peak_true": abs(ts["peak"]) if axial else ts["peak"],
+                    "peak": None if best is None else float(best[3]),
+                }
+            )
+    return {
+        "name": session["name"],
+        "path": session["path"],
+        "split": session["split"],
+        "exercise": session["exercise"],
+        "input": input_,
+        "method": method,
+        "unit": session["unit"],
+        "count_true": int(t["count"]),
+        "count": int(reps.count),
+        "sides": sides,
+    }
+
+
+def captured_truth_rows(suite: Path, info: dict[str, Any]) -> list[dict[str, Any]]:
+    """The counter under test on every session's captured joints (``joints3d.npz``): method
+    ``counter``, input ``capture`` (what the counter finds with perfect poses)."""
+    from eetorch.data import load_sequence
+
+    rows = []
+    for s in info["sessions"]:
+        seq = load_sequence(suite / s["path"])
+        gt = load_truth(seq)
+        seq.close()
+        if gt is None:
+            raise InputError(f"{suite / s['path']}: no ground truth (joints3d.npz)")
+        a = analyse(gt["joints"], seq.fps, s["exercise"])
+        rows.append(score_session(s, a.reps, "counter", "capture"))
+    return rows
+
+
+def summary_table(rows: list[dict[str, Any]]) -> list[str]:
+    """Markdown: per split, method and input, then per exercise: sessions, counts exact, off
+    by more than one, repetition-sides matched, within 10 deg (5 cm), mean absolute range of
+    motion error, median absolute peak error."""
+    out = [
+        "| split | exercise | method | input | sessions | counts exact | off by >1 | "
+        "rep-sides matched | ROM within 10 deg / 5 cm | ROM MAE | median peak error |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    keys = sorted({(r["split"], r["method"], r["input"]) for r in rows})
+    for split, method, inp in keys:
+        sel = [r for r in rows if (r["split"], r["method"], r["input"]) == (split, method, inp)]
+        groups = [("all", sel)] + [
+            (e, [r for r in sel if r["exercise"] == e])
+            for e in sorted({r["exercise"] for r in sel})
+        ]
+        for name, g in groups:
+            sides = [x for r in g for x in r["sides"]]
+            tol = {r["name"]: (5.0 if r["unit"] == "cm" else 10.0) for r in g}
+            m = [(x, r) for r in g for x in r["sides"] if x["rom"] is not None]
+            err = [abs(x["rom"] - x["rom_true"]) for x, _ in m]
+            within = sum(abs(x["rom"] - x["rom_true"]) <= tol[r["name"]] for x, r in m)
+            perr = [abs(x["peak"] - x["peak_true"]) for x, _ in m]
+            exact = sum(r["count"] == r["count_true"] for r in g)
+            far = sum(abs(r["count"] - r["count_true"]) > 1 for r in g)
+            out.append(
+                f"| {split} | {name} | {method} | {inp} | {len(g)} | {exact} of {len(g)} | {far} | "
+                f"{len(m)} of {len(sides)} | {within} of {len(sides)} | "
+                f"{_f(float(np.mean(err)) if err else None)} | "
+                f"{_f(float(np.median(perr)) if perr else None)} |"
+            )
+    return out
+
+
+def _captured(a: argparse.Namespace, suite: Path, info: dict[str, Any]) -> int:
+    rows = captured_truth_rows(suite, info)
+    if a.runs:
+        runs = Path(a.runs)
+        runs.mkdir(parents=True, exist_ok=True)
+        rows += tracked_captured_rows(suite, info, runs, track=a.track, video=a.video)
+        (runs / "benchmark.json").write_text(
+            json.dumps({"suite": str(suite), "sessions": rows}, indent=2) + "\n", encoding="utf-8"
+        )
+    for line in summary_table(rows):
+        print(line)
+    return 0
+
+
+def tracked_captured_rows(
+    suite: Path, info: dict[str, Any], runs: Path, *, track: bool, video: bool
+) -> list[dict[str, Any]]:
+    """Rows of the sessions tracked into ``runs/<split>/<name>/<input>/`` (method ``eetorch``):
+    with ``track``, those without a run yet are tracked first (``python -m eetorch.exercise``,
+    a known-start sequence, or with ``video`` its plain video too)."""
+    import subprocess
+    import sys
+
+    from eetorch.exercise.analysis import load_run
+
+    rows = []
+    inputs = ["sequence"] + (["video"] if video else [])
+    for s in info["sessions"]:
+        for inp in inputs:
+            out = runs / s["path"] / inp
+            run = out / "tracking"
+            if not (run / "poses.npz").is_file() and track:
+                seq = (suite / s["path"]).resolve()
+                src = [f"sequence.path={seq}"]
+                if inp == "video":
+                    if not s.get("video"):
+                        raise InputError(f"{seq}: no video.mp4 (render the suite with video=true)")
+                    src = [f"video={seq / s['video']}"]
+                cmd = [sys.executable, "-m", "eetorch.exercise", *src, f"exercise={s['exercise']}",
+                       "truth=false", "outputs.progress=false", f"hydra.run.dir={out}"]  # fmt: skip
+                log.info("tracking %s (%s)", s["path"], inp)
+                r = subprocess.run(cmd, capture_output=True, text=True)
+                if r.returncode != 0:
+                    tail = (r.stderr.strip().splitlines() or ["?"])[-1]
+                    raise InputError(f"{s['path']} ({inp}): tracking failed: {tail}")
+            if not (run / "poses.npz").is_file():
+                continue
+            d = load_run(run)
+            a = analyse(
+                d["joints"], float(s["fps"]), s["exercise"], None, d["theta"], d["dof_names"]
+            )
+            rows.append(score_session(s, a.reps, "eetorch", inp))
+    return rows
+
+
 def _f(v, nd=1):
     return "n/a" if v is None or (isinstance(v, float) and not np.isfinite(v)) else f"{v:.{nd}f}"
 
 
 def _tables(a: argparse.Namespace) -> int:
+    info = captured_suite(Path(a.suite))
+    if info is not None:
+        return _captured(a, Path(a.suite), info)
     gt = ground_truth_rows(Path(a.suite))
     tr = tracked_rows(Path(a.runs), [r["exercise"] for r in gt]) if a.runs else None
     print("| exercise | carrier | true reps | counted | max peak (deg) | mean ROM (deg) |")
@@ -182,6 +366,13 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m eetorch.exercise.benchmark")
     ap.add_argument("suite", help="a synthetic suite directory (python -m eetorch.synth)")
     ap.add_argument("--runs", default=None, help="directory of tracked sessions, one per exercise")
+    ap.add_argument(
+        "--track", action="store_true",
+        help="captured suite: track the sessions that have no run in --runs yet",
+    )  # fmt: skip
+    ap.add_argument(
+        "--video", action="store_true", help="captured suite: also track the plain videos"
+    )
     return run_command("eetorch.exercise.benchmark", ap, _tables, argv)
 
 

@@ -4,7 +4,9 @@ The configuration is ``conf/synth.yaml`` (any key can be overridden on the comma
 e.g. ``exercises=[head_turn] frames=50 bvh.path=null``); the resolved configuration of
 every run is kept under ``outputs/synth/``. ``--config-name synth_mocap`` renders the
 motion-capture benchmark instead (``conf/synth_mocap.yaml``, e.g.
-``python -m eetorch.synth --config-name synth_mocap out=data/mocap``).
+``python -m eetorch.synth --config-name synth_mocap out=data/mocap``), and
+``--config-name synth_exercises`` the captured-exercise suite (``conf/synth_exercises.yaml``,
+e.g. ``python -m eetorch.synth --config-name synth_exercises clips=DIR out=data/exercises``).
 
 Bad input (a setting out of range such as ``frames=0``, an unknown exercise, a BVH file or
 folder that does not exist, an output folder that already holds a sequence without
@@ -41,6 +43,25 @@ def check_synth_config(c: dict[str, Any]) -> None:
     out = Path(str(c["out"])).expanduser()
     if out.exists() and not out.is_dir():
         raise ConfigError(f"out={c['out']} is invalid: not a directory")
+    if c.get("suite") == "exercises":
+        _int(c, "max_frames", 1, null=True)
+        _int(c, "views_per_segment", 1)
+        v = c["size"]
+        if not (isinstance(v, list) and len(v) == 2 and all(_is_size(x) for x in v)):
+            raise ConfigError(f"size={v} is invalid: must be [width, height], integers >= 32")
+        from eetorch.synth.exercise_capture import VIEWS, find_clips_dir
+
+        unknown = [n for n in c["views"] or () if n not in VIEWS]
+        if unknown or not c["views"]:
+            raise ConfigError(f"views={c['views']} is invalid: choose from {', '.join(VIEWS)}")
+        try:
+            find_clips_dir(c["clips"])
+        except FileNotFoundError as err:
+            raise ConfigError(f"clips={c['clips']} is invalid: {err}") from None
+        ld = c["labels_dir"]
+        if ld not in (None, "auto") and not Path(str(ld)).expanduser().is_dir():
+            raise ConfigError(f"labels_dir={ld} is invalid: no such folder")
+        return
     if c.get("suite") == "mocap":
         from eetorch.synth.mocap_suite import find_bvh_dir, suite_plan
 
@@ -102,6 +123,9 @@ def _render(c: dict[str, Any]) -> None:
     if c.get("suite") == "mocap":
         _mocap(c)
         return
+    if c.get("suite") == "exercises":
+        _exercises(c)
+        return
     from eetorch.synth.suite import write_suite
 
     paths = write_suite(
@@ -147,6 +171,29 @@ def _mocap(c: dict) -> None:
         from eetorch.synth.contact_sheet import contact_sheet
 
         log.info("contact sheet: %s", contact_sheet(c["out"], c["contact_sheet"]))
+
+
+def _exercises(c: dict) -> None:
+    from eetorch.synth.exercise_capture import truth_sheet, write_exercise_suite
+
+    paths = write_exercise_suite(
+        c["out"],
+        c["clips"],
+        int(c["seed"]),
+        labels_dir=c["labels_dir"],
+        fps=float(c["fps"]),
+        size=tuple(c["size"]),
+        views=list(c["views"]),
+        views_per_segment=int(c["views_per_segment"]),
+        only=c["only"],
+        max_frames=c["max_frames"],
+        video=bool(c["video"]),
+        progress=bool(c["progress"]),
+        overwrite=bool(c["overwrite"]),
+    )
+    log.info("wrote %d sessions to %s", len(paths), c["out"])
+    if c.get("truth_sheet"):
+        log.info("truth sheet: %s", truth_sheet(c["out"], c["truth_sheet"]))
 
 
 if __name__ == "__main__":

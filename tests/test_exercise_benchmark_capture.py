@@ -1,0 +1,73 @@
+"""The exercise benchmark on the captured-exercise suite: scoring against the suite's truth."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from system import SHARED_BVH
+
+from eetorch.exercise.analysis import analyse
+from eetorch.exercise.benchmark import main, score_session, summary_table
+
+SIDE_KEYS = {"rep", "side", "rom_true", "rom", "peak_true", "peak"}
+ROW_KEYS = {"name", "path", "split", "exercise", "input", "method", "unit", "count_true",
+            "count", "sides"}  # fmt: skip
+
+
+def _session(peaks_s, rom=60.0, fps=25.0):
+    reps = [{"rep": i + 1, "side": "both", "start_s": p - 0.8, "peak_s": p, "end_s": p + 0.8,
+             "sides": [{"side": "both", "peak": 70.0, "rom": rom, "peak_frame": int(p * fps)}]}
+            for i, p in enumerate(peaks_s)]  # fmt: skip
+    return {"name": "s", "path": "test/s", "split": "test", "exercise": "toe_touch", "unit": "deg",
+            "fps": fps, "truth": {"count": len(reps), "repetitions": reps}}  # fmt: skip
+
+
+def _toe_touches(n, fps=25.0):
+    """Standard joints bending forward ``n`` times by 70 degrees (2 s each)."""
+    t = np.arange(int((2 * n + 1) * fps)) / fps
+    lean = np.radians(35 * (1 - np.cos(np.pi * t)) * (t < 2 * n))
+    J = np.zeros((t.size, 10, 3))
+    up = np.stack([np.sin(lean), np.zeros_like(t), np.cos(lean)], -1)
+    J[:, 0] = [0, 0, 1.0]
+    J[:, 1] = J[:, 0] + 0.5 * up
+    for j, y in ((4, 0.18), (5, -0.18)):  # shoulders
+        J[:, j] = J[:, 1] + [0, y, 0]
+    J[:, 6], J[:, 7] = J[:, 4] - [0, 0, 0.3], J[:, 5] - [0, 0, 0.3]
+    J[:, 8], J[:, 9] = J[:, 6] - [0, 0, 0.25], J[:, 7] - [0, 0, 0.25]
+    J[:, 2], J[:, 3] = J[:, 1] + 0.1 * up, J[:, 1] + 0.25 * up
+    return J
+
+
+def test_score_matches_repetitions_in_their_windows():
+    s = analyse(_toe_touches(3), 25.0, "toe_touch")
+    assert s.reps.count == 3
+    peaks = [r.peak_time_s for r in s.reps.repetitions]
+    row = score_session(_session(peaks + [9.0]), s.reps, "eetorch", "sequence")
+    assert set(row) == ROW_KEYS and all(set(x) == SIDE_KEYS for x in row["sides"])
+    assert (row["count_true"], row["count"]) == (4, 3)
+    assert [x["rom"] is None for x in row["sides"]] == [False, False, False, True]
+    assert row["sides"][0]["rom"] == pytest.approx(70.0, abs=1.0)
+    table = "\n".join(summary_table([row]))
+    assert "| test | all | eetorch | sequence | 1 | 0 of 1 | 0 | 3 of 4 |" in table
+
+
+@pytest.mark.shared_data
+def test_benchmark_json_of_a_tiny_captured_suite(tmp_path):
+    from eetorch.synth.exercise_capture import write_exercise_suite
+
+    ex = SHARED_BVH.parent / "exercises"
+    clips = tmp_path / "clips"
+    clips.mkdir()
+    for n in ("13.asf", "13_30.amc", "13_30_truelabels.txt"):
+        (clips / n).symlink_to(ex / n)
+    suite = tmp_path / "suite"
+    write_exercise_suite(suite, clips, only=["squat"], max_frames=40, views_per_segment=1,
+                         progress=False)  # fmt: skip
+    runs = tmp_path / "runs"
+    assert main([str(suite), "--runs", str(runs)]) == 0
+    d = json.loads((runs / "benchmark.json").read_text())
+    (row,) = d["sessions"]
+    assert set(row) == ROW_KEYS and row["method"] == "counter" and row["input"] == "capture"
+    assert row["unit"] == "cm"
