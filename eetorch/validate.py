@@ -232,11 +232,13 @@ SMOOTHERS = ("none", "sequence")
 
 _FIT_KEYS = ("name", "velocity", "mirror", "flips", "flip_iterations", "flip_tolerance",
              "flip_threshold", "calibrate", "calibrate_3d", "calibrate_3d_raw", "ambiguity",
-             "ambiguity_m", "switch_margin", "solver")  # fmt: skip
+             "ambiguity_m", "switch_margin", "recover", "recover_confidence", "recover_min_joints",
+             "recover_prior", "recover_iterations", "recover_from",
+             "recover_margin", "recover_after", "solver")  # fmt: skip
 _SMOOTHER_KEYS = ("name", "iterations", "damping", "window", "overlap", "default", "sigma",
                   "velocity_weight", "free_start")  # fmt: skip
 _TERMS = {
-    "reprojection": ("weight", "sigma", "robust", "gate", "min_confidence"),
+    "reprojection": ("weight", "sigma", "robust", "gate", "min_confidence", "gate_mode"),
     "bones": (
         "weight",
         "sigma",
@@ -319,6 +321,7 @@ def _check_inference(cfg: Mapping[str, Any]) -> None:
         if "robust" in keys:
             _choice(cfg, f"energy.{term}.robust", sorted(ROBUST_LOSSES))
     _choice(cfg, "energy.head.moves", ("head", "all"))
+    _choice(cfg, "energy.reprojection.gate_mode", ("joint", "person"))
     _number(cfg, "energy.bones.calibration_max_turn", 0.0, 180.0)
     _number(cfg, "energy.bones.calibration_pose_gate", 0.0, 180.0)
     _number(cfg, "energy.silhouette.threshold", 0.0, 1.0, open_low=True)

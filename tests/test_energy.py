@@ -173,6 +173,35 @@ def test_reprojection_gate_and_left_right_swap(body):
     assert term.residuals(kin, Frame(1, swapped), False).energy().item() > 1.0
 
 
+def test_the_person_gate_keeps_a_fast_arm_and_drops_another_person(body):
+    """``gate_mode="person"``: a wrist detected 80 px from its predicted place (beyond the joint
+    gate of 36 px) counts while the detected torso is where the prediction's is; a whole
+    person 100 px away counts for nothing, as with the joint gate; without a torso detection
+    each joint is gated on its own."""
+    cam = _camera()
+    theta = _poses(body, 1)
+    X = body.points(theta)[0, body.standard_index]
+    uv = cam.project(X)
+    kin = Kinematics(body, theta, jacobian=False)
+    fast = uv.clone()
+    fast[9] += torch.tensor([80.0, 0.0], dtype=DT)  # the right wrist moved faster
+    fk = FrameKeypoints(fast, torch.ones(10, dtype=DT))
+    by_joint = Reprojection(cam, sigma=0.02, robust="l2", gate=0.15)
+    by_body = Reprojection(cam, sigma=0.02, robust="l2", gate=0.15, gate_mode="person")
+    e_joint = by_joint.residuals(kin, Frame(1, fk, extra={"gate_at": uv}), False).energy()
+    e_body = by_body.residuals(kin, Frame(1, fk, extra={"gate_at": uv}), False).energy()
+    assert e_joint.item() == pytest.approx(0.0, abs=1e-18)  # the wrist gated out
+    assert e_body.item() == pytest.approx((80.0 / (0.02 * 240)) ** 2, rel=1e-9)  # ... kept
+    other = FrameKeypoints(uv + 100.0, torch.ones(10, dtype=DT))
+    fr = Frame(1, other, extra={"gate_at": uv})
+    assert by_body.residuals(kin, fr, False).energy().item() == 0.0
+    no_torso = FrameKeypoints(fast, torch.tensor([0.0] * 6 + [1.0] * 4, dtype=DT))
+    fr = Frame(1, no_torso, extra={"gate_at": uv})
+    assert by_body.residuals(kin, fr, False).energy().item() == pytest.approx(0.0, abs=1e-18)
+    with pytest.raises(ValueError, match="gate_mode"):
+        Reprojection(cam, gate_mode="body")
+
+
 def test_lr_swapped_exchanges_sides_per_pose():
     x = torch.arange(10.0)[:, None].repeat(1, 2)
     c = lr_swapped(x[:, 0], torch.tensor([True]), vector=False)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 import torch
@@ -458,3 +460,97 @@ def test_image_term_in_the_solve_has_the_gradient_of_its_energy(short_sequence):
     e0 = term.residuals(Kinematics(body, th, False), fr, jacobian=False).energy()
     e1 = term.residuals(Kinematics(body, res.theta, False), fr, jacobian=False).energy()
     assert bool((e1 < e0).all()), (e0, e1)
+
+
+def _off_start(body, T=10):
+    """The truth moving, its exact 2-D and placed 3-D detections, and a first pose 1 m to the
+    side of it (a fit that has left the person: its projection ~100 px from every detection,
+    beyond the reprojection gate of 72 px). No latched root: nothing else pulls it back."""
+    cam, theta, X, _ = _synthetic(body, T=T)
+    kp = KeypointTerm(cam.project(X).numpy(), np.ones((T, 10)), world=(X - X[:, :1]).numpy(),
+                      world_weight=1.0, pelvis=X[:, 0].numpy())  # fmt: skip
+    off = theta[:1].clone()
+    off[:, 0] += 1.0
+    return cam, theta, X, kp, off
+
+
+def _track(body, cam, theta0, kp, X0, T, **cfg):
+    fit = _fit(body, cam, theta0, kp, X0, flips=False, mirror=False, **cfg)
+    fit.start(np.zeros((240, 320, 3), np.uint8))
+    steps = [fit.step(np.zeros((240, 320, 3), np.uint8)) for _ in range(1, T)]
+    est = torch.cat([theta0] + [s.theta for s in steps])
+    return body.points(est)[:, body.standard_index], steps, fit
+
+
+def test_a_fit_off_the_evidence_comes_back_to_the_detector_s_pose(body):
+    """Off the person, the gate hides every detection from the fit and the prior holds it
+    where it is: it stays a metre off. With ``recover`` the check fires at the first frame, the
+    detector's placed pose wins, and the fit is on the truth from then on."""
+    T = 10
+    cam, theta, X, kp, off = _off_start(body, T)
+    Xe, steps, _ = _track(body, cam, off, kp, X[0], T)
+    err = (Xe - X).norm(dim=-1).mean(-1)
+    assert err[1:].min() > 0.5, err  # lost for good
+    assert not any(s.recovered for s in steps)
+    Xe, steps, fit = _track(body, cam, off, kp, X[0], T, recover=0.1)
+    err = (Xe - X).norm(dim=-1).mean(-1)
+    assert steps[0].recovered and fit.off_evidence[1], err
+    assert err[1:].max() < 0.02, (
+        err
+    )  # back within 2 cm from the first frame on (no root: depth free)
+    assert not any(s.recovered for s in steps[2:])  # and no longer off
+
+
+def test_the_recovery_check_leaves_a_fit_on_the_evidence_alone(body):
+    """On the evidence the check never fires: the poses equal those without it, bit for bit."""
+    cam, theta, X, kp = _synthetic(body)
+    a, _, _ = _track(body, cam, theta[:1], kp, X[0], len(theta))
+    b, steps, fit = _track(body, cam, theta[:1], kp, X[0], len(theta), recover=0.05)
+    assert torch.equal(a, b) and not any(fit.off_evidence)
+
+
+def test_recovery_needs_confident_keypoints_and_a_placed_pose(body):
+    """Too few confident keypoints: no check; no placed 3-D pose: nothing to recover to."""
+    T = 4
+    cam, theta, X, kp, off = _off_start(body, T)
+    kp.confidence[:, 3:] = 0.2  # 3 confident keypoints of 10, fewer than recover_min_joints
+    _, steps, fit = _track(body, cam, off, kp, X[0], T, recover=0.1)
+    assert not any(fit.off_evidence) and not any(s.recovered for s in steps)
+    cam, theta, X, kp, off = _off_start(body, T)
+    kp = dataclasses.replace(kp, pelvis=None)
+    _, steps, fit = _track(body, cam, off, kp, X[0], T, recover=0.1)
+    assert all(fit.off_evidence[1:]) and not any(s.recovered for s in steps)
+
+
+def test_an_arm_off_its_detections_comes_back_onto_their_rays(body):
+    """One arm off (its shoulder flexed by 2 rad more: the elbow 58 px and the wrist 97 px
+    from their detections, beyond the default gate of 36 px), the rest on the truth, only 2-D
+    evidence (no 3-D directions, no placed pose): the gate hides the arm's detections and it
+    stays off. With ``recover_from=("rays",)`` the arm is put on its detections' viewing rays
+    at its own depth, and the fit is back on the truth from the first frame on."""
+    T = 8
+    cam, theta, X, _ = _synthetic(body, T=T)
+    kp = KeypointTerm(cam.project(X).numpy(), np.ones((T, 10)), root=X[:, 0].numpy())
+    off = theta[:1].clone()
+    off[:, body.dof_names.index("r_shoulder_flexion")] += 2.0
+    off = body.fit_clamp(off)
+    terms = [
+        Reprojection(cam, sigma=0.01, robust="huber", gate=0.15),
+        TemporalPrior(torch.full((body.dof,), 0.2, dtype=DT)),
+        RootPosition(cam, sigma=0.02, sigma_depth=0.02),
+    ]
+    arm = list(ARMS["r"][1:])
+
+    def track(**cfg):
+        fit = FitTracker(body, cam, off, terms, kp, FitConfig(flips=False, mirror=False, **cfg))
+        fit.start(np.zeros((240, 320, 3), np.uint8))
+        steps = [fit.step(np.zeros((240, 320, 3), np.uint8)) for _ in range(1, T)]
+        est = torch.cat([off] + [st.theta for st in steps])
+        return body.points(est)[:, body.standard_index], steps
+
+    Xe, steps = track()
+    assert (Xe[1:, arm] - X[1:, arm]).norm(dim=-1).min() > 0.2  # the arm stays off
+    Xe, steps = track(recover=0.1, recover_from=("rays",))
+    assert steps[0].recovered and not any(st.recovered for st in steps[2:])
+    err = (Xe[1:] - X[1:]).norm(dim=-1).amax(-1)
+    assert err[0] < 0.01 and err.max() < 0.03, err  # 2-D alone: an arm's depth within 3 cm

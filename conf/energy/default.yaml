@@ -6,6 +6,9 @@ reprojection:            # 2-D keypoints (eetorch.energy.reprojection)
   robust: huber          # l2 | huber | cauchy | geman_mcclure
   gate: 0.15             # detections farther than this (fraction of the image height) from the
                          # prediction's projection count for nothing (a second person); 0 = off
+  gate_mode: joint       # joint: each detection against its predicted joint; person: every detection
+                         # while the detected torso is within the gate of the predicted one (a fast
+                         # arm stays in the evidence, another person's body stays out)
   min_confidence: 0.0
 bones:                   # the detector's 3-D bone directions (eetorch.energy.bones)
   weight: 1.0

@@ -22,6 +22,20 @@ switch_margin: 0.0       # hysteresis: energy by which a left/right reading othe
 ambiguity: 2.0           # a frame is marked unsure (live, the report) where another hypothesis comes
                          # within this energy of the best one
 ambiguity_m: 0.05        # ... the other 3-D reading only where it moves a joint by more than this (m)
+recover: 0.0             # off the evidence: the median distance of the fit's projected joints to the
+                         # detector's confident keypoints above this (fraction of the image height)
+                         # adds the detector's placed pose as a hypothesis, scored with no gate
+                         # (eetorch.inference.fit, step 5; 0 = off)
+recover_confidence: 0.5  # ... the keypoints that count (detector confidence at least this)
+recover_min_joints: 4    # ... and at least this many of them, else no check
+recover_prior: false     # ... whether the temporal prior counts when the recovered poses (solved on
+                         # the frame's evidence alone) are compared with the others
+recover_iterations: 8    # ... solver iterations of a recovered pose
+recover_margin: 0.0      # ... energy by which a recovered pose must beat the chosen one
+recover_after: 1         # ... a part is recovered once it has been off this many frames in a row
+recover_from: [placed, arms]   # ... the recovered hypotheses: placed (the detector's placed 3-D pose),
+                         # arms (each arm that is off placed as the detector places it), chosen (the
+                         # chosen pose itself, every detection counted)
 solver:                  # eetorch.inference.solver.SolverConfig
   iterations: 3            # dev: the accuracy of 8 (124.5 vs 124.1 mm smoothed, angles 13.9 both),
                            # a third of the time

@@ -39,6 +39,9 @@ class FrameKeypoints:
         hips: ``(3,)`` the detector's hip line (right hip to left hip) as a unit direction in
             the world frame, NaN where none; ``None`` when no term reads it.
         hips_confidence: ``()`` its confidence, or ``None``.
+        placed: ``(10, 3)`` the detector's placed 3-D joints in the world (its joints relative
+            to its pelvis plus its placed pelvis, whichever terms are on), NaN where none;
+            ``None`` where the detections carry no placement (the fit's recovery reads it).
     """
 
     uv: Tensor
@@ -50,6 +53,7 @@ class FrameKeypoints:
     face_confidence: Tensor | None = None
     hips: Tensor | None = None
     hips_confidence: Tensor | None = None
+    placed: Tensor | None = None
 
     @property
     def detected(self) -> bool:
@@ -138,7 +142,8 @@ class KeypointTerm:
         """The evidence of frame ``t`` (``None`` outside the detected frames).
 
         ``world`` and ``pelvis`` are given only where their terms are on (``world_weight > 0``,
-        ``depth_sigma > 0``); ``root`` only where the root is given in that frame.
+        ``depth_sigma > 0``), ``placed`` wherever both are known; ``root`` only where the root
+        is given in that frame.
         """
         if not 0 <= t < len(self):
             return None
@@ -151,6 +156,10 @@ class KeypointTerm:
         if self.root is not None:
             r = np.asarray(self.root[t], dtype=np.float64)
             root = torch.as_tensor(r, **kw) if np.isfinite(r).all() else None
+        placed = None
+        if self.world is not None and self.pelvis is not None:
+            w, pv = np.asarray(self.world[t]), np.asarray(self.pelvis[t])
+            placed = torch.as_tensor(w + pv[None], **kw)
         face = face_c = None
         if self.face is not None:
             face = torch.as_tensor(np.asarray(self.face[t]), **kw)
@@ -169,6 +178,7 @@ class KeypointTerm:
             face_confidence=face_c,
             hips=hips,
             hips_confidence=hips_c,
+            placed=placed,
         )
 
     def frames(

@@ -9,7 +9,12 @@ without it the detections are taken at the joint centres.
 
 Gate: a detection farther than ``gate`` (fraction of the image height) from ``gate_at`` (the
 prediction's projection, :attr:`Frame.extra` ``"gate_at"`` ``(10, 2)``) counts for nothing (a
-second person, a jump). Left/right: ``Frame.extra["lr_swap"]`` ``(P,)`` bool scores pose ``p``
+second person, a jump). ``gate_mode="person"`` gates the detected person instead of each joint,
+as the particle filter's keypoint term does (``keypoints.gate_mode``): every detection counts
+where the median distance of the detected torso's joints (pelvis, thorax, neck, head,
+shoulders) to the prediction's is within the gate, none where it is not (without a torso
+detection: each joint on its own); an arm that moves faster than the prediction then stays in
+the evidence while another person's body stays out. Left/right: ``Frame.extra["lr_swap"]`` ``(P,)`` bool scores pose ``p``
 against the detections with every left and right joint exchanged (the detector's front/back
 confusion, one hypothesis of the fit).
 """
@@ -24,6 +29,8 @@ from eetorch.energy.base import Frame, Kinematics, LeastSquares, LeastSquaresTer
 from eetorch.energy.robust import _LR_SWAP
 
 __all__ = ["Reprojection", "lr_swapped"]
+
+_TORSO = [0, 1, 2, 3, 4, 5]  # pelvis, thorax, neck, head, shoulders (STANDARD_JOINTS)
 
 
 def lr_swapped(x: Tensor, swap: Tensor, vector: bool = True) -> Tensor:
@@ -48,6 +55,8 @@ class Reprojection(LeastSquaresTerm):
         weight: factor on the term.
         gate: gate radius as a fraction of the image height (0: off).
         min_confidence: detections below it count for nothing.
+        gate_mode: ``"joint"`` (each detection against its own predicted joint) or
+            ``"person"`` (the detected torso against the predicted one; module docstring).
     """
 
     name = "reprojection"
@@ -60,7 +69,11 @@ class Reprojection(LeastSquaresTerm):
         weight: float = 1.0,
         gate: float = 0.15,
         min_confidence: float = 0.0,
+        gate_mode: str = "joint",
     ) -> None:
+        if gate_mode not in ("joint", "person"):
+            raise ValueError(f"gate_mode must be 'joint' or 'person', got {gate_mode!r}")
+        self.gate_mode = gate_mode
         self.camera = camera
         self.sigma_px = float(sigma) * float(camera.image_size[1])
         self.robust, self.weight = robust, float(weight)
@@ -85,7 +98,13 @@ class Reprojection(LeastSquaresTerm):
         c = torch.where(torch.isfinite(d).all(-1) & (c >= self.min_confidence), c, 0.0)
         gate_at = frame.extra.get("gate_at")
         if gate_at is not None and self.gate_px > 0:
-            near = (torch.nan_to_num(d, nan=1e9) - gate_at).norm(dim=-1) <= self.gate_px
+            dist = (torch.nan_to_num(d, nan=1e9) - gate_at).norm(dim=-1)  # (..., 10)
+            near = dist <= self.gate_px
+            if self.gate_mode == "person":
+                torso = dist[..., _TORSO].masked_fill(c[..., _TORSO] <= 0, float("nan"))
+                med = torso.nanmedian(dim=-1).values  # NaN: no torso detection
+                whole = (med <= self.gate_px).unsqueeze(-1).expand_as(dist)
+                near = torch.where(torch.isnan(med).unsqueeze(-1), near, whole)
             c = c * near.to(c.dtype)
         d = torch.nan_to_num(d)
         swap = frame.extra.get("lr_swap")

@@ -15,6 +15,16 @@ Where the evidence is good, optimise; sample only over the ambiguities. Per fram
    refined by the solver.
 4. *Choice*: the hypothesis of the lowest energy, where the energy adds the non-least-squares
    terms (the paper's image likelihood, ``-2 log l``) to the least-squares ones.
+5. *Off the evidence* (``recover``): where an arm (its elbow and wrist) or the trunk of the
+   chosen pose projects farther from the detector's confident keypoints than ``recover`` (the
+   median over them, a fraction of the image height), the fit has left the person there (a
+   fast arm jumps out of the gate around the prediction, which then hides the detections that
+   would bring it back). The detector's placed 3-D pose of the frame, and the chosen pose with
+   each arm that is off placed as the detector places it, are reached by IK from the chosen
+   pose and refined by the solver with the gate around themselves; every hypothesis is scored
+   again with no gate, and the lowest wins. The recovered ones are solved without the temporal
+   prior that held the fit where it was (``recover_prior``: whether it counts in the choice). A frame so recovered
+   is marked (``TrackStep.recovered``) and starts the next prediction without velocity.
 
 It is deterministic (no random numbers) and causal; :meth:`FitTracker.step` has the same
 interface as the particle filter's :class:`eetorch.inference.smc.Tracker`, so either serves a
@@ -34,7 +44,7 @@ import torch
 from torch import Tensor
 
 from eetorch.body.model import BodyModel
-from eetorch.camera import Camera
+from eetorch.camera import Camera, detection_rays
 from eetorch.energy.base import Frame, Kinematics, energy_of
 from eetorch.energy.keypoints import KeypointTerm
 from eetorch.energy.reprojection import lr_swapped
@@ -63,6 +73,25 @@ class FitConfig:
             detector disagrees with the depth chosen (0: always).
         calibrate: fraction of frame 0's detector offsets to remove in later frames
             (:mod:`eetorch.energy.calibration`; 0: off). Only where the first pose is known.
+        recover: the fit is off the evidence where the median distance of its projected joints
+            to the detector's confident keypoints exceeds this (fraction of the image height):
+            step 5 of the module docstring (0: off).
+        recover_confidence: the keypoints that count for that check (the detector's
+            confidence at least this); at least ``recover_min_joints`` of them.
+        recover_min_joints: fewer confident keypoints than this: no check.
+        recover_prior: the temporal prior counts when the recovered hypotheses are compared
+            with the others (they are solved without it: the frame's evidence alone, which the
+            prior's pull towards the lost pose would otherwise hold back).
+        recover_iterations: solver iterations of a recovered hypothesis.
+        recover_after: a part is recovered once it has been off for this many frames in a
+            row (a detector's glitch lasts a frame or two, a drift longer).
+        recover_margin: energy by which a recovered hypothesis must score below the chosen one
+            (the detector is not always the one that is right).
+        recover_from: the recovered hypotheses: ``"placed"`` (the detector's placed 3-D
+            pose), ``"arms"`` (the chosen pose with each arm that is off placed as the
+            detector places it relative to the shoulder), ``"rays"`` (the chosen pose with
+            each arm that is off moved onto its detections' viewing rays at its own depth),
+            ``"chosen"`` (the chosen pose itself, solved with every detection counted).
         switch_margin: energy by which a hypothesis that reads left and right the other way than
             the previous frame must win (hysteresis against a detector flickering between its
             readings; 0: the lowest energy wins).
@@ -93,6 +122,14 @@ class FitConfig:
     ambiguity: float = 2.0
     ambiguity_m: float = 0.05
     switch_margin: float = 0.0
+    recover: float = 0.0
+    recover_confidence: float = 0.5
+    recover_min_joints: int = 4
+    recover_prior: bool = False
+    recover_iterations: int = 8
+    recover_margin: float = 0.0
+    recover_after: int = 1
+    recover_from: tuple[str, ...] = ("placed", "arms")
 
 
 class FitTracker:
@@ -130,6 +167,9 @@ class FitTracker:
         self._ik = IKConfig(method="lm", max_iter=15, tol=1e-3)
         self._std = body.standard_index
         self.swapped: list[bool] = [False]  # per frame: the chosen hypothesis swapped left/right
+        self.recovered: list[bool] = [False]  # per frame: off the evidence, the detector's pose won
+        self.off_evidence: list[bool] = [False]  # per frame: the check of step 5 fired
+        self._off_run: dict[str, int] = {}  # the parts off now: for how many frames in a row
         # per frame: the chosen hypothesis read the detector's 3-D directions with frame 0's
         # correction (None: no 3-D calibration, every frame reads them so)
         self.calibrated: list[bool] | None = None
@@ -148,6 +188,8 @@ class FitTracker:
         self.prev = self.prev2 = self.theta0
         self._t = 1
         self.swapped = [False]
+        self.recovered, self.off_evidence = [False], [False]
+        self._off_run: dict[str, int] = {}
         self.calibrated = [True] if self._two_readings() else None
         return self.theta0
 
@@ -226,6 +268,16 @@ class FitTracker:
         if cfg.switch_margin > 0:  # hysteresis: the other left/right reading must win clearly
             energy = energy + cfg.switch_margin * (sw != self.swapped[-1]).to(energy.dtype)
         k = int(torch.argmin(energy))
+        off = recovered = False
+        if cfg.recover > 0:
+            parts = self._off_evidence(theta[k : k + 1], fk, bool(sw[k])) if detected else []
+            off = bool(parts)
+            self._off_run = {p: self._off_run.get(p, 0) + 1 for p in parts}  # consecutive frames
+            lasting = [p for p in parts if self._off_run[p] >= cfg.recover_after]
+            if lasting:
+                got = self._recover(theta, energy, sw, rd, k, lasting, fk, fr)
+                if got is not None:
+                    theta, energy, sw, rd, k, recovered = got
         best = theta[k : k + 1]
         close = energy - energy[k] < cfg.ambiguity
         close[k] = False
@@ -238,9 +290,120 @@ class FitTracker:
         self.swapped.append(bool(sw[k]))
         if self.calibrated is not None:
             self.calibrated.append(bool(rd[k]))
-        self.prev2, self.prev = self.prev, best
+        self.recovered.append(recovered)
+        self.off_evidence.append(off)
+        self.prev2, self.prev = (best, best) if recovered else (self.prev, best)
         self._t += 1
-        return TrackStep(t, best, math.nan, time.perf_counter() - begin, unsure)
+        secs = time.perf_counter() - begin
+        return TrackStep(t, best, math.nan, secs, unsure, recovered=recovered)
+
+    def _off_evidence(self, theta: Tensor, fk, swapped: bool) -> list[str]:
+        """The parts of the pose ``theta (1, D)`` that are off the detector's confident
+        keypoints (read left/right as ``swapped``; :attr:`FitConfig.recover`): ``"l"``, ``"r"``
+        (an arm: the median distance over its confident elbow and wrist) and ``"trunk"`` (the
+        other joints, at least ``recover_min_joints`` of them confident)."""
+        cfg, b = self.config, self.body
+        sw = torch.tensor([swapped], device=b.device)
+        uv = lr_swapped(fk.uv, sw)[0]
+        c = lr_swapped(fk.confidence, sw, vector=False)[0]
+        ok = torch.isfinite(uv).all(-1) & (c >= cfg.recover_confidence)
+        at = self.camera.project(b.points(theta)[:, self._std])[0]
+        d = (at - torch.nan_to_num(uv)).norm(dim=-1)
+        limit = cfg.recover * float(self.camera.image_size[1])
+        off, arms = [], set()
+        for side, (_, e, w) in ARMS.items():
+            arms |= {e, w}
+            m = ok[[e, w]]
+            if bool(m.any()) and float(d[[e, w]][m].median()) > limit:
+                off.append(side)
+        trunk = ok.clone()
+        trunk[sorted(arms)] = False
+        if int(trunk.sum()) >= cfg.recover_min_joints and float(d[trunk].median()) > limit:
+            off.append("trunk")
+        return off
+
+    def _recover(self, theta, energy, sw, rd, k: int, off: list[str], fk, fr: Frame):
+        """Step 5 for the parts ``off``: the hypotheses of :attr:`FitConfig.recover_from` beside
+        ``theta (H, D)`` (those from the detector's placed 3-D pose only where it has one in
+        this frame), reached by IK and refined by the solver on the frame's evidence. Returns
+        ``(theta, energy, sw, rd, k, True)`` of every hypothesis scored without the gate where
+        a recovered one scores below the chosen one ``k`` (by ``recover_margin``), else
+        ``None``."""
+        cfg, b = self.config, self.body
+        X = b.points(theta[k : k + 1])[0, self._std]
+        goals = []
+        placed = fk.placed
+        if placed is not None and bool(torch.isfinite(placed).all()):
+            P = lr_swapped(placed, sw[k : k + 1])[0]  # the detector's joints read as the choice
+            if "placed" in cfg.recover_from:
+                goals.append(placed)
+            for side in off if "arms" in cfg.recover_from else ():
+                if side in ARMS:
+                    s_, e, w = ARMS[side]
+                    g = X.clone()
+                    g[e] = X[s_] + (P[e] - P[s_])
+                    g[w] = g[e] + (P[w] - P[e])
+                    goals.append(g)
+        if "rays" in cfg.recover_from:  # each arm off: on its detections' rays
+            uv = lr_swapped(fk.uv, sw[k : k + 1])[0]
+            for side in off:
+                if side in ARMS:
+                    goals.append(self._on_rays(X, uv, side))
+        starts, gated = [], []
+        if goals:
+            goals = torch.stack(goals)
+            ik = ik_solve(
+                lambda th: b.points_and_jacobian(th, self._std),
+                lambda th: b.points(th)[:, self._std],
+                goals,
+                theta[k : k + 1].expand(len(goals), -1),
+                b.fit_lower,
+                b.fit_upper,
+                IKConfig(method="lm", max_iter=30, tol=1e-3),
+            )
+            starts += [ik.theta[h : h + 1] for h in range(len(goals))]
+            gated += [True] * len(goals)
+        if "chosen" in cfg.recover_from:  # the chosen pose itself, every detection counted
+            starts.append(theta[k : k + 1])
+            gated.append(False)
+        if not starts:
+            return None
+        n = len(sw)
+        swaps, cals = sw.unique(), rd.unique()
+        s = swaps.repeat_interleave(len(cals))
+        c = cals.repeat(len(swaps))
+        thetas, ss, cs = [theta], [sw], [rd]
+        evidence = [x for x in self.terms if x.name != "prior"]  # the frame's evidence alone
+        sub = SolverConfig(**{**cfg.solver.__dict__, "iterations": cfg.recover_iterations})
+        for start, gate in zip(starts, gated):
+            at = self.camera.project(b.points(start)[:, self._std])[0] if gate else None
+            fr.extra.update(gate_at=at, lr_swap=s, calibrated=c)
+            r = solve(evidence, b, start.expand(len(s), -1), fr, sub)
+            thetas.append(r.theta), ss.append(s), cs.append(c)
+        theta, sw, rd = torch.cat(thetas), torch.cat(ss), torch.cat(cs)
+        terms = self.terms if cfg.recover_prior else evidence
+        fr.extra.update(gate_at=None, lr_swap=sw, calibrated=rd)
+        energy = energy_of(terms, Kinematics(b, theta, jacobian=False), fr)
+        j = n + int(torch.argmin(energy[n:]))
+        if not bool(energy[j] < energy[k] - cfg.recover_margin):  # the choice of step 4 stands
+            return None
+        return theta, energy, sw, rd, j, True
+
+    def _on_rays(self, X: Tensor, uv: Tensor, side: str) -> Tensor:
+        """The joints ``X (10, 3)`` with arm ``side``'s elbow and wrist moved onto the viewing
+        rays of their detections ``uv (10, 2)`` at their own depths (the camera's z): the
+        detector's place in the image, the fit's depth (the IK then keeps the bone lengths;
+        keeping them exactly on the rays measured worse on the mocap dev split). A joint
+        without a detection stays."""
+        cam, out = self.camera, X.clone()
+        xn = torch.as_tensor(detection_rays(cam, uv.detach().cpu().numpy()), dtype=X.dtype)
+        xn = xn.to(X.device)
+        xc = cam.world_to_camera(X)
+        for j in ARMS[side][1:]:
+            if bool(torch.isfinite(xn[j]).all()):
+                z = xc[j, 2]
+                out[j] = cam.R.T @ (torch.stack([xn[j, 0] * z, xn[j, 1] * z, z]) - cam.t)
+        return out
 
     def _disputed(self, theta: Tensor, fk, swapped: bool) -> list[str]:
         """The arms (``"l"``, ``"r"``) whose flips to propose for the pose ``theta (1, D)``: all

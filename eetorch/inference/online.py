@@ -34,6 +34,8 @@ class TrackStep:
         seconds: tracking time of the frame (features + the engine's step).
         depth_flip: the engine is unsure between hypotheses that look alike in the image (the
             fit: another hypothesis within ``inference.ambiguity`` of the best energy).
+        recovered: the engine had left the detector's evidence and came back to it in this
+            frame (the fit's ``inference.recover``).
     """
 
     t: int
@@ -41,6 +43,7 @@ class TrackStep:
     ess: float
     seconds: float
     depth_flip: bool = False
+    recovered: bool = False
 
 
 @dataclass

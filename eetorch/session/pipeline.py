@@ -83,7 +83,8 @@ def build_terms(
     if (c := on("reprojection")) is not None:
         terms.append(Reprojection(camera, float(c.get("sigma", 0.02)), str(c.get("robust", "huber")),
                                   float(c["weight"]), float(c.get("gate", 0.15)),
-                                  float(c.get("min_confidence", 0.0))))  # fmt: skip
+                                  float(c.get("min_confidence", 0.0)),
+                                  str(c.get("gate_mode", "joint"))))  # fmt: skip
     if (c := on("bones")) is not None:
         lengths = bone_lengths(torch.as_tensor(np.asarray(initial_joints), **kw))
         arms = c.get("sigma_arms")
@@ -164,8 +165,12 @@ def build_fit(
     fc = FitConfig(
         solver=SolverConfig(**dict(icfg.get("solver") or {})),
         **{k: icfg[k] for k in ("velocity", "mirror", "flips", "flip_iterations", "flip_tolerance",
-                                "flip_threshold", "ambiguity", "ambiguity_m", "switch_margin")
+                                "flip_threshold", "ambiguity", "ambiguity_m", "switch_margin",
+                                "recover", "recover_confidence", "recover_min_joints",
+                                "recover_prior", "recover_iterations", "recover_margin",
+                                "recover_after")
            if k in icfg},
+        **({"recover_from": tuple(icfg["recover_from"])} if "recover_from" in icfg else {}),
         calibrate=float(icfg.get("calibrate", 0.0)) if known_start else 0.0,
         calibrate_3d=bool(icfg.get("calibrate_3d", False)) and known_start,
         calibrate_3d_raw=bool(icfg.get("calibrate_3d_raw", True)),
