@@ -71,3 +71,43 @@ def test_benchmark_json_of_a_tiny_captured_suite(tmp_path):
     (row,) = d["sessions"]
     assert set(row) == ROW_KEYS and row["method"] == "counter" and row["input"] == "capture"
     assert row["unit"] == "cm"
+
+
+@pytest.mark.slow
+@pytest.mark.shared_data
+def test_track_writes_eetorch_and_mediapipe_rows(tmp_path, monkeypatch):
+    """``--track`` on a one-session suite (40 frames): the session is tracked as a known-start
+    sequence and MediaPipe alone placed beside it; benchmark.json holds a row of each method
+    in the issue's schema, and a second call reads the runs instead of tracking again."""
+    from eetorch.synth.exercise_capture import write_exercise_suite
+
+    monkeypatch.setenv("EETORCH_CACHE", str(tmp_path / "cache"))
+    ex = SHARED_BVH.parent / "exercises"
+    clips = tmp_path / "clips"
+    clips.mkdir()
+    for n in ("13.asf", "13_30.amc", "13_30_truelabels.txt"):
+        (clips / n).symlink_to(ex / n)
+    suite = tmp_path / "suite"
+    write_exercise_suite(suite, clips, only=["squat"], max_frames=40, views_per_segment=1,
+                         progress=False)  # fmt: skip
+    runs = tmp_path / "runs"
+    assert main([str(suite), "--runs", str(runs), "--track", "--split", "test"]) == 0
+    d = json.loads((runs / "benchmark.json").read_text())
+    rows = {(r["method"], r["input"]): r for r in d["sessions"]}
+    assert set(rows) == {("counter", "capture"), ("eetorch", "sequence"), ("mediapipe", "sequence")}
+    path = rows["counter", "capture"]["path"]
+    for r in rows.values():
+        assert set(r) == ROW_KEYS and r["path"] == path and r["unit"] == "cm"
+        assert isinstance(r["count"], int) and isinstance(r["count_true"], int)
+        assert len(r["sides"]) == len(rows["counter", "capture"]["sides"])
+        for x in r["sides"]:
+            assert set(x) == SIDE_KEYS
+            assert all(
+                v is None or isinstance(v, float) for k, v in x.items() if k not in ("rep", "side")
+            )
+    assert (runs / path / "sequence" / "tracking" / "poses.npz").is_file()
+    assert (runs / path / "mediapipe" / "poses.npz").is_file()
+    stamp = (runs / path / "sequence" / "tracking" / "poses.npz").stat().st_mtime_ns
+    assert main([str(suite), "--runs", str(runs), "--track", "--split", "test"]) == 0
+    assert (runs / path / "sequence" / "tracking" / "poses.npz").stat().st_mtime_ns == stamp
+    assert main([str(suite), "--runs", str(runs), "--split", "nosuch"]) == 2

@@ -7,7 +7,21 @@ with ``--runs DIR`` it also reads ``DIR/<exercise>/summary.json`` of tracked ses
 (``python -m eetorch.exercise sequence.path=SUITE/<exercise>_320x240 exercise=<exercise>
 hydra.run.dir=DIR/<exercise>``) and tabulates count and range-of-motion errors against the
 truth. Prints Markdown tables (the ones in ``docs/exercise.md``). A sequence that is not an
-exercise (the suite's BVH clip) is skipped with one log line. Bad input (a suite that does not
+exercise (the suite's BVH clip) is skipped with one log line.
+
+On the captured-exercise suite (``python -m eetorch.synth --config-name synth_exercises``,
+``suite.json`` with the truth of each session) it scores every session against that truth:
+the counter on the captured joints (method ``counter``, input ``capture``), and with ``--runs
+DIR`` the runs in ``DIR/<split>/<name>/``: eetorch's (``sequence/`` a known-start sequence,
+``video/`` its plain video; method ``eetorch``) and MediaPipe Pose alone's (``mediapipe/``,
+placed with the sequence's camera as ``experiments/mediapipe_baseline.py`` does; method
+``mediapipe``), all through the same analysis. ``--track`` makes the runs that are missing
+(``python -m eetorch.exercise``, its log in ``command.log``; ``--video`` the videos' too);
+``--split test`` keeps one split. Writes ``DIR/benchmark.json`` (``{"suite", "sessions":
+[{"name", "path", "split", "exercise", "input", "method", "unit", "count_true", "count",
+"sides": [{"rep", "side", "rom_true", "rom", "peak_true", "peak"}, ...]}, ...]}``) and prints
+the tables: per exercise the counts exact, the repetition-sides within 10 deg (5 cm), the
+errors, and eetorch's range-of-motion error over MediaPipe's. Bad input (a suite that does not
 exist or holds no exercise sequence, a malformed ``synth.json``, ``sequence.json`` or
 ``summary.json``) is one line ``eetorch.exercise.benchmark: error: ...`` and exit status 2
 (:mod:`eetorch.cli`; ``--verbose``: the traceback).
@@ -273,17 +287,81 @@ def summary_table(rows: list[dict[str, Any]]) -> list[str]:
 
 
 def _captured(a: argparse.Namespace, suite: Path, info: dict[str, Any]) -> int:
+    if (a.track or a.video) and not a.runs:
+        raise InputError("--track and --video need --runs DIR (where the runs go)")
+    if a.split:
+        splits = {s["split"] for s in info["sessions"]}
+        if a.split not in splits:
+            raise InputError(
+                f"--split {a.split}: the suite's splits are {', '.join(sorted(splits))}"
+            )
+        info = {**info, "sessions": [s for s in info["sessions"] if s["split"] == a.split]}
     rows = captured_truth_rows(suite, info)
     if a.runs:
         runs = Path(a.runs)
         runs.mkdir(parents=True, exist_ok=True)
         rows += tracked_captured_rows(suite, info, runs, track=a.track, video=a.video)
+        rows += mediapipe_captured_rows(suite, info, runs, track=a.track)
         (runs / "benchmark.json").write_text(
             json.dumps({"suite": str(suite), "sessions": rows}, indent=2) + "\n", encoding="utf-8"
         )
     for line in summary_table(rows):
         print(line)
+    print()
+    for line in ratio_table(rows):
+        print(line)
     return 0
+
+
+def _rom_mae(rows: list[dict[str, Any]]) -> float | None:
+    err = [abs(x["rom"] - x["rom_true"]) for r in rows for x in r["sides"] if x["rom"] is not None]
+    return float(np.mean(err)) if err else None
+
+
+def ratio_table(rows: list[dict[str, Any]]) -> list[str]:
+    """Markdown: per split, input and exercise, eetorch's mean absolute range-of-motion error
+    against MediaPipe alone's (``mediapipe``, placed with the sequence's camera) and their
+    ratio (the target: at most 0.8)."""
+    out = ["| split | exercise | input | eetorch ROM MAE | MediaPipe ROM MAE | ratio |",
+           "|---|---|---|---|---|---|"]  # fmt: skip
+    for split in sorted({r["split"] for r in rows}):
+        mp = [r for r in rows if r["split"] == split and r["method"] == "mediapipe"]
+        for inp in sorted({r["input"] for r in rows if r["method"] == "eetorch"}):
+            ee = [
+                r for r in rows if (r["split"], r["method"], r["input"]) == (split, "eetorch", inp)
+            ]
+            names = ["all"] + sorted({r["exercise"] for r in ee})
+            for name in names:
+                g = [r for r in ee if name in ("all", r["exercise"])]
+                m = [r for r in mp if name in ("all", r["exercise"])]
+                a, b = _rom_mae(g), _rom_mae(m)
+                ratio = a / b if a is not None and b else None
+                out.append(f"| {split} | {name} | {inp} | {_f(a)} | {_f(b)} | {_f(ratio, 2)} |")
+    return out
+
+
+def _track_session(seq: Path, session: dict[str, Any], inp: str, out: Path) -> None:
+    """``python -m eetorch.exercise`` on one session into ``out`` (its poses in
+    ``out/tracking``, the command's output in ``out/command.log``)."""
+    import subprocess
+    import sys
+
+    src = [f"sequence.path={seq}"]
+    if inp == "video":
+        if not session.get("video"):
+            raise InputError(f"{seq}: no video.mp4 (render the suite with video=true)")
+        src = [f"video={seq / session['video']}"]
+    cmd = [sys.executable, "-m", "eetorch.exercise", *src, f"exercise={session['exercise']}",
+           "truth=false", "outputs.progress=false", "report.stills=0", f"hydra.run.dir={out}"]  # fmt: skip
+    log.info("tracking %s (%s)", session["path"], inp)
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "command.log").write_text(" ".join(cmd) + "\n" + r.stdout + r.stderr, encoding="utf-8")
+    if r.returncode != 0:
+        tail = (r.stderr.strip().splitlines() or ["?"])[-1]
+        raise InputError(
+            f"{session['path']} ({inp}): tracking failed: {tail} (see {out / 'command.log'})"
+        )
 
 
 def tracked_captured_rows(
@@ -292,9 +370,6 @@ def tracked_captured_rows(
     """Rows of the sessions tracked into ``runs/<split>/<name>/<input>/`` (method ``eetorch``):
     with ``track``, those without a run yet are tracked first (``python -m eetorch.exercise``,
     a known-start sequence, or with ``video`` its plain video too)."""
-    import subprocess
-    import sys
-
     from eetorch.exercise.analysis import load_run
 
     rows = []
@@ -304,19 +379,7 @@ def tracked_captured_rows(
             out = runs / s["path"] / inp
             run = out / "tracking"
             if not (run / "poses.npz").is_file() and track:
-                seq = (suite / s["path"]).resolve()
-                src = [f"sequence.path={seq}"]
-                if inp == "video":
-                    if not s.get("video"):
-                        raise InputError(f"{seq}: no video.mp4 (render the suite with video=true)")
-                    src = [f"video={seq / s['video']}"]
-                cmd = [sys.executable, "-m", "eetorch.exercise", *src, f"exercise={s['exercise']}",
-                       "truth=false", "outputs.progress=false", f"hydra.run.dir={out}"]  # fmt: skip
-                log.info("tracking %s (%s)", s["path"], inp)
-                r = subprocess.run(cmd, capture_output=True, text=True)
-                if r.returncode != 0:
-                    tail = (r.stderr.strip().splitlines() or ["?"])[-1]
-                    raise InputError(f"{s['path']} ({inp}): tracking failed: {tail}")
+                _track_session((suite / s["path"]).resolve(), s, inp, out)
             if not (run / "poses.npz").is_file():
                 continue
             d = load_run(run)
@@ -324,6 +387,57 @@ def tracked_captured_rows(
                 d["joints"], float(s["fps"]), s["exercise"], None, d["theta"], d["dof_names"]
             )
             rows.append(score_session(s, a.reps, "eetorch", inp))
+    return rows
+
+
+def mediapipe_run(seq_dir: Path, out: Path) -> None:
+    """MediaPipe Pose alone on a sequence, as ``experiments/mediapipe_baseline.py`` places it
+    (its defaults): the world landmarks placed per frame onto its own 2-D landmarks with the
+    sequence's camera, one scale from frame 0's known pelvis depth
+    (:func:`eetorch.detect.mediapipe.world_from_mediapipe`), frame 0 the known initial pose;
+    written as a run (``out/poses.npz``, ``out/metrics.json``)."""
+    import time
+
+    from eetorch.data import load_sequence, write_results
+    from eetorch.detect.mediapipe import sequence_keypoints, world_from_mediapipe
+    from eetorch.joints import STANDARD_JOINTS
+    from eetorch.metrics import tracking_metrics
+
+    seq = load_sequence(seq_dir)
+    try:
+        kp = sequence_keypoints(seq, model_complexity=1)
+        t0 = time.perf_counter()
+        pl = world_from_mediapipe(kp.landmarks_world, kp.landmarks_px[..., :2], kp.visibility,
+                                  seq.camera, seq.initial_joints)  # fmt: skip
+        spf = kp.seconds_per_frame + (time.perf_counter() - t0) / len(seq)
+        est = pl.joints3d.copy()
+        est[0] = seq.initial_joints  # the contract: frame 0 is the known initial pose
+        m = tracking_metrics(est, seq.gt_joints, seq.camera, sequence=seq.name, space="mediapipe",
+                             particles=0, seed=0, seconds_per_frame=spf)  # fmt: skip
+        m["detected_frames"] = int(kp.detected.sum())
+        write_results(out, est, STANDARD_JOINTS, m)
+    finally:
+        seq.close()
+
+
+def mediapipe_captured_rows(
+    suite: Path, info: dict[str, Any], runs: Path, *, track: bool
+) -> list[dict[str, Any]]:
+    """Rows of MediaPipe alone (method ``mediapipe``, input ``sequence``: the sequence's camera)
+    from ``runs/<split>/<name>/mediapipe/``, through the same analysis as eetorch's (the
+    standard joints, no model angles); with ``track``, made where missing (:func:`mediapipe_run`)."""
+    from eetorch.exercise.analysis import load_run
+
+    rows = []
+    for s in info["sessions"]:
+        run = runs / s["path"] / "mediapipe"
+        if not (run / "poses.npz").is_file() and track:
+            log.info("MediaPipe alone on %s", s["path"])
+            mediapipe_run((suite / s["path"]).resolve(), run)
+        if not (run / "poses.npz").is_file():
+            continue
+        a = analyse(load_run(run)["joints"], float(s["fps"]), s["exercise"])
+        rows.append(score_session(s, a.reps, "mediapipe", "sequence"))
     return rows
 
 
@@ -361,7 +475,8 @@ def _tables(a: argparse.Namespace) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``python -m eetorch.exercise.benchmark SUITE [--runs DIR] [--verbose]``; the exit status."""
+    """``python -m eetorch.exercise.benchmark SUITE [--runs DIR] [--track] [--video] [--split S]
+    [--verbose]``; the exit status."""
     logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
     ap = argparse.ArgumentParser(prog="python -m eetorch.exercise.benchmark")
     ap.add_argument("suite", help="a synthetic suite directory (python -m eetorch.synth)")
@@ -372,6 +487,9 @@ def main(argv: list[str] | None = None) -> int:
     )  # fmt: skip
     ap.add_argument(
         "--video", action="store_true", help="captured suite: also track the plain videos"
+    )
+    ap.add_argument(
+        "--split", default=None, help="captured suite: only the sessions of this split (dev, test)"
     )
     return run_command("eetorch.exercise.benchmark", ap, _tables, argv)
 
