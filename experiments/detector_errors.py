@@ -2,7 +2,7 @@
 
 Reads the run directories of ``eetorch.run -m ... smoother=sequence`` (``poses.npz``,
 ``poses_online.npz``, ``metrics.json``) and the sequences' ground truth, and prints
-(docs/results.md, *The session smoother's root, and what the detector's errors are made of*):
+(docs/notebook/root-and-heading.md, *The session smoother's root, and what the detector's errors are made of*):
 
 1. the MPJPE without each frame's mean offset (translation only) and that offset in camera
    axes (x, y across the view, z along it);

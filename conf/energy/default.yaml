@@ -42,10 +42,10 @@ root:                    # the pelvis near the latched root of conf/keypoints (e
                          # subject on the spot may sit down, squat or jump, which the 2-D sees; null:
                          # the camera's axes, vertical under sigma (test online / smoothed: 155.8 / 133.9
                          # -> 150.3 / 129.7 mm, angles 14.0 / 13.0 -> 13.8 / 12.9 deg (MediaPipe 185 mm,
-                         # 16.2 deg), lost 38 -> 34 %; sit-to-stand 181 -> 141 mm; docs/results.md)
+                         # 16.2 deg), lost 38 -> 34 %; sit-to-stand 181 -> 141 mm; docs/notebook/root-and-heading.md)
 head:                    # the head's orientation from the detector's face points (eetorch.energy.head)
   weight: 0.0            # off for eetorch.run: on the mocap benchmark it costs 0.3-0.4 deg of angle error
-                         # (dev MPJPE 123.5 -> 115.3 mm, test unchanged; docs/results.md); on (1.0) in
+                         # (dev MPJPE 123.5 -> 115.3 mm, test unchanged; docs/notebook/online-fit.md); on (1.0) in
                          # eetorch.exercise and eetorch.live, where the head's turn is read
   sigma: 0.01            # detection noise, fraction of the image height (0.02: 120.5 mm; 0.006: 115.8)
   robust: huber
@@ -57,7 +57,7 @@ pelvis:                  # the pelvis's orientation from the detector's hip line
                          # between the root's yaw and the spine; with the yaw free past +-180 deg
                          # (2026-12-22) it holds a spinning subject's heading (dev online 150.0 ->
                          # 134.0 mm, 12.0 -> 11.4 deg; test 156.6 -> 155.8 mm, 13.9 -> 14.0 deg;
-                         # docs/results.md); conf/exercise*.yaml turn it off
+                         # docs/notebook/root-and-heading.md); conf/exercise*.yaml turn it off
   sigma: 0.08            # m at a hip
   robust: huber
   width: 0.18            # hip width (m) between the hip joints' centres

@@ -6,7 +6,7 @@ name: fit
 velocity: 0.5            # weight of the previous velocity in the prediction (0: the previous pose)
 mirror: true             # the detections with left and right exchanged as a second hypothesis
 flips: false             # every arm's depth flips (kinematic jumps) as hypotheses: off, they never
-                         # won a frame on the mocap dev set (docs/results.md), at twice the cost
+                         # won a frame on the mocap dev set (docs/notebook/online-fit.md), at twice the cost
 flip_iterations: 4       # solver iterations of a flipped hypothesis
 flip_tolerance: 0.03     # a flip the IK cannot reach within this (m) breaks a joint limit: dropped
 flip_threshold: 0.0      # propose an arm's flips only where the detector's 3-D direction of its upper

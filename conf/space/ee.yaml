@@ -3,7 +3,7 @@ name: ee
 sigma: [0.015, 0.03]     # per-frame noise std (m): head, hands[, thorax] (thorax: default the head's);
                          # the head's 15 mm follows a bending trunk (the paper's experiments: 5 mm)
 damping: 0.5             # velocity weight of the second-order model (1 = the paper's eq. (11);
-                         # it diverges on the synthetic benchmark, see docs/results.md)
+                         # it diverges on the synthetic benchmark, see docs/notebook/paper-synthetic.md)
 project_state: true      # state := end-effector positions the IK pose reaches
 estimate_mode: pose      # pose: weighted mean joint angles (as accurate as state on the mocap dev
                          # and test sets, without its IK solve per frame); state: IK of the mean state

@@ -1,8 +1,8 @@
 """Whether the camera sees the exercise's bend: a warning where an arm bends towards it.
 
 A single camera reads a bending limb best when the limb bends across its view. On the mocap
-benchmark (docs/results.md, *What MediaPipe's 3-D errors are made of*) the tracked elbow
-flexion's error grows with the angle between the arm's bending plane (upper arm and forearm)
+benchmark (docs/notebook/root-and-heading.md, *What MediaPipe's 3-D errors are made of*) the
+tracked elbow flexion's error grows with the angle between the arm's bending plane (upper arm and forearm)
 and the image plane: about 10 deg where the plane faces the camera, 18-19 deg where the
 forearm bends towards or away from it; on the exercise renders a forward arm raise filmed from
 the front reads backwards (docs/exercise.md, *Where to put the camera*). :func:`view_check`
