@@ -92,7 +92,9 @@ __all__ = [
     "HEAD_TOP_M",
     "LAFAN1_TO_STANDARD",
     "MIXAMO_TO_STANDARD",
+    "NAMING_JOINTS",
     "NAMING_TITLES",
+    "SIDE_WORDS",
     "STANDARD_MAPPINGS",
     "BVHFormatError",
     "bvh_convention",
@@ -103,6 +105,7 @@ __all__ = [
     "joint_lookup",
     "parse_bvh",
     "resample",
+    "side_name",
     "with_head_top",
     "write_bvh",
 ]
@@ -116,43 +119,46 @@ DAZ_SCALE = 0.01
 BVH_TO_WORLD = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 """Rotation taking y-up BVH coordinates to the z-up eetorch world: ``X_w = BVH_TO_WORLD @ X_b``."""
 
-CMU_TO_STANDARD: dict[str, tuple[str, ...]] = {
+SIDE_WORDS: dict[str, dict[str, str]] = {
+    "l": {"Side": "Left", "S": "L", "s": "l"},
+    "r": {"Side": "Right", "S": "R", "s": "r"},
+}
+"""Side (``"l"``, ``"r"``) -> the words of a joint-name template: ``{Side}`` Left/Right,
+``{S}`` L/R, ``{s}`` l/r."""
+
+
+def side_name(template: str, side: str) -> str:
+    """The joint name of ``template`` (:data:`SIDE_WORDS`) for ``side`` ``"l"`` or ``"r"``."""
+    return template.format(**SIDE_WORDS[side])
+
+
+NAMING_JOINTS: dict[str, dict[str, str | tuple[str, ...]]] = {
     # The CMU skeleton as named in ../shared/data/bvh (131_*.bvh): Hips -> LHipJoint ->
     # LeftHip (hip joint centre) ...; Hips -> lowerback -> Chest -> Chest2 -> lowerneck ->
     # Neck (on the spine at shoulder height) -> Head (base of the skull) -> End Site (top of
     # the head); Chest2 -> LeftCollar -> LeftShoulder (gleno-humeral) -> LeftElbow ->
-    # LeftWrist. Each standard joint is the mean of the listed BVH joints.
-    "pelvis": ("LeftHip", "RightHip"),  # centre of the hip joints
-    "thorax": ("Neck",),  # top of the spine, level with the shoulders
-    "neck": ("Head",),  # the CMU Head joint sits at the base of the skull
-    "head": ("Head", "Head_End"),  # centre of the head: halfway to the top of the head
-    "l_shoulder": ("LeftShoulder",),
-    "r_shoulder": ("RightShoulder",),
-    "l_elbow": ("LeftElbow",),
-    "r_elbow": ("RightElbow",),
-    "l_wrist": ("LeftWrist",),
-    "r_wrist": ("RightWrist",),
-}
-"""Standard joint -> BVH joints averaged, for the CMU files in ``../shared/data/bvh``."""
-
-CMU_CGSPEED_TO_STANDARD: dict[str, tuple[str, ...]] = {
+    # LeftWrist.
+    "3dsmax": {
+        "hip": "{Side}Hip",
+        "thorax": "Neck",
+        "skull": "Head",
+        "head": ("Head", "Head_End"),
+        "shoulder": "{Side}Shoulder",
+        "elbow": "{Side}Elbow",
+        "wrist": "{Side}Wrist",
+    },
     # The widespread "cgspeed" conversion of CMU: LeftUpLeg/LeftLeg/LeftFoot, Spine1 -> Neck
     # (offset 0) -> Neck1 -> Head; Spine1 -> LeftShoulder (clavicle) -> LeftArm -> LeftForeArm
     # -> LeftHand.
-    "pelvis": ("LeftUpLeg", "RightUpLeg"),
-    "thorax": ("Neck1",),
-    "neck": ("Head",),
-    "head": ("Head", "Head_End"),
-    "l_shoulder": ("LeftArm",),
-    "r_shoulder": ("RightArm",),
-    "l_elbow": ("LeftForeArm",),
-    "r_elbow": ("RightForeArm",),
-    "l_wrist": ("LeftHand",),
-    "r_wrist": ("RightHand",),
-}
-"""Standard joint -> BVH joints averaged, for the cgspeed naming of CMU BVH files."""
-
-DAZ_TO_STANDARD: dict[str, tuple[str, ...]] = {
+    "mb": {
+        "hip": "{Side}UpLeg",
+        "thorax": "Neck1",
+        "skull": "Head",
+        "head": ("Head", "Head_End"),
+        "shoulder": "{Side}Arm",
+        "elbow": "{Side}ForeArm",
+        "wrist": "{Side}Hand",
+    },
     # The cgspeed "Daz-friendly" conversion: hip (root) -> lButtock -> lThigh (hip joint
     # centre) -> lShin (knee) -> lFoot (ankle); hip -> abdomen -> chest -> neck (base of the
     # neck, on the spine a few cm above the shoulders) -> head (base of the skull) ->
@@ -160,77 +166,94 @@ DAZ_TO_STANDARD: dict[str, tuple[str, ...]] = {
     # lShldr (gleno-humeral) -> lForeArm (elbow) -> lHand (wrist). The head has no End Site:
     # its centre is taken halfway between the base of the skull and the point between the
     # eyes (head listed twice: the mean of head, head, leftEye, rightEye).
-    "pelvis": ("lThigh", "rThigh"),
-    "thorax": ("neck",),
-    "neck": ("head",),
-    "head": ("head", "head", "leftEye", "rightEye"),
-    "l_shoulder": ("lShldr",),
-    "r_shoulder": ("rShldr",),
-    "l_elbow": ("lForeArm",),
-    "r_elbow": ("rForeArm",),
-    "l_wrist": ("lHand",),
-    "r_wrist": ("rHand",),
-}
-"""Standard joint -> BVH joints averaged, for the Daz naming of CMU BVH files."""
-
-MIXAMO_TO_STANDARD: dict[str, tuple[str, ...]] = {
+    "daz": {
+        "hip": "{s}Thigh",
+        "thorax": "neck",
+        "skull": "head",
+        "head": ("head", "head", "leftEye", "rightEye"),
+        "shoulder": "{s}Shldr",
+        "elbow": "{s}ForeArm",
+        "wrist": "{s}Hand",
+    },
     # Mixamo: Hips -> Spine -> Spine1 -> Spine2 -> Neck (the root of the neck, level with the
     # clavicles' outer ends) -> Head (base of the skull) -> HeadTop_End (top of the head);
     # Spine2 -> LeftShoulder (clavicle) -> LeftArm (gleno-humeral) -> LeftForeArm -> LeftHand.
-    "pelvis": ("LeftUpLeg", "RightUpLeg"),
-    "thorax": ("Neck",),
-    "neck": ("Head",),
-    "head": ("Head", "HeadTop_End"),
-    "l_shoulder": ("LeftArm",),
-    "r_shoulder": ("RightArm",),
-    "l_elbow": ("LeftForeArm",),
-    "r_elbow": ("RightForeArm",),
-    "l_wrist": ("LeftHand",),
-    "r_wrist": ("RightHand",),
-}
-"""Standard joint -> BVH joints averaged, for Mixamo rigs (``mixamorig:`` prefix or none)."""
-
-LAFAN1_TO_STANDARD: dict[str, tuple[str, ...]] = {
+    "mixamo": {
+        "hip": "{Side}UpLeg",
+        "thorax": "Neck",
+        "skull": "Head",
+        "head": ("Head", "HeadTop_End"),
+        "shoulder": "{Side}Arm",
+        "elbow": "{Side}ForeArm",
+        "wrist": "{Side}Hand",
+    },
     # LAFAN1: Hips -> Spine -> Spine1 -> Spine2 -> Neck -> Head; Spine2 -> LeftShoulder
     # (clavicle) -> LeftArm -> LeftForeArm -> LeftHand; Head_End: see with_head_top.
-    "pelvis": ("LeftUpLeg", "RightUpLeg"),
-    "thorax": ("Neck",),
-    "neck": ("Head",),
-    "head": ("Head", "Head_End"),
-    "l_shoulder": ("LeftArm",),
-    "r_shoulder": ("RightArm",),
-    "l_elbow": ("LeftForeArm",),
-    "r_elbow": ("RightForeArm",),
-    "l_wrist": ("LeftHand",),
-    "r_wrist": ("RightHand",),
-}
-"""Standard joint -> BVH joints averaged, for Ubisoft La Forge's LAFAN1."""
-
-BANDAI_TO_STANDARD: dict[str, tuple[str, ...]] = {
+    "lafan1": {
+        "hip": "{Side}UpLeg",
+        "thorax": "Neck",
+        "skull": "Head",
+        "head": ("Head", "Head_End"),
+        "shoulder": "{Side}Arm",
+        "elbow": "{Side}ForeArm",
+        "wrist": "{Side}Hand",
+    },
     # Bandai-Namco Research Motiondataset: Hips -> Spine -> Chest -> Neck -> Head; Chest ->
     # Shoulder_L (clavicle) -> UpperArm_L -> LowerArm_L -> Hand_L; Head_End: with_head_top.
-    "pelvis": ("UpperLeg_L", "UpperLeg_R"),
-    "thorax": ("Neck",),
-    "neck": ("Head",),
-    "head": ("Head", "Head_End"),
-    "l_shoulder": ("UpperArm_L",),
-    "r_shoulder": ("UpperArm_R",),
-    "l_elbow": ("LowerArm_L",),
-    "r_elbow": ("LowerArm_R",),
-    "l_wrist": ("Hand_L",),
-    "r_wrist": ("Hand_R",),
+    "bandai": {
+        "hip": "UpperLeg_{S}",
+        "thorax": "Neck",
+        "skull": "Head",
+        "head": ("Head", "Head_End"),
+        "shoulder": "UpperArm_{S}",
+        "elbow": "LowerArm_{S}",
+        "wrist": "Hand_{S}",
+    },
 }
-"""Standard joint -> BVH joints averaged, for the Bandai-Namco Research Motiondataset."""
+"""Naming convention (:func:`bvh_convention`, in the order tried) -> the BVH joints of the
+standard joints, per side a template (:func:`side_name`): ``hip`` the hip joint centre,
+``thorax`` the top of the spine level with the shoulders, ``skull`` the base of the skull,
+``head`` the joints averaged for the centre of the head (halfway to the top of the head),
+``shoulder`` the gleno-humeral joint, ``elbow``, ``wrist``."""
+
+
+def _standard_mapping(names: Mapping[str, str | tuple[str, ...]]) -> dict[str, tuple[str, ...]]:
+    """Standard joint -> BVH joints averaged, of one naming's :data:`NAMING_JOINTS` entry:
+    the pelvis the centre of the hip joints, the neck the base of the skull."""
+    out = {
+        "pelvis": tuple(side_name(names["hip"], s) for s in ("l", "r")),
+        "thorax": (names["thorax"],),
+        "neck": (names["skull"],),
+        "head": names["head"],
+    }
+    for part in ("shoulder", "elbow", "wrist"):
+        for s in ("l", "r"):
+            out[f"{s}_{part}"] = (side_name(names[part], s),)
+    return out
+
 
 STANDARD_MAPPINGS: dict[str, Mapping[str, tuple[str, ...]]] = {
-    "3dsmax": CMU_TO_STANDARD,
-    "mb": CMU_CGSPEED_TO_STANDARD,
-    "daz": DAZ_TO_STANDARD,
-    "mixamo": MIXAMO_TO_STANDARD,
-    "lafan1": LAFAN1_TO_STANDARD,
-    "bandai": BANDAI_TO_STANDARD,
+    conv: _standard_mapping(names) for conv, names in NAMING_JOINTS.items()
 }
 """Naming convention (:func:`bvh_convention`) -> standard-joint mapping, in the order tried."""
+
+CMU_TO_STANDARD = STANDARD_MAPPINGS["3dsmax"]
+"""Standard joint -> BVH joints averaged, for the CMU files in ``../shared/data/bvh``."""
+
+CMU_CGSPEED_TO_STANDARD = STANDARD_MAPPINGS["mb"]
+"""Standard joint -> BVH joints averaged, for the cgspeed naming of CMU BVH files."""
+
+DAZ_TO_STANDARD = STANDARD_MAPPINGS["daz"]
+"""Standard joint -> BVH joints averaged, for the Daz naming of CMU BVH files."""
+
+MIXAMO_TO_STANDARD = STANDARD_MAPPINGS["mixamo"]
+"""Standard joint -> BVH joints averaged, for Mixamo rigs (``mixamorig:`` prefix or none)."""
+
+LAFAN1_TO_STANDARD = STANDARD_MAPPINGS["lafan1"]
+"""Standard joint -> BVH joints averaged, for Ubisoft La Forge's LAFAN1."""
+
+BANDAI_TO_STANDARD = STANDARD_MAPPINGS["bandai"]
+"""Standard joint -> BVH joints averaged, for the Bandai-Namco Research Motiondataset."""
 
 CMU_NAMINGS: tuple[str, ...] = ("3dsmax", "mb", "daz")
 """The namings of the CMU conversions (the ones the mocap figure's landmarks know)."""

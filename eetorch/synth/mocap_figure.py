@@ -39,11 +39,13 @@ import numpy as np
 from eetorch.data.bvh import (
     BVH,
     BVH_TO_WORLD,
+    NAMING_JOINTS,
     STANDARD_MAPPINGS,
     bvh_convention,
     bvh_forward_kinematics,
     bvh_units,
     resample,
+    side_name,
 )
 from eetorch.data.sequence import STANDARD_JOINTS
 from eetorch.synth.figure import FigureSequence
@@ -61,24 +63,20 @@ __all__ = [
     "scale_skeleton",
 ]
 
-# Landmarks of the three naming conventions. ``{Side}`` is Left/Right, ``{S}`` L/R, ``{s}``
-# l/r; a tuple lists alternatives (the first the skeleton has is used).
+# Landmarks of the three naming conventions beyond the standard joints' (the thorax, skull,
+# shoulder, elbow, wrist and hip of :data:`eetorch.data.bvh.NAMING_JOINTS`). ``{Side}`` is
+# Left/Right, ``{S}`` L/R, ``{s}`` l/r (:func:`eetorch.data.bvh.side_name`); a tuple lists
+# alternatives (the first the skeleton has is used).
 # spine: the joints from the root up the back whose positions bound the lower segments;
 # spine_frames: the joints whose rotations turn those segments (the segment from spine[i]
 # to spine[i + 1], and the last one from spine[-1] to the thorax).
-LANDMARKS: dict[str, dict[str, str | tuple[str, ...]]] = {
+_FIGURE_LANDMARKS: dict[str, dict[str, str | tuple[str, ...]]] = {
     "3dsmax": {
         "root": "Hips",
         "spine": ("Hips", "Chest", "Chest2"),
         "spine_frames": ("lowerback", "Chest", "Chest2"),
-        "thorax": "Neck",
-        "skull": "Head",
         "collar": "{Side}Collar",
-        "shoulder": "{Side}Shoulder",
-        "elbow": "{Side}Elbow",
-        "wrist": "{Side}Wrist",
         "hand_end": ("{S}Fingers_End",),
-        "hip": "{Side}Hip",
         "knee": "{Side}Knee",
         "ankle": "{Side}Ankle",
         "toe_end": ("{Side}Toe_End",),
@@ -87,14 +85,8 @@ LANDMARKS: dict[str, dict[str, str | tuple[str, ...]]] = {
         "root": "Hips",
         "spine": ("Hips", "Spine", "Spine1"),
         "spine_frames": ("LowerBack", "Spine", "Spine1"),
-        "thorax": "Neck1",
-        "skull": "Head",
         "collar": "{Side}Shoulder",  # the MB "LeftShoulder" is the clavicle
-        "shoulder": "{Side}Arm",
-        "elbow": "{Side}ForeArm",
-        "wrist": "{Side}Hand",
         "hand_end": ("{Side}HandIndex1_End", "{S}Fingers_End"),
-        "hip": "{Side}UpLeg",
         "knee": "{Side}Leg",
         "ankle": "{Side}Foot",
         "toe_end": ("{Side}ToeBase_End",),
@@ -103,22 +95,21 @@ LANDMARKS: dict[str, dict[str, str | tuple[str, ...]]] = {
         "root": "hip",
         "spine": ("hip", "abdomen", "chest"),
         "spine_frames": ("hip", "abdomen", "chest"),
-        "thorax": "neck",
-        "skull": "head",
         "collar": "{s}Collar",
-        "shoulder": "{s}Shldr",
-        "elbow": "{s}ForeArm",
-        "wrist": "{s}Hand",
         "hand_end": ("{s}Mid2_End",),
-        "hip": "{s}Thigh",
         "knee": "{s}Shin",
         "ankle": "{s}Foot",
         "toe_end": ("{s}Foot_End",),
     },
 }
-"""Naming convention -> landmark -> BVH joint name (template)."""
 
-_SIDES = {"l": {"Side": "Left", "S": "L", "s": "l"}, "r": {"Side": "Right", "S": "R", "s": "r"}}
+_STANDARD_LANDMARKS = ("thorax", "skull", "shoulder", "elbow", "wrist", "hip")
+
+LANDMARKS: dict[str, dict[str, str | tuple[str, ...]]] = {
+    conv: {**{k: NAMING_JOINTS[conv][k] for k in _STANDARD_LANDMARKS}, **own}
+    for conv, own in _FIGURE_LANDMARKS.items()
+}
+"""Naming convention -> landmark -> BVH joint name (template)."""
 
 
 def _landmark(bvh: BVH, conv: str, key: str, side: str | None = None) -> int:
@@ -126,7 +117,7 @@ def _landmark(bvh: BVH, conv: str, key: str, side: str | None = None) -> int:
     spec = LANDMARKS[conv][key]
     cands = (spec,) if isinstance(spec, str) else spec
     for c in cands:
-        name = c.format(**_SIDES[side]) if side else c
+        name = side_name(c, side) if side else c
         if name in bvh.names:
             return bvh.names.index(name)
     raise KeyError(f"{bvh.path}: no joint for landmark {key!r} ({side}); tried {cands}")
