@@ -85,6 +85,26 @@ def test_benchmark_skips_what_is_not_an_exercise(suite, tmp_path):
     assert str(suite / "bvh_cmu_131_01_320x240") in skipped[0] and "not an exercise" in skipped[0]
 
 
+def test_benchmark_reads_the_true_count_from_the_suite(suite):
+    """The synthetic suite's truth is in its files (``synth.json``'s ``repetitions``: the
+    generator's default, 4 head turns), so the benchmark never imports the renderer; a
+    synth.json without it is refused naming the file."""
+    import inspect
+
+    from eetorch.errors import InputError
+    from eetorch.exercise.benchmark import true_count
+    from eetorch.synth.motions import EXERCISES
+
+    path = suite / "head_turn_320x240" / "synth.json"
+    info = json.loads(path.read_text())
+    default = inspect.signature(EXERCISES["head_turn"]).parameters["repetitions"].default
+    assert info["repetitions"] == default and true_count(info, path) == default
+    with pytest.raises(InputError, match="synth.json: 'repetitions' missing"):
+        true_count({"motion": "head_turn"}, path)
+    with pytest.raises(InputError, match="not a count"):
+        true_count({"repetitions": "4"}, path)
+
+
 def _fake_sequence(root: Path, synth: str, sequence: str) -> Path:
     d = root / "head_turn_320x240"
     d.mkdir(parents=True)

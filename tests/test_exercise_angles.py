@@ -242,3 +242,26 @@ def test_the_fast_vector_helpers_equal_numpys_bit_for_bit():
     a, b = rng.normal(size=(2, 40, 3))
     assert np.array_equal(_cross(a, b), np.cross(a, b))
     assert np.array_equal(_unit(a), a / np.linalg.norm(a, axis=-1, keepdims=True))
+
+
+def test_load_run_finds_the_default_sequence_where_the_run_tracked_it(tmp_path, caplog):
+    """A run of the embedded default sequence (``sequence.path`` null) is analysed against the
+    directory it was tracked from (``metrics.json``'s ``sequence_path``), never a default
+    rendered again; without that key it is analysed without truth, and says so."""
+    import json
+
+    from eetorch.exercise.analysis import load_run
+
+    run = tmp_path / "run"
+    (run / ".hydra").mkdir(parents=True)
+    np.savez(
+        run / "poses.npz", joints3d=np.zeros((3, 10, 3)), joint_names=np.array(STANDARD_JOINTS)
+    )
+    (run / ".hydra" / "config.yaml").write_text("sequence:\n  path: null\n")
+    where = tmp_path / "cache" / "default-x"
+    (run / "metrics.json").write_text(json.dumps({"sequence_path": str(where)}))
+    assert load_run(run)["sequence_path"] == where
+    (run / "metrics.json").write_text(json.dumps({}))
+    with caplog.at_level("WARNING", logger="eetorch.exercise.analysis"):
+        assert load_run(run)["sequence_path"] is None
+    assert "sequence_path" in caplog.text and "without its ground truth" in caplog.text

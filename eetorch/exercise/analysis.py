@@ -12,6 +12,7 @@ Shapes: ``T`` frames, ``D`` joint angles.
 from __future__ import annotations
 
 import json
+import logging
 from collections.abc import Sequence as SequenceABC
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +30,8 @@ from eetorch.exercise.prescription import (
 )
 from eetorch.exercise.repetitions import ExerciseRepetitions, exercise_repetitions
 from eetorch.joints import to_standard
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -113,7 +116,9 @@ def load_run(run_dir: str | Path) -> dict[str, Any]:
         "sequence_path" (Path or None), "video" (Path or None)}``. The sequence comes from
         the run's resolved config: ``.hydra/config.yaml`` (a ``python -m eetorch.run`` run) or
         ``config.yaml`` (written by ``python -m eetorch.exercise`` beside the runs it tracks);
-        a run of ``video=`` has its video and no sequence (nor ground truth).
+        a run of ``video=`` has its video and no sequence (nor ground truth); a run of the
+        embedded default sequence, the directory it was tracked from (``metrics.json``'s
+        ``sequence_path``).
     """
     run_dir = Path(run_dir)
     poses = run_dir / "poses.npz"
@@ -141,10 +146,15 @@ def load_run(run_dir: str | Path) -> dict[str, Any]:
             video = Path(str(cfg["video"])).expanduser()
         elif seq.get("path"):
             seq_path = Path(seq["path"]).expanduser()
-        elif "sequence" in cfg:  # the embedded default sequence
-            from eetorch.synth.default import default_sequence
-
-            seq_path = default_sequence()
+        elif "sequence" in cfg:  # the embedded default sequence, where the run found it
+            if metrics.get("sequence_path"):
+                seq_path = Path(str(metrics["sequence_path"]))
+            else:
+                log.warning(
+                    "%s: the run tracked the embedded default sequence and does not say where "
+                    "it lay (metrics.json: sequence_path): analysed without its ground truth",
+                    run_dir,
+                )
     return {
         "joints": joints,
         "theta": theta,

@@ -30,7 +30,6 @@ exist or holds no exercise sequence, a malformed ``synth.json``, ``sequence.json
 from __future__ import annotations
 
 import argparse
-import inspect
 import json
 import logging
 from pathlib import Path
@@ -45,15 +44,17 @@ from eetorch.exercise.analysis import analyse, load_truth
 log = logging.getLogger("eetorch.exercise.benchmark")
 
 
-def true_count(info: dict) -> int:
-    """The generator's repetition count of a sequence (``synth.json``)."""
-    from eetorch.synth.motions import EXERCISES
-
-    name = info["motion"]
-    n = info.get("motion_params", {}).get("repetitions")
-    if n is None:
-        n = inspect.signature(EXERCISES[name]).parameters["repetitions"].default
-    return 2 * int(n) if name == "alternating_arm_raises" else int(n)  # raises per arm
+def true_count(info: dict, path: Path | str = "synth.json") -> int:
+    """The generator's repetition count of a sequence (``synth.json``'s ``repetitions``,
+    written by :func:`eetorch.synth.suite.render_sequence`; the benchmark never imports the
+    renderer)."""
+    n = info.get("repetitions")
+    if not isinstance(n, int) or isinstance(n, bool) or n < 0:
+        raise InputError(
+            f"{path}: 'repetitions' missing or not a count (a suite rendered before "
+            "2026-12-25: render it again with python -m eetorch.synth)"
+        )
+    return n
 
 
 def _json_object(path: Path) -> dict[str, Any]:
@@ -119,7 +120,7 @@ def ground_truth_rows(suite: Path) -> list[dict]:
         rows.append(
             {
                 "exercise": name,
-                "true": true_count(info),
+                "true": true_count(info, d / "synth.json"),
                 "counted": s.reps.count,
                 "carrier": ", ".join(s.exercise.carriers()),
                 "peak": float(np.max([abs(r.peak_angle) for r in s.reps.repetitions]))

@@ -252,6 +252,18 @@ def render_frames(
         )
 
 
+def generated_repetitions(motion: str, params: Mapping[str, Any]) -> int:
+    """The repetitions an exercise of :data:`eetorch.synth.motions.EXERCISES` performs with
+    ``params`` (its ``repetitions`` keyword or that keyword's default; the alternating arm
+    raise's count is per arm, its repetitions twice that)."""
+    import inspect
+
+    n = params.get("repetitions")
+    if n is None:
+        n = inspect.signature(EXERCISES[motion]).parameters["repetitions"].default
+    return 2 * int(n) if motion == "alternating_arm_raises" else int(n)
+
+
 def render_sequence(
     out_dir: str | Path,
     motion: str | Tensor,
@@ -427,6 +439,8 @@ def render_sequence(
         "camera_azimuth": float(camera_azimuth),
         "render_seconds": round(seconds, 3),
     }
+    if isinstance(motion, str) and motion in EXERCISES:  # the truth the exercise benchmark reads
+        info["repetitions"] = generated_repetitions(motion, params)
     (out / "synth.json").write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
     log.info("%s: %d frames %dx%d in %.1f s", out, T, width, height, seconds)
     return out
