@@ -56,6 +56,14 @@ def require_shared_data(env: str = "EETORCH_REQUIRE_SHARED") -> None:
     pytest.skip(f"{msg}; set {env}=1 where they must be there")
 
 
+def shared_file(path: Path) -> Path:
+    """``path``, a file of the shared material; the test skipped where it is not there (the
+    material of one data set may be missing where the CMU clips are not)."""
+    if not path.is_file():
+        pytest.skip(f"no {path}")
+    return path
+
+
 CHROMIUM = ("chromium", "chromium-browser")
 """The names headless Chromium goes by on ``PATH``."""
 

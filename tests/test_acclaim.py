@@ -18,6 +18,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from helpers import assert_refused
 from system import SHARED_BVH
 
 from eetorch.data.acclaim import (
@@ -269,11 +270,8 @@ def test_malformed_asf_refused_in_one_line(tmp_path, old, new, line, words):
     p = tmp_path / "bad.asf"
     assert old in TINY_ASF
     p.write_text(TINY_ASF.replace(old, new, 1))
-    with pytest.raises(AcclaimFormatError) as e:
-        parse_asf(p)
-    msg = str(e.value)
-    assert "\n" not in msg and msg.startswith(f"{p}:{line}: ") and words in msg, msg
-    assert isinstance(e.value, InputError)
+    err = assert_refused(AcclaimFormatError, f"{p}:{line}", words, parse_asf, p)
+    assert isinstance(err, InputError)
 
 
 @pytest.mark.parametrize(
@@ -291,10 +289,7 @@ def test_malformed_amc_refused_in_one_line(tiny, tmp_path, edit, line, words):
     skel = parse_asf(tiny[0])
     p = tmp_path / "bad.amc"
     p.write_text(edit(_amc_text(TINY_FRAMES)))
-    with pytest.raises(AcclaimFormatError) as e:
-        parse_amc(p, skel)
-    msg = str(e.value)
-    assert "\n" not in msg and msg.startswith(f"{p}:{line}: ") and words in msg, msg
+    assert_refused(AcclaimFormatError, f"{p}:{line}", words, parse_amc, p, skel)
 
 
 def test_missing_file_refused(tmp_path):

@@ -4,6 +4,7 @@ import cv2
 import numpy as np
 import pytest
 import torch
+from helpers import numpy_bilinear
 
 from eetorch.apertures import (
     aperture_covariance,
@@ -58,21 +59,6 @@ def test_sample_points_in_principal_frame():
     torch.testing.assert_close(pts[0, 0, -3], seg[0, 0, 1])
 
 
-def _numpy_bilinear_border(img, x, y):
-    """Bilinear sampling with pixel centres at integers, edge values replicated."""
-    h, w = img.shape
-    xc, yc = np.clip(x, 0, w - 1), np.clip(y, 0, h - 1)
-    x0 = np.minimum(np.floor(xc).astype(int), w - 2)
-    y0 = np.minimum(np.floor(yc).astype(int), h - 2)
-    fx, fy = xc - x0, yc - y0
-    return (
-        img[y0, x0] * (1 - fx) * (1 - fy)
-        + img[y0, x0 + 1] * fx * (1 - fy)
-        + img[y0 + 1, x0] * (1 - fx) * fy
-        + img[y0 + 1, x0 + 1] * fx * fy
-    )
-
-
 def test_sampling_matches_explicit_bilinear_and_remap():
     rng = np.random.default_rng(1)
     img = cv2.GaussianBlur(rng.random((40, 50, 3)), (0, 0), 2.0).transpose(2, 0, 1)
@@ -86,9 +72,9 @@ def test_sampling_matches_explicit_bilinear_and_remap():
     s = sample_apertures(f, seg, width, patch=9)
     pts, wgt = sample_points(limb_apertures(seg, width), 9)
     x, y = pts[..., 0].numpy(), pts[..., 1].numpy()
-    sat = _numpy_bilinear_border(f.saturation.numpy(), x, y)
+    sat = numpy_bilinear(f.saturation.numpy(), x, y)
     np.testing.assert_allclose(s.saturation.numpy(), sat, atol=1e-12)
-    np.testing.assert_allclose(s.magnitude.numpy(), _numpy_bilinear_border(f.beta.numpy(), x, y))
+    np.testing.assert_allclose(s.magnitude.numpy(), numpy_bilinear(f.beta.numpy(), x, y))
     # OpenCV remap agrees (it quantises the fractional position to 1/32 pixel)
     remap = cv2.remap(
         f.saturation.numpy().astype(np.float32),
@@ -147,8 +133,8 @@ def test_orientation_equals_projected_gradient_angle():
     s = sample_apertures(f, seg, width, patch=7)
     pts, _ = sample_points(limb_apertures(seg, width), 7)
     x, y = pts[..., 0].numpy(), pts[..., 1].numpy()
-    gx = _numpy_bilinear_border(f.gx.numpy(), x, y)
-    gy = _numpy_bilinear_border(f.gy.numpy(), x, y)
+    gx = numpy_bilinear(f.gx.numpy(), x, y)
+    gy = numpy_bilinear(f.gy.numpy(), x, y)
     d = (seg[:, :, 1] - seg[:, :, 0]).numpy()
     v1 = d / np.linalg.norm(d, axis=-1, keepdims=True)
     g1 = gx * v1[..., None, 0] + gy * v1[..., None, 1]

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import assert_refused
 from scipy.spatial.transform import Rotation
 from system import SHARED_BVH
 
@@ -697,7 +698,4 @@ def test_malformed_mapping_file_refused_in_one_line(tmp_path, text, words):
 
     p = tmp_path / "m.yaml"
     p.write_text(text)
-    with pytest.raises(JointMappingError) as e:
-        read_joint_mapping(p)
-    msg = str(e.value)
-    assert "\n" not in msg and msg.startswith(f"{p}: ") and words in msg, msg
+    assert_refused(JointMappingError, str(p), words, read_joint_mapping, p)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
-from system import SHARED_BVH
+from system import SHARED_BVH, shared_file
 
 from eetorch.data.c3d import (
     HDM05_MARKERS,
@@ -159,9 +159,7 @@ def test_missing_marker_and_bad_file_refused(tmp_path):
 
 @pytest.fixture(scope="module")
 def hdm05():
-    if not HDM05.is_file():
-        pytest.skip(f"no {HDM05}")
-    return read_markers(HDM05)
+    return read_markers(shared_file(HDM05))
 
 
 @pytest.mark.shared_data

@@ -7,7 +7,7 @@ import json
 
 import numpy as np
 import pytest
-from system import SHARED_BVH
+from system import SHARED_BVH, shared_file
 from test_acclaim import TINY_ASF
 
 from eetorch.convert.cli import main as cli_main
@@ -20,9 +20,7 @@ EXERCISES = SHARED_BVH.parent / "exercises"
 
 @pytest.mark.shared_data
 def test_amc_renders_with_its_ground_truth(tmp_path, capsys):
-    amc = EXERCISES / "13_30.amc"
-    if not amc.is_file():
-        pytest.skip(f"no {amc}")
+    amc = shared_file(EXERCISES / "13_30.amc")
     out = tmp_path / "13_30"
     argv = ["amc", str(amc), str(out), "--start", "12.0", "--seconds", "1", "--max-frames", "3",
             "--size", "96x72", "--motion", "moving"]  # fmt: skip

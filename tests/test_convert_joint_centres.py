@@ -9,7 +9,7 @@ import json
 
 import numpy as np
 import pytest
-from system import SHARED_BVH
+from system import SHARED_BVH, shared_file
 from test_c3d import _body, _write
 from test_convert import (
     VIDEO_FPS,
@@ -73,8 +73,7 @@ def test_hdm05_markers_beside_a_video(tmp_path, capsys):
 
 @pytest.mark.shared_data
 def test_keraal_table_beside_a_video(tmp_path, capsys):
-    if not KERAAL.is_file():
-        pytest.skip(f"no {KERAAL}")
+    shared_file(KERAAL)
     # the real table, moved (mm) to stand where the test camera looks
     D = np.loadtxt(KERAAL).reshape(-1, 17, 7)
     D[..., :2] -= D[:, 13:14, :2].mean(axis=0)  # the hips target over the origin

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import assert_refused
 from scipy.spatial.transform import Rotation
-from system import SHARED_BVH
+from system import SHARED_BVH, shared_file
 
 from eetorch.data.keraal import (
     KERAAL_TARGETS,
@@ -110,17 +111,12 @@ def test_malformed_table_refused_in_one_line(tmp_path, edit, words):
     good = " ".join(f"{v:.6f}" for v in _row(rng)) + "\n"
     p = tmp_path / "bad.txt"
     p.write_text(good + edit(good))
-    with pytest.raises(KeraalFormatError) as e:
-        parse_keraal(p)
-    msg = str(e.value)
-    assert "\n" not in msg and msg.startswith(f"{p}:2: ") and words in msg, msg
+    assert_refused(KeraalFormatError, f"{p}:2", words, parse_keraal, p)
 
 
 @pytest.fixture(scope="module")
 def table():
-    if not TABLE.is_file():
-        pytest.skip(f"no {TABLE}")
-    return parse_keraal(TABLE)
+    return parse_keraal(shared_file(TABLE))
 
 
 @pytest.mark.shared_data

@@ -7,7 +7,8 @@ Reference: the segments that ../shared/data/exercises/README.md lists for each C
 from __future__ import annotations
 
 import pytest
-from system import SHARED_BVH
+from helpers import assert_refused
+from system import SHARED_BVH, shared_file
 
 from eetorch.data.labels import (
     MOCAP6_CODES,
@@ -69,9 +70,7 @@ def test_frame_boundaries_at_odd_rates():
 @pytest.mark.shared_data
 @pytest.mark.parametrize("trial", README_SEGMENTS)
 def test_mocap6_labels_match_readme(trial):
-    path = EXERCISES / f"{trial}_truelabels.txt"
-    if not path.is_file():
-        pytest.skip(f"no {path}")
+    path = shared_file(EXERCISES / f"{trial}_truelabels.txt")
     frames, text = README_SEGMENTS[trial]
     segs = read_truelabels(path, fps=120.0, num_frames=frames)
     want = []
@@ -105,11 +104,8 @@ def test_mocap6_labels_match_readme(trial):
 def test_malformed_truelabels_refused_in_one_line(tmp_path, text, line, words):
     p = tmp_path / "99_01_truelabels.txt"
     p.write_text(text)
-    with pytest.raises(LabelFormatError) as e:
-        read_truelabels(p)
-    msg = str(e.value)
-    assert "\n" not in msg and msg.startswith(f"{p}:{line}: ") and words in msg, msg
-    assert isinstance(e.value, InputError)
+    err = assert_refused(LabelFormatError, f"{p}:{line}", words, read_truelabels, p)
+    assert isinstance(err, InputError)
 
 
 def test_truelabels_longer_than_clip_refused(tmp_path):
@@ -170,10 +166,9 @@ def test_yaml_segments(tmp_path):
 def test_malformed_yaml_refused_in_one_line(tmp_path, text, line, words):
     p = tmp_path / "clip.yaml"
     p.write_text(text)
-    with pytest.raises(LabelFormatError) as e:
-        read_segments(p, fps=30.0, num_frames=300)
-    msg = str(e.value)
-    assert "\n" not in msg and msg.startswith(f"{p}:{line}: ") and words in msg, msg
+    assert_refused(
+        LabelFormatError, f"{p}:{line}", words, lambda: read_segments(p, fps=30.0, num_frames=300)
+    )
 
 
 def test_unknown_label_file_kind_refused(tmp_path):

@@ -5,6 +5,7 @@ import numpy as np
 import ot
 import pytest
 import torch
+from helpers import numpy_bilinear
 from scipy.stats import entropy as sp_entropy
 
 from eetorch.features import compute_features
@@ -61,20 +62,6 @@ def _scene(h=240, w=320, seed=0):
 # ----------------------------------------------------------------------------- numpy reference
 
 
-def _bilinear(img, x, y):
-    h, w = img.shape
-    xc, yc = np.clip(x, 0, w - 1), np.clip(y, 0, h - 1)
-    x0 = np.minimum(np.floor(xc).astype(int), w - 2)
-    y0 = np.minimum(np.floor(yc).astype(int), h - 2)
-    fx, fy = xc - x0, yc - y0
-    return (
-        img[y0, x0] * (1 - fx) * (1 - fy)
-        + img[y0, x0 + 1] * fx * (1 - fy)
-        + img[y0 + 1, x0] * (1 - fx) * fy
-        + img[y0 + 1, x0 + 1] * fx * fy
-    )
-
-
 def _hist(values, weights, k, lo, hi, circular, eps):
     out = np.zeros(k)
     width = (hi - lo) / k
@@ -105,8 +92,8 @@ def _reference_limb(feats, s, e, wn, cfg):
     H, W = feats["sat"].shape
     cover = np.clip(np.minimum(x + 1, W - x), 0, 1) * np.clip(np.minimum(y + 1, H - y), 0, 1)
     wgt = np.exp(-(a**2 + b**2) / 2) * cover
-    sat = _bilinear(feats["sat"], x, y)
-    gx, gy, beta = (_bilinear(feats[c], x, y) for c in ("gx", "gy", "beta"))
+    sat = numpy_bilinear(feats["sat"], x, y)
+    gx, gy, beta = (numpy_bilinear(feats[c], x, y) for c in ("gx", "gy", "beta"))
     psi = np.arctan2(gx * v2[0] + gy * v2[1], gx * v1[0] + gy * v1[1])
     hs = _hist(sat, wgt, cfg.bins, 0.0, 1.0, False, cfg.eps)
     ht = _hist(psi, wgt * beta, cfg.bins, -np.pi, np.pi, True, cfg.eps)

@@ -56,6 +56,7 @@ from datetime import datetime, timezone
 from pathlib import Path
 from typing import Any
 
+from eetorch.clinic.page import report_path
 from eetorch.clinic.record import ENDINGS, Record, RecordError
 from eetorch.errors import InputError
 
@@ -218,18 +219,6 @@ def _plan_items(record: Record, name: str) -> list[dict[str, Any]]:
     return [{k: it.get(k) for k in keep} for it in record.plan(name)]
 
 
-def _report_file(report: str | None, record_path: Path) -> Path | None:
-    """The file of a session's ``report`` column: an absolute path as it is, a relative one
-    from the working directory, else from the record's folder (as the clinic page finds it)."""
-    if not report:
-        return None
-    p = Path(report).expanduser()
-    for cand in (p,) if p.is_absolute() else (p, record_path.parent / p):
-        if cand.is_file():
-            return cand
-    return None
-
-
 def _carried(report: Path, videos: bool) -> list[tuple[str, Path]]:
     """``(member name, file)`` of the report (``report.html``, whatever its file is called) and
     of the files beside it that a bundle carries, by name (:data:`_FILE_RE`)."""
@@ -310,7 +299,7 @@ def export_bundle(
                 f"{record.path}: session {sid[:80]!r}: an id a bundle cannot carry "
                 "(letters, digits, _ and -, at most 64)"
             )
-        report = _report_file(recorded, record.path)
+        report = report_path(recorded, record.path)
         files = _carried(report, videos) if report is not None else []
         r["files"] = [name for name, _ in files]
         members += [(f"sessions/{sid}/{name}", f) for name, f in files]

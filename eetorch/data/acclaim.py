@@ -51,6 +51,7 @@ from __future__ import annotations
 import os
 import re
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -244,6 +245,26 @@ def _numbers(err, ln: int, toks: list[str], n: int, what: str) -> list[float]:
         raise err(ln, f"{what} must be numbers, got {' '.join(toks)!r}") from None
 
 
+def _open(
+    path: str | os.PathLike,
+) -> tuple[Path, list[str], Callable[[int, str], AcclaimFormatError]]:
+    """The file's path and lines, and ``err(line, msg)``: the error naming file and line.
+
+    Raises:
+        AcclaimFormatError: the file cannot be read.
+    """
+    p = Path(path)
+    try:
+        lines = p.read_text(encoding="utf-8", errors="replace").splitlines()
+    except OSError as e:
+        raise AcclaimFormatError(f"{p}: cannot read ({e.strerror or e})") from None
+
+    def err(ln: int, msg: str) -> AcclaimFormatError:
+        return AcclaimFormatError(f"{p}:{ln}: {msg}")
+
+    return p, lines, err
+
+
 _DOFS = ("rx", "ry", "rz")
 _ROOT_DOFS = ("tx", "ty", "tz", "rx", "ry", "rz")
 
@@ -256,14 +277,7 @@ def parse_asf(path: str | os.PathLike) -> ASF:
             without direction or length, a hierarchy naming an unknown bone ...), naming the
             file, line and field.
     """
-    p = Path(path)
-    try:
-        lines = p.read_text(encoding="utf-8", errors="replace").splitlines()
-    except OSError as e:
-        raise AcclaimFormatError(f"{p}: cannot read ({e.strerror or e})") from None
-
-    def err(ln: int, msg: str) -> AcclaimFormatError:
-        return AcclaimFormatError(f"{p}:{ln}: {msg}")
+    p, lines, err = _open(path)
 
     units = {"length": 1.0, "angle": "deg"}
     root = {"order": _ROOT_DOFS, "axis": "XYZ", "position": [0.0] * 3, "orientation": [0.0] * 3}
@@ -423,14 +437,7 @@ def parse_amc(path: str | os.PathLike, asf: ASF) -> AMC:
     Raises:
         AcclaimFormatError: a malformed file, naming the file, line and bone.
     """
-    p = Path(path)
-    try:
-        lines = p.read_text(encoding="utf-8", errors="replace").splitlines()
-    except OSError as e:
-        raise AcclaimFormatError(f"{p}: cannot read ({e.strerror or e})") from None
-
-    def err(ln: int, msg: str) -> AcclaimFormatError:
-        return AcclaimFormatError(f"{p}:{ln}: {msg}")
+    p, lines, err = _open(path)
 
     need = {n: len(d) for n, d in zip(asf.names, asf.dofs) if d}
     degrees, header = True, []
