@@ -22,6 +22,19 @@ STANDARD_JOINTS: tuple[str, ...] = (
     "r_wrist",
 )
 
+STANDARD_BONES: tuple[tuple[str, str], ...] = (
+    ("pelvis", "thorax"),
+    ("thorax", "neck"),
+    ("neck", "head"),
+    ("thorax", "l_shoulder"),
+    ("thorax", "r_shoulder"),
+    ("l_shoulder", "l_elbow"),
+    ("r_shoulder", "r_elbow"),
+    ("l_elbow", "l_wrist"),
+    ("r_elbow", "r_wrist"),
+)
+"""The skeleton of the standard joints: ``(parent, child)`` per bone, trunk first."""
+
 
 def to_standard(joints3d: np.ndarray, names: Sequence[str]) -> np.ndarray:
     """Reorder ``(T, J, 3)`` named joints into :data:`STANDARD_JOINTS` order (NaN if absent)."""

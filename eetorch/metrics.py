@@ -133,14 +133,7 @@ def _depth(camera: Camera | Mapping[str, Any], X: np.ndarray) -> np.ndarray:
     return np.nan_to_num(X, nan=0.0) @ R[2] + t[2]
 
 
-ARM_JOINTS: tuple[str, ...] = (
-    "l_shoulder",
-    "r_shoulder",
-    "l_elbow",
-    "r_elbow",
-    "l_wrist",
-    "r_wrist",
-)
+ARM_JOINTS: tuple[str, ...] = tuple(j for j in STANDARD_JOINTS if j.startswith(("l_", "r_")))
 """The joints of the pelvis-aligned arm error."""
 
 

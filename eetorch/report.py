@@ -554,6 +554,16 @@ def _series_key(r: Row, group_keys: Sequence[str]) -> str:
     return name + (f" ({g})" if g else "")
 
 
+def _save_figure(fig, path: Path) -> None:
+    """Lay ``fig`` out, write it to ``path`` whole (PNG, 100 dpi) and close it."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100)
+    plt.close(fig)
+
+
 def _plot_vs_particles(path: Path, agg: Sequence[Row], key: str, ylabel: str, group_keys) -> bool:
     import matplotlib
 
@@ -581,10 +591,7 @@ def _plot_vs_particles(path: Path, agg: Sequence[Row], key: str, ylabel: str, gr
     ax.set_ylabel(ylabel)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=100)
-    plt.close(fig)
+    _save_figure(fig, path)
     return True
 
 
@@ -635,10 +642,7 @@ def _plot_error_vs_time(path: Path, agg: Sequence[Row], group_keys) -> bool:
     ax.grid(True, alpha=0.3)
     if any(g for g in by_group):
         ax.legend(fontsize=8)
-    fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=100)
-    plt.close(fig)
+    _save_figure(fig, path)
     return True
 
 
@@ -679,11 +683,8 @@ def _plot_per_frame(path: Path, seq: str, curves: Mapping[str, np.ndarray], name
     ax.set_title(seq, fontsize=9)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=7)
-    fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=100)
-    plt.close(fig)
+    _save_figure(fig, path)
 
 
 def _safe(name: str) -> str:

@@ -16,20 +16,11 @@ import numpy as np
 from eetorch.body.skeleton import STANDARD_JOINTS
 from eetorch.camera import Camera
 from eetorch.errors import InputError
+from eetorch.joints import STANDARD_BONES
 
 log = logging.getLogger(__name__)
 
-BONES = [
-    ("pelvis", "thorax"),
-    ("thorax", "neck"),
-    ("neck", "head"),
-    ("thorax", "l_shoulder"),
-    ("thorax", "r_shoulder"),
-    ("l_shoulder", "l_elbow"),
-    ("r_shoulder", "r_elbow"),
-    ("l_elbow", "l_wrist"),
-    ("r_elbow", "r_wrist"),
-]
+BONES = list(STANDARD_BONES)
 _BI = [(STANDARD_JOINTS.index(a), STANDARD_JOINTS.index(b)) for a, b in BONES]
 
 

@@ -21,22 +21,18 @@ from torch import Tensor
 
 from eetorch.energy.base import Frame, Kinematics, LeastSquares, LeastSquaresTerm
 from eetorch.energy.reprojection import lr_swapped
-from eetorch.joints import STANDARD_JOINTS
+from eetorch.joints import STANDARD_BONES, STANDARD_JOINTS
 
 __all__ = ["BONES", "BoneDirections", "direction_residuals"]
 
 BONES: tuple[tuple[str, str], ...] = (
-    ("pelvis", "thorax"),
+    STANDARD_BONES[0],
     ("thorax", "head"),
-    ("thorax", "l_shoulder"),
-    ("thorax", "r_shoulder"),
-    ("l_shoulder", "l_elbow"),
-    ("r_shoulder", "r_elbow"),
-    ("l_elbow", "l_wrist"),
-    ("r_elbow", "r_wrist"),
+    *(b for b in STANDARD_BONES[1:] if "neck" not in b),
 )
-"""The bones whose directions the term compares (standard joints; the neck, an approximation
-of the detector's, is left out: thorax -> head spans it)."""
+"""The bones whose directions the term compares: :data:`eetorch.joints.STANDARD_BONES` with
+thorax -> head in place of the neck's two (the neck, an approximation of the detector's, is
+left out)."""
 
 _A = [STANDARD_JOINTS.index(a) for a, _ in BONES]
 _E = [STANDARD_JOINTS.index(e) for _, e in BONES]

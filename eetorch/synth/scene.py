@@ -92,6 +92,37 @@ _HAIRS = [(40, 28, 20), (70, 45, 25), (25, 25, 28), (110, 80, 45)]
 _TROUSERS = [(38, 58, 105), (30, 42, 80), (55, 55, 60), (70, 60, 40)]
 
 
+def _dress(
+    shirt: Material,
+    skin: Material,
+    head: Material,
+    forearms: Material,
+    trousers: Material,
+    shoes: Material,
+) -> dict[str, Material]:
+    """Part name (:data:`PART_IDS`) -> material: the shirt on the torso, shoulders and upper
+    arms, skin on the neck and hands, the trousers on the pelvis, thighs and shins."""
+    return {
+        "torso": shirt,
+        "shoulders": shirt,
+        "l_upper_arm": shirt,
+        "r_upper_arm": shirt,
+        "neck": skin,
+        "head": head,
+        "l_forearm": forearms,
+        "r_forearm": forearms,
+        "l_hand": skin,
+        "r_hand": skin,
+        "pelvis": trousers,
+        "l_thigh": trousers,
+        "r_thigh": trousers,
+        "l_shin": trousers,
+        "r_shin": trousers,
+        "l_foot": shoes,
+        "r_foot": shoes,
+    }
+
+
 def default_materials(seed: int = 0, face: bool = False) -> dict[int, Material]:
     """A wardrobe for the parts of :data:`PART_IDS`, chosen deterministically from ``seed``.
 
@@ -116,25 +147,8 @@ def default_materials(seed: int = 0, face: bool = False) -> dict[int, Material]:
     skin_m = Material(skin)
     trousers_m = Material(trousers)
     shoes = Material((35, 30, 30))
-    by_name = {
-        "torso": shirt,
-        "shoulders": shirt,
-        "l_upper_arm": shirt,
-        "r_upper_arm": shirt,
-        "neck": skin_m,
-        "head": Material(skin, "face" if face else "hair", hair, 0.05),
-        "l_forearm": skin_m,
-        "r_forearm": skin_m,
-        "l_hand": skin_m,
-        "r_hand": skin_m,
-        "pelvis": trousers_m,
-        "l_thigh": trousers_m,
-        "r_thigh": trousers_m,
-        "l_shin": trousers_m,
-        "r_shin": trousers_m,
-        "l_foot": shoes,
-        "r_foot": shoes,
-    }
+    head = Material(skin, "face" if face else "hair", hair, 0.05)
+    by_name = _dress(shirt, skin_m, head, skin_m, trousers_m, shoes)
     return {PART_IDS[k]: v for k, v in by_name.items()}
 
 
@@ -189,25 +203,7 @@ def wardrobe(
         trousers = Material(near(rng.uniform(0.75, 0.9)))
     skin_m = Material(skin_c)
     sleeve = shirt if rng.uniform() < 0.6 else skin_m  # forearms: long or short sleeves
-    by_name = {
-        "torso": shirt,
-        "shoulders": shirt,
-        "l_upper_arm": shirt,
-        "r_upper_arm": shirt,
-        "neck": skin_m,
-        "head": Material(skin_c, "hair", hair, 0.05),
-        "l_forearm": sleeve,
-        "r_forearm": sleeve,
-        "l_hand": skin_m,
-        "r_hand": skin_m,
-        "pelvis": trousers,
-        "l_thigh": trousers,
-        "r_thigh": trousers,
-        "l_shin": trousers,
-        "r_shin": trousers,
-        "l_foot": shoes,
-        "r_foot": shoes,
-    }
+    by_name = _dress(shirt, skin_m, Material(skin_c, "hair", hair, 0.05), sleeve, trousers, shoes)
     return {PART_IDS[k] + part_offset: v for k, v in by_name.items()}
 
 
