@@ -191,21 +191,25 @@ def _free(theta, grad, lower, upper):
     return ~(((theta <= lower + eps) & (grad > 0)) | ((theta >= upper - eps) & (grad < 0)))
 
 
+def _start(tree, goals, theta0, index) -> tuple:
+    """An IK problem's start: ``theta0`` clipped to the limits, its points and Jacobian, the
+    objective ``0.5 |goals - points|^2`` and the largest point error."""
+    theta = np.clip(theta0, tree.lower, tree.upper)
+    pts, J = points_and_jacobian(tree, theta, index)
+    f = 0.5 * ((goals - pts) ** 2).sum()
+    return theta, pts, J, f, np.linalg.norm(goals - pts, axis=-1).max()
+
+
 def ik_lm(tree, goals, theta0, index, cfg: Mapping[str, Any], stiffness=None) -> IKOutcome:
     """Projected Levenberg-Marquardt for one problem (the algorithm of ``eetorch.ik``)."""
     lo, hi = tree.lower, tree.upper
-    theta = np.clip(theta0, lo, hi)
     stiff = np.ones(tree.dof) if stiffness is None else stiffness
     lam = float(cfg.get("damping", 1e-3))
     tol = float(cfg.get("tol", 1e-4))
-    pts, J = points_and_jacobian(tree, theta, index)
-    f = 0.5 * ((goals - pts) ** 2).sum()
-    err = np.linalg.norm(goals - pts, axis=-1).max()
-    it = 0
+    theta, pts, J, f, err = _start(tree, goals, theta0, index)
+    it, max_iter = 0, int(cfg.get("max_iter", 20))
     active = err >= tol
-    for _ in range(int(cfg.get("max_iter", 20))):
-        if not active:
-            break
+    while active and it < max_iter:
         r = (goals - pts).reshape(-1)
         Jf = J.reshape(-1, tree.dof)
         grad = -Jf.T @ r
@@ -236,7 +240,6 @@ def ik_lm(tree, goals, theta0, index, cfg: Mapping[str, Any], stiffness=None) ->
 def ik_gp(tree, goals, theta0, index, cfg: Mapping[str, Any]) -> IKOutcome:
     """The paper's gradient projection with Armijo backtracking for one problem."""
     lo, hi = tree.lower, tree.upper
-    theta = np.clip(theta0, lo, hi)
     tol = float(cfg.get("tol", 1e-4))
     armijo = float(cfg.get("armijo", 1e-4))
 
@@ -244,14 +247,10 @@ def ik_gp(tree, goals, theta0, index, cfg: Mapping[str, Any]) -> IKOutcome:
         p = forward_kinematics(tree, th)[0][index]
         return 0.5 * ((goals - p) ** 2).sum()
 
-    pts, J = points_and_jacobian(tree, theta, index)
-    f = 0.5 * ((goals - pts) ** 2).sum()
-    err = np.linalg.norm(goals - pts, axis=-1).max()
-    it = 0
+    theta, pts, J, f, err = _start(tree, goals, theta0, index)
+    it, max_iter = 0, int(cfg.get("max_iter", 20))
     active = err >= tol
-    for _ in range(int(cfg.get("max_iter", 20))):
-        if not active:
-            break
+    while active and it < max_iter:
         grad = -np.einsum("ki,kid->d", goals - pts, J)
         g = grad * _free(theta, grad, lo, hi)
         Jg = np.einsum("kid,d->ki", J, g)

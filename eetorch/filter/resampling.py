@@ -53,6 +53,18 @@ def _invert_cdf(weights: Tensor, u: Tensor) -> Tensor:
     return idx.clamp_(max=weights.shape[0] - 1)
 
 
+def _uniforms(weights: Tensor, m: int, generator: torch.Generator) -> Tensor:
+    """``m`` uniforms in ``[0, 1)`` ``(m,)``, of the dtype and on the device of ``weights``."""
+    return torch.rand(m, generator=generator, dtype=weights.dtype, device=weights.device)
+
+
+def _strata(weights: Tensor, n: int, u: Tensor) -> Tensor:
+    """Indices ``(n,)`` drawn at ``(k + u_k) / n``, ``k = 0 .. n-1``, for ``u`` ``(n,)`` or
+    ``(1,)`` in ``[0, 1)``: in increasing order."""
+    k = torch.arange(n, dtype=weights.dtype, device=weights.device)
+    return _invert_cdf(weights, (k + u) / n)
+
+
 def multinomial(weights: Tensor, n: int, generator: torch.Generator) -> Tensor:
     """``n`` independent draws from the categorical distribution ``weights``.
 
@@ -70,57 +82,33 @@ def multinomial(weights: Tensor, n: int, generator: torch.Generator) -> Tensor:
         torch.Size([5])
     """
     _check(weights, n)
-    u = torch.rand(n, generator=generator, dtype=weights.dtype, device=weights.device)
-    return _invert_cdf(weights, u)
+    return _invert_cdf(weights, _uniforms(weights, n, generator))
 
 
 def stratified(weights: Tensor, n: int, generator: torch.Generator) -> Tensor:
     """Stratified resampling: ``u_k = (k + U_k) / n`` with independent ``U_k ~ U[0, 1)``.
 
-    Args:
-        weights: normalised weights ``(P,)``.
-        n: number of draws.
-        generator: random generator on the device of ``weights``.
-
-    Returns:
-        Ancestor indices ``(n,)``, long, in increasing order.
+    Args and returns as :func:`multinomial`; the ancestor indices ``(n,)`` in increasing order.
     """
     _check(weights, n)
-    k = torch.arange(n, dtype=weights.dtype, device=weights.device)
-    u = torch.rand(n, generator=generator, dtype=weights.dtype, device=weights.device)
-    return _invert_cdf(weights, (k + u) / n)
+    return _strata(weights, n, _uniforms(weights, n, generator))
 
 
 def systematic(weights: Tensor, n: int, generator: torch.Generator) -> Tensor:
     """Systematic resampling: ``u_k = (k + U) / n`` with a single ``U ~ U[0, 1)``.
 
-    Args:
-        weights: normalised weights ``(P,)``.
-        n: number of draws.
-        generator: random generator on the device of ``weights``.
-
-    Returns:
-        Ancestor indices ``(n,)``, long, in increasing order.
+    Args and returns as :func:`multinomial`; the ancestor indices ``(n,)`` in increasing order.
     """
     _check(weights, n)
-    k = torch.arange(n, dtype=weights.dtype, device=weights.device)
-    u = torch.rand(1, generator=generator, dtype=weights.dtype, device=weights.device)
-    return _invert_cdf(weights, (k + u) / n)
+    return _strata(weights, n, _uniforms(weights, 1, generator))
 
 
 def residual(weights: Tensor, n: int, generator: torch.Generator) -> Tensor:
     """Residual resampling: ``floor(n w_i)`` copies, then multinomial on the remainders.
 
     The number of remaining draws ``R = n - sum_i floor(n w_i)`` is read back from the device.
-
-    Args:
-        weights: normalised weights ``(P,)``.
-        n: number of draws.
-        generator: random generator on the device of ``weights``.
-
-    Returns:
-        Ancestor indices ``(n,)``, long: the deterministic copies first, in increasing order,
-        then the ``R`` multinomial draws.
+    Args and returns as :func:`multinomial`; the ancestor indices ``(n,)``: the deterministic
+    copies first, in increasing order, then the ``R`` multinomial draws.
     """
     _check(weights, n)
     w = weights / weights.sum()
