@@ -19,6 +19,7 @@ __all__ = [
     "StoppedEarlyError",
     "WriteError",
     "disk_full",
+    "read_text",
     "writing",
 ]
 
@@ -54,6 +55,19 @@ class WriteError(OSError):
 
 DISK_FULL = frozenset({errno.ENOSPC, errno.EDQUOT, errno.EFBIG})
 """The errnos of a file system that takes no more: full, over quota, over a file-size limit."""
+
+
+def read_text(path: Path, error: type[InputError] = InputError) -> str:
+    """The UTF-8 text of the input file ``path``.
+
+    Raises:
+        InputError: ``error``, in one line naming the file, where it cannot be read or is not
+            UTF-8.
+    """
+    try:
+        return path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise error(f"{path}: cannot read ({getattr(e, 'strerror', None) or e})") from None
 
 
 def disk_full(err: BaseException) -> bool:

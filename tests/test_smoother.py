@@ -57,12 +57,18 @@ def _rts(y: np.ndarray, x0: float, s_obs: float, s_acc: float) -> np.ndarray:
     return np.array(out[::-1])[:, 0]
 
 
+def _mid_range(body: BodyModel) -> np.ndarray:
+    """The middle of every DOF's range ``(D,)``, the root translations at 0."""
+    mid = 0.5 * (body.lower + body.upper).numpy()
+    mid[:3] = 0.0
+    return mid
+
+
 def test_one_step_is_the_rts_smoother_on_a_linear_gaussian_problem():
     body = BodyModel(dtype=DT)
     T, D = 40, body.dof
     rng = np.random.default_rng(0)
-    mid = 0.5 * (body.lower + body.upper).numpy()
-    mid[:3] = 0.0
+    mid = _mid_range(body)
     truth = mid + 0.05 * np.sin(np.linspace(0, 3, T))[:, None] * rng.uniform(0.5, 1, D)
     y = truth + 0.02 * rng.standard_normal((T, D))
     s_obs, s_acc = 0.02, 0.01
@@ -84,8 +90,7 @@ def test_windows_give_nearly_the_same_trajectory():
     body = BodyModel(dtype=DT)
     T, D = 90, body.dof
     rng = np.random.default_rng(1)
-    mid = 0.5 * (body.lower + body.upper).numpy()
-    mid[:3] = 0.0
+    mid = _mid_range(body)
     y = mid + 0.02 * rng.standard_normal((T, D))
     Y = torch.as_tensor(y, dtype=DT)
     frames = lambda a, b: Frame(a, extra={"y": Y[a:b]})  # noqa: E731

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from eetorch.data.sequence import STANDARD_JOINTS
-from eetorch.errors import InputError
+from eetorch.errors import InputError, read_text
 
 __all__ = ["UNIT_NAMES", "JointMapping", "JointMappingError", "read_joint_mapping"]
 
@@ -63,10 +63,7 @@ def read_joint_mapping(path: str | os.PathLike) -> JointMapping:
             key, a joint name that is not a string, bad units.
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        raise JointMappingError(f"{p}: cannot read ({getattr(e, 'strerror', None) or e})") from None
+    text = read_text(p, JointMappingError)
     try:
         if p.suffix.lower() == ".json":
             data = json.loads(text)

@@ -52,7 +52,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from eetorch.data.sequence import STANDARD_JOINTS
-from eetorch.errors import InputError
+from eetorch.errors import InputError, read_text
 
 __all__ = [
     "KERAAL_FPS",
@@ -194,10 +194,7 @@ def parse_keraal(path: str | os.PathLike, fps: float = KERAAL_FPS) -> KeraalTarg
     p = Path(path)
     if not fps > 0:
         raise KeraalFormatError(f"{p}: fps must be positive, got {fps}")
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        raise KeraalFormatError(f"{p}: cannot read ({getattr(e, 'strerror', None) or e})") from None
+    text = read_text(p, KeraalFormatError)
     rows = []
     for ln, line in enumerate(text.splitlines(), 1):
         toks = line.split()

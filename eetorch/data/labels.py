@@ -36,7 +36,7 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
-from eetorch.errors import InputError
+from eetorch.errors import InputError, read_text
 
 __all__ = [
     "MOCAP6_CODES",
@@ -173,10 +173,7 @@ def read_truelabels(
             (more than one code's worth past its end: the file is not this clip's).
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        raise LabelFormatError(f"{p}: cannot read ({getattr(e, 'strerror', None) or e})") from None
+    text = read_text(p, LabelFormatError)
     codes: list[int] = []
     for ln, line in enumerate(text.splitlines(), 1):
         for tok in line.split():
@@ -218,10 +215,7 @@ def read_segments_yaml(
     import yaml
 
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as e:
-        raise LabelFormatError(f"{p}: cannot read ({getattr(e, 'strerror', None) or e})") from None
+    text = read_text(p, LabelFormatError)
     try:
         root = yaml.compose(text)
     except yaml.YAMLError as e:
