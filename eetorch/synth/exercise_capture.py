@@ -475,12 +475,12 @@ def _curves(seq_dir: Path) -> dict[str, np.ndarray]:
 
 
 def _carriers(standard, positions, names, convention: str) -> dict[str, np.ndarray]:
+    from eetorch.data.bvh import side_name
     from eetorch.synth.exercise_truth import capture_carriers
-    from eetorch.synth.mocap_figure import _SIDES, LANDMARKS
+    from eetorch.synth.mocap_figure import LANDMARKS
 
     conv = LANDMARKS[convention]
-    j = {k: [names.index(str(conv[k]).format(**_SIDES[s])) for s in ("l", "r")]
-         for k in ("hip", "knee")}  # fmt: skip
+    j = {k: [names.index(side_name(str(conv[k]), s)) for s in ("l", "r")] for k in ("hip", "knee")}
     return capture_carriers(
         standard,
         tuple(positions[:, i] for i in j["hip"]),
