@@ -32,7 +32,7 @@ from omegaconf import OmegaConf  # noqa: E402
 import eetorch.run  # noqa: E402, F401
 from eetorch.data import load_sequence  # noqa: E402
 from eetorch.data.resize import resize_keypoints  # noqa: E402
-from eetorch.detect.mediapipe import detect_keypoints  # noqa: E402
+from eetorch.detect.sequence import detect_keypoints  # noqa: E402
 from eetorch.inference.online import run_online  # noqa: E402
 from eetorch.session import pipeline as pl  # noqa: E402
 

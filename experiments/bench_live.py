@@ -21,7 +21,7 @@ frame's reading (a file: read ahead when the previous frame's detection is in; a
 taken) to its pose. The machine's load average (``os.getloadavg``) is recorded around every
 round. Once per resolution (not timed) the live loop's poses are compared with the offline
 causal estimate: the same engine run offline (:func:`eetorch.inference.online.run_online`) with :func:`eetorch.session.pipeline.keypoint_term`
-of :func:`eetorch.detect.mediapipe.detect_keypoints` on the same frames.
+of :func:`eetorch.detect.sequence.detect_keypoints` on the same frames.
 
     python experiments/bench_live.py [SEQ_320x240 SEQ_640x480 ...] [--frames 40] [--rounds 5]
 
@@ -47,7 +47,8 @@ from omegaconf import OmegaConf  # noqa: E402
 
 import eetorch.live  # noqa: E402, F401  (the config resolvers)
 from eetorch.data import load_sequence  # noqa: E402
-from eetorch.detect.mediapipe import PoseDetector, detect_keypoints  # noqa: E402
+from eetorch.detect.mediapipe import PoseDetector  # noqa: E402
+from eetorch.detect.sequence import detect_keypoints  # noqa: E402
 from eetorch.exercise.live import LiveSession  # noqa: E402
 from eetorch.exercise.overlay import draw_feedback  # noqa: E402
 from eetorch.session.stream import CameraFeed, FileFeed  # noqa: E402

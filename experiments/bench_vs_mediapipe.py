@@ -32,7 +32,7 @@ from hydra import compose, initialize_config_dir  # noqa: E402
 from omegaconf import OmegaConf  # noqa: E402
 
 from eetorch.data import load_sequence  # noqa: E402
-from eetorch.detect.mediapipe import detect_keypoints  # noqa: E402
+from eetorch.detect.sequence import detect_keypoints  # noqa: E402
 from eetorch.energy.keypoints import KeypointTerm  # noqa: E402
 from eetorch.ik import IKConfig  # noqa: E402
 from eetorch.inference.smc import FilterConfig, Tracker  # noqa: E402

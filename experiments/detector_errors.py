@@ -36,7 +36,7 @@ import torch  # noqa: E402
 
 from eetorch.data import load_sequence  # noqa: E402
 from eetorch.detect.mediapipe import MEDIAPIPE_LANDMARKS as LM  # noqa: E402
-from eetorch.detect.mediapipe import sequence_keypoints  # noqa: E402
+from eetorch.detect.sequence import sequence_keypoints  # noqa: E402
 from eetorch.detect.subject import initial_region  # noqa: E402
 from eetorch.energy.bones import BONES, torso_frame  # noqa: E402
 from eetorch.exercise.view import bending_plane_angle  # noqa: E402

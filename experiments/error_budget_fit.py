@@ -33,7 +33,8 @@ from omegaconf import OmegaConf  # noqa: E402
 
 import eetorch.run  # noqa: E402, F401  (the config resolvers)
 from eetorch.data import load_sequence  # noqa: E402
-from eetorch.detect.mediapipe import sequence_keypoints, world_from_mediapipe  # noqa: E402
+from eetorch.detect.mediapipe import world_from_mediapipe  # noqa: E402
+from eetorch.detect.sequence import sequence_keypoints  # noqa: E402
 from eetorch.inference.online import run_online  # noqa: E402
 from eetorch.joints import STANDARD_JOINTS  # noqa: E402
 from eetorch.metrics import (  # noqa: E402

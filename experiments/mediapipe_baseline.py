@@ -1,7 +1,7 @@
 """MediaPipe Pose as a monocular 3-D baseline row beside the tracker.
 
 For every sequence directory (shared format): MediaPipe Pose in video mode on all frames
-(:func:`eetorch.detect.mediapipe.sequence_keypoints`, cached), its metric world landmarks placed in
+(:func:`eetorch.detect.sequence.sequence_keypoints`, cached), its metric world landmarks placed in
 the sequence's world frame by :func:`eetorch.detect.mediapipe.world_from_mediapipe` (per-frame rigid
 placement onto MediaPipe's own 2-D landmarks with the sequence's camera, scale fixed once by
 the initial pose's pelvis depth), mapped to the ten standard joints. Frame 0 of ``poses.npz``
@@ -60,7 +60,8 @@ from typing import Any
 import numpy as np
 
 from eetorch.data import load_sequence, write_results
-from eetorch.detect.mediapipe import sequence_keypoints, world_from_mediapipe
+from eetorch.detect.mediapipe import world_from_mediapipe
+from eetorch.detect.sequence import sequence_keypoints
 from eetorch.joints import STANDARD_JOINTS
 from eetorch.metrics import (
     mpjpe_per_frame,

@@ -437,7 +437,7 @@ def test_median_background_skips_unreadable_frames(small_sequence, tmp_path):
 
 
 def test_keypoint_detections_stop_at_an_unreadable_frame(small_sequence, tmp_path):
-    from eetorch.detect.mediapipe import sequence_keypoints
+    from eetorch.detect.sequence import sequence_keypoints
 
     seq = _copy(small_sequence, tmp_path / "seq")
     (seq / "frames" / "000003.png").write_bytes(b"")

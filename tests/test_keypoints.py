@@ -16,11 +16,10 @@ from eetorch.detect.mediapipe import (
     JOINT_RELIABILITY,
     MEDIAPIPE_LANDMARKS,
     Keypoints,
-    detect_keypoints,
     landmarks_to_standard,
-    sequence_keypoints,
     world_from_mediapipe,
 )
+from eetorch.detect.sequence import detect_keypoints, sequence_keypoints
 from eetorch.energy.robust import ROBUST_LOSSES, keypoint_energy
 from eetorch.joints import STANDARD_JOINTS
 from eetorch.metrics import project_points

@@ -14,7 +14,8 @@ import torch
 import yaml
 
 from eetorch.data import load_sequence
-from eetorch.detect.mediapipe import PoseDetector, detect_keypoints
+from eetorch.detect.mediapipe import PoseDetector
+from eetorch.detect.sequence import detect_keypoints
 from eetorch.inference.smc import TrackStep
 from eetorch.session.detector import KeypointStream
 from eetorch.session.pipeline import keypoint_term

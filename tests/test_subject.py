@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from eetorch.data import load_sequence
-from eetorch.detect.mediapipe import detect_keypoints
+from eetorch.detect.sequence import detect_keypoints
 from eetorch.detect.subject import initial_region, is_subject, region_of_joints
 from eetorch.joints import STANDARD_JOINTS
 from eetorch.metrics import project_points

@@ -400,7 +400,8 @@ def mediapipe_run(seq_dir: Path, out: Path) -> None:
     import time
 
     from eetorch.data import load_sequence, write_results
-    from eetorch.detect.mediapipe import sequence_keypoints, world_from_mediapipe
+    from eetorch.detect.mediapipe import world_from_mediapipe
+    from eetorch.detect.sequence import sequence_keypoints
     from eetorch.joints import STANDARD_JOINTS
     from eetorch.metrics import tracking_metrics
 

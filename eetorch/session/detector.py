@@ -1,7 +1,7 @@
 """The keypoint evidence built causally, frame by frame, as the detector delivers.
 
 The detector itself, frame by frame, is :class:`eetorch.detect.mediapipe.PoseDetector` (what
-:func:`~eetorch.detect.mediapipe.detect_keypoints` runs over a whole sequence).
+:func:`~eetorch.detect.sequence.detect_keypoints` runs over a whole sequence).
 :class:`KeypointStream` builds the tracker's :class:`~eetorch.energy.keypoints.KeypointTerm`
 row by row (a :class:`StreamingKeypointTerm` whose row ``t`` is filled when frame ``t``'s
 detection arrives, growing as needed) with exactly the rows that

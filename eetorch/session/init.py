@@ -572,7 +572,8 @@ def keypoint_init(
     """
     from eetorch.body.model import BodyModel
     from eetorch.body.subject import rigid_initial_guess
-    from eetorch.detect.mediapipe import detect_keypoints, world_from_mediapipe
+    from eetorch.detect.mediapipe import world_from_mediapipe
+    from eetorch.detect.sequence import detect_keypoints
     from eetorch.ik import IKConfig, solve
 
     n = max(1, min(max(int(num_frames), int(proportion_frames), int(pitch_frames)), len(frames)))

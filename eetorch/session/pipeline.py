@@ -282,7 +282,7 @@ def build_keypoints(
         raise ValueError(f"keypoints.source must be 'auto', 'none' or 'mediapipe', got {source!r}")
     if not mediapipe_available():
         raise ConfigError(mediapipe_missing(source))
-    from eetorch.detect.mediapipe import sequence_keypoints
+    from eetorch.detect.sequence import sequence_keypoints
 
     follow = {}
     if bool(kcfg.get("follow_subject", False)):
