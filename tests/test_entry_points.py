@@ -140,14 +140,20 @@ def test_report_bad_folders_are_one_line(tmp_path):
     _one_line(proc, "eetorch.report", str(tmp_path / "runs"), "no metrics.json")
 
 
-def test_history_bad_files_are_one_line(tmp_path):
+def test_history_bad_records_are_one_line(tmp_path):
+    """The history is a view of the record (docs/record.md): a missing or damaged record file,
+    and the retired ``--dir`` of the JSONL histories, are each one line naming the file (or
+    the folder, with the command that imports it)."""
     prog = "eetorch.exercise.history"
+    missing = tmp_path / "none.sqlite"
+    proc = _entry(tmp_path, prog, "anna", "--records", str(missing))
+    _one_line(proc, prog, str(missing), "no such record")
+    assert not missing.exists()  # reading the history creates no record
+    bad = tmp_path / "bad.sqlite"
+    bad.write_bytes(b"SQLite format 3\x00" + b"garbage" * 100)
+    _one_line(_entry(tmp_path, prog, "anna", "--records", str(bad)), prog, str(bad), "not an")
     proc = _entry(tmp_path, prog, "anna", "--dir", str(tmp_path))
-    _one_line(proc, prog, str(tmp_path / "anna.jsonl"), "no history for patient 'anna'")
-    line = {"date": "2026-01-01T09:00:00", "exercise": "head_turn", "count": 3}
-    (tmp_path / "anna.jsonl").write_text(json.dumps(line) + '\n{"date": 5}\n')
-    proc = _entry(tmp_path, prog, "anna", "--dir", str(tmp_path))
-    _one_line(proc, prog, f"{tmp_path / 'anna.jsonl'}:2", "date must be a string")
+    _one_line(proc, prog, str(tmp_path), "retired", "python -m eetorch.clinic import")
 
 
 # --------------------------------------------------------------------------------------
