@@ -193,7 +193,9 @@ CATALOGUE: dict[str, Exercise] = {
             "arm_circles",
             "shoulder_abduction",
             "bilateral",
-            min_rom=12.0,
+            # 12 took a held arm's wobbles for circles (the captured dev sessions: +2, +2, +3,
+            # +3 on the capture itself); 20: exact there, the tracked 0 -> 2 of 4 (docs/exercise.md)
+            min_rom=20.0,
             smooth_s=0.4,
             description="Arms out to the sides drawing circles (one circle per repetition)",
             target=80.0,
@@ -212,6 +214,9 @@ CATALOGUE: dict[str, Exercise] = {
             "trunk_rotation",
             "axial",
             min_rom=10.0,
+            # a turn half the session's largest or more (the captured dev sessions: the tracked
+            # counts exact 1 -> 3 of 4 from the sequences, 2 of 2 from the videos kept)
+            min_rom_fraction=0.5,
             description="Standing trunk rotation to the left and to the right in turn",
             target=35.0,
         ),
