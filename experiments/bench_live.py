@@ -15,6 +15,13 @@ resolution, on the same decoded frames of a mocap sequence:
 - ``*_camera``: the same frames from a fake camera that releases them at the clip's rate
   (25 fps), so the loop takes the newest frame and drops the others (``default_camera``:
   the thread worker, the frame taken just in time; ``default_inline_camera``: no worker).
+- ``user``: the session as a user runs it, in a process of its own: ``python -m eetorch.live
+  source=FRAMES.mp4 display=false exercise=shoulder_abduction`` (the frames written once as an
+  H.264 file; the recording on, the start found and the camera assumed as for any video): its
+  ``live.json`` gives the frame rate (``live_fps``, the loop's frames over its wall time,
+  decoding, overlay and recording included) and where the time goes per frame (the detector in
+  its worker, the tracking, the wait for a detection, the overlay, the encoder) and the end of
+  the session (``finish_s``: smoothing, analysis, report), beside the process's whole wall time.
 
 Throughput: frames per second between the second and the last pose out. Latency: from the
 frame's reading (a file: read ahead when the previous frame's detection is in; a camera: when
@@ -35,6 +42,7 @@ import json
 import os
 import platform
 import statistics
+import tempfile
 import time
 from pathlib import Path
 
@@ -139,8 +147,54 @@ def offline_theta(cfg, seq, frames) -> np.ndarray:
     return run_online(engine, iter(frames), len(frames), body).theta
 
 
+def write_clip(frames, fps: float, path: Path) -> Path:
+    """The frames as the H.264 file a user would give (eetorch.data.encode)."""
+    from eetorch.data.encode import VideoWriter
+
+    h, w = frames[0].shape[:2]
+    wr = VideoWriter(path, fps, (w, h))
+    for f in frames:
+        wr.write(f)
+    wr.close()
+    return path
+
+
+def user_session(clip: Path, frames: int, out: Path, threads: int) -> dict:
+    """``python -m eetorch.live source=clip display=false`` in its own process; its live.json."""
+    import shutil
+    import subprocess
+    import sys
+
+    shutil.rmtree(out, ignore_errors=True)
+    cmd = [sys.executable, "-m", "eetorch.live", f"source={clip}", "display=false",
+           "exercise=shoulder_abduction", f"threads={threads}", f"max_frames={frames}",
+           f"records={out.parent / 'records.sqlite'}", "report.stills=0",
+           f"hydra.run.dir={out}"]  # fmt: skip
+    t0 = time.perf_counter()
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    wall = time.perf_counter() - t0
+    if r.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd)} failed: {r.stderr[-2000:]}")
+    live = json.loads((out / "live.json").read_text(encoding="utf-8"))
+    return {
+        "fps": live["live_fps"],
+        "latency_ms": live["latency_ms_median"],
+        "detect_ms": live["detect_ms_median"],
+        "track_ms": live["track_ms_median"],
+        "wait_ms": live["wait_ms_median"],
+        "overlay_ms": live["overlay_ms_median"],
+        "encode_ms": live["encode_ms_per_frame"],
+        "finish_s": live["finish_s"],
+        "loop_s": live["frames"] / live["live_fps"],
+        "process_s": wall,
+        "frames": live["frames"],
+        "dropped": live["dropped"],
+    }
+
+
 VARIANTS = (
     "mediapipe",
+    "user",
     "default_thread",
     "default_process",
     "default_inline",
@@ -158,24 +212,34 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", type=Path, default=ROOT / "outputs" / "bench_live.json")
+    ap.add_argument("--variants", nargs="*", default=list(VARIANTS), choices=VARIANTS)
+    ap.add_argument("--no-check", action="store_true", help="skip the live = offline check")
     args = ap.parse_args()
+    variants = tuple(v for v in VARIANTS if v in args.variants)
     torch.set_num_threads(args.threads)
     default, ee25 = config([]), config(["+experiment=ee25"])
     data = []
+    scratch = Path(tempfile.mkdtemp(prefix="bench_live_"))
+    clips = {}
     for path in args.sequences:
         seq = load_sequence(path)
         frames = [seq.frames[i] for i in range(min(args.frames, seq.num_frames))]
         data.append((seq, frames))
+        if "user" in variants:
+            clips[str(seq.path)] = write_clip(frames, seq.fps, scratch / f"{len(clips)}.mp4")
     runs: dict[str, dict[str, list]] = {}
     loads = []
     for r in range(args.rounds):
         for seq, frames in data:
             size = "x".join(map(str, seq.image_size))
-            order = VARIANTS[r % len(VARIANTS) :] + VARIANTS[: r % len(VARIANTS)]
+            order = variants[r % len(variants) :] + variants[: r % len(variants)]
             loads.append(os.getloadavg())
             for v in order:
                 if v == "mediapipe":
                     m = mediapipe_alone(frames)
+                elif v == "user":
+                    m = user_session(clips[str(seq.path)], len(frames), scratch / "run",
+                                     args.threads)  # fmt: skip
                 else:
                     cfg = ee25 if v.startswith("ee25") else default
                     worker = (
@@ -189,7 +253,7 @@ def main() -> None:
             print(f"round {r + 1}/{args.rounds} {size} done, load {os.getloadavg()[0]:.1f}",
                   flush=True)  # fmt: skip
     equal = {}
-    for seq, frames in data:  # not timed: the live loop against the offline causal estimate
+    for seq, frames in [] if args.no_check else data:  # not timed: live against offline
         size = "x".join(map(str, seq.image_size))
         on = live_loop(default, seq, frames, "thread", camera=False)["theta"]
         equal[size] = bool(np.array_equal(on, offline_theta(default, seq, frames)))
@@ -225,7 +289,7 @@ def main() -> None:
     for size, m in med.items():
         mp_fps, mp_ms = m["mediapipe.fps"], m["mediapipe.latency_ms"]
         ratios = {}
-        for v in VARIANTS:
+        for v in variants:
             fps, lat = m[f"{v}.fps"], m[f"{v}.latency_ms"]
             ratios[v] = {"fps": fps / mp_fps, "latency": lat / mp_ms}
             det = m.get(f"{v}.detect_ms")
@@ -234,6 +298,12 @@ def main() -> None:
                   f"{lat / mp_ms:.1f} | {'' if det is None else f'{det:.0f}'} | "
                   f"{'' if drop is None else f'{drop:.0f}'} |")  # fmt: skip
         out["ratios"][size] = ratios
+        if "user" in variants:
+            keys = ("detect_ms", "track_ms", "wait_ms", "overlay_ms", "encode_ms", "finish_s",
+                    "loop_s", "process_s")  # fmt: skip
+            print(f"\n{size}, user: " + ", ".join(f"{k} {m[f'user.{k}']:.2f}" for k in keys)
+                  + f"; the end of the session {m['user.finish_s'] / m['user.loop_s']:.2f}x "
+                  "the loop's time")  # fmt: skip
     print(f"\nlive loop's poses equal to the offline causal estimate: {equal}")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(out, indent=2) + "\n", encoding="utf-8")

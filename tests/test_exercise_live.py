@@ -57,6 +57,9 @@ def test_video_without_sequence_runs_to_the_end_and_writes_the_report(clip, tmp_
     assert disk == json.loads(json.dumps(rep))
     assert rep["frames"] == 10 and rep["stopped"] == "end of the source" and rep["dropped"] == 0
     assert rep["sequence"] is None and rep["keypoints"] and rep["engine"] == "fit"  # the default
+    # where the time goes: per frame the tracking, the overlay, the recording; then the end
+    assert rep["track_ms_median"] > 0 and rep["overlay_ms_median"] > 0
+    assert rep["encode_ms_per_frame"] > 0 and rep["finish_s"] > 0
     a = rep["assumed"]  # what was assumed, said
     assert (
         a["method"] == "keypoints" and a["camera_source"] == "hfov" and a["reprojection_rel"] < 0.15

@@ -571,6 +571,7 @@ class _Screen:
         self.path, self.fps = Path(path), float(fps)
         self.writer = None
         self.encode_s: list[float] = []  # the recording's time per frame
+        self.overlay_s: list[float] = []  # the overlay's drawing time per frame
 
     def show(self, out: LiveFrame, elapsed: float) -> bool:
         """Draw, show and record one frame ``elapsed`` seconds into the loop; ``True`` when
@@ -579,9 +580,11 @@ class _Screen:
 
         s = self.session
         rate = (out.t + 1) / elapsed if elapsed > 0 else None
+        t0 = time.perf_counter()
         img = draw_feedback(
             out.image, out, s.camera, s.exercise, s.prescription, mirror=self.mirror, fps=rate
         )
+        self.overlay_s.append(time.perf_counter() - t0)
         if self.window:
             cv2.imshow("eetorch", cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
             if cv2.waitKey(1) & 0xFF in (27, ord("q")):
@@ -779,6 +782,7 @@ def _run_live(cfg: Mapping[str, Any], outdir: str | Path, stop) -> dict[str, Any
         wait_ms_median=ms("wait_s"),
         analysis_ms_median=ms("analysis_s", 0),
         encode_ms_per_frame=1e3 * float(np.mean(screen.encode_s)) if screen.encode_s else None,
+        overlay_ms_median=1e3 * float(np.median(screen.overlay_s)) if screen.overlay_s else None,
         load_average=list(os.getloadavg()),
         recorded=str(screen.path) if screen.writer is not None else None,
     )
@@ -793,6 +797,7 @@ def _run_live(cfg: Mapping[str, Any], outdir: str | Path, stop) -> dict[str, Any
         "live": {k: report[k] for k in ("frames", "stopped", "dropped", "live_fps")},
     }
     summary = None
+    t_finish = time.perf_counter()
     try:
         summary = session.finish(
             outdir, live=live_src, frames=stills_frames, meta=meta,
@@ -801,6 +806,7 @@ def _run_live(cfg: Mapping[str, Any], outdir: str | Path, stop) -> dict[str, Any
         report["report_count"] = None if summary is None else summary["count"]
         report["report"] = None if summary is None else str(outdir / "report.html")
         report["analysis_fps"] = session.analysis_fps(live_src)
+        report["finish_s"] = time.perf_counter() - t_finish  # smoothing, analysis, report
         with writing(outdir / "live.json"):
             (outdir / "live.json").write_text(json.dumps(report, indent=2) + "\n", "utf-8")
     except OSError as err:  # a full disk: the record still says what was done, then one line
