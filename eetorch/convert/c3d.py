@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from eetorch.convert.lab import FrameOptions, import_reader, write_marker_sequence
+from eetorch.convert.lab import import_reader, write_marker_sequence
 from eetorch.convert.trc import UNITS
 from eetorch.errors import InputError
 from eetorch.joints import STANDARD_JOINTS
@@ -175,18 +175,8 @@ def convert_c3d(
     out: str | os.PathLike,
     *,
     mapping: str | os.PathLike,
-    video: str | os.PathLike,
-    calibration: str | os.PathLike,
-    camera: str | None = None,
-    up: str = "auto",
-    time_offset: float = 0.0,
-    fps: float | None = None,
-    max_frames: int | None = None,
-    frames: str = "jpg",
-    name: str | None = None,
-    overwrite: bool = False,
-    every: int = 1,
     tags: Mapping[str, Any] | None = None,
+    **options,
 ) -> Path:
     """Convert a C3D capture with one camera's video to a sequence in ``out``.
 
@@ -194,36 +184,24 @@ def convert_c3d(
         c3d: the ``.c3d`` file.
         out: the sequence directory.
         mapping: the marker-to-joint mapping file (:func:`read_marker_mapping`).
-        video: the camera's video.
-        calibration: the camera's calibration file (lab frame).
-        camera: the camera's name in a multi-camera calibration file.
-        up: the lab's up axis (``auto``, ``z``, ``y`` ...).
-        time_offset: seconds added to the C3D sample times (video clock).
-        fps: the video's frame rate (default: the container's).
-        max_frames: keep at most this many frames.
-        frames: ``jpg``, ``png`` or ``mp4``.
-        name: sequence name (default: the output folder's name).
-        overwrite: replace an existing sequence.
-        every: keep every ``every``-th video frame.
         tags: extra ``sequence.json`` tags (``converter`` is set).
+        **options: the camera's video and how its frames are written, as
+            :func:`eetorch.convert.lab.write_marker_sequence` takes them (``video``,
+            ``calibration`` in the lab frame, ``camera``, ``up``, ``time_offset`` added to
+            the C3D sample times, ``fps``, ``max_frames``, ``frames``, ``name``, ``overwrite``,
+            ``every``).
     """
     data = read_c3d(c3d)
     source = {"converter": "c3d", "c3d": str(data.path), "units": data.units, "rate": data.rate}
     return write_marker_sequence(
-        Path(out),
-        name=name,
+        out,
         labels=data.labels,
         positions=data.positions,
-        sample_times=data.times + float(time_offset),
+        sample_times=data.times,
         where=str(data.path),
         mapping=read_marker_mapping(mapping),
         mapping_file=str(mapping),
-        video=Path(video),
-        calibration=str(calibration),
-        camera=camera,
-        up=up,
-        time_offset=time_offset,
-        options=FrameOptions(fps, max_frames, frames, overwrite, every),
         source=source,
         tags={"converter": "c3d", **(tags or {})},
+        **options,
     )

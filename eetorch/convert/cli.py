@@ -215,29 +215,26 @@ def _run(a: argparse.Namespace) -> list:
             every=a.every, poses=a.poses, keypoints2d=a.keypoints2d, fps=a.fps,
             max_frames=a.max_frames, frames=a.frames, overwrite=a.overwrite,
         )  # fmt: skip
-    if a.format in ("keraal", "c3d") and (a.format == "keraal" or a.mapping == "hdm05"):
-        from eetorch.convert.joint_centres import convert_hdm05, convert_keraal
-
+    if a.format in ("keraal", "c3d", "table"):
         lab = dict(
             video=a.video, calibration=a.calibration, camera=a.camera, up=a.up,
             time_offset=a.time_offset, fps=a.fps, max_frames=a.max_frames, frames=a.frames,
             overwrite=a.overwrite, every=a.every, tags=dict(a.tag),
         )  # fmt: skip
         if a.format == "keraal":
+            from eetorch.convert.joint_centres import convert_keraal
+
             return [convert_keraal(a.src, a.out, table_fps=a.table_fps, **lab)]
-        return [convert_hdm05(a.src, a.out, **lab)]
-    if a.format in ("c3d", "table"):
+        if a.format == "c3d" and a.mapping == "hdm05":
+            from eetorch.convert.joint_centres import convert_hdm05
+
+            return [convert_hdm05(a.src, a.out, **lab)]
         if a.format == "c3d":
             from eetorch.convert.c3d import convert_c3d as convert
         else:
             from eetorch.convert.table import convert_table as convert
 
-        return [convert(
-            a.src, a.out, mapping=a.mapping, video=a.video, calibration=a.calibration,
-            camera=a.camera, up=a.up, time_offset=a.time_offset, fps=a.fps,
-            max_frames=a.max_frames, frames=a.frames, overwrite=a.overwrite, every=a.every,
-            tags=dict(a.tag),
-        )]  # fmt: skip
+        return [convert(a.src, a.out, mapping=a.mapping, **lab)]
     from eetorch.convert.bvh import convert_amc, convert_bvh
 
     render = dict(

@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from eetorch.convert.lab import FrameOptions, write_marker_sequence
+from eetorch.convert.lab import write_marker_sequence
 from eetorch.joints import STANDARD_JOINTS
 
 __all__ = ["convert_hdm05", "convert_joint_centres", "convert_keraal"]
@@ -36,41 +36,26 @@ def convert_joint_centres(
     *,
     where: str,
     method: str,
-    video: str | os.PathLike,
-    calibration: str | os.PathLike,
-    camera: str | None = None,
-    up: str = "auto",
-    time_offset: float = 0.0,
-    fps: float | None = None,
-    max_frames: int | None = None,
-    frames: str = "jpg",
-    name: str | None = None,
-    overwrite: bool = False,
-    every: int = 1,
     tags: Mapping[str, Any] | None = None,
     source: Mapping[str, Any] | None = None,
+    **options,
 ) -> Path:
     """Write estimated standard joints ``(N, 10, 3)`` (metres, lab axes) sampled at ``rate``
-    with one camera's video as a sequence (options as :func:`eetorch.convert.convert_table`)."""
+    with one camera's video as a sequence (``options`` as
+    :func:`eetorch.convert.lab.write_marker_sequence`'s)."""
     joints = np.asarray(joints, dtype=np.float64)
     identity = {n: {n: 1.0} for n in STANDARD_JOINTS}
     return write_marker_sequence(
-        Path(out),
-        name=name,
+        out,
         labels=list(STANDARD_JOINTS),
         positions=joints,
-        sample_times=np.arange(joints.shape[0]) / float(rate) + float(time_offset),
+        sample_times=np.arange(joints.shape[0]) / float(rate),
         where=where,
         mapping=identity,
         mapping_file=method,
-        video=Path(video),
-        calibration=str(calibration),
-        camera=camera,
-        up=up,
-        time_offset=time_offset,
-        options=FrameOptions(fps, max_frames, frames, overwrite, every),
         source={"method": method, "rate": float(rate), **(source or {})},
         tags=tags,
+        **options,
     )
 
 

@@ -428,45 +428,55 @@ def update_suite(root: Path, entries: list[dict[str, Any]]) -> Path:
 
 
 def write_marker_sequence(
-    out: Path,
+    out: str | os.PathLike,
     *,
-    name: str | None,
     labels: Sequence[str],
     positions: np.ndarray,
     sample_times: np.ndarray,
     where: str,
     mapping: Mapping[str, Mapping[str, float]],
     mapping_file: str,
-    video: Path,
-    calibration: str,
-    camera: str | None,
-    up: str,
-    time_offset: float,
-    options: FrameOptions,
     source: Mapping[str, Any],
+    video: str | os.PathLike,
+    calibration: str | os.PathLike,
+    camera: str | None = None,
+    up: str = "auto",
+    time_offset: float = 0.0,
+    fps: float | None = None,
+    max_frames: int | None = None,
+    frames: str = "jpg",
+    name: str | None = None,
+    overwrite: bool = False,
+    every: int = 1,
     tags: Mapping[str, Any] | None = None,
 ) -> Path:
     """Markers (or joints) of a lab capture + one camera's video -> a sequence: the mapping
-    to the standard joints, the up axis, time alignment and writing, shared by the C3D and
-    table converters.
+    to the standard joints, the up axis, time alignment and writing, shared by the C3D, table
+    and joint-centre converters, whose options from ``video`` on are these.
 
     Args:
         out: the sequence directory.
-        name: the sequence name (``None``: the folder's name).
         labels: ``(M,)`` marker names of ``positions``.
         positions: ``(N, M, 3)`` metres, lab axes, NaN where missing.
-        sample_times: ``(N,)`` sample times on the video's clock (offset included), seconds.
+        sample_times: ``(N,)`` sample times on the capture's clock, seconds (``time_offset``
+            is added).
         where: the data file, for messages.
         mapping: standard joint -> ``{marker: weight}``.
         mapping_file: the mapping's file, for messages and ``source.json``.
+        source: provenance for ``source.json`` (the mapping, calibration and up axis are
+            added).
         video: the camera's video.
         calibration: the camera's calibration file (lab frame).
         camera: the camera's name in a multi-camera calibration file.
         up: the lab's up axis (``auto``, ``z``, ``y`` ...).
-        time_offset: the offset already in ``sample_times`` (recorded in ``source.json``).
-        options: frame options.
-        source: provenance for ``source.json`` (the mapping, calibration and up axis are
-            added).
+        time_offset: seconds added to the sample times (video clock; recorded in
+            ``source.json``).
+        fps: the video's frame rate (default: the container's).
+        max_frames: keep at most this many frames.
+        frames: ``jpg``, ``png`` or ``mp4``.
+        name: sequence name (default: the output folder's name).
+        overwrite: replace an existing sequence.
+        every: keep every ``every``-th video frame.
         tags: ``sequence.json`` tags.
 
     Raises:
@@ -486,6 +496,7 @@ def write_marker_sequence(
     up_axis = detect_up(joints, where) if up == "auto" else up
     M = up_rotation(up_axis)
     joints = joints @ M.T
+    out = Path(out)
     info = {
         **source,
         "mapping_file": str(mapping_file),
@@ -497,12 +508,12 @@ def write_marker_sequence(
     return write_camera_sequence(
         out,
         name=name or out.name,
-        video=video,
-        calibration=read_calibration(calibration, camera),
+        video=Path(video),
+        calibration=read_calibration(str(calibration), camera),
         world_from_lab=M,
-        sample_times=sample_times,
+        sample_times=sample_times + float(time_offset),
         joints=joints,
-        options=options,
+        options=FrameOptions(fps, max_frames, frames, overwrite, every),
         source=info,
         tags=tags,
     )

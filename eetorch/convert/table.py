@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 
 from eetorch.convert.c3d import parse_marker_mapping, read_mapping_file
-from eetorch.convert.lab import UP_AXES, FrameOptions, write_marker_sequence
+from eetorch.convert.lab import UP_AXES, write_marker_sequence
 from eetorch.convert.trc import UNITS
 from eetorch.errors import InputError
 
@@ -338,18 +338,9 @@ def convert_table(
     out: str | os.PathLike,
     *,
     mapping: str | os.PathLike,
-    video: str | os.PathLike,
-    calibration: str | os.PathLike,
-    camera: str | None = None,
     up: str | None = None,
-    time_offset: float = 0.0,
-    fps: float | None = None,
-    max_frames: int | None = None,
-    frames: str = "jpg",
-    name: str | None = None,
-    overwrite: bool = False,
-    every: int = 1,
     tags: Mapping[str, Any] | None = None,
+    **options,
 ) -> Path:
     """Convert a joint table with one camera's video to a sequence in ``out``.
 
@@ -357,18 +348,13 @@ def convert_table(
         src: the ``.csv`` (or other delimited text) or ``.npz`` table.
         out: the sequence directory.
         mapping: the mapping file (:func:`read_table_mapping`).
-        video: the camera's video.
-        calibration: the camera's calibration file, in the table's frame.
-        camera: the camera's name in a multi-camera calibration file.
         up: the table's up axis (``None``: the mapping's).
-        time_offset: seconds added to the sample times (video clock).
-        fps: the video's frame rate (default: the container's).
-        max_frames: keep at most this many frames.
-        frames: ``jpg``, ``png`` or ``mp4``.
-        name: sequence name (default: the output folder's name).
-        overwrite: replace an existing sequence.
-        every: keep every ``every``-th video frame.
         tags: extra ``sequence.json`` tags (``converter`` and ``table`` are set).
+        **options: the camera's video and how its frames are written, as
+            :func:`eetorch.convert.lab.write_marker_sequence` takes them (``video``,
+            ``calibration`` in the table's frame, ``camera``, ``time_offset`` added to
+            the sample times, ``fps``, ``max_frames``, ``frames``, ``name``, ``overwrite``,
+            ``every``).
     """
     m = read_table_mapping(mapping)
     table = read_table(src, m)
@@ -381,20 +367,15 @@ def convert_table(
         "time_zero": m.time_zero,
     }
     return write_marker_sequence(
-        Path(out),
-        name=name,
+        out,
         labels=table.names,
         positions=table.positions,
-        sample_times=table.times + float(time_offset),
+        sample_times=table.times,
         where=str(table.path),
         mapping=m.joints,
         mapping_file=str(m.path),
-        video=Path(video),
-        calibration=str(calibration),
-        camera=camera,
-        up=up or m.up,
-        time_offset=time_offset,
-        options=FrameOptions(fps, max_frames, frames, overwrite, every),
         source=source,
+        up=up or m.up,
         tags={"converter": "table", "table": table.path.stem, **(tags or {})},
+        **options,
     )
