@@ -234,7 +234,27 @@ def _arm_angles(alpha: np.ndarray, beta: np.ndarray) -> tuple[np.ndarray, np.nda
 
 # ----------------------------------------------------------------------------- exercises
 
+EXERCISES: dict[str, Callable[..., Tensor]] = {}
+"""Exercise name -> function ``(body, **params) -> theta (T, D)``."""
 
+_COMMON_DOC = """
+        **common: ``fps``, ``duration``, ``frames``, ``position``, ``pelvis_height``, ``yaw``,
+            ``secondary``, ``seed``, ``hold`` (see the module docstring).
+
+    Returns:
+        Joint angles ``(T, D)``.
+    """
+
+
+def _exercise(fn: Callable[..., Tensor]) -> Callable[..., Tensor]:
+    """Register an exercise in :data:`EXERCISES` under its name; its docstring, which ends
+    with its own arguments, gets the common ones and the return value."""
+    fn.__doc__ = fn.__doc__.rstrip() + _COMMON_DOC
+    EXERCISES[fn.__name__] = fn
+    return fn
+
+
+@_exercise
 def shoulder_abduction(
     body: BodyModel,
     *,
@@ -246,11 +266,6 @@ def shoulder_abduction(
 
     Args:
         amplitude: shoulder abduction at the peak, degrees (from the rest pose's 8).
-        **common: ``fps``, ``duration``, ``frames``, ``position``, ``pelvis_height``, ``yaw``,
-            ``secondary``, ``seed``, ``hold`` (see the module docstring).
-
-    Returns:
-        Joint angles ``(T, D)``.
     """
     tr, t, (w0, w1) = _begin(body, **common)
     _, p = repetitions_profile(t, w0, w1, repetitions)
@@ -263,6 +278,7 @@ def shoulder_abduction(
     return tr.tensor()
 
 
+@_exercise
 def shoulder_flexion(
     body: BodyModel,
     *,
@@ -274,11 +290,6 @@ def shoulder_flexion(
 
     Args:
         amplitude: shoulder flexion at the peak, degrees.
-        **common: ``fps``, ``duration``, ``frames``, ``position``, ``pelvis_height``, ``yaw``,
-            ``secondary``, ``seed``, ``hold`` (see the module docstring).
-
-    Returns:
-        Joint angles ``(T, D)``.
     """
     tr, t, (w0, w1) = _begin(body, **common)
     _, p = repetitions_profile(t, w0, w1, repetitions)
@@ -290,6 +301,7 @@ def shoulder_flexion(
     return tr.tensor()
 
 
+@_exercise
 def elbow_flexion(
     body: BodyModel,
     *,
@@ -304,11 +316,6 @@ def elbow_flexion(
         amplitude: elbow flexion at the peak, degrees (from the rest pose's 12).
         alternate: left and right arm take turns (``repetitions`` per arm) instead of
             curling together.
-        **common: ``fps``, ``duration``, ``frames``, ``position``, ``pelvis_height``, ``yaw``,
-            ``secondary``, ``seed``, ``hold`` (see the module docstring).
-
-    Returns:
-        Joint angles ``(T, D)``.
     """
     tr, t, (w0, w1) = _begin(body, **common)
     if alternate:
@@ -325,6 +332,7 @@ def elbow_flexion(
     return tr.tensor()
 
 
+@_exercise
 def arm_circles(
     body: BodyModel,
     *,
@@ -341,11 +349,6 @@ def arm_circles(
         repetitions: number of circles.
         elevation: sideways raise of the circles' centre, degrees.
         forward: forward swing of the circles' centre from the side, degrees.
-        **common: ``fps``, ``duration``, ``frames``, ``position``, ``pelvis_height``, ``yaw``,
-            ``secondary``, ``seed``, ``hold`` (see the module docstring).
-
-    Returns:
-        Joint angles ``(T, D)``.
     """
     tr, t, (w0, w1) = _begin(body, **common)
     rise = 0.18 * (w1 - w0)
@@ -365,6 +368,7 @@ def arm_circles(
     return tr.tensor()
 
 
+@_exercise
 def reach_across(
     body: BodyModel,
     *,
@@ -381,11 +385,6 @@ def reach_across(
     Args:
         amplitude: fraction of that full reach (0..1.2).
         repetitions: number of reaches (odd ones with the right hand, first).
-        **common: ``fps``, ``duration``, ``frames``, ``position``, ``pelvis_height``, ``yaw``,
-            ``secondary``, ``seed``, ``hold`` (see the module docstring).
-
-    Returns:
-        Joint angles ``(T, D)``.
     """
     tr, t, (w0, w1) = _begin(body, **common)
     k, p = repetitions_profile(t, w0, w1, repetitions)
@@ -405,6 +404,7 @@ def reach_across(
     return tr.tensor()
 
 
+@_exercise
 def trunk_rotation(
     body: BodyModel,
     *,
@@ -418,11 +418,6 @@ def trunk_rotation(
         amplitude: rotation of the thorax against the pelvis at the peak, degrees (spread
             evenly over the spine segments; the total range is 45).
         repetitions: number of turns (odd ones to the left, first).
-        **common: ``fps``, ``duration``, ``frames``, ``position``, ``pelvis_height``, ``yaw``,
-            ``secondary``, ``seed``, ``hold`` (see the module docstring).
-
-    Returns:
-        Joint angles ``(T, D)``.
     """
     tr, t, (w0, w1) = _begin(body, **common)
     k, p = repetitions_profile(t, w0, w1, repetitions)
@@ -435,6 +430,7 @@ def trunk_rotation(
     return tr.tensor()
 
 
+@_exercise
 def head_turn(
     body: BodyModel,
     *,
@@ -448,11 +444,6 @@ def head_turn(
         amplitude: rotation of the head against the thorax at the peak, degrees (60 % at
             the lower, 40 % at the upper cervical joint; the total range is 60).
         repetitions: number of turns (odd ones to the left, first).
-        **common: ``fps``, ``duration``, ``frames``, ``position``, ``pelvis_height``, ``yaw``,
-            ``secondary``, ``seed``, ``hold`` (see the module docstring).
-
-    Returns:
-        Joint angles ``(T, D)``.
     """
     tr, t, (w0, w1) = _begin(body, **common)
     k, p = repetitions_profile(t, w0, w1, repetitions)
@@ -463,6 +454,7 @@ def head_turn(
     return tr.tensor()
 
 
+@_exercise
 def alternating_arm_raises(
     body: BodyModel,
     *,
@@ -477,11 +469,6 @@ def alternating_arm_raises(
     Args:
         amplitude: shoulder flexion at the peak, degrees.
         repetitions: raises per arm.
-        **common: ``fps``, ``duration``, ``frames``, ``position``, ``pelvis_height``, ``yaw``,
-            ``secondary``, ``seed``, ``hold`` (see the module docstring).
-
-    Returns:
-        Joint angles ``(T, D)``.
     """
     tr, t, (w0, w1) = _begin(body, **common)
     half = 0.5 * (w1 - w0) / (repetitions + 0.5)
@@ -498,6 +485,7 @@ def alternating_arm_raises(
     return tr.tensor()
 
 
+@_exercise
 def waving(
     body: BodyModel,
     *,
@@ -516,11 +504,6 @@ def waving(
         amplitude: elbow swing of the wave, degrees either way.
         repetitions: number of waves (back-and-forth swings).
         side: ``"r"`` or ``"l"``.
-        **common: ``fps``, ``duration``, ``frames``, ``position``, ``pelvis_height``, ``yaw``,
-            ``secondary``, ``seed``, ``hold`` (see the module docstring).
-
-    Returns:
-        Joint angles ``(T, D)``.
     """
     if side not in SIDES:
         raise ValueError(f"side must be 'l' or 'r', got {side!r}")
@@ -539,19 +522,6 @@ def waving(
     tr.add("neck_lateral", (4.0 if s == "r" else -4.0) * up)
     return tr.tensor()
 
-
-EXERCISES: dict[str, Callable[..., Tensor]] = {
-    "shoulder_abduction": shoulder_abduction,
-    "shoulder_flexion": shoulder_flexion,
-    "elbow_flexion": elbow_flexion,
-    "arm_circles": arm_circles,
-    "reach_across": reach_across,
-    "trunk_rotation": trunk_rotation,
-    "head_turn": head_turn,
-    "alternating_arm_raises": alternating_arm_raises,
-    "waving": waving,
-}
-"""Exercise name -> function ``(body, **params) -> theta (T, D)``."""
 
 PRIMARY_DOFS: dict[str, tuple[str, ...]] = {
     "shoulder_abduction": ("l_shoulder_abduction", "r_shoulder_abduction"),
