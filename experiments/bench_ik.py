@@ -27,6 +27,9 @@ import torch  # noqa: E402
 
 
 def make_problems(body, n, seed, max_move=0.05):
+    """Goals from FK of random in-limit poses; warm starts one frame of motion away (every
+    end-effector moved <= ``max_move``): ``(theta, goals, warm starts, end-effector index)``
+    (tests/test_ik.py solves them too)."""
     g = torch.Generator().manual_seed(seed)
     lo, hi = body.lower.clone(), body.upper.clone()
     lo[:3], hi[:3] = -1.0, 1.0
@@ -34,7 +37,7 @@ def make_problems(body, n, seed, max_move=0.05):
     idx = body.end_effector_index
     goals = body.points(th)[:, idx]
     delta = 0.05 * torch.randn(n, body.dof, generator=g, dtype=body.dtype)
-    for _ in range(20):
+    for _ in range(20):  # shrink until every end-effector moved <= max_move
         th0 = body.clamp(th + delta)
         move = (body.points(th0)[:, idx] - goals).norm(dim=-1).amax(-1)
         if bool((move <= max_move).all()):

@@ -1,10 +1,19 @@
-"""Small helpers that several test files share: the one-line refusal of a malformed file, and
-numpy references of the image operations."""
+"""Small helpers that several test files share: the one-line refusal of a malformed file, a
+command run in a process of its own, an experiment's script loaded as a module, and numpy
+references of the image operations."""
 
 from __future__ import annotations
 
+import importlib.util
+import subprocess
+import sys
+from collections.abc import Mapping
+from pathlib import Path
+
 import numpy as np
 import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def assert_refused(error: type[Exception], where: str, words: str, call, *args) -> Exception:
@@ -15,6 +24,26 @@ def assert_refused(error: type[Exception], where: str, words: str, call, *args) 
     msg = str(e.value)
     assert "\n" not in msg and msg.startswith(f"{where}: ") and words in msg, msg
     return e.value
+
+
+def run_python(
+    *args: str, env: Mapping[str, str] | None = None, timeout: float = 300
+) -> subprocess.CompletedProcess:
+    """``python ARGS`` (``-m eetorch.run ...``) in a process of its own, from the repository
+    root, its output captured as text; ``timeout`` is a guard against a hang, not a speed
+    test."""
+    return subprocess.run(
+        [sys.executable, *args], cwd=ROOT, env=env, capture_output=True, text=True, timeout=timeout
+    )
+
+
+def load_experiment(name: str):
+    """``experiments/NAME.py`` loaded as the module ``NAME`` (its ``main`` not run)."""
+    spec = importlib.util.spec_from_file_location(name, ROOT / "experiments" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def numpy_bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:

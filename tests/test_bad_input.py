@@ -10,12 +10,12 @@ import json
 import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+from helpers import run_python
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
@@ -33,14 +33,7 @@ T = 8  # frames of the small sequence
 def _eetorch(tmp_path: Path, *args: str) -> subprocess.CompletedProcess:
     env = dict(os.environ, EETORCH_CACHE=str(tmp_path / "cache"), OMP_NUM_THREADS="1")
     env.pop("HYDRA_FULL_ERROR", None)
-    return subprocess.run(
-        [sys.executable, "-m", "eetorch.run", *args],
-        cwd=ROOT,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,  # a guard against a hang, not a speed test
-    )
+    return run_python("-m", "eetorch.run", *args, env=env)
 
 
 def _error_line(proc: subprocess.CompletedProcess, *needles: str) -> str:

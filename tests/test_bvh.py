@@ -103,6 +103,12 @@ def clips():
     return {c: parse_bvh(BVH_DIR / f"{c}.bvh") for c in CLIPS}
 
 
+def _clip_joints(clips, clip):
+    """The clip, its standard joints ``(T, 10, 3)`` and all its joints ``(T, J, 3)`` (world)."""
+    b = clips[clip]
+    return b, bvh_standard_joints(b), bvh_global_positions(b)
+
+
 # ---------------------------------------------------------------------------------------
 # Parsing
 # ---------------------------------------------------------------------------------------
@@ -187,9 +193,7 @@ def test_bone_lengths_constant(clips, clip):
 @pytest.mark.shared_data
 @pytest.mark.parametrize("clip", CLIPS)
 def test_subject_upright_and_plausible_height(clips, clip):
-    b = clips[clip]
-    S = bvh_standard_joints(b)
-    X = bvh_global_positions(b)
+    b, S, X = _clip_joints(clips, clip)
     rise = S[:, STANDARD_JOINTS.index("head"), 2] - S[:, STANDARD_JOINTS.index("pelvis"), 2]
     assert 0.4 < rise[0] < 0.9
     assert 0.4 < np.median(rise) < 0.9
@@ -204,9 +208,7 @@ def test_subject_upright_and_plausible_height(clips, clip):
 @pytest.mark.parametrize("clip", CLIPS)
 def test_left_right_and_facing(clips, clip):
     """The facing direction (right->left shoulder) x up must agree with the toes and the walk."""
-    b = clips[clip]
-    S = bvh_standard_joints(b)
-    X = bvh_global_positions(b)
+    b, S, X = _clip_joints(clips, clip)
     left = S[:, STANDARD_JOINTS.index("l_shoulder")] - S[:, STANDARD_JOINTS.index("r_shoulder")]
     up = np.array([0.0, 0.0, 1.0])
     facing = np.cross(left, up)  # right-handed world: forward x left = up
@@ -420,9 +422,7 @@ def test_convention_and_units(all_clips, clip):
 @pytest.mark.shared_data
 @pytest.mark.parametrize("clip", sorted(CONVENTIONS))
 def test_every_clip_plausible_metric_skeleton(all_clips, clip):
-    b = all_clips[clip]
-    S = bvh_standard_joints(b)
-    X = bvh_global_positions(b)
+    b, S, X = _clip_joints(all_clips, clip)
     assert np.isfinite(S).all()
     idx = STANDARD_JOINTS.index
 
@@ -452,9 +452,7 @@ def test_every_clip_plausible_metric_skeleton(all_clips, clip):
 @pytest.mark.parametrize("clip", sorted(CONVENTIONS))
 def test_every_clip_left_is_left(all_clips, clip):
     """The facing direction from the shoulder line agrees with the toes, in all namings."""
-    b = all_clips[clip]
-    S = bvh_standard_joints(b)
-    X = bvh_global_positions(b)
+    b, S, X = _clip_joints(all_clips, clip)
     conv = CONVENTIONS[clip]
     left = S[:, STANDARD_JOINTS.index("l_shoulder")] - S[:, STANDARD_JOINTS.index("r_shoulder")]
     facing = np.cross(left, [0.0, 0.0, 1.0])
@@ -582,20 +580,20 @@ def _limbs(names):
     return out
 
 
+# Mixamo's trunk and arms (LAFAN1 names them the same)
+_MIXAMO_TRUNK = [("Hips", None, (0, 100, 0)), ("Spine", "Hips", (0, 10, 0)),
+                 ("Spine1", "Spine", (0, 12, 0)), ("Spine2", "Spine1", (0, 12, 0)),
+                 ("Neck", "Spine2", (0, 14, 0)), ("Head", "Neck", (0, 9, 0))]  # fmt: skip
+_MIXAMO_ARM = ("Spine2", "{Side}Shoulder", "{Side}Arm", "{Side}ForeArm", "{Side}Hand")
+
 _RIGS = {
     # Mixamo: Hips -> Spine -> Spine1 -> Spine2 -> Neck -> Head -> HeadTop_End
-    "mixamo": [("Hips", None, (0, 100, 0)), ("Spine", "Hips", (0, 10, 0)),
-               ("Spine1", "Spine", (0, 12, 0)), ("Spine2", "Spine1", (0, 12, 0)),
-               ("Neck", "Spine2", (0, 14, 0)), ("Head", "Neck", (0, 9, 0)),
-               ("HeadTop_End", "Head", (0, 18, 0))]
-    + _limbs({"arm": ("Spine2", "{Side}Shoulder", "{Side}Arm", "{Side}ForeArm", "{Side}Hand"),
+    "mixamo": [*_MIXAMO_TRUNK, ("HeadTop_End", "Head", (0, 18, 0))]
+    + _limbs({"arm": _MIXAMO_ARM,
               "leg": ("Hips", "{Side}UpLeg", "{Side}Leg", "{Side}Foot", "{Side}ToeBase")}),
     # LAFAN1: the same names without HeadTop_End (a zero End Site), toes LeftToe
-    "lafan1": [("Hips", None, (0, 100, 0)), ("Spine", "Hips", (0, 10, 0)),
-               ("Spine1", "Spine", (0, 12, 0)), ("Spine2", "Spine1", (0, 12, 0)),
-               ("Neck", "Spine2", (0, 14, 0)), ("Head", "Neck", (0, 9, 0)),
-               ("Head_End", "Head", (0, 0, 0))]
-    + _limbs({"arm": ("Spine2", "{Side}Shoulder", "{Side}Arm", "{Side}ForeArm", "{Side}Hand"),
+    "lafan1": [*_MIXAMO_TRUNK, ("Head_End", "Head", (0, 0, 0))]
+    + _limbs({"arm": _MIXAMO_ARM,
               "leg": ("Hips", "{Side}UpLeg", "{Side}Leg", "{Side}Foot", "{Side}Toe")}),
     # Bandai-Namco: joint_Root -> Hips -> Spine -> Chest -> Neck -> Head (zero End Site)
     "bandai": [("joint_Root", None, (0, 0, 0)), ("Hips", "joint_Root", (0, 100, 0)),

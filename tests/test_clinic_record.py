@@ -820,25 +820,21 @@ def test_plans_from_files_and_their_checks(tmp_path):
 
 def test_forget_erases_the_patient_and_nothing_of_another(tmp_path):
     path = tmp_path / "r.sqlite"
+    patients = {  # name: (session ids' prefix, sessions, their summary, the plan's exercise)
+        "Zacharias Quixotic": ("z", 3, abduction_summary, "head_turn"),
+        "bo": ("b", 2, stand_summary, "sit_to_stand"),
+    }
     with Record.open(path) as rec:
-        for k in range(3):
-            open_and_finish(
-                rec,
-                f"z{k}",
-                patient="Zacharias Quixotic",
-                started=datetime(2026, 1, 5 + k, tzinfo=CET),
-                summary=abduction_summary(),
-            )
-        rec.set_plan("Zacharias Quixotic", {"exercise": "head_turn", "start": "2026-01-05"})
-        for k in range(2):
-            open_and_finish(
-                rec,
-                f"b{k}",
-                patient="bo",
-                started=datetime(2026, 1, 5 + k, tzinfo=CET),
-                summary=stand_summary(),
-            )
-        rec.set_plan("bo", {"exercise": "sit_to_stand", "start": "2026-01-05"})
+        for patient, (prefix, n, summary, exercise) in patients.items():
+            for k in range(n):
+                open_and_finish(
+                    rec,
+                    f"{prefix}{k}",
+                    patient=patient,
+                    started=datetime(2026, 1, 5 + k, tzinfo=CET),
+                    summary=summary(),
+                )
+            rec.set_plan(patient, {"exercise": exercise, "start": "2026-01-05"})
         assert rec.forget("Zacharias Quixotic") == 3
         assert [p["name"] for p in rec.patients()] == ["bo"]
         assert rec.sessions("Zacharias Quixotic") == [] and rec.plan("Zacharias Quixotic") == []

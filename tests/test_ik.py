@@ -3,27 +3,20 @@
 import numpy as np
 import pytest
 import torch
+from helpers import load_experiment
 from scipy.optimize import least_squares
 
 from eetorch.body import BodyModel
 from eetorch.ik import IKConfig, solve
 
+bench_ik = load_experiment("bench_ik")
+
 
 def make_problems(body, n, seed, max_move=0.05):
-    """Goals from FK of random in-limit poses; warm starts one frame of motion away."""
-    g = torch.Generator().manual_seed(seed)
-    lo, hi = body.lower.clone(), body.upper.clone()
-    lo[:3], hi[:3] = -1.0, 1.0
-    th = lo + torch.rand(n, body.dof, generator=g, dtype=body.dtype) * (hi - lo)
-    idx = body.end_effector_index
-    goals = body.points(th)[:, idx]
-    delta = 0.05 * torch.randn(n, body.dof, generator=g, dtype=body.dtype)
-    for _ in range(20):  # shrink until every end-effector moved <= max_move
-        th0 = body.clamp(th + delta)
-        move = (body.points(th0)[:, idx] - goals).norm(dim=-1).amax(-1)
-        if bool((move <= max_move).all()):
-            break
-        delta = delta * torch.clamp(max_move / move.clamp_min(1e-12), max=1.0)[:, None] * 0.95
+    """The benchmark's problems (experiments/bench_ik.py): goals from FK of random in-limit
+    poses, warm starts one frame of motion away."""
+    _, goals, th0, idx = bench_ik.make_problems(body, n, seed, max_move)
+    move = (body.points(th0)[:, idx] - goals).norm(dim=-1).amax(-1)
     assert move.max() <= max_move
     return goals, th0, idx
 

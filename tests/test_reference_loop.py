@@ -2,14 +2,12 @@
 batched path, on a tiny case: the same FK, the same IK result per particle, the same features
 and the same energies (within the stated tolerances), and a working tracker."""
 
-import importlib.util
-import sys
 from itertools import islice
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
+from helpers import load_experiment
 
 from eetorch.body.subject import fit_subject
 from eetorch.data import load_sequence
@@ -19,17 +17,7 @@ from eetorch.inference.smc import image_to_tensor, limb_segments
 from eetorch.likelihood import LikelihoodConfig, energy_terms, train_appearance
 from eetorch.spaces import EndEffectorSpace
 
-
-def _load_reference():
-    path = Path(__file__).resolve().parents[1] / "experiments" / "reference_loop.py"
-    spec = importlib.util.spec_from_file_location("reference_loop", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["reference_loop"] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-rl = _load_reference()
+rl = load_experiment("reference_loop")
 
 
 @pytest.fixture(scope="module")

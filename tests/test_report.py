@@ -360,12 +360,9 @@ def test_a_minimal_old_metrics_json_loads_with_na(tmp_path, capsys):
 
 
 def _rescore_script():
-    import importlib.util
+    from helpers import load_experiment
 
-    spec = importlib.util.spec_from_file_location("rescore", ROOT / "experiments" / "rescore.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_experiment("rescore")
 
 
 def test_rescore_script_restores_the_error_keys_in_place(runs, tmp_path, capsys):

@@ -2,12 +2,11 @@
 
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import run_python
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
@@ -19,7 +18,6 @@ from eetorch.likelihood import LikelihoodConfig
 from eetorch.session.pipeline import build_space, run_tracking
 
 CONF = str(Path(__file__).resolve().parents[1] / "conf")
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def cfg_dict(*overrides):
@@ -94,7 +92,6 @@ def test_bad_sequence_names_the_file(tmp_path):
 def test_command_line_and_sweep(short_sequence, tmp_path):
     env = dict(os.environ, EETORCH_CACHE=str(tmp_path / "cache"))
     base = [
-        sys.executable,
         "-m",
         "eetorch.run",
         f"sequence.path={short_sequence}",
@@ -102,25 +99,20 @@ def test_command_line_and_sweep(short_sequence, tmp_path):
         "outputs.video=false",
         "outputs.progress=false",
     ]
-    out = subprocess.run(
-        [*base, "space=fp", "particles=6", f"hydra.run.dir={tmp_path / 'single'}"],
-        cwd=ROOT,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
+    out = run_python(
+        *base, "space=fp", "particles=6", f"hydra.run.dir={tmp_path / 'single'}", env=env
     )
     assert out.returncode == 0, out.stderr[-2000:]
     assert "mpjpe" in out.stderr + out.stdout
     assert (tmp_path / "single" / "poses.npz").is_file()
     assert (tmp_path / "single" / ".hydra" / "config.yaml").is_file()
-    sweep = subprocess.run(
-        [*base[:3], "-m", *base[3:], "particles=3,5", f"hydra.sweep.dir={tmp_path / 'sweep'}"],
-        cwd=ROOT,
+    sweep = run_python(
+        *base[:2],
+        "-m",
+        *base[2:],
+        "particles=3,5",
+        f"hydra.sweep.dir={tmp_path / 'sweep'}",
         env=env,
-        capture_output=True,
-        text=True,
-        timeout=300,
     )
     assert sweep.returncode == 0, sweep.stderr[-2000:]
     runs = sorted(p.parent.name for p in (tmp_path / "sweep").glob("*/metrics.json"))

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import run_python
 from hydra.core.override_parser.overrides_parser import OverridesParser
 
 from eetorch.sweep import (
@@ -214,14 +215,7 @@ def test_report_over_the_sweep(sweep, tmp_path):
     import csv
 
     out = tmp_path / "report"
-    r = subprocess.run(
-        [sys.executable, "-m", "eetorch.report", str(sweep["dir"]), "--out", str(out)],
-        cwd=ROOT,
-        env=_env(tmp_path),
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+    r = run_python("-m", "eetorch.report", str(sweep["dir"]), "--out", str(out), env=_env(tmp_path))
     assert r.returncode == 0, r.stderr[-3000:]
     rows = list(csv.DictReader((out / "report.csv").open()))
     metrics = {}
@@ -242,27 +236,20 @@ def test_report_over_the_sweep(sweep, tmp_path):
 
 def test_submitit_local_runs_a_job(dataset, tmp_path):
     sweep_dir = tmp_path / "submitit"
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "eetorch.run",
-            "-m",
-            "hydra/launcher=slurm_local",
-            f"sequence.path={dataset / 'waving'}",
-            "space=ee",
-            "particles=3",
-            f"sequence.max_frames={FRAMES}",
-            "outputs.video=false",
-            "outputs.plots=false",
-            "outputs.progress=false",
-            f"hydra.sweep.dir={sweep_dir}",
-        ],
-        cwd=ROOT,
+    r = run_python(
+        "-m",
+        "eetorch.run",
+        "-m",
+        "hydra/launcher=slurm_local",
+        f"sequence.path={dataset / 'waving'}",
+        "space=ee",
+        "particles=3",
+        f"sequence.max_frames={FRAMES}",
+        "outputs.video=false",
+        "outputs.plots=false",
+        "outputs.progress=false",
+        f"hydra.sweep.dir={sweep_dir}",
         env=_env(tmp_path),
-        capture_output=True,
-        text=True,
-        timeout=300,
     )
     assert r.returncode == 0, r.stderr[-3000:]
     (run,) = _run_dirs(sweep_dir)
@@ -272,14 +259,7 @@ def test_submitit_local_runs_a_job(dataset, tmp_path):
 
 
 def test_dataset_root_needs_multirun(dataset, tmp_path):
-    r = subprocess.run(
-        [sys.executable, "-m", "eetorch.run", f"dataset.root={dataset}"],
-        cwd=ROOT,
-        env=_env(tmp_path),
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    r = run_python("-m", "eetorch.run", f"dataset.root={dataset}", env=_env(tmp_path), timeout=120)
     assert r.returncode != 0 and "run with -m" in r.stderr
 
 
