@@ -148,36 +148,17 @@ class KeypointTerm:
         if not 0 <= t < len(self):
             return None
         kw = {"dtype": dtype, "device": device}
-        world = pelvis = root = None
-        if self.world is not None and self.world_weight > 0:
-            world = torch.as_tensor(np.asarray(self.world[t]), **kw)
-        if self.pelvis is not None and self.depth_sigma > 0:
-            pelvis = torch.as_tensor(np.asarray(self.pelvis[t]), **kw)
+        root = placed = None
         if self.root is not None:
             r = np.asarray(self.root[t], dtype=np.float64)
             root = torch.as_tensor(r, **kw) if np.isfinite(r).all() else None
-        placed = None
         if self.world is not None and self.pelvis is not None:
             w, pv = np.asarray(self.world[t]), np.asarray(self.pelvis[t])
             placed = torch.as_tensor(w + pv[None], **kw)
-        face = face_c = None
-        if self.face is not None:
-            face = torch.as_tensor(np.asarray(self.face[t]), **kw)
-            face_c = torch.as_tensor(np.nan_to_num(np.asarray(self.face_confidence[t])), **kw)
-        hips = hips_c = None
-        if self.hips is not None:
-            hips = torch.as_tensor(np.asarray(self.hips[t]), **kw)
-            hips_c = torch.as_tensor(float(np.nan_to_num(self.hips_confidence[t])), **kw)
-        return FrameKeypoints(
-            uv=torch.as_tensor(np.asarray(self.uv[t]), **kw),
-            confidence=torch.as_tensor(np.nan_to_num(np.asarray(self.confidence[t])), **kw),
-            world=world,
-            pelvis=pelvis,
+        return self._evidence(
+            lambda a: torch.as_tensor(np.asarray(a[t]), **kw),
+            lambda a: torch.as_tensor(np.nan_to_num(np.asarray(a[t])), **kw),
             root=root,
-            face=face,
-            face_confidence=face_c,
-            hips=hips,
-            hips_confidence=hips_c,
             placed=placed,
         )
 
@@ -199,26 +180,32 @@ class KeypointTerm:
             out[~inside] = fill
             return torch.as_tensor(out, **kw)
 
+        given = self.session_root if session and self.session_root is not None else self.root
+        return self._evidence(
+            rows,
+            lambda a: torch.nan_to_num(rows(a, 0.0)),
+            root=rows(given) if given is not None else None,
+        )
+
+    def _evidence(self, rows, confidence, **given) -> FrameKeypoints:
+        """The fields a frame and a stack of frames share, ``rows(array)`` reading the frame(s)
+        of an array and ``confidence(array)`` its confidences (NaN as 0), and the ``given``
+        ones (``root``, ``placed``)."""
         world = rows(self.world) if self.world is not None and self.world_weight > 0 else None
         pelvis = rows(self.pelvis) if self.pelvis is not None and self.depth_sigma > 0 else None
-        given = self.session_root if session and self.session_root is not None else self.root
-        root = rows(given) if given is not None else None
-        face = face_c = None
+        face = face_c = hips = hips_c = None
         if self.face is not None:
-            face = rows(self.face)
-            face_c = torch.nan_to_num(rows(self.face_confidence, 0.0))
-        hips = hips_c = None
+            face, face_c = rows(self.face), confidence(self.face_confidence)
         if self.hips is not None:
-            hips = rows(self.hips)
-            hips_c = torch.nan_to_num(rows(self.hips_confidence, 0.0))
+            hips, hips_c = rows(self.hips), confidence(self.hips_confidence)
         return FrameKeypoints(
             uv=rows(self.uv),
-            confidence=torch.nan_to_num(rows(self.confidence, 0.0)),
+            confidence=confidence(self.confidence),
             world=world,
             pelvis=pelvis,
-            root=root,
             face=face,
             face_confidence=face_c,
             hips=hips,
             hips_confidence=hips_c,
+            **given,
         )
