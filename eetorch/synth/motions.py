@@ -249,7 +249,8 @@ _COMMON_DOC = """
 def _exercise(fn: Callable[..., Tensor]) -> Callable[..., Tensor]:
     """Register an exercise in :data:`EXERCISES` under its name; its docstring, which ends
     with its own arguments, gets the common ones and the return value."""
-    fn.__doc__ = fn.__doc__.rstrip() + _COMMON_DOC
+    if fn.__doc__ is not None:  # None under python -OO
+        fn.__doc__ = fn.__doc__.rstrip() + _COMMON_DOC
     EXERCISES[fn.__name__] = fn
     return fn
 
