@@ -19,6 +19,7 @@ __all__ = [
     "StoppedEarlyError",
     "WriteError",
     "disk_full",
+    "is_number",
     "read_text",
     "writing",
 ]
@@ -68,6 +69,15 @@ def read_text(path: Path, error: type[InputError] = InputError) -> str:
         return path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as e:
         raise error(f"{path}: cannot read ({getattr(e, 'strerror', None) or e})") from None
+
+
+def is_number(token: str) -> bool:
+    """Whether a token of an input file's text reads as a number (``float`` takes it)."""
+    try:
+        float(token)
+    except ValueError:
+        return False
+    return True
 
 
 def disk_full(err: BaseException) -> bool:

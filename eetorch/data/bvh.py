@@ -75,7 +75,7 @@ from pathlib import Path
 import numpy as np
 
 from eetorch.data.sequence import STANDARD_JOINTS
-from eetorch.errors import InputError, writing
+from eetorch.errors import InputError, is_number, writing
 
 __all__ = [
     "BANDAI_TO_STANDARD",
@@ -527,7 +527,7 @@ def parse_bvh(path: str | os.PathLike) -> BVH:
         motion = np.array(values, dtype=np.float64).reshape(T, C)
     except ValueError:
         bad = next(
-            ln for ln, text in data if not all(_is_float(v) for v in text.split())
+            ln for ln, text in data if not all(is_number(v) for v in text.split())
         )  # the line with a non-number
         raise BVHFormatError(f"{p}:{bad}: non-numeric channel value") from None
     return BVH(
@@ -541,14 +541,6 @@ def parse_bvh(path: str | os.PathLike) -> BVH:
         frame_time=frame_time,
         path=p,
     )
-
-
-def _is_float(s: str) -> bool:
-    try:
-        float(s)
-    except ValueError:
-        return False
-    return True
 
 
 def _axis_rotation(axis: str, deg: np.ndarray) -> np.ndarray:

@@ -52,7 +52,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from eetorch.data.sequence import STANDARD_JOINTS
-from eetorch.errors import InputError, read_text
+from eetorch.errors import InputError, is_number, read_text
 
 __all__ = [
     "KERAAL_FPS",
@@ -207,7 +207,7 @@ def parse_keraal(path: str | os.PathLike, fps: float = KERAAL_FPS) -> KeraalTarg
         try:
             row = np.array([float(t) for t in toks])
         except ValueError:
-            bad = next(t for t in toks if not _is_float(t))
+            bad = next(t for t in toks if not is_number(t))
             raise KeraalFormatError(f"{p}:{ln}: {bad[:20]!r} is not a number") from None
         if not np.isfinite(row).all():
             raise KeraalFormatError(f"{p}:{ln}: values must be finite")
@@ -230,14 +230,6 @@ def parse_keraal(path: str | os.PathLike, fps: float = KERAAL_FPS) -> KeraalTarg
         fps=float(fps),
         path=p,
     )
-
-
-def _is_float(t: str) -> bool:
-    try:
-        float(t)
-    except ValueError:
-        return False
-    return True
 
 
 def score_joint_centre(
