@@ -55,6 +55,12 @@ hydra:
     chdir: false
 
 energy:
+  reprojection:
+    gate_mode: person          # the gate on the detected torso, not on each joint, so that a fast
+                               # arm's own detections count (conf/energy/default.yaml); the captured
+                               # dev exercises: ROM within tolerance 54 -> 60 of 126 from the
+                               # sequences (MAE 15.2 -> 13.9 deg), 53 -> 54 from the videos (16.4 ->
+                               # 15.6), counts the same; off in eetorch.run (mocap dev +0.33 deg)
   head:
     weight: 1.0                # the head's turn from the detector's face points (neck rotation,
                                # the head-turn exercise); off in eetorch.run (conf/energy/default.yaml)
