@@ -2,7 +2,7 @@
 
 The end-effector filter holds the pelvis near where it started (the IK's root stiffness),
 which is right for exercises on the spot and wrong for a subject who walks: the estimate
-then slides along the viewing rays and ends far from the body (docs/results.md). A
+then slides along the viewing rays and ends far from the body (docs/notebook/particle-filter.md). A
 monocular detector's placed pelvis (:func:`eetorch.detect.mediapipe.world_from_mediapipe`, one
 scale from the known depth of frame 0) follows a walking subject, but its depth is noisy:
 on the development set of the mocap benchmark its error is 40-180 mm (standard deviation

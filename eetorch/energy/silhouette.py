@@ -41,7 +41,7 @@ without it, or without a background, the term measures nothing.
 
 Off by default (``energy.silhouette.weight: 0``): on the mocap benchmark it aligns the limbs in
 the image but does not tell which way they point in depth, an arm folded within the
-silhouette's mass costs it nothing, and the angle error rises (docs/results.md).
+silhouette's mass costs it nothing, and the angle error rises (docs/notebook/online-fit.md).
 """
 
 from __future__ import annotations

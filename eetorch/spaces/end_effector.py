@@ -85,7 +85,8 @@ class EndEffectorSpace:
         sigma: noise std per frame (metres) of the head position and of each hand's
             position relative to the head: one number for all nine coordinates, or
             ``(head, hands)``.
-        damping: weight of the velocity term (1 = eq. (11); 0.5 by default, see docs/results.md).
+        damping: weight of the velocity term (1 = eq. (11); 0.5 by default, see
+            docs/notebook/paper-synthetic.md).
         project_state: replace the state by the reached end-effector positions.
         estimate_mode: ``"state"`` or ``"pose"`` (see the module docstring).
         stiffness: per-DOF-prefix IK damping weights, e.g. ``{"root": 10.0}``.
