@@ -53,8 +53,8 @@ def test_score_matches_repetitions_in_their_windows():
     assert "| test | all | eetorch | sequence | 1 | 0 of 1 | 0 | 3 of 4 |" in table
 
 
-@pytest.mark.shared_data
-def test_benchmark_json_of_a_tiny_captured_suite(tmp_path):
+def _tiny_suite(tmp_path):
+    """A one-session captured suite: the squat of CMU 13_30, cut to 40 frames, one view."""
     from eetorch.synth.exercise_capture import write_exercise_suite
 
     ex = SHARED_BVH.parent / "exercises"
@@ -65,6 +65,12 @@ def test_benchmark_json_of_a_tiny_captured_suite(tmp_path):
     suite = tmp_path / "suite"
     write_exercise_suite(suite, clips, only=["squat"], max_frames=40, views_per_segment=1,
                          progress=False)  # fmt: skip
+    return suite
+
+
+@pytest.mark.shared_data
+def test_benchmark_json_of_a_tiny_captured_suite(tmp_path):
+    suite = _tiny_suite(tmp_path)
     runs = tmp_path / "runs"
     assert main([str(suite), "--runs", str(runs)]) == 0
     d = json.loads((runs / "benchmark.json").read_text())
@@ -79,17 +85,8 @@ def test_track_writes_eetorch_and_mediapipe_rows(tmp_path, monkeypatch):
     """``--track`` on a one-session suite (40 frames): the session is tracked as a known-start
     sequence and MediaPipe alone placed beside it; benchmark.json holds a row of each method
     in the issue's schema, and a second call reads the runs instead of tracking again."""
-    from eetorch.synth.exercise_capture import write_exercise_suite
-
     monkeypatch.setenv("EETORCH_CACHE", str(tmp_path / "cache"))
-    ex = SHARED_BVH.parent / "exercises"
-    clips = tmp_path / "clips"
-    clips.mkdir()
-    for n in ("13.asf", "13_30.amc", "13_30_truelabels.txt"):
-        (clips / n).symlink_to(ex / n)
-    suite = tmp_path / "suite"
-    write_exercise_suite(suite, clips, only=["squat"], max_frames=40, views_per_segment=1,
-                         progress=False)  # fmt: skip
+    suite = _tiny_suite(tmp_path)
     runs = tmp_path / "runs"
     assert main([str(suite), "--runs", str(runs), "--track", "--split", "test"]) == 0
     d = json.loads((runs / "benchmark.json").read_text())
