@@ -407,6 +407,31 @@ def test_world_placement_low_visibility_and_missing_frames():
 
 
 @pytest.mark.parametrize("method", ["pnp", "translation"])
+def test_world_placement_from_shared_fits_is_the_same(method):
+    """One rigid fit (``rigid_fits``) placed at every scale gives, bit for bit, what each
+    placement fits itself (a stream's frame is placed at two scales); without the
+    reprojection only ``reprojection_px`` differs (NaN)."""
+    from eetorch.camera import camera_arrays
+    from eetorch.detect.mediapipe import rigid_fits
+
+    cam, X, X_mp, uv, Rq, tq, s_true = _constructed(method, True, T=4, seed=3)
+    init, _ = landmarks_to_standard(X[0])
+    vis = np.full((4, 33), 0.9)
+    vis[:, :4] = 0.2
+    fits = rigid_fits(X_mp, uv, vis, cam, method=method)
+    kept = rigid_fits(X_mp, uv, vis, cam, method=method, arrays=camera_arrays(cam))
+    np.testing.assert_array_equal(fits.R, kept.R)
+    for scale in ("frame0", "bones", 1.07):
+        ref = world_from_mediapipe(X_mp, uv, vis, cam, init, method=method, scale=scale)
+        got = world_from_mediapipe(X_mp, uv, vis, cam, init, method=method, scale=scale,
+                                   fits=fits, reprojection=False)  # fmt: skip
+        for name in ("joints3d", "landmarks3d", "scale", "R", "t", "placed"):
+            np.testing.assert_array_equal(getattr(got, name), getattr(ref, name), err_msg=name)
+        assert np.isnan(got.reprojection_px).all() and np.isfinite(ref.reprojection_px).all()
+    np.testing.assert_array_equal(fits.placed, np.ones(4, bool))  # not changed by the uses
+
+
+@pytest.mark.parametrize("method", ["pnp", "translation"])
 def test_world_placement_bone_scale_follows_size_changes(method):
     """MediaPipe's size drifting per frame: "bones" recovers it, "frame0" turns it into depth."""
     s_true = np.array([1.13, 1.05, 0.92, 1.2])

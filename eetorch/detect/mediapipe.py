@@ -61,10 +61,12 @@ __all__ = [
     "Keypoints",
     "Placement",
     "PoseDetector",
+    "RigidFits",
     "face_points",
     "keypoints_from_landmarks",
     "landmark_matrix",
     "landmarks_to_standard",
+    "rigid_fits",
     "world_from_mediapipe",
 ]
 
@@ -546,6 +548,58 @@ def _place_frame(
     return cv2.Rodrigues(rvec)[0], tvec.reshape(3)
 
 
+@dataclass(frozen=True)
+class RigidFits:
+    """Step 1 of :func:`world_from_mediapipe`: per frame the rigid ``R (T, 3, 3)``, ``t (T,
+    3)`` that project the world landmarks onto the image ones (NaN where not placed),
+    ``placed (T,)``, and the camera's arrays ``(K, R, t, dist)`` they were fitted with."""
+
+    R: np.ndarray
+    t: np.ndarray
+    placed: np.ndarray
+    camera: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
+
+def _rigid_fits(Xw, uv, vis, cam, method: str, min_visibility: float) -> RigidFits:
+    K, _, _, dist = cam
+    T = Xw.shape[0]
+    Rs = np.full((T, 3, 3), np.nan)
+    ts = np.full((T, 3), np.nan)
+    placed = np.zeros(T, dtype=bool)
+    for f in range(T):
+        ok = np.all(np.isfinite(Xw[f]), -1) & np.all(np.isfinite(uv[f]), -1)
+        if ok.sum() < 6:
+            continue
+        use = ok & (vis[f] >= min_visibility)
+        if use.sum() < 6:
+            use = ok
+        Rs[f], ts[f] = _place_frame(Xw[f][use], uv[f][use], K, dist, method)
+        placed[f] = True
+    return RigidFits(Rs, ts, placed, cam)
+
+
+def rigid_fits(
+    landmarks_world: np.ndarray,
+    landmarks_uv: np.ndarray,
+    visibility: np.ndarray | None,
+    camera: Any,
+    *,
+    method: str = "translation",
+    min_visibility: float = 0.5,
+    arrays: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
+) -> RigidFits:
+    """Step 1 of :func:`world_from_mediapipe` alone (its arguments' shapes), to pass as its
+    ``fits`` when the same landmarks are placed at more than one scale (a stream's frame: at
+    the one-scale factor for the root and at its bones' scale for the 3-D term). ``arrays``:
+    the camera's ``(K, R, t, dist)`` (:func:`eetorch.camera.camera_arrays`) where the caller
+    keeps them, else converted from ``camera``."""
+    Xw = np.asarray(landmarks_world, dtype=np.float64)
+    uv = np.asarray(landmarks_uv, dtype=np.float64)
+    vis = np.ones(Xw.shape[:2]) if visibility is None else np.asarray(visibility, np.float64)
+    cam = _cam_arrays(camera) if arrays is None else arrays
+    return _rigid_fits(Xw, uv, vis, cam, method, min_visibility)
+
+
 def world_from_mediapipe(
     landmarks_world: np.ndarray,
     landmarks_uv: np.ndarray,
@@ -557,6 +611,8 @@ def world_from_mediapipe(
     scale: str | float = "frame0",
     min_visibility: float = 0.5,
     fill: str | None = "hold",
+    fits: RigidFits | None = None,
+    reprojection: bool = True,
 ) -> Placement:
     """Place MediaPipe's metric world landmarks in the sequence's world frame, per frame.
 
@@ -599,6 +655,11 @@ def world_from_mediapipe(
         min_visibility: landmarks below it are not used for the placement.
         fill: ``"hold"`` repeats the last placed frame where there is no detection (frames
             before the first detection take the first one); ``None`` leaves NaN.
+        fits: step 1's rigid fits of these landmarks (:func:`rigid_fits` with the same
+            ``camera``, ``method`` and ``min_visibility``), to place them at several scales
+            without fitting again; ``None``: fitted here.
+        reprojection: compute :attr:`Placement.reprojection_px` (``False``: NaN, the
+            projection saved where only the placed joints are needed).
 
     Returns:
         :class:`Placement`.
@@ -626,19 +687,10 @@ def world_from_mediapipe(
     init = np.asarray(initial_joints, dtype=np.float64)
     if init.shape != (len(STANDARD_JOINTS), 3):
         raise ValueError(f"initial_joints must have shape (10, 3), got {init.shape}")
-    K, Rc, tc, dist = _cam_arrays(camera)
-    Rs = np.full((T, 3, 3), np.nan)
-    ts = np.full((T, 3), np.nan)
-    placed = np.zeros(T, dtype=bool)
-    for f in range(T):
-        ok = np.all(np.isfinite(Xw[f]), -1) & np.all(np.isfinite(uv[f]), -1)
-        if ok.sum() < 6:
-            continue
-        use = ok & (vis[f] >= min_visibility)
-        if use.sum() < 6:
-            use = ok
-        Rs[f], ts[f] = _place_frame(Xw[f][use], uv[f][use], K, dist, method)
-        placed[f] = True
+    if fits is None:
+        fits = _rigid_fits(Xw, uv, vis, _cam_arrays(camera), method, min_visibility)
+    K, Rc, tc, dist = fits.camera
+    Rs, ts, placed = fits.R, fits.t, fits.placed.copy()
     if not placed.any():
         raise ValueError("no frame has a detection to place")
 
@@ -671,12 +723,14 @@ def world_from_mediapipe(
                 last = f
             else:
                 lm3[f] = lm3[last]
-    from eetorch.camera import project_points
+    rep = np.full(T, np.nan)
+    if reprojection:
+        from eetorch.camera import project_points
 
-    reproj = np.linalg.norm(project_points(camera, lm3) - uv, axis=-1)  # (T, 33)
-    m = placed[:, None] & (vis >= min_visibility) & np.isfinite(reproj)
-    cnt = m.sum(1)
-    rep = np.where(cnt > 0, np.where(m, reproj, 0.0).sum(1) / np.maximum(cnt, 1), np.nan)
+        reproj = np.linalg.norm(project_points(camera, lm3) - uv, axis=-1)  # (T, 33)
+        m = placed[:, None] & (vis >= min_visibility) & np.isfinite(reproj)
+        cnt = m.sum(1)
+        rep = np.where(cnt > 0, np.where(m, reproj, 0.0).sum(1) / np.maximum(cnt, 1), np.nan)
     joints, _ = landmarks_to_standard(lm3)
     return Placement(
         joints3d=joints,

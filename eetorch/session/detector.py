@@ -132,6 +132,7 @@ class KeypointStream:
         self._anchor_ok = True
         self._anchor_scale = float("nan")  # its factor d_0 / z_0 (scale="frame0")
         self._detect_s = 0.0
+        self._camera_arrays = None  # (K, R, t, dist) of the camera, converted once
         self.rows = 0
 
     def __len__(self) -> int:
@@ -156,9 +157,12 @@ class KeypointStream:
         if term.hips is not None:
             hips, hips_c = hip_directions(kp.landmarks_world, kp.visibility, self.camera)
             term.hips[t], term.hips_confidence[t] = hips[0], hips_c[0]
-        one = self._one_scale(kp) if (self._root_cfg or self.world_scale == "frame0") else None
+        fits = self._fits(kp)  # the rigid fit once, placed at both scales below
+        one = (
+            self._one_scale(kp, fits) if (self._root_cfg or self.world_scale == "frame0") else None
+        )
         if term.world is not None:
-            pl = one if self.world_scale == "frame0" else self._place(kp, "bones")
+            pl = one if self.world_scale == "frame0" else self._place(kp, "bones", fits)
             if pl is not None:
                 term.world[t] = pl[0] - pl[0, _PELVIS]
                 term.pelvis[t] = pl[0, _PELVIS]
@@ -199,11 +203,26 @@ class KeypointStream:
             b[:cap] = a
             object.__setattr__(term, name, b)
 
-    def _place(self, kp: Keypoints, scale: str | float):
+    def _fits(self, kp: Keypoints):
+        """The rigid fits of ``kp`` (:func:`~eetorch.detect.mediapipe.rigid_fits`, the camera's
+        arrays converted once per stream), or ``None`` where the landmarks are malformed."""
+        from eetorch.camera import camera_arrays
+        from eetorch.detect.mediapipe import rigid_fits
+
+        if self._camera_arrays is None:
+            self._camera_arrays = camera_arrays(self.camera)
+        lm = kp.landmarks_world
+        if lm.ndim != 3 or lm.shape[1:] != (33, 3) or kp.landmarks_px.shape[:2] != lm.shape[:2]:
+            return None  # world_from_mediapipe refuses them itself
+        return rigid_fits(lm, kp.landmarks_px[..., :2], kp.visibility, self.camera,
+                          arrays=self._camera_arrays)  # fmt: skip
+
+    def _place(self, kp: Keypoints, scale: str | float, fits=None):
         """The standard joints ``(1, 10, 3)`` of ``kp`` placed by
         :func:`~eetorch.detect.mediapipe.world_from_mediapipe` at ``scale`` (``"frame0"``
         for the anchor, whose factor is kept for later frames; ``"bones"``; a factor), or
-        ``None`` where it cannot be placed."""
+        ``None`` where it cannot be placed; ``fits`` its rigid fits, shared between the
+        scales of one frame."""
         from eetorch.detect.mediapipe import world_from_mediapipe
 
         try:
@@ -215,6 +234,8 @@ class KeypointStream:
                 self.initial_joints,
                 scale=scale,
                 fill=None,
+                fits=fits,
+                reprojection=False,
             )
         except ValueError:
             return None
@@ -224,20 +245,20 @@ class KeypointStream:
             self._anchor_scale = float(pl.scale[-1])
         return pl.joints3d[-1:]
 
-    def _one_scale(self, kp: Keypoints):
+    def _one_scale(self, kp: Keypoints, fits=None):
         """``kp`` placed at one scale for the stream (``scale="frame0"``: the first placed
         frame's known pelvis depth), or ``None``."""
         if not self._anchor_ok or not _placeable(kp):
             return None
         if self._anchor is None:
             self._anchor = kp
-            pl = self._place(kp, "frame0")
+            pl = self._place(kp, "frame0", fits)
             self._anchor_ok = pl is not None
             if not self._anchor_ok:
                 log.warning("keypoints: MediaPipe's 3-D pose cannot be placed at one scale")
             return pl
         # the anchor's factor, d_0 / z_0 of its placement, is the same for every later frame
-        return self._place(kp, self._anchor_scale)
+        return self._place(kp, self._anchor_scale, fits)
 
     def _root(self, t: int, one) -> np.ndarray:
         """Row ``t`` of the latched root (:func:`eetorch.energy.root.follow_root`, causally)."""
