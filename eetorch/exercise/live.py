@@ -672,6 +672,18 @@ def _open_input(cfg: Mapping[str, Any], source, seq_path):
     return feed, camera, joints0, background, size, found, stills_frames
 
 
+def _preload_session_end() -> None:
+    """Import what only the end of the session needs (the offline counter's ``scipy.signal``,
+    0.8 s on a 2-core machine) in a thread while the source opens and the start is found,
+    so that the patient's report comes that much sooner after the last frame."""
+    import threading
+
+    def load() -> None:
+        import scipy.signal  # noqa: F401
+
+    threading.Thread(target=load, name="eetorch-preload", daemon=True).start()
+
+
 def _run_live(cfg: Mapping[str, Any], outdir: str | Path, stop) -> dict[str, Any]:
     from eetorch.errors import ConfigError, InputError, StoppedEarlyError, WriteError, writing
     from eetorch.exercise.prescription import load_prescription
@@ -692,6 +704,7 @@ def _run_live(cfg: Mapping[str, Any], outdir: str | Path, stop) -> dict[str, Any
         torch.set_num_threads(int(cfg["threads"]))
     ex = get_exercise(str(cfg["exercise"]), **dict(cfg.get("detection") or {}))
     pres = load_prescription(cfg["prescription"]) if cfg.get("prescription") else None
+    _preload_session_end()
     feed, camera, joints0, background, size, found, stills_frames = _open_input(
         cfg, source, seq_path
     )
