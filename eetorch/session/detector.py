@@ -157,10 +157,11 @@ class KeypointStream:
         if term.hips is not None:
             hips, hips_c = hip_directions(kp.landmarks_world, kp.visibility, self.camera)
             term.hips[t], term.hips_confidence[t] = hips[0], hips_c[0]
-        fits = self._fits(kp)  # the rigid fit once, placed at both scales below
-        one = (
-            self._one_scale(kp, fits) if (self._root_cfg or self.world_scale == "frame0") else None
-        )
+        want_one = bool(self._root_cfg) or self.world_scale == "frame0"
+        want_bones = term.world is not None and self.world_scale != "frame0"
+        # the rigid fit once, placed at both scales below (none where nothing is placed)
+        fits = self._fits(kp) if want_one or want_bones else None
+        one = self._one_scale(kp, fits) if want_one else None
         if term.world is not None:
             pl = one if self.world_scale == "frame0" else self._place(kp, "bones", fits)
             if pl is not None:
