@@ -429,6 +429,8 @@ def test_world_placement_from_shared_fits_is_the_same(method):
             np.testing.assert_array_equal(getattr(got, name), getattr(ref, name), err_msg=name)
         assert np.isnan(got.reprojection_px).all() and np.isfinite(ref.reprojection_px).all()
     np.testing.assert_array_equal(fits.placed, np.ones(4, bool))  # not changed by the uses
+    with pytest.raises(ValueError, match="shapes"):
+        rigid_fits(X_mp[:, :10], uv[:, :10], None, cam)
 
 
 @pytest.mark.parametrize("method", ["pnp", "translation"])

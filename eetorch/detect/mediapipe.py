@@ -595,6 +595,10 @@ def rigid_fits(
     keeps them, else converted from ``camera``."""
     Xw = np.asarray(landmarks_world, dtype=np.float64)
     uv = np.asarray(landmarks_uv, dtype=np.float64)
+    n = len(MEDIAPIPE_LANDMARKS)
+    if Xw.ndim != 3 or Xw.shape[1:] != (n, 3) or uv.shape != (*Xw.shape[:2], 2):
+        raise ValueError(f"landmarks must have shapes (T, {n}, 3) and (T, {n}, 2), got "
+                         f"{Xw.shape} and {uv.shape}")  # fmt: skip
     vis = np.ones(Xw.shape[:2]) if visibility is None else np.asarray(visibility, np.float64)
     cam = _cam_arrays(camera) if arrays is None else arrays
     return _rigid_fits(Xw, uv, vis, cam, method, min_visibility)

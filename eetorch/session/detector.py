@@ -212,11 +212,11 @@ class KeypointStream:
 
         if self._camera_arrays is None:
             self._camera_arrays = camera_arrays(self.camera)
-        lm = kp.landmarks_world
-        if lm.ndim != 3 or lm.shape[1:] != (33, 3) or kp.landmarks_px.shape[:2] != lm.shape[:2]:
-            return None  # world_from_mediapipe refuses them itself
-        return rigid_fits(lm, kp.landmarks_px[..., :2], kp.visibility, self.camera,
-                          arrays=self._camera_arrays)  # fmt: skip
+        try:
+            return rigid_fits(kp.landmarks_world, kp.landmarks_px[..., :2], kp.visibility,
+                              self.camera, arrays=self._camera_arrays)  # fmt: skip
+        except ValueError:  # malformed landmarks: world_from_mediapipe refuses them itself
+            return None
 
     def _place(self, kp: Keypoints, scale: str | float, fits=None):
         """The standard joints ``(1, 10, 3)`` of ``kp`` placed by
