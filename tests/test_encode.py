@@ -304,11 +304,17 @@ function show(ev, more) {
     videoWidth: v.videoWidth, videoHeight: v.videoHeight, duration: v.duration,
     error: v.error && (v.error.code + ' ' + v.error.message)}, more || {}));
 }
-v.addEventListener('loadeddata', () => {
+// loadeddata does not promise that the frame is ready to draw (headless Chromium on a loaded
+// machine gives a black canvas now and then): draw again, 50 ms apart, up to 20 times while
+// it is all black; a video that really is black still reads black
+function grab(tries) {
   const c = document.createElement('canvas'); c.width = v.videoWidth; c.height = v.videoHeight;
   const g = c.getContext('2d'); g.drawImage(v, 0, 0);
-  show('loadeddata', {pixel: Array.from(g.getImageData(c.width >> 1, c.height >> 1, 1, 1).data)});
-});
+  const p = Array.from(g.getImageData(c.width >> 1, c.height >> 1, 1, 1).data);
+  if (p[0] + p[1] + p[2] === 0 && tries > 0) { setTimeout(() => grab(tries - 1), 50); return; }
+  show('loadeddata', {pixel: p});
+}
+v.addEventListener('loadeddata', () => grab(20));
 v.addEventListener('error', () => show('error'));
 v.src = location.hash.slice(1);
 </script></body></html>
