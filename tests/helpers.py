@@ -1,6 +1,6 @@
 """Small helpers that several test files share: the one-line refusal of a malformed file, a
-command run in a process of its own, an experiment's script loaded as a module, and numpy
-references of the image operations."""
+command run in a process of its own, an experiment's script loaded as a module, numpy
+references of the image operations, and a session written into a clinic record."""
 
 from __future__ import annotations
 
@@ -44,6 +44,43 @@ def load_experiment(name: str):
     sys.modules[name] = mod
     spec.loader.exec_module(mod)
     return mod
+
+
+def record_session(
+    rec,
+    sid: str,
+    *,
+    patient: str,
+    started,
+    summary: dict | None,
+    ended: str = "quit",
+    duration_s: float = 30.0,
+    frames: int = 750,
+    exercise: str | None = None,
+    run_dir=None,
+    report=None,
+    **details,
+) -> None:
+    """A video session opened and finished in the clinic record ``rec`` as the entry points do:
+    its exercise the summary's unless named, ``run_dir`` and ``report`` paths or ``None``,
+    ``details`` the rest of what ``Record.open_session`` takes (version, config_hash, input)."""
+    rec.open_session(
+        sid,
+        patient=patient,
+        exercise=exercise or summary["exercise"],
+        source="video",
+        started=started,
+        run_dir=None if run_dir is None else str(run_dir),
+        **details,
+    )
+    rec.finish_session(
+        sid,
+        ended=ended,
+        summary=summary,
+        duration_s=duration_s,
+        frames=frames,
+        report=None if report is None else str(report),
+    )
 
 
 def numpy_bilinear(img: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:

@@ -9,6 +9,7 @@ import sys
 from datetime import date, datetime, timedelta, timezone
 
 import pytest
+from helpers import record_session
 
 from eetorch.clinic.__main__ import main
 from eetorch.clinic.jsonl import import_jsonl
@@ -191,20 +192,14 @@ def test_a_damaged_record_is_one_line_and_exit_2(tmp_path):
     with Record.open(db) as rec:
         t0 = datetime(2026, 1, 5, 9, tzinfo=timezone(timedelta(hours=1)))
         for i in range(60):
-            rec.open_session(
+            record_session(
+                rec,
                 f"s{i}",
                 patient="anna",
-                exercise="shoulder_abduction",
-                source="video",
                 started=t0,
-                run_dir=None,
-            )
-            rec.finish_session(
-                f"s{i}",
-                ended="quit",
+                summary={**summary(8, 80.0), "meta": {"pad": "x" * 400}},
                 duration_s=1.0,
                 frames=25,
-                summary={**summary(8, 80.0), "meta": {"pad": "x" * 400}},
             )
     with open(db, "r+b") as f:
         f.truncate(db.stat().st_size // 2)

@@ -16,6 +16,7 @@ from datetime import datetime, timedelta, timezone
 from pathlib import Path
 
 import pytest
+from helpers import record_session
 from test_clinic_record import abduction_summary, stand_summary
 
 from eetorch.clinic import export
@@ -60,24 +61,20 @@ def make_record(root: Path, name: str = NAME, *, db: Path | None = None) -> Path
             (run / "angles.csv").write_text("t_s,angle_deg\n0.0,10.5\n0.04,11.0\n")
             (run / "repetitions.csv").write_text("repetition,side,rom\n1,l,80.0\n")
             (run / "live.mp4").write_bytes(b"\x00\x00\x00\x18ftypmp42" + os.urandom(3000))
-            rec.open_session(
+            record_session(
+                rec,
                 sid,
                 patient=name,
-                exercise=summ["exercise"],
-                source="video",
                 started=started,
-                run_dir=str(run),
+                summary=summ,
+                ended="quit" if k else "end_of_source",
+                duration_s=40.0 + k,
+                frames=1000 + k,
+                run_dir=run,
+                report=run / "report.html",
                 version="0.1.0",
                 config_hash="0123456789abcdef",
                 input=str(root / "videos" / name / f"clip{k}.mp4"),
-            )
-            rec.finish_session(
-                sid,
-                ended="quit" if k else "end_of_source",
-                summary=summ,
-                duration_s=40.0 + k,
-                frames=1000 + k,
-                report=str(run / "report.html"),
             )
         rec.set_plan(
             name,

@@ -14,6 +14,7 @@ from pathlib import Path
 from urllib.parse import unquote, urlparse
 
 import pytest
+from helpers import record_session
 from system import blank, chromium_exe, chromium_screenshot
 from test_clinic_record import abduction_summary, stand_summary
 
@@ -138,21 +139,15 @@ def add(rec, sid, patient, when, summary, run_dir: Path | None, ended="quit"):
         run_dir.mkdir(parents=True, exist_ok=True)
         report = run_dir / "report.html"
         report.write_text(f"<!DOCTYPE html><html><body><h1>report {sid}</h1></body></html>")
-    rec.open_session(
+    record_session(
+        rec,
         sid,
         patient=patient,
-        exercise=summary["exercise"],
-        source="video",
         started=when,
-        run_dir=None if run_dir is None else str(run_dir),
-    )
-    rec.finish_session(
-        sid,
-        ended=ended,
         summary=summary,
-        duration_s=30.0,
-        frames=750,
-        report=None if report is None else str(report),
+        ended=ended,
+        run_dir=run_dir,
+        report=report,
     )
 
 

@@ -13,6 +13,7 @@ import time
 from datetime import date, datetime, timedelta, timezone
 
 import pytest
+from helpers import record_session
 
 from eetorch.clinic import plan as plan_mod
 from eetorch.clinic import schema
@@ -154,25 +155,37 @@ def stand_summary():
 
 
 def open_and_finish(rec, sid, *, patient="anna", started, summary, exercise=None, ended="quit"):
-    exercise = exercise or (summary or {}).get("exercise", "shoulder_abduction")
-    rec.open_session(
+    record_session(
+        rec,
         sid,
         patient=patient,
-        exercise=exercise,
-        source="video",
         started=started,
+        summary=summary,
+        ended=ended,
+        duration_s=12.0,
+        frames=300,
+        exercise=exercise or (summary or {}).get("exercise", "shoulder_abduction"),
         run_dir=f"/runs/{sid}",
+        report=f"/runs/{sid}/report.html",
         version="0.1.0",
         config_hash="0123456789abcdef",
         input="clip.mp4",
     )
-    rec.finish_session(
-        sid,
-        ended=ended,
-        summary=summary,
-        duration_s=12.0,
-        frames=300,
-        report=f"/runs/{sid}/report.html",
+
+
+def open_bare(
+    rec,
+    sid="s",
+    *,
+    patient="a",
+    exercise="e",
+    source="v",
+    started=datetime(2026, 1, 5, 9, tzinfo=CET),
+):
+    """A session opened with no more than :meth:`Record.open_session` requires (no run folder),
+    and not finished."""
+    rec.open_session(
+        sid, patient=patient, exercise=exercise, source=source, started=started, run_dir=None
     )
 
 
@@ -279,14 +292,7 @@ def test_sessions_are_in_order_of_their_start_across_offsets_and_filtered(tmp_pa
 def test_a_session_opened_and_never_finished_ended_unknown(tmp_path):
     path = tmp_path / "r.sqlite"
     rec = Record.open(path)
-    rec.open_session(
-        "s1",
-        patient="anna",
-        exercise="shoulder_abduction",
-        source="camera",
-        started=datetime(2026, 1, 5, 9, tzinfo=CET),
-        run_dir=None,
-    )
+    open_bare(rec, "s1", patient="anna", exercise="shoulder_abduction", source="camera")
     del rec  # the process goes on without finishing it (or dies): the row is committed
     with Record.open(path) as again:
         s = again.session("s1")
@@ -344,31 +350,10 @@ def test_finishing_a_session_again_replaces_its_repetitions(tmp_path):
 def test_endings_times_and_ids_are_checked(tmp_path):
     with Record.open(tmp_path / "r.sqlite") as rec:
         with pytest.raises(ValueError, match="no UTC offset"):
-            rec.open_session(
-                "s",
-                patient="a",
-                exercise="e",
-                source="v",
-                started=datetime(2026, 1, 5, 9),
-                run_dir=None,
-            )
+            open_bare(rec, started=datetime(2026, 1, 5, 9))
         with pytest.raises(RecordError, match="a patient.s name must not be empty"):
-            rec.open_session(
-                "s",
-                patient="  ",
-                exercise="e",
-                source="v",
-                started=datetime(2026, 1, 5, 9, tzinfo=CET),
-                run_dir=None,
-            )
-        rec.open_session(
-            "s",
-            patient="a",
-            exercise="e",
-            source="v",
-            started=datetime(2026, 1, 5, 9, tzinfo=CET),
-            run_dir=None,
-        )
+            open_bare(rec, patient="  ")
+        open_bare(rec)
         with pytest.raises(ValueError, match="'finished' is not one of end_of_source"):
             rec.finish_session("s", ended="finished", summary=None, duration_s=1.0, frames=1)
         with pytest.raises(ValueError, match="no session 'zz'"):
