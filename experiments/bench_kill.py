@@ -30,6 +30,8 @@ from pathlib import Path
 
 import cv2
 
+from eetorch.data.sequence import readable_frames
+
 ROOT = Path(__file__).resolve().parents[1]
 FAST = ["display=false", "report.stills=1", "exercise=shoulder_abduction", "patient=bench"]
 
@@ -63,14 +65,6 @@ def fragments(path: Path) -> int:
         return 0
 
 
-def readable(path: Path) -> int:
-    cap = cv2.VideoCapture(str(path))
-    n = 0
-    while cap.read()[0]:
-        n += 1
-    return n
-
-
 def signal_when(proc: subprocess.Popen, run: Path, k: int, sig: int) -> bool:
     """Send ``sig`` once ``k`` fragments are on disk; False if the session ended first."""
     while fragments(run / "live.mp4") < k:
@@ -97,7 +91,7 @@ def trial(clip: Path, run: Path, records: Path, sig: int, k: int) -> dict:
             "SELECT ended, frames FROM sessions WHERE run_dir = ?", (str(run),)
         ).fetchone()
     n = int(live["frames"])
-    video = readable(run / "live.mp4")
+    video = readable_frames(run / "live.mp4")
     files = all((run / f).is_file() for f in ("report.html", "angles.csv", "poses.npz"))
     ok = (
         files
@@ -140,7 +134,7 @@ def main() -> int:
                         "SELECT ended FROM sessions WHERE run_dir = ?", (str(nxt),)
                     ).fetchone()
                 r["next_recorded"] = after == before + 1 and ended == ("max_frames",)
-                r["readable"] = readable(run / "live.mp4")
+                r["readable"] = readable_frames(run / "live.mp4")
                 r["lost"] = not (r["integrity"] == "ok" and r["next_recorded"])
             rows.append(r)
             print(json.dumps(r), flush=True)

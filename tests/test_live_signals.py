@@ -17,6 +17,7 @@ import pytest
 
 from eetorch.clinic.record import Record
 from eetorch.data import load_sequence
+from eetorch.data.sequence import readable_frames
 
 ROOT = Path(__file__).resolve().parents[1]
 FAST = [
@@ -63,14 +64,6 @@ def _when_recording(proc: subprocess.Popen, run_dir: Path, timeout: float = 120.
     pytest.fail("no recording after 120 s")
 
 
-def _frames(path: Path) -> int:
-    cap = cv2.VideoCapture(str(path))
-    n = 0
-    while cap.read()[0]:
-        n += 1
-    return n
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "sig, ending",
@@ -89,7 +82,7 @@ def test_a_signal_ends_the_session_like_quitting(clip, tmp_path, sig, ending):
     for f in ("report.html", "angles.csv", "summary.json", "poses.npz"):
         assert (run_dir / f).is_file(), f
     assert len((run_dir / "angles.csv").read_text().splitlines()) == live["frames"] + 1
-    assert _frames(run_dir / "live.mp4") >= 0.9 * live["frames"]
+    assert readable_frames(run_dir / "live.mp4") >= 0.9 * live["frames"]
     with Record.open(records, create=False) as rec:
         (row,) = rec.sessions("anna")
     assert row["ended"] == ending and row["frames"] == live["frames"]
@@ -111,7 +104,7 @@ def test_after_sigkill_the_record_is_intact_and_the_next_session_records(clip, t
     proc.wait(timeout=30)
     with sqlite3.connect(records) as c:
         assert c.execute("PRAGMA integrity_check").fetchone() == ("ok",)
-    assert _frames(killed / "live.mp4") >= 25  # the recording up to its last second
+    assert readable_frames(killed / "live.mp4") >= 25  # the recording up to its last second
     last = tmp_path / "last"
     proc = _start(clip, last, records, "max_frames=20")
     out, _ = proc.communicate(timeout=180)

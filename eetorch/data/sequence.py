@@ -469,8 +469,9 @@ def _open_video(path: Path) -> cv2.VideoCapture:
     return cap
 
 
-def _readable_frames(path: Path, n: int) -> int:
-    """How many of the first ``n`` frames of the video decode, read in order."""
+def readable_frames(path: str | os.PathLike, n: float = math.inf) -> int:
+    """How many of the first ``n`` frames of the video decode, read in order (all of its
+    frames by default)."""
     cap = cv2.VideoCapture(str(path))
     try:
         k = 0
@@ -511,7 +512,7 @@ def _video_frames(root: Path, jf: Path, video: str, n: int, size: tuple[int, int
         if n > 1:
             cap.set(cv2.CAP_PROP_POS_FRAMES, float(n - 1))
             if not cap.read()[0]:  # truncated, or a seek that missed: decode them all to know
-                readable = _readable_frames(vpath, n)
+                readable = readable_frames(vpath, n)
                 if readable < n:
                     raise _fail(
                         vpath,
