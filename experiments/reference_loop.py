@@ -5,8 +5,9 @@ A working, deliberately straightforward re-implementation of eetorch's tracking 
 independent check of the batched path. Nothing here uses torch tensors in the hot loop: per
 particle, per ball joint and per limb it runs
 
-* forward kinematics from the skeleton description (:func:`eetorch.body.skeleton.ball_joints`
-  and the body points of :func:`eetorch.body.model._point_parents`), with the geometric
+* forward kinematics from the skeleton description (:func:`eetorch.body.skeleton.ball_joints`,
+  the body points of :func:`eetorch.body.model._point_parents` and which DOF moves which point,
+  :func:`eetorch.body.model._dof_moves_point`), with the geometric
   Jacobian ``a_i x (p_k - o_i)``, in numpy;
 * inverse kinematics by projected Levenberg-Marquardt or by gradient projection with an Armijo
   line search, one problem at a time (the algorithms of :mod:`eetorch.ik`, same stopping rules);
@@ -42,7 +43,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from eetorch.body.model import _point_parents
+from eetorch.body.model import _dof_moves_point, _point_parents
 from eetorch.body.skeleton import END_EFFECTORS, POINTS, STANDARD_JOINTS, ball_joints
 
 EXTENT = 2.5  # aperture half-extent in standard deviations
@@ -103,18 +104,9 @@ def tree_from_body(body) -> Tree:
         balls.append((parent, off, axes))
     point_ball = np.array([bidx[pts[p][0]] for p in POINTS])
     point_off = np.array([pts[p][1] for p in POINTS], dtype=np.float64)
-    ancestors = []
-    for i in range(len(balls)):
-        chain, k = {i}, i
-        while balls[k][0] >= 0:
-            k = balls[k][0]
-            chain.add(k)
-        ancestors.append(chain)
-    dof_ball = np.zeros(len(names), dtype=int)
-    for i, (_, _, axes) in enumerate(balls):
-        for d, _, _ in axes:
-            dof_ball[d] = i
-    moves = np.array([[dof_ball[d] in ancestors[b] for b in point_ball] for d in range(len(names))])
+    parents = [b[0] for b in balls]
+    ball_dofs = [[d for d, _, _ in axes] for _, _, axes in balls]
+    moves = np.array(_dof_moves_point(parents, ball_dofs, point_ball.tolist(), len(names)))
     pidx = {p: i for i, p in enumerate(POINTS)}
     return Tree(
         balls=balls,

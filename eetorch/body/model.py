@@ -8,6 +8,7 @@ to the point) comes from the same pass.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -51,6 +52,35 @@ def _point_parents(bones: BoneLengths, spine_segments: int) -> dict[str, tuple[s
         pts[f"{side}_wrist"] = (f"{side}_elbow", (0.0, 0.0, -getattr(bones, f"{side}_forearm")))
         pts[f"{side}_hand"] = (f"{side}_wrist", (0.0, 0.0, -getattr(bones, f"{side}_hand")))
     return pts
+
+
+def _dof_moves_point(
+    parents: Sequence[int],
+    dofs: Sequence[Sequence[int]],
+    point_ball: Sequence[int],
+    num_dofs: int,
+) -> list[list[bool]]:
+    """``[d][k]``: whether DOF ``d`` moves body point ``k``, i.e. whether the ball joint of ``d``
+    is the ball joint that carries ``k`` or one of its ancestors.
+
+    Args:
+        parents: per ball joint, its parent's index (-1 at the root).
+        dofs: per ball joint, the indices of its DOFs.
+        point_ball: per body point, the index of the ball joint that carries it.
+        num_dofs: the number of DOFs D.
+    """
+    anc = []
+    for i in range(len(parents)):
+        chain, j = {i}, i
+        while parents[j] >= 0:
+            j = parents[j]
+            chain.add(j)
+        anc.append(chain)
+    dof_ball = [0] * num_dofs
+    for i, ds in enumerate(dofs):
+        for d in ds:
+            dof_ball[d] = i
+    return [[dof_ball[d] in anc[b] for b in point_ball] for d in range(num_dofs)]
 
 
 def _ball_link(j: BallJoint) -> str:
@@ -197,22 +227,11 @@ class BodyModel:
                 axes[d] = torch.tensor(a.axis, **kw)
                 prismatic[d] = a.prismatic
             table.append((parent, torch.tensor(off, **kw), dofs))
-        point_ball = torch.tensor([bidx[pts[p][0]] for p in POINTS], device=self.device)
+        carriers = [bidx[pts[p][0]] for p in POINTS]
+        point_ball = torch.tensor(carriers, device=self.device)
         point_off = torch.tensor([pts[p][1] for p in POINTS], **kw)
-        # DOF d moves point k iff d's ball is an ancestor of (or is) k's ball
-        anc = []
-        for i in range(len(balls)):
-            chain, j = {i}, i
-            while table[j][0] >= 0:
-                j = table[j][0]
-                chain.add(j)
-            anc.append(chain)
-        dof_ball = [0] * self.dof
-        for i, (_, _, dofs) in enumerate(table):
-            for d in dofs:
-                dof_ball[d] = i
         moves = torch.tensor(
-            [[dof_ball[d] in anc[int(pb)] for pb in point_ball] for d in range(self.dof)],
+            _dof_moves_point([t[0] for t in table], [t[2] for t in table], carriers, self.dof),
             device=self.device,
         )
         walk = "balls" if self.fk_backend == "fused_balls" else "levels"
