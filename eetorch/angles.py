@@ -77,6 +77,20 @@ MEASURE_INFO: dict[str, str] = {
 }
 """What each body measure measures, for tables and plots."""
 
+LEG_ANGLES: tuple[str, ...] = ("l_hip_flexion", "r_hip_flexion")
+"""The legs' angles :func:`hip_flexion` returns. The standard joints have no legs: these come
+from points a detector or a capture gives beside them (:data:`LEG_POINTS`)."""
+
+LEG_INFO: dict[str, str] = {
+    "hip_flexion": "0 standing, + raised: the thigh (hip to knee) against the downward trunk "
+    "axis (shoulders' centre to hips' centre); flexion and abduction together",
+}
+"""What each leg angle measures (without its side prefix), for tables and plots."""
+
+LEG_POINTS: tuple[str, ...] = ("l_shoulder", "r_shoulder", "l_hip", "r_hip", "l_knee", "r_knee")
+"""The points :func:`hip_flexion` reads, in this order (any frame: the angle is invariant to
+rotation, translation and scale)."""
+
 MIN_PLANE_FRACTION = 0.5
 """A planar shoulder angle is reported where the humerus's projection onto its plane is at
 least this fraction of its length (0.5: the arm within 60 degrees of that plane)."""
@@ -364,6 +378,38 @@ def body_measures(joints: np.ndarray) -> dict[str, np.ndarray]:
     return {"pelvis_height": pelvis_height(joints)}
 
 
+def hip_flexion(points: np.ndarray, seen: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Each hip's flexion (degrees, ``(T,)``): the thigh against the downward trunk axis.
+
+    The trunk's downward axis runs from the shoulders' centre to the hips' centre, the thigh
+    from the hip to the knee; the angle between them is 0 standing and 90 with the thigh at a
+    right angle to an upright trunk. It needs no vertical and no camera, so a detector's own
+    3-D points (any frame, any scale) give it. Unsigned: a thigh raised sideways reads too.
+
+    Args:
+        points: ``(T, 6, 3)`` in :data:`LEG_POINTS` order.
+        seen: ``(T, 6)`` bool, where each point was seen; an angle is NaN where any of its
+            four points (both shoulders, both hips for the axis; its own hip and knee) was not.
+
+    Returns:
+        ``{"l_hip_flexion", "r_hip_flexion"}`` (:data:`LEG_ANGLES`).
+    """
+    X = np.asarray(points, dtype=np.float64)
+    if X.ndim != 3 or X.shape[1:] != (len(LEG_POINTS), 3):
+        raise ValueError(f"points must be (T, {len(LEG_POINTS)}, 3), got {X.shape}")
+    i = {n: k for k, n in enumerate(LEG_POINTS)}
+    hips = 0.5 * (X[:, i["l_hip"]] + X[:, i["r_hip"]])
+    down = hips - 0.5 * (X[:, i["l_shoulder"]] + X[:, i["r_shoulder"]])
+    out = {}
+    for s in SIDES:
+        a = _angle_between(X[:, i[f"{s}_knee"]] - X[:, i[f"{s}_hip"]], down)
+        if seen is not None:
+            need = [i[n] for n in ("l_shoulder", "r_shoulder", "l_hip", "r_hip", f"{s}_knee")]
+            a = np.where(np.asarray(seen, dtype=bool)[:, need].all(axis=1), a, np.nan)
+        out[f"{s}_hip_flexion"] = a
+    return out
+
+
 def angles_table(angles: Mapping[str, np.ndarray]) -> np.ndarray:
     """The angles as one array ``(T, len(ANGLE_NAMES))`` in :data:`ANGLE_NAMES` order."""
     return np.stack([np.asarray(angles[k], dtype=np.float64) for k in ANGLE_NAMES], axis=1)
@@ -373,6 +419,9 @@ __all__ = [
     "ANGLE_INFO",
     "ANGLE_NAMES",
     "BODY_MEASURES",
+    "LEG_ANGLES",
+    "LEG_INFO",
+    "LEG_POINTS",
     "MEASURE_INFO",
     "MIN_PLANE_FRACTION",
     "MIN_ROTATION_ELBOW_DEG",
@@ -380,6 +429,7 @@ __all__ = [
     "body_measures",
     "clinical_angles",
     "elbow_flexion",
+    "hip_flexion",
     "pelvis_height",
     "shoulder_angles",
     "shoulder_elevation",

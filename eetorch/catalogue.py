@@ -31,11 +31,14 @@ The exercises of the captured sessions (``../shared/data/exercises/README.md``: 
 toe touches, knee raises, marching, squats) need angles of the legs: hip abduction, hip and
 knee flexion. The ten standard joints (:data:`eetorch.joints.STANDARD_JOINTS`) end at the
 pelvis and have no hips, knees or ankles, so such an exercise is counted on what they do show
-and its entry says so (:attr:`Exercise.proxy`): jumping jacks on the arms' elevation (the legs'
-abduction is not measured), squats on the pelvis's height (its fall in cm, not the knee's
-angle), knee raises and marching on the forward swing of the arm opposite the raised knee (a
-count, not the hip's range of motion; a patient who holds on to a chair and does not swing the
-arms is not counted). :func:`catalogue_labels` maps the mocap6 label names of those sessions
+or on what the detector sees beside them, and its entry says so (:attr:`Exercise.proxy`):
+jumping jacks on the arms' elevation (the legs' abduction is not measured), squats on the
+pelvis's height (its fall in cm, not the knee's angle), knee raises and marching on the hip's
+flexion read from the detector's own hips, knees and shoulders
+(:func:`eetorch.angles.hip_flexion`), and where the legs are out of the picture in most
+frames, on the forward swing of the arm opposite the raised knee (:attr:`Exercise.fallback`,
+:func:`counted_on`: a count, not the hip's range of motion, and the report says so).
+:func:`catalogue_labels` maps the mocap6 label names of those sessions
 (:data:`MOCAP6_EXERCISES`) to catalogue exercises and names the labels it skips.
 """
 
@@ -94,6 +97,10 @@ class Exercise:
             that is and what the carrier measures instead (empty: the carrier is it).
         note: one sentence for the patient on what is measured (empty: none), the comparison's
             second line.
+        fallback: what to count on where this entry's carrier is not seen in most frames
+            (:func:`counted_on`; knee raises on the opposite arm's swing where the legs are out
+            of the picture): an entry whose ``angle``, ``contralateral``, ``proxy`` and
+            ``note`` replace these; ``None``: none.
     """
 
     name: str
@@ -114,6 +121,7 @@ class Exercise:
     limb: str = "arm"
     proxy: str = ""
     note: str = ""
+    fallback: Exercise | None = None
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -160,6 +168,24 @@ class Exercise:
     def with_overrides(self, **kw) -> Exercise:
         """A copy with some fields replaced (``None`` values are ignored)."""
         return replace(self, **{k: v for k, v in kw.items() if v is not None})
+
+
+_ARM_SWING = Exercise(
+    "legs_unseen",
+    "shoulder_flexion",
+    "alternating",
+    contralateral=True,
+    limb="leg",
+    proxy="the legs were not seen in most frames: counted on the forward swing (shoulder "
+    "flexion) of the arm opposite the raised knee; the range of motion is the arm's, not the hip's",
+    note="Your legs were out of view, so this was counted from your arms: swing the opposite "
+    "arm forward with each knee. The camera did not measure your hips or knees.",
+)
+"""What a leg exercise (:attr:`Exercise.fallback`) is counted on where the legs are not seen."""
+
+MIN_SEEN_FRACTION = 0.5
+"""A carrier is used where it is seen (finite) in at least this fraction of a session's
+frames; else the entry's :attr:`Exercise.fallback`, said in the report (:func:`counted_on`)."""
 
 
 CATALOGUE: dict[str, Exercise] = {
@@ -306,35 +332,31 @@ CATALOGUE: dict[str, Exercise] = {
         ),
         Exercise(
             "knee_raise",
-            "shoulder_flexion",
+            "hip_flexion",
             "alternating",
             min_rom=25.0,
             min_interval_s=0.5,
-            description="Standing knee raises, the left and the right knee in turn, the "
-            "opposite arm swinging forward",
+            description="Standing knee raises, the left and the right knee in turn",
             target=45.0,
-            contralateral=True,
             limb="leg",
-            proxy="hip flexion needs the hips and knees, which the standard joints lack: "
-            "counted on the forward swing (shoulder flexion) of the arm opposite the raised "
-            "knee; the range of motion is the arm's, not the hip's",
-            note="Knee raises are counted from your arms: swing the opposite arm forward with "
-            "each knee. The camera does not measure your hips or knees.",
+            proxy="hip flexion as the detector's own hips, knees and shoulders show it (the "
+            "thigh against the trunk's axis, eetorch.angles.hip_flexion), not the tracked "
+            "model's: the standard joints end at the pelvis",
+            note="Knee raises are measured from your hips and knees: keep your legs in view.",
+            fallback=_ARM_SWING,
         ),
         Exercise(
             "marching",
-            "shoulder_flexion",
+            "hip_flexion",
             "alternating",
             min_rom=20.0,
             min_interval_s=0.4,
             description="Marching on the spot (or forward), high knees, the arms swinging",
             target=30.0,
-            contralateral=True,
             limb="leg",
-            proxy="as knee_raise: counted on the opposite arm's forward swing, not the hip's "
-            "flexion",
-            note="Marching is counted from your arms: swing the opposite arm forward with each "
-            "step. The camera does not measure your hips or knees.",
+            proxy="as knee_raise: the thigh against the trunk's axis from the detector's points",
+            note="Marching is measured from your hips and knees: keep your legs in view.",
+            fallback=_ARM_SWING,
         ),
         Exercise(
             "squat",
@@ -411,6 +433,29 @@ def catalogue_labels(segments) -> tuple[list[tuple[Any, str]], list[str]]:
     return kept, skipped
 
 
+def counted_on(exercise: Exercise, angles) -> tuple[Exercise, float]:
+    """The entry a session is counted with: ``exercise`` where its carriers are seen (finite)
+    in at least :data:`MIN_SEEN_FRACTION` of the frames of ``angles`` (``{name: (T,)}``), else
+    its :attr:`Exercise.fallback` (name, prescription fields and settings kept; its carrier,
+    ``contralateral``, ``proxy`` and ``note`` taken); and the fraction of frames seen (a frame
+    counts where every carrier of it is finite; 0 where a carrier is missing)."""
+    import numpy as np
+
+    car = exercise.carriers()
+    if all(c in angles for c in car):
+        fin = np.stack([np.isfinite(np.asarray(angles[c], dtype=np.float64)) for c in car])
+        seen = float(fin.all(axis=0).mean()) if fin.shape[1] else 0.0
+    else:
+        seen = 0.0
+    fb = exercise.fallback
+    if fb is None or seen >= MIN_SEEN_FRACTION:
+        return exercise, seen
+    return replace(
+        exercise, angle=fb.angle, contralateral=fb.contralateral, proxy=fb.proxy, note=fb.note,
+        fallback=None,
+    ), seen  # fmt: skip
+
+
 def get_exercise(name: str, **overrides) -> Exercise:
     """The catalogue entry ``name`` with optional field overrides (``None`` ignored)."""
     if name not in CATALOGUE:
@@ -420,11 +465,13 @@ def get_exercise(name: str, **overrides) -> Exercise:
 
 __all__ = [
     "CATALOGUE",
+    "MIN_SEEN_FRACTION",
     "MOCAP6_EXERCISES",
     "MODES",
     "UNITS",
     "Exercise",
     "catalogue_exercise",
     "catalogue_labels",
+    "counted_on",
     "get_exercise",
 ]

@@ -154,18 +154,59 @@ def _curves(name: str, n: int, rng) -> tuple[dict[str, np.ndarray], list[str]]:
     elif name == "squat":
         c = {"pelvis_height": 95.0 - bumps(n, 45.0, 3.0)}  # down 45 cm and up again
         sides = ["both"] * n
-    else:  # knee raise / marching: the arms swing in turn, -30 back to +60 forward
+    else:  # knee raise / marching: the thighs rise in turn, 5 up to 75 degrees
         period = 2.0 if name == "knee_raise" else 1.2
-        nl, nr = (n + 1) // 2, n // 2
-        c = {
-            "l_shoulder_flexion": bumps(nl, 90.0, period, base=-30.0),
-            "r_shoulder_flexion": bumps(nr, 90.0, period, base=-30.0, phase=period / 2),
-        }
-        c["r_shoulder_flexion"] = np.resize(c["r_shoulder_flexion"], c["l_shoulder_flexion"].size)
-        # the left arm swings with the right knee
-        sides = ["r" if k % 2 == 0 else "l" for k in range(n)]
+        c = _in_turn("hip_flexion", n, period, 5.0, 70.0)
+        sides = ["l" if k % 2 == 0 else "r" for k in range(n)]
     assert set(c) == set(e.carriers())
     return {k: v + rng.normal(0.0, 1.0, v.size) for k, v in c.items()}, sides
+
+
+def _in_turn(angle: str, n: int, period: float, base: float, amp: float) -> dict[str, np.ndarray]:
+    """``l_<angle>`` and ``r_<angle>`` rising in turn, ``n`` repetitions in all, the left first."""
+    nl, nr = (n + 1) // 2, n // 2
+    c = {
+        f"l_{angle}": bumps(nl, amp, period, base=base),
+        f"r_{angle}": bumps(nr, amp, period, base=base, phase=period / 2),
+    }
+    c[f"r_{angle}"] = np.resize(c[f"r_{angle}"], c[f"l_{angle}"].size)
+    return c
+
+
+@pytest.mark.parametrize("name", ["knee_raise", "marching"])
+@pytest.mark.parametrize("seen", [0.0, 0.45, 0.55, 1.0])
+def test_a_leg_exercise_counts_on_the_arms_only_where_the_legs_are_unseen(name, seen):
+    """Knee raises and marching count on the legs where they are seen in at least half the
+    frames (MIN_SEEN_FRACTION), else on the opposite arm's swing (its sides the legs'): just
+    under and just over the boundary, offline (analyse) and streaming (the live session's rule)."""
+    from eetorch.catalogue import MIN_SEEN_FRACTION, counted_on
+
+    assert MIN_SEEN_FRACTION == 0.5
+    rng = np.random.default_rng(3)
+    n, period = 4, 2.0 if name == "knee_raise" else 1.2
+    legs = _in_turn("hip_flexion", n, period, 5.0, 70.0)
+    arms = _in_turn("shoulder_flexion", n, period, -30.0, 90.0)  # the left arm: the right knee
+    arms = {k: v + rng.normal(0.0, 1.0, v.size) for k, v in arms.items()}
+    T = arms["l_shoulder_flexion"].size
+    hidden = np.arange(T) >= int(round(seen * T))  # the legs leave the picture
+    legs = {k: np.where(hidden, np.nan, v) for k, v in legs.items()}
+    ex = get_exercise(name)
+    used, frac = counted_on(ex, {**arms, **legs})
+    assert frac == pytest.approx(seen, abs=1.0 / T)
+    on_arms = seen < MIN_SEEN_FRACTION
+    assert used.carriers() == (
+        ("l_shoulder_flexion", "r_shoulder_flexion") if on_arms else ex.carriers()
+    )
+    if on_arms:
+        assert used.contralateral and used.note != ex.note and "arms" in used.note
+    else:
+        assert used is ex
+    res = exercise_repetitions({**arms, **legs}, FPS, used)
+    if on_arms:  # the arms show every repetition, each on the side of the leg raised
+        assert res.count == n
+        assert [r.side for r in res.repetitions] == ["r", "l", "r", "l"]
+    elif seen == 1.0:
+        assert res.count == n and [r.side for r in res.repetitions] == ["l", "r", "l", "r"]
 
 
 @pytest.mark.parametrize("name", NEW)
@@ -200,11 +241,19 @@ def test_squat_counts_the_fall_and_reports_the_carrier_itself():
     assert c.last_peak == pytest.approx(50.0, abs=1.0) and c.last_rom == pytest.approx(45.0, abs=1)
 
 
+def _on_the_arms(name: str) -> Exercise:
+    """A leg exercise as counted where the legs are not seen (its fallback)."""
+    from eetorch.catalogue import counted_on
+
+    return counted_on(get_exercise(name), {})[0]
+
+
 def test_knee_raise_is_labelled_with_the_knee_not_the_arm():
-    """The left arm's swing is the right knee's raise, offline and streaming."""
+    """On the arms (the legs unseen), the left arm's swing is the right knee's raise, offline
+    and streaming."""
     y = bumps(1, 90.0, 2.0, base=-30.0)
     flat = np.full(y.size, -30.0)
-    ex = get_exercise("knee_raise")
+    ex = _on_the_arms("knee_raise")
     res = exercise_repetitions({"l_shoulder_flexion": y, "r_shoulder_flexion": flat}, FPS, ex)
     assert [r.side for r in res.repetitions] == ["r"]
     c = _stream(ex, {"l_shoulder_flexion": y, "r_shoulder_flexion": flat})
@@ -237,12 +286,12 @@ def test_jumping_jacks_through_analysis_from_joints():
 
 
 def test_messages_of_the_counted_on_the_arms():
-    """Knee raises are worded by the knee, the arm's swing named; the patient is told what is
-    counted; the symmetry sentence speaks of the swing."""
+    """Knee raises counted on the arms (the legs unseen) are worded by the knee, the arm's swing
+    named; the patient is told what is counted; the symmetry sentence speaks of the swing."""
     p = 2.0
     yl = bumps(3, 90.0, p, base=-30.0)
     yr = np.resize(bumps(3, 60.0, p, base=-30.0, phase=p / 2), yl.size)
-    ex = get_exercise("knee_raise")
+    ex = _on_the_arms("knee_raise")
     res = exercise_repetitions({"l_shoulder_flexion": yl, "r_shoulder_flexion": yr}, FPS, ex)
     assert res.count == 6
     cmp = compare(res, Prescription("knee_raise", target_angle=45.0, tolerance=10.0))
@@ -294,8 +343,9 @@ def test_new_entries_say_what_they_measure():
         e = CATALOGUE[name]
         assert e.proxy, name
         assert all(c.removeprefix("l_").removeprefix("r_") in {
-            "shoulder_elevation", "trunk_flexion", "shoulder_flexion", "pelvis_height"}
+            "shoulder_elevation", "trunk_flexion", "hip_flexion", "pelvis_height"}
             for c in e.carriers())  # fmt: skip
+        assert (e.fallback is not None) == (e.limb == "leg"), name
     for name in ("shoulder_abduction", "arm_circles", "trunk_rotation", "sit_to_stand"):
         e = CATALOGUE[name]  # the existing entries keep their defaults
         assert (e.direction, e.contralateral, e.limb, e.proxy, e.note) == (

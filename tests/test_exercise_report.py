@@ -14,7 +14,7 @@ from omegaconf import OmegaConf
 from system import blank, chromium_exe, chromium_screenshot
 
 import eetorch.exercise.__main__  # noqa: F401  (registers the config resolvers)
-from eetorch.angles import ANGLE_NAMES
+from eetorch.angles import ANGLE_NAMES, LEG_ANGLES
 from eetorch.exercise.__main__ import run_exercise
 from eetorch.exercise.analysis import analyse, match_truth
 from eetorch.exercise.prescription import Prescription
@@ -66,9 +66,12 @@ def test_command_tracks_and_writes_every_output(tracked):
     for f in ("report.html", "angles.csv", "repetitions.csv", "summary.json"):
         assert (s / f).is_file(), f
     assert (s / "tracking" / "poses.npz").is_file()  # run_tracking's own outputs
+    assert (s / "tracking" / "legs.npz").is_file()  # ... and the detector's legs beside them
     with open(s / "angles.csv") as f:
         rows = list(csv.reader(f))
-    assert rows[0] == ["frame", "time_s", "repetition", *ANGLE_NAMES, "pelvis_height"]
+    assert rows[0] == [
+        "frame", "time_s", "repetition", *ANGLE_NAMES, "pelvis_height", *LEG_ANGLES
+    ]  # fmt: skip
     assert len(rows) == 11 and rows[-1][0] == "9"
     assert float(rows[1][rows[0].index("l_shoulder_abduction")]) == pytest.approx(8.0, abs=0.5)
     disk = json.loads((s / "summary.json").read_text())

@@ -274,7 +274,7 @@ def test_a_live_session_of_stands_keeps_the_clock():
     def session(name):
         s = live_mod.LiveSession.__new__(live_mod.LiveSession)  # the counter's part only
         s.exercise, s.fps = get_exercise(name), FPS
-        s.counter = ExerciseCounter(s.exercise, FPS)
+        s._counter, s._fallback, s._leg_seen = ExerciseCounter(s.exercise, FPS), None, []
         s._stand0, s._stands = None, []
         return s
 

@@ -135,22 +135,36 @@ def test_bilateral_reads_each_side_and_swing_takes_the_smaller_turn():
     assert all(s.rom == pytest.approx(30, abs=1.5) for r in reps for s in r.sides)
 
 
-def test_knee_raises_are_counted_on_the_raised_leg_measured_on_the_opposite_arm():
+def test_knee_raises_are_counted_on_the_raised_leg_measured_on_its_hip():
+    """The truth counts a knee raise on the raised thigh against the vertical and reads its
+    figures on the same leg's hip flexion (the catalogue's carrier); the arms' fallback reads
+    them on the opposite arm's swing, in the leg's window."""
+    from eetorch.catalogue import counted_on
+
     n = 50
     bump = 0.5 * (1 - np.cos(2 * np.pi * np.arange(n) / n))
     rest = np.zeros(n)
     l_leg = np.concatenate([rest, 90 * bump, rest, 90 * bump, rest]) + 5
     r_leg = np.concatenate([rest, rest, 90 * bump, rest, rest]) + 5
+    l_hip = np.concatenate([rest, 80 * bump, rest, 70 * bump, rest]) + 8  # the trunk leans a bit
+    r_hip = np.concatenate([rest, rest, 75 * bump, rest, rest]) + 8
     r_arm = np.concatenate([rest, 40 * bump, rest, 40 * bump, rest])  # swings with the left knee
     l_arm = np.concatenate([rest, rest, 35 * bump, rest, rest])
     curves = {"l_shoulder_flexion": l_arm, "r_shoulder_flexion": r_arm,
-              "l_thigh_elevation": l_leg, "r_thigh_elevation": r_leg}  # fmt: skip
-    reps, _ = pick_repetitions(curves, FPS, get_exercise("knee_raise"))
+              "l_thigh_elevation": l_leg, "r_thigh_elevation": r_leg,
+              "l_hip_flexion": l_hip, "r_hip_flexion": r_hip}  # fmt: skip
+    ex = get_exercise("knee_raise")
+    reps, _ = pick_repetitions(curves, FPS, ex)
+    assert [r.side for r in reps] == ["l", "r", "l"]
+    assert [r.sides[0].side for r in reps] == ["l", "r", "l"]
+    np.testing.assert_allclose([r.sides[0].rom for r in reps], [80, 75, 70], atol=0.5)
+    arms = counted_on(ex, {})[0]
+    reps, _ = pick_repetitions(curves, FPS, arms)
     assert [r.side for r in reps] == ["l", "r", "l"]
     np.testing.assert_allclose([r.sides[0].rom for r in reps], [40, 35, 40], atol=0.5)
     # an arm that does not swing: the knee raise is still a repetition (of small range)
     curves["r_shoulder_flexion"] = np.zeros_like(r_arm)
-    reps, _ = pick_repetitions(curves, FPS, get_exercise("knee_raise"))
+    reps, _ = pick_repetitions(curves, FPS, arms)
     assert [r.side for r in reps] == ["l", "r", "l"] and reps[0].sides[0].rom == 0.0
 
 

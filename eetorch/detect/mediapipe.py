@@ -66,6 +66,7 @@ __all__ = [
     "keypoints_from_landmarks",
     "landmark_matrix",
     "landmarks_to_standard",
+    "leg_points",
     "rigid_fits",
     "world_from_mediapipe",
 ]
@@ -220,6 +221,22 @@ def hip_directions(
     vis = np.nan_to_num(np.asarray(visibility, dtype=np.float64))
     conf = np.clip(np.minimum(vis[..., il], vis[..., ir]), 0.0, 1.0)
     return np.where(ok[..., None], u, np.nan), np.where(ok, conf, 0.0)
+
+
+def leg_points(
+    landmarks_world: np.ndarray, visibility: np.ndarray, min_visibility: float = 0.5
+) -> tuple[np.ndarray, np.ndarray]:
+    """The points the legs' angles are read from (:func:`eetorch.angles.hip_flexion`): MediaPipe's
+    world landmarks ``(T, 33, 3)`` of the shoulders, hips and knees, in
+    :data:`eetorch.angles.LEG_POINTS` order, as ``(points (T, 6, 3), seen (T, 6) bool)``; a
+    point is seen where it is finite and its visibility is at least ``min_visibility``."""
+    from eetorch.angles import LEG_POINTS
+
+    words = {"l": "left", "r": "right"}
+    idx = [MEDIAPIPE_LANDMARKS.index(f"{words[n[0]]}_{n[2:]}") for n in LEG_POINTS]
+    X = np.asarray(landmarks_world, dtype=np.float64)[..., idx, :]
+    vis = np.nan_to_num(np.asarray(visibility, dtype=np.float64)[..., idx])
+    return X, np.isfinite(X).all(-1) & (vis >= min_visibility)
 
 
 # --------------------------------------------------------------------------------------

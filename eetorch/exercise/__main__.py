@@ -91,6 +91,8 @@ def _run(run_dir: Path) -> dict[str, Any]:
         raise InputError(str(err)) from None
     except json.JSONDecodeError as err:
         raise InputError(f"{run_dir / 'metrics.json'}: invalid JSON ({err})") from None
+    except ValueError as err:  # a legs.npz of other points (it names the file)
+        raise InputError(str(err)) from None
     except yaml.YAMLError as err:
         raise InputError(f"{run_dir}: its config.yaml cannot be parsed ({err})") from None
     if not isinstance(res["metrics"], dict):
@@ -157,7 +159,8 @@ def _analyse_and_report(cfg, ex, pres, res, seq_path, run_dir, source, patient, 
             for k in ("mpjpe_mm", "frames_per_second", "particles", "space", "lost_frames")
         },
     }
-    session = analyse(res["joints"], fps, ex, pres, res["theta"], res["dof_names"], meta=meta)
+    session = analyse(res["joints"], fps, ex, pres, res["theta"], res["dof_names"], meta=meta,
+                      legs=res.get("legs"))  # fmt: skip
     R = None if camera is None else camera.R.detach().cpu().double().numpy()
     check_session(session, R, log)
     truth = match = None
@@ -167,7 +170,15 @@ def _analyse_and_report(cfg, ex, pres, res, seq_path, run_dir, source, patient, 
             truth = analyse(
                 gt["joints"], fps, ex, session.prescription, gt["theta"], gt["dof_names"]
             )
-            match = match_truth(session, truth)
+            if truth.exercise.angle != session.exercise.angle:  # a leg exercise: no legs in it
+                log.warning(
+                    "the ground truth's standard joints have no legs: the session is counted "
+                    "on %s, the truth only on %s; not compared", session.exercise.angle,
+                    truth.exercise.angle,
+                )  # fmt: skip
+                truth = None
+            else:
+                match = match_truth(session, truth)
     done["summary"] = summary_dict(session, match)
     rcfg = cfg.get("report") or {}
     paths = write_report(

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import logging
+from collections.abc import Mapping
 from collections.abc import Sequence as SequenceABC
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -21,7 +22,8 @@ from typing import Any
 import numpy as np
 
 from eetorch.angles import body_measures, clinical_angles
-from eetorch.catalogue import Exercise, get_exercise
+from eetorch.catalogue import MIN_SEEN_FRACTION, Exercise, counted_on, get_exercise
+from eetorch.data.legs import LEGS_FILE, read_leg_angles
 from eetorch.exercise.prescription import (
     Comparison,
     Prescription,
@@ -68,6 +70,7 @@ def analyse(
     theta: np.ndarray | None = None,
     dof_names: SequenceABC[str] | None = None,
     meta: dict[str, Any] | None = None,
+    legs: Mapping[str, np.ndarray] | None = None,
 ) -> Session:
     """Analyse one session.
 
@@ -79,6 +82,12 @@ def analyse(
         theta: the model's joint angles ``(T, D)`` (radians) or ``None``.
         dof_names: their names.
         meta: carried into :attr:`Session.meta`.
+        legs: the legs' angles ``{name: (T,)}`` (:data:`eetorch.angles.LEG_ANGLES`, from the
+            detector's points: :func:`leg_angles`), or ``None`` (not seen). An exercise counted
+            on them whose legs are seen in fewer than
+            :data:`eetorch.catalogue.MIN_SEEN_FRACTION` of the frames is counted on its
+            :attr:`~eetorch.catalogue.Exercise.fallback` instead (a warning, and
+            ``meta["counted_on"]`` says which).
     """
     ex = get_exercise(exercise) if isinstance(exercise, str) else exercise
     if not isinstance(ex, Exercise):
@@ -90,6 +99,18 @@ def analyse(
             f"the prescription is for {prescription.exercise!r}, the session is {ex.name!r}"
         )
     angles = {**clinical_angles(joints, theta, dof_names), **body_measures(joints)}
+    if legs is not None:
+        angles.update({k: np.asarray(v, dtype=np.float64) for k, v in legs.items()})
+    meta = dict(meta or {})
+    used, seen = counted_on(ex, angles)
+    if used is not ex:
+        log.warning(
+            "%s: its carrier %s was seen in %.0f %% of the frames (less than %.0f %%): counted on "
+            "%s instead", ex.name, ex.angle, 100 * seen, 100 * MIN_SEEN_FRACTION, used.angle,
+        )  # fmt: skip
+    if ex.fallback is not None:
+        meta["counted_on"] = {"carrier": used.angle, "seen_fraction": round(seen, 3)}
+    ex = used
     reps = exercise_repetitions(angles, fps, ex)
     return Session(
         exercise=ex,
@@ -99,7 +120,7 @@ def analyse(
         reps=reps,
         prescription=prescription,
         comparison=compare(reps, prescription),
-        meta=dict(meta or {}),
+        meta=meta,
     )
 
 
@@ -113,7 +134,8 @@ def load_run(run_dir: str | Path) -> dict[str, Any]:
 
     Returns:
         ``{"joints" (T, 10, 3), "theta" (T, D) or None, "dof_names", "metrics" (dict),
-        "sequence_path" (Path or None), "video" (Path or None)}``. The sequence comes from
+        "sequence_path" (Path or None), "video" (Path or None), "legs" (the legs' angles of
+        ``legs.npz``, :mod:`eetorch.data.legs`, or None)}``. The sequence comes from
         the run's resolved config: ``.hydra/config.yaml`` (a ``python -m eetorch.run`` run) or
         ``config.yaml`` (written by ``python -m eetorch.exercise`` beside the runs it tracks);
         a run of ``video=`` has its video and no sequence (nor ground truth); a run of the
@@ -162,6 +184,7 @@ def load_run(run_dir: str | Path) -> dict[str, Any]:
         "metrics": metrics,
         "sequence_path": seq_path,
         "video": video,
+        "legs": read_leg_angles(run_dir / LEGS_FILE),
     }
 
 

@@ -384,9 +384,8 @@ def tracked_captured_rows(
             if not (run / "poses.npz").is_file():
                 continue
             d = load_run(run)
-            a = analyse(
-                d["joints"], float(s["fps"]), s["exercise"], None, d["theta"], d["dof_names"]
-            )
+            a = analyse(d["joints"], float(s["fps"]), s["exercise"], None, d["theta"],
+                        d["dof_names"], legs=d["legs"])  # fmt: skip
             rows.append(score_session(s, a.reps, "eetorch", inp))
     return rows
 
@@ -400,7 +399,8 @@ def mediapipe_run(seq_dir: Path, out: Path) -> None:
     import time
 
     from eetorch.data import load_sequence, write_results
-    from eetorch.detect.mediapipe import world_from_mediapipe
+    from eetorch.data.legs import LEGS_FILE, write_legs
+    from eetorch.detect.mediapipe import leg_points, world_from_mediapipe
     from eetorch.detect.sequence import sequence_keypoints
     from eetorch.joints import STANDARD_JOINTS
     from eetorch.metrics import tracking_metrics
@@ -418,6 +418,7 @@ def mediapipe_run(seq_dir: Path, out: Path) -> None:
                              particles=0, seed=0, seconds_per_frame=spf)  # fmt: skip
         m["detected_frames"] = int(kp.detected.sum())
         write_results(out, est, STANDARD_JOINTS, m)
+        write_legs(out / LEGS_FILE, *leg_points(kp.landmarks_world, kp.visibility))
     finally:
         seq.close()
 
@@ -438,7 +439,8 @@ def mediapipe_captured_rows(
             mediapipe_run((suite / s["path"]).resolve(), run)
         if not (run / "poses.npz").is_file():
             continue
-        a = analyse(load_run(run)["joints"], float(s["fps"]), s["exercise"])
+        d = load_run(run)
+        a = analyse(d["joints"], float(s["fps"]), s["exercise"], legs=d["legs"])
         rows.append(score_session(s, a.reps, "mediapipe", "sequence"))
     return rows
 

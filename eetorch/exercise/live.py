@@ -52,8 +52,17 @@ from typing import Any
 import numpy as np
 import torch
 
-from eetorch.angles import ANGLE_NAMES, BODY_MEASURES, body_measures, clinical_angles
-from eetorch.catalogue import Exercise, get_exercise
+from eetorch.angles import (
+    ANGLE_NAMES,
+    BODY_MEASURES,
+    LEG_ANGLES,
+    LEG_POINTS,
+    body_measures,
+    clinical_angles,
+    hip_flexion,
+)
+from eetorch.catalogue import MIN_SEEN_FRACTION, Exercise, counted_on, get_exercise
+from eetorch.data.legs import LEGS_FILE, write_legs
 from eetorch.exercise.overlay import draw_feedback
 from eetorch.exercise.prescription import Prescription, default_prescription
 from eetorch.exercise.reliability import frame_flags, unsure_angles
@@ -185,7 +194,17 @@ class LiveSession:
             cfg, camera, initial_joints, background, term, known_start
         )
         self.dof_names = list(self.body.dof_names)
-        self.counter = ExerciseCounter(self.exercise, self.fps)
+        # a leg exercise counts on the legs and, where they are out of the picture, on its
+        # fallback (the opposite arm's swing): both counters run, the one shown is
+        # :attr:`counter` (by the share of frames whose legs were seen so far)
+        self._counter = ExerciseCounter(self.exercise, self.fps)
+        self._fallback = None
+        if self.exercise.fallback is not None:
+            fb, _ = counted_on(self.exercise, {})
+            self._fallback = ExerciseCounter(fb, self.fps)
+        self._leg_points: list[np.ndarray] = []  # the detector's legs, per frame (legs.npz)
+        self._leg_seen: list[np.ndarray] = []
+        self._legs_in_view = 0  # frames whose leg carriers were both seen
         self._stand0: int | None = None  # whole-body exercises: the first stand's onset sample
         self._stands: list[float] = []  # ... and each stand's top, seconds from it
         from eetorch.exercise.view import ViewMonitor
@@ -207,6 +226,41 @@ class LiveSession:
 
     def __len__(self) -> int:
         return len(self._joints)
+
+    @property
+    def counter(self) -> ExerciseCounter:
+        """The repetition counter whose count is shown: the exercise's own, or for a leg
+        exercise whose legs were seen in fewer than :data:`~eetorch.catalogue.MIN_SEEN_FRACTION`
+        of the frames so far, its fallback's (the session's report decides the same way on
+        the whole session, :func:`eetorch.catalogue.counted_on`)."""
+        if self._fallback is None or not self._leg_seen:
+            return self._counter
+        seen = self._legs_in_view / len(self._leg_seen)
+        return self._counter if seen >= MIN_SEEN_FRACTION else self._fallback
+
+    def flush(self) -> None:
+        """The end of the source: decide the repetitions the counters still hold back
+        (:meth:`ExerciseCounter.flush`)."""
+        for c in (self._counter, self._fallback):
+            if c is not None:
+                c.flush()
+
+    def _legs(self, detection) -> dict[str, float]:
+        """Keep the detector's leg points of one frame for the session's end (NaN without a
+        detection); a leg exercise's angles of the frame (:func:`eetorch.angles.hip_flexion`),
+        for other exercises none."""
+        from eetorch.detect.mediapipe import leg_points
+
+        if detection is None:
+            pts = np.full((1, len(LEG_POINTS), 3), np.nan)
+            seen = np.zeros((1, len(LEG_POINTS)), dtype=bool)
+        else:
+            pts, seen = leg_points(detection.landmarks_world, detection.visibility)
+        self._leg_points.append(pts[0])
+        self._leg_seen.append(seen[0])
+        if self._fallback is None:
+            return {}
+        return {k: float(v[0]) for k, v in hip_flexion(pts, seen).items()}
 
     def detector(self, worker: str = "thread"):
         """The detector's worker (:func:`eetorch.session.stream.detector_worker`), or a no-op context
@@ -259,7 +313,14 @@ class LiveSession:
         th = theta.double().cpu().numpy()
         a = {**clinical_angles(joints, th, self.dof_names), **body_measures(joints)}
         angles = {k: float(a[k][0]) for k in (*ANGLE_NAMES, *BODY_MEASURES)}
-        new = bool(self.counter.update(angles))
+        angles.update(self._legs(s.detection if self.keypoints is not None else None))
+        if self._fallback is not None:
+            self._legs_in_view += all(np.isfinite(angles.get(k, np.nan)) for k in LEG_ANGLES)
+            fb_new = bool(self._fallback.update(angles))
+            own_new = bool(self._counter.update(angles))
+            new = own_new if self.counter is self._counter else fb_new
+        else:
+            new = bool(self._counter.update(angles))
         sig = self.counter.signal(angles)
         vals = [v for v in sig.values() if np.isfinite(v)]
         carrier = float(np.mean(vals)) if vals else float("nan")
@@ -397,10 +458,15 @@ class LiveSession:
             np.savez(outdir / "poses.npz", joints3d=joints, joint_names=names)
         with writing(outdir / "angles.npz"):
             np.savez(outdir / "angles.npz", theta=theta, dof_names=np.array(self.dof_names))
+        legs = None
+        if self.keypoints is not None:  # the detector's legs (what a leg exercise counts on)
+            pts, seen = np.stack(self._leg_points), np.stack(self._leg_seen)
+            write_legs(outdir / LEGS_FILE, pts, seen)
+            legs = hip_flexion(pts, seen)
         fps = self.analysis_fps(live)
         session = analyse(
             joints, fps, self.exercise, self.prescription, theta, self.dof_names,
-            meta=dict(meta or {}),
+            meta=dict(meta or {}), legs=legs,
         )  # fmt: skip
         from eetorch.exercise.view import check_session
 
@@ -772,7 +838,7 @@ def _run_live(cfg: Mapping[str, Any], outdir: str | Path, stop) -> dict[str, Any
         except WriteError as err:  # the recording's last fragment: said, the rest kept
             stopped, ended, error = "error", "error", error or str(err)
     n = len(session)
-    session.counter.flush()  # an alternating exercise's last repetitions, still held back
+    session.flush()  # an alternating exercise's last repetitions, still held back
     tm = {k: np.asarray(v) for k, v in session.timings.items()}
 
     def ms(key: str, skip: int = 1) -> float | None:

@@ -20,7 +20,14 @@ from typing import Any
 
 import numpy as np
 
-from eetorch.angles import ANGLE_INFO, ANGLE_NAMES, BODY_MEASURES, MEASURE_INFO
+from eetorch.angles import (
+    ANGLE_INFO,
+    ANGLE_NAMES,
+    BODY_MEASURES,
+    LEG_ANGLES,
+    LEG_INFO,
+    MEASURE_INFO,
+)
 from eetorch.exercise.analysis import Session
 from eetorch.exercise.chair_stand import chair_stand
 from eetorch.sweep import atomic_path
@@ -146,7 +153,7 @@ def write_angles_csv(path: Path, s: Session, reliability: dict | None = None) ->
     why = list((reliability or {}).get("reasons") or [])
     with open(path, "w", newline="", encoding="utf-8") as f:
         w = csv.writer(f)
-        cols = [*ANGLE_NAMES, *(k for k in BODY_MEASURES if k in s.angles)]
+        cols = [*ANGLE_NAMES, *(k for k in (*BODY_MEASURES, *LEG_ANGLES) if k in s.angles)]
         w.writerow(["frame", "time_s", "repetition", *cols] + (["unsure"] if why else []))
         for t in range(T):
             w.writerow(
@@ -507,7 +514,7 @@ def render_html(
         stills_html = "<p class=meta>No frames available for stills.</p>"
     defs = "".join(
         f"<tr><td class=l>{html.escape(k.replace('_', ' '))}</td><td class=l>{html.escape(v)}</td></tr>"
-        for k, v in {**ANGLE_INFO, **MEASURE_INFO}.items()
+        for k, v in {**ANGLE_INFO, **MEASURE_INFO, **LEG_INFO}.items()
     )
     all_html = (
         f'<h2>All clinical angles</h2><img alt="all angles" src="data:image/png;base64,{all_png}">'

@@ -24,6 +24,7 @@ from eetorch.background import resolve_background
 from eetorch.body.skeleton import STANDARD_JOINTS, default_limbs
 from eetorch.body.subject import fit_subject
 from eetorch.data import load_sequence, write_results
+from eetorch.data.legs import LEGS_FILE, write_legs
 from eetorch.energy.keypoints import KeypointTerm
 from eetorch.errors import ConfigError, WriteError
 from eetorch.ik import IKConfig
@@ -269,12 +270,19 @@ def build_keypoints(
     kcfg: Mapping[str, Any], seq, num_frames: int, view=None, factor: float = 1.0
 ) -> KeypointTerm | None:
     """The 2-D keypoint term of ``conf/keypoints`` (``source: auto | none | mediapipe``), or
-    ``None`` (``none``). ``auto`` and ``mediapipe`` both need MediaPipe: without it a
-    :class:`~eetorch.errors.ConfigError` (:func:`mediapipe_missing`), never a quiet fallback.
+    ``None`` (``none``): :func:`sequence_detections` made into the term; with a tracking
+    ``view`` of the sequence resized by ``factor`` (:func:`eetorch.data.resize.tracking_view`)
+    the detections are moved into its pixels."""
+    kp = sequence_detections(kcfg, seq, num_frames)
+    return None if kp is None else detections_term(kcfg, kp, seq, view, factor)
 
-    Detections are made (and cached) on ``seq``'s own frames; with a tracking ``view`` of
-    the sequence resized by ``factor`` (:func:`eetorch.data.resize.tracking_view`) they are
-    moved into its pixels."""
+
+def sequence_detections(kcfg: Mapping[str, Any], seq, num_frames: int):
+    """MediaPipe's :class:`~eetorch.detect.mediapipe.Keypoints` of ``seq``'s first
+    ``num_frames`` frames (made and cached on its own frames) as ``conf/keypoints`` asks
+    (``source: auto | none | mediapipe``), or ``None`` (``none``). ``auto`` and ``mediapipe``
+    both need MediaPipe: without it a :class:`~eetorch.errors.ConfigError`
+    (:func:`mediapipe_missing`), never a quiet fallback."""
     source = kcfg.get("source", "none")
     if source in (None, "none"):
         return None
@@ -301,6 +309,14 @@ def build_keypoints(
     log.info(
         "keypoints: MediaPipe found a person in %d of %d frames", int(kp.detected.sum()), len(kp)
     )
+    return kp
+
+
+def detections_term(
+    kcfg: Mapping[str, Any], kp, seq, view=None, factor: float = 1.0
+) -> KeypointTerm:
+    """The keypoint term of detections ``kp`` of ``seq`` (:func:`keypoint_term`), moved into
+    the pixels of a tracking ``view`` resized by ``factor`` where one is given."""
     if view is None:
         return keypoint_term(kcfg, kp, seq)
     from eetorch.data.resize import resize_keypoints
@@ -571,7 +587,8 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
             kcfg["world_weight"] = max(float(kcfg.get("world_weight", 0.0)), 1.0)
         if float((ecfg.get("depth") or {}).get("weight", 0.0)) > 0:
             kcfg["depth_sigma"] = float(ecfg["depth"].get("sigma", 0.15))
-    keypoints = build_keypoints(kcfg, seq, T, view, factor)
+    detections = sequence_detections(kcfg, seq, T)
+    keypoints = None if detections is None else detections_term(kcfg, detections, seq, view, factor)
     if str((cfg.get("inference") or {}).get("name", "smc")) == "fit" and keypoints is None:
         source = kcfg.get("source")  # none (auto or mediapipe without MediaPipe refused above)
         raise ConfigError(
@@ -673,6 +690,13 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     metrics["config"] = hashed_config(cfg)
     with atomic_path(outdir / "angles.npz") as tmp:  # before metrics.json: resume needs both
         np.savez(tmp, theta=result.theta, dof_names=np.array(body.dof_names))
+    if detections is not None:  # what the legs' exercises are counted on (eetorch.data.legs)
+        from eetorch.detect.mediapipe import leg_points
+
+        n = est.shape[0]
+        write_legs(outdir / LEGS_FILE, *leg_points(
+            detections.landmarks_world[:n], detections.visibility[:n]
+        ))  # fmt: skip
     write_results(outdir, est, STANDARD_JOINTS, metrics)  # atomic
     if result.error:
         log.error("tracking stopped early: %s (frames tracked so far are saved)", result.error)

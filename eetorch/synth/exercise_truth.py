@@ -32,10 +32,11 @@ The rule (:func:`pick_repetitions`, "turning points"), on a carrier curve ``y`` 
 
 By exercise mode: ``bilateral`` exercises are counted on the mean of the two sides' curves
 and each side's figures are read on its own curve in the repetition's window; ``alternating``
-ones on each side's curve separately, merged in time order (``contralateral``: knee raises and marching
-are counted on the raised leg itself, :func:`thigh_elevation` of the capture's hip and knee,
-and measured on the carrier, the opposite arm's swing, in that leg's window; the side is the
-leg's); ``axial`` ones on the absolute angle, the side the sign at the
+ones on each side's curve separately, merged in time order (the legs' exercises, knee raises
+and marching, are counted on the raised leg itself, :func:`thigh_elevation` of the capture's
+hip and knee against the vertical, and measured on the carrier, the same leg's
+:func:`eetorch.angles.hip_flexion` against the trunk, in that leg's window; a
+``contralateral`` carrier is the opposite arm's swing; the side is the leg's); ``axial`` ones on the absolute angle, the side the sign at the
 peak (``+``: left); ``single`` ones on their one curve, side ``both``; ``direction="fall"``
 carriers on their negative, the figures the carrier's own (the peak the lowest point, the
 range of motion the fall, positive).
@@ -54,7 +55,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from eetorch.angles import body_measures, clinical_angles
+from eetorch.angles import body_measures, clinical_angles, hip_flexion
 from eetorch.catalogue import Exercise
 
 METHOD = "turning-points/1"
@@ -255,7 +256,7 @@ def pick_repetitions(
         for k, s in zip(car, ("l", "r")):
             side = other[s] if exercise.contralateral else s
             counted = c[k]
-            if exercise.contralateral and all(n in curves for n in legs):
+            if exercise.limb == "leg" and all(n in curves for n in legs):
                 counted = _fill(curves[f"{side}_{LEG_CARRIER}"])  # the raised leg itself
             streams.append((counted, [(side, c[k])], side))
     elif exercise.mode == "axial":
@@ -321,7 +322,9 @@ def capture_carriers(
 
         knees: the left and right knee joint centres ``(T, 3)``; with ``hips``, the legs'
             :func:`thigh_elevation` ``l_thigh_elevation``, ``r_thigh_elevation`` (what
-            knee raises and marching are counted on).
+            knee raises and marching are counted on) and their
+            :func:`eetorch.angles.hip_flexion` (the figures of each repetition, the carrier of
+            the catalogue's entries).
 
     Returns:
         The clinical angles (:func:`eetorch.angles.clinical_angles`) and body measures.
@@ -339,6 +342,9 @@ def capture_carriers(
         if knees is not None:
             for s, h, k in zip(("l", "r"), hips, knees):
                 out[f"{s}_{LEG_CARRIER}"] = thigh_elevation(h, k)
+            pts = np.stack([standard[:, j["l_shoulder"]], standard[:, j["r_shoulder"]],
+                            *hips, *knees], axis=1)  # fmt: skip
+            out.update(hip_flexion(pts))  # the knee raises' figures, as eetorch reads them
     return out
 
 

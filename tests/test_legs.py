@@ -1,0 +1,99 @@
+"""The legs a leg exercise is counted on (issue 29): the hip's flexion from a detector's points,
+MediaPipe's landmarks picked for it, the run's ``legs.npz``, and the analysis on them or, where
+the legs are out of the picture, on the arms (said in the session's meta)."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from eetorch.angles import LEG_ANGLES, LEG_POINTS, hip_flexion
+from eetorch.data.legs import LEGS_FILE, read_leg_angles, write_legs
+from eetorch.detect.mediapipe import MEDIAPIPE_LANDMARKS, leg_points
+
+
+def _body(flex_l: np.ndarray, flex_r: np.ndarray) -> np.ndarray:
+    """Points ``(T, 6, 3)`` of an upright trunk (+z up) whose thighs are raised forward (+x) by
+    ``flex`` degrees."""
+    T = len(flex_l)
+    X = np.zeros((T, 6, 3))
+    i = {n: k for k, n in enumerate(LEG_POINTS)}
+    for s, y, f in (("l", 0.1, flex_l), ("r", -0.1, flex_r)):
+        X[:, i[f"{s}_shoulder"]] = [0.0, 1.8 * y, 0.5]
+        X[:, i[f"{s}_hip"]] = [0.0, y, 0.0]
+        a = np.radians(f)
+        X[:, i[f"{s}_knee"]] = np.stack([0.45 * np.sin(a), np.full(T, y), -0.45 * np.cos(a)], 1)
+    return X
+
+
+def test_hip_flexion_is_the_thighs_angle_to_the_trunk_in_any_frame():
+    """The angle the thigh was raised by, and the same after any rotation, scale and shift
+    (a detector's own frame); NaN where a point it needs was not seen."""
+    fl, fr = np.array([0.0, 30.0, 90.0, 120.0]), np.array([10.0, 45.0, 60.0, 5.0])
+    X = _body(fl, fr)
+    a = hip_flexion(X)
+    assert set(a) == set(LEG_ANGLES)
+    np.testing.assert_allclose(a["l_hip_flexion"], fl, atol=1e-9)
+    np.testing.assert_allclose(a["r_hip_flexion"], fr, atol=1e-9)
+    R = Rotation.from_rotvec([0.3, -1.1, 2.0]).as_matrix()
+    b = hip_flexion(0.37 * X @ R.T + np.array([4.0, -2.0, 1.0]))
+    np.testing.assert_allclose(b["l_hip_flexion"], fl, atol=1e-9)
+    seen = np.ones((4, 6), dtype=bool)
+    seen[1, LEG_POINTS.index("r_knee")] = False  # the right knee only: the left still reads
+    seen[2, LEG_POINTS.index("l_shoulder")] = False  # a shoulder: the trunk axis is gone
+    c = hip_flexion(X, seen)
+    assert np.isnan(c["r_hip_flexion"][[1, 2]]).all() and np.isnan(c["l_hip_flexion"][2])
+    assert c["l_hip_flexion"][1] == pytest.approx(30.0)
+    with pytest.raises(ValueError, match=r"\(T, 6, 3\)"):
+        hip_flexion(X[:, :5])
+
+
+def test_leg_points_pick_mediapipes_landmarks_by_name():
+    """Each point is MediaPipe's landmark of that name (left/right, not mirrored); seen is
+    visibility at the threshold and finite."""
+    T = 3
+    W = np.arange(T * 33 * 3, dtype=np.float64).reshape(T, 33, 3)
+    vis = np.full((T, 33), 0.9)
+    vis[0, MEDIAPIPE_LANDMARKS.index("left_knee")] = 0.49
+    W[1, MEDIAPIPE_LANDMARKS.index("right_hip")] = np.nan
+    pts, seen = leg_points(W, vis, min_visibility=0.5)
+    words = {"l": "left", "r": "right"}
+    for k, n in enumerate(LEG_POINTS):
+        j = MEDIAPIPE_LANDMARKS.index(f"{words[n[0]]}_{n[2:]}")
+        np.testing.assert_array_equal(pts[0, k], W[0, j])
+    assert not seen[0, LEG_POINTS.index("l_knee")] and not seen[1, LEG_POINTS.index("r_hip")]
+    assert seen.sum() == T * 6 - 2
+
+
+def test_legs_file_round_trip_and_refusal(tmp_path):
+    X = _body(np.array([0.0, 50.0]), np.array([20.0, 0.0]))
+    seen = np.ones((2, 6), dtype=bool)
+    write_legs(tmp_path / LEGS_FILE, X, seen)
+    a = read_leg_angles(tmp_path / LEGS_FILE)
+    np.testing.assert_allclose(a["l_hip_flexion"], [0.0, 50.0], atol=1e-4)  # float32 on disk
+    assert read_leg_angles(tmp_path / "none.npz") is None
+    np.savez(tmp_path / "bad.npz", points=X, seen=seen, point_names=np.array(["a"] * 6))
+    with pytest.raises(ValueError, match=r"bad\.npz: point_names"):
+        read_leg_angles(tmp_path / "bad.npz")
+    with pytest.raises(ValueError, match="seen must be"):
+        write_legs(tmp_path / "x.npz", X, seen[:1])
+
+
+def test_analysis_counts_knee_raises_on_the_legs_else_on_the_arms(caplog):
+    """Standard joints whose arms hang still and legs that rise four times: four knee raises on
+    the legs; without the legs, the arms are counted (none here) and the session says so."""
+    from test_catalogue_captured import FPS, _in_turn, pose
+
+    from eetorch.exercise.analysis import analyse
+
+    legs = _in_turn("hip_flexion", 4, 2.0, 5.0, 70.0)
+    T = legs["l_hip_flexion"].size
+    J = np.stack([pose()] * T)
+    s = analyse(J, FPS, "knee_raise", legs=legs)
+    assert s.reps.count == 4 and [r.side for r in s.reps.repetitions] == ["l", "r", "l", "r"]
+    assert s.meta["counted_on"] == {"carrier": "hip_flexion", "seen_fraction": 1.0}
+    assert s.exercise.carriers() == ("l_hip_flexion", "r_hip_flexion")
+    with caplog.at_level("WARNING"):
+        s = analyse(J, FPS, "knee_raise")
+    assert s.reps.count == 0 and s.meta["counted_on"]["carrier"] == "shoulder_flexion"
+    assert "counted on shoulder_flexion instead" in caplog.text
+    assert s.exercise.note in s.comparison.messages
