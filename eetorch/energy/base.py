@@ -79,6 +79,14 @@ class Kinematics:
             return kernel.points_and_jacobian_from(self._state, index)
         return kernel.points_and_jacobian(self.theta.detach(), index)
 
+    def points_of(self, kernel, index: Tensor, jacobian: bool) -> tuple[Tensor, Tensor | None]:
+        """``kernel``'s points ``index`` ``(P, K, 3)`` at these poses, with their Jacobian
+        (:meth:`points_and_jacobian_of`) where ``jacobian``, else with ``None`` (the points then
+        follow ``theta``'s autograd graph)."""
+        if jacobian:
+            return self.points_and_jacobian_of(kernel, index)
+        return kernel.points(self.theta)[:, index], None
+
     @property
     def P(self) -> int:
         return int(self.theta.shape[0])

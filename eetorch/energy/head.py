@@ -27,6 +27,7 @@ from torch import Tensor
 from eetorch.camera import Camera
 from eetorch.energy.base import Frame, Kinematics, LeastSquares, LeastSquaresTerm
 from eetorch.energy.keypoints import FACE_POINTS
+from eetorch.energy.reprojection import pixel_residuals
 
 __all__ = ["FACE_OFFSETS", "HeadOrientation"]
 
@@ -119,13 +120,8 @@ class HeadOrientation(LeastSquaresTerm):
         if fk is None or fk.face is None:
             return None
         d, c = frame.cached(self, lambda: self._detections(frame))
-        if jacobian:
-            X, JX = kin.points_and_jacobian_of(self.face, self._index)
-            uv, Ju = self.camera.project_and_jacobian(X)  # (P, 5, 2), (P, 5, 2, 3)
-            J = torch.einsum("pjab,pjbd->pjad", Ju, JX) / self.sigma_px
-            if self._mask is not None:
-                J = J * self._mask
-        else:
-            uv, J = self.camera.project(self.face.points(kin.theta)), None
-        r = (uv - d) / self.sigma_px
+        X, JX = kin.points_of(self.face, self._index, jacobian)
+        r, J = pixel_residuals(self.camera, X, JX, d, self.sigma_px)
+        if J is not None and self._mask is not None:
+            J = J * self._mask
         return LeastSquares(r, J, c, self.robust, self.weight)

@@ -68,10 +68,7 @@ class PelvisOrientation(LeastSquaresTerm):
         if fk is None or fk.hips is None:
             return None
         ud, c = frame.cached(self, lambda: self._detected(frame))
-        if jacobian:
-            H, JH = kin.points_and_jacobian_of(self.hips, self._index)
-        else:
-            H, JH = self.hips.points(kin.theta), None
+        H, JH = kin.points_of(self.hips, self._index, jacobian)
         v = (H[:, 0] - H[:, 1])[:, None]  # (P, 1, 3)
         dv = None if JH is None else (JH[:, 0] - JH[:, 1])[:, None]  # (P, 1, 3, D)
         r, J = direction_residuals(v, dv, ud, self.scale)

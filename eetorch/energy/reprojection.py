@@ -28,7 +28,7 @@ from eetorch.camera import Camera
 from eetorch.energy.base import Frame, Kinematics, LeastSquares, LeastSquaresTerm
 from eetorch.energy.robust import _LR_SWAP
 
-__all__ = ["Reprojection", "lr_swapped"]
+__all__ = ["Reprojection", "lr_swapped", "pixel_residuals"]
 
 _TORSO = [0, 1, 2, 3, 4, 5]  # pelvis, thorax, neck, head, shoulders (STANDARD_JOINTS)
 
@@ -43,6 +43,20 @@ def lr_swapped(x: Tensor, swap: Tensor, vector: bool = True) -> Tensor:
         x, sw = x.unsqueeze(0), sw.unsqueeze(0)
     m = swap.reshape((-1,) + (1,) * (x.ndim - 1))
     return torch.where(m, sw, x)
+
+
+def pixel_residuals(
+    camera: Camera, X: Tensor, JX: Tensor | None, detected: Tensor, sigma_px: float
+) -> tuple[Tensor, Tensor | None]:
+    """Residuals ``(u(X) - detected) / sigma_px`` ``(P, K, 2)`` of the projections ``u`` of
+    points ``X (P, K, 3)`` against detections ``(K, 2)`` or ``(P, K, 2)``, and their Jacobian
+    ``(P, K, 2, D)`` from the points' ``JX (P, K, 3, D)`` (``None``: no Jacobian)."""
+    if JX is None:
+        uv, J = camera.project(X), None
+    else:
+        uv, Ju = camera.project_and_jacobian(X)  # (P, K, 2), (P, K, 2, 3)
+        J = torch.einsum("pjab,pjbd->pjad", Ju, JX) / sigma_px
+    return (uv - detected) / sigma_px, J
 
 
 class Reprojection(LeastSquaresTerm):
@@ -122,10 +136,5 @@ class Reprojection(LeastSquaresTerm):
                 X, JX = self.markers.points_and_jacobian(kin.theta.detach(), self._index)
             else:
                 X = self.markers.points(kin.theta)
-        if jacobian:
-            uv, Ju = self.camera.project_and_jacobian(X)  # (P, 10, 2), (P, 10, 2, 3)
-            J = torch.einsum("pjab,pjbd->pjad", Ju, JX) / self.sigma_px
-        else:
-            uv, J = self.camera.project(X), None
-        r = (uv - d) / self.sigma_px
+        r, J = pixel_residuals(self.camera, X, JX if jacobian else None, d, self.sigma_px)
         return LeastSquares(r, J, c, self.robust, self.weight)
