@@ -237,9 +237,11 @@ def score_session(session: dict[str, Any], reps, method: str, input_: str) -> di
 
 
 def captured_truth_rows(suite: Path, info: dict[str, Any]) -> list[dict[str, Any]]:
-    """The counter under test on every session's captured joints (``joints3d.npz``): method
-    ``counter``, input ``capture`` (what the counter finds with perfect poses)."""
+    """The counter under test on every session's captured joints (``joints3d.npz``, and the
+    capture's legs, ``legs.npz``, where the suite has them): method ``counter``, input
+    ``capture`` (what the counter finds with perfect poses)."""
     from eetorch.data import load_sequence
+    from eetorch.data.legs import LEGS_FILE, read_leg_angles
 
     rows = []
     for s in info["sessions"]:
@@ -248,7 +250,8 @@ def captured_truth_rows(suite: Path, info: dict[str, Any]) -> list[dict[str, Any
         seq.close()
         if gt is None:
             raise InputError(f"{suite / s['path']}: no ground truth (joints3d.npz)")
-        a = analyse(gt["joints"], seq.fps, s["exercise"])
+        legs = read_leg_angles(suite / s["path"] / LEGS_FILE)
+        a = analyse(gt["joints"], seq.fps, s["exercise"], legs=legs)
         rows.append(score_session(s, a.reps, "counter", "capture"))
     return rows
 

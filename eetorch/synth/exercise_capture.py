@@ -47,6 +47,7 @@ import numpy as np
 
 from eetorch.catalogue import catalogue_labels, get_exercise
 from eetorch.data.labels import Segment, find_label_file, read_segments
+from eetorch.data.legs import LEGS_FILE, write_legs
 from eetorch.errors import ConfigError, InputError
 
 log = logging.getLogger(__name__)
@@ -372,6 +373,8 @@ def write_exercise_suite(
                 "clip_fps": bvhs[s.clip].fps,
             }
             (p / "truth.json").write_text(json.dumps(truth, indent=2) + "\n", encoding="utf-8")
+            pts = _leg_points(*_capture(p))  # the capture's legs, for the counter on them
+            write_legs(p / LEGS_FILE, pts, np.ones(pts.shape[:2], dtype=bool))
             vid = None
             if video:
                 vid = _write_video(p, fps).name
@@ -464,28 +467,48 @@ def truth_sheet(suite_dir: str | Path, path: str | Path) -> Path:
     return out
 
 
-def _curves(seq_dir: Path) -> dict[str, np.ndarray]:
-    """The carrier curves of a rendered session (the legs' from ``mocap.npz``)."""
+def _capture(seq_dir: Path) -> tuple[np.ndarray, np.ndarray, list[str], str]:
+    """A rendered session's ``(standard joints, capture positions, their names, naming)``."""
     info = json.loads((seq_dir / "synth.json").read_text(encoding="utf-8"))
     with np.load(seq_dir / "joints3d.npz") as z:
         standard = z["joints3d"]
     with np.load(seq_dir / "mocap.npz") as z:
         pos, names = z["positions"], [str(n) for n in z["joint_names"]]
-    return _carriers(standard, pos, names, info["convention"])
+    return standard, pos, names, info["convention"]
 
 
-def _carriers(standard, positions, names, convention: str) -> dict[str, np.ndarray]:
+def _curves(seq_dir: Path) -> dict[str, np.ndarray]:
+    """The carrier curves of a rendered session (the legs' from ``mocap.npz``)."""
+    return _carriers(*_capture(seq_dir))
+
+
+def _hips_knees(positions, names, convention: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """``{"hip": (left, right), "knee": (left, right)}`` joint centres ``(T, 3)`` of a capture."""
     from eetorch.data.bvh import side_name
-    from eetorch.synth.exercise_truth import capture_carriers
     from eetorch.synth.mocap_figure import LANDMARKS
 
     conv = LANDMARKS[convention]
-    j = {k: [names.index(side_name(str(conv[k]), s)) for s in ("l", "r")] for k in ("hip", "knee")}
-    return capture_carriers(
-        standard,
-        tuple(positions[:, i] for i in j["hip"]),
-        tuple(positions[:, i] for i in j["knee"]),
-    )
+    return {
+        k: tuple(positions[:, names.index(side_name(str(conv[k]), s))] for s in ("l", "r"))
+        for k in ("hip", "knee")
+    }
+
+
+def _carriers(standard, positions, names, convention: str) -> dict[str, np.ndarray]:
+    from eetorch.synth.exercise_truth import capture_carriers
+
+    j = _hips_knees(positions, names, convention)
+    return capture_carriers(standard, j["hip"], j["knee"])
+
+
+def _leg_points(standard, positions, names, convention: str) -> np.ndarray:
+    """The capture's points of :data:`eetorch.angles.LEG_POINTS` ``(T, 6, 3)``: the standard
+    joints' shoulders, the capture's hips and knees."""
+    from eetorch.joints import STANDARD_JOINTS
+
+    j = _hips_knees(positions, names, convention)
+    sh = [standard[:, STANDARD_JOINTS.index(f"{s}_shoulder")] for s in ("l", "r")]
+    return np.stack([*sh, *j["hip"], *j["knee"]], axis=1)
 
 
 def segment_truth(bvh, seg: Segment, exercise: str, fps: float = 25.0) -> dict:
