@@ -78,11 +78,25 @@ class _GroundRoot(RootPosition):
     name = "root_ground"
 
 
+class _BonesDepth(BoneDirections):
+    """The bones' term with the trunk's own noise along the view (sigma_trunk_depth)."""
+
+    name = "bones_depth"
+
+
 def _terms(body, cam, robust="cauchy"):
     X0 = body.points(body.zero_pose(1))[0, body.standard_index]
     return [
         Reprojection(cam, sigma=0.02, robust=robust, weight=0.7, gate=0.0),
         BoneDirections(bone_lengths(X0), sigma=0.08, robust=robust, weight=1.3),
+        _BonesDepth(
+            bone_lengths(X0),
+            sigma=0.08,
+            robust=robust,
+            weight=1.3,
+            sigma_trunk_depth=0.3,
+            view=cam.R[2],
+        ),  # fmt: skip
         TemporalPrior(torch.full((body.dof,), 0.2, dtype=DT), weight=0.5),
         RootPosition(cam, sigma=0.05, sigma_depth=0.2),
         _GroundRoot(cam, sigma=0.05, sigma_depth=0.2, sigma_vertical=0.1),
@@ -103,9 +117,38 @@ def test_projection_jacobian_against_autograd(dist):
         torch.testing.assert_close(J[i], ref, rtol=1e-9, atol=1e-9)
 
 
+def test_trunk_depth_noise_scales_only_the_trunks_residual_along_the_view(body):
+    """sigma_trunk_depth: the trunk bones' residual along the optical axis is the isotropic
+    one times sigma / sigma_trunk_depth, across the view unchanged; the arms' unchanged."""
+    from eetorch.energy.bones import BONES
+
+    cam = _camera((0.0,) * 5)
+    theta = _poses(body, 2)
+    frame = _frame(body, cam, theta[:1])
+    X0 = body.points(body.zero_pose(1))[0, body.standard_index]
+    iso = BoneDirections(bone_lengths(X0), sigma=0.08, robust="l2")
+    ani = BoneDirections(bone_lengths(X0), sigma=0.08, robust="l2", sigma_trunk_depth=0.32,
+                         view=cam.R[2])  # fmt: skip
+    kin = Kinematics(body, theta)
+    a = iso.residuals(kin, frame, jacobian=False).r
+    b = ani.residuals(kin, frame, jacobian=False).r
+    d = cam.R[2] / cam.R[2].norm()
+    arms = torch.tensor(["shoulder" in x or "elbow" in x for x, _ in BONES])
+    torch.testing.assert_close(b[:, arms], a[:, arms])
+    along_a, along_b = (a * d).sum(-1), (b * d).sum(-1)
+    torch.testing.assert_close(along_b[:, ~arms], along_a[:, ~arms] * 0.08 / 0.32)
+    across_a = a - along_a[..., None] * d
+    across_b = b - along_b[..., None] * d
+    torch.testing.assert_close(across_b, across_a)
+    with pytest.raises(ValueError, match="optical axis"):
+        BoneDirections(bone_lengths(X0), sigma_trunk_depth=0.3)
+
+
 @pytest.mark.parametrize(
-    "name", ["reprojection", "bones", "prior", "root", "root_ground", "depth", "head", "pelvis"]
-)
+    "name",
+    ["reprojection", "bones", "bones_depth", "prior", "root", "root_ground", "depth", "head",
+     "pelvis"],
+)  # fmt: skip
 def test_term_jacobian_against_autograd_and_finite_differences(body, name):
     """Each term's analytic Jacobian (through the body's geometric Jacobian) equals autograd
     of its residuals, and central finite differences."""

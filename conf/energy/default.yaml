@@ -14,6 +14,8 @@ bones:                   # the detector's 3-D bone directions (eetorch.energy.bo
   weight: 1.0
   sigma: 0.08            # metres at the bone's end: the trunk (pelvis-thorax-head, clavicles)
   sigma_arms: 0.08       # the same for the upper arms and forearms
+  sigma_trunk_depth: null  # the trunk bones' noise along the camera's axis (m; null: sigma): the
+                           # trunk's forward tilt, which only the detector's depth shows
   robust: huber
   calibration_max_turn: 45.0   # inference.calibrate_3d: frame 0's correction holds while the detector's
                                # trunk has turned by less than this (deg)

@@ -55,6 +55,13 @@ class BoneDirections(LeastSquaresTerm):
             where the bone's detected direction in the detector's trunk axes is frame 0's to
             none where it is ``pose_gate`` away: the detector's error is a bias of the pose
             it was measured in, not of every pose.
+        sigma_trunk_depth: the trunk bones' noise along the camera's optical axis ``view``
+            (metres at the bone's end; ``None``: ``sigma``, isotropic). A single camera sees
+            the trunk's forward tilt only in depth, where a learnt detector's trunk follows
+            its arms' errors; across the view ``sigma`` holds. The residual is then
+            ``L_b W (u_b - u_b^det)``, ``W = (I - d d^T) / sigma + d d^T / sigma_trunk_depth``.
+        view: ``(3,)`` the camera's optical axis in world axes (needed with
+            ``sigma_trunk_depth``).
     """
 
     name = "bones"
@@ -68,6 +75,8 @@ class BoneDirections(LeastSquaresTerm):
         sigma_arms: float | None = None,
         max_turn: float = 45.0,
         pose_gate: float = 0.0,
+        sigma_trunk_depth: float | None = None,
+        view: Tensor | None = None,
     ) -> None:
         self.lengths = lengths
         arms = torch.tensor(["shoulder" in a or "elbow" in a for a, _ in BONES])
@@ -78,6 +87,17 @@ class BoneDirections(LeastSquaresTerm):
         self.correction: Tensor | None = None  # (B, 3, 3): frame 0's rotation of each direction
         self.max_turn = float(max_turn)  # degrees: the correction holds near frame 0's view
         self.pose_gate = float(pose_gate)
+        self.weights: Tensor | None = None  # (B, 3, 3): W of each bone (sigma_trunk_depth)
+        if sigma_trunk_depth is not None:
+            if view is None:
+                raise ValueError("sigma_trunk_depth needs the camera's optical axis (view)")
+            d = _unit(torch.as_tensor(view).to(lengths))
+            dd = d[:, None] * d[None, :]
+            eye = torch.eye(3, dtype=lengths.dtype, device=lengths.device)
+            trunk = (eye - dd) / float(sigma) + dd / float(sigma_trunk_depth)
+            W = (eye / self.sigma[:, None, None]).clone()
+            W[~arms] = trunk
+            self.weights = W
 
     def calibrate(self, body, theta0: Tensor, offsets: Tensor, fk0=None, X0: Tensor | None = None):
         """Frame 0's rotation of each detected direction onto the true one (where the first
@@ -152,7 +172,12 @@ class BoneDirections(LeastSquaresTerm):
         ud, c = frame.cached(self, lambda: self._detected(frame))
         v = kin.X[:, _E] - kin.X[:, _A]  # (P, B, 3)
         dv = kin.JX[:, _E] - kin.JX[:, _A] if jacobian else None  # (P, B, 3, D)
-        r, J = direction_residuals(v, dv, ud, (self.lengths / self.sigma)[:, None])
+        if self.weights is None:
+            r, J = direction_residuals(v, dv, ud, (self.lengths / self.sigma)[:, None])
+        else:  # anisotropic: L W (u - ud)
+            r, J = direction_residuals(v, dv, ud, self.lengths[:, None])
+            r = (self.weights @ r[..., None])[..., 0]
+            J = None if J is None else self.weights @ J
         return LeastSquares(r, J, c, self.robust, self.weight)
 
 

@@ -88,12 +88,14 @@ def build_terms(
                                   str(c.get("gate_mode", "joint"))))  # fmt: skip
     if (c := on("bones")) is not None:
         lengths = bone_lengths(torch.as_tensor(np.asarray(initial_joints), **kw))
-        arms = c.get("sigma_arms")
+        arms, depth = c.get("sigma_arms"), c.get("sigma_trunk_depth")
+        view = camera.R[2].to(**kw) if depth is not None else None  # the optical axis, world
         terms.append(BoneDirections(lengths, float(c.get("sigma", 0.08)),
                                     str(c.get("robust", "huber")), float(c["weight"]),
                                     None if arms is None else float(arms),
                                     float(c.get("calibration_max_turn", 45.0)),
-                                    float(c.get("calibration_pose_gate", 0.0))))  # fmt: skip
+                                    float(c.get("calibration_pose_gate", 0.0)),
+                                    None if depth is None else float(depth), view))  # fmt: skip
     if (c := on("prior")) is not None:
         sigma = sigma_by_prefix(body.dof_names, dict(c.get("sigma") or {}),
                                 float(c.get("default", 0.1)), **kw)  # fmt: skip
