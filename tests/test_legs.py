@@ -97,3 +97,45 @@ def test_analysis_counts_knee_raises_on_the_legs_else_on_the_arms(caplog):
     assert s.reps.count == 0 and s.meta["counted_on"]["carrier"] == "shoulder_flexion"
     assert "counted on shoulder_flexion instead" in caplog.text
     assert s.exercise.note in s.comparison.messages
+
+
+@pytest.mark.parametrize("seen", [1.0, 0.3])
+def test_live_session_shows_the_legs_count_while_they_are_seen(seen):
+    """The live session feeds both counters of a leg exercise and shows the legs' while they
+    were seen in at least half the frames so far, the arms' after; the legs' points of each
+    frame are kept for the session's end."""
+    from types import SimpleNamespace
+
+    import eetorch.exercise.live as live_mod
+    from eetorch.catalogue import counted_on, get_exercise
+    from eetorch.exercise.repetitions import ExerciseCounter
+    from test_catalogue_captured import FPS, _in_turn
+
+    ex = get_exercise("knee_raise")
+    s = live_mod.LiveSession.__new__(live_mod.LiveSession)  # the counters' part only
+    s.exercise, s.fps, s.keypoints = ex, FPS, object()
+    s._counter = ExerciseCounter(ex, FPS)
+    s._fallback = ExerciseCounter(counted_on(ex, {})[0], FPS)
+    s._leg_points, s._leg_seen, s._legs_in_view = [], [], 0
+    legs = _in_turn("hip_flexion", 4, 2.0, 5.0, 70.0)
+    T = legs["l_hip_flexion"].size
+    arms = _in_turn("shoulder_flexion", 2, 2.0, -30.0, 90.0)  # two swings only, then still
+    arms = {k: np.pad(v, (0, T - v.size), constant_values=-30.0) for k, v in arms.items()}
+    X = _body(legs["l_hip_flexion"], legs["r_hip_flexion"])
+    W = np.zeros((T, 33, 3))
+    for k, n in enumerate(LEG_POINTS):
+        words = {"l": "left", "r": "right"}
+        W[:, MEDIAPIPE_LANDMARKS.index(f"{words[n[0]]}_{n[2:]}")] = X[:, k]
+    vis = np.ones((T, 33))
+    vis[int(seen * T) :] = 0.0  # the legs (and all) leave the picture
+    for t in range(T):
+        det = SimpleNamespace(landmarks_world=W[t : t + 1], visibility=vis[t : t + 1])
+        angles = {k: v[t] for k, v in arms.items()}
+        angles.update(s._legs(det))
+        s._count(angles)
+    s.flush()
+    assert len(s._leg_points) == T and np.stack(s._leg_seen).shape == (T, 6)
+    if seen == 1.0:
+        assert s.counter is s._counter and s.counter.count == 4
+    else:
+        assert s.counter is s._fallback and s.counter.count == 2

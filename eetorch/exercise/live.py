@@ -245,6 +245,16 @@ class LiveSession:
             if c is not None:
                 c.flush()
 
+    def _count(self, angles: Mapping[str, float]) -> bool:
+        """Feed one frame's angles to the counters; True when the one shown (:attr:`counter`)
+        counted a repetition."""
+        if self._fallback is None:
+            return bool(self._counter.update(angles))
+        self._legs_in_view += all(np.isfinite(angles.get(k, np.nan)) for k in LEG_ANGLES)
+        fb_new = bool(self._fallback.update(angles))
+        own_new = bool(self._counter.update(angles))
+        return own_new if self.counter is self._counter else fb_new
+
     def _legs(self, detection) -> dict[str, float]:
         """Keep the detector's leg points of one frame for the session's end (NaN without a
         detection); a leg exercise's angles of the frame (:func:`eetorch.angles.hip_flexion`),
@@ -314,13 +324,7 @@ class LiveSession:
         a = {**clinical_angles(joints, th, self.dof_names), **body_measures(joints)}
         angles = {k: float(a[k][0]) for k in (*ANGLE_NAMES, *BODY_MEASURES)}
         angles.update(self._legs(s.detection if self.keypoints is not None else None))
-        if self._fallback is not None:
-            self._legs_in_view += all(np.isfinite(angles.get(k, np.nan)) for k in LEG_ANGLES)
-            fb_new = bool(self._fallback.update(angles))
-            own_new = bool(self._counter.update(angles))
-            new = own_new if self.counter is self._counter else fb_new
-        else:
-            new = bool(self._counter.update(angles))
+        new = self._count(angles)
         sig = self.counter.signal(angles)
         vals = [v for v in sig.values() if np.isfinite(v)]
         carrier = float(np.mean(vals)) if vals else float("nan")
