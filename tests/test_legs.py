@@ -106,10 +106,11 @@ def test_live_session_shows_the_legs_count_while_they_are_seen(seen):
     frame are kept for the session's end."""
     from types import SimpleNamespace
 
+    from test_catalogue_captured import FPS, _in_turn
+
     import eetorch.exercise.live as live_mod
     from eetorch.catalogue import counted_on, get_exercise
     from eetorch.exercise.repetitions import ExerciseCounter
-    from test_catalogue_captured import FPS, _in_turn
 
     ex = get_exercise("knee_raise")
     s = live_mod.LiveSession.__new__(live_mod.LiveSession)  # the counters' part only
