@@ -33,6 +33,13 @@ __all__ = [
 STACK_CHANNELS = ("saturation", "gx", "gy", "beta")
 
 
+def _channel(name: str) -> property:
+    """The property of :class:`FrameFeatures` that is the map ``name`` ``(H, W)``, a view of
+    its ``stack`` at the place :data:`STACK_CHANNELS` gives."""
+    i = STACK_CHANNELS.index(name)
+    return property(lambda self: self.stack[i])
+
+
 class FrameFeatures(NamedTuple):
     """Features of one frame.
 
@@ -54,21 +61,10 @@ class FrameFeatures(NamedTuple):
     stack: Tensor
     foreground: Tensor | None
 
-    @property
-    def saturation(self) -> Tensor:
-        return self.stack[0]
-
-    @property
-    def gx(self) -> Tensor:
-        return self.stack[1]
-
-    @property
-    def gy(self) -> Tensor:
-        return self.stack[2]
-
-    @property
-    def beta(self) -> Tensor:
-        return self.stack[3]
+    saturation = _channel("saturation")
+    gx = _channel("gx")
+    gy = _channel("gy")
+    beta = _channel("beta")
 
     @property
     def psi(self) -> Tensor:
