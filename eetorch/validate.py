@@ -243,6 +243,7 @@ _TERMS = {
         "weight",
         "sigma",
         "sigma_arms",
+        "sigma_trunk_depth",
         "robust",
         "calibration_max_turn",
         "calibration_pose_gate",
@@ -311,7 +312,8 @@ def _check_inference(cfg: Mapping[str, Any]) -> None:
     for term, keys in _TERMS.items():
         _unknown(cfg, f"energy.{term}", keys)
         _number(cfg, f"energy.{term}.weight", 0.0)
-        for key in ("sigma", "sigma_arms", "sigma_depth", "sigma_vertical", "default"):
+        for key in ("sigma", "sigma_arms", "sigma_trunk_depth", "sigma_depth", "sigma_vertical",
+                    "default"):  # fmt: skip
             v = _get(cfg, f"energy.{term}.{key}")
             if isinstance(v, Mapping):  # per-DOF noise by name prefix
                 for prefix in v:
