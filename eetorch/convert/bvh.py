@@ -1,32 +1,37 @@
 """BVH and Acclaim (ASF/AMC) motion capture -> a rendered sequence (the mocap benchmark's
 renderer, one clip).
 
-A thin wrapper of :func:`eetorch.synth.mocap_suite.render_mocap_sequence`: the clip (any of
-the three CMU namings of ``../shared/data/bvh``, :func:`eetorch.data.bvh.bvh_convention`:
-3dsMax, MotionBuilder, Daz) is played on a figure built from its own skeleton, seen by a
-camera at ``camera_height`` metres, ``camera_distance`` metres in front of the subject
-(``azimuth`` degrees from its mean facing), with a background plate unless ``plate`` is
-false. Ground truth is the skeleton's standard joints (:data:`eetorch.data.bvh.STANDARD_MAPPINGS`),
-``initial_pose`` its frame 0; ``synth.json`` records the rendering.
+A thin wrapper of :func:`eetorch.synth.mocap_suite.render_mocap_sequence`: the clip (a
+skeleton of a known naming, :func:`eetorch.data.bvh.bvh_convention`: the three CMU namings
+of ``../shared/data/bvh``, 3dsMax, MotionBuilder, Daz, and Mixamo, LAFAN1, Bandai-Namco; or
+any skeleton with a joint mapping file, ``mapping``) is played on a figure built from its own
+skeleton, seen by a camera at ``camera_height`` metres, ``camera_distance`` metres in front
+of the subject (``azimuth`` degrees from its mean facing), with a background plate unless
+``plate`` is false. Ground truth is the skeleton's standard joints
+(:data:`eetorch.data.bvh.STANDARD_MAPPINGS`, or the mapping's), ``initial_pose`` its frame 0;
+``synth.json`` records the rendering.
 
 :func:`convert_amc` renders an Acclaim motion (an AMC and its subject's ASF, CMU's own
 format): :func:`eetorch.data.acclaim.read_acclaim` makes it a BVH in the 3dsMax naming,
 written to a temporary folder and rendered as above.
 
-A skeleton of another naming is refused in one line: the mocap figure is built from the CMU
-namings' joints only. Mixamo, LAFAN1 and Bandai-Namco skeletons are recognised
-(:func:`eetorch.data.bvh.bvh_convention`; their standard joints are read) but cannot be
-rendered yet.
+The mapping file (:func:`eetorch.data.joint_mapping.read_joint_mapping`, the format of
+``convert table --mapping``'s joints) names the standard joints, the units and, in a
+``figure:`` section, the joints the mocap figure hangs on
+(:data:`eetorch.data.joint_mapping.FIGURE_JOINTS`). A skeleton of no known naming without
+one, a malformed mapping (a field missing or of the wrong type, a joint the BVH lacks), or a
+rig whose rest pose does not stand upright (:func:`eetorch.synth.mocap_figure.figure_refusal`)
+is refused in one line before anything is written.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
 import tempfile
 from pathlib import Path
 
 from eetorch.data.bvh import (
-    CMU_NAMINGS,
     NAMING_TITLES,
     STANDARD_MAPPINGS,
     BVHFormatError,
@@ -34,6 +39,7 @@ from eetorch.data.bvh import (
     parse_bvh,
     write_bvh,
 )
+from eetorch.data.joint_mapping import JointMapping, read_joint_mapping
 from eetorch.errors import InputError
 
 __all__ = ["MOTIONS", "convert_amc", "convert_bvh", "naming_refusal"]
@@ -62,6 +68,7 @@ def convert_bvh(
     seed: int = 0,
     max_frames: int | None = None,
     overwrite: bool = False,
+    mapping: str | os.PathLike | None = None,
 ) -> Path:
     """Render a BVH clip into the sequence directory ``out``.
 
@@ -82,10 +89,15 @@ def convert_bvh(
         seed: appearance seed (body shape, clothing, room, noise).
         max_frames: cut the sequence to this many frames.
         overwrite: replace an existing sequence.
+        mapping: a joint mapping file of the skeleton (YAML or JSON,
+            :func:`eetorch.data.joint_mapping.read_joint_mapping`, with a ``figure:`` section
+            for a skeleton of no known naming).
 
     Raises:
-        InputError: missing or malformed BVH, a skeleton of no known naming, bad options.
+        InputError: missing or malformed BVH or mapping file, a skeleton of no known naming
+            without a mapping, a rig the figure cannot be built from, bad options.
     """
+    from eetorch.synth.mocap_figure import mapped_skeleton
     from eetorch.synth.mocap_suite import MocapVariant, render_mocap_sequence
 
     p = Path(bvh)
@@ -93,13 +105,14 @@ def convert_bvh(
         raise InputError(f"{p}: BVH file not found (a .bvh file)")
     if motion not in MOTIONS:
         raise InputError(f"motion must be one of {', '.join(MOTIONS)}, got {motion!r}")
+    joint_mapping = read_joint_mapping(mapping) if mapping is not None else None
     try:
         clip = parse_bvh(p)
     except BVHFormatError as e:
         raise InputError(str(e)) from None
-    refusal = naming_refusal(clip)
+    refusal = naming_refusal(clip, joint_mapping)
     if refusal:
-        raise InputError(f"{p}: {refusal}")
+        raise InputError(refusal)
     total = (clip.num_frames - 1) / clip.fps
     if seconds is None:
         seconds, start = total, 0.0 if start is None else start
@@ -120,31 +133,37 @@ def convert_bvh(
         plate=bool(plate),
         seed=int(seed),
     )
-    render_mocap_sequence(
-        out, variant, p.parent, fps=float(fps), max_frames=max_frames, overwrite=overwrite
+    # render_mocap_sequence reads the file itself: the mapping is set for that file
+    mapped = (
+        mapped_skeleton(p.parent / f"{p.stem}.bvh", joint_mapping)
+        if joint_mapping is not None
+        else contextlib.nullcontext()
     )
+    with mapped:
+        render_mocap_sequence(
+            out, variant, p.parent, fps=float(fps), max_frames=max_frames, overwrite=overwrite
+        )
     return out
 
 
-def naming_refusal(clip) -> str | None:
-    """Why the mocap figure cannot be built from this skeleton (``None``: it can)."""
-    conv = bvh_convention(clip)
-    cmu = ", ".join(NAMING_TITLES[n] for n in CMU_NAMINGS)
-    if conv is None:
+def naming_refusal(clip, mapping: JointMapping | None = None) -> str | None:
+    """Why the mocap figure cannot be built from this skeleton with this joint mapping (one
+    line naming the file), ``None`` if it can.
+
+    Raises:
+        JointMappingError: the mapping names a joint the skeleton lacks, or lacks the units
+            or ``figure:`` section a skeleton of no known naming needs.
+    """
+    from eetorch.synth.mocap_figure import figure_refusal
+
+    if mapping is None and bvh_convention(clip) is None:
         known = ", ".join(NAMING_TITLES[n] for n in STANDARD_MAPPINGS)
         return (
-            f"the skeleton follows none of the known namings ({known}); the mocap figure "
-            f"is built from the CMU namings only ({cmu}): convert it to one of those (its "
-            "standard joints can be read with a joint mapping file: "
-            "eetorch.data.joint_mapping.read_joint_mapping)"
+            f"{clip.path}: the skeleton follows none of the known namings ({known}): name its "
+            "joints in a joint mapping file with a figure: section (convert bvh --mapping "
+            "FILE, docs/data.md)"
         )
-    if conv not in CMU_NAMINGS:
-        return (
-            f"a {NAMING_TITLES[conv]} skeleton: its standard joints are read "
-            f"(eetorch.data.bvh.bvh_standard_joints), but the mocap figure is built from "
-            f"the CMU namings only ({cmu})"
-        )
-    return None
+    return figure_refusal(clip, mapping)
 
 
 def convert_amc(

@@ -6,6 +6,7 @@
     python -m eetorch.convert c3d trial.c3d data/lab/trial_cam1 --mapping markers.yaml \\
         --video cam1.mp4 --calibration cam1.yml
     python -m eetorch.convert bvh ../shared/data/bvh/cmu_14_04.bvh data/bvh/cmu_14_04
+    python -m eetorch.convert bvh rig.bvh data/bvh/rig --mapping rig.yaml
     python -m eetorch.convert amc ../shared/data/exercises/13_29.amc data/amc/13_29 --seconds 5
     python -m eetorch.convert h36m /data/h36m data/h36m --subjects S9,S11 --every 5
     python -m eetorch.convert table skeleton.csv data/physio/p01 --mapping kinect.yaml \\
@@ -183,6 +184,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bvh", parents=[common], help="render a BVH clip to a sequence")
     p.add_argument("src", help="the .bvh file")
     p.add_argument("out", help="the sequence directory")
+    p.add_argument("--mapping",
+                   help="joint mapping file (YAML or JSON): units, the standard joints "
+                        "(joints:, as convert table's) and the mocap figure's joints "
+                        "(figure:), for a skeleton of no known naming")  # fmt: skip
     _render_options(p)
 
     p = sub.add_parser(
@@ -244,7 +249,7 @@ def _run(a: argparse.Namespace) -> list:
     )  # fmt: skip
     if a.format == "amc":
         return [convert_amc(a.src, a.out, asf=a.asf, source_fps=a.source_fps, **render)]
-    return [convert_bvh(a.src, a.out, **render)]
+    return [convert_bvh(a.src, a.out, mapping=a.mapping, **render)]
 
 
 class _Stderr(logging.StreamHandler):

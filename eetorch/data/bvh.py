@@ -256,7 +256,7 @@ BANDAI_TO_STANDARD = STANDARD_MAPPINGS["bandai"]
 """Standard joint -> BVH joints averaged, for the Bandai-Namco Research Motiondataset."""
 
 CMU_NAMINGS: tuple[str, ...] = ("3dsmax", "mb", "daz")
-"""The namings of the CMU conversions (the ones the mocap figure's landmarks know)."""
+"""The namings of the CMU conversions (those of ``../shared/data/bvh``)."""
 
 NAMING_TITLES: dict[str, str] = {
     "3dsmax": "CMU 3dsMax",

@@ -20,10 +20,17 @@ Pipeline (all numpy, float64):
    :func:`eetorch.data.bvh.bvh_standard_joints` on the scaled skeleton);
 3. :func:`build_mocap_figure`: the :class:`~eetorch.synth.figure.FigureSequence`.
 
-Each BVH joint's rest frame (all rotation channels zero) is, for the three CMU conversions
-(:func:`eetorch.data.bvh.bvh_convention`), upright with ``+x`` the subject's left, ``+y``
-up and ``+z`` forward; so ``BVH_TO_WORLD @ R_global`` gives, column by column, each
-segment's left, up and forward directions in the world.
+The figure's joints (:class:`FigureJoints`) are found by the skeleton's naming
+(:func:`eetorch.data.bvh.bvh_convention`, the tables of :data:`LANDMARKS`: the three CMU
+conversions, Mixamo, LAFAN1, Bandai-Namco), or named by a joint mapping file
+(:mod:`eetorch.data.joint_mapping`, its ``figure:`` section), passed as ``mapping=`` or, for
+callers that read the BVH file themselves, set for that file by :func:`mapped_skeleton`.
+
+Each BVH joint's rest frame (all rotation channels zero) must be upright with ``+x`` the
+subject's left, ``+y`` up and ``+z`` forward, as in the CMU conversions; then
+``BVH_TO_WORLD @ R_global`` gives, column by column, each segment's left, up and forward
+directions in the world. :func:`figure_refusal` tells a rig whose rest pose does not stand
+so (bones along a local axis, as LAFAN1's own files are described to have them).
 
 Letters: ``T`` frames, ``Jb`` BVH joints, ``N`` capsules, ``M`` ellipsoids.
 """
@@ -31,21 +38,34 @@ Letters: ``T`` frames, ``Jb`` BVH joints, ``N`` capsules, ``M`` ellipsoids.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from eetorch.data.bvh import (
     BVH,
     BVH_TO_WORLD,
+    BVH_UNITS,
+    HEAD_TOPS,
     NAMING_JOINTS,
+    NAMING_TITLES,
     STANDARD_MAPPINGS,
     bvh_convention,
     bvh_forward_kinematics,
-    bvh_units,
+    joint_lookup,
     resample,
     side_name,
+    with_head_top,
+)
+from eetorch.data.joint_mapping import (
+    FIGURE_JOINTS,
+    JointMapping,
+    JointMappingError,
+    mapping_indices,
 )
 from eetorch.data.sequence import STANDARD_JOINTS
 from eetorch.synth.figure import FigureSequence
@@ -53,23 +73,40 @@ from eetorch.synth.scene import PART_IDS
 
 __all__ = [
     "LANDMARKS",
+    "MAPPED",
+    "FigureJoints",
     "MocapClip",
     "MocapShape",
     "build_mocap_figure",
+    "figure_joints",
+    "figure_refusal",
     "floor_offset",
+    "mapped_skeleton",
     "merge_figures",
     "mocap_clip",
     "random_shape",
     "scale_skeleton",
 ]
 
-# Landmarks of the three naming conventions beyond the standard joints' (the thorax, skull,
+# Landmarks of the naming conventions beyond the standard joints' (the thorax, skull,
 # shoulder, elbow, wrist and hip of :data:`eetorch.data.bvh.NAMING_JOINTS`). ``{Side}`` is
 # Left/Right, ``{S}`` L/R, ``{s}`` l/r (:func:`eetorch.data.bvh.side_name`); a tuple lists
-# alternatives (the first the skeleton has is used).
+# alternatives (the first the skeleton has is used; a skeleton with no ``hand_end`` gets
+# hands that continue the forearm).
 # spine: the joints from the root up the back whose positions bound the lower segments;
 # spine_frames: the joints whose rotations turn those segments (the segment from spine[i]
-# to spine[i + 1], and the last one from spine[-1] to the thorax).
+# to spine[i + 1], and the last one from spine[-1] to the thorax). Only spine[1:] and
+# spine_frames[1:] are read, and the two agree there.
+_MIXAMO_TRUNK: dict[str, str | tuple[str, ...]] = {
+    "root": "Hips",
+    "spine": ("Hips", "Spine1", "Spine2"),
+    "spine_frames": ("Spine", "Spine1", "Spine2"),
+    "collar": "{Side}Shoulder",
+    "knee": "{Side}Leg",
+    "ankle": "{Side}Foot",
+}
+"""Mixamo's and LAFAN1's trunk, clavicles and legs."""
+
 _FIGURE_LANDMARKS: dict[str, dict[str, str | tuple[str, ...]]] = {
     "3dsmax": {
         "root": "Hips",
@@ -101,6 +138,33 @@ _FIGURE_LANDMARKS: dict[str, dict[str, str | tuple[str, ...]]] = {
         "ankle": "{s}Foot",
         "toe_end": ("{s}Foot_End",),
     },
+    # Mixamo: Hips -> Spine -> Spine1 -> Spine2 (the clavicles hang on it) -> Neck; its Spine
+    # plays CMU's LowerBack (its OFFSET is not scaled with the torso). Fingers end in
+    # {Side}HandMiddle4 / {Side}HandIndex4 where the rig has them; LeftToeBase -> LeftToe_End.
+    "mixamo": {
+        **_MIXAMO_TRUNK,
+        "hand_end": ("{Side}HandMiddle4", "{Side}HandIndex4", "{Side}Hand_End"),
+        "toe_end": ("{Side}Toe_End", "{Side}ToeBase_End"),
+    },
+    # LAFAN1: the trunk and limbs named as Mixamo's; no fingers (the hand's End Site, at zero
+    # OFFSET in the data set's files: the hand then continues the forearm); LeftFoot -> LeftToe.
+    "lafan1": {
+        **_MIXAMO_TRUNK,
+        "hand_end": ("{Side}Hand_End",),
+        "toe_end": ("{Side}Toe_End",),
+    },
+    # Bandai-Namco: joint_Root -> Hips -> Spine -> Chest (the clavicles Shoulder_L/R hang on
+    # it) -> Neck; UpperLeg_L -> LowerLeg_L -> Foot_L -> Toes_L; Hand_L's End Site.
+    "bandai": {
+        "root": "Hips",
+        "spine": ("Hips", "Spine", "Chest"),
+        "spine_frames": ("Hips", "Spine", "Chest"),
+        "collar": "Shoulder_{S}",
+        "hand_end": ("Hand_{S}_End",),
+        "knee": "LowerLeg_{S}",
+        "ankle": "Foot_{S}",
+        "toe_end": ("Toes_{S}_End",),
+    },
 }
 
 _STANDARD_LANDMARKS = ("thorax", "skull", "shoulder", "elbow", "wrist", "hip")
@@ -111,23 +175,214 @@ LANDMARKS: dict[str, dict[str, str | tuple[str, ...]]] = {
 }
 """Naming convention -> landmark -> BVH joint name (template)."""
 
+MAPPED = "mapping"
+"""The convention of a figure whose joints a joint mapping file names."""
 
-def _landmark(bvh: BVH, conv: str, key: str, side: str | None = None) -> int:
-    """Index of landmark ``key`` (of ``side`` ``"l"``/``"r"`` for per-side landmarks)."""
-    spec = LANDMARKS[conv][key]
-    cands = (spec,) if isinstance(spec, str) else spec
-    for c in cands:
-        name = side_name(c, side) if side else c
-        if name in bvh.names:
-            return bvh.names.index(name)
-    raise KeyError(f"{bvh.path}: no joint for landmark {key!r} ({side}); tried {cands}")
+_SIDED = ("hip", "knee", "ankle", "toe_end", "collar", "shoulder", "elbow", "wrist", "hand_end")
+"""The landmarks of each side (keys ``l_<landmark>``, ``r_<landmark>`` of :class:`FigureJoints`)."""
 
 
-def _convention(bvh: BVH) -> str:
+@dataclass(frozen=True)
+class FigureJoints:
+    """The joints the figure hangs on, as indices of one skeleton's joints.
+
+    Attributes:
+        convention: the naming (a key of :data:`LANDMARKS`) or :data:`MAPPED`.
+        units: metres per BVH unit.
+        joints: landmark -> joint index: ``root``, ``thorax``, ``skull`` and, per side,
+            ``l_hip`` ... ``r_hand_end`` (:data:`_SIDED`; ``*_hand_end`` ``None`` where the
+            skeleton has no end of the fingers: the hand continues the forearm).
+        spine, spine_frames: joint indices (:data:`LANDMARKS`).
+        standard: standard joint -> the joint indices averaged for it (the ground truth).
+    """
+
+    convention: str
+    units: float
+    joints: Mapping[str, int | None]
+    spine: tuple[int, ...]
+    spine_frames: tuple[int, ...]
+    standard: Mapping[str, tuple[int, ...]]
+
+    def index(self, key: str, side: str | None = None) -> int | None:
+        """Joint index of landmark ``key`` (of ``side`` ``"l"``/``"r"`` for per-side ones)."""
+        return self.joints[f"{side}_{key}" if side else key]
+
+
+_MAPPINGS: ContextVar[tuple[tuple[Path, JointMapping], ...]] = ContextVar(
+    "eetorch_mocap_mappings", default=()
+)
+
+
+@contextmanager
+def mapped_skeleton(path, mapping: JointMapping) -> Iterator[None]:
+    """Within the block, figures of the BVH file ``path`` are built from ``mapping``'s joints.
+
+    For callers that read the file themselves and call :func:`mocap_clip` without
+    ``mapping=`` (:func:`eetorch.synth.mocap_suite.render_mocap_sequence`, which
+    ``python -m eetorch.convert bvh --mapping`` calls); other files are not affected.
+    """
+    token = _MAPPINGS.set(((Path(path).resolve(), mapping), *_MAPPINGS.get()))
+    try:
+        yield
+    finally:
+        _MAPPINGS.reset(token)
+
+
+def _active_mapping(bvh: BVH) -> JointMapping | None:
+    if bvh.path is None or not _MAPPINGS.get():
+        return None
+    key = Path(bvh.path).resolve()
+    return next((m for k, m in _MAPPINGS.get() if k == key), None)
+
+
+def _naming_joints(bvh: BVH, conv: str) -> FigureJoints:
+    """The figure's joints of a skeleton of naming ``conv`` (names found as
+    :func:`eetorch.data.bvh.joint_lookup` finds them, the exact name first)."""
+    table = LANDMARKS[conv]
+    look = joint_lookup(bvh)
+
+    def find(name: str) -> int | None:
+        return bvh.names.index(name) if name in bvh.names else look.get(name)
+
+    def landmark(key: str, side: str | None = None, optional: bool = False) -> int | None:
+        spec = table[key]
+        cands = (spec,) if isinstance(spec, str) else spec
+        for c in cands:
+            k = find(side_name(c, side) if side else c)
+            if k is not None:
+                return k
+        if optional:
+            return None
+        tried = ", ".join(side_name(c, side) if side else c for c in cands)
+        field = f"{side}_{key}" if side else key
+        raise KeyError(
+            f"{bvh.path}: no joint for the mocap figure's {field} in this "
+            f"{NAMING_TITLES[conv]} skeleton (tried {tried})"
+        )
+
+    def named(name: str) -> int:
+        k = find(name)
+        if k is None:
+            raise KeyError(f"{bvh.path}: no joint named {name!r}")
+        return k
+
+    joints: dict[str, int | None] = {k: landmark(k) for k in ("root", "thorax", "skull")}
+    for side in ("l", "r"):
+        for k in _SIDED:
+            joints[f"{side}_{k}"] = landmark(k, side, optional=k == "hand_end")
+    standard = STANDARD_MAPPINGS[conv]
+    return FigureJoints(
+        convention=conv,
+        units=BVH_UNITS[conv],
+        joints=joints,
+        spine=tuple(named(n) for n in table["spine"]),
+        spine_frames=tuple(named(n) for n in table["spine_frames"]),
+        standard={j: tuple(named(n) for n in standard[j]) for j in STANDARD_JOINTS},
+    )
+
+
+def figure_joints(bvh: BVH, mapping: JointMapping | None = None) -> FigureJoints:
+    """The joints the figure of ``bvh`` hangs on.
+
+    Args:
+        bvh: the skeleton (for LAFAN1 and Bandai-Namco with their head's top completed,
+            :func:`eetorch.data.bvh.with_head_top`, as :func:`scale_skeleton` does).
+        mapping: a joint mapping (:func:`eetorch.data.joint_mapping.read_joint_mapping`):
+            the ground truth is its ``joints``, the units its ``units`` (else the naming's),
+            the figure its ``figure:`` section (else the naming's landmarks). ``None``: the one
+            :func:`mapped_skeleton` sets for the file, else the naming's.
+
+    Raises:
+        KeyError: no mapping and a skeleton of no known naming, or a landmark it lacks.
+        JointMappingError: the mapping names a joint the skeleton lacks, or lacks the units
+            or the ``figure:`` section a skeleton of no known naming needs.
+    """
+    if mapping is None:
+        mapping = _active_mapping(bvh)
     conv = bvh_convention(bvh)
-    if conv is None or conv not in LANDMARKS:
-        raise KeyError(f"{bvh.path}: unknown skeleton naming, known: {sorted(LANDMARKS)}")
-    return conv
+    if mapping is None:
+        if conv is None or conv not in LANDMARKS:
+            raise KeyError(f"{bvh.path}: unknown skeleton naming, known: {sorted(LANDMARKS)}")
+        return _naming_joints(bvh, conv)
+    standard, figure = mapping_indices(mapping, bvh)
+    units = mapping.scale if mapping.scale is not None else BVH_UNITS.get(conv or "")
+    if units is None:
+        raise JointMappingError(
+            f"{mapping.path}: units: missing, needed for a skeleton of no known naming "
+            "(metres per unit: a number, or m, cm, mm, cmu)"
+        )
+    if figure is None:
+        if conv is None:
+            raise JointMappingError(
+                f"{mapping.path}: figure: missing, needed for a skeleton of no known naming "
+                f"(the mocap figure's joints: {', '.join(FIGURE_JOINTS)})"
+            )
+        own = _naming_joints(bvh, conv)
+        return dataclasses.replace(own, convention=MAPPED, units=units, standard=standard)
+    spine = tuple(figure.pop("spine"))  # type: ignore[arg-type]
+    joints: dict = {"root": spine[0], **figure}
+    joints.update({f"{s}_hand_end": joints.get(f"{s}_hand_end") for s in ("l", "r")})
+    return FigureJoints(MAPPED, float(units), joints, spine, spine, standard)
+
+
+def _with_head_top(bvh: BVH, mapping: JointMapping | None = None) -> BVH:
+    """``bvh`` with its head's top completed where its naming ends at the base of the skull
+    (LAFAN1, Bandai-Namco: :data:`eetorch.data.bvh.HEAD_TOPS`) and no mapping names its joints."""
+    if mapping is not None or _active_mapping(bvh) is not None:
+        return bvh
+    conv = bvh_convention(bvh)
+    if conv not in HEAD_TOPS:
+        return bvh
+    return with_head_top(bvh, *HEAD_TOPS[conv], BVH_UNITS[conv])
+
+
+def _rest_positions(bvh: BVH) -> np.ndarray:
+    """``(Jb, 3)`` joint positions of the rest pose (OFFSETs only, every rotation zero), BVH axes."""
+    X = np.zeros((bvh.num_joints, 3))
+    for j, p in enumerate(bvh.parents):
+        X[j] = bvh.offsets[j] + (X[p] if p >= 0 else 0.0)
+    return X
+
+
+def figure_refusal(bvh: BVH, mapping: JointMapping | None = None) -> str | None:
+    """Why the figure cannot be built from ``bvh`` (one line naming the file), ``None`` if it can.
+
+    The figure's joints must be found (:func:`figure_joints`; a malformed ``mapping`` raises
+    :class:`~eetorch.data.joint_mapping.JointMappingError`) and the rest pose (all rotations
+    zero) must stand upright facing ``+z`` with the subject's left at ``+x``: legs down
+    (``-y``), spine up, left hip at ``+x`` of the right, toes forward, each within 45
+    degrees (toes 60), for the figure takes each segment's orientation from its rest frame.
+    """
+    sk = _with_head_top(bvh, mapping)
+    try:
+        fj = figure_joints(sk, mapping)
+    except KeyError as e:
+        return str(e.args[0])
+    X = _rest_positions(sk)
+    ix = fj.index
+
+    def along(a: int, b: int, axis: tuple[float, float, float]) -> tuple[float, np.ndarray]:
+        v = X[b] - X[a]
+        u = v / max(float(np.linalg.norm(v)), 1e-12)
+        return float(u @ np.asarray(axis)), u
+
+    down, up, left, fwd = (0.0, -1.0, 0.0), (0.0, 1.0, 0.0), (1.0, 0.0, 0.0), (0.0, 0.0, 1.0)
+    checks = [(f"{s} leg", ix("hip", s), ix("ankle", s), down, 0.7, "down (-y)") for s in "lr"]
+    checks += [
+        ("spine", ix("root"), ix("thorax"), up, 0.7, "up (+y)"),
+        ("right-to-left hip line", ix("hip", "r"), ix("hip", "l"), left, 0.7, "+x"),
+    ]
+    checks += [(f"{s} foot", ix("ankle", s), ix("toe_end", s), fwd, 0.5, "+z") for s in "lr"]
+    for what, a, b, axis, least, want in checks:
+        cos, u = along(a, b, axis)
+        if not cos >= least:
+            return (
+                f"{bvh.path}: the rest pose (every rotation zero) does not stand upright facing "
+                f"+z with the subject's left at +x: its {what} points along "
+                f"({u[0]:.2f}, {u[1]:.2f}, {u[2]:.2f}), not {want}; the mocap figure takes each "
+                "segment's orientation from its rest frame, so it cannot be built from this rig"
+            )
+    return None
 
 
 # ----------------------------------------------------------------------------- shape
@@ -209,50 +464,68 @@ def _descendants(bvh: BVH, j: int) -> list[int]:
     return out
 
 
-def scale_skeleton(bvh: BVH, shape: MocapShape) -> BVH:
-    """The BVH with OFFSETs (and root position channels) scaled to ``shape``'s proportions.
+def _position_columns(bvh: BVH) -> list[tuple[int, int, int]]:
+    """``(joint, motion column, axis 0/1/2)`` of every position channel."""
+    return [
+        (j, int(bvh.channel_start[j]) + k, "XYZ".index(ch[0]))
+        for j in range(bvh.num_joints)
+        for k, ch in enumerate(bvh.channels[j])
+        if ch.endswith("position")
+    ]
+
+
+def scale_skeleton(bvh: BVH, shape: MocapShape, mapping: JointMapping | None = None) -> BVH:
+    """The BVH with OFFSETs (and position channels) scaled to ``shape``'s proportions.
 
     Units stay the file's; ``shape.stature`` is not applied here (it multiplies the metric
     scale, see :func:`mocap_clip`) except in ``shoulder_width``, which is the target width
-    after it.
+    after it. The root's position channels follow the legs; those of other joints (which
+    replace their OFFSET's coordinate: Bandai-Namco's six-channel joints) follow their OFFSET.
 
     Args:
-        bvh: a parsed clip of a known naming convention.
+        bvh: a parsed clip of a known naming convention, or one ``mapping`` names.
         shape: the body shape.
+        mapping: its joint mapping, as for :func:`figure_joints`.
 
     Returns:
-        A new :class:`~eetorch.data.bvh.BVH` (the input is not modified).
+        A new :class:`~eetorch.data.bvh.BVH` (the input is not modified), for LAFAN1 and
+        Bandai-Namco with the head's top completed (:func:`eetorch.data.bvh.with_head_top`).
     """
-    conv = _convention(bvh)
+    bvh = _with_head_top(bvh, mapping)
+    fj = figure_joints(bvh, mapping)
     off = bvh.offsets.copy()
     factor = np.ones(bvh.num_joints)
     # head: the skull joint (neck length) and everything above it
-    skull = _landmark(bvh, conv, "skull")
-    factor[_descendants(bvh, skull)] = shape.head
+    factor[_descendants(bvh, fj.index("skull"))] = shape.head
     for side in ("l", "r"):
-        hip = _landmark(bvh, conv, "hip", side)
+        hip = fj.index("hip", side)
         factor[[k for k in _descendants(bvh, hip) if k != hip]] = shape.legs
-        elbow = _landmark(bvh, conv, "elbow", side)
-        factor[_descendants(bvh, elbow)] = shape.arms
-        factor[_landmark(bvh, conv, "collar", side)] = shape.torso
-    for name in LANDMARKS[conv]["spine"][1:] + (LANDMARKS[conv]["thorax"],):
-        factor[bvh.index(name)] = shape.torso
+        factor[_descendants(bvh, fj.index("elbow", side))] = shape.arms
+        factor[fj.index("collar", side)] = shape.torso
+    for j in fj.spine[1:] + (fj.index("thorax"),):
+        factor[j] = shape.torso
     off *= factor[:, None]
     # shoulder width: move the gleno-humeral joints sideways (BVH x is the subject's left)
-    metres = bvh_units(bvh) * shape.stature
-    rest = dataclasses.replace(bvh, offsets=off, motion=np.zeros((1, bvh.motion.shape[1])))
+    metres = fj.units * shape.stature
+    columns = _position_columns(bvh)
+    rest_motion = np.zeros((1, bvh.motion.shape[1]))
+    for j, c, a in columns:  # the rest pose of the OFFSETs (a position channel replaces them)
+        rest_motion[0, c] = off[j, a]
+    rest = dataclasses.replace(bvh, offsets=off, motion=rest_motion)
     _, X = bvh_forward_kinematics(rest, 1.0)
-    ls, rs = (_landmark(bvh, conv, "shoulder", s) for s in ("l", "r"))
+    ls, rs = fj.index("shoulder", "l"), fj.index("shoulder", "r")
     width = (X[0, ls, 0] - X[0, rs, 0]) * metres
     delta = 0.5 * (shape.shoulder_width - width) / metres
     off[ls, 0] += delta
     off[rs, 0] -= delta
     motion = bvh.motion.copy()
-    root = bvh.index(str(LANDMARKS[conv]["root"]))
-    c0 = bvh.channel_start[root]
-    for k, ch in enumerate(bvh.channels[root]):
-        if ch.endswith("position"):
-            motion[:, c0 + k] *= shape.legs
+    root = fj.index("root")
+    moved = {ls: delta, rs: -delta}
+    for j, c, a in columns:
+        if j == root:
+            motion[:, c] *= shape.legs
+        else:
+            motion[:, c] = motion[:, c] * factor[j] + (moved.get(j, 0.0) if a == 0 else 0.0)
     return dataclasses.replace(bvh, offsets=off, motion=motion)
 
 
@@ -278,6 +551,7 @@ class MocapClip:
         shift: ``(T, 3)`` translation added to the captured positions in each frame (the
             on-spot correction and the floor offset): a static object of the capture room at
             ``X`` is at ``X + shift[i]`` in frame ``i``.
+        figure: the joints the figure hangs on (``None``: found again from ``bvh``).
     """
 
     bvh: BVH
@@ -292,13 +566,21 @@ class MocapClip:
     on_spot: bool
     shape: MocapShape
     shift: np.ndarray | None = None
+    figure: FigureJoints | None = None
 
     def __len__(self) -> int:
         return int(self.positions.shape[0])
 
+    @property
+    def joints(self) -> FigureJoints:
+        """The joints the figure hangs on."""
+        return self.figure if self.figure is not None else figure_joints(self.bvh)
+
     def joint(self, key: str, side: str | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Positions ``(T, 3)`` and rotations ``(T, 3, 3)`` of a landmark of :data:`LANDMARKS`."""
-        j = _landmark(self.bvh, self.convention, key, side)
+        j = self.joints.index(key, side)
+        if j is None:
+            raise KeyError(f"{self.bvh.path}: no joint for landmark {key!r} ({side})")
         return self.positions[:, j], self.rotations[:, j]
 
     def facing(self) -> np.ndarray:
@@ -363,11 +645,12 @@ def mocap_clip(
     shape: MocapShape | None = None,
     floor: bool = True,
     subframes: np.ndarray | None = None,
+    mapping: JointMapping | None = None,
 ) -> MocapClip:
     """A window of ``bvh`` as the rendered subject moves it.
 
     Args:
-        bvh: the parsed clip (a known naming convention).
+        bvh: the parsed clip (a known naming convention, or one ``mapping`` names).
         start: window start in the source clip, seconds.
         duration: window length in source seconds (the sequence lasts ``duration / speed``).
         fps: output (playback) frame rate.
@@ -380,6 +663,7 @@ def mocap_clip(
         subframes: optional frame offsets (fractions of a frame, e.g. ``[-0.25, 0, 0.25]``):
             the clip is then sampled at ``T * S`` times ``i + offsets[k]`` (frame-major), with
             the on-spot and floor corrections of the plain frames (for motion blur).
+        mapping: a joint mapping of the skeleton (:func:`figure_joints`).
 
     Returns:
         The :class:`MocapClip`.
@@ -387,27 +671,26 @@ def mocap_clip(
     if not speed > 0:
         raise ValueError(f"speed must be positive, got {speed}")
     shape = shape or MocapShape()
-    conv = _convention(bvh)
-    sk = scale_skeleton(bvh, shape)
+    sk = scale_skeleton(bvh, shape, mapping)
+    fj = figure_joints(sk, mapping)
     rate = fps / speed  # samples per source second
     motion = sample_motion(sk, start, duration, rate)
     T = motion.shape[0]
-    metres = bvh_units(bvh) * shape.stature
+    metres = fj.units * shape.stature
 
     def fk(m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         R, X = bvh_forward_kinematics(dataclasses.replace(sk, motion=m), metres)
         return BVH_TO_WORLD @ R, X @ BVH_TO_WORLD.T
 
     R, X = fk(motion)
-    mapping = STANDARD_MAPPINGS[conv]
-    pel = [sk.index(n) for n in mapping["pelvis"]]
+    pel = list(fj.standard["pelvis"])
     shift = np.zeros((T, 3))
     if on_spot:
         p = X[:, pel].mean(1)
         shift[:, :2] = -(p[:, :2] - p[:1, :2])
     X = X + shift[:, None]
     if floor:
-        dz = floor_offset(sk, shape)
+        dz = floor_offset(sk, shape, mapping=mapping)
         shift[:, 2] += dz
         X[..., 2] += dz
     if subframes is not None:
@@ -418,12 +701,10 @@ def mocap_clip(
         m_sub = (1 - w) * motion[i0] + w * motion[np.minimum(i0 + 1, T - 1)]
         R, X = fk(m_sub)
         X = X + np.repeat(shift, len(offs), axis=0)[:, None]
-    standard = np.stack(
-        [X[:, [sk.index(n) for n in mapping[j]]].mean(1) for j in STANDARD_JOINTS], 1
-    )
+    standard = np.stack([X[:, list(fj.standard[j])].mean(1) for j in STANDARD_JOINTS], 1)
     return MocapClip(
         bvh=sk,
-        convention=conv,
+        convention=fj.convention,
         positions=X,
         rotations=R,
         standard=standard,
@@ -434,24 +715,26 @@ def mocap_clip(
         on_spot=bool(on_spot),
         shape=shape,
         shift=shift if subframes is None else np.repeat(shift, len(subframes), axis=0),
+        figure=fj,
     )
 
 
-def floor_offset(bvh: BVH, shape: MocapShape, fps: float = 10.0) -> float:
+def floor_offset(
+    bvh: BVH, shape: MocapShape, fps: float = 10.0, mapping: JointMapping | None = None
+) -> float:
     """Vertical shift (metres) that puts the capture's floor at ``z = 0``: minus the 5th
     percentile over the whole clip (sampled at ``fps``) of the lowest sole in each frame.
 
     Args:
         bvh: the already proportion-scaled skeleton (:func:`scale_skeleton`).
         shape: its body shape (stature, ankle height, foot radius).
+        mapping: its joint mapping, as for :func:`figure_joints`.
     """
-    conv = _convention(bvh)
+    fj = figure_joints(bvh, mapping)
     total = (bvh.num_frames - 1) / bvh.fps
     m = sample_motion(bvh, 0.0, total, fps) if total > 0 else bvh.motion[:1]
-    R, X = bvh_forward_kinematics(
-        dataclasses.replace(bvh, motion=m), bvh_units(bvh) * shape.stature
-    )
-    soles = _soles(X @ BVH_TO_WORLD.T, BVH_TO_WORLD @ R, bvh, conv, shape)
+    R, X = bvh_forward_kinematics(dataclasses.replace(bvh, motion=m), fj.units * shape.stature)
+    soles = _soles(X @ BVH_TO_WORLD.T, BVH_TO_WORLD @ R, bvh, fj.convention, shape, fj)
     return float(-np.percentile(soles.min(axis=1), 5))
 
 
@@ -472,12 +755,18 @@ def _foot_points(ankle, R_ankle, toe_end, shape: MocapShape):
     return heel, toe, r
 
 
-def _soles(X, R, bvh: BVH, conv: str, shape: MocapShape) -> np.ndarray:
-    """Lowest points of both feet ``(T, 4)`` (heel and toe of each foot, minus the radius)."""
+def _soles(
+    X, R, bvh: BVH, conv: str, shape: MocapShape, fj: FigureJoints | None = None
+) -> np.ndarray:
+    """Lowest points of both feet ``(T, 4)`` (heel and toe of each foot, minus the radius);
+    ``fj`` the skeleton's :class:`FigureJoints` (``None``: :func:`figure_joints`, of the
+    naming ``conv`` or of the mapping set by :func:`mapped_skeleton`)."""
+    if fj is None:
+        fj = figure_joints(bvh)
     out = []
     for side in ("l", "r"):
-        a = _landmark(bvh, conv, "ankle", side)
-        t = _landmark(bvh, conv, "toe_end", side)
+        a = fj.index("ankle", side)
+        t = fj.index("toe_end", side)
         heel, toe, r = _foot_points(X[:, a], R[:, a], X[:, t], shape)
         out += [heel[:, 2] - r, toe[:, 2] - r]
     return np.stack(out, axis=1)
@@ -530,11 +819,11 @@ def build_mocap_figure(clip: MocapClip, part_offset: int = 0) -> FigureSequence:
     def rot(key, side=None):
         return clip.joint(key, side)[1]
 
-    bvh, conv = clip.bvh, clip.convention
+    fj = clip.joints
     P = clip.positions
     Rw = clip.rotations
-    spine = [P[:, bvh.index(n)] for n in LANDMARKS[conv]["spine"]]
-    spine_R = [Rw[:, bvh.index(n)] for n in LANDMARKS[conv]["spine_frames"]]
+    spine = [P[:, j] for j in fj.spine]
+    spine_R = [Rw[:, j] for j in fj.spine_frames]
     thorax, skull = pos("thorax"), pos("skull")
     lhip, rhip = pos("hip", "l"), pos("hip", "r")
     hips = 0.5 * (lhip + rhip)
@@ -594,9 +883,17 @@ def build_mocap_figure(clip: MocapClip, part_offset: int = 0) -> FigureSequence:
             rot("shoulder", side)[..., :, 2])  # fmt: skip
         cap(f"{side}_forearm", elb, wri, sh.forearm_radius * g, f"{side}_forearm",
             rot("elbow", side)[..., :, 2])  # fmt: skip
-        # hand: from the wrist towards the fingers' end, palm across the thumb side
+        # hand: from the wrist towards the fingers' end (where the skeleton has one away from
+        # the wrist; else along the forearm), palm across the thumb side
         wr_R = rot("wrist", side)
-        hand_dir = _unit(pos("hand_end", side) - wri)
+        forearm_dir = _unit(wri - elb)
+        end = fj.index("hand_end", side)
+        if end is None:
+            hand_dir = forearm_dir
+        else:
+            to_end = P[:, end] - wri
+            away = np.linalg.norm(to_end, axis=-1, keepdims=True) > 1e-9
+            hand_dir = np.where(away, _unit(to_end), forearm_dir)
         length = sh.hand_length * sh.arms * sh.stature
         width_hint = wr_R[..., :, 2]
         hr = _frame(hand_dir, width_hint)  # columns: thickness, width, along the hand
