@@ -89,8 +89,8 @@ def test_bvh_namings_recognised_or_refused_in_one_line(tmp_path, capsys):
     assert cli_main(["bvh", str(mixamo), str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
     assert "\n" not in err
-    assert err.startswith(f"eetorch.convert: error: {mixamo}: a Mixamo skeleton: its standard joints are read")  # fmt: skip
-    assert "CMU namings only (CMU 3dsMax, CMU MotionBuilder, CMU Daz)" in err
+    # the hand-built rig has no toes: the figure cannot be built, said in one line
+    assert err.startswith(f"eetorch.convert: error: {mixamo}: no joint for the mocap figure's l_toe_end in this Mixamo skeleton")  # fmt: skip
     other = _chain_bvh(tmp_path / "other.bvh", ["pelvis", "spine", "head"])
     assert cli_main(["bvh", str(other), str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip()
