@@ -244,6 +244,7 @@ _TERMS = {
         "sigma",
         "sigma_arms",
         "sigma_trunk_depth",
+        "arms_in_trunk",
         "robust",
         "calibration_max_turn",
         "calibration_pose_gate",

@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 import torch
+from scipy.spatial.transform import Rotation
 
 from eetorch.body import BodyModel
 from eetorch.camera import Camera
@@ -117,10 +118,47 @@ def test_projection_jacobian_against_autograd(dist):
         torch.testing.assert_close(J[i], ref, rtol=1e-9, atol=1e-9)
 
 
+def test_arms_in_trunk_ignore_a_detector_tilted_as_a_whole(body):
+    """arms_in_trunk: where the detector's 3-D pose is the pose itself turned as a whole (its
+    trunk tilted with the arms), the arms' residuals vanish, and do not without it; the trunk's
+    are the same either way. The pose's trunk axes are a target of the step: the Jacobian is
+    autograd's with them held, and the differences' for a DOF that does not move the trunk."""
+
+    cam = _camera((0.0,) * 5)
+    theta = _poses(body, 1)
+    X = body.points(theta)[0, body.standard_index]
+    R = torch.as_tensor(Rotation.from_rotvec([0.25, -0.1, 0.05]).as_matrix(), dtype=DT)
+    fk = FrameKeypoints(cam.project(X), torch.ones(10, dtype=DT), world=(X - X[0]) @ R.T + X[0])
+    frame = Frame(t=3, keypoints=fk, prediction=theta)
+    X0 = body.points(body.zero_pose(1))[0, body.standard_index]
+    arms = torch.tensor(["shoulder" in a or "elbow" in a for a, _ in BONES])
+    plain = BoneDirections(bone_lengths(X0), robust="l2")
+    rel = BoneDirections(bone_lengths(X0), robust="l2", arms_in_trunk=True)
+    kin = Kinematics(body, theta)
+    a = plain.residuals(kin, frame, jacobian=False).r[0]
+    ls = rel.residuals(kin, frame, jacobian=True)
+    assert a[arms].abs().max() > 0.1
+    torch.testing.assert_close(ls.r[0, arms], torch.zeros_like(a[arms]), atol=1e-9, rtol=0)
+    torch.testing.assert_close(ls.r[0, ~arms], a[~arms])
+
+    def r_of(th):
+        k = Kinematics.__new__(Kinematics)
+        k.body, k.theta = body, th
+        k.X, k.JX = body.points(th)[:, body.standard_index], None
+        return rel.residuals(k, frame, jacobian=False).r
+
+    auto = torch.autograd.functional.jacobian(lambda th: r_of(th[None])[0], theta[0])
+    torch.testing.assert_close(ls.J[0], auto, rtol=1e-7, atol=1e-7)
+    dof, h = body.dof_names.index("l_elbow_flexion"), 1e-6
+    e = torch.zeros_like(theta)
+    e[:, dof] = h
+    fd = (r_of(theta + e) - r_of(theta - e)) / (2 * h)
+    torch.testing.assert_close(ls.J[..., dof], fd, rtol=1e-5, atol=1e-6)
+
+
 def test_trunk_depth_noise_scales_only_the_trunks_residual_along_the_view(body):
     """sigma_trunk_depth: the trunk bones' residual along the optical axis is the isotropic
     one times sigma / sigma_trunk_depth, across the view unchanged; the arms' unchanged."""
-    from eetorch.energy.bones import BONES
 
     cam = _camera((0.0,) * 5)
     theta = _poses(body, 2)

@@ -16,6 +16,8 @@ bones:                   # the detector's 3-D bone directions (eetorch.energy.bo
   sigma_arms: 0.08       # the same for the upper arms and forearms
   sigma_trunk_depth: null  # the trunk bones' noise along the camera's axis (m; null: sigma): the
                            # trunk's forward tilt, which only the detector's depth shows
+  arms_in_trunk: false   # the arms' directions compared in the trunk's axes (the detector's arm
+                         # errors then pull on the arms, not on the trunk)
   robust: huber
   calibration_max_turn: 45.0   # inference.calibrate_3d: frame 0's correction holds while the detector's
                                # trunk has turned by less than this (deg)

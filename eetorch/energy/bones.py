@@ -62,6 +62,11 @@ class BoneDirections(LeastSquaresTerm):
             ``L_b W (u_b - u_b^det)``, ``W = (I - d d^T) / sigma + d d^T / sigma_trunk_depth``.
         view: ``(3,)`` the camera's optical axis in world axes (needed with
             ``sigma_trunk_depth``).
+        arms_in_trunk: compare the upper arms' and forearms' directions in the trunk's axes
+            (:func:`torso_frame`): the detector's arm direction in its own trunk axes, put into
+            the pose's current trunk axes (held fixed within a step, as a target), so that an
+            arm the detector reads wrong in depth pulls on the arm's joints and not on the
+            trunk's (issue 28: no coupling of the arms' errors into the trunk).
     """
 
     name = "bones"
@@ -77,6 +82,7 @@ class BoneDirections(LeastSquaresTerm):
         pose_gate: float = 0.0,
         sigma_trunk_depth: float | None = None,
         view: Tensor | None = None,
+        arms_in_trunk: bool = False,
     ) -> None:
         self.lengths = lengths
         arms = torch.tensor(["shoulder" in a or "elbow" in a for a, _ in BONES])
@@ -87,6 +93,8 @@ class BoneDirections(LeastSquaresTerm):
         self.correction: Tensor | None = None  # (B, 3, 3): frame 0's rotation of each direction
         self.max_turn = float(max_turn)  # degrees: the correction holds near frame 0's view
         self.pose_gate = float(pose_gate)
+        self.arms_in_trunk = bool(arms_in_trunk)
+        self._trunk_key = object()  # the frame's cache key of the detector's trunk axes
         self.weights: Tensor | None = None  # (B, 3, 3): W of each bone (sigma_trunk_depth)
         if sigma_trunk_depth is not None:
             if view is None:
@@ -165,11 +173,34 @@ class BoneDirections(LeastSquaresTerm):
         c = torch.minimum(conf[..., _A], conf[..., _E])
         return ud, torch.where(ok, torch.nan_to_num(c), 0.0)
 
+    def _arms_in_trunk(self, ud: Tensor, frame: Frame, X: Tensor) -> Tensor:
+        """``ud`` with the arms' directions moved from the detector's trunk axes into the
+        pose's ``X (P, 10, 3)`` current ones (a constant of the step: no derivative), ``(P, B, 3)``;
+        unchanged where either trunk frame is not finite."""
+        Fd = frame.cached(self._trunk_key, lambda: self._detector_trunk(frame))
+        Fm = torso_frame(X.detach())  # (P, 3, 3)
+        ok = torch.isfinite(Fd).all() & torch.isfinite(Fm).all(-1).all(-1)  # (P,)
+        R = torch.nan_to_num(Fm) @ torch.nan_to_num(Fd).transpose(-1, -2)  # detector -> pose
+        rel = (R[:, None] @ ud.expand(X.shape[0], *ud.shape[-2:])[..., None])[..., 0]
+        use = ok[:, None, None] & self._arms.to(ud.device)[None, :, None]
+        return torch.where(use, rel, ud)
+
+    def _detector_trunk(self, frame: Frame) -> Tensor:
+        """The detector's trunk axes ``(3, 3)`` (:func:`torso_frame` of its world joints, left
+        and right as the frame reads them) or ``(P, 3, 3)`` per hypothesis."""
+        W = frame.keypoints.world
+        swap = frame.extra.get("lr_swap")
+        if swap is not None:
+            W = lr_swapped(W, swap)
+        return torso_frame(W)
+
     def residuals(self, kin: Kinematics, frame: Frame, jacobian: bool) -> LeastSquares | None:
         fk = frame.keypoints
         if fk is None or fk.world is None:
             return None
         ud, c = frame.cached(self, lambda: self._detected(frame))
+        if self.arms_in_trunk:
+            ud = self._arms_in_trunk(ud, frame, kin.X)
         v = kin.X[:, _E] - kin.X[:, _A]  # (P, B, 3)
         dv = kin.JX[:, _E] - kin.JX[:, _A] if jacobian else None  # (P, B, 3, D)
         if self.weights is None:

@@ -95,7 +95,8 @@ def build_terms(
                                     None if arms is None else float(arms),
                                     float(c.get("calibration_max_turn", 45.0)),
                                     float(c.get("calibration_pose_gate", 0.0)),
-                                    None if depth is None else float(depth), view))  # fmt: skip
+                                    None if depth is None else float(depth), view,
+                                    bool(c.get("arms_in_trunk", False))))  # fmt: skip
     if (c := on("prior")) is not None:
         sigma = sigma_by_prefix(body.dof_names, dict(c.get("sigma") or {}),
                                 float(c.get("default", 0.1)), **kw)  # fmt: skip
