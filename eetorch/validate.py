@@ -324,7 +324,7 @@ def _check_inference(cfg: Mapping[str, Any]) -> None:
         if "robust" in keys:
             _choice(cfg, f"energy.{term}.robust", sorted(ROBUST_LOSSES))
     _choice(cfg, "energy.head.moves", ("head", "all"))
-    _choice(cfg, "energy.reprojection.gate_mode", ("joint", "person"))
+    _choice(cfg, "energy.reprojection.gate_mode", ("joint", "person", "track"))
     _number(cfg, "energy.bones.calibration_max_turn", 0.0, 180.0)
     _number(cfg, "energy.bones.calibration_pose_gate", 0.0, 180.0)
     _number(cfg, "energy.silhouette.threshold", 0.0, 1.0, open_low=True)

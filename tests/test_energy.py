@@ -283,6 +283,40 @@ def test_the_person_gate_keeps_a_fast_arm_and_drops_another_person(body):
         Reprojection(cam, gate_mode="body")
 
 
+def test_the_track_gate_keeps_a_steady_fast_arm_and_drops_a_jump(body):
+    """``gate_mode="track"``: a wrist 80 px from its predicted place (beyond the joint gate of
+    36 px) counts where the detector had it within the gate in the frame before and the torso
+    is in place; the same wrist counts for nothing where it jumped there (its previous
+    detection far, or not confident), where the torso is elsewhere, or without the previous
+    frame (the joint gate)."""
+    cam = _camera()
+    theta = _poses(body, 1)
+    uv = cam.project(body.points(theta)[0, body.standard_index])
+    kin = Kinematics(body, theta, jacobian=False)
+    fast = uv.clone()
+    fast[9] += torch.tensor([80.0, 0.0], dtype=DT)
+    fk = FrameKeypoints(fast, torch.ones(10, dtype=DT))
+    term = Reprojection(cam, sigma=0.02, robust="l2", gate=0.15, gate_mode="track")
+    kept = (80.0 / (0.02 * 240)) ** 2
+
+    def energy(prev, frame_kp=fk):
+        extra = {"gate_at": uv} if prev is None else {"gate_at": uv, "previous_uv": prev}
+        return term.residuals(kin, Frame(1, frame_kp, extra=extra), False).energy().item()
+
+    steady = fast.clone()
+    steady[9] -= torch.tensor([30.0, 0.0], dtype=DT)  # 30 px the frame before: within 36
+    jumped = fast.clone()
+    jumped[9] -= torch.tensor([40.0, 0.0], dtype=DT)  # 40 px: beyond the gate
+    unseen = fast.clone()
+    unseen[9] = float("nan")
+    assert energy(steady) == pytest.approx(kept, rel=1e-9)
+    assert energy(jumped) == pytest.approx(0.0, abs=1e-18)
+    assert energy(unseen) == pytest.approx(0.0, abs=1e-18)
+    assert energy(None) == pytest.approx(0.0, abs=1e-18)
+    elsewhere = FrameKeypoints(uv + 100.0, torch.ones(10, dtype=DT))  # another person, steady
+    assert energy(uv + 100.0, elsewhere) == 0.0
+
+
 def test_lr_swapped_exchanges_sides_per_pose():
     x = torch.arange(10.0)[:, None].repeat(1, 2)
     c = lr_swapped(x[:, 0], torch.tensor([True]), vector=False)

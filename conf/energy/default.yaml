@@ -8,7 +8,9 @@ reprojection:            # 2-D keypoints (eetorch.energy.reprojection)
                          # prediction's projection count for nothing (a second person); 0 = off
   gate_mode: joint       # joint: each detection against its predicted joint; person: every detection
                          # while the detected torso is within the gate of the predicted one (a fast
-                         # arm stays in the evidence, another person's body stays out)
+                         # arm stays in the evidence, another person's body stays out); track: the
+                         # joint gate, opened (torso in place) for a detection that moved less than
+                         # the gate since the detector's previous frame (a steady fast arm, not a jump)
   min_confidence: 0.0
 bones:                   # the detector's 3-D bone directions (eetorch.energy.bones)
   weight: 1.0

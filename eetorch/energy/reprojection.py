@@ -14,7 +14,12 @@ as the particle filter's keypoint term does (``keypoints.gate_mode``): every det
 where the median distance of the detected torso's joints (pelvis, thorax, neck, head,
 shoulders) to the prediction's is within the gate, none where it is not (without a torso
 detection: each joint on its own); an arm that moves faster than the prediction then stays in
-the evidence while another person's body stays out. Left/right: ``Frame.extra["lr_swap"]`` ``(P,)`` bool scores pose ``p``
+the evidence while another person's body stays out. ``gate_mode="track"`` keeps the joint gate
+and lets a detection outside it count where the detected torso is within the gate (as
+``person``) and the joint's detection moved by less than the gate since the frame before
+(``Frame.extra["previous_uv"]`` ``(10, 2)``, NaN where that detection was not confident): a fast
+arm the detector follows steadily stays in the evidence, a detection that jumps (a glitch, the
+other arm) does not. Left/right: ``Frame.extra["lr_swap"]`` ``(P,)`` bool scores pose ``p``
 against the detections with every left and right joint exchanged (the detector's front/back
 confusion, one hypothesis of the fit).
 """
@@ -28,7 +33,7 @@ from eetorch.camera import Camera
 from eetorch.energy.base import Frame, Kinematics, LeastSquares, LeastSquaresTerm
 from eetorch.energy.robust import _LR_SWAP
 
-__all__ = ["Reprojection", "lr_swapped", "pixel_residuals"]
+__all__ = ["GATE_MODES", "Reprojection", "lr_swapped", "pixel_residuals"]
 
 _TORSO = [0, 1, 2, 3, 4, 5]  # pelvis, thorax, neck, head, shoulders (STANDARD_JOINTS)
 
@@ -59,6 +64,10 @@ def pixel_residuals(
     return (uv - detected) / sigma_px, J
 
 
+GATE_MODES = ("joint", "person", "track")
+"""The reprojection gate's modes (module docstring)."""
+
+
 class Reprojection(LeastSquaresTerm):
     """The 2-D keypoint term (see the module docstring).
 
@@ -69,8 +78,9 @@ class Reprojection(LeastSquaresTerm):
         weight: factor on the term.
         gate: gate radius as a fraction of the image height (0: off).
         min_confidence: detections below it count for nothing.
-        gate_mode: ``"joint"`` (each detection against its own predicted joint) or
-            ``"person"`` (the detected torso against the predicted one; module docstring).
+        gate_mode: ``"joint"`` (each detection against its own predicted joint),
+            ``"person"`` (the detected torso against the predicted one) or ``"track"`` (the
+            joint gate, opened for a detection that moved steadily; module docstring).
     """
 
     name = "reprojection"
@@ -85,8 +95,8 @@ class Reprojection(LeastSquaresTerm):
         min_confidence: float = 0.0,
         gate_mode: str = "joint",
     ) -> None:
-        if gate_mode not in ("joint", "person"):
-            raise ValueError(f"gate_mode must be 'joint' or 'person', got {gate_mode!r}")
+        if gate_mode not in GATE_MODES:
+            raise ValueError(f"gate_mode must be one of {GATE_MODES}, got {gate_mode!r}")
         self.gate_mode = gate_mode
         self.camera = camera
         self.sigma_px = float(sigma) * float(camera.image_size[1])
@@ -114,11 +124,18 @@ class Reprojection(LeastSquaresTerm):
         if gate_at is not None and self.gate_px > 0:
             dist = (torch.nan_to_num(d, nan=1e9) - gate_at).norm(dim=-1)  # (..., 10)
             near = dist <= self.gate_px
-            if self.gate_mode == "person":
+            if self.gate_mode != "joint":
                 torso = dist[..., _TORSO].masked_fill(c[..., _TORSO] <= 0, float("nan"))
                 med = torso.nanmedian(dim=-1).values  # NaN: no torso detection
                 whole = (med <= self.gate_px).unsqueeze(-1).expand_as(dist)
+            if self.gate_mode == "person":
                 near = torch.where(torch.isnan(med).unsqueeze(-1), near, whole)
+            elif self.gate_mode == "track" and frame.extra.get("previous_uv") is not None:
+                prev = frame.extra["previous_uv"]
+                moved = (torch.nan_to_num(d, nan=1e9) - torch.nan_to_num(prev, nan=-1e9)).norm(
+                    dim=-1
+                )
+                near = near | (whole & (moved <= self.gate_px))
             c = c * near.to(c.dtype)
         d = torch.nan_to_num(d)
         swap = frame.extra.get("lr_swap")

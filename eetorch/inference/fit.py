@@ -132,6 +132,15 @@ class FitConfig:
     recover_from: tuple[str, ...] = ("placed", "arms")
 
 
+def previous_detections(keypoints, t: int, dtype=torch.float64, device=None) -> Tensor | None:
+    """The detections ``(10, 2)`` of frame ``t - 1`` (NaN where not confident), for the
+    reprojection's track gate (:mod:`eetorch.energy.reprojection`); ``None`` at the start."""
+    pk = keypoints.frame(t - 1, dtype, device) if t > 0 else None
+    if pk is None:
+        return None
+    return torch.where((pk.confidence > 0)[:, None], pk.uv, float("nan"))
+
+
 class FitTracker:
     """The online fit over a stream of frames: :meth:`start` with frame 0, then :meth:`step`.
 
@@ -162,6 +171,7 @@ class FitTracker:
         self.body, self.camera, self.theta0 = body, camera, theta0.detach()
         self.terms, self.keypoints, self.config = list(terms), keypoints, config
         self.features, self.start_hook = features, start_hook
+        self._track_gate = any(getattr(t, "gate_mode", "") == "track" for t in self.terms)
         self._t = 0
         self.prev = self.prev2 = self.theta0
         self._ik = IKConfig(method="lm", max_iter=15, tol=1e-3)
@@ -241,6 +251,8 @@ class FitTracker:
                            device=b.device)  # fmt: skip
         swap = torch.tensor(swaps * (2 if two else 1), device=b.device)
         extra = {"gate_at": gate_at, "lr_swap": swap, "calibrated": cal}
+        if fk is not None and self._track_gate:  # the detector's previous frame (track gate)
+            extra["previous_uv"] = previous_detections(self.keypoints, t, b.dtype, b.device)
         for term in self.terms:  # the terms that read the image prepare their evidence
             if hasattr(term, "prepare"):
                 extra[term.name] = term.prepare(frame)

@@ -225,11 +225,16 @@ def run_smoother(
     with torch.no_grad():
         gate_at = camera.project(body.points(th)[:, body.standard_index])
 
+    track_gate = any(getattr(t, "gate_mode", "") == "track" for t in terms)
+
     def frames(a: int, b: int) -> Frame:
         fk = None if keypoints is None else keypoints.frames(range(a, b), session=True, **kw)
         extra = {"gate_at": gate_at[a:b], "lr_swap": swaps[a:b]}
         if cal is not None:
             extra["calibrated"] = cal[a:b]
+        if fk is not None and track_gate:  # the detector's own previous frames (track gate)
+            pk = keypoints.frames(range(a - 1, b - 1), **kw)
+            extra["previous_uv"] = torch.where((pk.confidence > 0)[..., None], pk.uv, float("nan"))
         return Frame(a, fk, extra=extra)
 
     sigma = sigma_by_prefix(body.dof_names, dict(scfg.get("sigma") or {}),
