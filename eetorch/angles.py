@@ -410,6 +410,88 @@ def hip_flexion(points: np.ndarray, seen: np.ndarray | None = None) -> dict[str,
     return out
 
 
+THIGH_PERCENTILE = 90.0
+"""The percentile of a session's thigh-to-trunk length ratio in the image taken as the thigh's
+full length (:func:`hip_flexion_image`): the standing frames, where the thigh lies in the
+picture's plane."""
+
+
+def thigh_ratios(pixels: np.ndarray, seen: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """Each thigh's length in the image over the trunk's (shoulders' centre to hips' centre),
+    ``{"l", "r"}`` ``(T,)``, NaN where a point was not seen (:func:`hip_flexion_image`)."""
+    X = np.asarray(pixels, dtype=np.float64)
+    i = {n: k for k, n in enumerate(LEG_POINTS)}
+    trunk = np.linalg.norm(_leg_axis(X, i), axis=-1)
+    out = {}
+    for s in SIDES:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            r = np.linalg.norm(X[:, i[f"{s}_knee"]] - X[:, i[f"{s}_hip"]], axis=-1) / trunk
+        out[s] = r if seen is None else np.where(_leg_seen(seen, i, s), r, np.nan)
+    return out
+
+
+def _leg_axis(X: np.ndarray, i: dict[str, int]) -> np.ndarray:
+    """The trunk's downward axis (shoulders' centre to hips' centre) of leg points, unnormalised."""
+    hips = 0.5 * (X[:, i["l_hip"]] + X[:, i["r_hip"]])
+    return hips - 0.5 * (X[:, i["l_shoulder"]] + X[:, i["r_shoulder"]])
+
+
+def _leg_seen(seen: np.ndarray, i: dict[str, int], s: str) -> np.ndarray:
+    need = [i[n] for n in ("l_shoulder", "r_shoulder", "l_hip", "r_hip", f"{s}_hip", f"{s}_knee")]
+    return np.asarray(seen, dtype=bool)[:, need].all(axis=1)
+
+
+def hip_flexion_image(
+    pixels: np.ndarray,
+    seen: np.ndarray | None = None,
+    ratios: Mapping[str, float] | None = None,
+) -> dict[str, np.ndarray]:
+    """Each hip's flexion (degrees, ``(T,)``) from the 2-D image alone: the thigh's
+    foreshortening along the trunk's axis in the picture.
+
+    A detector's 2-D knees are far more reliable than its depth; a thigh raised by ``a``
+    towards (or across) the camera shows ``cos a`` of its length along the trunk's axis. With
+    the thigh's full length ``r`` trunk lengths (``ratios``, default the session's
+    :data:`THIGH_PERCENTILE` percentile of :func:`thigh_ratios`: its standing frames), per
+    frame ``a = arccos((v . u) / (r |t|))``, ``v`` the thigh (hip to knee), ``t`` the trunk's
+    downward axis (shoulders' centre to hips' centre), ``u = t / |t|``: scale-free (the
+    subject's distance may change), 0 standing, 90 with the thigh along the view or level,
+    above 90 with the knee above the hip. It assumes the trunk in the picture's plane (a
+    person facing the camera or turned up to about 45 degrees).
+
+    Args:
+        pixels: ``(T, 6, 2)`` in :data:`LEG_POINTS` order, image pixels.
+        seen: ``(T, 6)`` bool, where each point was seen (NaN elsewhere).
+        ratios: ``{"l", "r"}`` the thighs' full lengths in trunk lengths (a live session's, so
+            far), or ``None`` (the session's own).
+
+    Returns:
+        ``{"l_hip_flexion", "r_hip_flexion"}`` (:data:`LEG_ANGLES`).
+    """
+    X = np.asarray(pixels, dtype=np.float64)
+    if X.ndim != 3 or X.shape[1:] != (len(LEG_POINTS), 2):
+        raise ValueError(f"pixels must be (T, {len(LEG_POINTS)}, 2), got {X.shape}")
+    i = {n: k for k, n in enumerate(LEG_POINTS)}
+    t = _leg_axis(X, i)
+    n = np.linalg.norm(t, axis=-1)
+    if ratios is None:
+        rs = thigh_ratios(X, seen)
+        ratios = {s: _percentile(rs[s]) for s in SIDES}
+    out = {}
+    for s in SIDES:
+        v = X[:, i[f"{s}_knee"]] - X[:, i[f"{s}_hip"]]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            c = (v * t).sum(-1) / (n * n * float(ratios[s]))
+        a = _deg(np.arccos(np.clip(c, -1.0, 1.0)))
+        out[f"{s}_hip_flexion"] = a if seen is None else np.where(_leg_seen(seen, i, s), a, np.nan)
+    return out
+
+
+def _percentile(x: np.ndarray) -> float:
+    x = x[np.isfinite(x)]
+    return float(np.percentile(x, THIGH_PERCENTILE)) if x.size else float("nan")
+
+
 def angles_table(angles: Mapping[str, np.ndarray]) -> np.ndarray:
     """The angles as one array ``(T, len(ANGLE_NAMES))`` in :data:`ANGLE_NAMES` order."""
     return np.stack([np.asarray(angles[k], dtype=np.float64) for k in ANGLE_NAMES], axis=1)
@@ -425,15 +507,18 @@ __all__ = [
     "MEASURE_INFO",
     "MIN_PLANE_FRACTION",
     "MIN_ROTATION_ELBOW_DEG",
+    "THIGH_PERCENTILE",
     "angles_table",
     "body_measures",
     "clinical_angles",
     "elbow_flexion",
     "hip_flexion",
+    "hip_flexion_image",
     "pelvis_height",
     "shoulder_angles",
     "shoulder_elevation",
     "spine_dofs",
+    "thigh_ratios",
     "trunk_frame",
     "trunk_inclination",
 ]

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from eetorch.angles import LEG_ANGLES, LEG_POINTS, hip_flexion
+from eetorch.angles import LEG_ANGLES, LEG_POINTS, hip_flexion, hip_flexion_image, thigh_ratios
 from eetorch.data.legs import LEGS_FILE, read_leg_angles, write_legs
 from eetorch.detect.mediapipe import MEDIAPIPE_LANDMARKS, leg_points
 
@@ -45,6 +45,39 @@ def test_hip_flexion_is_the_thighs_angle_to_the_trunk_in_any_frame():
     assert c["l_hip_flexion"][1] == pytest.approx(30.0)
     with pytest.raises(ValueError, match=r"\(T, 6, 3\)"):
         hip_flexion(X[:, :5])
+
+
+def _front_view(X: np.ndarray, yaw_deg: float = 0.0, scale=100.0) -> np.ndarray:
+    """Orthographic image ``(T, 6, 2)`` of points ``(T, 6, 3)`` seen from the front (+x
+    towards the camera) turned by ``yaw_deg``: image x = the body's left-right, y = down."""
+    a = np.radians(yaw_deg)
+    right = np.array([-np.sin(a), np.cos(a), 0.0])
+    s = np.asarray(scale, dtype=np.float64).reshape(-1, 1, 1)
+    return np.stack([s[..., 0] * (X @ right) + 160, -s[..., 0] * X[..., 2] + 120], axis=-1)
+
+
+def test_hip_flexion_image_reads_the_thigh_from_its_foreshortening():
+    """From the image alone: the flexion a thigh was raised by, seen from the front and turned
+    30 degrees (the thigh's sideways part then shows too: within the stated bound), while the
+    subject comes closer (the scale doubles); with the full length given (a live session's so
+    far) the same; NaN where unseen."""
+    fl = np.concatenate([np.zeros(5), np.linspace(0, 110, 12), np.zeros(3)])
+    fr = np.concatenate([np.zeros(10), np.linspace(0, 60, 10)])
+    X = _body(fl, fr)
+    a = hip_flexion_image(_front_view(X))
+    np.testing.assert_allclose(a["l_hip_flexion"], fl, atol=1e-4)  # arccos near 0: sqrt-sensitive
+    np.testing.assert_allclose(a["r_hip_flexion"], fr, atol=1e-4)  # arccos near 0: sqrt-sensitive
+    closer = _front_view(X, scale=np.linspace(100, 200, len(fl)))
+    b = hip_flexion_image(closer)
+    np.testing.assert_allclose(b["l_hip_flexion"], fl, atol=1e-4)  # arccos near 0: sqrt-sensitive
+    r = thigh_ratios(_front_view(X))
+    c = hip_flexion_image(closer, ratios={k: np.nanmax(v) for k, v in r.items()})
+    np.testing.assert_allclose(c["l_hip_flexion"], fl, atol=1e-4)  # arccos near 0: sqrt-sensitive
+    turned = hip_flexion_image(_front_view(X, 30.0))["l_hip_flexion"]
+    assert np.abs(turned - fl).max() < 1.0  # a forward thigh stays in its plane turned 30
+    seen = np.ones((len(fl), 6), dtype=bool)
+    seen[3, LEG_POINTS.index("l_knee")] = False
+    assert np.isnan(hip_flexion_image(_front_view(X), seen)["l_hip_flexion"][3])
 
 
 def test_leg_points_pick_mediapipes_landmarks_by_name():
@@ -117,25 +150,30 @@ def test_live_session_shows_the_legs_count_while_they_are_seen(seen):
     s.exercise, s.fps, s.keypoints = ex, FPS, object()
     s._counter = ExerciseCounter(ex, FPS)
     s._fallback = ExerciseCounter(counted_on(ex, {})[0], FPS)
-    s._leg_points, s._leg_seen, s._legs_in_view = [], [], 0
+    s._leg_points, s._leg_seen, s._leg_pixels, s._legs_in_view = [], [], [], 0
+    s._thigh_ratios = {"l": [], "r": []}
     legs = _in_turn("hip_flexion", 4, 2.0, 5.0, 70.0)
     T = legs["l_hip_flexion"].size
     arms = _in_turn("shoulder_flexion", 2, 2.0, -30.0, 90.0)  # two swings only, then still
     arms = {k: np.pad(v, (0, T - v.size), constant_values=-30.0) for k, v in arms.items()}
     X = _body(legs["l_hip_flexion"], legs["r_hip_flexion"])
-    W = np.zeros((T, 33, 3))
+    W, PX = np.zeros((T, 33, 3)), np.zeros((T, 33, 3))
     for k, n in enumerate(LEG_POINTS):
         words = {"l": "left", "r": "right"}
         W[:, MEDIAPIPE_LANDMARKS.index(f"{words[n[0]]}_{n[2:]}")] = X[:, k]
+        PX[:, MEDIAPIPE_LANDMARKS.index(f"{words[n[0]]}_{n[2:]}"), :2] = _front_view(X)[:, k]
     vis = np.ones((T, 33))
     vis[int(seen * T) :] = 0.0  # the legs (and all) leave the picture
     for t in range(T):
-        det = SimpleNamespace(landmarks_world=W[t : t + 1], visibility=vis[t : t + 1])
+        det = SimpleNamespace(
+            landmarks_world=W[t : t + 1], visibility=vis[t : t + 1], landmarks_px=PX[t : t + 1]
+        )
         angles = {k: v[t] for k, v in arms.items()}
         angles.update(s._legs(det))
         s._count(angles)
     s.flush()
     assert len(s._leg_points) == T and np.stack(s._leg_seen).shape == (T, 6)
+    assert np.stack(s._leg_pixels).shape == (T, 6, 2)
     if seen == 1.0:
         assert s.counter is s._counter and s.counter.count == 4
     else:

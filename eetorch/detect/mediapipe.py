@@ -66,6 +66,7 @@ __all__ = [
     "keypoints_from_landmarks",
     "landmark_matrix",
     "landmarks_to_standard",
+    "leg_pixels",
     "leg_points",
     "rigid_fits",
     "world_from_mediapipe",
@@ -223,6 +224,14 @@ def hip_directions(
     return np.where(ok[..., None], u, np.nan), np.where(ok, conf, 0.0)
 
 
+def _leg_index() -> list[int]:
+    """MediaPipe's landmark indices of :data:`eetorch.angles.LEG_POINTS`, in that order."""
+    from eetorch.angles import LEG_POINTS
+
+    words = {"l": "left", "r": "right"}
+    return [MEDIAPIPE_LANDMARKS.index(f"{words[n[0]]}_{n[2:]}") for n in LEG_POINTS]
+
+
 def leg_points(
     landmarks_world: np.ndarray, visibility: np.ndarray, min_visibility: float = 0.5
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -230,13 +239,16 @@ def leg_points(
     world landmarks ``(T, 33, 3)`` of the shoulders, hips and knees, in
     :data:`eetorch.angles.LEG_POINTS` order, as ``(points (T, 6, 3), seen (T, 6) bool)``; a
     point is seen where it is finite and its visibility is at least ``min_visibility``."""
-    from eetorch.angles import LEG_POINTS
-
-    words = {"l": "left", "r": "right"}
-    idx = [MEDIAPIPE_LANDMARKS.index(f"{words[n[0]]}_{n[2:]}") for n in LEG_POINTS]
+    idx = _leg_index()
     X = np.asarray(landmarks_world, dtype=np.float64)[..., idx, :]
     vis = np.nan_to_num(np.asarray(visibility, dtype=np.float64)[..., idx])
     return X, np.isfinite(X).all(-1) & (vis >= min_visibility)
+
+
+def leg_pixels(landmarks_px: np.ndarray) -> np.ndarray:
+    """The same points in the image (:func:`eetorch.angles.hip_flexion_image`): MediaPipe's 2-D
+    landmarks ``(T, 33, >= 2)`` -> ``(T, 6, 2)`` pixels."""
+    return np.asarray(landmarks_px, dtype=np.float64)[..., _leg_index(), :2]
 
 
 # --------------------------------------------------------------------------------------

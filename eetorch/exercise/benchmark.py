@@ -403,7 +403,7 @@ def mediapipe_run(seq_dir: Path, out: Path) -> None:
 
     from eetorch.data import load_sequence, write_results
     from eetorch.data.legs import LEGS_FILE, write_legs
-    from eetorch.detect.mediapipe import leg_points, world_from_mediapipe
+    from eetorch.detect.mediapipe import leg_pixels, leg_points, world_from_mediapipe
     from eetorch.detect.sequence import sequence_keypoints
     from eetorch.joints import STANDARD_JOINTS
     from eetorch.metrics import tracking_metrics
@@ -421,7 +421,8 @@ def mediapipe_run(seq_dir: Path, out: Path) -> None:
                              particles=0, seed=0, seconds_per_frame=spf)  # fmt: skip
         m["detected_frames"] = int(kp.detected.sum())
         write_results(out, est, STANDARD_JOINTS, m)
-        write_legs(out / LEGS_FILE, *leg_points(kp.landmarks_world, kp.visibility))
+        pts, seen = leg_points(kp.landmarks_world, kp.visibility)
+        write_legs(out / LEGS_FILE, pts, seen, leg_pixels(kp.landmarks_px))
     finally:
         seq.close()
 

@@ -57,9 +57,11 @@ from eetorch.angles import (
     BODY_MEASURES,
     LEG_ANGLES,
     LEG_POINTS,
+    THIGH_PERCENTILE,
     body_measures,
     clinical_angles,
-    hip_flexion,
+    hip_flexion_image,
+    thigh_ratios,
 )
 from eetorch.catalogue import MIN_SEEN_FRACTION, Exercise, counted_on, get_exercise
 from eetorch.data.legs import LEGS_FILE, write_legs
@@ -204,6 +206,8 @@ class LiveSession:
             self._fallback = ExerciseCounter(fb, self.fps)
         self._leg_points: list[np.ndarray] = []  # the detector's legs, per frame (legs.npz)
         self._leg_seen: list[np.ndarray] = []
+        self._leg_pixels: list[np.ndarray] = []
+        self._thigh_ratios: dict[str, list[float]] = {"l": [], "r": []}  # so far, per side
         self._legs_in_view = 0  # frames whose leg carriers were both seen
         self._stand0: int | None = None  # whole-body exercises: the first stand's onset sample
         self._stands: list[float] = []  # ... and each stand's top, seconds from it
@@ -257,20 +261,30 @@ class LiveSession:
 
     def _legs(self, detection) -> dict[str, float]:
         """Keep the detector's leg points of one frame for the session's end (NaN without a
-        detection); a leg exercise's angles of the frame (:func:`eetorch.angles.hip_flexion`),
-        for other exercises none."""
-        from eetorch.detect.mediapipe import leg_points
+        detection); a leg exercise's angles of the frame (:func:`eetorch.angles.hip_flexion_image`,
+        the thighs' full lengths from the frames so far), for other exercises none."""
+        from eetorch.detect.mediapipe import leg_pixels, leg_points
 
         if detection is None:
             pts = np.full((1, len(LEG_POINTS), 3), np.nan)
+            px = np.full((1, len(LEG_POINTS), 2), np.nan)
             seen = np.zeros((1, len(LEG_POINTS)), dtype=bool)
         else:
             pts, seen = leg_points(detection.landmarks_world, detection.visibility)
+            px = leg_pixels(detection.landmarks_px)
         self._leg_points.append(pts[0])
+        self._leg_pixels.append(px[0])
         self._leg_seen.append(seen[0])
         if self._fallback is None:
             return {}
-        return {k: float(v[0]) for k, v in hip_flexion(pts, seen).items()}
+        for side, r in thigh_ratios(px, seen).items():
+            if np.isfinite(r[0]):
+                self._thigh_ratios[side].append(float(r[0]))
+        ratios = {
+            s: np.percentile(v, THIGH_PERCENTILE) if v else np.nan
+            for s, v in self._thigh_ratios.items()
+        }
+        return {k: float(v[0]) for k, v in hip_flexion_image(px, seen, ratios).items()}
 
     def detector(self, worker: str = "thread"):
         """The detector's worker (:func:`eetorch.session.stream.detector_worker`), or a no-op context
@@ -465,8 +479,9 @@ class LiveSession:
         legs = None
         if self.keypoints is not None:  # the detector's legs (what a leg exercise counts on)
             pts, seen = np.stack(self._leg_points), np.stack(self._leg_seen)
-            write_legs(outdir / LEGS_FILE, pts, seen)
-            legs = hip_flexion(pts, seen)
+            px = np.stack(self._leg_pixels)
+            write_legs(outdir / LEGS_FILE, pts, seen, px)
+            legs = hip_flexion_image(px, seen)
         fps = self.analysis_fps(live)
         session = analyse(
             joints, fps, self.exercise, self.prescription, theta, self.dof_names,

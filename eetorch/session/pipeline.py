@@ -699,12 +699,11 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     with atomic_path(outdir / "angles.npz") as tmp:  # before metrics.json: resume needs both
         np.savez(tmp, theta=result.theta, dof_names=np.array(body.dof_names))
     if detections is not None:  # what the legs' exercises are counted on (eetorch.data.legs)
-        from eetorch.detect.mediapipe import leg_points
+        from eetorch.detect.mediapipe import leg_pixels, leg_points
 
         n = est.shape[0]
-        write_legs(outdir / LEGS_FILE, *leg_points(
-            detections.landmarks_world[:n], detections.visibility[:n]
-        ))  # fmt: skip
+        pts, seen = leg_points(detections.landmarks_world[:n], detections.visibility[:n])
+        write_legs(outdir / LEGS_FILE, pts, seen, leg_pixels(detections.landmarks_px[:n]))
     write_results(outdir, est, STANDARD_JOINTS, metrics)  # atomic
     if result.error:
         log.error("tracking stopped early: %s (frames tracked so far are saved)", result.error)
