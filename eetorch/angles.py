@@ -394,20 +394,11 @@ def hip_flexion(points: np.ndarray, seen: np.ndarray | None = None) -> dict[str,
     Returns:
         ``{"l_hip_flexion", "r_hip_flexion"}`` (:data:`LEG_ANGLES`).
     """
-    X = np.asarray(points, dtype=np.float64)
-    if X.ndim != 3 or X.shape[1:] != (len(LEG_POINTS), 3):
-        raise ValueError(f"points must be (T, {len(LEG_POINTS)}, 3), got {X.shape}")
-    i = {n: k for k, n in enumerate(LEG_POINTS)}
-    hips = 0.5 * (X[:, i["l_hip"]] + X[:, i["r_hip"]])
-    down = hips - 0.5 * (X[:, i["l_shoulder"]] + X[:, i["r_shoulder"]])
-    out = {}
-    for s in SIDES:
-        a = _angle_between(X[:, i[f"{s}_knee"]] - X[:, i[f"{s}_hip"]], down)
-        if seen is not None:
-            need = [i[n] for n in ("l_shoulder", "r_shoulder", "l_hip", "r_hip", f"{s}_knee")]
-            a = np.where(np.asarray(seen, dtype=bool)[:, need].all(axis=1), a, np.nan)
-        out[f"{s}_hip_flexion"] = a
-    return out
+    X, i = _leg_array(points, 3, "points")
+    down = _leg_axis(X, i)
+    return _per_leg(
+        lambda s: _angle_between(X[:, i[f"{s}_knee"]] - X[:, i[f"{s}_hip"]], down), seen, i
+    )
 
 
 THIGH_PERCENTILE = 90.0
@@ -419,8 +410,7 @@ picture's plane."""
 def thigh_ratios(pixels: np.ndarray, seen: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Each thigh's length in the image over the trunk's (shoulders' centre to hips' centre),
     ``{"l", "r"}`` ``(T,)``, NaN where a point was not seen (:func:`hip_flexion_image`)."""
-    X = np.asarray(pixels, dtype=np.float64)
-    i = {n: k for k, n in enumerate(LEG_POINTS)}
+    X, i = _leg_array(pixels, 2, "pixels")
     trunk = np.linalg.norm(_leg_axis(X, i), axis=-1)
     out = {}
     for s in SIDES:
@@ -468,21 +458,36 @@ def hip_flexion_image(
     Returns:
         ``{"l_hip_flexion", "r_hip_flexion"}`` (:data:`LEG_ANGLES`).
     """
-    X = np.asarray(pixels, dtype=np.float64)
-    if X.ndim != 3 or X.shape[1:] != (len(LEG_POINTS), 2):
-        raise ValueError(f"pixels must be (T, {len(LEG_POINTS)}, 2), got {X.shape}")
-    i = {n: k for k, n in enumerate(LEG_POINTS)}
+    X, i = _leg_array(pixels, 2, "pixels")
     t = _leg_axis(X, i)
     n = np.linalg.norm(t, axis=-1)
     if ratios is None:
         rs = thigh_ratios(X, seen)
         ratios = {s: _percentile(rs[s]) for s in SIDES}
-    out = {}
-    for s in SIDES:
+
+    def flexion(s: str) -> np.ndarray:
         v = X[:, i[f"{s}_knee"]] - X[:, i[f"{s}_hip"]]
         with np.errstate(invalid="ignore", divide="ignore"):
             c = (v * t).sum(-1) / (n * n * float(ratios[s]))
-        a = _deg(np.arccos(np.clip(c, -1.0, 1.0)))
+        return _deg(np.arccos(np.clip(c, -1.0, 1.0)))
+
+    return _per_leg(flexion, seen, i)
+
+
+def _leg_array(x: np.ndarray, dims: int, what: str) -> tuple[np.ndarray, dict[str, int]]:
+    """``x`` as float64 ``(T, 6, dims)`` (refused otherwise) and the index of each point."""
+    X = np.asarray(x, dtype=np.float64)
+    if X.ndim != 3 or X.shape[1:] != (len(LEG_POINTS), dims):
+        raise ValueError(f"{what} must be (T, {len(LEG_POINTS)}, {dims}), got {X.shape}")
+    return X, {n: k for k, n in enumerate(LEG_POINTS)}
+
+
+def _per_leg(angle, seen: np.ndarray | None, i: dict[str, int]) -> dict[str, np.ndarray]:
+    """``{"l_hip_flexion", "r_hip_flexion"}`` of ``angle(side) -> (T,)``, NaN where its points
+    were not seen."""
+    out = {}
+    for s in SIDES:
+        a = angle(s)
         out[f"{s}_hip_flexion"] = a if seen is None else np.where(_leg_seen(seen, i, s), a, np.nan)
     return out
 
