@@ -26,7 +26,6 @@ is refused in one line before anything is written.
 
 from __future__ import annotations
 
-import contextlib
 import os
 import tempfile
 from pathlib import Path
@@ -97,7 +96,6 @@ def convert_bvh(
         InputError: missing or malformed BVH or mapping file, a skeleton of no known naming
             without a mapping, a rig the figure cannot be built from, bad options.
     """
-    from eetorch.synth.mocap_figure import mapped_skeleton
     from eetorch.synth.mocap_suite import MocapVariant, render_mocap_sequence
 
     p = Path(bvh)
@@ -133,16 +131,10 @@ def convert_bvh(
         plate=bool(plate),
         seed=int(seed),
     )
-    # render_mocap_sequence reads the file itself: the mapping is set for that file
-    mapped = (
-        mapped_skeleton(p.parent / f"{p.stem}.bvh", joint_mapping)
-        if joint_mapping is not None
-        else contextlib.nullcontext()
-    )
-    with mapped:
-        render_mocap_sequence(
-            out, variant, p.parent, fps=float(fps), max_frames=max_frames, overwrite=overwrite
-        )
+    render_mocap_sequence(
+        out, variant, p.parent, fps=float(fps), max_frames=max_frames, overwrite=overwrite,
+        mapping=joint_mapping,
+    )  # fmt: skip
     return out
 
 

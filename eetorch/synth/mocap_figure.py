@@ -23,8 +23,9 @@ Pipeline (all numpy, float64):
 The figure's joints (:class:`FigureJoints`) are found by the skeleton's naming
 (:func:`eetorch.data.bvh.bvh_convention`, the tables of :data:`LANDMARKS`: the three CMU
 conversions, Mixamo, LAFAN1, Bandai-Namco), or named by a joint mapping file
-(:mod:`eetorch.data.joint_mapping`, its ``figure:`` section), passed as ``mapping=`` or, for
-callers that read the BVH file themselves, set for that file by :func:`mapped_skeleton`.
+(:mod:`eetorch.data.joint_mapping`, its ``figure:`` section), passed as ``mapping=`` (to
+:func:`mocap_clip`, and to :func:`eetorch.synth.mocap_suite.render_mocap_sequence`, which reads
+the BVH file itself).
 
 Each BVH joint's rest frame (all rotation channels zero) must be upright with ``+x`` the
 subject's left, ``+y`` up and ``+z`` forward, as in the CMU conversions; then
@@ -38,11 +39,8 @@ Letters: ``T`` frames, ``Jb`` BVH joints, ``N`` capsules, ``M`` ellipsoids.
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Iterator, Mapping
-from contextlib import contextmanager
-from contextvars import ContextVar
+from collections.abc import Mapping
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -81,7 +79,6 @@ __all__ = [
     "figure_joints",
     "figure_refusal",
     "floor_offset",
-    "mapped_skeleton",
     "merge_figures",
     "mocap_clip",
     "random_shape",
@@ -208,33 +205,6 @@ class FigureJoints:
         return self.joints[f"{side}_{key}" if side else key]
 
 
-_MAPPINGS: ContextVar[tuple[tuple[Path, JointMapping], ...]] = ContextVar(
-    "eetorch_mocap_mappings", default=()
-)
-
-
-@contextmanager
-def mapped_skeleton(path, mapping: JointMapping) -> Iterator[None]:
-    """Within the block, figures of the BVH file ``path`` are built from ``mapping``'s joints.
-
-    For callers that read the file themselves and call :func:`mocap_clip` without
-    ``mapping=`` (:func:`eetorch.synth.mocap_suite.render_mocap_sequence`, which
-    ``python -m eetorch.convert bvh --mapping`` calls); other files are not affected.
-    """
-    token = _MAPPINGS.set(((Path(path).resolve(), mapping), *_MAPPINGS.get()))
-    try:
-        yield
-    finally:
-        _MAPPINGS.reset(token)
-
-
-def _active_mapping(bvh: BVH) -> JointMapping | None:
-    if bvh.path is None or not _MAPPINGS.get():
-        return None
-    key = Path(bvh.path).resolve()
-    return next((m for k, m in _MAPPINGS.get() if k == key), None)
-
-
 def _naming_joints(bvh: BVH, conv: str) -> FigureJoints:
     """The figure's joints of a skeleton of naming ``conv`` (names found as
     :func:`eetorch.data.bvh.joint_lookup` finds them, the exact name first)."""
@@ -289,16 +259,14 @@ def figure_joints(bvh: BVH, mapping: JointMapping | None = None) -> FigureJoints
             :func:`eetorch.data.bvh.with_head_top`, as :func:`scale_skeleton` does).
         mapping: a joint mapping (:func:`eetorch.data.joint_mapping.read_joint_mapping`):
             the ground truth is its ``joints``, the units its ``units`` (else the naming's),
-            the figure its ``figure:`` section (else the naming's landmarks). ``None``: the one
-            :func:`mapped_skeleton` sets for the file, else the naming's.
+            the figure its ``figure:`` section (else the naming's landmarks). ``None``: the
+            naming's.
 
     Raises:
         KeyError: no mapping and a skeleton of no known naming, or a landmark it lacks.
         JointMappingError: the mapping names a joint the skeleton lacks, or lacks the units
             or the ``figure:`` section a skeleton of no known naming needs.
     """
-    if mapping is None:
-        mapping = _active_mapping(bvh)
     conv = bvh_convention(bvh)
     if mapping is None:
         if conv is None or conv not in LANDMARKS:
@@ -328,7 +296,7 @@ def figure_joints(bvh: BVH, mapping: JointMapping | None = None) -> FigureJoints
 def _with_head_top(bvh: BVH, mapping: JointMapping | None = None) -> BVH:
     """``bvh`` with its head's top completed where its naming ends at the base of the skull
     (LAFAN1, Bandai-Namco: :data:`eetorch.data.bvh.HEAD_TOPS`) and no mapping names its joints."""
-    if mapping is not None or _active_mapping(bvh) is not None:
+    if mapping is not None:
         return bvh
     conv = bvh_convention(bvh)
     if conv not in HEAD_TOPS:
@@ -734,7 +702,7 @@ def floor_offset(
     total = (bvh.num_frames - 1) / bvh.fps
     m = sample_motion(bvh, 0.0, total, fps) if total > 0 else bvh.motion[:1]
     R, X = bvh_forward_kinematics(dataclasses.replace(bvh, motion=m), fj.units * shape.stature)
-    soles = _soles(X @ BVH_TO_WORLD.T, BVH_TO_WORLD @ R, bvh, fj.convention, shape, fj)
+    soles = _soles(X @ BVH_TO_WORLD.T, BVH_TO_WORLD @ R, fj, shape)
     return float(-np.percentile(soles.min(axis=1), 5))
 
 
@@ -755,14 +723,10 @@ def _foot_points(ankle, R_ankle, toe_end, shape: MocapShape):
     return heel, toe, r
 
 
-def _soles(
-    X, R, bvh: BVH, conv: str, shape: MocapShape, fj: FigureJoints | None = None
-) -> np.ndarray:
-    """Lowest points of both feet ``(T, 4)`` (heel and toe of each foot, minus the radius);
-    ``fj`` the skeleton's :class:`FigureJoints` (``None``: :func:`figure_joints`, of the
-    naming ``conv`` or of the mapping set by :func:`mapped_skeleton`)."""
-    if fj is None:
-        fj = figure_joints(bvh)
+def _soles(X, R, fj: FigureJoints, shape: MocapShape) -> np.ndarray:
+    """Lowest points of both feet ``(T, 4)`` (heel and toe of each foot, minus the radius)
+    from positions ``X`` ``(T, Jb, 3)`` and rotations ``R`` ``(T, Jb, 3, 3)`` (world) of the
+    skeleton whose :class:`FigureJoints` is ``fj``."""
     out = []
     for side in ("l", "r"):
         a = fj.index("ankle", side)

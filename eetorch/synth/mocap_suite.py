@@ -36,6 +36,7 @@ import cv2
 import numpy as np
 
 from eetorch.data.bvh import BVH, parse_bvh
+from eetorch.data.joint_mapping import JointMapping
 from eetorch.data.sequence import STANDARD_JOINTS, write_sequence
 from eetorch.synth.figure import FigureSequence
 from eetorch.synth.mocap_figure import (
@@ -146,6 +147,7 @@ def active_window(
     fps: float = 10.0,
     max_extent: float = 1.8,
     lead_in: float = 0.5,
+    mapping: JointMapping | None = None,
 ) -> float:
     """Start (seconds) of the ``duration``-second window with the most motion.
 
@@ -165,11 +167,12 @@ def active_window(
         lead_in: windows start at least this many seconds into the clip: the first frame of
             some clips is not continuous with the next (cmu_14_04, cmu_14_31: the joints jump
             0.5 m between frames 0 and 1), and that jump would count as the most motion.
+        mapping: the skeleton's joint mapping (:func:`~eetorch.synth.mocap_figure.mocap_clip`).
     """
     total = (bvh.num_frames - 1) / bvh.fps
     if duration >= total - lead_in:
         return min(lead_in, max(0.0, total - duration))
-    c = mocap_clip(bvh, 0.0, total, fps=fps, floor=False)
+    c = mocap_clip(bvh, 0.0, total, fps=fps, floor=False, mapping=mapping)
     S = c.standard
     idx = [STANDARD_JOINTS.index(n) for n in ("head", "l_wrist", "r_wrist", "l_elbow", "r_elbow")]
     rel = S[:, idx] - S[:, :1]
@@ -361,7 +364,7 @@ def _contacts(full: MocapClip, fps: float) -> list[tuple[float, np.ndarray]]:
     """Stationary feet above the floor: ``[(sole height, ankle xy)]`` over the frames."""
     from eetorch.synth.mocap_figure import _soles
 
-    soles = _soles(full.positions, full.rotations, full.bvh, full.convention, full.shape)
+    soles = _soles(full.positions, full.rotations, full.joints, full.shape)
     out = []
     for k, side in enumerate(("l", "r")):
         ank = full.joint("ankle", side)[0]
@@ -398,7 +401,9 @@ def _facing_frames(clip: MocapClip) -> np.ndarray:
     return f / np.maximum(np.linalg.norm(f, axis=-1, keepdims=True), 1e-12)
 
 
-def prop_primitives(bvh: BVH, shape, kind: str, fps: float = 10.0) -> list[tuple]:
+def prop_primitives(
+    bvh: BVH, shape, kind: str, fps: float = 10.0, mapping: JointMapping | None = None
+) -> list[tuple]:
     """Static furniture for a clip in the coordinates of :func:`mocap_clip` (floor at 0,
     not on the spot): ``[(a (3,), b (3,), radius, part)]`` capsules and
     ``[(centre, rotation, semi_axes, part)]`` ellipsoids as ``("cap" | "ell", ...)`` tuples.
@@ -406,9 +411,10 @@ def prop_primitives(bvh: BVH, shape, kind: str, fps: float = 10.0) -> list[tuple
     ``"stool"``: a round seat under the sitting pelvis (its top at the underside of the
     thighs), four legs and a foot-rest ring at every height where the feet rest lifted;
     ``"steps"``: a stair of stacked logs, one column per height the feet stand on.
+    ``mapping``: the skeleton's joint mapping (:func:`~eetorch.synth.mocap_figure.mocap_clip`).
     """
     total = (bvh.num_frames - 1) / bvh.fps
-    full = mocap_clip(bvh, 0.0, total, fps=fps, shape=shape)
+    full = mocap_clip(bvh, 0.0, total, fps=fps, shape=shape, mapping=mapping)
     out: list[tuple] = []
     wood, metal = PROP_PART, PROP_PART + 1
     up = np.array([0.0, 0.0, 1.0])
@@ -515,11 +521,16 @@ def _find(bvh_dir: Path, clip: str) -> Path:
     return p
 
 
-def plan_clip(v: MocapVariant, bvh: BVH, fps: float = 25.0) -> tuple[float, float]:
-    """``(start, duration)`` of the variant's window in source seconds."""
+def plan_clip(
+    v: MocapVariant, bvh: BVH, fps: float = 25.0, mapping: JointMapping | None = None
+) -> tuple[float, float]:
+    """``(start, duration)`` of the variant's window in source seconds (``mapping``: the
+    skeleton's joint mapping, for :func:`active_window`)."""
     total = (bvh.num_frames - 1) / bvh.fps
     duration = min(v.seconds * v.speed, total)
-    start = v.start if v.start is not None else active_window(bvh, duration, v.on_spot)
+    start = (
+        v.start if v.start is not None else active_window(bvh, duration, v.on_spot, mapping=mapping)
+    )
     return float(start), float(duration)
 
 
@@ -533,6 +544,7 @@ def render_mocap_sequence(
     blur_samples: int = 3,
     progress: bool = False,
     overwrite: bool = False,
+    mapping: JointMapping | None = None,
 ) -> dict:
     """Render one variant into ``out_dir`` (a sequence directory of the shared format).
 
@@ -545,6 +557,9 @@ def render_mocap_sequence(
         blur_samples: sub-frames for motion blur.
         progress: tqdm progress bar.
         overwrite: replace an existing sequence.
+        mapping: the joint mapping of the subject's skeleton
+            (:func:`eetorch.data.joint_mapping.read_joint_mapping`; ``None``: its naming's
+            tables), used wherever its clip is built (not for a second person's clip).
 
     Returns:
         The variant's description (as written to ``synth.json``).
@@ -559,8 +574,11 @@ def render_mocap_sequence(
         for k, x in zip(("shape", "wear", "room", "noise", "other"), rng.integers(0, 2**31, 5))
     }
     shape = random_shape(np.random.default_rng(seeds["shape"]))
-    start, duration = plan_clip(v, bvh, fps)
-    clip = mocap_clip(bvh, start, duration, fps=fps, speed=v.speed, on_spot=v.on_spot, shape=shape)
+    start, duration = plan_clip(v, bvh, fps, mapping)
+    clip = mocap_clip(
+        bvh, start, duration, fps=fps, speed=v.speed, on_spot=v.on_spot, shape=shape,
+        mapping=mapping,
+    )  # fmt: skip
     if max_frames is not None and len(clip) > max_frames:
         clip = _cut(clip, max_frames)
     T = len(clip)
@@ -570,7 +588,7 @@ def render_mocap_sequence(
     if v.motion_blur and blur_samples > 1:
         sub = mocap_clip(
             bvh, start, duration, fps=fps, speed=v.speed, on_spot=v.on_spot, shape=shape,
-            subframes=offsets,
+            subframes=offsets, mapping=mapping,
         )  # fmt: skip
         blur = build_mocap_figure(_cut(sub, T * blur_samples))
 
@@ -607,7 +625,7 @@ def render_mocap_sequence(
     extra: dict = {}
     kind = PROPS.get(v.clip)
     if kind is not None:
-        prims = prop_primitives(bvh, shape, kind)
+        prims = prop_primitives(bvh, shape, kind, mapping=mapping)
         if prims:
             props = _prop_figure(prims, clip.shift[:, :2])
             scene = merge_figures(scene, props)
