@@ -340,8 +340,9 @@ CATALOGUE: dict[str, Exercise] = {
             target=45.0,
             limb="leg",
             proxy="hip flexion as the detector's own hips, knees and shoulders show it (the "
-            "thigh against the trunk's axis, eetorch.angles.hip_flexion), not the tracked "
-            "model's: the standard joints end at the pelvis",
+            "thigh against the trunk's axis, read from its foreshortening in the image, "
+            "eetorch.angles.hip_flexion_image), not the tracked model's: the standard joints "
+            "end at the pelvis",
             note="Knee raises are measured from your hips and knees: keep your legs in view.",
             fallback=_ARM_SWING,
         ),
