@@ -207,6 +207,35 @@ def test_reliability_flags():
     assert unsure_angles(("no_person",), abd) == abd.carriers()
 
 
+def test_leg_flags_for_the_legs_exercises():
+    """A leg exercise's frames are flagged by their hips and knees (visibility, inside the
+    picture), and its hips' angles are unsure by the leg flags only; counted on the arms (the
+    legs unseen) the arm flags apply again; an arm exercise never gets leg flags."""
+    from dataclasses import replace
+
+    from eetorch.catalogue import counted_on, get_exercise
+    from eetorch.detect.mediapipe import MEDIAPIPE_LANDMARKS as M
+
+    d = detection()
+    vis = np.ones((1, 33))
+    px = np.full((1, 33, 3), 100.0)
+    seen = replace(d, visibility=vis, landmarks_px=px)
+    assert frame_flags(seen, (320, 240), legs=True) == ()
+    v = vis.copy()
+    v[0, M.index("left_knee")] = 0.3
+    assert frame_flags(replace(seen, visibility=v), (320, 240), legs=True) == ("l_leg_lost",)
+    assert frame_flags(replace(seen, visibility=v), (320, 240)) == ()  # not asked for
+    below = px.copy()
+    below[0, M.index("right_hip"), 1] = 250.0  # below the picture: seated, waist up
+    assert frame_flags(replace(seen, landmarks_px=below), (320, 240), legs=True) == ("r_leg_lost",)
+    kr = get_exercise("knee_raise")
+    assert unsure_angles(("l_leg_lost",), kr) == ("l_hip_flexion",)
+    assert unsure_angles(("l_arm_lost",), kr) == ()
+    arms = counted_on(kr, {})[0]  # the legs out of view: the opposite arm's swing
+    assert unsure_angles(("l_arm_lost",), arms) == ("l_shoulder_flexion",)
+    assert unsure_angles(("low_confidence",), kr) == kr.carriers()
+
+
 def test_overlay_marks_unsure_angles_and_cues(short_sequence):
     seq = load_sequence(short_sequence)
     from eetorch.catalogue import get_exercise

@@ -343,8 +343,9 @@ class LiveSession:
         vals = [v for v in sig.values() if np.isfinite(v)]
         carrier = float(np.mean(vals)) if vals else float("nan")
         size = tuple(self.camera.image_size)
-        flags = frame_flags(s.detection, size, self.min_confidence, s.step)
-        unsure = unsure_angles(flags, self.exercise)
+        legs = self.exercise.limb == "leg"
+        flags = frame_flags(s.detection, size, self.min_confidence, s.step, legs=legs)
+        unsure = unsure_angles(flags, self.counter.exercise)  # the carrier counted on
         self._since_rep[0] += 1
         self._since_rep[1] += bool(unsure)
         if new:  # the repetition just completed: unsure in more than the allowed share

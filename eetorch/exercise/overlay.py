@@ -28,6 +28,8 @@ _CUES = {
     "out_of_frame": "Move back: you are leaving the picture",
     "l_arm_lost": "Left arm not seen",
     "r_arm_lost": "Right arm not seen",
+    "l_leg_lost": "Left leg not seen",
+    "r_leg_lost": "Right leg not seen",
     "low_confidence": "Hard to see you: more light, face the camera",
     "depth_flip": "Unsure whether the arm is in front or behind",
 }
