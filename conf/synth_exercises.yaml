@@ -9,11 +9,14 @@
 suite: exercises
 
 # Folder of the clips: CMU <subject>_<trial>.amc beside <subject>.asf and
-# <subject>_<trial>_truelabels.txt; BVH clips with a YAML of labelled segments beside them
-# (<stem>.yaml) or in labels_dir. "auto" = ../shared/data/exercises next to the repository.
+# <subject>_<trial>_truelabels.txt; BVH clips, C3D marker captures (HDM05's marker set) and
+# KERAAL Vicon target tables (*-Vicon-*.txt) with a YAML of labelled segments beside them
+# (<stem>.yaml) or in labels_dir. A capture without a skeleton (C3D, KERAAL) is rendered on the
+# figure of its estimated joint centres (eetorch.synth.mocap_figure.centre_skeleton).
+# "auto" = ../shared/data/exercises next to the repository.
 clips: auto
 # Label files of clips that have none beside them; "auto" = the repository's
-# conf/exercise_labels/ (the marching clip's). null = only beside the clips.
+# conf/exercise_labels/ (the marching clip's, HDM05's, KERAAL's). null = only beside the clips.
 labels_dir: auto
 # Suite directory (relative paths resolve against the directory you launch from).
 out: data/exercises

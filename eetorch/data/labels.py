@@ -17,7 +17,8 @@ Two sources, one result (a list of :class:`Segment`, in time order):
 
   (or the list alone at the top level). ``start`` and ``end`` are seconds from the clip's
   first frame, ``0 <= start < end``, in time order and not overlapping; ``exercise`` a
-  non-empty name.
+  non-empty name; optional ``side``, ``l`` or ``r``: the side a one-arm (one-sided) segment
+  is done with.
 
 Frames: a segment covers the clip's frames ``start_frame <= f < end_frame`` (0-based indices
 into the motion array, the frame at time ``f / fps``): ``start_frame = ceil(start fps)`` and
@@ -91,6 +92,8 @@ class Segment:
         start_frame: first frame (0-based index into the motion).
         end_frame: one past the last frame.
         code: the mocap6 code, ``None`` for a YAML segment.
+        side: ``"l"`` or ``"r"``, the side a one-sided segment is done with (``None``: both,
+            or not said).
     """
 
     exercise: str
@@ -99,6 +102,7 @@ class Segment:
     start_frame: int
     end_frame: int
     code: int | None = None
+    side: str | None = None
 
     @property
     def num_frames(self) -> int:
@@ -114,7 +118,7 @@ def _frame(t: float, fps: float) -> int:
     return max(0, math.ceil(t * fps - _EPS_S * fps))
 
 
-def _segment(exercise, start, end, fps, num_frames, code=None) -> Segment | None:
+def _segment(exercise, start, end, fps, num_frames, code=None, side=None) -> Segment | None:
     if num_frames is not None:
         end = min(end, num_frames / fps)
     f0, f1 = _frame(start, fps), _frame(end, fps)
@@ -122,7 +126,7 @@ def _segment(exercise, start, end, fps, num_frames, code=None) -> Segment | None
         f1 = min(f1, num_frames)
     if not end > start or f1 <= f0:
         return None
-    return Segment(exercise, float(start), float(end), f0, f1, code)
+    return Segment(exercise, float(start), float(end), f0, f1, code, side)
 
 
 def segments_from_codes(
@@ -210,7 +214,8 @@ def read_segments_yaml(
     Raises:
         LabelFormatError: a YAML syntax error, no segments, an entry without ``start``,
             ``end`` or ``exercise``, non-numeric or negative times, ``end <= start``, segments
-            out of order or overlapping, or a segment that starts after the clip's end.
+            out of order or overlapping, a segment that starts after the clip's end, or a
+            ``side`` other than ``l`` or ``r``.
     """
     import yaml
 
@@ -244,7 +249,7 @@ def read_segments_yaml(
         for need in ("start", "end", "exercise"):
             if need not in fields:
                 raise err(node, f"segment without {need!r}")
-        unknown = sorted(set(fields) - {"start", "end", "exercise"})
+        unknown = sorted(set(fields) - {"start", "end", "exercise", "side"})
         if unknown:
             raise err(fields[unknown[0]], f"unknown segment field {unknown[0]!r}")
         times = {}
@@ -259,6 +264,11 @@ def read_segments_yaml(
         name = fields["exercise"]
         if not isinstance(name, yaml.ScalarNode) or not str(name.value).strip():
             raise err(name, "exercise must be a name")
+        side = fields.get("side")
+        if side is not None and not (
+            isinstance(side, yaml.ScalarNode) and side.value in ("l", "r")
+        ):
+            raise err(side, f"side must be l or r, got {getattr(side, 'value', side)!r}")
         start, end = times["start"], times["end"]
         if not end > start:
             raise err(node, f"end {end:g} s is not after start {start:g} s")
@@ -269,7 +279,8 @@ def read_segments_yaml(
             raise err(node, f"segment at {start:g} s starts after the clip's end "
                             f"({num_frames / fps:.2f} s)")  # fmt: skip
         last_end = end
-        seg = _segment(str(name.value).strip(), start, end, fps, num_frames)
+        seg = _segment(str(name.value).strip(), start, end, fps, num_frames,
+                       side=None if side is None else side.value)  # fmt: skip
         if seg is not None:
             out.append(seg)
     return out

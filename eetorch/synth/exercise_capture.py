@@ -16,18 +16,28 @@ split and the labels skipped, so that a benchmark reads the suite without import
 module.
 
 Clips (:func:`find_clips`): CMU Acclaim ``<subject>_<trial>.amc`` beside ``<subject>.asf`` and
-``<subject>_<trial>_truelabels.txt`` (mocap6 codes, one per 0.1 s); BVH clips ``<stem>.bvh``
-with a YAML of labelled segments (:func:`eetorch.data.labels.read_segments_yaml`) beside it
+``<subject>_<trial>_truelabels.txt`` (mocap6 codes, one per 0.1 s); BVH clips ``<stem>.bvh``;
+captures without a skeleton: C3D marker files ``<stem>.c3d`` (HDM05's marker set,
+:func:`eetorch.data.c3d.read_c3d_joints`) and KERAAL Vicon target tables ``*-Vicon-*.txt``
+(:func:`eetorch.data.keraal.read_keraal`), whose estimated joint centres the figure is built
+from (:func:`eetorch.synth.mocap_figure.centre_skeleton`: each bone its median length, its
+direction as captured; the legs, which they lack, standing under the pelvis for a C3D
+capture and seated for a KERAAL table, :data:`POSTURES`). Every clip but the Acclaim ones
+takes a YAML of labelled segments (:func:`eetorch.data.labels.read_segments_yaml`) beside it
 (``<stem>.yaml``) or in ``labels_dir`` (the repository's ``conf/exercise_labels/``: the
-marching clip's). A clip without labels is listed in ``suite.json`` (``unlabelled``) and not
-rendered; a malformed label file is refused in one line naming it
-(:class:`eetorch.data.labels.LabelFormatError`).
+marching clip's, HDM05's and KERAAL's). A clip without labels is listed in ``suite.json``
+(``unlabelled``) and not rendered; a malformed label file is refused in one line naming it
+(:class:`eetorch.data.labels.LabelFormatError`). A segment of one side (``side: l``) takes
+that side for a one-sided (``unilateral``) catalogue exercise (``waving``), and is refused
+for any other.
 
 Split by clip (:data:`DEV_CLIPS`: to tune on; every other clip is ``test``, to report on).
 
 A segment covers the clip's frames ``start_frame <= f < end_frame``
 (:class:`eetorch.data.labels.Segment`); its session is that window, from the segment's first
-frame to its last, resampled to the suite's frame rate (:func:`segment_window`).
+frame to its last, resampled to the suite's frame rate (:func:`segment_window`). The joint
+centres of a capture without a skeleton are resampled to that rate when it is loaded
+(:meth:`CapturedClip.load`), so its frames are the sessions' (``truth.json``'s ``clip_fps``).
 
 Everything is deterministic from the suite seed and the session names.
 """
@@ -69,7 +79,14 @@ floor, metres). Seated: a laptop or phone on a table at a seated person's eye he
 standing: a phone on a shelf at a standing person's."""
 
 LABELS_DIR = Path(__file__).resolve().parents[2] / "conf" / "exercise_labels"
-"""Label files of clips whose own folder has none (the marching clip's)."""
+"""Label files of clips whose own folder has none (the marching clip's, HDM05's, KERAAL's)."""
+
+KERAAL_GLOB = "*-Vicon-*.txt"
+"""KERAAL's Vicon target tables (the data set's naming: ``G3-Vicon-CTK-P1T1-Unknown-C-0.txt``)."""
+
+POSTURES: dict[str, str] = {"c3d": "standing", "keraal": "seated"}
+"""The legs of a capture without them (:func:`eetorch.synth.mocap_figure.centre_skeleton`),
+by source: HDM05's arm scene is done standing, KERAAL's exercise seated (docs/data.md)."""
 
 
 def find_clips_dir(path: str | Path | None = "auto") -> Path:
@@ -94,9 +111,9 @@ class CapturedClip:
     """One clip of the clips folder.
 
     Attributes:
-        name: the clip's stem (``13_29``, ``138_01``).
-        motion: the ``.amc`` or ``.bvh`` file.
-        skeleton: the ``.asf`` of an AMC (``None`` for a BVH).
+        name: the clip's stem (``13_29``, ``138_01``, ``HDM_bd_05-01_01_120``).
+        motion: the ``.amc``, ``.bvh``, ``.c3d`` file or KERAAL ``.txt`` table.
+        skeleton: the ``.asf`` of an AMC (``None`` otherwise).
         labels: its label file (``None``: unlabelled).
     """
 
@@ -109,21 +126,47 @@ class CapturedClip:
     def split(self) -> str:
         return "dev" if self.name in DEV_CLIPS else "test"
 
-    def load(self):
-        """The motion as a :class:`eetorch.data.bvh.BVH`."""
-        if self.skeleton is not None:
+    @property
+    def source(self) -> str:
+        """``"acclaim"``, ``"bvh"``, ``"c3d"`` (markers) or ``"keraal"`` (rigid targets)."""
+        return {".amc": "acclaim", ".bvh": "bvh", ".c3d": "c3d"}.get(self.motion.suffix, "keraal")
+
+    def load(self, fps: float | None = None):
+        """The motion as a :class:`eetorch.data.bvh.BVH`; a capture without a skeleton as the
+        figure of its joint centres (:func:`eetorch.synth.mocap_figure.centre_skeleton`, in
+        :data:`POSTURES`), resampled to ``fps`` (``None``: its own rate)."""
+        if self.source == "acclaim":
             from eetorch.data.acclaim import read_acclaim
 
             return read_acclaim(self.skeleton, self.motion)
-        from eetorch.data.bvh import parse_bvh
+        if self.source == "bvh":
+            from eetorch.data.bvh import parse_bvh
 
-        return parse_bvh(self.motion)
+            return parse_bvh(self.motion)
+        from eetorch.synth.mocap_figure import centre_skeleton
+
+        if self.source == "c3d":
+            from eetorch.data.c3d import read_c3d_joints
+
+            m = read_c3d_joints(self.motion)
+            standard, hips, rate = m.standard, m.hips, m.fps
+        else:
+            from eetorch.data.keraal import read_keraal
+
+            k = read_keraal(self.motion)
+            standard, rate = k.standard, k.fps
+            hips = np.stack([k.centres[f"{s}_hip"].positions for s in ("l", "r")], axis=1)
+        return centre_skeleton(standard, hips, rate, posture=POSTURES[self.source],
+                               out_fps=fps, path=self.motion)  # fmt: skip
 
 
 def find_clips(
     clips_dir: str | Path, labels_dir: str | Path | None = LABELS_DIR
 ) -> list[CapturedClip]:
     """The clips of ``clips_dir`` (see the module), in name order.
+
+    Acclaim and BVH clips first, then C3D files and KERAAL tables (so that adding a capture
+    of a new kind leaves the others' views, :func:`plan_sessions`, as they were).
 
     Raises:
         InputError: ``clips_dir`` is not a folder, holds no clip, or an AMC has no ASF.
@@ -135,7 +178,8 @@ def find_clips(
     if labels_dir is not None and str(labels_dir) == "auto":
         labels_dir = LABELS_DIR
     out = []
-    for p in sorted(d.glob("*.amc")) + sorted(d.glob("*.bvh")):
+    found = [sorted(d.glob(g)) for g in ("*.amc", "*.bvh", "*.c3d", KERAAL_GLOB)]
+    for p in [p for group in found for p in group]:
         skel = None
         if p.suffix == ".amc":
             skel = d / f"{p.stem.split('_')[0]}.asf"
@@ -146,13 +190,16 @@ def find_clips(
             labels = find_label_file(Path(labels_dir) / p.name)
         out.append(CapturedClip(p.stem, p, skel, labels))
     if not out:
-        raise InputError(f"clips={clips_dir}: no .amc or .bvh clip")
+        raise InputError(
+            f"clips={clips_dir}: no clip (.amc, .bvh, .c3d or a KERAAL {KERAAL_GLOB} table)"
+        )
     return out
 
 
 @dataclass(frozen=True)
 class CapturedSession:
-    """One session of the suite: a labelled segment of a clip seen from one view."""
+    """One session of the suite: a labelled segment of a clip seen from one view (``side``:
+    the counted side of a one-sided exercise, ``None`` for the others)."""
 
     name: str
     split: str
@@ -161,6 +208,7 @@ class CapturedSession:
     segment: Segment
     view: str
     seed: int
+    side: str | None = None
 
     @property
     def path(self) -> str:
@@ -189,7 +237,12 @@ def plan_sessions(
 
     Segment ``j`` of the suite (over all clips in order) is seen from ``views[(j + i) % n]``,
     ``i < views_per_segment``, so that every view sees every kind of clip. Segments shorter
-    than ``min_seconds`` are skipped (listed as ``"<label> (too short)"``).
+    than ``min_seconds`` are skipped (listed as ``"<label> (too short)"``). A segment's
+    ``side`` is the counted side of its one-sided exercise (the session's name says it:
+    ``<clip>_waving_l_<view>``); the catalogue's ``side`` where the segment gives none.
+
+    Raises:
+        InputError: a segment gives a side for an exercise that is not one-sided.
     """
     unknown = [v for v in views if v not in VIEWS]
     if unknown:
@@ -212,19 +265,34 @@ def plan_sessions(
         skipped[clip.name] = list(skip)
         seen: dict[str, int] = {}
         for seg, ex in kept:
+            entry = get_exercise(ex)
+            if seg.side is not None and entry.mode != "unilateral":
+                raise InputError(
+                    f"{clip.labels}: segment at {seg.start:g} s: side {seg.side} is for a "
+                    f"one-sided exercise, {ex} is {entry.mode}"
+                )
+            side = (seg.side or entry.side) if entry.mode == "unilateral" else None
             if seg.duration < min_seconds:
                 skipped[clip.name].append(f"{seg.exercise} at {seg.start:g} s (too short)")
                 continue
-            k = seen.get(ex, 0)
-            seen[ex] = k + 1
-            base = f"{clip.name}_{ex}" + (f"_{k + 1}" if k else "")
+            key = f"{ex}_{seg.side}" if seg.side is not None else ex
+            k = seen.get(key, 0)
+            seen[key] = k + 1
+            base = f"{clip.name}_{key}" + (f"_{k + 1}" if k else "")
             for i in range(views_per_segment):
                 view = views[(j + i) % len(views)]
                 name = f"{base}_{view}"
                 split = clip.split
                 sessions.append(
                     CapturedSession(
-                        name, split, clip.name, ex, seg, view, _sub_seed(seed, f"{split}/{name}")
+                        name,
+                        split,
+                        clip.name,
+                        ex,
+                        seg,
+                        view,
+                        _sub_seed(seed, f"{split}/{name}"),
+                        side,
                     )  # fmt: skip
                 )
             j += 1
@@ -262,15 +330,31 @@ def _variant(s: CapturedSession, fps_src: float, size: tuple[int, int]):
     )
 
 
-def sequence_truth(seq_dir: str | Path, exercise: str) -> dict:
+def sequence_truth(seq_dir: str | Path, exercise: str, side: str | None = None) -> dict:
     """The truth of a rendered session (:func:`eetorch.synth.exercise_truth.session_truth`)
     from its own files: ``joints3d.npz``, ``mocap.npz`` (the hips and knees) and
-    ``synth.json`` (the skeleton's naming, the frame rate)."""
+    ``synth.json`` (the skeleton's naming, the frame rate); ``side``: the counted side of a
+    one-sided exercise (``None``: the catalogue's)."""
     from eetorch.synth.exercise_truth import session_truth
 
     d = Path(seq_dir)
     fps = float(json.loads((d / "synth.json").read_text(encoding="utf-8"))["fps"])
-    return session_truth(_curves(d), fps, get_exercise(exercise)).to_dict()
+    ex = get_exercise(exercise, side=side)
+    return _sided(session_truth(_curves(d), fps, ex).to_dict(), ex)
+
+
+def _sided(truth: dict, exercise) -> dict:
+    """``truth`` with a one-sided exercise's repetitions named by its side: the truth rule
+    (:func:`eetorch.synth.exercise_truth.pick_repetitions`) names a single carrier's
+    repetitions ``both``, the counter under test a one-sided exercise's by its side, and the
+    benchmark matches repetitions side by side."""
+    if exercise.mode != "unilateral":
+        return truth
+    for r in truth["repetitions"]:
+        r["side"] = exercise.side
+        for sd in r["sides"]:
+            sd["side"] = exercise.side
+    return truth
 
 
 def _write_video(seq_dir: Path, fps: float) -> Path:
@@ -335,7 +419,7 @@ def write_exercise_suite(
 
     out = Path(out_dir)
     clips = find_clips(clips_dir, labels_dir)
-    bvhs = {c.name: c.load() for c in clips if c.labels is not None}
+    bvhs = {c.name: c.load(fps) for c in clips if c.labels is not None}
     sessions, skipped = plan_sessions(clips, bvhs, seed, views, views_per_segment)
     if only is not None:
         # a clip name written bare on the command line (only=[13_30]) reaches here as the
@@ -362,7 +446,7 @@ def write_exercise_suite(
             info = render_mocap_sequence(
                 p, v, tmp, fps=fps, max_frames=max_frames, progress=progress, overwrite=overwrite
             )
-            truth = sequence_truth(p, s.exercise)
+            truth = sequence_truth(p, s.exercise, s.side)
             seg = s.segment
             truth["segment"] = {
                 "label": seg.exercise,
@@ -372,6 +456,8 @@ def write_exercise_suite(
                 "end_frame": seg.end_frame,
                 "clip_fps": bvhs[s.clip].fps,
             }
+            if s.side is not None:
+                truth["segment"]["side"] = s.side
             (p / "truth.json").write_text(json.dumps(truth, indent=2) + "\n", encoding="utf-8")
             pts = _leg_points(*_capture(p))  # the capture's legs, for the counter on them
             write_legs(p / LEGS_FILE, pts, np.ones(pts.shape[:2], dtype=bool))
@@ -388,6 +474,7 @@ def write_exercise_suite(
                     "split": s.split,
                     "clip": s.clip,
                     "exercise": s.exercise,
+                    **({"side": s.side} if s.side is not None else {}),
                     "unit": truth["unit"],
                     "view": s.view,
                     "azimuth_deg": info["azimuth_deg"],
@@ -521,13 +608,16 @@ def segment_truth(bvh, seg: Segment, exercise: str, fps: float = 25.0) -> dict:
     start, duration = segment_window(seg, bvh.fps)
     c = mocap_clip(bvh, start, duration, fps=fps, on_spot=True)
     curves = _carriers(c.standard, c.positions, list(c.bvh.names), c.convention)
-    return session_truth(curves, fps, get_exercise(exercise)).to_dict()
+    ex = get_exercise(exercise, side=seg.side)
+    return _sided(session_truth(curves, fps, ex).to_dict(), ex)
 
 
 __all__ = [
     "DEV_CLIPS",
     "GENERATOR_VERSION",
+    "KERAAL_GLOB",
     "LABELS_DIR",
+    "POSTURES",
     "VIEWS",
     "CapturedClip",
     "CapturedSession",

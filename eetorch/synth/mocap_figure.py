@@ -20,6 +20,12 @@ Pipeline (all numpy, float64):
    :func:`eetorch.data.bvh.bvh_standard_joints` on the scaled skeleton);
 3. :func:`build_mocap_figure`: the :class:`~eetorch.synth.figure.FigureSequence`.
 
+A capture without a skeleton (markers, rigid targets: :mod:`eetorch.data.c3d`,
+:mod:`eetorch.data.keraal`) gets one from its estimated joint centres,
+:func:`centre_skeleton`: a BVH of the CMU 3dsMax naming whose bones keep their median
+lengths and take their directions from the joint centres, with legs of stated proportions
+where the capture has none; it then goes through the same three steps.
+
 The figure's joints (:class:`FigureJoints`) are found by the skeleton's naming
 (:func:`eetorch.data.bvh.bvh_convention`, the tables of :data:`LANDMARKS`: the three CMU
 conversions, Mixamo, LAFAN1, Bandai-Namco), or named by a joint mapping file
@@ -70,12 +76,16 @@ from eetorch.synth.figure import FigureSequence
 from eetorch.synth.scene import PART_IDS
 
 __all__ = [
+    "CMU13_LEGS",
     "LANDMARKS",
     "MAPPED",
+    "POSTURES",
+    "SPINE_FRACTIONS",
     "FigureJoints",
     "MocapClip",
     "MocapShape",
     "build_mocap_figure",
+    "centre_skeleton",
     "figure_joints",
     "figure_refusal",
     "floor_offset",
@@ -918,4 +928,271 @@ def merge_figures(
         ell_axes=cat([f.ell_axes for f in figures]),
         ell_part=cat([f.ell_part for f in figures]),
         ell_names=tuple(pre(k) + n for k, f in enumerate(figures) for n in f.ell_names),
+    )
+
+
+# ----------------------------------------------------------------------------- joint centres
+
+POSTURES = ("standing", "seated")
+"""How the legs of a figure built from joint centres (:func:`centre_skeleton`) are placed."""
+
+CMU13_LEGS = {"upper_arm": 0.325, "thigh": 0.425, "shank": 0.461, "toe": (0.031, 0.129),
+              "toe_end": 0.067, "hand": 0.167}  # fmt: skip
+"""Metres, CMU subject 13 (``13.asf``, mean of the sides): the upper arm the legs are scaled
+by, thigh, shank, the toe joint (down, forward of the ankle), the toe's end (forward of it)
+and the hand (wrist to the fingers' end)."""
+
+SPINE_FRACTIONS = (0.404, 0.207, 0.389)
+"""The spine from the pelvis (the hips' midpoint) to the thorax, as fractions of its length:
+to ``Chest``, to ``Chest2`` and to the top (CMU subject 13: 0.223, 0.114 and 0.215 m of
+0.552 m)."""
+
+_L, _R = ("l", 1.0), ("r", -1.0)
+
+# name, parent, rotation channels (as eetorch.data.acclaim writes them for the 3dsMax naming)
+_LEG_CH = ("Zrotation", "Yrotation", "Xrotation")
+_SPINE_CH = ("Yrotation", "Zrotation", "Xrotation")
+_ARM_CH = ("Yrotation", "Xrotation", "Zrotation")
+
+
+def _centre_hierarchy() -> list[tuple[str, str | None, tuple[str, ...]]]:
+    """The joints of :func:`centre_skeleton`, ``(name, parent, channels)`` (the 3dsMax naming
+    of :data:`LANDMARKS`; End Sites have no channels)."""
+    root = ("Xposition", "Yposition", "Zposition", "Yrotation", "Zrotation", "Xrotation")
+    out: list[tuple[str, str | None, tuple[str, ...]]] = [("Hips", None, root)]
+
+    def chain(names: tuple[str, ...], parent: str, channels: tuple[str, ...]) -> None:
+        for name in names:
+            out.append((name, parent, channels if not name.endswith("_End") else ()))
+            parent = name
+
+    for Side in ("Left", "Right"):
+        chain(tuple(f"{Side}{n}" for n in ("Hip", "Knee", "Ankle", "Toe", "Toe_End")), "Hips",
+              _LEG_CH)  # fmt: skip
+    chain(("lowerback", "Chest", "Chest2", "Neck", "Head", "Head_End"), "Hips", _SPINE_CH)
+    for Side in ("Left", "Right"):
+        out.append((f"{Side}Collar", "Chest2", _SPINE_CH))
+        chain(tuple(f"{Side}{n}" for n in ("Shoulder", "Elbow", "Wrist", "Wrist_End")),
+              f"{Side}Collar", _ARM_CH)  # fmt: skip
+    return out
+
+
+def _axes(left: np.ndarray, up: np.ndarray, exact: str) -> np.ndarray:
+    """World rotations ``(T, 3, 3)`` with columns (left, up, forward): ``exact`` (``"up"`` or
+    ``"left"``) is kept, the other made orthogonal to it, forward their cross product."""
+    if exact == "up":
+        up = _unit(up)
+        left = _unit(left - np.sum(left * up, -1, keepdims=True) * up)
+    else:
+        left = _unit(left)
+        up = _unit(up - np.sum(up * left, -1, keepdims=True) * left)
+    return np.stack([left, up, np.cross(left, up)], axis=-1)
+
+
+def _shortest_rotation(a: np.ndarray, b: np.ndarray, spare: np.ndarray) -> np.ndarray:
+    """Rotations ``(T, 3, 3)`` taking unit vectors ``a`` to ``b`` about ``a x b`` (the least
+    turn); where ``b`` is opposite ``a``, half a turn about ``spare`` (a unit vector normal to
+    ``a``)."""
+    v = np.cross(a, b)
+    c = np.sum(a * b, -1)
+    K = np.zeros(a.shape[:-1] + (3, 3))
+    K[..., 0, 1], K[..., 0, 2], K[..., 1, 2] = -v[..., 2], v[..., 1], -v[..., 0]
+    K = K - np.swapaxes(K, -1, -2)
+    near = 1.0 + c < 1e-9
+    k = 1.0 / np.where(near, 1.0, 1.0 + c)
+    R = np.eye(3) + K + (K @ K) * k[..., None, None]
+    flip = 2.0 * spare[..., :, None] * spare[..., None, :] - np.eye(3)
+    return np.where(near[..., None, None], flip, R)
+
+
+def _fill_gaps(x: np.ndarray) -> np.ndarray:
+    """``(T, ...)`` with NaN runs of each coordinate interpolated linearly (held at the ends)."""
+    flat = x.reshape(x.shape[0], -1).copy()
+    t = np.arange(x.shape[0])
+    for k in range(flat.shape[1]):
+        ok = np.isfinite(flat[:, k])
+        if not ok.all():
+            flat[:, k] = np.interp(t, t[ok], flat[ok, k])
+    return flat.reshape(x.shape)
+
+
+def centre_skeleton(
+    standard: np.ndarray,
+    hips: np.ndarray,
+    fps: float,
+    *,
+    posture: str = "standing",
+    out_fps: float | None = None,
+    path=None,
+) -> BVH:
+    """The mocap figure's skeleton from joint-centre trajectories (markers, rigid targets),
+    where a capture has no skeleton of its own.
+
+    A BVH in the CMU 3dsMax naming (:data:`LANDMARKS`, units :data:`~eetorch.data.bvh.CMU_SCALE`),
+    so that it is rendered, scaled to a body shape and measured as the CMU clips are
+    (:func:`mocap_clip`). Every bone keeps one length, its median over the frames, and the
+    direction the joint centres give it in each frame:
+
+    - pelvis: the root, at the capture's pelvis, upright and turned by the hip line; the hip
+      joints level, at half the (median) hip width to each side;
+    - spine: straight from the pelvis to the thorax, ``Chest`` and ``Chest2`` on it at
+      :data:`SPINE_FRACTIONS`; turned by the pelvis-thorax axis and the shoulder line (the
+      trunk frame of :func:`eetorch.angles.trunk_frame`);
+    - neck (the base of the skull, the ``Head`` joint) from the thorax towards the captured
+      neck, the head's top (``Head_End``) from there towards the captured head at twice the
+      neck-head distance (so that the standard head, midway, is the captured one); the head
+      faces as the shoulder line does;
+    - collars from the thorax to the shoulders, upper arms, forearms as captured; each turns
+      by the least rotation that carries its parent segment's direction onto its own (no twist
+      of its own); the hands continue the forearms (an End Site at CMU's hand length);
+    - legs (none in the capture), of CMU subject 13's lengths (:data:`CMU13_LEGS`) scaled by
+      the ratio of the capture's mean upper arm to CMU's: ``standing``: thighs and shanks
+      straight down from the hip joints; ``seated``: thighs forward (horizontal, the pelvis's
+      facing), shanks straight down; the feet flat, pointing forward.
+
+    Before it is built the joints are resampled (linearly) from ``fps`` to ``out_fps``: give
+    the rate the clip is rendered at, so that the renderer samples the BVH's frames exactly
+    and never interpolates between Euler angles (which swing near a gimbal lock).
+
+    Args:
+        standard: ``(T, 10, 3)`` the standard joints (:data:`~eetorch.data.sequence.STANDARD_JOINTS`
+            order), metres, ``z`` up; NaN gaps of a joint are filled linearly.
+        hips: ``(T, 2, 3)`` the left and right hip joint centres.
+        fps: their frame rate.
+        posture: one of :data:`POSTURES`.
+        out_fps: the BVH's frame rate (default ``fps``).
+        path: the file the joints were read from (messages and ``BVH.path``).
+
+    Returns:
+        The :class:`~eetorch.data.bvh.BVH` (its path ``path``).
+
+    Raises:
+        InputError: wrong shapes, a joint without any finite frame, a bad posture or rate;
+            one line naming ``path``.
+    """
+    from eetorch.data.bvh import CMU_SCALE
+    from eetorch.errors import InputError
+
+    where = path if path is not None else "joint centres"
+    S = np.asarray(standard, dtype=np.float64)
+    H = np.asarray(hips, dtype=np.float64)
+    if S.ndim != 3 or S.shape[1:] != (len(STANDARD_JOINTS), 3) or S.shape[0] < 2:
+        raise InputError(f"{where}: standard joints must be (T >= 2, 10, 3), got {S.shape}")
+    if H.shape != (S.shape[0], 2, 3):
+        raise InputError(f"{where}: hips must be ({S.shape[0]}, 2, 3), got {H.shape}")
+    if posture not in POSTURES:
+        raise InputError(f"{where}: posture must be one of {', '.join(POSTURES)}, got {posture!r}")
+    out_fps = fps if out_fps is None else out_fps
+    if not (fps > 0 and out_fps > 0):
+        raise InputError(f"{where}: frame rates must be positive, got {fps} and {out_fps}")
+    names = [*STANDARD_JOINTS, "l_hip", "r_hip"]
+    X = np.concatenate([S, H], axis=1)
+    for k, n in enumerate(names):
+        if not np.isfinite(X[:, k]).all(axis=-1).any():
+            raise InputError(f"{where}: joint {n} has no finite position in any frame")
+    X = resample(_fill_gaps(X), fps, out_fps)
+    J = {n: X[:, k] for k, n in enumerate(names)}
+    T = X.shape[0]
+
+    def length(a: str, b: str) -> float:
+        return float(np.median(np.linalg.norm(J[b] - J[a], axis=-1)))
+
+    def along(a: str, b: str) -> np.ndarray:
+        return _unit(J[b] - J[a])
+
+    up = np.broadcast_to([0.0, 0.0, 1.0], (T, 3))
+    sh_line = J["l_shoulder"] - J["r_shoulder"]
+    F: dict[str, np.ndarray] = {}  # joint -> world rotation, columns (left, up, forward)
+    off: dict[str, np.ndarray] = {}  # joint -> OFFSET in its parent's frame, metres
+    F["Hips"] = _axes(J["l_hip"] - J["r_hip"], up, "up")
+    level = F["Hips"]  # the legs' and the feet's frame
+    trunk = _axes(sh_line, J["thorax"] - J["pelvis"], "up")
+    L = length("pelvis", "thorax")
+    for name, frac in zip(("lowerback", "Chest", "Chest2"), (0.0, *SPINE_FRACTIONS[:2])):
+        F[name] = trunk
+        off[name] = np.array([0.0, frac * L, 0.0])
+    top = np.array([0.0, SPINE_FRACTIONS[2] * L, 0.0])
+    F["Neck"] = _axes(sh_line, along("thorax", "neck"), "up")
+    off["Neck"] = top
+    F["Head"] = _axes(sh_line, along("neck", "head"), "up")
+    off["Head"] = np.array([0.0, length("thorax", "neck"), 0.0])
+    off["Head_End"] = np.array([0.0, 2.0 * length("neck", "head"), 0.0])
+
+    upper = 0.5 * (length("l_shoulder", "l_elbow") + length("r_shoulder", "r_elbow"))
+    s = upper / CMU13_LEGS["upper_arm"]
+    thigh, shank = s * CMU13_LEGS["thigh"], s * CMU13_LEGS["shank"]
+    half_hips = 0.5 * float(np.median(np.linalg.norm(J["l_hip"] - J["r_hip"], axis=-1)))
+    for (side, sg), Side in zip((_L, _R), ("Left", "Right")):
+        off[f"{Side}Hip"] = np.array([sg * half_hips, 0.0, 0.0])
+        if posture == "seated":  # the thigh forward: its frame's -up along the pelvis's facing
+            F[f"{Side}Hip"] = np.stack([level[..., 0], -level[..., 2], level[..., 1]], -1)
+        else:
+            F[f"{Side}Hip"] = level
+        F[f"{Side}Knee"] = F[f"{Side}Ankle"] = F[f"{Side}Toe"] = level
+        off[f"{Side}Knee"] = np.array([0.0, -thigh, 0.0])
+        off[f"{Side}Ankle"] = np.array([0.0, -shank, 0.0])
+        down, fwd = CMU13_LEGS["toe"]
+        off[f"{Side}Toe"] = s * np.array([0.0, -down, fwd])
+        off[f"{Side}Toe_End"] = s * np.array([0.0, 0.0, CMU13_LEGS["toe_end"]])
+
+        # the arm: collar, upper arm and forearm along the frame's +-left axis
+        sho, elb, wri = (f"{side}_{n}" for n in ("shoulder", "elbow", "wrist"))
+        clav = along("thorax", sho)
+        F[f"{Side}Collar"] = _axes(sg * clav, trunk[..., 1], "left")
+        off[f"{Side}Collar"] = top
+        spare = F[f"{Side}Collar"][..., 2]
+        d_up, d_fore = along(sho, elb), along(elb, wri)
+        F[f"{Side}Shoulder"] = _shortest_rotation(clav, d_up, spare) @ F[f"{Side}Collar"]
+        F[f"{Side}Elbow"] = (
+            _shortest_rotation(d_up, d_fore, F[f"{Side}Shoulder"][..., 2]) @ F[f"{Side}Shoulder"]
+        )
+        F[f"{Side}Wrist"] = F[f"{Side}Elbow"]
+        off[f"{Side}Shoulder"] = np.array([sg * length("thorax", sho), 0.0, 0.0])
+        off[f"{Side}Elbow"] = np.array([sg * length(sho, elb), 0.0, 0.0])
+        off[f"{Side}Wrist"] = np.array([sg * length(elb, wri), 0.0, 0.0])
+        off[f"{Side}Wrist_End"] = np.array([sg * s * CMU13_LEGS["hand"], 0.0, 0.0])
+
+    return _centre_bvh(F, off, J["pelvis"], out_fps, CMU_SCALE, path)
+
+
+def _centre_bvh(F, off, root, fps, units, path) -> BVH:
+    """The BVH whose forward kinematics give world rotations ``F`` (joint -> ``(T, 3, 3)``,
+    columns left, up, forward) and OFFSETs ``off`` (metres, in the parent's frame), rooted at
+    ``root`` ``(T, 3)`` (world metres)."""
+    import warnings
+
+    from scipy.spatial.transform import Rotation
+
+    rows = _centre_hierarchy()
+    names = [r[0] for r in rows]
+    parents = np.array([names.index(p) if p is not None else -1 for _, p, _ in rows])
+    T = root.shape[0]
+    G = {n: BVH_TO_WORLD.T @ F[n] for n in names if n in F}  # global rotations, BVH axes
+    channel_start, cols, c = [], [], 0
+    for name, parent, ch in rows:
+        channel_start.append(c)
+        c += len(ch)
+        if not ch:
+            continue
+        local = G[name] if parent is None else np.swapaxes(G[parent], -1, -2) @ G[name]
+        rot = [k for k in ch if k.endswith("rotation")]
+        with warnings.catch_warnings():  # a gimbal lock: any split of the angles is exact
+            warnings.simplefilter("ignore", UserWarning)
+            deg = Rotation.from_matrix(local.reshape(-1, 3, 3)).as_euler(
+                "".join(k[0] for k in rot), degrees=True
+            )
+        if parent is None:
+            cols.append((BVH_TO_WORLD.T @ root[..., None])[..., 0] / units)
+        cols.append(deg.reshape(T, 3))
+    offsets = np.stack([off.get(n, np.zeros(3)) for n in names]) / units
+    return BVH(
+        names=names,
+        parents=parents,
+        offsets=offsets,
+        channels=[r[2] for r in rows],
+        channel_start=np.array(channel_start),
+        is_end_site=np.array([not r[2] for r in rows]),
+        motion=np.concatenate(cols, axis=1),
+        frame_time=1.0 / fps,
+        path=path,
     )
