@@ -531,7 +531,7 @@ def truth_sheet(suite_dir: str | Path, path: str | Path) -> Path:
     for ax, s in zip(axs[:, 0], rows):
         curves = _curves(d / s["path"])
         t = np.arange(s["num_frames"]) / s["fps"]
-        ex = get_exercise(s["exercise"])
+        ex = get_exercise(s["exercise"], side=s.get("side"))
         for c in ex.carriers():
             ax.plot(t, curves[c], label=c)
         if ex.contralateral:
