@@ -108,3 +108,16 @@ def test_track_writes_eetorch_and_mediapipe_rows(tmp_path, monkeypatch):
     assert main([str(suite), "--runs", str(runs), "--track", "--split", "test"]) == 0
     assert (runs / path / "sequence" / "tracking" / "poses.npz").stat().st_mtime_ns == stamp
     assert main([str(suite), "--runs", str(runs), "--split", "nosuch"]) == 2
+
+
+def test_a_one_sided_session_is_scored_on_its_side():
+    """A suite session's ``side`` (a one-sided exercise's segment label: HDM05's left-arm wave)
+    is the counted side of its analysis; without it the catalogue's."""
+    from eetorch.exercise.benchmark import session_exercise
+
+    assert session_exercise({"exercise": "waving", "side": "l"}).carriers() == ("l_elbow_flexion",)
+    assert session_exercise({"exercise": "waving"}).carriers() == ("r_elbow_flexion",)
+    assert session_exercise({"exercise": "knee_raise", "side": None}).carriers() == (
+        "l_hip_flexion",
+        "r_hip_flexion",
+    )

@@ -37,6 +37,7 @@ from typing import Any
 
 import numpy as np
 
+from eetorch.catalogue import Exercise, get_exercise
 from eetorch.cli import existing_dir, run_command
 from eetorch.errors import InputError
 from eetorch.exercise.analysis import analyse, load_truth
@@ -199,8 +200,6 @@ def score_session(session: dict[str, Any], reps, method: str, input_: str) -> di
                 measured.append((sd, v["peak"] / fps, v["rom"], v["peak_angle"], r.index))
         else:
             measured.append((r.side, r.peak_time_s, r.rom, r.peak_angle, r.index))
-    from eetorch.catalogue import get_exercise
-
     axial = get_exercise(session["exercise"]).mode == "axial"  # the counter's peak: the turn's size
     used: set[tuple[str, int]] = set()
     sides = []
@@ -236,6 +235,12 @@ def score_session(session: dict[str, Any], reps, method: str, input_: str) -> di
     }
 
 
+def session_exercise(session: dict[str, Any]) -> Exercise:
+    """The catalogue entry of a captured suite's session, its counted side (``"side"``, a
+    one-sided exercise's segment label) applied."""
+    return get_exercise(session["exercise"], side=session.get("side"))
+
+
 def captured_truth_rows(suite: Path, info: dict[str, Any]) -> list[dict[str, Any]]:
     """The counter under test on every session's captured joints (``joints3d.npz``, and the
     capture's legs, ``legs.npz``, where the suite has them): method ``counter``, input
@@ -251,7 +256,7 @@ def captured_truth_rows(suite: Path, info: dict[str, Any]) -> list[dict[str, Any
         if gt is None:
             raise InputError(f"{suite / s['path']}: no ground truth (joints3d.npz)")
         legs = read_leg_angles(suite / s["path"] / LEGS_FILE)
-        a = analyse(gt["joints"], seq.fps, s["exercise"], legs=legs)
+        a = analyse(gt["joints"], seq.fps, session_exercise(s), legs=legs)
         rows.append(score_session(s, a.reps, "counter", "capture"))
     return rows
 
@@ -355,6 +360,8 @@ def _track_session(seq: Path, session: dict[str, Any], inp: str, out: Path) -> N
         if not session.get("video"):
             raise InputError(f"{seq}: no video.mp4 (render the suite with video=true)")
         src = [f"video={seq / session['video']}"]
+    if session.get("side"):  # a one-sided exercise's counted side (the suite's segment label)
+        src.append(f"detection.side={session['side']}")
     cmd = [sys.executable, "-m", "eetorch.exercise", *src, f"exercise={session['exercise']}",
            "truth=false", "outputs.progress=false", "report.stills=0", f"hydra.run.dir={out}"]  # fmt: skip
     log.info("tracking %s (%s)", session["path"], inp)
@@ -387,7 +394,7 @@ def tracked_captured_rows(
             if not (run / "poses.npz").is_file():
                 continue
             d = load_run(run)
-            a = analyse(d["joints"], float(s["fps"]), s["exercise"], None, d["theta"],
+            a = analyse(d["joints"], float(s["fps"]), session_exercise(s), None, d["theta"],
                         d["dof_names"], legs=d["legs"])  # fmt: skip
             rows.append(score_session(s, a.reps, "eetorch", inp))
     return rows
@@ -444,7 +451,7 @@ def mediapipe_captured_rows(
         if not (run / "poses.npz").is_file():
             continue
         d = load_run(run)
-        a = analyse(d["joints"], float(s["fps"]), s["exercise"], legs=d["legs"])
+        a = analyse(d["joints"], float(s["fps"]), session_exercise(s), legs=d["legs"])
         rows.append(score_session(s, a.reps, "mediapipe", "sequence"))
     return rows
 
