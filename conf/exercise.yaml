@@ -55,3 +55,10 @@ energy:
     weight: 0.0                # the hip line's heading, on in eetorch.run: the exercise renders'
                                # trunk rotation is read worse with it (range-of-motion error 20.7 ->
                                # 23.5 deg, counts the same) and it costs the live loop 2 ms a frame
+  prior:
+    sigma:
+      shoulder: 0.15           # rad a frame (eetorch.run: 0.11, tuned on the mocap benchmark): an
+                               # exercise's arm moves faster; the captured dev exercises: counts
+                               # exact 18 -> 19 of 22 from the sequences, ROM within tolerance 61 ->
+                               # 71 of 126 (MAE 13.6 -> 11.9 deg; jumping jacks 12.6 -> 8.7), from
+                               # the videos 54 -> 61 (14.8 -> 14.0); 0.2: 63 of 126, 12.8
