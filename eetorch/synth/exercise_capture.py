@@ -340,21 +340,7 @@ def sequence_truth(seq_dir: str | Path, exercise: str, side: str | None = None) 
     d = Path(seq_dir)
     fps = float(json.loads((d / "synth.json").read_text(encoding="utf-8"))["fps"])
     ex = get_exercise(exercise, side=side)
-    return _sided(session_truth(_curves(d), fps, ex).to_dict(), ex)
-
-
-def _sided(truth: dict, exercise) -> dict:
-    """``truth`` with a one-sided exercise's repetitions named by its side: the truth rule
-    (:func:`eetorch.synth.exercise_truth.pick_repetitions`) names a single carrier's
-    repetitions ``both``, the counter under test a one-sided exercise's by its side, and the
-    benchmark matches repetitions side by side."""
-    if exercise.mode != "unilateral":
-        return truth
-    for r in truth["repetitions"]:
-        r["side"] = exercise.side
-        for sd in r["sides"]:
-            sd["side"] = exercise.side
-    return truth
+    return session_truth(_curves(d), fps, ex).to_dict()
 
 
 def _write_video(seq_dir: Path, fps: float) -> Path:
@@ -609,7 +595,7 @@ def segment_truth(bvh, seg: Segment, exercise: str, fps: float = 25.0) -> dict:
     c = mocap_clip(bvh, start, duration, fps=fps, on_spot=True)
     curves = _carriers(c.standard, c.positions, list(c.bvh.names), c.convention)
     ex = get_exercise(exercise, side=seg.side)
-    return _sided(session_truth(curves, fps, ex).to_dict(), ex)
+    return session_truth(curves, fps, ex).to_dict()
 
 
 __all__ = [

@@ -262,8 +262,9 @@ def pick_repetitions(
     elif exercise.mode == "axial":
         a = c[car[0]]
         streams = [(np.abs(a), [("axial", np.abs(a))], "axial")]
-    else:
-        streams = [(c[car[0]], [("both", c[car[0]])], "both")]
+    else:  # one carrier: a one-sided exercise's repetitions are its side's, the others' both
+        side = exercise.side if exercise.mode == "unilateral" else "both"
+        streams = [(c[car[0]], [(side, c[car[0]])], side)]
     reps: list[TrueRepetition] = []
     partial: list[float] = []
     for counted, figs, side in streams:
