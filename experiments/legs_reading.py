@@ -1,0 +1,92 @@
+"""How the hips' flexion is read for knee raises and marching: MediaPipe's 3-D, its 2-D, and the
+2-D method's ceiling.
+
+For the knee-raise and marching sessions of a split of the captured-exercise suite
+(``python -m eetorch.synth --config-name synth_exercises video=true``), counts and measures the
+repetitions (the catalogue's counter, the session's own ground-truth poses for the rest, so
+that only the legs differ) on the hip flexion read
+
+- ``3d``: from MediaPipe's world landmarks (:func:`eetorch.angles.hip_flexion`);
+- ``2d``: from its 2-D landmarks, the thigh's foreshortening (:func:`eetorch.angles.hip_flexion_image`,
+  what the exercise layer uses);
+- ``ceiling``: the same 2-D reading of the capture's own hips and knees projected with the
+  session's camera (what the method gives with a perfect detector);
+
+and prints per session the true and counted repetitions, the mean absolute range-of-motion
+error and the median peak error, then the totals::
+
+    python experiments/legs_reading.py data/exercises --split dev
+
+docs/exercise.md quotes the dev totals (the choice of the 2-D reading) and the ceiling.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from eetorch.angles import hip_flexion, hip_flexion_image
+from eetorch.data import load_sequence
+from eetorch.data.legs import LEGS_FILE
+from eetorch.detect.mediapipe import leg_pixels, leg_points
+from eetorch.detect.sequence import sequence_keypoints
+from eetorch.exercise.analysis import analyse
+from eetorch.exercise.benchmark import score_session, session_exercise
+
+
+def readings(suite: Path, s: dict) -> tuple[dict[str, dict[str, np.ndarray]], np.ndarray]:
+    """``({reading: legs' angles}, ground-truth joints)`` of session ``s``."""
+    seq = load_sequence(suite / s["path"])
+    try:
+        kp = sequence_keypoints(seq, model_complexity=1)
+        pts, seen = leg_points(kp.landmarks_world, kp.visibility)
+        with np.load(suite / s["path"] / LEGS_FILE) as z:  # the capture's legs (the suite's)
+            X = z["points"].astype(np.float64)
+        cam = seq.camera.to(dtype=torch.float64)
+        px = cam.project(torch.as_tensor(X.reshape(-1, 3))).numpy().reshape(len(X), 6, 2)
+        out = {
+            "3d": hip_flexion(pts, seen),
+            "2d": hip_flexion_image(leg_pixels(kp.landmarks_px), seen),
+            "ceiling": hip_flexion_image(px),
+        }
+        return out, seq.gt_joints
+    finally:
+        seq.close()
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("suite", type=Path)
+    ap.add_argument("--split", default="dev")
+    a = ap.parse_args()
+    info = json.loads((a.suite / "suite.json").read_text(encoding="utf-8"))
+    totals: dict[str, dict[str, list]] = {}
+    print("| session | reading | true | counted | ROM MAE (deg) | median peak error (deg) |")
+    print("|---|---|---|---|---|---|")
+    for s in info["sessions"]:
+        if s["split"] != a.split or s["exercise"] not in ("knee_raise", "marching"):
+            continue
+        legs, joints = readings(a.suite, s)
+        for name, angles in legs.items():
+            res = analyse(joints, float(s["fps"]), session_exercise(s), legs=angles)
+            r = score_session(s, res.reps, name, "sequence")
+            rom = [abs(x["rom"] - x["rom_true"]) for x in r["sides"] if x.get("rom") is not None]
+            pk = [x["peak"] - x["peak_true"] for x in r["sides"] if x.get("peak") is not None]
+            t = totals.setdefault(name, {"exact": [], "rom": []})
+            t["exact"].append(r["count"] == r["count_true"])
+            t["rom"] += rom
+            print(f"| {s['name']} | {name} | {r['count_true']} | {r['count']} | "
+                  f"{np.mean(rom) if rom else float('nan'):.1f} | "
+                  f"{np.median(pk) if pk else float('nan'):+.1f} |")  # fmt: skip
+    print()
+    for name, t in totals.items():
+        print(f"{name}: counts exact {sum(t['exact'])} of {len(t['exact'])}, "
+              f"ROM MAE {np.mean(t['rom']):.1f} deg")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
