@@ -7,6 +7,7 @@ import json
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
@@ -66,7 +67,8 @@ def test_command_tracks_and_writes_every_output(tracked):
     for f in ("report.html", "angles.csv", "repetitions.csv", "summary.json"):
         assert (s / f).is_file(), f
     assert (s / "tracking" / "poses.npz").is_file()  # run_tracking's own outputs
-    assert (s / "tracking" / "legs.npz").is_file()  # ... and the detector's legs beside them
+    with np.load(s / "tracking" / "legs.npz") as z:  # ... and the detector's legs beside them
+        assert z["points"].shape == (10, 6, 3) and z["pixels"].shape == (10, 6, 2)
     with open(s / "angles.csv") as f:
         rows = list(csv.reader(f))
     assert rows[0] == [

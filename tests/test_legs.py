@@ -109,6 +109,15 @@ def test_legs_file_round_trip_and_refusal(tmp_path):
         read_leg_angles(tmp_path / "bad.npz")
     with pytest.raises(ValueError, match="seen must be"):
         write_legs(tmp_path / "x.npz", X, seen[:1])
+    # with the 2-D points the angles are read from the image (the analyses' default)
+    flat = np.zeros_like(X)  # 3-D points that would read 90 deg everywhere: not used
+    flat[..., 0] = 1.0
+    write_legs(tmp_path / "px.npz", flat, seen, _front_view(X))
+    b = read_leg_angles(tmp_path / "px.npz")
+    ref = hip_flexion_image(_front_view(X), seen)
+    np.testing.assert_allclose(b["l_hip_flexion"], ref["l_hip_flexion"], atol=1e-3)
+    with pytest.raises(ValueError, match="pixels must be"):
+        write_legs(tmp_path / "y.npz", X, seen, _front_view(X)[:1])
 
 
 def test_analysis_counts_knee_raises_on_the_legs_else_on_the_arms(caplog):
