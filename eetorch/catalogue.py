@@ -35,7 +35,7 @@ or on what the detector sees beside them, and its entry says so (:attr:`Exercise
 jumping jacks on the arms' elevation (the legs' abduction is not measured), squats on the
 pelvis's height (its fall in cm, not the knee's angle), knee raises and marching on the hip's
 flexion read from the detector's own hips, knees and shoulders
-(:func:`eetorch.angles.hip_flexion`), and where the legs are out of the picture in most
+(:func:`eetorch.angles.hip_flexion_image`), and where the legs are out of the picture in most
 frames, on the forward swing of the arm opposite the raised knee (:attr:`Exercise.fallback`,
 :func:`counted_on`: a count, not the hip's range of motion, and the report says so).
 :func:`catalogue_labels` maps the mocap6 label names of those sessions

@@ -97,11 +97,13 @@ def test_leg_points_pick_mediapipes_landmarks_by_name():
     assert seen.sum() == T * 6 - 2
 
 
-def test_legs_file_round_trip_and_refusal(tmp_path):
+def test_legs_file_round_trip_and_refusal(tmp_path, caplog):
     X = _body(np.array([0.0, 50.0]), np.array([20.0, 0.0]))
     seen = np.ones((2, 6), dtype=bool)
     write_legs(tmp_path / LEGS_FILE, X, seen)
-    a = read_leg_angles(tmp_path / LEGS_FILE)
+    with caplog.at_level("WARNING"):
+        a = read_leg_angles(tmp_path / LEGS_FILE)
+    assert "no 2-D points" in caplog.text  # the 3-D reading is said, not silent
     np.testing.assert_allclose(a["l_hip_flexion"], [0.0, 50.0], atol=1e-4)  # float32 on disk
     assert read_leg_angles(tmp_path / "none.npz") is None
     np.savez(tmp_path / "bad.npz", points=X, seen=seen, point_names=np.array(["a"] * 6))
@@ -183,6 +185,11 @@ def test_live_session_shows_the_legs_count_while_they_are_seen(seen):
     s.flush()
     assert len(s._leg_points) == T and np.stack(s._leg_seen).shape == (T, 6)
     assert np.stack(s._leg_pixels).shape == (T, 6, 2)
+    for v in s._thigh_ratios.values():  # kept sorted, its percentile numpy's
+        assert v == sorted(v) and len(v) > 0
+        for q in (0.0, 37.0, 90.0, 100.0):
+            assert live_mod._sorted_percentile(v, q) == pytest.approx(np.percentile(v, q))
+    assert np.isnan(live_mod._sorted_percentile([], 90.0))
     if seen == 1.0:
         assert s.counter is s._counter and s.counter.count == 4
     else:

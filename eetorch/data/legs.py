@@ -19,6 +19,7 @@ Written atomically (a temporary file beside it, then renamed), as the run's othe
 
 from __future__ import annotations
 
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +27,8 @@ import numpy as np
 from eetorch.angles import LEG_POINTS, hip_flexion, hip_flexion_image
 from eetorch.data.sequence import _atomic_write_bytes
 from eetorch.errors import writing
+
+log = logging.getLogger(__name__)
 
 LEGS_FILE = "legs.npz"
 """The file's name in a run directory."""
@@ -74,6 +77,10 @@ def read_leg_angles(path: str | Path) -> dict[str, np.ndarray] | None:
             )
         if "pixels" in z.files:
             return hip_flexion_image(z["pixels"], z["seen"])
+        log.warning(
+            "%s: no 2-D points (pixels; a run before 2026-12-25): the legs' angles are read from "
+            "the detector's 3-D points, which read a raised knee lower", path
+        )  # fmt: skip
         return hip_flexion(z["points"], z["seen"])
 
 

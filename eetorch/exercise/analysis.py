@@ -83,7 +83,8 @@ def analyse(
         dof_names: their names.
         meta: carried into :attr:`Session.meta`.
         legs: the legs' angles ``{name: (T,)}`` (:data:`eetorch.angles.LEG_ANGLES`, from the
-            detector's points: :func:`leg_angles`), or ``None`` (not seen). An exercise counted
+            detector's points: :func:`eetorch.data.legs.read_leg_angles`), or ``None`` (not
+            seen). An exercise counted
             on them whose legs are seen in fewer than
             :data:`eetorch.catalogue.MIN_SEEN_FRACTION` of the frames is counted on its
             :attr:`~eetorch.catalogue.Exercise.fallback` instead (a warning, and

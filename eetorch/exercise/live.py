@@ -40,6 +40,7 @@ Shapes: ``T`` frames so far, ``D`` joint angles, ``(H, W, 3)`` uint8 RGB frames.
 
 from __future__ import annotations
 
+import bisect
 import json
 import logging
 import os
@@ -207,7 +208,8 @@ class LiveSession:
         self._leg_points: list[np.ndarray] = []  # the detector's legs, per frame (legs.npz)
         self._leg_seen: list[np.ndarray] = []
         self._leg_pixels: list[np.ndarray] = []
-        self._thigh_ratios: dict[str, list[float]] = {"l": [], "r": []}  # so far, per side
+        # the thighs' lengths in trunk lengths so far, per side, sorted (their percentile)
+        self._thigh_ratios: dict[str, list[float]] = {"l": [], "r": []}
         self._legs_in_view = 0  # frames whose leg carriers were both seen
         self._stand0: int | None = None  # whole-body exercises: the first stand's onset sample
         self._stands: list[float] = []  # ... and each stand's top, seconds from it
@@ -279,11 +281,8 @@ class LiveSession:
             return {}
         for side, r in thigh_ratios(px, seen).items():
             if np.isfinite(r[0]):
-                self._thigh_ratios[side].append(float(r[0]))
-        ratios = {
-            s: np.percentile(v, THIGH_PERCENTILE) if v else np.nan
-            for s, v in self._thigh_ratios.items()
-        }
+                bisect.insort(self._thigh_ratios[side], float(r[0]))  # kept sorted
+        ratios = {s: _sorted_percentile(v, THIGH_PERCENTILE) for s, v in self._thigh_ratios.items()}
         return {k: float(v[0]) for k, v in hip_flexion_image(px, seen, ratios).items()}
 
     def detector(self, worker: str = "thread"):
@@ -509,6 +508,17 @@ class LiveSession:
 # --------------------------------------------------------------------------------------
 # The command
 # --------------------------------------------------------------------------------------
+
+
+def _sorted_percentile(xs: list[float], q: float) -> float:
+    """``np.percentile(xs, q)`` (linear interpolation) of an already sorted list, without
+    sorting it again (the live session's thigh lengths, one more each frame); NaN if empty."""
+    if not xs:
+        return float("nan")
+    pos = q / 100.0 * (len(xs) - 1)
+    lo = int(pos)
+    hi = min(lo + 1, len(xs) - 1)
+    return xs[lo] + (xs[hi] - xs[lo]) * (pos - lo)
 
 
 def _display_available() -> bool:
