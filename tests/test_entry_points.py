@@ -85,7 +85,16 @@ def test_benchmark_skips_what_is_not_an_exercise(suite, tmp_path):
     assert str(suite / "bvh_cmu_131_01_320x240") in skipped[0] and "not an exercise" in skipped[0]
 
 
-def test_benchmark_reads_the_true_count_from_the_suite(suite):
+@pytest.fixture(scope="module")
+def exercise_suite(tmp_path_factory):
+    """The suite of one exercise (8 frames), without the BVH clip: no shared data needed."""
+    out = tmp_path_factory.mktemp("entry_ex") / "suite"
+    write_suite(out, seed=0, exercises=["head_turn"], large_exercises=[], frames=8,
+                bvh_path=None, progress=False)  # fmt: skip
+    return out
+
+
+def test_benchmark_reads_the_true_count_from_the_suite(exercise_suite):
     """The synthetic suite's truth is in its files (``synth.json``'s ``repetitions``: the
     generator's default, 4 head turns), so the benchmark never imports the renderer; a
     synth.json without it is refused naming the file."""
@@ -95,7 +104,7 @@ def test_benchmark_reads_the_true_count_from_the_suite(suite):
     from eetorch.exercise.benchmark import true_count
     from eetorch.synth.motions import EXERCISES
 
-    path = suite / "head_turn_320x240" / "synth.json"
+    path = exercise_suite / "head_turn_320x240" / "synth.json"
     info = json.loads(path.read_text())
     default = inspect.signature(EXERCISES["head_turn"]).parameters["repetitions"].default
     assert info["repetitions"] == default and true_count(info, path) == default
