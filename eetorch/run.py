@@ -68,9 +68,8 @@ def main(cfg: DictConfig) -> float | None:
         log.info("skipped: complete results in %s", hc.runtime.output_dir)
         return done["mpjpe_mm"]
     check_run_config(job)  # one line for particles=0 etc. (scalar settings before torch loads)
-    from eetorch.session.pipeline import (
-        run_tracking,  # also checks, for callers other than this one
-    )
+    # run_tracking also checks, for callers other than this one
+    from eetorch.session.pipeline import run_tracking
 
     metrics = run_tracking(job, hc.runtime.output_dir)
     if metrics.get("error"):

@@ -239,7 +239,7 @@ def run_one(spec: dict) -> dict:
     from eetorch.inference.smc import FilterConfig, track
     from eetorch.likelihood import LikelihoodConfig
     from eetorch.metrics import tracking_metrics
-    from eetorch.session.pipeline import build_space
+    from eetorch.session.build import build_space
 
     cfg = compose_config(spec["space"], spec["particles"])
     T = int(spec["frames"]) + 1  # frame 0 is the known initial pose: T - 1 tracked frames

@@ -27,7 +27,7 @@ Throughput: frames per second between the second and the last pose out. Latency:
 frame's reading (a file: read ahead when the previous frame's detection is in; a camera: when
 taken) to its pose. The machine's load average (``os.getloadavg``) is recorded around every
 round. Once per resolution (not timed) the live loop's poses are compared with the offline
-causal estimate: the same engine run offline (:func:`eetorch.inference.online.run_online`) with :func:`eetorch.session.pipeline.keypoint_term`
+causal estimate: the same engine run offline (:func:`eetorch.inference.online.run_online`) with :func:`eetorch.session.build.keypoint_term`
 of :func:`eetorch.detect.sequence.detect_keypoints` on the same frames.
 
     python experiments/bench_live.py [SEQ_320x240 SEQ_640x480 ...] [--frames 40] [--rounds 5]
@@ -139,7 +139,7 @@ def offline_theta(cfg, seq, frames) -> np.ndarray:
     """The offline causal estimate: the live engine (``engine=``, :func:`eetorch.session.stream.build_engine`)
     run by :func:`eetorch.inference.online.run_online` on keypoint_term(detect_keypoints(frames))."""
     from eetorch.inference.online import run_online
-    from eetorch.session.pipeline import keypoint_term
+    from eetorch.session.build import keypoint_term
     from eetorch.session.stream import build_engine
 
     kp = keypoint_term(cfg["keypoints"], detect_keypoints(frames), seq)

@@ -37,7 +37,7 @@ from eetorch.energy.keypoints import KeypointTerm  # noqa: E402
 from eetorch.ik import IKConfig  # noqa: E402
 from eetorch.inference.smc import FilterConfig, Tracker  # noqa: E402
 from eetorch.likelihood import LikelihoodConfig  # noqa: E402
-from eetorch.session.pipeline import build_space, build_subject, keypoint_term  # noqa: E402
+from eetorch.session.build import build_space, build_subject, keypoint_term  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -65,7 +65,7 @@ from eetorch.inference.smc import (  # noqa: E402
     train_first_frame,
 )
 from eetorch.likelihood import LikelihoodConfig, energy  # noqa: E402
-from eetorch.session.pipeline import build_keypoints, build_space, build_subject  # noqa: E402
+from eetorch.session.build import build_keypoints, build_space, build_subject  # noqa: E402
 from eetorch.spaces.end_effector import EndEffectorSpace  # noqa: E402
 
 CONF = Path(__file__).resolve().parents[1] / "conf"

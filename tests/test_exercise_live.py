@@ -348,7 +348,7 @@ def test_a_sequences_known_start_calibrates_the_live_fit_as_offline(short_sequen
     pytest.importorskip("mediapipe")
     from eetorch.detect.sequence import detect_keypoints
     from eetorch.inference.online import run_online
-    from eetorch.session.pipeline import keypoint_term
+    from eetorch.session.build import keypoint_term
     from eetorch.session.stream import FileFeed, build_engine
 
     cfg = live_cfg()

@@ -1,6 +1,6 @@
 """The streaming pipeline (eetorch.session.stream) and the causal keypoint evidence (eetorch.session.detector).
 
-References: the offline builder (eetorch.session.pipeline.keypoint_term on detect_keypoints of the same
+References: the offline builder (eetorch.session.build.keypoint_term on detect_keypoints of the same
 frames), the offline tracker (eetorch.inference.smc.track), the sequential loop (no worker), and
 for the camera a fake capture that releases numbered frames at a fixed rate.
 """
@@ -17,8 +17,8 @@ from eetorch.data import load_sequence
 from eetorch.detect.mediapipe import PoseDetector
 from eetorch.detect.sequence import detect_keypoints
 from eetorch.inference.smc import TrackStep
+from eetorch.session.build import keypoint_term
 from eetorch.session.detector import KeypointStream
-from eetorch.session.pipeline import keypoint_term
 from eetorch.session.stream import (
     CameraFeed,
     DetectorWorker,
@@ -119,7 +119,7 @@ def test_pipelined_equals_sequential_and_offline(clip):
     """The worker's run gives the poses of the loop without one, bit for bit, and both those of
     the offline tracker on the offline keypoints of the same frames."""
     from eetorch.inference.smc import track
-    from eetorch.session.pipeline import build_subject
+    from eetorch.session.build import build_subject
     from eetorch.session.stream import _smc_engine
 
     seq, frames, kp = clip
@@ -161,7 +161,7 @@ def test_resized_view_as_run_tracking_would_call_it(clip):
     tracking on the view; the poses of the offline path (build_keypoints' resize, track)."""
     from eetorch.data.resize import resize_keypoints, tracking_view
     from eetorch.inference.smc import track
-    from eetorch.session.pipeline import build_subject
+    from eetorch.session.build import build_subject
     from eetorch.session.stream import _smc_engine, resized
 
     seq, frames, kp = clip
@@ -204,7 +204,7 @@ def test_unreadable_frame_keeps_the_frames_before(clip):
         def step(self, f):
             return TrackStep(0, torch.ones(1, body.dof), 1.0, 0.0)
 
-    from eetorch.session.pipeline import build_subject
+    from eetorch.session.build import build_subject
 
     body = build_subject(tracker_cfg(), seq.initial_joints)[0]
     res, _, _ = track_frames(broken(), 8, lambda k: Engine(), body)

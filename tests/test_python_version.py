@@ -111,7 +111,7 @@ def test_what_the_refusal_names_runs_without_mediapipe(short_sequence, tmp_path,
 
 def test_the_refusal_says_which_python_has_the_wheel(monkeypatch):
     """On Python >= 3.13 the line says why installing cannot help; below, how to install."""
-    from eetorch.session.pipeline import mediapipe_missing
+    from eetorch.session.build import mediapipe_missing
 
     below = mediapipe_missing("auto")
     assert 'pip install -e ".[keypoints]"' in below and "Python 3.12" not in below

@@ -15,7 +15,8 @@ from eetorch.data import REQUIRED_METRIC_KEYS, SequenceFormatError
 from eetorch.ik import IKConfig
 from eetorch.inference.smc import FilterConfig
 from eetorch.likelihood import LikelihoodConfig
-from eetorch.session.pipeline import build_space, run_tracking
+from eetorch.session.build import build_space
+from eetorch.session.pipeline import run_tracking
 
 CONF = str(Path(__file__).resolve().parents[1] / "conf")
 
@@ -123,18 +124,18 @@ def test_keypoints_auto_and_mediapipe_both_refuse_without_mediapipe(short_sequen
     """MediaPipe's absence cannot be produced in this process with it installed: the
     availability check is replaced (tests/test_python_version.py blocks the real import in a
     process of its own). Neither source falls back quietly; ``none`` is no detector."""
-    import eetorch.session.pipeline as pipeline
+    import eetorch.session.build as build
     from eetorch.data import load_sequence
     from eetorch.errors import ConfigError
 
     seq = load_sequence(short_sequence)
-    monkeypatch.setattr(pipeline, "mediapipe_available", lambda: False)
+    monkeypatch.setattr(build, "mediapipe_available", lambda: False)
     for source in ("auto", "mediapipe"):
         with pytest.raises(
             ConfigError, match=f"keypoints.source={source}.*needs MediaPipe.*\\+experiment=ee25"
         ):
-            pipeline.build_keypoints({"source": source}, seq, 3)
-    assert pipeline.build_keypoints({"source": "none"}, seq, 3) is None
+            build.build_keypoints({"source": source}, seq, 3)
+    assert build.build_keypoints({"source": "none"}, seq, 3) is None
 
 
 def test_the_fit_refuses_without_keypoints(short_sequence, tmp_path, monkeypatch):

@@ -154,7 +154,7 @@ def test_smoother_lowers_the_error_of_a_noisy_online_fit_on_a_rendered_sequence(
     from eetorch.energy.keypoints import KeypointTerm
     from eetorch.inference.online import run_online
     from eetorch.metrics import mpjpe_per_frame, project_points
-    from eetorch.session.pipeline import build_fit, build_subject, run_smoother
+    from eetorch.session.build import build_fit, build_subject, run_smoother
 
     seq = load_sequence(short_sequence)
     T = seq.num_frames
@@ -185,7 +185,7 @@ def test_a_found_start_is_smoothed_a_known_one_held(short_sequence):
     from eetorch.energy.keypoints import KeypointTerm
     from eetorch.inference.online import run_online
     from eetorch.metrics import mpjpe_per_frame, project_points
-    from eetorch.session.pipeline import build_fit, build_subject, run_smoother
+    from eetorch.session.build import build_fit, build_subject, run_smoother
 
     seq = load_sequence(short_sequence)
     T, gt = seq.num_frames, seq.gt_joints

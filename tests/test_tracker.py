@@ -389,7 +389,8 @@ def test_the_paper_filter_through_the_pipeline_is_the_plain_filter_loop(short_se
     from eetorch.features import compute_features
     from eetorch.filter.smc import ParticleFilter
     from eetorch.inference.smc import PoseModel, image_to_tensor, train_first_frame
-    from eetorch.session.pipeline import build_space, build_subject, run_tracking
+    from eetorch.session.build import build_space, build_subject
+    from eetorch.session.pipeline import run_tracking
 
     conf = str(Path(__file__).resolve().parents[1] / "conf")
     T = 6

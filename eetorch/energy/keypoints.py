@@ -2,7 +2,7 @@
 their terms (2-D reprojection, 3-D shape, pelvis depth, the given root, the refinement).
 
 :class:`KeypointTerm` holds the detections of every frame (arrays indexed by frame ``t``) as
-:func:`eetorch.session.pipeline.keypoint_term` builds them from ``conf/keypoints``. The inference engines
+:func:`eetorch.session.build.keypoint_term` builds them from ``conf/keypoints``. The inference engines
 read one frame at a time, :meth:`KeypointTerm.frame` (a :class:`FrameKeypoints`), at the step that
 tracks it, so a stream that fills the rows as the detector delivers them (a live session) gives
 the same evidence as a whole sequence detected beforehand.

@@ -21,7 +21,7 @@ Where a frame goes (``python -m eetorch.live``, :func:`run_live`):
    ``live.mp4`` (:class:`eetorch.data.encode.VideoWriter`).
 5. **session sinks**, at the end of the source or on quitting (q, Esc, Ctrl-C, SIGTERM,
    SIGHUP): :meth:`LiveSession.finish` smooths the session (``smoother=sequence``:
-   :func:`eetorch.session.pipeline.run_smoother`) and writes the poses and the report
+   :func:`eetorch.session.build.run_smoother`) and writes the poses and the report
    (:func:`eetorch.exercise.report.write_report`); ``live.json``; the patient's record
    (:class:`eetorch.exercise.session_record.SessionSink`).
 
@@ -413,7 +413,7 @@ class LiveSession:
 
         import torch
 
-        from eetorch.session.pipeline import run_smoother, smoother_holds_start
+        from eetorch.session.build import run_smoother, smoother_holds_start
 
         b = self.body
         cam = self.camera.to(device=b.device, dtype=b.dtype)
@@ -589,8 +589,8 @@ def _start(cfg: Mapping[str, Any], init, feed):
     """The camera and the start pose from the first frame of ``feed`` (no sequence given):
     ``camera.*``, ``subject.height``, ``init`` as ``python -m eetorch.run video=``."""
     from eetorch.likelihood import LikelihoodConfig
+    from eetorch.session.build import build_subject
     from eetorch.session.init import InitialisationError
-    from eetorch.session.pipeline import build_subject
     from eetorch.session.stream import SourceError
     from eetorch.session.video import find_start
 

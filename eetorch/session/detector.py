@@ -5,7 +5,7 @@ The detector itself, frame by frame, is :class:`eetorch.detect.mediapipe.PoseDet
 :class:`KeypointStream` builds the tracker's :class:`~eetorch.energy.keypoints.KeypointTerm`
 row by row (a :class:`StreamingKeypointTerm` whose row ``t`` is filled when frame ``t``'s
 detection arrives, growing as needed) with exactly the rows that
-:func:`eetorch.session.pipeline.keypoint_term` builds offline from the same detections: the 2-D joints
+:func:`eetorch.session.build.keypoint_term` builds offline from the same detections: the 2-D joints
 and confidences, the detector's placed 3-D joints relative to its pelvis (``world_scale``), the
 placed pelvis and the latched root of :class:`eetorch.energy.root.RootFollower`. Every row
 depends only on its own frame and the frames before it: the per-frame placement
@@ -63,7 +63,7 @@ class KeypointStream:
     """The keypoint evidence of a stream, one frame's detection at a time.
 
     Args:
-        kcfg: ``conf/keypoints`` (the settings of :func:`eetorch.session.pipeline.keypoint_term`).
+        kcfg: ``conf/keypoints`` (the settings of :func:`eetorch.session.build.keypoint_term`).
         camera: the tracking camera (:class:`~eetorch.camera.Camera`, the pixels of the
             frames the tracker sees).
         initial_joints: ``(10, 3)`` the known (or found) pose of frame 0, world frame.
@@ -96,7 +96,7 @@ class KeypointStream:
         from dataclasses import fields
 
         from eetorch.energy.root import RootFollowConfig
-        from eetorch.session.pipeline import keypoint_term
+        from eetorch.session.build import keypoint_term
 
         self.kcfg = dict(kcfg)
         self.camera = camera

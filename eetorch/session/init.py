@@ -71,7 +71,7 @@ INIT_METHODS: tuple[str, ...] = ("auto", *POSTURES, "keypoints")
 
 _TORSO = ("pelvis", "thorax", "l_shoulder", "r_shoulder", "neck")
 
-# A fitted subject: joints (10, 3) -> (body, theta (1, D), fit result), as pipeline.build_subject.
+# A fitted subject: joints (10, 3) -> (body, theta (1, D), fit result), as build.build_subject.
 SubjectFit = Callable[[np.ndarray], tuple[Any, torch.Tensor, Any]]
 
 
@@ -411,7 +411,7 @@ def silhouette_init(
         background: ``(H, W, 3)`` uint8 RGB estimate of the empty scene.
         camera: the scene camera (:func:`scene_camera`; its pitch is replaced when searched).
         height: subject height (m).
-        fit: builds the body model from standard joints (``pipeline.build_subject``).
+        fit: builds the body model from standard joints (``build.build_subject``).
         cfg: search settings.
         pitch_deg: the camera pitch if known, else ``None`` (searched).
         likelihood: background-subtraction settings (threshold, mask scale).
@@ -551,7 +551,7 @@ def keypoint_init(
         frames: the sequence's frames (indexable ``(H, W, 3)`` uint8 RGB).
         camera: the scene camera; its pitch is replaced unless ``pitch_deg`` is given.
         height: subject height (m), for the bone lengths.
-        fit: builds the body model from standard joints (``pipeline.build_subject``).
+        fit: builds the body model from standard joints (``build.build_subject``).
         pitch_deg: the camera pitch if known, else ``None`` (trunk made vertical).
         model_complexity: MediaPipe's model.
         proportion_frames: > 1: the body's proportions (torso, shoulder width, upper arms,

@@ -419,9 +419,9 @@ class ProcessDetector(DetectorWorker):
 
 def uses_detector(kcfg: Mapping[str, Any] | None) -> bool:
     """Whether ``conf/keypoints`` asks for the detector, as
-    :func:`eetorch.session.pipeline.build_keypoints` decides: ``source: none`` no; ``auto`` and
+    :func:`eetorch.session.build.build_keypoints` decides: ``source: none`` no; ``auto`` and
     ``mediapipe`` yes, and a ConfigError where MediaPipe is not installed (no quiet fallback)."""
-    from eetorch.session.pipeline import mediapipe_available, mediapipe_missing
+    from eetorch.session.build import mediapipe_available, mediapipe_missing
 
     source = str((kcfg or {}).get("source", "none"))
     if source in ("none", "None"):
@@ -512,7 +512,7 @@ def _smc_engine(
     from eetorch.ik import IKConfig
     from eetorch.inference.smc import FilterConfig, Tracker
     from eetorch.likelihood import LikelihoodConfig
-    from eetorch.session.pipeline import build_space
+    from eetorch.session.build import build_space
 
     space = build_space(dict(cfg["space"]), body, IKConfig(**dict(cfg["ik"])))
     return Tracker(
@@ -540,7 +540,7 @@ def _fit_engine(
     sequence's, not the detector's), as :func:`eetorch.session.pipeline.run_tracking` does."""
     import torch
 
-    from eetorch.session.pipeline import build_fit
+    from eetorch.session.build import build_fit
 
     with torch.no_grad():
         joints = body.points(theta0)[0, body.standard_index].detach().cpu().double().numpy()
@@ -562,10 +562,10 @@ def build_engine(
     (``known_start``: they are a sequence's known first pose, see :data:`ENGINES`).
 
     Returns:
-        ``(engine, body)``: the body model (:func:`eetorch.session.pipeline.build_subject`) turns the
+        ``(engine, body)``: the body model (:func:`eetorch.session.build.build_subject`) turns the
         engine's poses into joints.
     """
-    from eetorch.session.pipeline import build_subject
+    from eetorch.session.build import build_subject
 
     name = str(cfg.get("engine") or "smc")
     if name not in ENGINES:

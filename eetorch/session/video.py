@@ -89,7 +89,7 @@ def video_sequence(
         camera: ``conf/run.yaml`` ``camera`` (file, hfov_deg, height, pitch_deg).
         subject: ``conf/run.yaml`` ``subject`` (height).
         init: :class:`eetorch.session.init.InitConfig`.
-        fit: builds the body from standard joints (``pipeline.build_subject``).
+        fit: builds the body from standard joints (``build.build_subject``).
         background: ``median`` (the empty scene estimated from the video) or ``none``.
         background_samples: frames of the median.
         likelihood: :class:`~eetorch.likelihood.LikelihoodConfig` (foreground settings).
