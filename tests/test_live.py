@@ -188,6 +188,77 @@ def test_resized_view_as_run_tracking_would_call_it(clip):
     assert got.wall_seconds_per_frame > 0 and got.keypoints.seconds_per_frame > 0
 
 
+def test_replayed_detections_give_the_detectors_poses(clip):
+    """An offline run replays its sequence's detections into the stream
+    (``track_frames(detections=...)``, what run_tracking does): frame by frame the rows a
+    detector in the loop gives, the same keypoint evidence and the same poses bit for bit; a
+    frame more than were detected is refused."""
+    from eetorch.detect.sequence import ReplayDetector
+    from eetorch.session.build import build_subject
+    from eetorch.session.stream import _smc_engine
+
+    seq, frames, kp = clip
+    rep = ReplayDetector(kp)
+    for t in range(len(frames)):
+        row = rep(None)
+        assert len(row) == 1 and row.image_size == kp.image_size
+        np.testing.assert_array_equal(row.landmarks_world[0], kp.landmarks_world[t])
+        np.testing.assert_array_equal(row.uv[0], kp.uv[t])
+        assert bool(row.detected[0]) == bool(kp.detected[t])
+    with pytest.raises(IndexError, match="frame 12 asked, 12 detected"):
+        rep(None)
+    cfg = tracker_cfg()
+    body, theta0, _ = build_subject(cfg, seq.initial_joints)
+    cam = seq.camera.to(dtype=body.dtype)
+
+    def engine(k):
+        return _smc_engine(cfg, body, theta0, cam, seq.background, k)
+
+    T = len(frames)
+    kw = dict(kcfg=cfg["keypoints"], camera=seq.camera, initial_joints=seq.initial_joints)
+    live = track_frames(frames, T, engine, body, worker="inline", **kw)
+    replayed = track_frames(frames, T, engine, body, detections=kp, **kw)
+    assert live.result.error is None and replayed.result.error is None
+    for name in (*FIELDS, "face", "hips"):  # both streaming terms: their first T rows
+        a, b = getattr(live.keypoints, name), getattr(replayed.keypoints, name)
+        np.testing.assert_array_equal(a[:T], b[:T], err_msg=name)
+    np.testing.assert_array_equal(replayed.result.theta, live.result.theta)
+
+
+def test_the_session_root_looks_ahead_as_offline(clip):
+    """At the session's end the stream's term gets the smoother's look-ahead root
+    (``KeypointStream.look_ahead``), row for row the one the offline builder gives: on the
+    clip's detections moved sideways 6 px a frame, so the root latches and follows."""
+    from eetorch.energy.root import RootFollowConfig
+
+    seq, frames, kp = clip
+    T = len(frames)
+    shift = 6.0 * np.arange(T)[:, None]
+    moved = __import__("dataclasses").replace(
+        kp,
+        uv=kp.uv + np.stack([shift, 0 * shift], -1),
+        landmarks_px=kp.landmarks_px + np.stack([shift, 0 * shift, 0 * shift], -1),
+    )
+    kcfg = {**KCFG, "root_session_window": 3}
+    off = keypoint_term(kcfg, moved, seq)
+    ks = KeypointStream(kcfg, seq.camera, seq.initial_joints)
+    for t in range(T):
+        ks.push(moved.rows(t, t + 1))
+    assert ks.term.session_root is None  # the causal rows only, until the session ends
+    term = ks.look_ahead()
+    assert term is ks.term and ks._follower.latched_at is not None  # the root did follow
+    np.testing.assert_array_equal(term.session_root, off.session_root)
+    np.testing.assert_array_equal(term.root[:T], off.root)
+    assert not np.array_equal(off.session_root, off.root)  # it looks ahead: not the causal rows
+    ramp = RootFollowConfig.from_keypoints(kcfg).ramp
+    assert ramp > 0
+    # without a window the smoother reads the causal root
+    ks0 = KeypointStream({**kcfg, "root_session_window": 0}, seq.camera, seq.initial_joints)
+    for t in range(T):
+        ks0.push(moved.rows(t, t + 1))
+    assert ks0.look_ahead().session_root is None
+
+
 def test_unreadable_frame_keeps_the_frames_before(clip):
     from eetorch.errors import InputError
 

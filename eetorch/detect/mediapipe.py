@@ -40,7 +40,7 @@ import os
 import tempfile
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -290,6 +290,19 @@ class Keypoints:
 
     def __len__(self) -> int:
         return int(self.uv.shape[0])
+
+    def rows(self, start: int, stop: int) -> Keypoints:
+        """Frames ``start .. stop - 1`` (the per-frame arrays sliced; the rest shared)."""
+        s = slice(int(start), int(stop))
+        return replace(
+            self,
+            uv=self.uv[s],
+            confidence=self.confidence[s],
+            detected=self.detected[s],
+            landmarks_px=self.landmarks_px[s],
+            visibility=self.visibility[s],
+            landmarks_world=self.landmarks_world[s],
+        )
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write a ``.npz`` atomically (temporary file beside it, then rename)."""

@@ -4,6 +4,8 @@
   :class:`eetorch.detect.subject.SubjectDetector` to keep to the subject) over frames ->
   :class:`eetorch.detect.mediapipe.Keypoints`.
 - :func:`sequence_keypoints`: the same for a sequence directory, cached as a ``.npz``.
+- :class:`ReplayDetector`: detections made beforehand served one frame at a time, as a
+  detector serves them (what an offline run's stream reads, :mod:`eetorch.session.stream`).
 
 Above both detectors (each one frame at a time), so that neither imports the other's user.
 Shapes: as :class:`eetorch.detect.mediapipe.Keypoints` (``T`` frames, 10 standard joints).
@@ -34,6 +36,7 @@ from eetorch.errors import InputError
 log = logging.getLogger(__name__)
 
 __all__ = [
+    "ReplayDetector",
     "default_keypoint_cache_dir",
     "detect_keypoints",
     "keypoint_cache_key",
@@ -258,3 +261,31 @@ def _padded(kp: Keypoints, T: int) -> Keypoints:
         visibility=pad(kp.visibility, 0),
         landmarks_world=pad(kp.landmarks_world, np.nan),
     )
+
+
+class ReplayDetector:
+    """Detections made beforehand (a sequence's, :func:`sequence_keypoints`), served as a
+    detector serves them: each call returns the next frame's :class:`Keypoints` (one frame,
+    ``Keypoints.rows``), whatever the frame given; so an offline run goes through the same
+    stream as a live one (:func:`eetorch.session.stream.run_stream`) without detecting again.
+
+    Args:
+        detections: ``T`` frames of detections, frame 0 first.
+
+    Raises:
+        IndexError: on a call after the ``T``-th (more frames than were detected).
+    """
+
+    def __init__(self, detections: Keypoints) -> None:
+        self.detections = detections
+        self.t = 0
+
+    def __call__(self, frame: np.ndarray | None = None) -> Keypoints:
+        t = self.t
+        if t >= len(self.detections):
+            raise IndexError(f"ReplayDetector: frame {t} asked, {len(self.detections)} detected")
+        self.t = t + 1
+        return self.detections.rows(t, t + 1)
+
+    def close(self) -> None:
+        """Nothing to release (the interface of the live detectors)."""

@@ -297,9 +297,10 @@ def sequence_detections(kcfg: Mapping[str, Any], seq, num_frames: int):
         model_complexity=int(kcfg.get("model_complexity", 1)),
         **follow,
     )
-    log.info(
-        "keypoints: MediaPipe found a person in %d of %d frames", int(kp.detected.sum()), len(kp)
-    )
+    found = int(kp.detected.sum())
+    log.info("keypoints: MediaPipe found a person in %d of %d frames", found, len(kp))
+    if found == 0:
+        log.warning("keypoints: no person detected in any frame; the pose has no evidence")
     return kp
 
 

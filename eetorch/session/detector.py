@@ -133,6 +133,7 @@ class KeypointStream:
         self._anchor_scale = float("nan")  # its factor d_0 / z_0 (scale="frame0")
         self._detect_s = 0.0
         self._camera_arrays = None  # (K, R, t, dist) of the camera, converted once
+        self._observed: list[np.ndarray] = []  # the one-scale placed pelvis per row (the root's)
         self.rows = 0
 
     def __len__(self) -> int:
@@ -168,6 +169,7 @@ class KeypointStream:
                 term.world[t] = pl[0] - pl[0, _PELVIS]
                 term.pelvis[t] = pl[0, _PELVIS]
         if term.root is not None:
+            self._observed.append(np.full(3, np.nan) if one is None else one[0, _PELVIS].copy())
             term.root[t] = self._root(t, one)
         spf = float(kp.seconds_per_frame)
         if math.isfinite(spf):
@@ -176,6 +178,29 @@ class KeypointStream:
         self.rows = t + 1
         term.__dict__["_rows"] = t + 1
         return t
+
+    def look_ahead(self) -> StreamingKeypointTerm:
+        """The session's end: give :attr:`term` the session smoother's root over the rows so
+        far (``session_root``: :func:`eetorch.energy.root.session_root` of the placed pelvis,
+        half window ``keypoints.root_session_window``), which may look ahead as the causal
+        root cannot, as :func:`eetorch.session.pipeline.keypoint_term` gives it offline; none
+        where the root is not followed, the window is 0 or the root never latched.
+
+        Returns:
+            :attr:`term` (its rows unchanged; only ``session_root`` is set).
+        """
+        from eetorch.energy.root import session_root
+
+        term = self.term
+        half = int(self.kcfg.get("root_session_window", 0))
+        late = None
+        if term.root is not None and half > 0 and self._follower is not None:
+            T = self.rows
+            late = session_root(np.stack(self._observed[:T]), term.root[:T],
+                                self._follower.latched_at, half_window=half,
+                                ramp=self._root_cfg.ramp)  # fmt: skip
+        object.__setattr__(term, "session_root", late)
+        return term
 
     # ----------------------------------------------------------------------------------
 

@@ -26,8 +26,7 @@ from eetorch.data import load_sequence, write_results
 from eetorch.data.legs import LEGS_FILE, write_legs
 from eetorch.errors import ConfigError, WriteError
 from eetorch.ik import IKConfig
-from eetorch.inference.online import TrackResult, run_online
-from eetorch.inference.smc import FilterConfig, track
+from eetorch.inference.smc import FilterConfig, Tracker
 from eetorch.likelihood import LikelihoodConfig
 from eetorch.metrics import tracking_metrics
 from eetorch.session.build import (
@@ -35,13 +34,13 @@ from eetorch.session.build import (
     build_fit,
     build_space,
     build_subject,
-    detections_term,
     mediapipe_available,
     mediapipe_missing,
     run_smoother,
     sequence_detections,
     smoother_holds_start,
 )
+from eetorch.session.stream import track_frames
 from eetorch.sweep import (
     atomic_path,
     completed_run,
@@ -188,37 +187,37 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         if float((ecfg.get("depth") or {}).get("weight", 0.0)) > 0:
             kcfg["depth_sigma"] = float(ecfg["depth"].get("sigma", 0.15))
     detections = sequence_detections(kcfg, seq, T)
-    keypoints = None if detections is None else detections_term(kcfg, detections, seq, view, factor)
-    if str((cfg.get("inference") or {}).get("name", "smc")) == "fit" and keypoints is None:
+    inference = str((cfg.get("inference") or {}).get("name", "smc"))
+    if inference == "fit" and detections is None:
         source = kcfg.get("source")  # none (auto or mediapipe without MediaPipe refused above)
         raise ConfigError(
             f"inference=fit needs the detector's keypoints (keypoints.source={source}): pip "
             'install -e ".[keypoints]", or +experiment=ee25 for the paper\'s filter on the '
             "image alone"
         )
+    engines = []
 
-    inference = str((cfg.get("inference") or {}).get("name", "smc"))
-    if inference == "fit":
-        engine = build_fit(
-            cfg, body, camera, theta0, background, keypoints, seq.initial_joints, init is None
-        )
-        result = run_online(engine, islice(iter(view.frames), T), T, body, progress=progress)
-    else:
-        result: TrackResult = track(
-            islice(iter(view.frames), T),
-            T,
-            space,
-            body,
-            camera,
-            theta0,
-            background,
-            likelihood,
-            P,
-            filt,
-            seed=int(cfg.get("seed", 0)),
-            progress=progress,
-            keypoints=keypoints,
-        )
+    def make_engine(keypoints):
+        """The engine on the stream's keypoint term (``None`` without detections)."""
+        if inference == "fit":
+            engine = build_fit(
+                cfg, body, camera, theta0, background, keypoints, seq.initial_joints, init is None
+            )
+        else:
+            engine = Tracker(space, body, camera, theta0, background, likelihood, P, filt,
+                             int(cfg.get("seed", 0)), keypoints)  # fmt: skip
+        engines.append(engine)
+        return engine
+
+    # the same loop as a live session's (session/stream.py): the frames from the file, the
+    # detections made beforehand replayed frame by frame into the causal keypoint evidence
+    result, keypoints, _ = track_frames(
+        view.frames, T, make_engine, body,
+        kcfg=None if detections is None else kcfg, camera=view.camera,
+        initial_joints=seq.initial_joints, factor=factor, fps=float(seq.fps or 25.0),
+        progress=progress, detections=detections, look_ahead=True,
+    )  # fmt: skip
+    engine = engines[0]
     if bar is not None:
         bar.close()
 

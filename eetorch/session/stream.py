@@ -22,8 +22,11 @@ filter :class:`eetorch.inference.smc.Tracker`; :data:`ENGINES` maps a name
 interface plugs in with :func:`register_engine`.
 
 :func:`track_frames` runs a whole sequence through the pipeline and returns the
-:class:`~eetorch.inference.online.TrackResult` that :func:`eetorch.inference.smc.track` returns
-(what ``python -m eetorch.run video=`` and ``python -m eetorch.exercise`` need).
+:class:`~eetorch.inference.online.TrackResult` that :func:`eetorch.inference.smc.track` returns:
+every offline run (``python -m eetorch.run``, a video, ``python -m eetorch.exercise``) goes
+through it, its detections made beforehand and replayed frame by frame
+(:class:`~eetorch.detect.sequence.ReplayDetector`), so a run and a live session are one loop
+with other sources and sinks.
 
 Shapes: ``D`` joint angles; frames are uint8 RGB ``(H, W, 3)``.
 """
@@ -780,6 +783,8 @@ def track_frames(
     worker: str = "thread",
     fps: float = 25.0,
     progress: Callable[[int, float], None] | None = None,
+    detections=None,
+    look_ahead: bool = False,
 ):
     """A sequence tracked through the pipeline, as :func:`eetorch.inference.smc.track` does.
 
@@ -796,6 +801,12 @@ def track_frames(
         worker: where the detector runs (:data:`WORKERS`).
         fps: the frame rate (for the feed).
         progress: called as ``progress(t, seconds)`` after every frame from 1.
+        detections: the detections of ``frames`` made beforehand
+            (:class:`~eetorch.detect.mediapipe.Keypoints`, a sequence's cache), replayed
+            frame by frame (:class:`~eetorch.detect.sequence.ReplayDetector`) instead of
+            detecting again; ``None``: the detector runs (``worker``).
+        look_ahead: at the end give the keypoint term the session smoother's root
+            (:meth:`~eetorch.session.detector.KeypointStream.look_ahead`).
 
     Returns:
         :class:`StreamResult` ``(result, keypoints, wall_seconds_per_frame)``: the
@@ -812,7 +823,12 @@ def track_frames(
         from eetorch.session.detector import KeypointStream
 
         ks = KeypointStream(kcfg, camera, initial_joints, factor)
-        det = detector_worker(worker, **detector_settings(kcfg, camera, initial_joints, factor))
+        if detections is not None:  # made beforehand: replayed in the loop, no worker needed
+            from eetorch.detect.sequence import ReplayDetector
+
+            det = DetectorWorker(lambda: ReplayDetector(detections))
+        else:
+            det = detector_worker(worker, **detector_settings(kcfg, camera, initial_joints, factor))
     engine = make_engine(None if ks is None else ks.term)
     D = body.dof
     theta = np.full((num_frames, D), np.nan)
@@ -846,7 +862,8 @@ def track_frames(
         ess[0] = float(getattr(engine, "num_particles", np.nan))
     res = track_result(body, theta, ess, secs, error)
     wall = float(np.mean(np.diff(out_at[1:]))) if len(out_at) > 2 else 0.0
-    return StreamResult(res, None if ks is None else ks.term, wall)
+    term = None if ks is None else (ks.look_ahead() if look_ahead else ks.term)
+    return StreamResult(res, term, wall)
 
 
 class StreamResult(NamedTuple):
