@@ -348,25 +348,34 @@ def test_a_sequences_known_start_calibrates_the_live_fit_as_offline(short_sequen
     pytest.importorskip("mediapipe")
     from eetorch.detect.sequence import detect_keypoints
     from eetorch.inference.online import run_online
-    from eetorch.session.build import keypoint_term
+    from eetorch.session.build import keypoint_term, run_smoother
     from eetorch.session.stream import FileFeed, build_engine
 
     cfg = live_cfg()
     seq = load_sequence(short_sequence)
     frames = [seq.frames[t] for t in range(6)]
-    got = {}
+    got, sessions = {}, {}
     for known in (True, False):
         live = LiveSession(cfg, seq.camera, seq.initial_joints, "shoulder_abduction", seq.fps,
                            seq.background, known_start=known)  # fmt: skip
         with live.detector("inline") as det:
-            theta = [o.theta for o in live.frames(FileFeed(iter(frames), seq.fps), det, False)]
-        got[known] = (np.stack([np.asarray(t).reshape(-1) for t in theta]), live.engine.calibrated)
+            out = list(live.frames(FileFeed(iter(frames), seq.fps), det, False))
+        got[known] = (np.stack([o.theta for o in out]), live.engine.calibrated)
+        sessions[known] = (live, np.stack([o.joints for o in out]))
     assert got[True][1] is not None and len(got[True][1]) == len(frames)
     assert got[False][1] is None
     kp = keypoint_term(cfg["keypoints"], detect_keypoints(frames), seq)
     engine, body = build_engine(cfg, seq.camera, seq.initial_joints, seq.background, kp, True)
-    np.testing.assert_array_equal(run_online(engine, iter(frames), len(frames), body).theta,
-                                  got[True][0])  # fmt: skip
+    online = run_online(engine, iter(frames), len(frames), body)
+    np.testing.assert_array_equal(online.theta, got[True][0])
+    # the session's end: the live smoother is the offline run's on the same poses and evidence
+    # (the offline term's look-ahead root, the fit's own terms and choices)
+    live, joints = sessions[True]
+    _, smoothed = live._smoothed(joints, got[True][0])
+    cam = seq.camera.to(device=body.device, dtype=body.dtype)
+    ref, _ = run_smoother(cfg, body, cam, online, kp, engine, known_start=True)
+    np.testing.assert_array_equal(smoothed, ref)
+    assert not np.array_equal(smoothed, got[True][0])  # the smoother moved the poses
 
 
 def test_exercise_on_a_video_reads_no_other_sequence(clip, tmp_path):

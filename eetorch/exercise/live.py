@@ -405,7 +405,9 @@ class LiveSession:
     def _smoothed(self, joints: np.ndarray, theta: np.ndarray):
         """``(joints, theta)`` of the session smoother (``smoother=sequence``) on the tracked
         poses, or ``None`` (``smoother=none``, fewer than 3 frames); the online fit's terms and
-        left/right choices where the engine is the fit."""
+        left/right choices where the engine is the fit, and the root that looks ahead
+        (:meth:`~eetorch.session.detector.KeypointStream.look_ahead`): the smoother of
+        ``python -m eetorch.run`` on the same frames."""
         scfg = self.cfg.get("smoother") or {}
         if str(scfg.get("name", "none")) != "sequence" or len(theta) < 3:
             return None
@@ -419,7 +421,8 @@ class LiveSession:
         cam = self.camera.to(device=b.device, dtype=b.dtype)
         online = SimpleNamespace(theta=np.asarray(theta, dtype=np.float64), joints=joints)
         engine = self.engine if hasattr(self.engine, "terms") else None
-        term = None if self.keypoints is None else self.keypoints.term
+        # the session's root looks ahead now that the session is over, as a run's does
+        term = None if self.keypoints is None else self.keypoints.look_ahead()
         held = smoother_holds_start(self.cfg, self.known_start)
         th, seconds = run_smoother(self.cfg, b, cam, online, term, engine, known_start=held)
         with torch.no_grad():
