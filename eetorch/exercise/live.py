@@ -65,12 +65,11 @@ from eetorch.angles import (
     thigh_ratios,
 )
 from eetorch.catalogue import MIN_SEEN_FRACTION, Exercise, counted_on, get_exercise
-from eetorch.data.legs import LEGS_FILE, write_legs
 from eetorch.exercise.overlay import draw_feedback
 from eetorch.exercise.prescription import Prescription, default_prescription
 from eetorch.exercise.reliability import frame_flags, unsure_angles
 from eetorch.exercise.repetitions import ExerciseCounter
-from eetorch.joints import STANDARD_JOINTS
+from eetorch.session.sinks import write_poses
 
 log = logging.getLogger("eetorch.live")
 
@@ -468,23 +467,17 @@ class LiveSession:
         outdir.mkdir(parents=True, exist_ok=True)
         joints, theta = np.stack(self._joints), np.stack(self._theta)
         smoothed = self._smoothed(joints, theta)
-        from eetorch.errors import writing
-
-        names = np.array(STANDARD_JOINTS)
+        online = None
         if smoothed is not None:  # the statistics from the whole session (conf/smoother)
-            with writing(outdir / "poses_online.npz"):
-                np.savez(outdir / "poses_online.npz", joints3d=joints, joint_names=names)
+            online = joints
             joints, theta = smoothed
-        with writing(outdir / "poses.npz"):
-            np.savez(outdir / "poses.npz", joints3d=joints, joint_names=names)
-        with writing(outdir / "angles.npz"):
-            np.savez(outdir / "angles.npz", theta=theta, dof_names=np.array(self.dof_names))
-        legs = None
+        legs = found = None
         if self.keypoints is not None:  # the detector's legs (what a leg exercise counts on)
             pts, seen = np.stack(self._leg_points), np.stack(self._leg_seen)
             px = np.stack(self._leg_pixels)
-            write_legs(outdir / LEGS_FILE, pts, seen, px)
-            legs = hip_flexion_image(px, seen)
+            found, legs = (pts, seen, px), hip_flexion_image(px, seen)
+        # the pose files, as a run writes them (session/sinks.py), each atomically
+        write_poses(outdir, theta, self.dof_names, joints=joints, online=online, legs=found)
         fps = self.analysis_fps(live)
         session = analyse(
             joints, fps, self.exercise, self.prescription, theta, self.dof_names,

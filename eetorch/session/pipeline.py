@@ -23,7 +23,6 @@ import eetorch
 from eetorch.background import resolve_background
 from eetorch.body.skeleton import STANDARD_JOINTS
 from eetorch.data import load_sequence, write_results
-from eetorch.data.legs import LEGS_FILE, write_legs
 from eetorch.errors import ConfigError, WriteError
 from eetorch.ik import IKConfig
 from eetorch.inference.smc import FilterConfig, Tracker
@@ -40,6 +39,7 @@ from eetorch.session.build import (
     sequence_detections,
     smoother_holds_start,
 )
+from eetorch.session.sinks import detector_legs, write_poses
 from eetorch.session.stream import track_frames
 from eetorch.sweep import (
     atomic_path,
@@ -278,8 +278,6 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
         on = score(online[1])
         metrics["online"] = {k: v for k, v in on.items() if k not in ("config",)}
         metrics["smoother_seconds"] = smoother_seconds
-        with atomic_path(outdir / "poses_online.npz") as tmp:
-            np.savez(tmp, joints3d=online[1], joint_names=np.array(STANDARD_JOINTS))
     metrics["error"] = result.error
     metrics["config_hash"] = chash
     metrics["eetorch_version"] = eetorch.__version__
@@ -287,14 +285,11 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     metrics["sequence_path"] = str(seq.path)
     metrics["tags"] = sequence_tags(seq.path)
     metrics["config"] = hashed_config(cfg)
-    with atomic_path(outdir / "angles.npz") as tmp:  # before metrics.json: resume needs both
-        np.savez(tmp, theta=result.theta, dof_names=np.array(body.dof_names))
-    if detections is not None:  # what the legs' exercises are counted on (eetorch.data.legs)
-        from eetorch.detect.mediapipe import leg_pixels, leg_points
-
-        n = est.shape[0]
-        pts, seen = leg_points(detections.landmarks_world[:n], detections.visibility[:n])
-        write_legs(outdir / LEGS_FILE, pts, seen, leg_pixels(detections.landmarks_px[:n]))
+    # the session's pose files (the live session's sinks too), before metrics.json: resume
+    # needs both; the legs are what the legs' exercises are counted on (eetorch.data.legs)
+    legs = None if detections is None else detector_legs(detections, est.shape[0])
+    write_poses(outdir, result.theta, body.dof_names,
+                online=None if online is None else online[1], legs=legs)  # fmt: skip
     write_results(outdir, est, STANDARD_JOINTS, metrics)  # atomic
     if result.error:
         log.error("tracking stopped early: %s (frames tracked so far are saved)", result.error)
