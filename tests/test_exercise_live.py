@@ -85,8 +85,10 @@ def test_stopped_sessions_still_write_the_report(clip, tmp_path, monkeypatch):
     rep = run_live(live_cfg(f"source={clip}", "max_frames=4"), tmp_path / "max")
     assert rep["frames"] == 4 and rep["stopped"] == "max_frames=4"
     assert (tmp_path / "max" / "report.html").is_file()
+    from eetorch.exercise import screen
+
     calls = []
-    draw = live_mod.draw_feedback
+    draw = screen.draw_feedback
 
     def quit_at_third(*a, **kw):  # Ctrl-C while the third frame is drawn
         calls.append(1)
@@ -94,7 +96,7 @@ def test_stopped_sessions_still_write_the_report(clip, tmp_path, monkeypatch):
             raise KeyboardInterrupt
         return draw(*a, **kw)
 
-    monkeypatch.setattr(live_mod, "draw_feedback", quit_at_third)
+    monkeypatch.setattr(screen, "draw_feedback", quit_at_third)
     rep = run_live(live_cfg(f"source={clip}"), tmp_path / "quit")
     assert rep["stopped"] == "interrupted (Ctrl-C)" and rep["frames"] == 3
     summary = json.loads((tmp_path / "quit" / "summary.json").read_text())

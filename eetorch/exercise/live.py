@@ -16,14 +16,21 @@ Where a frame goes (``python -m eetorch.live``, :func:`run_live`):
    pose's clinical angles (:mod:`eetorch.angles`), the repetition counter
    (:class:`eetorch.exercise.repetitions.ExerciseCounter`), the reliability marks
    (:mod:`eetorch.exercise.reliability`) and where to stand (:mod:`eetorch.exercise.view`).
-4. **per-frame sinks**: in :func:`_run_live`'s loop, :meth:`_Screen.show` draws the overlay
+4. **per-frame sinks**: in :func:`_run_live`'s loop,
+   :meth:`eetorch.exercise.screen.Screen.show` draws the overlay
    (:func:`eetorch.exercise.overlay.draw_feedback`), shows it in a window and/or records
    ``live.mp4`` (:class:`eetorch.data.encode.VideoWriter`).
 5. **session sinks**, at the end of the source or on quitting (q, Esc, Ctrl-C, SIGTERM,
    SIGHUP): :meth:`LiveSession.finish` smooths the session (``smoother=sequence``:
-   :func:`eetorch.session.build.run_smoother`) and writes the poses and the report
+   :func:`eetorch.session.build.run_smoother`, the root looking ahead,
+   :meth:`~eetorch.session.detector.KeypointStream.look_ahead`) and writes the pose files
+   (:func:`eetorch.session.sinks.write_poses`, as a run does) and the report
    (:func:`eetorch.exercise.report.write_report`); ``live.json``; the patient's record
    (:class:`eetorch.exercise.session_record.SessionSink`).
+
+A run (``python -m eetorch.run``, :func:`eetorch.session.pipeline.run_tracking`) goes through
+the same loop (steps 2 and 5's smoother and pose files), its detections replayed from its
+cache; docs/architecture.md sets the two side by side.
 
 ``python -m eetorch.live`` (``conf/exercise_live.yaml``): ``source=0`` (a camera) or
 ``source=clip.mp4`` with nothing else finds the camera from ``camera.*``, the subject from
@@ -32,8 +39,9 @@ eetorch.run video=``); ``sequence.path=DIR`` instead takes a sequence's calibrat
 known start pose and plate (and its frames without ``source``). It shows the overlay in a
 window where OpenCV has a GUI and a display exists, else records ``live.mp4``; quitting or the
 end of the source writes ``live.json``, the report and the poses of the frames tracked so far.
-The engine is ``engine=`` (default the keypoint-anchored particle filter of ``conf/run.yaml``);
-without a detector (``keypoints=none``, the paper's filter) there are no reliability marks.
+The engine is ``engine=`` (default ``fit``, the online fit of ``conf/run.yaml``; ``smc`` the
+particle filter); without a detector (``keypoints=none``, the paper's filter) there are no
+reliability marks.
 
 Shapes: ``T`` frames so far, ``D`` joint angles, ``(H, W, 3)`` uint8 RGB frames.
 """
@@ -65,10 +73,10 @@ from eetorch.angles import (
     thigh_ratios,
 )
 from eetorch.catalogue import MIN_SEEN_FRACTION, Exercise, counted_on, get_exercise
-from eetorch.exercise.overlay import draw_feedback
 from eetorch.exercise.prescription import Prescription, default_prescription
 from eetorch.exercise.reliability import frame_flags, unsure_angles
 from eetorch.exercise.repetitions import ExerciseCounter
+from eetorch.exercise.screen import Screen, display_settings
 from eetorch.session.sinks import write_poses
 
 log = logging.getLogger("eetorch.live")
@@ -517,18 +525,6 @@ def _sorted_percentile(xs: list[float], q: float) -> float:
     return xs[lo] + (xs[hi] - xs[lo]) * (pos - lo)
 
 
-def _display_available() -> bool:
-    import cv2
-
-    if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
-        return False
-    try:  # opencv-python-headless has no GUI
-        cv2.namedWindow("eetorch")
-        return True
-    except cv2.error:
-        return False
-
-
 class _From:
     """Frames ``k, k + 1, ...`` of ``frames`` as frames ``0, 1, ...`` (the session's)."""
 
@@ -636,71 +632,6 @@ def _start(cfg: Mapping[str, Any], init, feed):
     return found, _Prepend(first, feed)
 
 
-def _display_settings(cfg: Mapping[str, Any]) -> tuple[bool, bool, bool]:
-    """``(show a window, mirror, record live.mp4)`` from ``display`` (a group
-    ``{window, mirror}``, or ``display=false`` / ``true`` / ``auto``) and ``record``."""
-    d = cfg.get("display", "auto")
-    d = dict(d) if isinstance(d, Mapping) else {"window": d}
-    show = d.get("window", "auto")
-    show = _display_available() if str(show) == "auto" else bool(show)
-    record = cfg.get("record", "auto")
-    record = (not show) if str(record) == "auto" else bool(record)
-    return show, bool(d.get("mirror", False)), record
-
-
-class _Screen:
-    """The frame's sinks in the loop: the overlay (:func:`eetorch.exercise.overlay.draw_feedback`)
-    drawn on it, shown in a window and/or recorded to ``path`` (``live.mp4``,
-    :class:`eetorch.data.encode.VideoWriter`: fragmented MP4, it survives any stop up to its
-    last second). :meth:`close` closes the recording (``WriteError`` where its last fragment
-    cannot be written) and the window."""
-
-    def __init__(self, session: LiveSession, window: bool, mirror: bool, record: bool, path, fps):
-        from eetorch.data.encode import VideoWriter  # before the first frame is tracked
-
-        self._writer_type = VideoWriter
-        self.session, self.window, self.mirror, self.record = session, window, mirror, record
-        self.path, self.fps = Path(path), float(fps)
-        self.writer = None
-        self.encode_s: list[float] = []  # the recording's time per frame
-        self.overlay_s: list[float] = []  # the overlay's drawing time per frame
-
-    def show(self, out: LiveFrame, elapsed: float) -> bool:
-        """Draw, show and record one frame ``elapsed`` seconds into the loop; ``True`` when
-        the patient quits (q or Esc in the window)."""
-        import cv2
-
-        s = self.session
-        rate = (out.t + 1) / elapsed if elapsed > 0 else None
-        t0 = time.perf_counter()
-        img = draw_feedback(
-            out.image, out, s.camera, s.exercise, s.prescription, mirror=self.mirror, fps=rate
-        )
-        self.overlay_s.append(time.perf_counter() - t0)
-        if self.window:
-            cv2.imshow("eetorch", cv2.cvtColor(img, cv2.COLOR_RGB2BGR))
-            if cv2.waitKey(1) & 0xFF in (27, ord("q")):
-                return True
-        if self.record:
-            t1 = time.perf_counter()
-            if self.writer is None:
-                h, w = img.shape[:2]
-                self.writer = self._writer_type(self.path, self.fps, (w, h))
-            self.writer.write(img)
-            self.encode_s.append(time.perf_counter() - t1)
-        return False
-
-    def close(self) -> None:
-        try:
-            if self.writer is not None:
-                self.writer.close()
-        finally:
-            if self.window:
-                import cv2
-
-                cv2.destroyAllWindows()
-
-
 _STOPPED_BY = {
     "terminated": "terminated (SIGTERM)",
     "hangup": "hang-up (SIGHUP)",
@@ -804,7 +735,7 @@ def _run_live(cfg: Mapping[str, Any], outdir: str | Path, stop) -> dict[str, Any
     live_src = bool(feed.live)
     dropped_at_start = int(feed.dropped)
     session = LiveSession(cfg, camera, joints0, ex, fps, background, pres, found is None)
-    show, mirror, record = _display_settings(cfg)
+    show, mirror, record = display_settings(cfg)
     st = dict(cfg.get("stream") or {})
     worker, pipelined = str(st.get("worker", "thread")), bool(st.get("pipelined", True))
     report: dict[str, Any] = {
@@ -830,7 +761,7 @@ def _run_live(cfg: Mapping[str, Any], outdir: str | Path, stop) -> dict[str, Any
         input=str(source if source is not None else seq_path),
         prescription=session.prescription.to_dict(),
     )  # fmt: skip
-    screen = _Screen(session, show, mirror, record, outdir / "live.mp4", fps)
+    screen = Screen(session, show, mirror, record, outdir / "live.mp4", fps)
     out = None
     stopped, ended, error = "end of the source", "end_of_source", None
     t_start = time.perf_counter()

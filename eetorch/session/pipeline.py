@@ -1,5 +1,10 @@
 """One tracking run from plain configuration: load, fit, track, evaluate, write.
 
+The tracking itself is the live session's loop (:func:`eetorch.session.stream.track_frames`,
+:func:`~eetorch.session.stream.run_stream`): the frames read from the sequence, its detections
+(made once and cached) replayed frame by frame into the causal keypoint evidence; the parts are
+built in :mod:`eetorch.session.build`, the pose files written by :mod:`eetorch.session.sinks`.
+
 :func:`run_tracking` is what ``python -m eetorch.run`` calls; it takes a plain dict (the
 resolved Hydra config) and an output directory, builds the library's objects, and
 returns the metrics. Results (poses.npz, metrics.json) are written before the optional
