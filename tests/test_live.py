@@ -115,14 +115,13 @@ def tracker_cfg():
     return OmegaConf.to_container(cfg, resolve=True)
 
 
-def test_pipelined_equals_sequential_and_offline(clip):
-    """The worker's run gives the poses of the loop without one, bit for bit, and both those of
-    the offline tracker on the offline keypoints of the same frames."""
-    from eetorch.inference.smc import track
+def smc_engines(seq):
+    """``(cfg, body, theta0, engine)``: the live config's particle filter on ``seq`` from its
+    start pose ``theta0``, ``engine(k)`` built on keypoint term ``k`` (what ``track_frames``
+    takes)."""
     from eetorch.session.build import build_subject
     from eetorch.session.stream import _smc_engine
 
-    seq, frames, kp = clip
     cfg = tracker_cfg()
     body, theta0, _ = build_subject(cfg, seq.initial_joints)
     cam = seq.camera.to(dtype=body.dtype)
@@ -130,6 +129,17 @@ def test_pipelined_equals_sequential_and_offline(clip):
     def engine(k):
         return _smc_engine(cfg, body, theta0, cam, seq.background, k)
 
+    return cfg, body, theta0, engine
+
+
+def test_pipelined_equals_sequential_and_offline(clip):
+    """The worker's run gives the poses of the loop without one, bit for bit, and both those of
+    the offline tracker on the offline keypoints of the same frames."""
+    from eetorch.inference.smc import track
+
+    seq, frames, kp = clip
+    cfg, body, theta0, engine = smc_engines(seq)
+    cam = seq.camera.to(dtype=body.dtype)
     T = len(frames)
     runs = {}
     for worker in ("inline", "thread", "process"):
@@ -194,8 +204,6 @@ def test_replayed_detections_give_the_detectors_poses(clip):
     detector in the loop gives, the same keypoint evidence and the same poses bit for bit; a
     frame more than were detected is refused."""
     from eetorch.detect.sequence import ReplayDetector
-    from eetorch.session.build import build_subject
-    from eetorch.session.stream import _smc_engine
 
     seq, frames, kp = clip
     rep = ReplayDetector(kp)
@@ -207,13 +215,7 @@ def test_replayed_detections_give_the_detectors_poses(clip):
         assert bool(row.detected[0]) == bool(kp.detected[t])
     with pytest.raises(IndexError, match="frame 12 asked, 12 detected"):
         rep(None)
-    cfg = tracker_cfg()
-    body, theta0, _ = build_subject(cfg, seq.initial_joints)
-    cam = seq.camera.to(dtype=body.dtype)
-
-    def engine(k):
-        return _smc_engine(cfg, body, theta0, cam, seq.background, k)
-
+    cfg, body, _, engine = smc_engines(seq)
     T = len(frames)
     kw = dict(kcfg=cfg["keypoints"], camera=seq.camera, initial_joints=seq.initial_joints)
     live = track_frames(frames, T, engine, body, worker="inline", **kw)
