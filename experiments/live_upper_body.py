@@ -18,7 +18,9 @@ Each run is scored in its own camera frame against the ground truth in the true 
 joints: ``rr`` root-relative MPJPE, ``PA`` PA-MPJPE, ``cam`` camera-frame MPJPE, and ``upper``
 the MPJPE of the head, shoulders, elbows and wrists relative to the thorax (what the arm
 exercises measure, without the pelvis that the crop hides); the start's found camera pitch
-against the true one, and the runs refused at the start.
+against the true one, and the runs refused at the start; and whether the reliability marks
+tell the truth (:func:`arm_marks`): the arms' angle errors where the marks say an arm, or only
+its forearm, was unseen, and the frames they make unsure.
 
     python experiments/live_upper_body.py [--split dev] [--frames 60] [--only NAME,...]
 
@@ -129,6 +131,42 @@ def upper_mm(est, est_cam, gt, gt_cam) -> float:
     return 1e3 * float(np.linalg.norm(e - g, axis=-1).mean())
 
 
+def arm_marks(out: Path, gt: np.ndarray) -> dict:
+    """Per arm-frame (side and frame) of a run's ``angles.csv``, by what the marks say of that
+    arm (``seen``; ``forearm``: the wrist unseen, the upper arm seen; ``arm``: the shoulder or
+    elbow unseen): ``{mark: [frames, shoulder elevation abs error sum, elbow flexion abs error
+    sum]}`` against the truth ``gt (T, 10, 3)`` (both angles read against the trunk, so each
+    run's own camera frame does not matter); and the share of frames shoulder abduction
+    (the experiment's exercise) is unsure under the marks' rule before the forearm had its own
+    (``unsure_before``: any of its arm's joints unseen) and now (``unsure_now``)."""
+    import csv
+
+    from eetorch.angles import clinical_angles
+
+    with open(out / "angles.csv", newline="", encoding="utf-8") as f:
+        rows = list(csv.DictReader(f))
+    truth = clinical_angles(gt[: len(rows)])
+    res = {m: [0, 0.0, 0.0] for m in ("seen", "forearm", "arm")}
+    before = now = 0
+    for t, r in enumerate(rows):
+        flags = set(filter(None, (r.get("unsure") or "").split(";")))
+        body = any(not f.endswith(("_arm_lost", "_forearm_lost", "_leg_lost")) for f in flags)
+        before += body or any(f"{s}_{a}_lost" in flags for s in "lr" for a in ("arm", "forearm"))
+        now += body or any(f"{s}_arm_lost" in flags for s in "lr")
+        for s in "lr":
+            mark = ("arm" if f"{s}_arm_lost" in flags
+                    else "forearm" if f"{s}_forearm_lost" in flags else "seen")  # fmt: skip
+            errs = []
+            for k in (f"{s}_shoulder_elevation", f"{s}_elbow_flexion"):
+                v, g = float(r[k]) if r[k] else np.nan, float(truth[k][t])
+                errs.append(abs(v - g) if np.isfinite(v) and np.isfinite(g) else np.nan)
+            if all(np.isfinite(errs)):
+                res[mark][0] += 1
+                res[mark][1] += errs[0]
+                res[mark][2] += errs[1]
+    return {"marks": res, "unsure_before": before / len(rows), "unsure_now": now / len(rows)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--split", default="dev")
@@ -185,6 +223,7 @@ def main() -> None:
             row["flags_unsure_fraction"] = json.loads((out / "summary.json").read_text())[
                 "reliability"
             ]["fraction_unsure"]
+            row["arm_marks"] = arm_marks(out, gt[k:])
             table[f"{v}/{d.name}"] = row
             print(f"{d.name} {v}: rr {row['rr_mm']:.0f} PA {row['pa_mm']:.0f} upper "
                   f"{row['upper_mm']:.0f} cam {row['cam_mm']:.0f} mm, pitch error "
@@ -211,6 +250,23 @@ def summarise(table: dict, names: list[str]) -> None:
         print(f"| {v} | {len(ok)} | {len(rows) - len(ok)} | {m('rr_mm'):.0f} | {m('pa_mm'):.0f} | "
               f"{m('upper_mm'):.0f} | {m('cam_mm'):.0f} | {pe:.1f} | "
               f"{100 * m('flags_unsure_fraction'):.0f} % | {m('upper_mm', common):.0f} |")  # fmt: skip
+    print(
+        "\nThe marks against the truth (arm-frames; shoulder elevation / elbow flexion mean "
+        "abs error, deg) and shoulder abduction's unsure frames under the rule before / now:"
+    )
+    print("| variant | arm seen | forearm unseen | arm unseen | unsure before | unsure now |")
+    print("|---|---|---|---|---|---|")
+    for v in VARIANTS:
+        ok = [table[f"{v}/{n}"] for n in names if "arm_marks" in table.get(f"{v}/{n}", {})]
+        cells = []
+        for mark in ("seen", "forearm", "arm"):
+            n = sum(r["arm_marks"]["marks"][mark][0] for r in ok)
+            e1 = sum(r["arm_marks"]["marks"][mark][1] for r in ok) / max(n, 1)
+            e2 = sum(r["arm_marks"]["marks"][mark][2] for r in ok) / max(n, 1)
+            cells.append(f"{n}: {e1:.1f} / {e2:.1f}")
+        b = statistics.mean(r["arm_marks"]["unsure_before"] for r in ok) if ok else float("nan")
+        w = statistics.mean(r["arm_marks"]["unsure_now"] for r in ok) if ok else float("nan")
+        print(f"| {v} | {' | '.join(cells)} | {100 * b:.0f} % | {100 * w:.0f} % |")
 
 
 if __name__ == "__main__":

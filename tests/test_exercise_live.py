@@ -191,10 +191,18 @@ def test_reliability_flags():
     c[J.index("l_elbow")] = 0.2
     assert frame_flags(detection(conf=c), (320, 240)) == ("l_arm_lost",)
     assert "low_confidence" in frame_flags(detection(conf=np.full(10, 0.3)), (320, 240))
+    c[J.index("l_elbow")], c[J.index("l_wrist")] = 0.9, 0.2  # the upper arm seen, the hand not
+    assert frame_flags(detection(conf=c), (320, 240)) == ("l_forearm_lost",)
+    c[J.index("l_shoulder")] = 0.2  # ... and the shoulder not: the whole arm
+    assert frame_flags(detection(conf=c), (320, 240)) == ("l_arm_lost",)
     uv = np.full((10, 2), 100.0)
     uv[J.index("r_wrist")] = (330.0, 50.0)  # beyond the right edge, however confident
+    assert frame_flags(detection(uv=uv), (320, 240)) == ("r_forearm_lost",)
+    uv[J.index("r_wrist")] = (100.0, 250.0)  # below the picture: a webcam's hanging arm
+    assert frame_flags(detection(uv=uv), (320, 240)) == ("r_forearm_lost",)
+    uv[J.index("r_elbow")] = (100.0, 245.0)  # the elbow below it too
     assert frame_flags(detection(uv=uv), (320, 240)) == ("r_arm_lost",)
-    uv[J.index("r_wrist")] = (100.0, 100.0)
+    uv[J.index("r_wrist")] = uv[J.index("r_elbow")] = (100.0, 100.0)
     uv[J.index("head")] = (100.0, -5.0)  # the head above the picture: leaving it
     assert frame_flags(detection(uv=uv), (320, 240)) == ("out_of_frame",)
     uv[J.index("head")] = (100.0, 100.0)
@@ -206,6 +214,11 @@ def test_reliability_flags():
     assert unsure_angles(("l_arm_lost",), abd) == ("l_shoulder_abduction",)
     assert unsure_angles(("r_arm_lost",), wave) == ("r_elbow_flexion",)  # counted on the right
     assert unsure_angles(("l_arm_lost",), wave) == ()
+    # a hand out of view: the upper arm's angles stay sure, the elbow's do not
+    assert unsure_angles(("l_forearm_lost", "r_forearm_lost"), abd) == ()
+    assert unsure_angles(("r_forearm_lost",), wave) == ("r_elbow_flexion",)
+    assert unsure_angles(("l_forearm_lost",), get_exercise("elbow_flexion")) == ("l_elbow_flexion",)
+    assert unsure_angles(("l_forearm_lost",), get_exercise("shoulder_flexion")) == ()
     assert unsure_angles(("no_person",), abd) == abd.carriers()
 
 
@@ -256,11 +269,25 @@ def test_overlay_marks_unsure_angles_and_cues(short_sequence):
         frame, live_mod.LiveFrame(**base, flags=("l_arm_lost",), unsure=("l_shoulder_abduction",)),
         seq.camera, ex,
     )  # fmt: skip
+    # a hand out of view where the exercise does not read the forearm: marked, no cue
+    hand = draw_feedback(
+        frame, live_mod.LiveFrame(**base, flags=("l_forearm_lost",), unsure=()), seq.camera, ex
+    )
+    elbow = get_exercise("elbow_flexion")
+    hand_elbow = draw_feedback(
+        frame,
+        live_mod.LiveFrame(**base, flags=("l_forearm_lost",), unsure=("l_elbow_flexion",)),
+        seq.camera, elbow,
+    )  # fmt: skip
     assert sure.shape == frame.shape and (sure != frame).any()
     H = frame.shape[0]
     mid = slice(H // 2 - 20, H // 2 + 20)  # the cue's red banner in the middle
     red = lambda im: ((im[mid, :, 0] > 200) & (im[mid, :, 1] < 80)).sum()  # noqa: E731
     assert red(lost) > 10 * max(1, red(sure))
+    assert red(hand) < 2 * max(1, red(sure)) and red(hand_elbow) > 10 * max(1, red(sure))
+    orange = lambda im: ((im[..., 0] > 240) & (np.abs(im[..., 1].astype(int) - 160) < 8)  # noqa: E731
+                         & (im[..., 2] < 20)).sum()  # fmt: skip
+    assert orange(hand) > orange(sure)  # the unseen forearm drawn orange
 
 
 def reachable_bytes(obj, seen=None) -> int:

@@ -28,6 +28,8 @@ _CUES = {
     "out_of_frame": "Move back: you are leaving the picture",
     "l_arm_lost": "Left arm not seen",
     "r_arm_lost": "Right arm not seen",
+    "l_forearm_lost": "Left hand not seen",
+    "r_forearm_lost": "Right hand not seen",
     "l_leg_lost": "Left leg not seen",
     "r_leg_lost": "Right leg not seen",
     "low_confidence": "Hard to see you: more light, face the camera",
@@ -126,10 +128,12 @@ def draw_feedback(
         uv[:, 0] = (W - 1) - uv[:, 0]
     draw_skeleton(img, uv, _GREEN)
     th = max(1, W // 200)
-    for s in "lr":
-        if f"{s}_arm_lost" in out.flags and np.isfinite(uv).all():
+    for s in "lr":  # the unseen part of an arm in orange: all of it, or the forearm
+        whole, fore = f"{s}_arm_lost" in out.flags, f"{s}_forearm_lost" in out.flags
+        if (whole or fore) and np.isfinite(uv).all():
             a, b, c = (tuple(int(round(v)) for v in uv[j]) for j in ARM_JOINTS[s])
-            cv2.line(img, a, b, _ORANGE, th + 1, cv2.LINE_AA)
+            if whole:
+                cv2.line(img, a, b, _ORANGE, th + 1, cv2.LINE_AA)
             cv2.line(img, b, c, _ORANGE, th + 1, cv2.LINE_AA)
     s = max(0.45, W / 700)
     line = int(30 * s)
@@ -175,8 +179,10 @@ def draw_feedback(
     if out.dropped:
         lat += f"  dropped {out.dropped}"
     _text(img, lat, (6, H - 8), 0.8 * s, _WHITE)
-    # the cue: the first flag that matters, big, in the middle; else where to stand
-    cue = next((_CUES[f] for f in FLAGS if f in out.flags), None)
+    # the cue: the first flag that matters, big, in the middle; else where to stand (a hand
+    # out of the picture matters only where the exercise reads the forearm: its angle unsure)
+    cue = next((_CUES[f] for f in FLAGS if f in out.flags
+                and (not f.endswith("_forearm_lost") or out.unsure)), None)  # fmt: skip
     if cue is None and out.hint:
         cs = min(
             0.8 * s,
