@@ -62,3 +62,10 @@ energy:
                                # exact 18 -> 19 of 22 from the sequences, ROM within tolerance 61 ->
                                # 71 of 126 (MAE 13.6 -> 11.9 deg; jumping jacks 12.6 -> 8.7), from
                                # the videos 54 -> 61 (14.8 -> 14.0); 0.2: 63 of 126, 12.8
+      root_pitch: 0.08         # rad a frame (eetorch.run: the root's 0.03): the pelvis's forward pitch,
+                               # the hips' flexion of the upper-body model, so that a bend made at the
+                               # hips is not curled into the spine (at its 80 deg limit, the chord
+                               # short): the captured dev toe touches' ROM MAE 10.2 -> 3.5 deg, all dev
+                               # counts 19 of 22 (the same), ROM within tolerance 71 -> 76 of 126, MAE
+                               # 11.9 -> 11.5 (docs/notebook/trunk.md; the whole root at 0.08: trunk
+                               # rotation 4.2 -> 7.0)

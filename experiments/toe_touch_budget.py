@@ -87,8 +87,12 @@ def main() -> None:
     ap.add_argument("--runs", type=Path, nargs="+", required=True)
     ap.add_argument("--split", default="dev")
     ap.add_argument("--input", default="sequence", help="sequence | video")
-    ap.add_argument("--mediapipe", type=Path, default=None,
-                    help="runs directory of MediaPipe alone (default: each --runs)")
+    ap.add_argument(
+        "--mediapipe",
+        type=Path,
+        default=None,
+        help="runs directory of MediaPipe alone (default: each --runs)",
+    )
     a = ap.parse_args()
     info = json.loads((a.suite / "suite.json").read_text())
     sessions = [s for s in info["sessions"]
