@@ -122,13 +122,18 @@ def pitch_deg(cam: dict) -> float:
     return float(np.degrees(np.arcsin(np.clip(z[2], -1, 1))))
 
 
-def upper_mm(est, est_cam, gt, gt_cam) -> float:
-    """MPJPE of head, shoulders, elbows, wrists relative to the thorax, frames 1.. (mm)."""
+def upper_mm(est, est_cam, gt, gt_cam, per_joint: bool = False):
+    """MPJPE of head, shoulders, elbows, wrists relative to the thorax, frames 1.. (mm);
+    ``per_joint``: ``{joint: mm}`` instead (the left and right joints together)."""
     e, g = to_camera(est[1:], est_cam), to_camera(gt[1:], gt_cam)
     ok = np.isfinite(e).all((1, 2)) & np.isfinite(g).all((1, 2))
     e = e[ok][:, UPPER] - e[ok][:, J["thorax"] : J["thorax"] + 1]
     g = g[ok][:, UPPER] - g[ok][:, J["thorax"] : J["thorax"] + 1]
-    return 1e3 * float(np.linalg.norm(e - g, axis=-1).mean())
+    err = 1e3 * np.linalg.norm(e - g, axis=-1)  # (T, 7)
+    if not per_joint:
+        return float(err.mean())
+    names = [STANDARD_JOINTS[j].removeprefix("l_").removeprefix("r_") for j in UPPER]
+    return {n: float(err[:, [i for i, m in enumerate(names) if m == n]].mean()) for n in names}
 
 
 def arm_marks(out: Path, gt: np.ndarray) -> dict:
@@ -217,6 +222,7 @@ def main() -> None:
             row["start_frame"] = k
             row.update(score(est, est_cam, gt[k:], true_cam))
             row["upper_mm"] = upper_mm(est, est_cam, gt[k:], true_cam)
+            row["upper_joints_mm"] = upper_mm(est, est_cam, gt[k:], true_cam, per_joint=True)
             row["pitch_source"] = rep["assumed"].get("pitch_source")
             row["pitch_error_deg"] = pitch_deg(est_cam) - pitch_deg(true_cam)
             row["reprojection_rel"] = rep["assumed"]["reprojection_rel"]
@@ -250,6 +256,16 @@ def summarise(table: dict, names: list[str]) -> None:
         print(f"| {v} | {len(ok)} | {len(rows) - len(ok)} | {m('rr_mm'):.0f} | {m('pa_mm'):.0f} | "
               f"{m('upper_mm'):.0f} | {m('cam_mm'):.0f} | {pe:.1f} | "
               f"{100 * m('flags_unsure_fraction'):.0f} % | {m('upper_mm', common):.0f} |")  # fmt: skip
+    print("\nupper mm by joint (head, shoulders, elbows, wrists; relative to the thorax):")
+    print("| variant | head | shoulder | elbow | wrist |")
+    print("|---|---|---|---|---|")
+    for v in VARIANTS:
+        ok = [table[f"{v}/{n}"] for n in names if "upper_joints_mm" in table.get(f"{v}/{n}", {})]
+        cells = [
+            statistics.mean(r["upper_joints_mm"][j] for r in ok) if ok else float("nan")
+            for j in ("head", "shoulder", "elbow", "wrist")
+        ]
+        print(f"| {v} | " + " | ".join(f"{c:.0f}" for c in cells) + " |")
     print(
         "\nThe marks against the truth (arm-frames; shoulder elevation / elbow flexion mean "
         "abs error, deg) and shoulder abduction's unsure frames under the rule before / now:"
