@@ -234,7 +234,7 @@ _FIT_KEYS = ("name", "velocity", "mirror", "flips", "flip_iterations", "flip_tol
              "flip_threshold", "calibrate", "calibrate_3d", "calibrate_3d_raw", "ambiguity",
              "ambiguity_m", "switch_margin", "recover", "recover_confidence", "recover_min_joints",
              "recover_prior", "recover_iterations", "recover_from",
-             "recover_margin", "recover_after", "solver")  # fmt: skip
+             "recover_margin", "recover_after", "recover_witness", "solver")  # fmt: skip
 _SMOOTHER_KEYS = ("name", "iterations", "damping", "window", "overlap", "default", "sigma",
                   "velocity_weight", "free_start")  # fmt: skip
 _TERMS = {

@@ -554,3 +554,67 @@ def test_an_arm_off_its_detections_comes_back_onto_their_rays(body):
     assert steps[0].recovered and not any(st.recovered for st in steps[2:])
     err = (Xe[1:] - X[1:]).norm(dim=-1).amax(-1)
     assert err[0] < 0.01 and err.max() < 0.03, err  # 2-D alone: an arm's depth within 3 cm
+
+
+def _render_limbs(cam, X, bg):
+    """The limbs of joints ``X (10, 3)`` drawn thick against ``bg``: a subject's silhouette."""
+    import cv2
+
+    from eetorch.energy.silhouette import SEGMENTS
+    from eetorch.joints import STANDARD_JOINTS
+
+    uv = cam.project(X).numpy()
+    img = bg.copy()
+    for a, e in SEGMENTS:
+        pa, pe = uv[STANDARD_JOINTS.index(a)], uv[STANDARD_JOINTS.index(e)]
+        cv2.line(img, tuple(int(round(v)) for v in pa), tuple(int(round(v)) for v in pe),
+                 (230, 200, 180), 9)  # fmt: skip
+    return img
+
+
+def test_the_image_as_the_recoverys_witness(body):
+    """The recovery cannot tell whose error it is; the silhouette can. A subject standing still,
+    the fit on the truth. (a) The detector puts the right arm elsewhere (its shoulder flexed
+    2 rad more): the recovery moves the fit's arm onto those detections; with the silhouette
+    as the witness (``recover_witness``) it refuses, and the arm stays on the person. (b) The
+    fit's arm off and the detections right (the test above): with the witness the recovery
+    still brings it back. (In (a) the held arm costs 128 in the detections counted without the
+    gate, the detected arm 86 a unit of the witness's weight in the silhouette.)"""
+    from eetorch.energy.silhouette import Silhouette
+
+    T = 6
+    cam, theta, X, _ = _synthetic(body, T=T)
+    theta, X = theta[:1].repeat(T, 1), X[:1].repeat(T, 1, 1)  # standing still
+    bg = np.full((240, 320, 3), 90, np.uint8)
+    frame = _render_limbs(cam, X[0], bg)
+    wrong = theta[:1].clone()
+    wrong[:, body.dof_names.index("r_shoulder_flexion")] += 2.0
+    Xw = body.points(body.fit_clamp(wrong))[0, body.standard_index]
+    arm = list(ARMS["r"][1:])
+    uv_wrong = cam.project(X).numpy()
+    uv_wrong[:, arm] = cam.project(Xw).numpy()[arm]
+    terms = [
+        Reprojection(cam, sigma=0.01, robust="huber", gate=0.15),
+        TemporalPrior(torch.full((body.dof,), 0.2, dtype=DT)),
+        RootPosition(cam, sigma=0.02, sigma_depth=0.02),
+    ]
+
+    def track(start, uv, witness):
+        kp = KeypointTerm(uv, np.ones((T, 10)), root=X[:, 0].numpy())
+        cfg = FitConfig(flips=False, mirror=False, recover=0.1, recover_from=("rays",),
+                        recover_witness=3.0 if witness else 0.0)  # fmt: skip
+        w = Silhouette(cam, bg, weight=3.0) if witness else None  # the arm's 86 x 3 > 128
+        fit = FitTracker(body, cam, start, terms, kp, cfg, witness=w)
+        fit.start(frame)
+        steps = [fit.step(frame) for _ in range(1, T)]
+        est = torch.cat([start] + [st.theta for st in steps])
+        return (body.points(est)[:, body.standard_index] - X).norm(dim=-1)[1:, arm].amax(), steps
+
+    err, steps = track(theta[:1], uv_wrong, witness=False)  # (a) the detector believed
+    assert steps[0].recovered and err > 0.2, err
+    err, steps = track(theta[:1], uv_wrong, witness=True)  # ... the image disagrees
+    assert not any(st.recovered for st in steps) and err < 0.03, err
+    off = theta[:1].clone()  # (b) the fit's arm off, the detections right
+    off[:, body.dof_names.index("r_shoulder_flexion")] += 2.0
+    err, steps = track(body.fit_clamp(off)[:, :], cam.project(X).numpy(), witness=True)
+    assert steps[0].recovered and err < 0.03, err

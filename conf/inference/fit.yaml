@@ -36,6 +36,9 @@ recover_after: 1         # ... a part is recovered once it has been off this man
 recover_from: [placed, arms]   # ... the recovered hypotheses: placed (the detector's placed 3-D pose),
                          # arms (each arm that is off placed as the detector places it), chosen (the
                          # chosen pose itself, every detection counted)
+recover_witness: 0.0     # ... the silhouette (energy.silhouette's settings) at this weight in the
+                         # recovery's choice only: the image as a third witness of whether the held
+                         # pose or the detector's is off the person (0: off; needs the empty scene)
 solver:                  # eetorch.inference.solver.SolverConfig
   iterations: 3            # dev: the accuracy of 8 (124.5 vs 124.1 mm smoothed, angles 13.9 both),
                            # a third of the time

@@ -87,6 +87,11 @@ class FitConfig:
             row (a detector's glitch lasts a frame or two, a drift longer).
         recover_margin: energy by which a recovered hypothesis must score below the chosen one
             (the detector is not always the one that is right).
+        recover_witness: weight of the silhouette (``energy.silhouette``'s settings,
+            :class:`~eetorch.energy.silhouette.Silhouette`) in the recovery's choice only: a
+            third witness, the image itself, of whether the held pose or the detector's is the
+            one off the person; added to every hypothesis's energy before the lowest is chosen
+            (0: off; without the empty scene it measures nothing).
         recover_from: the recovered hypotheses: ``"placed"`` (the detector's placed 3-D
             pose), ``"arms"`` (the chosen pose with each arm that is off placed as the
             detector places it relative to the shoulder), ``"rays"`` (the chosen pose with
@@ -130,6 +135,7 @@ class FitConfig:
     recover_margin: float = 0.0
     recover_after: int = 1
     recover_from: tuple[str, ...] = ("placed", "arms")
+    recover_witness: float = 0.0
 
 
 def previous_detections(keypoints, t: int, dtype=torch.float64, device=None) -> Tensor | None:
@@ -167,10 +173,12 @@ class FitTracker:
         config: FitConfig = FitConfig(),
         features=None,
         start_hook=None,
+        witness=None,
     ) -> None:
         self.body, self.camera, self.theta0 = body, camera, theta0.detach()
         self.terms, self.keypoints, self.config = list(terms), keypoints, config
         self.features, self.start_hook = features, start_hook
+        self.witness = witness
         self._track_gate = any(getattr(t, "gate_mode", "") == "track" for t in self.terms)
         self._t = 0
         self.prev = self.prev2 = self.theta0
@@ -287,7 +295,7 @@ class FitTracker:
             self._off_run = {p: self._off_run.get(p, 0) + 1 for p in parts}  # consecutive frames
             lasting = [p for p in parts if self._off_run[p] >= cfg.recover_after]
             if lasting:
-                got = self._recover(theta, energy, sw, rd, k, lasting, fk, fr)
+                got = self._recover(theta, energy, sw, rd, k, lasting, fk, fr, frame)
                 if got is not None:
                     theta, energy, sw, rd, k, recovered = got
         best = theta[k : k + 1]
@@ -334,13 +342,14 @@ class FitTracker:
             off.append("trunk")
         return off
 
-    def _recover(self, theta, energy, sw, rd, k: int, off: list[str], fk, fr: Frame):
+    def _recover(self, theta, energy, sw, rd, k: int, off: list[str], fk, fr: Frame, frame=None):
         """Step 5 for the parts ``off``: the hypotheses of :attr:`FitConfig.recover_from` beside
         ``theta (H, D)`` (those from the detector's placed 3-D pose only where it has one in
         this frame), reached by IK and refined by the solver on the frame's evidence. Returns
         ``(theta, energy, sw, rd, k, True)`` of every hypothesis scored without the gate where
         a recovered one scores below the chosen one ``k`` (by ``recover_margin``), else
-        ``None``."""
+        ``None``; with a :attr:`witness` (``recover_witness``) its energy on ``frame`` counts
+        in that choice for every hypothesis."""
         cfg, b = self.config, self.body
         X = b.points(theta[k : k + 1])[0, self._std]
         goals = []
@@ -395,7 +404,13 @@ class FitTracker:
         theta, sw, rd = torch.cat(thetas), torch.cat(ss), torch.cat(cs)
         terms = self.terms if cfg.recover_prior else evidence
         fr.extra.update(gate_at=None, lr_swap=sw, calibrated=rd)
+        witness = self.witness is not None and frame is not None
+        if witness:  # the image, a third witness: in this choice only
+            fr.extra[self.witness.name] = self.witness.prepare(frame)
+            terms = [*terms, self.witness]
         energy = energy_of(terms, Kinematics(b, theta, jacobian=False), fr)
+        if witness:  # the best of step 4's hypotheses as the witness sees them too
+            k = int(torch.argmin(energy[:n]))
         j = n + int(torch.argmin(energy[n:]))
         if not bool(energy[j] < energy[k] - cfg.recover_margin):  # the choice of step 4 stands
             return None

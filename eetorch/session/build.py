@@ -106,15 +106,21 @@ def build_terms(
                                        str(c.get("robust", "huber")), float(c["weight"]),
                                        float(c.get("width", 0.18))))  # fmt: skip
     if (c := on("silhouette")) is not None:
-        from eetorch.energy.silhouette import Silhouette
-
-        terms.append(Silhouette(camera, background, float(c.get("threshold", 0.1)),
-                                float(c.get("sigma", 0.02)), str(c.get("robust", "huber")),
-                                float(c["weight"]), int(c.get("samples", 4)),
-                                int(c.get("open_px", 1)), float(c.get("cover", 0.0)),
-                                int(c.get("stride", 4)), float(c.get("gate", 0.1)),
-                                str(c.get("parts", "all"))))  # fmt: skip
+        terms.append(silhouette_term(c, camera, background, float(c["weight"])))
     return terms
+
+
+def silhouette_term(c: Mapping[str, Any], camera, background, weight: float):
+    """The :class:`~eetorch.energy.silhouette.Silhouette` of the settings ``c``
+    (``energy.silhouette``) at ``weight``: a term of the energy, or the recovery's witness
+    (``inference.recover_witness``)."""
+    from eetorch.energy.silhouette import Silhouette
+
+    return Silhouette(camera, background, float(c.get("threshold", 0.1)),
+                      float(c.get("sigma", 0.02)), str(c.get("robust", "huber")), float(weight),
+                      int(c.get("samples", 4)), int(c.get("open_px", 1)),
+                      float(c.get("cover", 0.0)), int(c.get("stride", 4)),
+                      float(c.get("gate", 0.1)), str(c.get("parts", "all")))  # fmt: skip
 
 
 def build_fit(
@@ -158,11 +164,16 @@ def build_fit(
                                 "recover_after")
            if k in icfg},
         **({"recover_from": tuple(icfg["recover_from"])} if "recover_from" in icfg else {}),
+        recover_witness=float(icfg.get("recover_witness", 0.0)),
         calibrate=float(icfg.get("calibrate", 0.0)) if known_start else 0.0,
         calibrate_3d=bool(icfg.get("calibrate_3d", False)) and known_start,
         calibrate_3d_raw=bool(icfg.get("calibrate_3d_raw", True)),
     )  # fmt: skip
-    return FitTracker(body, camera, theta0, terms, keypoints, fc, features, hook)
+    witness = None
+    if fc.recover > 0 and fc.recover_witness > 0:  # the image as the recovery's third witness
+        witness = silhouette_term(dict(ecfg.get("silhouette") or {}), camera, background,
+                                  fc.recover_witness)  # fmt: skip
+    return FitTracker(body, camera, theta0, terms, keypoints, fc, features, hook, witness)
 
 
 def smoother_holds_start(cfg: Mapping[str, Any], known_start: bool) -> bool:
