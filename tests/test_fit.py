@@ -618,3 +618,19 @@ def test_the_image_as_the_recoverys_witness(body):
     off[:, body.dof_names.index("r_shoulder_flexion")] += 2.0
     err, steps = track(body.fit_clamp(off)[:, :], cam.project(X).numpy(), witness=True)
     assert steps[0].recovered and err < 0.03, err
+
+
+def test_a_trunk_off_the_evidence_comes_back_with_its_own_shape(body):
+    """``recover_from=("root",)``: the fit a metre off is moved whole onto the detector's placed
+    pelvis, its own shape kept: back on the truth from the first frame; an arm alone off (the
+    trunk on its detections) gets no such hypothesis."""
+    T = 6
+    cam, theta, X, kp, off = _off_start(body, T)
+    Xe, steps, fit = _track(body, cam, off, kp, X[0], T, recover=0.1, recover_from=("root",))
+    err = (Xe - X).norm(dim=-1).mean(-1)
+    assert steps[0].recovered and err[1:].max() < 0.02, err
+    arm = theta[:1].clone()
+    arm[:, body.dof_names.index("r_shoulder_flexion")] += 2.0
+    _, steps, fit = _track(body, cam, body.fit_clamp(arm), kp, X[0], T, recover=0.1,
+                           recover_from=("root",))  # fmt: skip
+    assert not any(s.recovered for s in steps)

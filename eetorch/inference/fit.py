@@ -96,7 +96,9 @@ class FitConfig:
             pose), ``"arms"`` (the chosen pose with each arm that is off placed as the
             detector places it relative to the shoulder), ``"rays"`` (the chosen pose with
             each arm that is off moved onto its detections' viewing rays at its own depth),
-            ``"chosen"`` (the chosen pose itself, solved with every detection counted).
+            ``"chosen"`` (the chosen pose itself, solved with every detection counted),
+            ``"root"`` (the trunk off: the chosen pose moved whole onto the detector's placed
+            pelvis, its own shape kept rather than the detector's).
         switch_margin: energy by which a hypothesis that reads left and right the other way than
             the previous frame must win (hysteresis against a detector flickering between its
             readings; 0: the lowest energy wins).
@@ -358,6 +360,8 @@ class FitTracker:
             P = lr_swapped(placed, sw[k : k + 1])[0]  # the detector's joints read as the choice
             if "placed" in cfg.recover_from:
                 goals.append(placed)
+            if "root" in cfg.recover_from and "trunk" in off:  # the chosen shape, moved
+                goals.append(X + (P[:1] - X[:1]))  # onto the detector's pelvis
             for side in off if "arms" in cfg.recover_from else ():
                 if side in ARMS:
                     s_, e, w = ARMS[side]
