@@ -579,7 +579,8 @@ def keypoint_init(
     n = max(1, min(max(int(num_frames), int(proportion_frames), int(pitch_frames)), len(frames)))
     kp = detect_keypoints((frames[i] for i in range(n)), model_complexity=model_complexity)
     if not kp.detected.any():
-        raise InitialisationError(f"no person found in the first {n} frame(s) by MediaPipe Pose")
+        where = "" if n == 1 else f" in the first {n} frames"  # one frame: the caller names it
+        raise InitialisationError(f"no person found{where} by MediaPipe Pose")
     f = int(np.argmax(kp.detected))
     neutral = posture_joints(height, "neutral")
     if proportion_frames > 1:  # the subject's own proportions, the height's size
