@@ -165,6 +165,24 @@ def test_bad_source_is_one_line_and_exit_status_2(source, message, tmp_path):
     assert message in lines[0]
 
 
+def test_a_video_without_a_person_is_refused_naming_the_frames(tmp_path):
+    """Nobody in the first start.frames frames of a video: one refusal that names the last
+    frame tried and how many were, nothing tracked."""
+    pytest.importorskip("mediapipe")
+    from eetorch.session.init import InitialisationError
+
+    path = tmp_path / "empty.mp4"
+    wr = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 25.0, (160, 120))
+    for _ in range(5):
+        wr.write(np.full((120, 160, 3), 90, np.uint8))
+    wr.release()
+    with pytest.raises(InitialisationError) as err:
+        run_live(live_cfg(f"source={path}", "display=false", "start.frames=3"), tmp_path / "o")
+    msg = str(err.value)
+    assert "frame 2: no person found by MediaPipe Pose; no start found in 3 frames" in msg, msg
+    assert not (tmp_path / "o" / "poses.npz").exists()
+
+
 # --------------------------------------------------------------------------------------
 # Reliability marks and the session's memory
 # --------------------------------------------------------------------------------------
