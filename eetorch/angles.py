@@ -157,7 +157,9 @@ def shoulder_angles(joints: np.ndarray, side: str) -> dict[str, np.ndarray]:
     The humerus ``h`` (shoulder to elbow) is expressed in the trunk frame with its lateral
     component ``h_y'`` pointing outwards on either side. Flexion is ``atan2(h_x, -h_z)``
     (the humerus's projection onto the sagittal plane against the downward trunk axis,
-    AAOS), abduction ``atan2(h_y', -h_z)`` (frontal plane). Each is NaN where the
+    AAOS), abduction ``atan2(h_y', -h_z)`` (frontal plane), both in ``(-90, 270]``: an arm
+    raised past the vertical reads over 180 (195 a little across overhead), never as the
+    wrapped -165, which would make a repetition's range 300 degrees. Each is NaN where the
     projection is shorter than :data:`MIN_PLANE_FRACTION` of the humerus, and, above
     shoulder height, where the arm is nearer to the other plane (no goniometer reading
     exists there). Elevation ``acos(-h_z)`` (:func:`shoulder_elevation`) and plane of
@@ -184,6 +186,8 @@ def shoulder_angles(joints: np.ndarray, side: str) -> dict[str, np.ndarray]:
     hx, hy, hz = _dot(h, x), s * _dot(h, y), _dot(h, z)
     flex = _deg(np.arctan2(hx, -hz))
     abd = _deg(np.arctan2(hy, -hz))
+    flex = np.where(flex <= -90.0, flex + 360.0, flex)  # past the vertical: over 180, not wrapped
+    abd = np.where(abd <= -90.0, abd + 360.0, abd)
     sag = np.hypot(hx, hz)
     fro = np.hypot(hy, hz)
     flex = np.where(

@@ -97,6 +97,27 @@ def test_shoulder_abduction_in_frontal_plane(abd):
         assert a["l_shoulder_flexion"][0] == pytest.approx(0.0, abs=1e-9)
 
 
+@pytest.mark.parametrize("past", [5.0, 30.0, 60.0])
+def test_an_arm_past_the_vertical_reads_over_180_not_wrapped(past):
+    """Raised past the vertical (across overhead in the frontal plane, or back overhead in the
+    sagittal one), the arm reads 180 + ``past``: continuous through the vertical, so that a
+    repetition that crosses it has its true range (wrapped, -180 + past, it read 300 deg)."""
+    deg = 180.0 + past
+    left = Rot.from_rotvec(X * np.radians(deg))
+    right = Rot.from_rotvec(-X * np.radians(deg))
+    a = angles_of(make_pose(yaw=-90, arms=(left, right)))
+    for s in "lr":
+        assert a[f"{s}_shoulder_abduction"][0] == pytest.approx(deg, abs=1e-9)
+        assert a[f"{s}_shoulder_elevation"][0] == pytest.approx(180.0 - past, abs=1e-9)
+    arm = Rot.from_rotvec(-Y * np.radians(deg))
+    a = angles_of(make_pose(arms=(arm, arm)))
+    for s in "lr":
+        assert a[f"{s}_shoulder_flexion"][0] == pytest.approx(deg, abs=1e-9)
+    # below the shoulder the negative readings stay: adduction and extension
+    arm = Rot.from_rotvec(-Y * np.radians(-40.0))
+    assert angles_of(make_pose(arms=(arm, arm)))["l_shoulder_flexion"][0] == pytest.approx(-40.0)
+
+
 @pytest.mark.parametrize("elbow", [0.0, 25.0, 90.0, 140.0])
 def test_elbow_flexion(elbow):
     arm = Rot.from_euler("xy", [20, -35], degrees=True)
