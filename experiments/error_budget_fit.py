@@ -33,7 +33,6 @@ from omegaconf import OmegaConf  # noqa: E402
 
 import eetorch.run  # noqa: E402, F401  (the config resolvers)
 from eetorch.data import load_sequence  # noqa: E402
-from eetorch.detect.mediapipe import world_from_mediapipe  # noqa: E402
 from eetorch.detect.sequence import sequence_keypoints  # noqa: E402
 from eetorch.inference.online import run_online  # noqa: E402
 from eetorch.joints import STANDARD_JOINTS  # noqa: E402
@@ -70,8 +69,7 @@ def budget(path: Path, cfg: dict, frames: int, rows=ROWS) -> dict:
     kp = pl.build_keypoints(kcfg, seq, T)
     out: dict = {"sequence": seq.name, "frames": T}
     raw = sequence_keypoints(seq, num_frames=T)
-    mp = world_from_mediapipe(raw.landmarks_world, raw.landmarks_px[..., :2], raw.visibility,
-                              seq.camera, seq.initial_joints).joints3d  # fmt: skip
+    mp = raw.placed(seq.camera, seq.initial_joints).joints3d
     mp = mp.copy()
     mp[0] = seq.initial_joints
     out["mediapipe"] = scores(mp, gt, seq.camera)

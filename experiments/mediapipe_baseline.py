@@ -60,7 +60,6 @@ from typing import Any
 import numpy as np
 
 from eetorch.data import load_sequence, write_results
-from eetorch.detect.mediapipe import world_from_mediapipe
 from eetorch.detect.sequence import sequence_keypoints
 from eetorch.joints import STANDARD_JOINTS
 from eetorch.metrics import (
@@ -101,15 +100,7 @@ def run_sequence(
         seq, num_frames=T, cache_dir=cache_dir, model_complexity=model_complexity
     )
     t0 = time.perf_counter()
-    pl = world_from_mediapipe(
-        kp.landmarks_world,
-        kp.landmarks_px[..., :2],
-        kp.visibility,
-        seq.camera,
-        seq.initial_joints,
-        method=method,
-        scale=scale,
-    )
+    pl = kp.placed(seq.camera, seq.initial_joints, method=method, scale=scale)
     place_s = (time.perf_counter() - t0) / T
     est = pl.joints3d.copy()
     mp_frame0 = est[0].copy()

@@ -375,22 +375,13 @@ def test_fit_reads_the_silhouette_of_each_frame(body):
     """Frames that show only the subject's silhouette (its limbs drawn against a plain
     background) and no detections: the fit with the silhouette term follows the raised arms
     (the term's evidence is prepared from each frame), the prior alone does not."""
-    import cv2
-
-    from eetorch.energy.silhouette import SEGMENTS, Silhouette
-    from eetorch.joints import STANDARD_JOINTS
+    from eetorch.energy.silhouette import Silhouette
 
     cam, theta, X, _ = _synthetic(body)
     bg = np.full((240, 320, 3), 90, np.uint8)
 
     def render(t):
-        uv = cam.project(X[t]).numpy()
-        img = bg.copy()
-        for a, e in SEGMENTS:
-            pa, pe = uv[STANDARD_JOINTS.index(a)], uv[STANDARD_JOINTS.index(e)]
-            cv2.line(img, tuple(int(round(v)) for v in pa), tuple(int(round(v)) for v in pe),
-                     (230, 200, 180), 7)  # fmt: skip
-        return img
+        return _render_limbs(cam, X[t], bg, 7)
 
     errs = {}
     for name, extra in (("prior", []), ("silhouette", [Silhouette(cam, bg, cover=10.0)])):
@@ -556,8 +547,9 @@ def test_an_arm_off_its_detections_comes_back_onto_their_rays(body):
     assert err[0] < 0.01 and err.max() < 0.03, err  # 2-D alone: an arm's depth within 3 cm
 
 
-def _render_limbs(cam, X, bg):
-    """The limbs of joints ``X (10, 3)`` drawn thick against ``bg``: a subject's silhouette."""
+def _render_limbs(cam, X, bg, thickness: int = 9):
+    """The limbs of joints ``X (10, 3)`` drawn ``thickness`` px thick against ``bg``: a
+    subject's silhouette."""
     import cv2
 
     from eetorch.energy.silhouette import SEGMENTS
@@ -568,7 +560,7 @@ def _render_limbs(cam, X, bg):
     for a, e in SEGMENTS:
         pa, pe = uv[STANDARD_JOINTS.index(a)], uv[STANDARD_JOINTS.index(e)]
         cv2.line(img, tuple(int(round(v)) for v in pa), tuple(int(round(v)) for v in pe),
-                 (230, 200, 180), 9)  # fmt: skip
+                 (230, 200, 180), thickness)  # fmt: skip
     return img
 
 

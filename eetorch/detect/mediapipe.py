@@ -304,6 +304,13 @@ class Keypoints:
             landmarks_world=self.landmarks_world[s],
         )
 
+    def placed(self, camera, initial_joints: np.ndarray, **kw):
+        """The detector's 3-D pose placed in ``camera``'s world, one person of
+        ``initial_joints (10, 3)``'s proportions: :func:`world_from_mediapipe` of these
+        detections (its ``method``, ``scale``, ``fill``, ... in ``kw``)."""
+        return world_from_mediapipe(self.landmarks_world, self.landmarks_px[..., :2],
+                                    self.visibility, camera, initial_joints, **kw)  # fmt: skip
+
     def save(self, path: str | os.PathLike) -> Path:
         """Write a ``.npz`` atomically (temporary file beside it, then rename)."""
         path = Path(path)

@@ -410,7 +410,7 @@ def mediapipe_run(seq_dir: Path, out: Path) -> None:
 
     from eetorch.data import load_sequence, write_results
     from eetorch.data.legs import LEGS_FILE, write_legs
-    from eetorch.detect.mediapipe import leg_pixels, leg_points, world_from_mediapipe
+    from eetorch.detect.mediapipe import leg_pixels, leg_points
     from eetorch.detect.sequence import sequence_keypoints
     from eetorch.joints import STANDARD_JOINTS
     from eetorch.metrics import tracking_metrics
@@ -419,8 +419,7 @@ def mediapipe_run(seq_dir: Path, out: Path) -> None:
     try:
         kp = sequence_keypoints(seq, model_complexity=1)
         t0 = time.perf_counter()
-        pl = world_from_mediapipe(kp.landmarks_world, kp.landmarks_px[..., :2], kp.visibility,
-                                  seq.camera, seq.initial_joints)  # fmt: skip
+        pl = kp.placed(seq.camera, seq.initial_joints)
         spf = kp.seconds_per_frame + (time.perf_counter() - t0) / len(seq)
         est = pl.joints3d.copy()
         est[0] = seq.initial_joints  # the contract: frame 0 is the known initial pose

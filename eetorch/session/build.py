@@ -414,17 +414,8 @@ def _placed(kp, seq, what: str, **kw):
     """MediaPipe's world landmarks of ``kp`` placed in ``seq``'s world
     (:func:`eetorch.detect.mediapipe.world_from_mediapipe` with ``kw``), or ``None`` with a warning
     that ``what`` is off where they cannot be placed (no usable detection)."""
-    from eetorch.detect.mediapipe import world_from_mediapipe
-
     try:
-        return world_from_mediapipe(
-            kp.landmarks_world,
-            kp.landmarks_px[..., :2],
-            kp.visibility,
-            seq.camera,
-            seq.initial_joints,
-            **kw,
-        )
+        return kp.placed(seq.camera, seq.initial_joints, **kw)
     except ValueError as err:
         log.warning("keypoints: MediaPipe's 3-D pose cannot be placed (%s); %s off", err, what)
         return None

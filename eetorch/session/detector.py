@@ -249,20 +249,9 @@ class KeypointStream:
         for the anchor, whose factor is kept for later frames; ``"bones"``; a factor), or
         ``None`` where it cannot be placed; ``fits`` its rigid fits, shared between the
         scales of one frame."""
-        from eetorch.detect.mediapipe import world_from_mediapipe
-
         try:
-            pl = world_from_mediapipe(
-                kp.landmarks_world,
-                kp.landmarks_px[..., :2],
-                kp.visibility,
-                self.camera,
-                self.initial_joints,
-                scale=scale,
-                fill=None,
-                fits=fits,
-                reprojection=False,
-            )
+            pl = kp.placed(self.camera, self.initial_joints, scale=scale, fill=None, fits=fits,
+                           reprojection=False)  # fmt: skip
         except ValueError:
             return None
         if not pl.placed[-1]:

@@ -590,10 +590,7 @@ def keypoint_init(
         mp = landmarks_to_standard(kp.landmarks_world[kp.detected])[0]
         neutral = with_proportions(neutral, np.nanmedian(bone_lengths(mp), axis=0))
     cam0 = replace_pitch(camera, 0.0 if pitch_deg is None else float(pitch_deg))
-    pl = world_from_mediapipe(
-        kp.landmarks_world[f : f + 1], kp.landmarks_px[f : f + 1, :, :2],
-        kp.visibility[f : f + 1], cam0, neutral, scale="bones", fill=None,
-    )  # fmt: skip
+    pl = kp.rows(f, f + 1).placed(cam0, neutral, scale="bones", fill=None)
     joints = pl.joints3d[0]
     cam = cam0
     pitch_source = "given" if pitch_deg is not None else "trunk"
