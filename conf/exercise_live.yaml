@@ -31,6 +31,9 @@ stream:
   worker: thread         # where MediaPipe runs: thread | process | inline (no overlap);
                          # experiments/bench_live.py measures them
   pipelined: true        # detect frame t+1 while frame t is tracked
+  ahead: 2               # a file's frames kept submitted to the thread worker (1: only the next;
+                         # 2: it starts frame t+2 as soon as t+1 is done, not after the loop has
+                         # decoded it); the same poses
 start:                   # without sequence.path: the start pose is found in the first frame with a
                          # person (init=auto: MediaPipe Pose); until then the next frames are tried
   frames: 50             # a video: refuse when none of its first this many frames gives a start

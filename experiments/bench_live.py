@@ -19,9 +19,13 @@ resolution, on the same decoded frames of a mocap sequence:
   source=FRAMES.mp4 display=false exercise=shoulder_abduction`` (the frames written once as an
   H.264 file; the recording on, the start found and the camera assumed as for any video): its
   ``live.json`` gives the frame rate (``live_fps``, the loop's frames over its wall time,
-  decoding, overlay and recording included) and where the time goes per frame (the detector in
+  decoding, overlay and recording included; ``steady_fps``, from its second pose to its last;
+  ``first_pose_s``, its start) and where the time goes per frame (the detector in
   its worker, the tracking, the wait for a detection, the overlay, the encoder) and the end of
   the session (``finish_s``: smoothing, analysis, report), beside the process's whole wall time.
+  ``user_ahead1``: the same with ``stream.ahead=1`` (the detector given only the next frame,
+  as before the read-ahead of two). ``user_base`` (with ``--base DIR``): the same session run
+  from another checkout, e.g. a worktree of the commit before a change, for a side-by-side A/B.
 
 Throughput: frames per second between the second and the last pose out. Latency: from the
 frame's reading (a file: read ahead when the previous frame's detection is in; a camera: when
@@ -159,8 +163,12 @@ def write_clip(frames, fps: float, path: Path) -> Path:
     return path
 
 
-def user_session(clip: Path, frames: int, out: Path, threads: int) -> dict:
-    """``python -m eetorch.live source=clip display=false`` in its own process; its live.json."""
+def user_session(
+    clip: Path, frames: int, out: Path, threads: int, extra=(), root: Path = ROOT
+) -> dict:
+    """``python -m eetorch.live source=clip display=false`` (and ``extra`` overrides) in its
+    own process, run in the checkout ``root`` (its own ``eetorch`` imported first); its
+    live.json."""
     import shutil
     import subprocess
     import sys
@@ -169,15 +177,17 @@ def user_session(clip: Path, frames: int, out: Path, threads: int) -> dict:
     cmd = [sys.executable, "-m", "eetorch.live", f"source={clip}", "display=false",
            "exercise=shoulder_abduction", f"threads={threads}", f"max_frames={frames}",
            f"records={out.parent / 'records.sqlite'}", "report.stills=0",
-           f"hydra.run.dir={out}"]  # fmt: skip
+           f"hydra.run.dir={out}", *extra]  # fmt: skip
     t0 = time.perf_counter()
-    r = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT)
+    r = subprocess.run(cmd, capture_output=True, text=True, cwd=root)
     wall = time.perf_counter() - t0
     if r.returncode != 0:
         raise RuntimeError(f"{' '.join(cmd)} failed: {r.stderr[-2000:]}")
     live = json.loads((out / "live.json").read_text(encoding="utf-8"))
     return {
         "fps": live["live_fps"],
+        "steady_fps": live.get("steady_fps"),
+        "first_pose_ms": None if live.get("first_pose_s") is None else 1e3 * live["first_pose_s"],
         "latency_ms": live["latency_ms_median"],
         "detect_ms": live["detect_ms_median"],
         "track_ms": live["track_ms_median"],
@@ -195,6 +205,8 @@ def user_session(clip: Path, frames: int, out: Path, threads: int) -> dict:
 VARIANTS = (
     "mediapipe",
     "user",
+    "user_ahead1",
+    "user_base",
     "default_thread",
     "default_process",
     "default_inline",
@@ -212,9 +224,15 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", type=Path, default=ROOT / "outputs" / "bench_live.json")
-    ap.add_argument("--variants", nargs="*", default=list(VARIANTS), choices=VARIANTS)
+    ap.add_argument("--variants", nargs="*", default=[v for v in VARIANTS if v != "user_base"],
+                    choices=VARIANTS)  # fmt: skip
     ap.add_argument("--no-check", action="store_true", help="skip the live = offline check")
+    ap.add_argument("--base", type=Path, default=None,
+                    help="another checkout (e.g. a worktree of the commit before a change): "
+                    "variant user_base runs the user's session from it, side by side")  # fmt: skip
     args = ap.parse_args()
+    if "user_base" in args.variants and args.base is None:
+        ap.error("the variant user_base needs --base DIR")
     variants = tuple(v for v in VARIANTS if v in args.variants)
     torch.set_num_threads(args.threads)
     default, ee25 = config([]), config(["+experiment=ee25"])
@@ -225,7 +243,7 @@ def main() -> None:
         seq = load_sequence(path)
         frames = [seq.frames[i] for i in range(min(args.frames, seq.num_frames))]
         data.append((seq, frames))
-        if "user" in variants:
+        if any(v.startswith("user") for v in variants):
             clips[str(seq.path)] = write_clip(frames, seq.fps, scratch / f"{len(clips)}.mp4")
     runs: dict[str, dict[str, list]] = {}
     loads = []
@@ -237,9 +255,11 @@ def main() -> None:
             for v in order:
                 if v == "mediapipe":
                     m = mediapipe_alone(frames)
-                elif v == "user":
+                elif v.startswith("user"):
+                    extra = ["stream.ahead=1"] if v == "user_ahead1" else []
+                    root = args.base if v == "user_base" else ROOT
                     m = user_session(clips[str(seq.path)], len(frames), scratch / "run",
-                                     args.threads)  # fmt: skip
+                                     args.threads, extra, root)  # fmt: skip
                 else:
                     cfg = ee25 if v.startswith("ee25") else default
                     worker = (
@@ -298,11 +318,14 @@ def main() -> None:
                   f"{lat / mp_ms:.1f} | {'' if det is None else f'{det:.0f}'} | "
                   f"{'' if drop is None else f'{drop:.0f}'} |")  # fmt: skip
         out["ratios"][size] = ratios
-        if "user" in variants:
-            keys = ("detect_ms", "track_ms", "wait_ms", "overlay_ms", "encode_ms", "finish_s",
-                    "loop_s", "process_s")  # fmt: skip
-            print(f"\n{size}, user: " + ", ".join(f"{k} {m[f'user.{k}']:.2f}" for k in keys)
-                  + f"; the end of the session {m['user.finish_s'] / m['user.loop_s']:.2f}x "
+        for u in (v for v in variants if v.startswith("user")):
+            keys = ("steady_fps", "first_pose_ms", "detect_ms", "track_ms", "wait_ms",
+                    "overlay_ms", "encode_ms", "finish_s", "loop_s", "process_s")  # fmt: skip
+            keys = tuple(k for k in keys if f"{u}.{k}" in m)
+            print(f"\n{size}, {u}: " + ", ".join(f"{k} {m[f'{u}.{k}']:.2f}" for k in keys)
+                  + (f"; steady {m[f'{u}.steady_fps'] / mp_fps:.2f}x MediaPipe"
+                     if f"{u}.steady_fps" in m else "")
+                  + f"; the end of the session {m[f'{u}.finish_s'] / m[f'{u}.loop_s']:.2f}x "
                   "the loop's time")  # fmt: skip
     print(f"\nlive loop's poses equal to the offline causal estimate: {equal}")
     args.out.parent.mkdir(parents=True, exist_ok=True)

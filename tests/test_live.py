@@ -6,6 +6,7 @@ for the camera a fake capture that releases numbered frames at a fixed rate.
 """
 
 import time
+from functools import partial
 from itertools import islice
 
 import numpy as np
@@ -15,7 +16,7 @@ import yaml
 
 from eetorch.data import load_sequence
 from eetorch.detect.mediapipe import PoseDetector
-from eetorch.detect.sequence import detect_keypoints
+from eetorch.detect.sequence import ReplayDetector, detect_keypoints
 from eetorch.inference.smc import TrackStep
 from eetorch.session.build import keypoint_term
 from eetorch.session.detector import KeypointStream
@@ -283,6 +284,116 @@ def test_unreadable_frame_keeps_the_frames_before(clip):
     res, _, _ = track_frames(broken(), 8, lambda k: Engine(), body)
     assert "frame 4 cannot be decoded" in res.error
     assert np.isfinite(res.theta[:4]).all() and np.isnan(res.theta[4:]).all()
+
+
+class _CountingThread(ThreadDetector):
+    """The thread worker, counting the frames submitted to it."""
+
+    def __init__(self, make):
+        self.submitted = 0
+        super().__init__(make)
+
+    def submit(self, frame):
+        self.submitted += 1
+        super().submit(frame)
+
+
+def _recording_engine(body, log, det):
+    class Engine:
+        def start(self, f):
+            log.append(det.submitted)
+            return torch.zeros(1, body.dof)
+
+        def step(self, f):
+            log.append(det.submitted)
+            return TrackStep(0, torch.ones(1, body.dof), 1.0, 0.0)
+
+    return Engine()
+
+
+@pytest.mark.parametrize("max_frames,ahead", [(None, 2), (7, 2), (None, 1)])
+def test_file_frames_are_read_two_ahead_for_the_thread(clip, max_frames, ahead):
+    """From a file the thread worker is kept two frames ahead of the one being tracked (it starts
+    frame t + 2 the moment t + 1 is done, not after the loop has decoded it; ``ahead=1``: only
+    the next), never past the end or max_frames, and every frame's detection still reaches the
+    evidence in order."""
+    from eetorch.session.build import build_subject
+
+    seq, frames, kp = clip
+    body = build_subject(tracker_cfg(), seq.initial_joints)[0]
+    T = len(frames) if max_frames is None else max_frames
+    read = []
+
+    def source():
+        for i, f in enumerate(frames):
+            read.append(i)
+            yield f
+
+    ks = KeypointStream(KCFG, seq.camera, seq.initial_joints)
+    log = []
+    with _CountingThread(lambda: ReplayDetector(kp)) as det:
+        steps = list(run_stream(FileFeed(source(), 25.0), _recording_engine(body, log, det),
+                                keypoints=ks, detector=det, max_frames=max_frames,
+                                ahead=ahead))  # fmt: skip
+    assert [s.t for s in steps] == list(range(T))
+    # when frame t is tracked, frames up to t + ahead were submitted, capped at T
+    assert log == [min(t + 1 + ahead, T) for t in range(T)]
+    assert read == list(range(T)) if max_frames else read == list(range(len(frames)))
+    for t in range(T):  # each step got its own frame's detection
+        np.testing.assert_array_equal(steps[t].detection.uv, kp.uv[t : t + 1])
+
+
+def test_unreadable_frame_with_the_detector_two_ahead(clip):
+    """An unreadable frame read ahead by the thread worker ends the stream only after every
+    frame before it is tracked (the same frames out as a loop that reads one at a time)."""
+    from eetorch.errors import InputError
+    from eetorch.session.build import build_subject
+
+    seq, frames, kp = clip
+    body = build_subject(tracker_cfg(), seq.initial_joints)[0]
+
+    def broken():
+        yield from frames[:6]
+        raise InputError("clip.mp4: frame 6 cannot be decoded")
+
+    for worker in (_CountingThread, DetectorWorker):
+        ks = KeypointStream(KCFG, seq.camera, seq.initial_joints)
+        out = []
+        with worker(lambda: ReplayDetector(kp)) as det:
+            det.submitted = 0
+            engine = _recording_engine(body, [], det)
+            with pytest.raises(InputError, match="frame 6 cannot be decoded"):
+                for s in run_stream(FileFeed(broken(), 25.0), engine, keypoints=ks,
+                                    detector=det, pipelined=worker is not DetectorWorker):  # fmt: skip
+                    out.append(s.t)
+        assert out == list(range(6)), worker
+
+
+@pytest.mark.parametrize("follow", [False, True], ids=["pose", "subject"])
+def test_warmed_up_detector_detects_the_same(clip, follow):
+    """A worker warmed up on a blank frame before the first (the live command starts it while
+    the tracker is built) gives the detections of one that is not, bit for bit: MediaPipe's
+    video mode has nothing to track or smooth after a frame without a person; with the subject
+    followed, the blanked frame 5 also runs the crop's detector."""
+    from eetorch.detect.subject import SubjectDetector, initial_region
+
+    seq, frames, _ = clip
+    if follow:
+        make = partial(SubjectDetector, np.asarray(initial_region(seq.camera, seq.initial_joints)))
+    else:
+        make = PoseDetector
+    size = tuple(frames[0].shape[1::-1])
+    got = {}
+    for warm in (None, size):
+        with ThreadDetector(make, warm) as det:
+            for f in frames:
+                det.submit(f)
+            got[warm] = [det.result() for _ in frames]
+    for a, b in zip(got[None], got[size]):
+        for name in ("uv", "confidence", "detected", "landmarks_px", "visibility",
+                     "landmarks_world"):  # fmt: skip
+            np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    assert not got[None][5].detected[0]  # the blank frame: nobody (the crop tried too)
 
 
 # --------------------------------------------------------------------------------------

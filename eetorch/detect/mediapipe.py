@@ -458,6 +458,14 @@ class PoseDetector:
         )
         return px, vis, world, secs
 
+    def warm_up(self, size: tuple[int, int]) -> None:
+        """Run the model once on a blank frame of ``size`` ``(width, height)``, so that its
+        one-off set-up (100-200 ms on a CPU) is not paid on the first real frame. Not counted
+        as a frame; the detections that follow are the same bit for bit (tested): in video
+        mode a frame without a person leaves nothing to track or to smooth."""
+        w, h = int(size[0]), int(size[1])
+        self._pose.process(np.zeros((h, w, 3), np.uint8))
+
     def __call__(self, frame: np.ndarray) -> Keypoints:
         """Detect the next frame -> :class:`Keypoints` of length 1 (``seconds_per_frame``:
         the detector's time on it)."""

@@ -189,6 +189,11 @@ class SubjectDetector:
         px[:, 1] += y0
         return px, vis, world
 
+    def warm_up(self, size: tuple[int, int]) -> None:
+        """As :meth:`PoseDetector.warm_up`, both of its detectors (the crop's at its size)."""
+        self._full.warm_up(size)
+        self._crop.warm_up((self.crop_size, self.crop_size))
+
     def __call__(self, frame: np.ndarray):
         """As :meth:`PoseDetector.__call__`: :class:`Keypoints` of one frame."""
         from eetorch.detect.mediapipe import keypoints_from_landmarks

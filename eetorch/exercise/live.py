@@ -292,28 +292,22 @@ class LiveSession:
         ratios = {s: _sorted_percentile(v, THIGH_PERCENTILE) for s, v in self._thigh_ratios.items()}
         return {k: float(v[0]) for k, v in hip_flexion_image(px, seen, ratios).items()}
 
-    def detector(self, worker: str = "thread"):
-        """The detector's worker (:func:`eetorch.session.stream.detector_worker`), or a no-op context
-        without keypoints; the caller closes it."""
-        from contextlib import nullcontext
-
-        if self.keypoints is None:
-            return nullcontext(None)
-        from eetorch.session.stream import detector_settings, detector_worker
-
-        settings = detector_settings(self.kcfg, self.camera, self.initial_joints)
-        return detector_worker(worker, **settings)
+    def detector(self, worker: str = "thread", warm: tuple[int, int] | None = None):
+        """The detector's worker (:func:`open_detector`) for this session's camera and start."""
+        return open_detector(self.cfg, self.camera, self.initial_joints, worker, warm)
 
     def frames(
         self, feed, detector=None, pipelined: bool = True, max_frames: int | None = None
     ) -> Iterator[LiveFrame]:
-        """Track ``feed``'s frames (:func:`eetorch.session.stream.run_stream`), one :class:`LiveFrame`
-        each; ``detector`` from :meth:`detector` (needed with keypoints)."""
+        """Track ``feed``'s frames (:func:`eetorch.session.stream.run_stream`, ``stream.ahead``
+        of the configuration), one :class:`LiveFrame` each; ``detector`` from :meth:`detector`
+        (needed with keypoints)."""
         from eetorch.session.stream import run_stream
 
+        ahead = int((self.cfg.get("stream") or {}).get("ahead", 2))
         stream = run_stream(
             feed, self.engine, keypoints=self.keypoints, detector=detector,
-            pipelined=pipelined, max_frames=max_frames,
+            pipelined=pipelined, max_frames=max_frames, ahead=ahead,
         )  # fmt: skip
         try:
             for s in stream:
@@ -512,6 +506,23 @@ class LiveSession:
 # --------------------------------------------------------------------------------------
 # The command
 # --------------------------------------------------------------------------------------
+
+
+def open_detector(cfg, camera, initial_joints, worker: str = "thread", warm=None):
+    """The detector's worker (:func:`eetorch.session.stream.detector_worker`) of a session on
+    ``camera`` from ``initial_joints`` (``cfg``: ``conf/exercise_live.yaml``), warmed up for
+    frames of ``warm`` ``(width, height)``; a no-op context without keypoints. It starts (a
+    thread or a process builds MediaPipe) at once, so the command opens it before building the
+    tracker; the caller closes it."""
+    from contextlib import nullcontext
+
+    from eetorch.session.stream import detector_settings, detector_worker, uses_detector
+
+    kcfg = dict(cfg.get("keypoints") or {})
+    if not uses_detector(kcfg):
+        return nullcontext(None)
+    settings = detector_settings(kcfg, camera, initial_joints)
+    return detector_worker(worker, warm, **settings)
 
 
 def _sorted_percentile(xs: list[float], q: float) -> float:
@@ -734,43 +745,53 @@ def _run_live(cfg: Mapping[str, Any], outdir: str | Path, stop) -> dict[str, Any
     fps = feed.fps
     live_src = bool(feed.live)
     dropped_at_start = int(feed.dropped)
-    session = LiveSession(cfg, camera, joints0, ex, fps, background, pres, found is None)
-    show, mirror, record = display_settings(cfg)
     st = dict(cfg.get("stream") or {})
     worker, pipelined = str(st.get("worker", "thread")), bool(st.get("pipelined", True))
-    report: dict[str, Any] = {
-        "exercise": ex.name,
-        "source": None if source is None else str(source),
-        "sequence": None if not seq_path else str(seq_path),
-        "assumed": None if found is None else found.summary(),
-        "image_size": list(size),
-        "engine": str(cfg.get("engine") or "smc"),
-        "space": cfg["space"]["name"],
-        "particles": int(cfg["particles"]),
-        "keypoints": session.keypoints is not None,
-        "worker": worker if session.keypoints is not None else None,
-        "pipelined": pipelined,
-        "torch_threads": torch.get_num_threads(),
-        "displayed": bool(show),
-        "mirror": mirror,
-    }
-    patient = cfg.get("patient") or (pres.patient if pres else None)
-    sink = SessionSink(
-        cfg, outdir, patient=patient, exercise=ex.name,
-        source="camera" if live_src else ("sequence" if source is None else "video"),
-        input=str(source if source is not None else seq_path),
-        prescription=session.prescription.to_dict(),
-    )  # fmt: skip
-    screen = Screen(session, show, mirror, record, outdir / "live.mp4", fps)
+    # the detector's worker builds and warms up MediaPipe while the tracker is built
+    detector = open_detector(cfg, camera, joints0, worker, warm=tuple(size))
+    try:  # nothing is tracked yet: a failure here closes the worker and the source
+        session = LiveSession(cfg, camera, joints0, ex, fps, background, pres, found is None)
+        show, mirror, record = display_settings(cfg)
+        report: dict[str, Any] = {
+            "exercise": ex.name,
+            "source": None if source is None else str(source),
+            "sequence": None if not seq_path else str(seq_path),
+            "assumed": None if found is None else found.summary(),
+            "image_size": list(size),
+            "engine": str(cfg.get("engine") or "smc"),
+            "space": cfg["space"]["name"],
+            "particles": int(cfg["particles"]),
+            "keypoints": session.keypoints is not None,
+            "worker": worker if session.keypoints is not None else None,
+            "pipelined": pipelined,
+            "torch_threads": torch.get_num_threads(),
+            "displayed": bool(show),
+            "mirror": mirror,
+        }
+        patient = cfg.get("patient") or (pres.patient if pres else None)
+        sink = SessionSink(
+            cfg, outdir, patient=patient, exercise=ex.name,
+            source="camera" if live_src else ("sequence" if source is None else "video"),
+            input=str(source if source is not None else seq_path),
+            prescription=session.prescription.to_dict(),
+        )  # fmt: skip
+        screen = Screen(session, show, mirror, record, outdir / "live.mp4", fps)
+    except BaseException:
+        detector.__exit__(None, None, None)
+        feed.close()
+        raise
     out = None
     stopped, ended, error = "end of the source", "end_of_source", None
     t_start = time.perf_counter()
+    t_first = t_last = None  # the first and the last pose out
     max_frames = cfg.get("max_frames") or (cfg.get("sequence") or {}).get("max_frames")
     try:
-        with session.detector(worker) as det:
+        with detector as det:
             frames = session.frames(feed, det, pipelined, max_frames)
             try:
                 for out in frames:  # the frame's way: the module docstring
+                    t_last = time.perf_counter()
+                    t_first = t_last if t_first is None else t_first
                     if screen.show(out, time.perf_counter() - t_start):
                         stopped, ended = "quit (q or Esc)", "quit"
                         break
@@ -812,6 +833,10 @@ def _run_live(cfg: Mapping[str, Any], outdir: str | Path, stop) -> dict[str, Any
         dropped=session.dropped,
         dropped_at_start=dropped_at_start,
         live_fps=(n / wall) if n and wall > 0 else None,
+        # the loop's rate once running (the second pose to the last) and its start (to the
+        # first pose: the first frame read, detected and tracked)
+        steady_fps=(n - 1) / (t_last - t_first) if n > 1 and t_last > t_first else None,
+        first_pose_s=None if t_first is None else t_first - t_start,
         latency_ms_median=ms("latency_s"),
         track_ms_median=ms("track_s"),
         detect_ms_median=ms("detect_s", 0),

@@ -276,21 +276,32 @@ class DetectorWorker:
         make: builds the detector (called once, where it will run): a callable
             ``frame -> Keypoints`` of one frame with a ``close()``, e.g.
             ``functools.partial(PoseDetector, model_complexity=1)``; picklable for a process.
+        warm: ``(width, height)`` of the frames to come: the detector is warmed up on a blank
+            frame of that size as soon as it is built (its ``warm_up``, where it has one), so
+            that a thread or process started early has paid its set-up before the first frame;
+            ``None``: not.
     """
 
     mode = "inline"
+    queues = False
+    """Whether the worker keeps frames submitted ahead in a queue of its own (the thread), so
+    that a file's frames can be read further ahead than the next (``run_stream(ahead=)``)."""
 
-    def __init__(self, make: Callable[[], Any]) -> None:
+    def __init__(self, make: Callable[[], Any], warm: tuple[int, int] | None = None) -> None:
         self._make = make
+        self._warm = warm
         self._det = None
         self._pending: list[np.ndarray] = []
+
+    def _build(self):
+        return _built(self._make, self._warm)
 
     def submit(self, frame: np.ndarray) -> None:
         self._pending.append(frame)
 
     def result(self):
         if self._det is None:
-            self._det = self._make()
+            self._det = self._build()
         return self._det(self._pending.pop(0))
 
     def close(self) -> None:
@@ -309,9 +320,10 @@ class ThreadDetector(DetectorWorker):
     """The detector in a thread of its own (MediaPipe releases the GIL while it runs)."""
 
     mode = "thread"
+    queues = True
 
-    def __init__(self, make: Callable[[], Any]) -> None:
-        super().__init__(make)
+    def __init__(self, make: Callable[[], Any], warm: tuple[int, int] | None = None) -> None:
+        super().__init__(make, warm)
         self._in: queue.Queue = queue.Queue()
         self._out: queue.Queue = queue.Queue()
         self._thread = threading.Thread(target=self._run, name="eetorch-detector", daemon=True)
@@ -320,7 +332,7 @@ class ThreadDetector(DetectorWorker):
     def _run(self) -> None:
         det = None
         try:
-            det = self._make()
+            det = self._build()
             while (frame := self._in.get()) is not None:
                 try:
                     self._out.put((True, det(frame)))
@@ -343,18 +355,32 @@ class ThreadDetector(DetectorWorker):
 
     def close(self) -> None:
         if self._thread.is_alive():
+            while True:  # frames read ahead and never asked for are not detected
+                try:
+                    self._in.get_nowait()
+                except queue.Empty:
+                    break
             self._in.put(None)
             self._thread.join(timeout=5.0)
 
 
-def _process_main(conn, make) -> None:
+def _built(make: Callable[[], Any], warm: tuple[int, int] | None):
+    """The detector ``make()`` builds, warmed up on a blank frame of ``warm`` (see
+    :class:`DetectorWorker`)."""
+    det = make()
+    if warm is not None and hasattr(det, "warm_up"):
+        det.warm_up(warm)
+    return det
+
+
+def _process_main(conn, make, warm=None) -> None:
     """The body of :class:`ProcessDetector`'s process: frames in, detections out."""
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle
     det = None
     try:
-        det = make()
+        det = _built(make, warm)
         conn.send((True, None))
         while True:
             msg = conn.recv()
@@ -381,14 +407,14 @@ class ProcessDetector(DetectorWorker):
 
     mode = "process"
 
-    def __init__(self, make: Callable[[], Any]) -> None:
+    def __init__(self, make: Callable[[], Any], warm: tuple[int, int] | None = None) -> None:
         import multiprocessing as mp
 
-        super().__init__(make)
+        super().__init__(make, warm)
         ctx = mp.get_context("spawn")
         self._conn, child = ctx.Pipe()
         self._proc = ctx.Process(
-            target=_process_main, args=(child, make), name="eetorch-detector", daemon=True
+            target=_process_main, args=(child, make, warm), name="eetorch-detector", daemon=True
         )
         self._proc.start()
         child.close()
@@ -457,10 +483,13 @@ def detector_settings(
     return settings
 
 
-def detector_worker(mode: str = "thread", **settings: Any) -> DetectorWorker:
+def detector_worker(
+    mode: str = "thread", warm: tuple[int, int] | None = None, **settings: Any
+) -> DetectorWorker:
     """MediaPipe Pose (:class:`eetorch.detect.mediapipe.PoseDetector` with ``settings``, or
     :class:`eetorch.detect.subject.SubjectDetector` with ``follow_subject``) run ``mode`` (one
-    of :data:`WORKERS`)."""
+    of :data:`WORKERS`), warmed up for frames of ``warm`` ``(width, height)`` (see
+    :class:`DetectorWorker`)."""
     from functools import partial
 
     from eetorch.detect.mediapipe import PoseDetector
@@ -475,10 +504,11 @@ def detector_worker(mode: str = "thread", **settings: Any) -> DetectorWorker:
 
         region = settings.pop("subject_region", None)
         return cls(
-            partial(SubjectDetector, None if region is None else np.asarray(region), **settings)
+            partial(SubjectDetector, None if region is None else np.asarray(region), **settings),
+            warm,
         )
     settings.pop("subject_region", None)
-    return cls(partial(PoseDetector, **settings))
+    return cls(partial(PoseDetector, **settings), warm)
 
 
 # --------------------------------------------------------------------------------------
@@ -621,7 +651,11 @@ class StreamStep:
 class _NextFrame:
     """How the loop gets frame ``t + 1`` to the detector while frame ``t`` is tracked.
 
-    ``ahead`` (a file, pipelined): read it and submit it before tracking frame ``t``.
+    ``ahead`` (a file, pipelined): read it and submit it before tracking frame ``t``; a worker
+    that queues frames (:attr:`DetectorWorker.queues`, the thread) is kept ``ahead`` frames
+    ahead (2: it starts frame ``t + 2`` the moment frame ``t + 1`` is done instead of waiting
+    while the loop decodes it; the detections, hence the poses, are the same: the detector sees
+    every frame in order).
     ``in_time`` (a camera, pipelined): a helper thread takes the newest frame after a delay,
     the engine's recent time less the detector's, so that its detection is ready when the
     engine is and the frame is as recent as it can be (taking it at once would add one
@@ -630,10 +664,23 @@ class _NextFrame:
     A frame that cannot be read is raised by :meth:`get`, after frame ``t`` is out.
     """
 
-    def __init__(self, feed, detector: DetectorWorker | None, mode: str) -> None:
+    def __init__(
+        self,
+        feed,
+        detector: DetectorWorker | None,
+        mode: str,
+        max_frames: int | None = None,
+        ahead: int = 1,
+    ) -> None:
+        from collections import deque
+
         self.feed, self.detector, self.mode = feed, detector, mode
-        self._frame: SourceFrame | None = None
-        self._error: Exception | None = None
+        queues = mode == "ahead" and bool(getattr(detector, "queues", False))
+        self.depth = max(1, int(ahead)) if queues else 1
+        self._limit = None if max_frames is None else int(max_frames)
+        self._ahead: deque = deque()  # ahead: frames t + 1, ... read and submitted (or an error)
+        self._taken = 0  # frames taken from the feed
+        self._ended = False  # the feed ended, or a frame could not be read
         self._job = None
         self._pool = None
         self._track: list[float] = []
@@ -647,18 +694,29 @@ class _NextFrame:
         if delay > 0:
             time.sleep(delay)
         f = self.feed.next()
+        self._taken += 1
         if f is not None and self.detector is not None:
             self.detector.submit(f.image)
         return f
+
+    def _read_ahead(self) -> None:
+        """``ahead``: read and submit frames until ``depth`` are in flight (not past the
+        feed's end, an unreadable frame or ``max_frames``)."""
+        while len(self._ahead) < self.depth and not self._ended:
+            if self._limit is not None and self._taken >= self._limit:
+                return
+            try:
+                f = self._take()
+            except InputError as err:
+                f = err
+            self._ended = f is None or isinstance(f, InputError)
+            self._ahead.append(f)
 
     def start(self, detect_s: float) -> None:
         """Frame ``t``'s detection is in; its tracking begins."""
         self._detect = [*self._detect[-8:], detect_s]
         if self.mode == "ahead":
-            try:
-                self._frame = self._take()
-            except InputError as err:
-                self._frame, self._error = None, err
+            self._read_ahead()
         elif self.mode == "in_time":
             delay = 0.0
             if len(self._track) >= 2:  # the engine's recent steps, less the detector's time
@@ -675,9 +733,10 @@ class _NextFrame:
         if self.mode == "in_time":
             job, self._job = self._job, None
             return job.result()
-        if self._error is not None:
-            raise self._error
-        return self._frame
+        f = self._ahead.popleft() if self._ahead else None
+        if isinstance(f, InputError):
+            raise f
+        return f
 
     def close(self) -> None:
         if self._job is not None:
@@ -695,6 +754,7 @@ def run_stream(
     view: Callable[[np.ndarray], np.ndarray] | None = None,
     pipelined: bool = True,
     max_frames: int | None = None,
+    ahead: int = 2,
 ) -> Iterator[StreamStep]:
     """Track the frames of ``feed`` with ``engine``, detecting ahead (module docstring).
 
@@ -715,6 +775,9 @@ def run_stream(
         pipelined: detect frame ``t + 1`` while frame ``t`` is tracked; ``False``: one after
             the other (the same poses from a file, more time).
         max_frames: stop after this many frames.
+        ahead: from a file, with a worker that queues frames (the thread), the frames kept
+            submitted ahead of the one tracked (1: only the next; 2: the worker never waits
+            while the loop reads a frame).
 
     Yields:
         One :class:`StreamStep` per tracked frame, as soon as its pose is out. The caller owns
@@ -727,7 +790,7 @@ def run_stream(
         mode = "after"
     else:
         mode = "in_time" if getattr(feed, "live", False) else "ahead"
-    nxt = _NextFrame(feed, detector if detect else None, mode)
+    nxt = _NextFrame(feed, detector if detect else None, mode, max_frames, ahead)
     try:
         cur = nxt._take()
         t = 0
