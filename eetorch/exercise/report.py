@@ -244,9 +244,11 @@ def _json_default(o):
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
-def _png(fig) -> str:
+def _png(fig, tight: bool = True) -> str:
+    """The figure as a base64 PNG; ``tight``: cropped to what is drawn (one more drawing pass:
+    a figure laid out by hand passes ``False``)."""
     buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight" if tight else None)
     import matplotlib.pyplot as plt
 
     plt.close(fig)
@@ -329,8 +331,10 @@ def plot_all_angles(s: Session) -> str:
         ax.grid(alpha=0.3)
     for ax in axes.flat[len(groups) :]:
         ax.axis("off")
-    fig.tight_layout()
-    return _png(fig)
+    # margins set by hand: tight_layout and a tight crop each draw the twelve panels once more
+    # (1.1 s against 0.5 s of a session's end on a 2-core machine)
+    fig.subplots_adjust(left=0.04, right=0.99, bottom=0.045, top=0.96, wspace=0.22, hspace=0.28)
+    return _png(fig, tight=False)
 
 
 def overlay_stills(
