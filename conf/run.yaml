@@ -65,6 +65,10 @@ init_search:             # the initialisation (eetorch.session.init.InitConfig)
   pitch_frames: 100      # keypoint start without camera.pitch_deg: the pitch makes the trunk upright
                          # in the median over this many first frames (1: frame 0 alone; dev: trunk
                          # inclination 5.4 -> 4.1 deg, angles 14.0 -> 13.7). Live: frame 0 alone
+  pitch_from: trunk      # what that pitch is read from: trunk (made upright) | floor (a standing
+                         # person's heels on the floor, eyes at eye height: needs the true
+                         # camera.height; with it the mocap dev start's pitch is 1.2 deg off from
+                         # one frame, the trunk's 7.1; with the 1.2 m guess 6.7)
 
 # Data-set sweeps: python -m eetorch.run -m dataset.root=DIR space=ee,fp seed=0,1,2 runs
 # every sequence directory (one with a sequence.json) under DIR, via hydra.sweeper.params.

@@ -55,7 +55,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from video_without_plate import score, to_camera  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
-DATA = ROOT.parent / "main" / "data" / "mocap"
+DATA = ROOT / "data" / "mocap"
 OUT = ROOT / "outputs" / "live_upper_body"
 J = {n: i for i, n in enumerate(STANDARD_JOINTS)}
 UPPER = [J[n] for n in ("head", "l_shoulder", "r_shoulder", "l_elbow", "r_elbow", "l_wrist",

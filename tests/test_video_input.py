@@ -206,6 +206,87 @@ def test_keypoint_start_pitch_is_the_median_over_the_first_frames():
     assert abs(one - many) > 7.0, (one, many)
 
 
+def _standing_landmarks(cam, stature, x=0.3, y=3.0):
+    """MediaPipe-like image landmarks ``(1, 33, 2)`` of a person standing at ``(x, y)``: heels
+    on the floor (HEEL_HEIGHT), eyes at EYE_HEIGHT * stature, projected by ``cam``."""
+    from eetorch.detect.mediapipe import MEDIAPIPE_LANDMARKS as L
+    from eetorch.session.init import EYE_HEIGHT, HEEL_HEIGHT
+
+    pts = np.tile([x, y, 1.0], (33, 1))
+    for name, dx in (("left_heel", 0.1), ("right_heel", -0.1)):
+        pts[L.index(name)] = [x + dx, y, HEEL_HEIGHT]
+    for name, dx in (("left_eye", 0.03), ("right_eye", -0.03)):
+        pts[L.index(name)] = [x + dx, y, EYE_HEIGHT * stature]
+    return cam.project(torch.as_tensor(pts)).numpy()[None]
+
+
+@pytest.mark.parametrize(
+    "pitch,height,x", [(-12.0, 1.6, 0.3), (3.0, 0.8, -0.6), (-25.0, 2.2, 0.9), (0.0, 1.2, 0.0)]
+)
+def test_floor_pitch_inverts_the_scene_camera(pitch, height, x):
+    """The pitch at which the heels stand on the floor and the eyes are at eye height is the
+    scene camera's own (its projection the reference), off-centre people included; unseen
+    heels give NaN; the camera's height 0.2 m wrong at 3 m is 2-5 deg wrong (the cue's scale)."""
+    from eetorch.detect.mediapipe import MEDIAPIPE_LANDMARKS as L
+    from eetorch.session.init import floor_pitch
+
+    K = intrinsics_from_hfov((W, H), 60.0)
+    cam = scene_camera(K, (W, H), height, pitch)
+    uv = _standing_landmarks(cam, 1.7, x=x)
+    vis = np.ones((1, 33))
+    np.testing.assert_allclose(floor_pitch(uv, vis, K, height, 1.7), [pitch], atol=1e-3)
+    off = floor_pitch(uv, vis, K, height + 0.2, 1.7)[0] - pitch
+    assert 2.0 < abs(off) < 5.0, off
+    vis[0, L.index("left_heel")] = 0.2
+    assert np.isnan(floor_pitch(uv, vis, K, height, 1.7)).all()
+
+
+def test_standing_straightness_tells_standing_from_seated():
+    """The heel-to-eye chain of world landmarks: a person standing straight reads 1 (to 1e-12),
+    seated (thighs level, shanks vertical) well under STANDING_STRAIGHTNESS, and floor_pitch
+    reads no pitch from the seated frame."""
+    from eetorch.detect.mediapipe import MEDIAPIPE_LANDMARKS as L
+    from eetorch.session.init import STANDING_STRAIGHTNESS, floor_pitch, standing_straightness
+
+    def person(seated):
+        W = np.zeros((33, 3))
+        for side, x in (("left", 0.1), ("right", -0.1)):
+            knee = [x, -0.45, 0.5] if seated else [x, 0.0, 0.5]
+            ankle = [x, -0.45, 0.08] if seated else [x, 0.0, 0.08]
+            heel = [x, -0.40, 0.0] if seated else [x, 0.0, 0.0]
+            for n, q in (("heel", heel), ("ankle", ankle), ("knee", knee), ("hip", [x, 0, 0.9] if not seated else [x, 0, 0.5]),
+                         ("shoulder", [x, 0, 1.45] if not seated else [x, 0, 1.05]),
+                         ("eye", [x, 0, 1.6] if not seated else [x, 0, 1.2])):  # fmt: skip
+                W[L.index(f"{side}_{n}")] = q
+        return W
+
+    s = standing_straightness(np.stack([person(False), person(True)]))
+    np.testing.assert_allclose(s[0], 1.0, atol=1e-12)
+    assert s[1] < STANDING_STRAIGHTNESS - 0.1, s
+    K = intrinsics_from_hfov((W, H), 60.0)
+    cam = scene_camera(K, (W, H), 1.2, -10.0)
+    uv = np.concatenate([_standing_landmarks(cam, 1.7)] * 2)
+    got = floor_pitch(uv, np.ones((2, 33)), K, 1.2, 1.7,
+                      landmarks_world=np.stack([person(False), person(True)]))  # fmt: skip
+    assert abs(got[0] + 10.0) < 1e-3 and np.isnan(got[1])
+
+
+def test_keypoint_start_pitch_from_the_floor():
+    """init_search.pitch_from=floor on a rendered figure standing 3 m away, the camera 1.6 m
+    high looking down 15 deg: the pitch from the heels and eyes, said as such; a config that
+    names another source is refused naming the key."""
+    from eetorch.errors import ConfigError
+
+    frames, _, cam, _ = render(np.zeros(3), 3.0, 0.0, -15.0, cam_h=1.6)
+    guess, _ = camera_from_config({"hfov_deg": 60.0, "height": 1.6}, (W, H))
+    res = initialise(frames, InitConfig(method="keypoints", pitch_frames=3, pitch_from="floor"),
+                     guess, 1.70, fit)  # fmt: skip
+    assert res.details["pitch_source"].startswith("floor: the heels and eyes of 3 standing frames")
+    assert abs(res.pitch_deg + 15.0) < 4.0, res.pitch_deg
+    with pytest.raises(ConfigError, match="init_search.pitch_from"):
+        InitConfig(pitch_from="ceiling")
+
+
 # --------------------------------------------------------------------------------------
 # Refusals and bad input
 # --------------------------------------------------------------------------------------

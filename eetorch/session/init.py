@@ -59,15 +59,24 @@ __all__ = [
     "Initialisation",
     "InitialisationError",
     "check_plausible",
+    "floor_pitch",
     "hips_in_view",
     "initialise",
     "intrinsics_from_hfov",
     "keypoint_init",
     "scene_camera",
     "silhouette_init",
+    "standing_straightness",
 ]
 
 INIT_METHODS: tuple[str, ...] = ("auto", *POSTURES, "keypoints")
+PITCH_SOURCES: tuple[str, ...] = ("trunk", "floor")
+"""What the keypoint start reads the camera pitch from (``InitConfig.pitch_from``)."""
+
+EYE_HEIGHT = 0.936
+"""Eye height over stature, standing (Drillis and Contini's segment proportions)."""
+HEEL_HEIGHT = 0.02
+"""MediaPipe's heel landmark above the floor (m): the back of the heel, near the ground."""
 
 _TORSO = ("pelvis", "thorax", "l_shoulder", "r_shoulder", "neck")
 
@@ -99,6 +108,11 @@ class InitConfig:
             3-D over this many first frames (1: the height's average proportions).
         pitch_frames: the keypoint start's camera pitch (when not given) makes the trunk
             upright in the median over this many first frames, not in frame 0 alone (1).
+        pitch_from: what the keypoint start's pitch (when not given) is read from: ``trunk``
+            (the placed trunk made upright) or ``floor`` (:func:`floor_pitch`: a standing
+            person's heels on the floor and eyes at eye height, which needs the camera's
+            height, ``camera.height``, to be the true one; the trunk where no frame shows the
+            heels and eyes, said in the log).
     """
 
     method: str = "neutral"
@@ -112,6 +126,7 @@ class InitConfig:
     min_iou: float = 0.3
     proportion_frames: int = 1
     pitch_frames: int = 1
+    pitch_from: str = "trunk"
 
     def __post_init__(self) -> None:
         if self.method not in INIT_METHODS:
@@ -121,6 +136,11 @@ class InitConfig:
                 raise ConfigError(
                     f"init_search.{key}={getattr(self, key)} is invalid: must be >= 1"
                 )
+        if self.pitch_from not in PITCH_SOURCES:
+            raise ConfigError(
+                f"init_search.pitch_from must be one of {', '.join(PITCH_SOURCES)}, "
+                f"got {self.pitch_from!r}"
+            )
         lo, hi = self.pitch_range_deg
         if not (-89.0 < lo <= hi < 89.0):
             raise ConfigError(
@@ -544,6 +564,7 @@ def keypoint_init(
     proportion_frames: int = 1,
     pitch_frames: int = 1,
     pitch_range_deg: tuple[float, float] = (-90.0, 90.0),
+    pitch_from: str = "trunk",
 ) -> Initialisation:
     """Place and pose the subject from MediaPipe Pose on the first frame(s) (module docstring).
 
@@ -566,6 +587,9 @@ def keypoint_init(
             the whole world.
         pitch_range_deg: the found pitch is clamped to this range (``init_search``'s: a
             camera looking down by 47 deg is a subject bent over, not the camera).
+        pitch_from: ``trunk`` (above) or ``floor``: the median of :func:`floor_pitch` over the
+            same frames (the camera's height as ``camera`` has it, the subject's ``height``),
+            the trunk's where no frame shows the heels and eyes (a warning says so).
 
     Raises:
         InitialisationError: MediaPipe finds no person.
@@ -594,7 +618,27 @@ def keypoint_init(
     joints = pl.joints3d[0]
     cam = cam0
     pitch_source = "given" if pitch_deg is not None else "trunk"
-    if pitch_deg is None and not hips_in_view(kp, f):
+    floor = None
+    if pitch_deg is None and pitch_from == "floor":  # a standing person's feet on the floor
+        det = np.flatnonzero(kp.detected[: max(1, int(pitch_frames))])
+        ps = floor_pitch(
+            kp.landmarks_px[det], kp.visibility[det], cam0.K.numpy(), _camera_height(cam0),
+            height, landmarks_world=kp.landmarks_world[det],
+        )  # fmt: skip
+        ps = ps[np.isfinite(ps)]
+        if len(ps):
+            floor = math.radians(float(np.median(ps)))
+            pitch_source = (
+                f"floor: the heels and eyes of {len(ps)} standing frames, the camera "
+                f"{_camera_height(cam0):.2f} m high, the subject {height:.2f} m tall"
+            )
+        else:
+            log.warning(
+                "initialisation: init_search.pitch_from=floor, but no frame of the start shows "
+                "the person standing upright with the heels and eyes seen: the camera pitch is "
+                "found from the trunk instead"
+            )
+    if pitch_deg is None and floor is None and not hips_in_view(kp, f):
         pitch_source = "trunk, the hips guessed (not in the picture)"
         log.warning(
             "initialisation: the hips are not in the picture (a seated person seen from the "
@@ -606,8 +650,10 @@ def keypoint_init(
         # vertical there when c u_y - s u_z = 0, i.e. p = atan2(u_y, u_z)
         C = cam0.center.numpy()
         up = joints[STANDARD_JOINTS.index("neck")] - joints[STANDARD_JOINTS.index("pelvis")]
-        p = math.atan2(up[1], up[2])
-        if pitch_frames > 1:  # the median over the first frames, each placed as frame f
+        p = math.atan2(up[1], up[2]) if floor is None else floor
+        if (
+            pitch_frames > 1 and floor is None
+        ):  # the median over the first frames, each placed as frame f
             det = np.flatnonzero(kp.detected[: int(pitch_frames)])
             pls = world_from_mediapipe(
                 kp.landmarks_world[det], kp.landmarks_px[det, :, :2], kp.visibility[det], cam0,
@@ -675,6 +721,111 @@ def keypoint_init(
             "pitch_source": pitch_source,
         },
     )
+
+
+STANDING_STRAIGHTNESS = 0.9
+"""A person stands upright where the heel-to-eye chain of MediaPipe's 3-D is this straight
+(:func:`standing_straightness`): standing on the mocap benchmark 0.93-0.96, seated 0.63-0.84."""
+
+
+def standing_straightness(landmarks_world: np.ndarray) -> np.ndarray:
+    """``(T,)`` how straight a person stands in MediaPipe's world landmarks ``(T, 33, 3)``: per
+    side the heel-to-eye distance over the length of the chain heel, ankle, knee, hip,
+    shoulder, eye (1: all in a line), the mean of the sides; NaN where unseen."""
+    from eetorch.detect.mediapipe import MEDIAPIPE_LANDMARKS
+
+    W = np.asarray(landmarks_world, dtype=np.float64)
+    sides = []
+    for side in ("left", "right"):
+        names = [f"{side}_{n}" for n in ("heel", "ankle", "knee", "hip", "shoulder", "eye")]
+        P = W[:, [MEDIAPIPE_LANDMARKS.index(n) for n in names]]
+        chain = np.linalg.norm(np.diff(P, axis=1), axis=-1).sum(1)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            sides.append(np.linalg.norm(P[:, -1] - P[:, 0], axis=-1) / chain)
+    return (sides[0] + sides[1]) / 2
+
+
+def floor_pitch(
+    landmarks_px: np.ndarray,
+    visibility: np.ndarray,
+    K: np.ndarray,
+    camera_height: float,
+    stature: float,
+    min_visibility: float = 0.5,
+    pitch_range_deg: tuple[float, float] = (-60.0, 45.0),
+    step_deg: float = 0.05,
+    landmarks_world: np.ndarray | None = None,
+    min_straightness: float = STANDING_STRAIGHTNESS,
+) -> np.ndarray:
+    """The camera pitch at which a standing person stands on the floor: per frame, the pitch
+    (degrees, positive up; the camera level otherwise, as :func:`scene_camera`) for which the
+    ray through the heels (the mean of MediaPipe's two heel landmarks) meets the floor
+    :data:`HEEL_HEIGHT` above it, and the ray through the eyes passes, above that point, at
+    :data:`EYE_HEIGHT` ``* stature``. The camera's height sets the scale: with it known this
+    reads the pitch within 1-3 degrees on the mocap benchmark (docs/video.md); 0.2 m wrong at
+    3 m is about 3.5 degrees wrong. It assumes the person stands upright (a seated or bent
+    person reads a pitch too steep).
+
+    Args:
+        landmarks_px: ``(T, 33, 2+)`` MediaPipe image landmarks (pixels).
+        visibility: ``(T, 33)``.
+        K: ``(3, 3)`` intrinsics (no distortion).
+        camera_height: the optical centre above the floor (m).
+        stature: the person's height (m).
+        min_visibility: heels and eyes seen at least this well, else NaN.
+        pitch_range_deg, step_deg: the pitches searched (the nearest level crossing is kept).
+        landmarks_world: ``(T, 33, 3)`` MediaPipe's world landmarks: only the frames where
+            they stand upright (:func:`standing_straightness` at least ``min_straightness``)
+            are read; ``None``: every frame.
+
+    Returns:
+        ``(T,)`` pitches in degrees, NaN where the heels or eyes are unseen, the person does
+        not stand upright, or no pitch fits.
+    """
+    from eetorch.camera import _level_rotation
+    from eetorch.detect.mediapipe import MEDIAPIPE_LANDMARKS
+
+    heels = [MEDIAPIPE_LANDMARKS.index(n) for n in ("left_heel", "right_heel")]
+    eyes = [MEDIAPIPE_LANDMARKS.index(n) for n in ("left_eye", "right_eye")]
+    px = np.asarray(landmarks_px, dtype=np.float64)[..., :2]
+    vis = np.asarray(visibility, dtype=np.float64)
+    T = px.shape[0]
+    out = np.full(T, np.nan)
+    seen = (vis[:, heels + eyes] >= min_visibility).all(1) & np.isfinite(px[:, heels + eyes]).all(
+        (1, 2)
+    )
+    if landmarks_world is not None:
+        with np.errstate(invalid="ignore"):
+            seen &= standing_straightness(landmarks_world) >= float(min_straightness)
+    if not seen.any():
+        return out
+    P = np.radians(np.arange(pitch_range_deg[0], pitch_range_deg[1] + 1e-9, step_deg))  # (G,)
+    Rt = np.stack([_level_rotation(float(x)).T for x in P])  # (G, 3, 3) camera -> world
+    Ki = np.linalg.inv(np.asarray(K, dtype=np.float64))
+    h = np.ones((int(seen.sum()), 1))
+    rf = np.concatenate([px[seen][:, heels].mean(1), h], 1) @ Ki.T  # (S, 3) camera rays
+    re = np.concatenate([px[seen][:, eyes].mean(1), h], 1) @ Ki.T
+    df = np.einsum("gij,sj->sgi", Rt, rf)  # (S, G, 3) world rays
+    de = np.einsum("gij,sj->sgi", Rt, re)
+    H = float(camera_height)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (HEEL_HEIGHT - H) / df[..., 2]  # the heels' ray down to the floor
+        foot = t[..., None] * df[..., :2]  # horizontal offset from the camera
+        se = (de[..., :2] * foot).sum(-1) / (de[..., :2] ** 2).sum(-1)  # the eyes above it
+        g = H + se * de[..., 2] - EYE_HEIGHT * float(stature)
+    g[~(t > 0)] = np.nan
+    level = int(np.argmin(np.abs(P)))
+    res = np.full(len(g), np.nan)
+    for k, gk in enumerate(g):
+        cross = np.flatnonzero(
+            np.isfinite(gk[:-1]) & np.isfinite(gk[1:]) & (np.sign(gk[:-1]) != np.sign(gk[1:]))
+        )
+        if len(cross):
+            i = int(cross[np.argmin(np.abs(cross - level))])
+            w = gk[i] / (gk[i] - gk[i + 1])
+            res[k] = math.degrees(P[i] + w * (P[i + 1] - P[i]))
+    out[seen] = res
+    return out
 
 
 def hips_in_view(kp, f: int = 0, min_visibility: float = 0.5) -> bool:
@@ -757,7 +908,7 @@ def initialise(
             init = keypoint_init(
                 frames, camera, height, fit, pitch_deg,
                 proportion_frames=cfg.proportion_frames, pitch_frames=cfg.pitch_frames,
-                pitch_range_deg=cfg.pitch_range_deg,
+                pitch_range_deg=cfg.pitch_range_deg, pitch_from=cfg.pitch_from,
             )  # fmt: skip
         else:
             if background is None:
