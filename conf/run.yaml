@@ -67,8 +67,9 @@ init_search:             # the initialisation (eetorch.session.init.InitConfig)
                          # inclination 5.4 -> 4.1 deg, angles 14.0 -> 13.7). Live: frame 0 alone
   pitch_from: trunk      # what that pitch is read from: trunk (made upright) | floor (a standing
                          # person's heels on the floor, eyes at eye height: needs the true
-                         # camera.height; with it the mocap dev start's pitch is 1.2 deg off from
-                         # one frame, the trunk's 7.1; with the 1.2 m guess 6.7)
+                         # camera.height and camera.file; with them the mocap dev start's pitch is
+                         # 1.2 deg off from one frame, the trunk's 7.1; with the 1.2 m guess 6.7;
+                         # the trunk inclination read is no better, 4.0 against 4.1 deg: docs/video.md)
 
 # Data-set sweeps: python -m eetorch.run -m dataset.root=DIR space=ee,fp seed=0,1,2 runs
 # every sequence directory (one with a sequence.json) under DIR, via hydra.sweeper.params.

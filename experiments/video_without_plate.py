@@ -14,7 +14,9 @@ size as ``subject.height`` (the height whose anthropometric torso, shoulder and 
 sum to the ground truth's: a diagnostic of the size-distance trade-off); ``_accurate`` adds
 ``+preset=accurate`` (MediaPipe keypoints as a likelihood term while tracking), also to the
 normal run (``normal_accurate``); ``_smoothed`` adds the session smoother (``smoother=sequence``); ``_pitchN`` finds the camera
-pitch from the median trunk of the first N frames (``init_search.pitch_frames=N``). The tracker's world differs from the ground truth's, so every run is scored
+pitch from the median trunk of the first N frames (``init_search.pitch_frames=N``);
+``_camheight`` gives the camera's true height (``camera.height``, as a user who measured it
+would), ``_floor`` that and the start's pitch from the floor (``init_search.pitch_from=floor``). The tracker's world differs from the ground truth's, so every run is scored
 in its own camera frame (the tracker's camera from ``metrics.json`` ``init.camera``, the true
 one from sequence.json):
 
@@ -101,7 +103,14 @@ def equivalent_height(joints: np.ndarray) -> float:
 
 
 def overrides(
-    variant: str, seq_dir: Path, video: Path, calib: Path, frames: int, plots: bool, height: float
+    variant: str,
+    seq_dir: Path,
+    video: Path,
+    calib: Path,
+    frames: int,
+    plots: bool,
+    height: float,
+    camera_height: float | None = None,
 ):
     common = [f"sequence.max_frames={frames}", "outputs.progress=false", "seed=0"]
     common += [f"outputs.video={str(plots).lower()}", "outputs.plots=false"]
@@ -123,6 +132,10 @@ def overrides(
         ov.append("smoother=sequence")
     if "held" in extra:  # ... holding the found start (smoother.free_start=false)
         ov.append("smoother.free_start=false")
+    if "camheight" in extra or "floor" in extra:  # the camera's true height, as measured
+        ov.append(f"camera.height={camera_height:.4f}")
+    if "floor" in extra:  # ... and the start's pitch from the floor (init_search.pitch_from)
+        ov.append("init_search.pitch_from=floor")
     for e in extra:  # pitchN: the start's pitch from the median trunk of the first N frames
         if e.startswith("pitch") and e[5:].isdigit():
             ov.append(f"init_search.pitch_frames={int(e[5:])}")
@@ -216,7 +229,8 @@ def main() -> None:
                     continue
                 plots = d.name in args.overlay.split(",")
                 height = equivalent_height(gt[0])
-                ov = overrides(v, d, video, calib, args.frames, plots, height)
+                cam_h = float(seq.camera.center.detach().double().numpy()[2])
+                ov = overrides(v, d, video, calib, args.frames, plots, height, cam_h)
                 if args.rerun:
                     ov.append("resume=false")
                 cfg = OmegaConf.to_container(compose("run", overrides=ov), resolve=False)
