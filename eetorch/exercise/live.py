@@ -719,6 +719,8 @@ def _preload_session_end() -> None:
 
 
 def _run_live(cfg: Mapping[str, Any], outdir: str | Path, stop) -> dict[str, Any]:
+    from contextlib import nullcontext
+
     from eetorch.errors import ConfigError, InputError, StoppedEarlyError, WriteError, writing
     from eetorch.exercise.prescription import load_prescription
     from eetorch.exercise.session_record import SessionSink
@@ -747,9 +749,10 @@ def _run_live(cfg: Mapping[str, Any], outdir: str | Path, stop) -> dict[str, Any
     dropped_at_start = int(feed.dropped)
     st = dict(cfg.get("stream") or {})
     worker, pipelined = str(st.get("worker", "thread")), bool(st.get("pipelined", True))
-    # the detector's worker builds and warms up MediaPipe while the tracker is built
-    detector = open_detector(cfg, camera, joints0, worker, warm=tuple(size))
+    detector: Any = nullcontext()
     try:  # nothing is tracked yet: a failure here closes the worker and the source
+        # the detector's worker builds and warms up MediaPipe while the tracker is built
+        detector = open_detector(cfg, camera, joints0, worker, warm=tuple(size))
         session = LiveSession(cfg, camera, joints0, ex, fps, background, pres, found is None)
         show, mirror, record = display_settings(cfg)
         report: dict[str, Any] = {
