@@ -229,7 +229,7 @@ def intrinsics_from_hfov(image_size: tuple[int, int], hfov_deg: float) -> np.nda
     return np.array([[f, 0.0, (w - 1) / 2.0], [0.0, f, (h - 1) / 2.0], [0.0, 0.0, 1.0]])
 
 
-def _level_rotation(pitch_rad: float) -> np.ndarray:
+def level_rotation(pitch_rad: float) -> np.ndarray:
     """World-to-camera rotation of a camera looking along world ``+y`` pitched up by ``pitch``."""
     s, c = math.sin(pitch_rad), math.cos(pitch_rad)
     return np.array([[1.0, 0.0, 0.0], [0.0, s, -c], [0.0, c, s]])
@@ -255,6 +255,6 @@ def scene_camera(
         raise ConfigError(
             f"camera.height must be in metres above the floor (0.05-20), got {height!r}"
         )
-    R = _level_rotation(math.radians(float(pitch_deg)))
+    R = level_rotation(math.radians(float(pitch_deg)))
     C = np.array([0.0, 0.0, float(height)])
     return Camera.from_arrays(K, R, -R @ C, dist, tuple(image_size), dtype=torch.float64)

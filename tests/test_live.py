@@ -378,10 +378,18 @@ def test_warmed_up_detector_detects_the_same(clip, follow):
     from eetorch.detect.subject import SubjectDetector, initial_region
 
     seq, frames, _ = clip
+    warmed = []
+    base = SubjectDetector if follow else PoseDetector
+
+    class Detector(base):  # the real detector, noting its warm-ups
+        def warm_up(self, size):
+            warmed.append(tuple(size))
+            super().warm_up(size)
+
     if follow:
-        make = partial(SubjectDetector, np.asarray(initial_region(seq.camera, seq.initial_joints)))
+        make = partial(Detector, np.asarray(initial_region(seq.camera, seq.initial_joints)))
     else:
-        make = PoseDetector
+        make = Detector
     size = tuple(frames[0].shape[1::-1])
     got = {}
     for warm in (None, size):
@@ -389,6 +397,7 @@ def test_warmed_up_detector_detects_the_same(clip, follow):
             for f in frames:
                 det.submit(f)
             got[warm] = [det.result() for _ in frames]
+    assert warmed == [size]  # the warmed worker's detector only, before its first frame
     for a, b in zip(got[None], got[size]):
         for name in ("uv", "confidence", "detected", "landmarks_px", "visibility",
                      "landmarks_world"):  # fmt: skip

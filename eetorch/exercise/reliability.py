@@ -5,14 +5,15 @@ makes unsure.
 ``no_person`` (the detector sees nobody), ``l_arm_lost`` / ``r_arm_lost`` (a shoulder or
 elbow below the detector's ``min_confidence`` or outside the picture: the upper arm unseen),
 ``l_forearm_lost`` / ``r_forearm_lost`` (the upper arm seen, the wrist not: a hand below a
-webcam's picture while the arm hangs), for the legs' exercises ``l_leg_lost`` / ``r_leg_lost`` (a hip or knee so), ``low_confidence``
-(the ten joints' mean confidence below it), ``out_of_frame`` (the head or a shoulder detected
-outside the picture: the person is leaving it) and ``depth_flip`` (the engine's step reports an
-unresolved front/back ambiguity, ``TrackStep.depth_flip``; the particle filter does not report
-it). :func:`unsure_angles`: an angle is unsure when a flag concerns its limb and side (arm flags
-for the arms' angles, a forearm's only for the angles that read the forearm,
-:data:`FOREARM_ANGLES`; leg flags for the hips') or the whole body (the others); :class:`eetorch.exercise.live.LiveSession` marks a repetition unsure
-when more than ``max_unsure_fraction`` of its frames are. Without a detector
+webcam's picture while the arm hangs), for the legs' exercises ``l_leg_lost`` /
+``r_leg_lost`` (a hip or knee so), ``low_confidence`` (the ten joints' mean confidence below
+it), ``out_of_frame`` (the head or a shoulder detected outside the picture: the person is
+leaving it) and ``depth_flip`` (the engine's step reports an unresolved front/back ambiguity,
+``TrackStep.depth_flip``; the particle filter does not report it). :func:`unsure_angles`: an
+angle is unsure when a flag concerns its limb and side (arm flags for the arms' angles, a
+forearm's only for the angles that read the forearm, :data:`FOREARM_ANGLES`; leg flags for the
+hips') or the whole body (the others); :class:`eetorch.exercise.live.LiveSession` marks a
+repetition unsure when more than ``max_unsure_fraction`` of its frames are. Without a detector
 (``keypoints=none``, the paper's filter) there are no marks.
 """
 

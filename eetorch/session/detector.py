@@ -183,7 +183,7 @@ class KeypointStream:
         """The session's end: give :attr:`term` the session smoother's root over the rows so
         far (``session_root``: :func:`eetorch.energy.root.session_root` of the placed pelvis,
         half window ``keypoints.root_session_window``), which may look ahead as the causal
-        root cannot, as :func:`eetorch.session.pipeline.keypoint_term` gives it offline; none
+        root cannot, as :func:`eetorch.session.build.keypoint_term` gives it offline; none
         where the root is not followed, the window is 0 or the root never latched.
 
         Returns:

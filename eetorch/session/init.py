@@ -111,8 +111,9 @@ class InitConfig:
         pitch_from: what the keypoint start's pitch (when not given) is read from: ``trunk``
             (the placed trunk made upright) or ``floor`` (:func:`floor_pitch`: a standing
             person's heels on the floor and eyes at eye height, which needs the camera's
-            height, ``camera.height``, to be the true one; the trunk where no frame shows the
-            heels and eyes, said in the log).
+            true height, ``camera.height``, and its calibration, ``camera.file``: it reads
+            angles in pixels; the trunk where no frame shows a standing person's heels and
+            eyes, said in the log).
     """
 
     method: str = "neutral"
@@ -651,9 +652,8 @@ def keypoint_init(
         C = cam0.center.numpy()
         up = joints[STANDARD_JOINTS.index("neck")] - joints[STANDARD_JOINTS.index("pelvis")]
         p = math.atan2(up[1], up[2]) if floor is None else floor
-        if (
-            pitch_frames > 1 and floor is None
-        ):  # the median over the first frames, each placed as frame f
+        # the median over the first frames, each placed as frame f
+        if pitch_frames > 1 and floor is None:
             det = np.flatnonzero(kp.detected[: int(pitch_frames)])
             pls = world_from_mediapipe(
                 kp.landmarks_world[det], kp.landmarks_px[det, :, :2], kp.visibility[det], cam0,
@@ -761,10 +761,11 @@ def floor_pitch(
     (degrees, positive up; the camera level otherwise, as :func:`scene_camera`) for which the
     ray through the heels (the mean of MediaPipe's two heel landmarks) meets the floor
     :data:`HEEL_HEIGHT` above it, and the ray through the eyes passes, above that point, at
-    :data:`EYE_HEIGHT` ``* stature``. The camera's height sets the scale: with it known this
-    reads the pitch within 1-3 degrees on the mocap benchmark (docs/video.md); 0.2 m wrong at
-    3 m is about 3.5 degrees wrong. It assumes the person stands upright (a seated or bent
-    person reads a pitch too steep).
+    :data:`EYE_HEIGHT` ``* stature``. The camera's height sets the scale and the intrinsics
+    the angles: with both known the mocap benchmark's start reads the pitch 0.7-1.8 degrees off
+    (median, test; docs/video.md); 0.2 m too high at 3 m reads 3.6-4.2 degrees too low. It
+    assumes the person stands upright (a seated or bent person reads a pitch too steep), hence
+    ``landmarks_world``.
 
     Args:
         landmarks_px: ``(T, 33, 2+)`` MediaPipe image landmarks (pixels).
@@ -782,7 +783,7 @@ def floor_pitch(
         ``(T,)`` pitches in degrees, NaN where the heels or eyes are unseen, the person does
         not stand upright, or no pitch fits.
     """
-    from eetorch.camera import _level_rotation
+    from eetorch.camera import level_rotation
     from eetorch.detect.mediapipe import MEDIAPIPE_LANDMARKS
 
     heels = [MEDIAPIPE_LANDMARKS.index(n) for n in ("left_heel", "right_heel")]
@@ -800,7 +801,7 @@ def floor_pitch(
     if not seen.any():
         return out
     P = np.radians(np.arange(pitch_range_deg[0], pitch_range_deg[1] + 1e-9, step_deg))  # (G,)
-    Rt = np.stack([_level_rotation(float(x)).T for x in P])  # (G, 3, 3) camera -> world
+    Rt = np.stack([level_rotation(float(x)).T for x in P])  # (G, 3, 3) camera -> world
     Ki = np.linalg.inv(np.asarray(K, dtype=np.float64))
     h = np.ones((int(seen.sum()), 1))
     rf = np.concatenate([px[seen][:, heels].mean(1), h], 1) @ Ki.T  # (S, 3) camera rays
