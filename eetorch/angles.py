@@ -478,6 +478,84 @@ def hip_flexion_image(
     return _per_leg(flexion, seen, i)
 
 
+def hip_flexion_rays(
+    rays: np.ndarray,
+    joints_camera: np.ndarray,
+    guide: np.ndarray,
+    seen: np.ndarray | None = None,
+    lengths: Mapping[str, float] | None = None,
+) -> dict[str, np.ndarray]:
+    """Each hip's flexion (degrees, ``(T,)``) from the knee's ray and the thigh's length: the
+    2-D knee placed in 3-D where a calibrated camera sees it.
+
+    The hip lies on its own ray at the tracked pelvis's depth; the knee lies on its ray at the
+    thigh's length ``L`` from the hip: two points (a sphere met by a line), the thigh raised
+    towards the camera and the thigh the same angle on the other side of the ray's
+    perpendicular, which the image cannot tell apart. The detector's own 3-D (``guide``,
+    however poor its depth) picks between the two: the one whose signed flexion (forward +)
+    is nearer the guide's. Where the ray passes farther than ``L`` from the hip (a 2-D knee
+    farther out than the thigh reaches) the knee is the ray's nearest point. The angle is
+    then :func:`hip_flexion`'s, the thigh against the tracked trunk's downward axis
+    (shoulders' centre to the pelvis), in 3-D: unlike :func:`hip_flexion_image` it reads the
+    camera's own tilt and perspective right (a camera above the hips sees a thigh raised
+    level point down in the picture, which the image reading takes for a lower knee).
+
+    Args:
+        rays: ``(T, 6, 2)`` the :data:`LEG_POINTS`' normalised, undistorted image coordinates
+            (``x / z, y / z`` in the camera's frame).
+        joints_camera: ``(T, 10, 3)`` the tracked standard joints in the camera's frame
+            (``x`` right, ``y`` down, ``z`` along the optical axis; metres): the pelvis's
+            depth places the hips, the pelvis and shoulders give the trunk's axes.
+        guide: ``(T, 6, 3)`` the detector's own 3-D points (any frame, any scale).
+        seen: ``(T, 6)`` bool, where each point was seen (NaN elsewhere).
+        lengths: ``{"l", "r"}`` each thigh's length (metres), or ``None``: the session's
+            :data:`THIGH_PERCENTILE` percentile of the thigh's length across its ray (the
+            ray's distance from the hip: the whole thigh where it lies across the view).
+
+    Returns:
+        ``{"l_hip_flexion", "r_hip_flexion"}`` (:data:`LEG_ANGLES`).
+    """
+    X, i = _leg_array(rays, 2, "rays")
+    Jc = np.asarray(joints_camera, dtype=np.float64)
+    if Jc.shape != (X.shape[0], len(STANDARD_JOINTS), 3):
+        raise ValueError(
+            f"joints_camera must be {(X.shape[0], len(STANDARD_JOINTS), 3)}, got {Jc.shape}"
+        )
+    G, _ = _leg_array(guide, 3, "guide")
+    if G.shape[0] != X.shape[0]:
+        raise ValueError(f"guide must have {X.shape[0]} frames, got {G.shape[0]}")
+    ray = np.concatenate([X, np.ones(X.shape[:2] + (1,))], axis=-1)  # (T, 6, 3), z = 1
+    depth = Jc[:, _J["pelvis"], 2]
+    down = _unit(Jc[:, _J["pelvis"]] - 0.5 * (Jc[:, _J["l_shoulder"]] + Jc[:, _J["r_shoulder"]]))
+    fwd = _unit(_cross(Jc[:, _J["l_shoulder"]] - Jc[:, _J["r_shoulder"]], -down))
+    g_down = _leg_axis(G, i)
+    g_fwd = _unit(_cross(G[:, i["l_shoulder"]] - G[:, i["r_shoulder"]], -g_down))
+    g_down = _unit(g_down)
+
+    def signed(v: np.ndarray, f: np.ndarray, d: np.ndarray) -> np.ndarray:
+        return _deg(np.arctan2(_dot(v, f), _dot(v, d)))
+
+    def flexion(s: str) -> np.ndarray:
+        hip = ray[:, i[f"{s}_hip"]] * depth[:, None]
+        u = _unit(ray[:, i[f"{s}_knee"]])
+        along = _dot(hip, u)
+        across = np.sqrt(np.maximum(_dot(hip, hip) - along**2, 0.0))
+        if lengths is None:
+            ok = across[np.isfinite(across)]
+            L = float(np.percentile(ok, THIGH_PERCENTILE)) if ok.size else float("nan")
+        else:
+            L = float(lengths[s])
+        half = np.sqrt(np.maximum(L * L - across**2, 0.0))
+        near = (along - half)[:, None] * u - hip
+        far = (along + half)[:, None] * u - hip
+        gv = G[:, i[f"{s}_knee"]] - G[:, i[f"{s}_hip"]]
+        g = signed(gv, g_fwd, g_down)
+        pick = np.abs(signed(near, fwd, down) - g) <= np.abs(signed(far, fwd, down) - g)
+        return _angle_between(np.where(pick[:, None], near, far), down)
+
+    return _per_leg(flexion, seen, i)
+
+
 def _leg_array(x: np.ndarray, dims: int, what: str) -> tuple[np.ndarray, dict[str, int]]:
     """``x`` as float64 ``(T, 6, dims)`` (refused otherwise) and the index of each point."""
     X = np.asarray(x, dtype=np.float64)
@@ -523,6 +601,7 @@ __all__ = [
     "elbow_flexion",
     "hip_flexion",
     "hip_flexion_image",
+    "hip_flexion_rays",
     "pelvis_height",
     "shoulder_angles",
     "shoulder_elevation",

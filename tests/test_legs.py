@@ -4,6 +4,7 @@ the legs are out of the picture, on the arms (said in the session's meta)."""
 
 import numpy as np
 import pytest
+import torch
 from scipy.spatial.transform import Rotation
 
 from eetorch.angles import LEG_ANGLES, LEG_POINTS, hip_flexion, hip_flexion_image, thigh_ratios
@@ -194,3 +195,110 @@ def test_live_session_shows_the_legs_count_while_they_are_seen(seen):
         assert s.counter is s._counter and s.counter.count == 4
     else:
         assert s.counter is s._fallback and s.counter.count == 2
+
+
+def _standard_joints(X: np.ndarray) -> np.ndarray:
+    """Standard joints ``(T, 10, 3)`` of :func:`_body`'s trunk (the pelvis between its hips,
+    its shoulders; arms hanging)."""
+    from eetorch.joints import STANDARD_JOINTS
+
+    i = {n: k for k, n in enumerate(LEG_POINTS)}
+    J = np.zeros((len(X), len(STANDARD_JOINTS), 3))
+    j = {n: k for k, n in enumerate(STANDARD_JOINTS)}
+    J[:, j["pelvis"]] = 0.5 * (X[:, i["l_hip"]] + X[:, i["r_hip"]])
+    J[:, j["thorax"]] = [0.0, 0.0, 0.3]
+    J[:, j["neck"]] = [0.0, 0.0, 0.5]
+    J[:, j["head"]] = [0.0, 0.0, 0.7]
+    for s in "lr":
+        J[:, j[f"{s}_shoulder"]] = X[:, i[f"{s}_shoulder"]]
+        J[:, j[f"{s}_elbow"]] = X[:, i[f"{s}_shoulder"]] - [0.0, 0.0, 0.3]
+        J[:, j[f"{s}_wrist"]] = X[:, i[f"{s}_shoulder"]] - [0.0, 0.0, 0.55]
+    return J
+
+
+def _camera_above(pitch_deg: float = 15.0, dist=None):
+    """A camera 3 m in front of :func:`_body` (facing +x) and 0.8 m above its hips, pitched
+    down by ``pitch_deg``: a webcam at standing height looking at a person."""
+    from eetorch.camera import Camera
+
+    p = np.radians(pitch_deg)
+    z = np.array([-np.cos(p), 0.0, -np.sin(p)])
+    up = np.array([0.0, 0.0, 1.0])
+    y = -(up - up.dot(z) * z)
+    y /= np.linalg.norm(y)
+    R = np.stack([np.cross(y, z), y, z])
+    t = -R @ np.array([3.0, 0.0, 0.8])
+    K = np.array([[337.0, 0.0, 159.5], [0.0, 337.0, 119.5], [0.0, 0.0, 1.0]])
+    return Camera.from_arrays(K, R, t, dist, dtype=torch.float64)
+
+
+def test_hip_flexion_rays_read_the_thigh_where_a_camera_above_sees_it():
+    """A thigh raised 0-110 degrees towards a camera 0.8 m above the hips and pitched down 15
+    degrees, in perspective: on the knee's ray at the thigh's length the flexion is read within
+    0.1 degree (the length given; the session's own, from its frames across the view, within 1
+    above 50 degrees and 8 where the ray grazes the thigh's sphere),
+    with the detector's 3-D only choosing the ray's point, even a depth halved
+    where the two points are far apart;
+    the image reading takes the level thigh for a lower one (its peak over 10 degrees short)."""
+    from eetorch.angles import hip_flexion_rays
+    from eetorch.camera import camera_arrays, detection_rays, project_points
+
+    fl = np.concatenate([np.zeros(6), np.linspace(0, 110, 23), np.linspace(110, 0, 12)])
+    fr = np.concatenate([np.linspace(0, 40, 20), np.full(21, 5.0)])
+    X = _body(fl, fr)
+    cam = _camera_above()
+    _, R, t, _ = camera_arrays(cam)
+    px = project_points(cam, X)
+    rays = detection_rays(cam, px)
+    Jc = _standard_joints(X) @ R.T + t
+    a = hip_flexion_rays(rays, Jc, X, lengths={"l": 0.45, "r": 0.45})
+    np.testing.assert_allclose(a["l_hip_flexion"], fl, atol=0.1)
+    np.testing.assert_allclose(a["r_hip_flexion"], fr, atol=0.1)
+    b = hip_flexion_rays(rays, Jc, X)["l_hip_flexion"]  # the thigh's length from the session
+    assert np.abs(b - fl)[fl >= 50].max() < 1.0  # a few per cent short: off near the tangent
+    assert np.abs(b - fl).max() < 8.0
+    squashed = X * [0.5, 1.0, 1.0]  # the detector's depth (along +x, towards the camera) poor
+    c = hip_flexion_rays(rays, Jc, squashed, lengths={"l": 0.45, "r": 0.45})["l_hip_flexion"]
+    clear = (fl >= 50) | (fl == 0)  # the ray's two points far apart (standing, raised high)
+    np.testing.assert_allclose(c[clear], fl[clear], atol=0.1)
+    image = hip_flexion_image(px)["l_hip_flexion"]
+    assert fl.max() - np.nanmax(image) > 10.0  # what the rays mend
+    seen = np.ones((len(fl), 6), dtype=bool)
+    seen[7, LEG_POINTS.index("l_knee")] = False
+    d = hip_flexion_rays(rays, Jc, X, seen, lengths={"l": 0.45, "r": 0.45})
+    assert np.isnan(d["l_hip_flexion"][7]) and np.isfinite(d["r_hip_flexion"][7])
+    with pytest.raises(ValueError, match="joints_camera"):
+        hip_flexion_rays(rays, Jc[:3], X)
+
+
+def test_legs_file_keeps_its_camera_and_reads_on_its_rays(tmp_path):
+    """A run's legs with its camera (a lens with distortion) and its tracked joints: read on the
+    rays, as :func:`hip_flexion_rays` reads the undistorted rays; without the joints, from the
+    image; a camera without 2-D, or joints of other frames, refused naming the file."""
+    from eetorch.angles import hip_flexion_rays
+    from eetorch.camera import camera_arrays, project_points
+    from eetorch.data.legs import leg_angles
+
+    fl = np.concatenate([np.zeros(4), np.linspace(0, 100, 12)])
+    X = _body(fl, np.zeros_like(fl))
+    cam = _camera_above(10.0, dist=[0.1, -0.05, 0.001, 0.002, 0.0])
+    _, R, t, _ = camera_arrays(cam)
+    px = project_points(cam, X)
+    J = _standard_joints(X)
+    seen = np.ones((len(fl), 6), dtype=bool)
+    write_legs(tmp_path / LEGS_FILE, X, seen, px, camera=cam)
+    a = read_leg_angles(tmp_path / LEGS_FILE, J)
+    undist = (X @ R.T + t)[..., :2] / (X @ R.T + t)[..., 2:]  # the true rays
+    ref = hip_flexion_rays(undist, J @ R.T + t, X, seen)
+    np.testing.assert_allclose(a["l_hip_flexion"], ref["l_hip_flexion"], atol=0.05)
+    assert np.abs(a["l_hip_flexion"] - fl)[fl >= 60].max() < 1.0  # the length is estimated
+    np.testing.assert_allclose(
+        leg_angles(X, seen, px, cam, J)["l_hip_flexion"], a["l_hip_flexion"], atol=1e-3
+    )
+    b = read_leg_angles(tmp_path / LEGS_FILE)  # no joints: the image's reading
+    np.testing.assert_allclose(b["l_hip_flexion"], hip_flexion_image(px, seen)["l_hip_flexion"],
+                               atol=1e-3)  # fmt: skip
+    with pytest.raises(ValueError, match="pixels"):
+        write_legs(tmp_path / "x.npz", X, seen, camera=cam)
+    with pytest.raises(ValueError, match=f"{LEGS_FILE}: pixels has 16 frames"):
+        read_leg_angles(tmp_path / LEGS_FILE, J[:5])

@@ -38,6 +38,23 @@ def test_every_file_holds_what_was_given(tmp_path):
     assert read_leg_angles(out / "legs.npz") is not None
 
 
+def test_the_legs_keep_the_sessions_camera(tmp_path):
+    """With the session's camera the legs' file keeps it (their 2-D is then read on its rays
+    with the run's joints: tests/test_legs.py); without 2-D points there is nothing to keep."""
+    from eetorch.camera import Camera, camera_arrays
+    from eetorch.data.legs import CAMERA_FIELDS
+
+    theta, names, joints, legs = arrays()
+    cam = Camera.from_arrays(np.diag([300.0, 300.0, 1.0]), np.eye(3), [0.0, 0.0, 3.0])
+    write_poses(tmp_path / "a", theta, names, joints=joints, legs=legs, camera=cam)
+    with np.load(tmp_path / "a" / "legs.npz") as z:
+        for k, v in zip(CAMERA_FIELDS, camera_arrays(cam), strict=True):
+            np.testing.assert_allclose(z[k], v)
+    write_poses(tmp_path / "b", theta, names, legs=(legs[0], legs[1], None), camera=cam)
+    with np.load(tmp_path / "b" / "legs.npz") as z:
+        assert not set(CAMERA_FIELDS) & set(z.files)
+
+
 def test_a_run_writes_no_poses_here_and_unsmoothed_no_online_file(tmp_path):
     theta, names, _, _ = arrays()
     write_poses(tmp_path, theta, names)  # a run: poses.npz comes with its metrics.json

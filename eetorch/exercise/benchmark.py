@@ -428,7 +428,7 @@ def mediapipe_run(seq_dir: Path, out: Path) -> None:
         m["detected_frames"] = int(kp.detected.sum())
         write_results(out, est, STANDARD_JOINTS, m)
         pts, seen = leg_points(kp.landmarks_world, kp.visibility)
-        write_legs(out / LEGS_FILE, pts, seen, leg_pixels(kp.landmarks_px))
+        write_legs(out / LEGS_FILE, pts, seen, leg_pixels(kp.landmarks_px), camera=seq.camera)
     finally:
         seq.close()
 

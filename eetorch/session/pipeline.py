@@ -294,7 +294,7 @@ def run_tracking(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
     # needs both; the legs are what the legs' exercises are counted on (eetorch.data.legs)
     legs = None if detections is None else detector_legs(detections, est.shape[0])
     write_poses(outdir, result.theta, body.dof_names,
-                online=None if online is None else online[1], legs=legs)  # fmt: skip
+                online=None if online is None else online[1], legs=legs, camera=camera)  # fmt: skip
     write_results(outdir, est, STANDARD_JOINTS, metrics)  # atomic
     if result.error:
         log.error("tracking stopped early: %s (frames tracked so far are saved)", result.error)

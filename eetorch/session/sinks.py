@@ -49,6 +49,7 @@ def write_poses(
     joints: np.ndarray | None = None,
     online: np.ndarray | None = None,
     legs: tuple[np.ndarray, np.ndarray, np.ndarray | None] | None = None,
+    camera=None,
 ) -> Path:
     """Write a session's pose files into ``outdir`` (see the module), each atomically.
 
@@ -60,6 +61,8 @@ def write_poses(
             (a run writes ``poses.npz`` with its metrics).
         online: ``(T, 10, 3)`` the causal poses where the session smoother ran, or ``None``.
         legs: ``(points, seen, pixels)`` (:func:`detector_legs`), or ``None`` (no detector).
+        camera: the session's :class:`~eetorch.camera.Camera`, kept beside the legs (their
+            2-D is then read on its rays, :func:`eetorch.data.legs.leg_angles`), or ``None``.
 
     Returns:
         ``outdir`` as a :class:`~pathlib.Path`.
@@ -73,7 +76,7 @@ def write_poses(
     with atomic_path(out / "angles.npz") as tmp:
         np.savez(tmp, theta=theta, dof_names=np.array(list(dof_names)))
     if legs is not None:
-        write_legs(out / LEGS_FILE, *legs)
+        write_legs(out / LEGS_FILE, *legs, camera=None if legs[2] is None else camera)
     if joints is not None:
         with atomic_path(out / "poses.npz") as tmp:
             np.savez(tmp, joints3d=joints, joint_names=names)
