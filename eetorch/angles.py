@@ -478,6 +478,38 @@ def hip_flexion_image(
     return _per_leg(flexion, seen, i)
 
 
+def thigh_lengths(
+    rays: np.ndarray, joints_camera: np.ndarray, seen: np.ndarray | None = None
+) -> dict[str, np.ndarray]:
+    """Each thigh's length across its knee's ray (metres, ``{"l", "r"}`` ``(T,)``): the ray's
+    distance from the hip on its own ray at the pelvis's depth, the whole thigh where it lies
+    across the view and less elsewhere (:func:`hip_flexion_rays` takes a high percentile of
+    it); NaN where a point was not seen. Arguments as :func:`hip_flexion_rays`'."""
+    X, i = _leg_array(rays, 2, "rays")
+    out = {}
+    for s in SIDES:
+        hip, u = _hip_and_knee_ray(X, i, joints_camera, s)
+        along = _dot(hip, u)
+        across = np.sqrt(np.maximum(_dot(hip, hip) - along**2, 0.0))
+        out[s] = across if seen is None else np.where(_leg_seen(seen, i, s), across, np.nan)
+    return out
+
+
+def _hip_and_knee_ray(
+    X: np.ndarray, i: dict[str, int], joints_camera: np.ndarray, s: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """The hip of side ``s`` on its ray at the pelvis's depth ``(T, 3)`` and its knee's unit
+    ray ``(T, 3)``, in the camera's frame."""
+    Jc = np.asarray(joints_camera, dtype=np.float64)
+    if Jc.shape != (X.shape[0], len(STANDARD_JOINTS), 3):
+        raise ValueError(
+            f"joints_camera must be {(X.shape[0], len(STANDARD_JOINTS), 3)}, got {Jc.shape}"
+        )
+    ray = np.concatenate([X, np.ones(X.shape[:2] + (1,))], axis=-1)  # (T, 6, 3), z = 1
+    hip = ray[:, i[f"{s}_hip"]] * Jc[:, _J["pelvis"], 2:3]
+    return hip, _unit(ray[:, i[f"{s}_knee"]])
+
+
 def hip_flexion_rays(
     rays: np.ndarray,
     joints_camera: np.ndarray,
@@ -508,24 +540,20 @@ def hip_flexion_rays(
             depth places the hips, the pelvis and shoulders give the trunk's axes.
         guide: ``(T, 6, 3)`` the detector's own 3-D points (any frame, any scale).
         seen: ``(T, 6)`` bool, where each point was seen (NaN elsewhere).
-        lengths: ``{"l", "r"}`` each thigh's length (metres), or ``None``: the session's
-            :data:`THIGH_PERCENTILE` percentile of the thigh's length across its ray (the
-            ray's distance from the hip: the whole thigh where it lies across the view).
+        lengths: ``{"l", "r"}`` each thigh's length (metres; a live session's so far), or
+            ``None``: the session's :data:`THIGH_PERCENTILE` percentile of
+            :func:`thigh_lengths`.
 
     Returns:
         ``{"l_hip_flexion", "r_hip_flexion"}`` (:data:`LEG_ANGLES`).
     """
     X, i = _leg_array(rays, 2, "rays")
     Jc = np.asarray(joints_camera, dtype=np.float64)
-    if Jc.shape != (X.shape[0], len(STANDARD_JOINTS), 3):
-        raise ValueError(
-            f"joints_camera must be {(X.shape[0], len(STANDARD_JOINTS), 3)}, got {Jc.shape}"
-        )
     G, _ = _leg_array(guide, 3, "guide")
     if G.shape[0] != X.shape[0]:
         raise ValueError(f"guide must have {X.shape[0]} frames, got {G.shape[0]}")
-    ray = np.concatenate([X, np.ones(X.shape[:2] + (1,))], axis=-1)  # (T, 6, 3), z = 1
-    depth = Jc[:, _J["pelvis"], 2]
+    if lengths is None:
+        lengths = {k: _percentile(v) for k, v in thigh_lengths(X, Jc, seen).items()}
     down = _unit(Jc[:, _J["pelvis"]] - 0.5 * (Jc[:, _J["l_shoulder"]] + Jc[:, _J["r_shoulder"]]))
     fwd = _unit(_cross(Jc[:, _J["l_shoulder"]] - Jc[:, _J["r_shoulder"]], -down))
     g_down = _leg_axis(G, i)
@@ -536,15 +564,10 @@ def hip_flexion_rays(
         return _deg(np.arctan2(_dot(v, f), _dot(v, d)))
 
     def flexion(s: str) -> np.ndarray:
-        hip = ray[:, i[f"{s}_hip"]] * depth[:, None]
-        u = _unit(ray[:, i[f"{s}_knee"]])
+        hip, u = _hip_and_knee_ray(X, i, Jc, s)
         along = _dot(hip, u)
         across = np.sqrt(np.maximum(_dot(hip, hip) - along**2, 0.0))
-        if lengths is None:
-            ok = across[np.isfinite(across)]
-            L = float(np.percentile(ok, THIGH_PERCENTILE)) if ok.size else float("nan")
-        else:
-            L = float(lengths[s])
+        L = float(lengths[s])
         half = np.sqrt(np.maximum(L * L - across**2, 0.0))
         near = (along - half)[:, None] * u - hip
         far = (along + half)[:, None] * u - hip
@@ -606,6 +629,7 @@ __all__ = [
     "shoulder_angles",
     "shoulder_elevation",
     "spine_dofs",
+    "thigh_lengths",
     "thigh_ratios",
     "trunk_frame",
     "trunk_inclination",

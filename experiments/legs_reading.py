@@ -11,6 +11,10 @@ that only the legs differ) on the hip flexion read
   what the exercise layer uses);
 - ``ceiling``: the same 2-D reading of the capture's own hips and knees projected with the
   session's camera (what the method gives with a perfect detector);
+- ``rays``: its 2-D on the rays of the session's camera, the knee at the thigh's length from the
+  hip (:func:`eetorch.angles.hip_flexion_rays`, what the exercise layer uses where the camera
+  is kept), with the ground-truth trunk as the tracked one and its 3-D choosing the ray's point;
+- ``rays_ceiling``: the same of the projected capture (its own 3-D choosing);
 
 and prints per session the true and counted repetitions, the mean absolute range-of-motion
 error and the median peak error, then the totals::
@@ -29,7 +33,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from eetorch.angles import hip_flexion, hip_flexion_image
+from eetorch.angles import hip_flexion, hip_flexion_image, hip_flexion_rays
+from eetorch.camera import camera_arrays, detection_rays
 from eetorch.data import load_sequence
 from eetorch.data.legs import LEGS_FILE
 from eetorch.detect.mediapipe import leg_pixels, leg_points
@@ -48,10 +53,15 @@ def readings(suite: Path, s: dict) -> tuple[dict[str, dict[str, np.ndarray]], np
             X = z["points"].astype(np.float64)
         cam = seq.camera.to(dtype=torch.float64)
         px = cam.project(torch.as_tensor(X.reshape(-1, 3))).numpy().reshape(len(X), 6, 2)
+        _, R, t, _ = camera_arrays(cam)
+        joints = np.asarray(seq.gt_joints, dtype=np.float64) @ R.T + t  # the camera's frame
+        mp_px = leg_pixels(kp.landmarks_px)
         out = {
             "3d": hip_flexion(pts, seen),
-            "2d": hip_flexion_image(leg_pixels(kp.landmarks_px), seen),
+            "2d": hip_flexion_image(mp_px, seen),
             "ceiling": hip_flexion_image(px),
+            "rays": hip_flexion_rays(detection_rays(cam, mp_px), joints, pts, seen),
+            "rays_ceiling": hip_flexion_rays(detection_rays(cam, px), joints, X),
         }
         return out, seq.gt_joints
     finally:
