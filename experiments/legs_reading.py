@@ -12,14 +12,22 @@ that only the legs differ) on the hip flexion read
 - ``ceiling``: the same 2-D reading of the capture's own hips and knees projected with the
   session's camera (what the method gives with a perfect detector);
 - ``rays``: its 2-D on the rays of the session's camera, the knee at the thigh's length from the
-  hip (:func:`eetorch.angles.hip_flexion_rays`, what the exercise layer uses where the camera
-  is kept), with the ground-truth trunk as the tracked one and its 3-D choosing the ray's point;
+  hip (:func:`eetorch.angles.hip_flexion_rays`), with the ground-truth trunk as the tracked one
+  and its 3-D choosing the ray's point;
 - ``rays_ceiling``: the same of the projected capture (its own 3-D choosing);
 
 and prints per session the true and counted repetitions, the mean absolute range-of-motion
 error and the median peak error, then the totals::
 
     python experiments/legs_reading.py data/exercises --split dev
+
+With ``--runs RUNS`` (the benchmark's runs, ``python -m eetorch.exercise.benchmark ... --runs
+RUNS --track [--video]``) it reads instead each tracked run (``sequence``, ``video``,
+``mediapipe``) of those sessions both ways, its own joints and angles for the rest: ``image``
+(:func:`eetorch.angles.hip_flexion_image`, what the analyses read) and ``rays`` (the run's
+camera and tracked joints, :func:`eetorch.data.legs.read_leg_angles` given the joints)::
+
+    python experiments/legs_reading.py data/exercises --split dev --runs outputs/exercise_capture
 
 docs/exercise.md quotes the dev totals (the choice of the 2-D reading) and the ceiling.
 """
@@ -68,10 +76,29 @@ def readings(suite: Path, s: dict) -> tuple[dict[str, dict[str, np.ndarray]], np
         seq.close()
 
 
+def run_readings(runs: Path, s: dict) -> dict[str, tuple[dict, dict]]:
+    """``{"<input> image" | "<input> rays": (the run's load_run dict, the legs' angles)}`` of
+    session ``s``'s tracked runs."""
+    from eetorch.data.legs import read_leg_angles
+    from eetorch.exercise.analysis import load_run
+
+    out = {}
+    for inp in ("sequence", "video", "mediapipe"):
+        run = runs / s["path"] / inp
+        run = run / "tracking" if inp != "mediapipe" else run  # as the benchmark keeps them
+        if not (run / "poses.npz").is_file():
+            continue
+        d = load_run(run)
+        out[f"{inp} image"] = (d, read_leg_angles(run / LEGS_FILE))  # the analyses' reading
+        out[f"{inp} rays"] = (d, read_leg_angles(run / LEGS_FILE, d["joints"]))
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("suite", type=Path)
     ap.add_argument("--split", default="dev")
+    ap.add_argument("--runs", type=Path, default=None)
     a = ap.parse_args()
     info = json.loads((a.suite / "suite.json").read_text(encoding="utf-8"))
     totals: dict[str, dict[str, list]] = {}
@@ -80,22 +107,31 @@ def main() -> None:
     for s in info["sessions"]:
         if s["split"] != a.split or s["exercise"] not in ("knee_raise", "marching"):
             continue
-        legs, joints = readings(a.suite, s)
-        for name, angles in legs.items():
-            res = analyse(joints, float(s["fps"]), session_exercise(s), legs=angles)
+        if a.runs is not None:
+            runs = run_readings(a.runs, s)
+        else:
+            legs, joints = readings(a.suite, s)
+            runs = {k: ({"joints": joints, "theta": None, "dof_names": None}, v)
+                    for k, v in legs.items()}  # fmt: skip
+        for name, (d, angles) in runs.items():
+            res = analyse(d["joints"], float(s["fps"]), session_exercise(s), None, d["theta"],
+                          d["dof_names"], legs=angles)  # fmt: skip
             r = score_session(s, res.reps, name, "sequence")
             rom = [abs(x["rom"] - x["rom_true"]) for x in r["sides"] if x.get("rom") is not None]
             pk = [x["peak"] - x["peak_true"] for x in r["sides"] if x.get("peak") is not None]
-            t = totals.setdefault(name, {"exact": [], "rom": []})
+            t = totals.setdefault(name, {"exact": [], "rom": [], "peak": [], "within": []})
             t["exact"].append(r["count"] == r["count_true"])
             t["rom"] += rom
+            t["peak"] += pk
+            t["within"] += [e <= 10.0 for e in rom]
             print(f"| {s['name']} | {name} | {r['count_true']} | {r['count']} | "
                   f"{np.mean(rom) if rom else float('nan'):.1f} | "
                   f"{np.median(pk) if pk else float('nan'):+.1f} |")  # fmt: skip
     print()
     for name, t in totals.items():
         print(f"{name}: counts exact {sum(t['exact'])} of {len(t['exact'])}, "
-              f"ROM MAE {np.mean(t['rom']):.1f} deg")  # fmt: skip
+              f"ROM MAE {np.mean(t['rom']):.1f} deg, within 10 deg {sum(t['within'])} of "
+              f"{len(t['within'])}, median peak error {np.median(t['peak']):+.1f}")  # fmt: skip
 
 
 if __name__ == "__main__":

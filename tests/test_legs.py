@@ -154,7 +154,6 @@ def test_live_session_shows_the_legs_count_while_they_are_seen(seen):
     from test_catalogue_captured import FPS, _in_turn
 
     import eetorch.exercise.live as live_mod
-    from eetorch.camera import project_points
     from eetorch.catalogue import counted_on, get_exercise
     from eetorch.exercise.repetitions import ExerciseCounter
 
@@ -164,19 +163,17 @@ def test_live_session_shows_the_legs_count_while_they_are_seen(seen):
     s._counter = ExerciseCounter(ex, FPS)
     s._fallback = ExerciseCounter(counted_on(ex, {})[0], FPS)
     s._leg_points, s._leg_seen, s._leg_pixels, s._legs_in_view = [], [], [], 0
-    s._thigh_lengths = {"l": [], "r": []}
-    s.camera = _camera_above()
+    s._thigh_ratios = {"l": [], "r": []}
     legs = _in_turn("hip_flexion", 4, 2.0, 5.0, 70.0)
     T = legs["l_hip_flexion"].size
     arms = _in_turn("shoulder_flexion", 2, 2.0, -30.0, 90.0)  # two swings only, then still
     arms = {k: np.pad(v, (0, T - v.size), constant_values=-30.0) for k, v in arms.items()}
     X = _body(legs["l_hip_flexion"], legs["r_hip_flexion"])
-    px, J = project_points(s.camera, X), _standard_joints(X)
     W, PX = np.zeros((T, 33, 3)), np.zeros((T, 33, 3))
     for k, n in enumerate(LEG_POINTS):
         words = {"l": "left", "r": "right"}
         W[:, MEDIAPIPE_LANDMARKS.index(f"{words[n[0]]}_{n[2:]}")] = X[:, k]
-        PX[:, MEDIAPIPE_LANDMARKS.index(f"{words[n[0]]}_{n[2:]}"), :2] = px[:, k]
+        PX[:, MEDIAPIPE_LANDMARKS.index(f"{words[n[0]]}_{n[2:]}"), :2] = _front_view(X)[:, k]
     vis = np.ones((T, 33))
     vis[int(seen * T) :] = 0.0  # the legs (and all) leave the picture
     for t in range(T):
@@ -184,12 +181,12 @@ def test_live_session_shows_the_legs_count_while_they_are_seen(seen):
             landmarks_world=W[t : t + 1], visibility=vis[t : t + 1], landmarks_px=PX[t : t + 1]
         )
         angles = {k: v[t] for k, v in arms.items()}
-        angles.update(s._legs(det, J[t : t + 1]))
+        angles.update(s._legs(det))
         s._count(angles)
     s.flush()
     assert len(s._leg_points) == T and np.stack(s._leg_seen).shape == (T, 6)
     assert np.stack(s._leg_pixels).shape == (T, 6, 2)
-    for v in s._thigh_lengths.values():  # kept sorted, its percentile numpy's
+    for v in s._thigh_ratios.values():  # kept sorted, its percentile numpy's
         assert v == sorted(v) and len(v) > 0
         for q in (0.0, 37.0, 90.0, 100.0):
             assert live_mod._sorted_percentile(v, q) == pytest.approx(np.percentile(v, q))

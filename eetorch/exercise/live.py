@@ -69,8 +69,8 @@ from eetorch.angles import (
     THIGH_PERCENTILE,
     body_measures,
     clinical_angles,
-    hip_flexion_rays,
-    thigh_lengths,
+    hip_flexion_image,
+    thigh_ratios,
 )
 from eetorch.catalogue import MIN_SEEN_FRACTION, Exercise, counted_on, get_exercise
 from eetorch.data.legs import leg_angles
@@ -216,8 +216,8 @@ class LiveSession:
         self._leg_points: list[np.ndarray] = []  # the detector's legs, per frame (legs.npz)
         self._leg_seen: list[np.ndarray] = []
         self._leg_pixels: list[np.ndarray] = []
-        # the thighs' lengths across their rays so far (metres), per side, sorted (a percentile)
-        self._thigh_lengths: dict[str, list[float]] = {"l": [], "r": []}
+        # the thighs' lengths in trunk lengths so far, per side, sorted (their percentile)
+        self._thigh_ratios: dict[str, list[float]] = {"l": [], "r": []}
         self._legs_in_view = 0  # frames whose leg carriers were both seen
         self._stand0: int | None = None  # whole-body exercises: the first stand's onset sample
         self._stands: list[float] = []  # ... and each stand's top, seconds from it
@@ -269,12 +269,10 @@ class LiveSession:
         own_new = bool(self._counter.update(angles))
         return own_new if self.counter is self._counter else fb_new
 
-    def _legs(self, detection, joints: np.ndarray) -> dict[str, float]:
+    def _legs(self, detection) -> dict[str, float]:
         """Keep the detector's leg points of one frame for the session's end (NaN without a
-        detection); a leg exercise's angles of the frame (:func:`eetorch.angles.hip_flexion_rays`
-        on the camera's rays, the frame's tracked ``joints (1, 10, 3)``, world frame, the
-        thighs' lengths from the frames so far), for other exercises none."""
-        from eetorch.camera import camera_arrays, detection_rays
+        detection); a leg exercise's angles of the frame (:func:`eetorch.angles.hip_flexion_image`,
+        the thighs' full lengths from the frames so far), for other exercises none."""
         from eetorch.detect.mediapipe import leg_pixels, leg_points
 
         if detection is None:
@@ -289,15 +287,11 @@ class LiveSession:
         self._leg_seen.append(seen[0])
         if self._fallback is None:
             return {}
-        _, R, t, _ = camera_arrays(self.camera)
-        rays, Jc = detection_rays(self.camera, px), np.asarray(joints, dtype=np.float64) @ R.T + t
-        for side, r in thigh_lengths(rays, Jc, seen).items():
+        for side, r in thigh_ratios(px, seen).items():
             if np.isfinite(r[0]):
-                bisect.insort(self._thigh_lengths[side], float(r[0]))  # kept sorted
-        lengths = {
-            s: _sorted_percentile(v, THIGH_PERCENTILE) for s, v in self._thigh_lengths.items()
-        }
-        return {k: float(v[0]) for k, v in hip_flexion_rays(rays, Jc, pts, seen, lengths).items()}
+                bisect.insort(self._thigh_ratios[side], float(r[0]))  # kept sorted
+        ratios = {s: _sorted_percentile(v, THIGH_PERCENTILE) for s, v in self._thigh_ratios.items()}
+        return {k: float(v[0]) for k, v in hip_flexion_image(px, seen, ratios).items()}
 
     def detector(self, worker: str = "thread", warm: tuple[int, int] | None = None):
         """The detector's worker (:func:`open_detector`) for this session's camera and start."""
@@ -344,7 +338,7 @@ class LiveSession:
         th = theta.double().cpu().numpy()
         a = {**clinical_angles(joints, th, self.dof_names), **body_measures(joints)}
         angles = {k: float(a[k][0]) for k in (*ANGLE_NAMES, *BODY_MEASURES)}
-        angles.update(self._legs(s.detection if self.keypoints is not None else None, joints))
+        angles.update(self._legs(s.detection if self.keypoints is not None else None))
         new = self._count(angles)
         sig = self.counter.signal(angles)
         vals = [v for v in sig.values() if np.isfinite(v)]
@@ -484,7 +478,7 @@ class LiveSession:
         if self.keypoints is not None:  # the detector's legs (what a leg exercise counts on)
             pts, seen = np.stack(self._leg_points), np.stack(self._leg_seen)
             px = np.stack(self._leg_pixels)
-            found, legs = (pts, seen, px), leg_angles(pts, seen, px, self.camera, joints)
+            found, legs = (pts, seen, px), leg_angles(pts, seen, px)  # the image's (notebook)
         # the pose files, as a run writes them (session/sinks.py), each atomically
         write_poses(
             outdir, theta, self.dof_names, joints=joints, online=online, legs=found,
