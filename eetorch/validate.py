@@ -245,6 +245,7 @@ _TERMS = {
         "sigma_arms",
         "sigma_trunk_depth",
         "arms_in_trunk",
+        "calibration_trunk",
         "robust",
         "calibration_max_turn",
         "calibration_pose_gate",

@@ -702,3 +702,44 @@ def test_root_in_the_grounds_axes_is_a_plain_decomposition(body, pitch_deg):
     kin = Kinematics(body, theta[:1], jacobian=False)
     r = term.residuals(kin, Frame(t=1, keypoints=fk), False).r[0, 0]
     torch.testing.assert_close(r, torch.tensor([0.0, 0.0, 2.0], dtype=DT), rtol=0, atol=1e-12)
+
+
+def test_trunk_calibration_takes_out_frame_0s_depth_tilt_of_the_detectors_trunk(body):
+    """A detector whose trunk leans 10 deg away from the camera in every frame (its whole upper
+    body rotated about the axis across the view, about the pelvis): frame 0's tilt, measured
+    against the known pose, is undone in the trunk bones of a later, other pose (residual 0),
+    the arms' directions are left to their own calibration; a tilt beyond MAX_TRUNK_TILT_DEG is not taken
+    (a wrong detection); without the camera's axis it is refused."""
+    from eetorch.energy.bones import MAX_TRUNK_TILT_DEG
+
+    cam = _camera()
+    view = cam.R[2]
+    theta = _poses(body, 2, seed=5)
+    X0 = body.points(theta[:1])[0, body.standard_index]
+    X1 = body.points(theta[1:])[0, body.standard_index]
+    trunk = X0[3] - X0[0]  # pelvis to head
+    axis = torch.linalg.cross(trunk, view, dim=-1)
+    axis = (axis / axis.norm()).numpy()
+
+    def detector(Xt, deg):
+        tilt = torch.tensor(Rotation.from_rotvec(math.radians(deg) * axis).as_matrix())
+        W = (Xt - Xt[0]) @ tilt.T
+        return FrameKeypoints(cam.project(Xt), torch.ones(10, dtype=DT), world=W)
+
+    arms = torch.tensor(["shoulder" in a or "elbow" in a for a, _ in BONES])
+    for deg, taken in ((10.0, True), (MAX_TRUNK_TILT_DEG + 5.0, False)):
+        term = BoneDirections(bone_lengths(X0), robust="l2", view=view, calibrate_trunk=True)
+        term.calibrate(body, theta[:1], None, detector(X0, deg), X0)
+        assert (term.trunk_tilt is not None) == taken
+        fk1 = detector(X1, deg)
+        ls = term.residuals(Kinematics(body, theta[1:], False), Frame(1, fk1), False)
+        if taken:
+            assert ls.r[0, ~arms].abs().max().item() < 1e-9
+            plain = BoneDirections(bone_lengths(X0), robust="l2")  # the arms' own calibration
+            plain.calibrate(body, theta[:1], None, detector(X0, deg), X0)
+            ud, _ = term._detected(Frame(1, fk1))
+            torch.testing.assert_close(ud[arms], plain._detected(Frame(1, fk1))[0][arms])
+        else:
+            assert ls.r[0, ~arms].abs().max().item() > 1e-3
+    with pytest.raises(ValueError, match="optical axis"):
+        BoneDirections(bone_lengths(X0), calibrate_trunk=True)

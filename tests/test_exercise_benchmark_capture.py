@@ -77,6 +77,21 @@ def test_benchmark_json_of_a_tiny_captured_suite(tmp_path):
     (row,) = d["sessions"]
     assert set(row) == ROW_KEYS and row["method"] == "counter" and row["input"] == "capture"
     assert row["unit"] == "cm"
+    assert main([str(suite), "--runs", str(runs), "--exercise", "squat"]) == 0
+    assert len(json.loads((runs / "benchmark.json").read_text())["sessions"]) == 1
+
+
+@pytest.mark.shared_data
+def test_exercise_and_set_refused_in_one_line(tmp_path, capsys):
+    """``--exercise`` names the suite's exercises when it holds none of the one asked for;
+    ``--set`` (an override of the tracking) without ``--track`` is refused."""
+    suite = _tiny_suite(tmp_path)
+    runs = tmp_path / "runs"
+    assert main([str(suite), "--runs", str(runs), "--exercise", "lunge"]) == 2
+    err = capsys.readouterr().err
+    assert "--exercise lunge: the suite's exercises are squat" in err
+    assert main([str(suite), "--runs", str(runs), "--set", "energy.bones.weight=0"]) == 2
+    assert "--set is an override of the tracking: it needs --track" in capsys.readouterr().err
 
 
 @pytest.mark.slow
@@ -88,7 +103,10 @@ def test_track_writes_eetorch_and_mediapipe_rows(tmp_path, monkeypatch):
     monkeypatch.setenv("EETORCH_CACHE", str(tmp_path / "cache"))
     suite = _tiny_suite(tmp_path)
     runs = tmp_path / "runs"
-    assert main([str(suite), "--runs", str(runs), "--track", "--split", "test"]) == 0
+    lever = "energy.bones.calibration_trunk=false"  # an override of the tracking (the default)
+    assert (
+        main([str(suite), "--runs", str(runs), "--track", "--split", "test", "--set", lever]) == 0
+    )
     d = json.loads((runs / "benchmark.json").read_text())
     rows = {(r["method"], r["input"]): r for r in d["sessions"]}
     assert set(rows) == {("counter", "capture"), ("eetorch", "sequence"), ("mediapipe", "sequence")}
@@ -104,6 +122,7 @@ def test_track_writes_eetorch_and_mediapipe_rows(tmp_path, monkeypatch):
             )
     assert (runs / path / "sequence" / "tracking" / "poses.npz").is_file()
     assert (runs / path / "mediapipe" / "poses.npz").is_file()
+    assert lever in (runs / path / "sequence" / "command.log").read_text().splitlines()[0]
     stamp = (runs / path / "sequence" / "tracking" / "poses.npz").stat().st_mtime_ns
     assert main([str(suite), "--runs", str(runs), "--track", "--split", "test"]) == 0
     assert (runs / path / "sequence" / "tracking" / "poses.npz").stat().st_mtime_ns == stamp

@@ -21,6 +21,8 @@ bones:                   # the detector's 3-D bone directions (eetorch.energy.bo
   arms_in_trunk: false   # the arms' directions compared in the trunk's axes (the detector's arm
                          # errors then pull on the arms, not on the trunk)
   robust: huber
+  calibration_trunk: false    # inference.calibrate_3d: also frame 0's tilt of the detector's trunk
+                              # towards / away from the camera, undone in every frame (notebook/trunk.md)
   calibration_max_turn: 45.0   # inference.calibrate_3d: frame 0's correction holds while the detector's
                                # trunk has turned by less than this (deg)
   calibration_pose_gate: 0.0   # ... scaled down to none where a bone's detected direction (trunk axes)

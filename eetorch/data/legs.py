@@ -81,7 +81,7 @@ def write_legs(
 
 
 def read_leg_angles(
-    path: str | Path, joints: np.ndarray | None = None
+    path: str | Path, joints: np.ndarray | None = None, captured: bool = False
 ) -> dict[str, np.ndarray] | None:
     """The legs' angles ``{name: (T,)}`` (:data:`eetorch.angles.LEG_ANGLES`, degrees) of a
     ``legs.npz``, or ``None`` where there is none; a file of other points is refused naming it.
@@ -94,6 +94,8 @@ def read_leg_angles(
         path: the file.
         joints: ``(T, 10, 3)`` the run's tracked standard joints (world frame) of the same
             frames, or ``None``.
+        captured: the file holds a capture's own legs (a suite's truth, true 3-D, no 2-D):
+            read from its points without the warning a detector's file without 2-D earns.
     """
     path = Path(path)
     if not path.is_file():
@@ -108,7 +110,7 @@ def read_leg_angles(
         cam = None
         if set(CAMERA_FIELDS) <= set(z.files):
             cam = Camera.from_arrays(*(z[k] for k in CAMERA_FIELDS), dtype=torch.float64)
-        if "pixels" not in z.files:
+        if "pixels" not in z.files and not captured:
             log.warning(
                 "%s: no 2-D points (pixels; a run before 2026-12-25): the legs' angles are read "
                 "from the detector's 3-D points, which read a raised knee lower", path

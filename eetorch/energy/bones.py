@@ -23,7 +23,7 @@ from eetorch.energy.base import Frame, Kinematics, LeastSquares, LeastSquaresTer
 from eetorch.energy.reprojection import lr_swapped
 from eetorch.joints import STANDARD_BONES, STANDARD_JOINTS
 
-__all__ = ["BONES", "BoneDirections", "direction_residuals"]
+__all__ = ["BONES", "MAX_TRUNK_TILT_DEG", "BoneDirections", "direction_residuals"]
 
 BONES: tuple[tuple[str, str], ...] = (
     STANDARD_BONES[0],
@@ -83,6 +83,7 @@ class BoneDirections(LeastSquaresTerm):
         sigma_trunk_depth: float | None = None,
         view: Tensor | None = None,
         arms_in_trunk: bool = False,
+        calibrate_trunk: bool = False,
     ) -> None:
         self.lengths = lengths
         arms = torch.tensor(["shoulder" in a or "elbow" in a for a, _ in BONES])
@@ -96,6 +97,11 @@ class BoneDirections(LeastSquaresTerm):
         self.arms_in_trunk = bool(arms_in_trunk)
         self._trunk_key = object()  # the frame's cache key of the detector's trunk axes
         self.weights: Tensor | None = None  # (B, 3, 3): W of each bone (sigma_trunk_depth)
+        if calibrate_trunk and view is None:
+            raise ValueError("calibrate_trunk needs the camera's optical axis (view)")
+        self.calibrate_trunk = bool(calibrate_trunk)
+        self._view = None if view is None else _unit(torch.as_tensor(view).to(lengths))
+        self.trunk_tilt: Tensor | None = None  # (3, 3): frame 0's depth tilt of the trunk, undone
         if sigma_trunk_depth is not None:
             if view is None:
                 raise ValueError("sigma_trunk_depth needs the camera's optical axis (view)")
@@ -133,6 +139,8 @@ class BoneDirections(LeastSquaresTerm):
         angle = torch.atan2(axis.norm(dim=-1), (torch.nan_to_num(v) * u).sum(-1))
         self._axis0 = _unit(axis) @ F0
         self._angle0 = torch.where(ok, angle, 0.0)
+        if self.calibrate_trunk:
+            self.trunk_tilt = _trunk_tilt(X0, fk0.world, self._view)
 
     def _detected(self, frame: Frame) -> tuple[Tensor, Tensor]:
         """The detector's unit directions ``(B, 3)`` or ``(P, B, 3)`` (left and right read as
@@ -144,6 +152,9 @@ class BoneDirections(LeastSquaresTerm):
         if swap is not None:
             W, conf = lr_swapped(W, swap), lr_swapped(conf, swap, vector=False)
         vd = W[..., _E, :] - W[..., _A, :]  # (B, 3) or (P, B, 3)
+        if self.trunk_tilt is not None:  # frame 0's depth tilt of the trunk, in the world
+            trunk = ~self._arms.to(vd.device)
+            vd = torch.where(trunk[:, None], vd @ self.trunk_tilt.transpose(-1, -2), vd)
         if self.correction is not None:  # frame 0's rotation, in the detector's trunk axes
             F = torso_frame(W)  # (3, 3) or (P, 3, 3)
             good = torch.isfinite(F).all(-1).all(-1)
@@ -225,6 +236,28 @@ def direction_residuals(
         return r, None
     proj = torch.eye(3, dtype=u.dtype, device=u.device) - u[..., :, None] * u[..., None, :]
     return r, (scale / n)[..., None] * (proj @ dv)
+
+
+MAX_TRUNK_TILT_DEG = 20.0
+"""The largest depth tilt of the detector's trunk that frame 0 corrects (``calibrate_trunk``):
+beyond it the detection of frame 0 is taken as wrong, not as a bias."""
+
+
+def _trunk_tilt(X0: Tensor, W0: Tensor, view: Tensor) -> Tensor | None:
+    """``(3, 3)`` the rotation about the axis across the true trunk (pelvis to head of ``X0
+    (10, 3)``) and the optical axis ``view (3,)`` taking the detector's trunk (of ``W0``) onto
+    the true one in that plane; ``None`` where either is missing or the tilt exceeds
+    :data:`MAX_TRUNK_TILT_DEG`."""
+    p, h = STANDARD_JOINTS.index("pelvis"), STANDARD_JOINTS.index("head")
+    u, v = X0[h] - X0[p], W0[h] - W0[p]
+    if not (torch.isfinite(u).all() and torch.isfinite(v).all()):
+        return None
+    axis = _unit(torch.linalg.cross(u, view, dim=-1))
+    up, vp = _unit(u - (u @ axis) * axis), _unit(v - (v @ axis) * axis)
+    angle = torch.atan2(torch.linalg.cross(vp, up, dim=-1) @ axis, vp @ up)
+    if not torch.isfinite(angle) or abs(float(angle)) > math.radians(MAX_TRUNK_TILT_DEG):
+        return None
+    return axis_angle_to_rotation_matrix((axis * angle)[None])[0]
 
 
 def torso_frame(X: Tensor) -> Tensor:

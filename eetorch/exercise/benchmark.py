@@ -255,7 +255,7 @@ def captured_truth_rows(suite: Path, info: dict[str, Any]) -> list[dict[str, Any
         seq.close()
         if gt is None:
             raise InputError(f"{suite / s['path']}: no ground truth (joints3d.npz)")
-        legs = read_leg_angles(suite / s["path"] / LEGS_FILE)
+        legs = read_leg_angles(suite / s["path"] / LEGS_FILE, captured=True)
         a = analyse(gt["joints"], seq.fps, session_exercise(s), legs=legs)
         rows.append(score_session(s, a.reps, "counter", "capture"))
     return rows
@@ -305,11 +305,22 @@ def _captured(a: argparse.Namespace, suite: Path, info: dict[str, Any]) -> int:
                 f"--split {a.split}: the suite's splits are {', '.join(sorted(splits))}"
             )
         info = {**info, "sessions": [s for s in info["sessions"] if s["split"] == a.split]}
+    if a.exercise:
+        known = {s["exercise"] for s in info["sessions"]}
+        if unknown := sorted(set(a.exercise) - known):
+            raise InputError(
+                f"--exercise {', '.join(unknown)}: the suite's exercises are {', '.join(sorted(known))}"
+            )
+        info = {**info, "sessions": [s for s in info["sessions"] if s["exercise"] in a.exercise]}
+    if a.set and not a.track:
+        raise InputError("--set is an override of the tracking: it needs --track")
     rows = captured_truth_rows(suite, info)
     if a.runs:
         runs = Path(a.runs)
         runs.mkdir(parents=True, exist_ok=True)
-        rows += tracked_captured_rows(suite, info, runs, track=a.track, video=a.video)
+        rows += tracked_captured_rows(
+            suite, info, runs, track=a.track, video=a.video, overrides=tuple(a.set or ())
+        )
         rows += mediapipe_captured_rows(suite, info, runs, track=a.track)
         (runs / "benchmark.json").write_text(
             json.dumps({"suite": str(suite), "sessions": rows}, indent=2) + "\n", encoding="utf-8"
@@ -349,9 +360,12 @@ def ratio_table(rows: list[dict[str, Any]]) -> list[str]:
     return out
 
 
-def _track_session(seq: Path, session: dict[str, Any], inp: str, out: Path) -> None:
+def _track_session(
+    seq: Path, session: dict[str, Any], inp: str, out: Path, overrides: tuple[str, ...] = ()
+) -> None:
     """``python -m eetorch.exercise`` on one session into ``out`` (its poses in
-    ``out/tracking``, the command's output in ``out/command.log``)."""
+    ``out/tracking``, the command's output in ``out/command.log``), with Hydra ``overrides``
+    (a lever measured on the suite) after the benchmark's own."""
     import subprocess
     import sys
 
@@ -363,7 +377,8 @@ def _track_session(seq: Path, session: dict[str, Any], inp: str, out: Path) -> N
     if session.get("side"):  # a one-sided exercise's counted side (the suite's segment label)
         src.append(f"detection.side={session['side']}")
     cmd = [sys.executable, "-m", "eetorch.exercise", *src, f"exercise={session['exercise']}",
-           "truth=false", "outputs.progress=false", "report.stills=0", f"hydra.run.dir={out}"]  # fmt: skip
+           "truth=false", "outputs.progress=false", "report.stills=0", f"hydra.run.dir={out}",
+           *overrides]  # fmt: skip
     log.info("tracking %s (%s)", session["path"], inp)
     r = subprocess.run(cmd, capture_output=True, text=True)
     out.mkdir(parents=True, exist_ok=True)
@@ -376,11 +391,18 @@ def _track_session(seq: Path, session: dict[str, Any], inp: str, out: Path) -> N
 
 
 def tracked_captured_rows(
-    suite: Path, info: dict[str, Any], runs: Path, *, track: bool, video: bool
+    suite: Path,
+    info: dict[str, Any],
+    runs: Path,
+    *,
+    track: bool,
+    video: bool,
+    overrides: tuple[str, ...] = (),
 ) -> list[dict[str, Any]]:
     """Rows of the sessions tracked into ``runs/<split>/<name>/<input>/`` (method ``eetorch``):
     with ``track``, those without a run yet are tracked first (``python -m eetorch.exercise``,
-    a known-start sequence, or with ``video`` its plain video too)."""
+    a known-start sequence, or with ``video`` its plain video too; with the Hydra
+    ``overrides`` given)."""
     from eetorch.exercise.analysis import load_run
 
     rows = []
@@ -390,7 +412,7 @@ def tracked_captured_rows(
             out = runs / s["path"] / inp
             run = out / "tracking"
             if not (run / "poses.npz").is_file() and track:
-                _track_session((suite / s["path"]).resolve(), s, inp, out)
+                _track_session((suite / s["path"]).resolve(), s, inp, out, overrides)
             if not (run / "poses.npz").is_file():
                 continue
             d = load_run(run)
@@ -490,7 +512,7 @@ def _tables(a: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m eetorch.exercise.benchmark SUITE [--runs DIR] [--track] [--video] [--split S]
-    [--verbose]``; the exit status."""
+    [--exercise E ...] [--set KEY=VALUE ...] [--verbose]``; the exit status."""
     logging.basicConfig(level=logging.INFO, format="%(name)s: %(message)s")
     ap = argparse.ArgumentParser(prog="python -m eetorch.exercise.benchmark")
     ap.add_argument("suite", help="a synthetic suite directory (python -m eetorch.synth)")
@@ -505,6 +527,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--split", default=None, help="captured suite: only the sessions of this split (dev, test)"
     )
+    ap.add_argument(
+        "--exercise", action="append", default=None,
+        help="captured suite: only the sessions of this exercise (repeatable)",
+    )  # fmt: skip
+    ap.add_argument(
+        "--set", action="append", default=None, metavar="KEY=VALUE",
+        help="captured suite, with --track: a Hydra override of the tracking command (repeatable; "
+        "a lever measured on the suite, into a --runs directory of its own)",
+    )  # fmt: skip
     return run_command("eetorch.exercise.benchmark", ap, _tables, argv)
 
 

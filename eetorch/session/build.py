@@ -72,14 +72,15 @@ def build_terms(
     if (c := on("bones")) is not None:
         lengths = bone_lengths(torch.as_tensor(np.asarray(initial_joints), **kw))
         arms, depth = c.get("sigma_arms"), c.get("sigma_trunk_depth")
-        view = camera.R[2].to(**kw) if depth is not None else None  # the optical axis, world
+        tilt = bool(c.get("calibration_trunk", False))
+        view = camera.R[2].to(**kw) if depth is not None or tilt else None  # optical axis, world
         terms.append(BoneDirections(lengths, float(c.get("sigma", 0.08)),
                                     str(c.get("robust", "huber")), float(c["weight"]),
                                     None if arms is None else float(arms),
                                     float(c.get("calibration_max_turn", 45.0)),
                                     float(c.get("calibration_pose_gate", 0.0)),
                                     None if depth is None else float(depth), view,
-                                    bool(c.get("arms_in_trunk", False))))  # fmt: skip
+                                    bool(c.get("arms_in_trunk", False)), tilt))  # fmt: skip
     if (c := on("prior")) is not None:
         sigma = sigma_by_prefix(body.dof_names, dict(c.get("sigma") or {}),
                                 float(c.get("default", 0.1)), **kw)  # fmt: skip
