@@ -22,9 +22,15 @@ against the true one, and the runs refused at the start; and whether the reliabi
 tell the truth (:func:`arm_marks`): the arms' angle errors where the marks say an arm, or only
 its forearm, was unseen, and the frames they make unsure.
 
-    python experiments/live_upper_body.py [--split dev] [--frames 60] [--only NAME,...]
+    python experiments/live_upper_body.py [--split dev] [--frames 60] [--only NAME,...] [--sharp]
 
-Writes ``outputs/live_upper_body/<split>.json`` and prints the table.
+``--sharp``: the crop from the same sequence rendered again at the smallest whole multiple of
+its size whose crop is at least 320 pixels wide (same clip, body, room and camera,
+``eetorch.synth.mocap_suite.render_mocap_sequence``, into ``outputs/live_upper_body/hires/``),
+downsampled to 320x240: a webcam's own resolution of the upper body, where the plain crop of a
+320x240 render is upscaled about twice (blurred); the full frame stays the sequence's.
+
+Writes ``outputs/live_upper_body/<split>.json`` (``<split>_sharp.json``) and prints the table.
 """
 
 from __future__ import annotations
@@ -172,12 +178,41 @@ def arm_marks(out: Path, gt: np.ndarray) -> dict:
     return {"marks": res, "unsure_before": before / len(rows), "unsure_now": now / len(rows)}
 
 
+def sharp_source(seq, d: Path, box, T: int):
+    """``(sequence, box)``: ``seq`` rendered again at the smallest whole multiple of its size
+    whose crop ``box`` is at least :data:`SIZE` wide (itself where it already is), its box."""
+    import dataclasses
+    import math
+
+    from eetorch.synth.mocap_suite import find_bvh_dir, render_mocap_sequence, suite_plan
+
+    k = math.ceil(SIZE[0] / box[2])
+    if k <= 1:
+        return seq, box
+    info = json.loads((d.parent.parent / "suite.json").read_text(encoding="utf-8"))
+    (v,) = [
+        v for v in suite_plan(int(info["seed"])) if v.name == d.name and v.split == d.parent.name
+    ]
+    W, H = v.size
+    out = OUT / "hires" / d.parent.name / f"{d.name}_x{k}"
+    if not (out / "sequence.json").is_file():
+        render_mocap_sequence(out, dataclasses.replace(v, size=(k * W, k * H)),
+                              find_bvh_dir("auto"), fps=seq.fps, first_frames=T)  # fmt: skip
+    hi = load_sequence(out)
+    same = all(np.allclose(hi.camera_dict[k], seq.camera_dict[k]) for k in ("R", "t"))
+    if not same or not np.allclose(hi.gt_joints[:T], seq.gt_joints[:T], atol=1e-6):
+        raise ValueError(f"{out}: its ground truth or camera pose is not {d}'s")
+    return hi, tuple(int(round(k * x)) for x in box)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--split", default="dev")
     ap.add_argument("--frames", type=int, default=60)
     ap.add_argument("--only", default="")
     ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--sharp", action="store_true", help="the crop rendered at a webcam's "
+                    "resolution (see the module docstring)")  # fmt: skip
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     dirs = sorted(p.parent for p in (DATA / args.split).glob("*/sequence.json"))
@@ -190,10 +225,15 @@ def main() -> None:
         frames = [seq.frames[i] for i in range(T)]
         box = crop_window(seq, T)
         K = np.asarray(seq.camera_dict["K"], dtype=np.float64)
-        crop_cam = dict(seq.camera_dict, K=crop_K(K, box).tolist())
-        base = OUT / args.split / d.name
+        src, sbox = (seq, box) if not args.sharp else sharp_source(seq, d, box, T)
+        crop_cam = dict(
+            seq.camera_dict,
+            K=crop_K(np.asarray(src.camera_dict["K"], dtype=np.float64), sbox).tolist(),
+        )
+        base = OUT / (f"{args.split}_sharp" if args.sharp else args.split) / d.name
         full = write_video(frames, base / "full.mp4", seq.fps)
-        crop = write_video(frames, base / "crop.mp4", seq.fps, box)
+        crop_frames = frames if src is seq else [src.frames[i] for i in range(T)]
+        crop = write_video(crop_frames, base / "crop.mp4", seq.fps, sbox)
         cal_full = write_calibration(K, seq.image_size, base / "full.yml")
         cal_crop = write_calibration(crop_cam["K"], SIZE, base / "crop.yml")
         gt = seq.gt_joints[:T]
@@ -206,7 +246,7 @@ def main() -> None:
             with initialize_config_dir(str(ROOT / "conf"), version_base="1.3"):
                 cfg = OmegaConf.to_container(compose("exercise_live", overrides=over), resolve=True)
             out = base / v
-            row: dict = {"box": list(box)}
+            row: dict = {"box": list(box), "crop_source": list(src.image_size)}
             try:
                 rep = run_live(cfg, out)
             except InputError as err:
@@ -235,7 +275,8 @@ def main() -> None:
                   f"{row['upper_mm']:.0f} cam {row['cam_mm']:.0f} mm, pitch error "
                   f"{row['pitch_error_deg']:+.1f} deg", flush=True)  # fmt: skip
     OUT.mkdir(parents=True, exist_ok=True)
-    (OUT / f"{args.split}.json").write_text(json.dumps(table, indent=2) + "\n", encoding="utf-8")
+    name = f"{args.split}_sharp" if args.sharp else args.split
+    (OUT / f"{name}.json").write_text(json.dumps(table, indent=2) + "\n", encoding="utf-8")
     summarise(table, [d.name for d in dirs])
 
 

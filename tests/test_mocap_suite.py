@@ -255,6 +255,34 @@ def _variant(**kw) -> MocapVariant:
 
 
 @pytest.mark.shared_data
+def test_first_frames_are_the_whole_sequences_frames_at_another_size(tmp_path):
+    """``first_frames``: the first frames of the sequence planned whole (its camera and truth,
+    unlike ``max_frames``, which plans a shorter one), also at twice the size (the intrinsics
+    doubled about the pixel centres, the pose the same)."""
+    v = _variant(seconds=1.0, size=(64, 48))
+    render_mocap_sequence(tmp_path / "w", v, BVH_DIR)
+    whole = load_sequence(tmp_path / "w")
+    render_mocap_sequence(tmp_path / "f", v, BVH_DIR, first_frames=3)
+    first = load_sequence(tmp_path / "f")
+    assert first.num_frames == 3 and whole.num_frames > 3
+    np.testing.assert_allclose(first.gt_joints, whole.gt_joints[:3])
+    for k in ("K", "R", "t"):
+        np.testing.assert_allclose(first.camera_dict[k], whole.camera_dict[k])
+    np.testing.assert_array_equal(first.frames[2], whole.frames[2])
+    render_mocap_sequence(tmp_path / "x2", dataclasses.replace(v, size=(128, 96)), BVH_DIR,
+                          first_frames=3)  # fmt: skip
+    big = load_sequence(tmp_path / "x2")
+    K, K2 = np.asarray(whole.camera_dict["K"]), np.asarray(big.camera_dict["K"])
+    np.testing.assert_allclose(K2[0, 0], 2 * K[0, 0])
+    np.testing.assert_allclose(K2[:2, 2], 2 * (K[:2, 2] + 0.5) - 0.5)
+    for k in ("R", "t"):
+        np.testing.assert_allclose(big.camera_dict[k], whole.camera_dict[k])
+    render_mocap_sequence(tmp_path / "m", v, BVH_DIR, max_frames=3)  # planned 3 frames long
+    short = load_sequence(tmp_path / "m")
+    assert short.num_frames == 3 and not np.allclose(short.camera_dict["K"], K)
+
+
+@pytest.mark.shared_data
 def test_no_plate_sequence_loads(tmp_path):
     v = _variant(plate=False, jpeg_quality=70, clutter="moving")
     info = render_mocap_sequence(tmp_path / "np", v, BVH_DIR, max_frames=3)

@@ -24,6 +24,7 @@ Variant tags (``suite.json`` ``tag``): ``slow_on_spot``, ``natural_on_spot``, ``
 
 from __future__ import annotations
 
+import itertools
 import json
 import logging
 import time
@@ -545,6 +546,7 @@ def render_mocap_sequence(
     progress: bool = False,
     overwrite: bool = False,
     mapping: JointMapping | None = None,
+    first_frames: int | None = None,
 ) -> dict:
     """Render one variant into ``out_dir`` (a sequence directory of the shared format).
 
@@ -560,6 +562,9 @@ def render_mocap_sequence(
         mapping: the joint mapping of the subject's skeleton
             (:func:`eetorch.data.joint_mapping.read_joint_mapping`; ``None``: its naming's
             tables), used wherever its clip is built (not for a second person's clip).
+        first_frames: write only the first frames of the sequence planned whole (its camera,
+            room and other people as the whole sequence's; ``max_frames`` instead plans a
+            shorter one): the same frames at another ``size``, for instance.
 
     Returns:
         The variant's description (as written to ``synth.json``).
@@ -709,17 +714,18 @@ def render_mocap_sequence(
 
     out = Path(out_dir)
     names = np.asarray(clip.bvh.names, dtype=str)
+    n = T if first_frames is None else max(1, min(T, int(first_frames)))
     write_sequence(
         out,
         name=v.name,
         fps=fps,
         camera=cam,
-        frames=frames(),
+        frames=itertools.islice(frames(), n),
         background=room if v.plate else None,
-        joints3d=clip.standard,
+        joints3d=clip.standard[:n],
         joint_names=STANDARD_JOINTS,
         initial_joints=clip.standard[0],
-        extra_npz={"mocap.npz": {"positions": clip.positions, "joint_names": names}},
+        extra_npz={"mocap.npz": {"positions": clip.positions[:n], "joint_names": names}},
         overwrite=overwrite,
     )
     if not v.plate and (out / "background.png").exists():  # an earlier render's plate
@@ -734,7 +740,7 @@ def render_mocap_sequence(
         "window_s": [round(start, 3), round(duration, 3)],
         "speed": v.speed,
         "motion": "on_spot" if v.on_spot else "moving",
-        "num_frames": T,
+        "num_frames": n,
         "fps": fps,
         "image_size": [int(W), int(H)],
         "azimuth_deg": round(float(v.azimuth), 2),
@@ -755,7 +761,7 @@ def render_mocap_sequence(
         "render_seconds": round(time.perf_counter() - t0, 3),
     }
     (out / "synth.json").write_text(json.dumps(info, indent=2) + "\n", encoding="utf-8")
-    log.info("%s: %d frames %dx%d in %.1f s", out, T, W, H, info["render_seconds"])
+    log.info("%s: %d frames %dx%d in %.1f s", out, n, W, H, info["render_seconds"])
     return info
 
 
