@@ -14,10 +14,12 @@ run keeps them beside its poses so that its analysis, now or later, counts on th
   more reliable than its depth), else from ``points``.
 - ``point_names``: the names of ``points``' second axis.
 - ``camera_K``, ``camera_R``, ``camera_t``, ``camera_dist`` (optional): the session's camera
-  (:class:`eetorch.camera.Camera`'s arrays). With them and the run's tracked joints the
-  angles are read in 3-D, the 2-D knee on its ray at the thigh's length from the hip
-  (:func:`eetorch.angles.hip_flexion_rays`: the camera's tilt and perspective read right),
-  the detector's depth only choosing between the ray's two points.
+  (:class:`eetorch.camera.Camera`'s arrays). Given them and the run's tracked joints,
+  :func:`read_leg_angles` reads the angles in 3-D, the 2-D knee on its ray at the thigh's
+  length from the hip (:func:`eetorch.angles.hip_flexion_rays`: the camera's tilt and
+  perspective read right), the detector's depth only choosing between the ray's two points.
+  The analyses do not ask for it: with the tracked trunk it reads worse than the image
+  (docs/exercise.md, *The knee on its ray*).
 
 Written atomically (a temporary file beside it, then renamed), as the run's other files.
 """

@@ -185,7 +185,8 @@ def load_run(run_dir: str | Path) -> dict[str, Any]:
         "metrics": metrics,
         "sequence_path": seq_path,
         "video": video,
-        "legs": read_leg_angles(run_dir / LEGS_FILE),  # the image's reading (notebook/legs)
+        # the image's reading, not the rays' (docs/exercise.md, *The knee on its ray*)
+        "legs": read_leg_angles(run_dir / LEGS_FILE),
     }
 
 

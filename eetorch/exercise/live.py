@@ -478,7 +478,7 @@ class LiveSession:
         if self.keypoints is not None:  # the detector's legs (what a leg exercise counts on)
             pts, seen = np.stack(self._leg_points), np.stack(self._leg_seen)
             px = np.stack(self._leg_pixels)
-            found, legs = (pts, seen, px), leg_angles(pts, seen, px)  # the image's (notebook)
+            found, legs = (pts, seen, px), leg_angles(pts, seen, px)  # the image's
         # the pose files, as a run writes them (session/sinks.py), each atomically
         write_poses(
             outdir, theta, self.dof_names, joints=joints, online=online, legs=found,
