@@ -15,6 +15,11 @@ suite: exercises
 # figure of its estimated joint centres (eetorch.synth.mocap_figure.centre_skeleton).
 # "auto" = ../shared/data/exercises next to the repository.
 clips: auto
+# Clips from elsewhere, labelled in labels_dir, after the folder's (their views leave the others'
+# as they were): a bare stem is a BVH of the mocap benchmark's folder (bvh_dir), else a path.
+# cmu_13_26 (the mocap benchmark's dev clip "direct traffic, wave"): waves to tune on (dev).
+extra_clips: [cmu_13_26]
+bvh_dir: auto
 # Label files of clips that have none beside them; "auto" = the repository's
 # conf/exercise_labels/ (the marching clip's, HDM05's, KERAAL's). null = only beside the clips.
 labels_dir: auto

@@ -256,6 +256,46 @@ def test_marching_clip_has_nine_steps():
     assert [r["side"] for r in t["repetitions"]] == ["l", "r"] * 4 + ["l"]
 
 
+@pytest.mark.shared_data
+def test_the_dev_waves_of_cmu_13_26_are_counted_by_hand():
+    """The extra dev clip's two labelled stretches of waves (conf/exercise_labels): four swings
+    of the left elbow, then two full ones of the right (a third, 14 deg, is no repetition)."""
+    from eetorch.data.bvh import parse_bvh
+    from eetorch.synth.exercise_capture import LABELS_DIR, segment_truth
+
+    bvh = parse_bvh(SHARED_BVH / "cmu_13_26.bvh")
+    left, right = read_segments(LABELS_DIR / "cmu_13_26.yaml", bvh.fps, bvh.num_frames)
+    assert (left.side, right.side) == ("l", "r")
+    assert segment_truth(bvh, left, "waving")["count"] == 4  # its side from the segment
+    assert segment_truth(bvh, right, "waving")["count"] == 2
+
+
+@pytest.mark.shared_data
+def test_extra_clips_come_after_the_folders_and_need_labels(tmp_path):
+    """``extra`` motion files join the folder's clips last, labelled from labels_dir, so the
+    folder's sessions keep their views; a missing file or one without labels is refused in
+    one line naming it."""
+    from eetorch.errors import InputError
+    from eetorch.synth.exercise_capture import LABELS_DIR, find_clips, plan_sessions
+
+    d = _clips(tmp_path)
+    extra = SHARED_BVH / "cmu_13_26.bvh"
+    plain = find_clips(d, LABELS_DIR)
+    more = find_clips(d, LABELS_DIR, [extra])
+    assert [c.name for c in more] == [c.name for c in plain] + ["cmu_13_26"]
+    assert more[-1].labels == LABELS_DIR / "cmu_13_26.yaml"
+    bvhs = {c.name: c.load(25.0) for c in more}
+    a, _ = plan_sessions(plain, bvhs)
+    b, _ = plan_sessions(more, bvhs)
+    assert b[: len(a)] == a and {s.clip for s in b[len(a) :]} == {"cmu_13_26"}
+    assert {s.split for s in b[len(a) :]} == {"dev"}
+    with pytest.raises(InputError, match="extra_clips: .*nosuch.bvh not found"):
+        find_clips(d, LABELS_DIR, [tmp_path / "nosuch.bvh"])
+    (tmp_path / "x.bvh").symlink_to(extra)
+    with pytest.raises(InputError, match="extra_clips: .*x.bvh has no label file"):
+        find_clips(d, tmp_path / "nolabels", [tmp_path / "x.bvh"])
+
+
 # ----------------------------------------------------------------------------- the suite
 
 

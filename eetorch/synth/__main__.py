@@ -61,6 +61,13 @@ def check_synth_config(c: dict[str, Any]) -> None:
         ld = c["labels_dir"]
         if ld not in (None, "auto") and not Path(str(ld)).expanduser().is_dir():
             raise ConfigError(f"labels_dir={ld} is invalid: no such folder")
+        try:
+            extra = _extra_clips(c)
+        except FileNotFoundError as err:
+            raise ConfigError(f"bvh_dir={c.get('bvh_dir')} is invalid: {err}") from None
+        for p in extra:
+            if not p.is_file():
+                raise ConfigError(f"extra_clips={c.get('extra_clips')} is invalid: {p} not found")
         return
     if c.get("suite") == "mocap":
         from eetorch.synth.mocap_suite import find_bvh_dir, suite_plan
@@ -173,6 +180,21 @@ def _mocap(c: dict) -> None:
         log.info("contact sheet: %s", contact_sheet(c["out"], c["contact_sheet"]))
 
 
+def _extra_clips(c: dict) -> list[Path]:
+    """The suite's ``extra_clips``: a bare stem is a BVH of the mocap benchmark's folder
+    (``bvh_dir``), anything else a path."""
+    from eetorch.synth.mocap_suite import find_bvh_dir
+
+    out = []
+    for e in c.get("extra_clips") or ():
+        e = str(e)
+        if "/" in e or Path(e).suffix:
+            out.append(Path(e).expanduser())
+        else:
+            out.append(find_bvh_dir(c.get("bvh_dir", "auto")) / f"{e}.bvh")
+    return out
+
+
 def _exercises(c: dict) -> None:
     from eetorch.synth.exercise_capture import truth_sheet, write_exercise_suite
 
@@ -190,6 +212,7 @@ def _exercises(c: dict) -> None:
         video=bool(c["video"]),
         progress=bool(c["progress"]),
         overwrite=bool(c["overwrite"]),
+        extra_clips=_extra_clips(c),
     )
     log.info("wrote %d sessions to %s", len(paths), c["out"])
     if c.get("truth_sheet"):

@@ -31,6 +31,12 @@ marching clip's, HDM05's and KERAAL's). A clip without labels is listed in ``sui
 that side for a one-sided (``unilateral``) catalogue exercise (``waving``), and is refused
 for any other.
 
+Clips from elsewhere (``extra_clips``, :func:`find_clips`' ``extra``): motion files outside
+the clips folder, labelled in ``labels_dir``, listed after the folder's clips (so that their
+views leave the others' as they were): the suite's default adds the mocap benchmark's
+``cmu_13_26`` (its waves; ``../shared/data/bvh``), a clip of the mocap benchmark's dev split,
+so that the suite has waves to tune on.
+
 Split by clip (:data:`DEV_CLIPS`: to tune on; every other clip is ``test``, to report on).
 
 A segment covers the clip's frames ``start_frame <= f < end_frame``
@@ -65,7 +71,7 @@ log = logging.getLogger(__name__)
 GENERATOR_VERSION = "synth-exercises-1"
 """Version of the captured-exercise suite generator (``suite.json`` ``generator``)."""
 
-DEV_CLIPS: tuple[str, ...] = ("13_29", "14_14")
+DEV_CLIPS: tuple[str, ...] = ("13_29", "14_14", "cmu_13_26")
 """Clips to tune on (split ``dev``); every other clip is ``test``."""
 
 VIEWS: dict[str, tuple[float, float]] = {
@@ -161,15 +167,20 @@ class CapturedClip:
 
 
 def find_clips(
-    clips_dir: str | Path, labels_dir: str | Path | None = LABELS_DIR
+    clips_dir: str | Path,
+    labels_dir: str | Path | None = LABELS_DIR,
+    extra: Sequence[str | Path] = (),
 ) -> list[CapturedClip]:
-    """The clips of ``clips_dir`` (see the module), in name order.
+    """The clips of ``clips_dir`` (see the module), in name order, then the ``extra`` ones.
 
     Acclaim and BVH clips first, then C3D files and KERAAL tables (so that adding a capture
-    of a new kind leaves the others' views, :func:`plan_sessions`, as they were).
+    of a new kind leaves the others' views, :func:`plan_sessions`, as they were); ``extra``
+    motion files (a BVH, C3D or KERAAL table elsewhere) last, each labelled beside it or in
+    ``labels_dir``.
 
     Raises:
-        InputError: ``clips_dir`` is not a folder, holds no clip, or an AMC has no ASF.
+        InputError: ``clips_dir`` is not a folder, holds no clip, or an AMC has no ASF; an
+            ``extra`` clip is missing or has no label file.
     """
     try:
         d = find_clips_dir(clips_dir)
@@ -193,6 +204,16 @@ def find_clips(
         raise InputError(
             f"clips={clips_dir}: no clip (.amc, .bvh, .c3d or a KERAAL {KERAAL_GLOB} table)"
         )
+    for e in extra:
+        p = Path(e).expanduser()
+        if not p.is_file():
+            raise InputError(f"extra_clips: {p} not found")
+        labels = find_label_file(p)
+        if labels is None and labels_dir is not None:
+            labels = find_label_file(Path(labels_dir) / p.name)
+        if labels is None:
+            raise InputError(f"extra_clips: {p} has no label file (beside it or in {labels_dir})")
+        out.append(CapturedClip(p.stem, p, None, labels))
     return out
 
 
@@ -373,6 +394,7 @@ def write_exercise_suite(
     video: bool = False,
     progress: bool = True,
     overwrite: bool = False,
+    extra_clips: Sequence[str | Path] = (),
 ) -> list[Path]:
     """Render the captured-exercise suite: ``out_dir/<split>/<name>/`` and ``suite.json``.
 
@@ -392,6 +414,7 @@ def write_exercise_suite(
         video: also write ``video.mp4`` (H.264) of every session's frames.
         progress: progress bars.
         overwrite: replace existing sessions.
+        extra_clips: motion files outside ``clips_dir`` (:func:`find_clips`' ``extra``).
 
     Returns:
         The session directories written.
@@ -404,7 +427,7 @@ def write_exercise_suite(
     from eetorch.synth.mocap_suite import render_mocap_sequence
 
     out = Path(out_dir)
-    clips = find_clips(clips_dir, labels_dir)
+    clips = find_clips(clips_dir, labels_dir, extra_clips)
     bvhs = {c.name: c.load(fps) for c in clips if c.labels is not None}
     sessions, skipped = plan_sessions(clips, bvhs, seed, views, views_per_segment)
     if only is not None:
