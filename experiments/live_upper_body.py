@@ -199,7 +199,7 @@ def sharp_source(seq, d: Path, box, T: int):
         render_mocap_sequence(out, dataclasses.replace(v, size=(k * W, k * H)),
                               find_bvh_dir("auto"), fps=seq.fps, first_frames=T)  # fmt: skip
     hi = load_sequence(out)
-    same = all(np.allclose(hi.camera_dict[k], seq.camera_dict[k]) for k in ("R", "t"))
+    same = all(np.allclose(hi.camera_dict[key], seq.camera_dict[key]) for key in ("R", "t"))
     if not same or not np.allclose(hi.gt_joints[:T], seq.gt_joints[:T], atol=1e-6):
         raise ValueError(f"{out}: its ground truth or camera pose is not {d}'s")
     return hi, tuple(int(round(k * x)) for x in box)
