@@ -46,9 +46,11 @@ def main(cfg: DictConfig) -> int | None:
     from hydra.core.hydra_config import HydraConfig
 
     from eetorch.exercise.live import run_live
+    from eetorch.exercise.settings import exercise_settings
 
-    plain = OmegaConf.to_container(cfg, resolve=True)
-    return run_live(plain, HydraConfig.get().runtime.output_dir)["count"]
+    hc = HydraConfig.get()
+    plain = exercise_settings(OmegaConf.to_container(cfg, resolve=True), hc.overrides.task)
+    return run_live(plain, hc.runtime.output_dir)["count"]
 
 
 def cli() -> int:

@@ -309,8 +309,12 @@ def run_exercise(cfg: Mapping[str, Any], outdir: str | Path) -> dict[str, Any]:
 def main(cfg: DictConfig) -> int:
     from hydra.core.hydra_config import HydraConfig
 
-    outdir = HydraConfig.get().runtime.output_dir
-    summary = run_exercise(resolved(cfg), outdir)
+    from eetorch.exercise.settings import exercise_settings
+
+    hc = HydraConfig.get()
+    summary = run_exercise(
+        exercise_settings(resolved(cfg), hc.overrides.task), hc.runtime.output_dir
+    )
     return summary["count"]
 
 
