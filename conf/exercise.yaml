@@ -4,6 +4,7 @@
 # own outputs go into <output dir>/tracking/. See docs/exercise.md.
 defaults:
   - run
+  - per_exercise: default        # one exercise's own tracking settings (conf/per_exercise)
   - override /smoother: sequence   # statistics after the session: the whole session smoothed
   - _self_
 
@@ -69,14 +70,3 @@ energy:
                                # counts 19 of 22 (the same), ROM within tolerance 71 -> 76 of 126, MAE
                                # 11.9 -> 11.5 (docs/notebook/trunk.md; the whole root at 0.08: trunk
                                # rotation 4.2 -> 7.0)
-
-# Tracking settings of one exercise, merged over this file's for a session of that exercise, under
-# the command line's own (a key you set keeps your value; eetorch.exercise.settings). A wave's
-# forearm swings faster than the elbow's prior and the smoother's acceleration let it: on the dev
-# waves (cmu_13_26, 4 sessions; sequences / videos) these match 0 -> 6 / 1 -> 5 of 12 repetitions,
-# off by more than one 4 -> 2 / 4 -> 2 of 4, none exact yet (docs/exercise.md, *The dev waves
-# tracked*); no other exercise changes.
-per_exercise:
-  waving:
-    energy: {prior: {sigma: {elbow: 0.3}}}
-    smoother: {sigma: {elbow: 0.4}}

@@ -7,6 +7,7 @@
 # conf/run.yaml applies (space=, particles=, keypoints=, +experiment=ee25 for the paper's filter).
 defaults:
   - run
+  - per_exercise: default        # one exercise's own tracking settings (conf/per_exercise)
   - override /smoother: sequence   # the report at the end: the whole session smoothed
   - _self_
 
@@ -97,14 +98,3 @@ inference:
                                # 0.92-0.87x -> 0.96-0.98x MediaPipe's frame rate, latency
                                # 1.9-2.1x -> 1.7x; docs/exercise.md); eetorch.run
                                # inference.solver.iterations=2 gives the live poses offline
-
-# Tracking settings of one exercise, merged over this file's for a session of that exercise, under
-# the command line's own (a key you set keeps your value; eetorch.exercise.settings). A wave's
-# forearm swings faster than the elbow's prior and the smoother's acceleration let it: on the dev
-# waves (cmu_13_26, 4 sessions; sequences / videos) these match 0 -> 6 / 1 -> 5 of 12 repetitions,
-# off by more than one 4 -> 2 / 4 -> 2 of 4, none exact yet (docs/exercise.md, *The dev waves
-# tracked*); no other exercise changes.
-per_exercise:
-  waving:
-    energy: {prior: {sigma: {elbow: 0.3}}}
-    smoother: {sigma: {elbow: 0.4}}

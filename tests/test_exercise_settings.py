@@ -3,8 +3,6 @@ leaf by leaf, under the command line's own overrides; the shipped configurations
 
 from pathlib import Path
 
-import yaml
-
 from eetorch.exercise.settings import exercise_settings, override_keys
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
@@ -48,8 +46,22 @@ def test_the_command_lines_keys_keep_the_users_values():
 
 
 def test_the_shipped_configurations_free_the_elbow_for_a_wave_only():
-    for name in ("exercise.yaml", "exercise_live.yaml"):
-        per = yaml.safe_load((CONF / name).read_text(encoding="utf-8"))["per_exercise"]
+    """Both exercise commands compose conf/per_exercise; a wave's session tracks with it, a
+    lateral raise's with the command's own elbow."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    import eetorch.live  # noqa: F401  (the config resolvers)
+
+    for name in ("exercise", "exercise_live"):
+        with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+            cfg = OmegaConf.to_container(compose(name, overrides=["exercise=waving"]))
+        per = cfg["per_exercise"]
         assert set(per) == {"waving"}, name
+        wave = exercise_settings(cfg)
+        assert wave["energy"]["prior"]["sigma"]["elbow"] == 0.3
+        assert wave["smoother"]["sigma"]["elbow"] == 0.4
+        other = exercise_settings(dict(cfg, exercise="shoulder_abduction"))
+        assert other["energy"]["prior"]["sigma"].get("elbow") != 0.3
         assert per["waving"]["energy"]["prior"]["sigma"]["elbow"] == 0.3
         assert per["waving"]["smoother"]["sigma"]["elbow"] == 0.4

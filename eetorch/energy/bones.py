@@ -105,7 +105,7 @@ class BoneDirections(LeastSquaresTerm):
         if sigma_trunk_depth is not None:
             if view is None:
                 raise ValueError("sigma_trunk_depth needs the camera's optical axis (view)")
-            d = _unit(torch.as_tensor(view).to(lengths))
+            d = self._view
             dd = d[:, None] * d[None, :]
             eye = torch.eye(3, dtype=lengths.dtype, device=lengths.device)
             trunk = (eye - dd) / float(sigma) + dd / float(sigma_trunk_depth)

@@ -73,7 +73,6 @@ from eetorch.angles import (
     thigh_ratios,
 )
 from eetorch.catalogue import MIN_SEEN_FRACTION, Exercise, counted_on, get_exercise
-from eetorch.data.legs import leg_angles
 from eetorch.exercise.prescription import Prescription, default_prescription
 from eetorch.exercise.reliability import frame_flags, unsure_angles
 from eetorch.exercise.repetitions import ExerciseCounter
@@ -478,7 +477,7 @@ class LiveSession:
         if self.keypoints is not None:  # the detector's legs (what a leg exercise counts on)
             pts, seen = np.stack(self._leg_points), np.stack(self._leg_seen)
             px = np.stack(self._leg_pixels)
-            found, legs = (pts, seen, px), leg_angles(pts, seen, px)  # the image's
+            found, legs = (pts, seen, px), hip_flexion_image(px, seen)
         # the pose files, as a run writes them (session/sinks.py), each atomically
         write_poses(
             outdir, theta, self.dof_names, joints=joints, online=online, legs=found,
