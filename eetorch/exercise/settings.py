@@ -1,5 +1,5 @@
-"""The tracking settings of one exercise: ``per_exercise`` in ``conf/exercise.yaml`` and
-``conf/exercise_live.yaml``.
+"""The tracking settings of one exercise: ``per_exercise`` (``conf/per_exercise/default.yaml``,
+composed by ``conf/exercise.yaml`` and ``conf/exercise_live.yaml``).
 
 The exercise commands track every exercise with one configuration, but some motions need a
 setting of their own: a wave's forearm swings at 2 Hz, faster than the elbow's temporal prior
