@@ -17,6 +17,9 @@ history_dir: null              # retired (the record replaced the JSON Lines his
 date: null                     # the session's date and time (ISO 8601; null = now)
 fps: null                      # frame rate when a run's sequence cannot be found (else the sequence's)
 truth: true                    # also analyse the sequence's ground truth, when it has one, and compare
+init_search:
+  facing: camera         # the patient faces the screen: a start MediaPipe reads as their back is
+                         # turned to face the camera, said in the log (conf/run.yaml)
 
 detection:                     # override the catalogue's detection settings (null = catalogue)
   min_rom: null                # degrees a repetition must rise and fall (hysteresis)
@@ -43,6 +46,10 @@ hydra:
     chdir: false
 
 energy:
+  mirror_depth: true           # the patient faces the camera (init_search.facing), so MediaPipe's
+                               # left/right swaps are its front/back confusions: their 3-D read
+                               # reflected in depth too (conf/energy/default.yaml); off in eetorch.run
+                               # (mocap dev angles 10.73 -> 11.24 deg); docs/exercise.md
   reprojection:
     gate_mode: person          # the gate on the detected torso, not on each joint, so that a fast
                                # arm's own detections count (conf/energy/default.yaml); the captured

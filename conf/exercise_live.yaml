@@ -23,6 +23,9 @@ records: null            # the record (SQLite): null = $EETORCH_RECORDS, else th
                          # directory (python -m eetorch.clinic; docs/record.md)
 date: null               # the session's date and time (ISO 8601; null: now)
 threads: 1               # torch threads of the tracker (the detector runs beside it)
+init_search:
+  facing: camera         # the patient faces the screen: a start MediaPipe reads as their back is
+                         # turned to face the camera, said in the log (conf/run.yaml)
 max_frames: null         # stop after this many frames (null: the whole source, or until quit)
 display:
   window: auto           # auto: a window when OpenCV has a GUI and a display exists; display=false
@@ -59,6 +62,10 @@ hydra:
     chdir: false
 
 energy:
+  mirror_depth: true           # the patient faces the camera (init_search.facing), so MediaPipe's
+                               # left/right swaps are its front/back confusions: their 3-D read
+                               # reflected in depth too (conf/energy/default.yaml); off in eetorch.run
+                               # (mocap dev angles 10.73 -> 11.24 deg); docs/exercise.md
   reprojection:
     gate_mode: person          # the gate on the detected torso, not on each joint, so that a fast
                                # arm's own detections count (conf/energy/default.yaml); the captured

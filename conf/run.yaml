@@ -70,6 +70,10 @@ init_search:             # the initialisation (eetorch.session.init.InitConfig)
                          # camera.height and camera.file; with them the mocap dev start's pitch is
                          # 1.2 deg off from one frame, the trunk's 7.1; with the 1.2 m guess 6.7;
                          # the trunk inclination read is no better, 4.0 against 4.1 deg: docs/video.md)
+  facing: any            # keypoint start: any (as MediaPipe reads it; a walker may start with their
+                         # back to the camera) | camera (a start MediaPipe reads as the subject's
+                         # back is turned to face the camera, left and right exchanged: the
+                         # exercise commands, whose patient watches the screen)
 
 # Data-set sweeps: python -m eetorch.run -m dataset.root=DIR space=ee,fp seed=0,1,2 runs
 # every sequence directory (one with a sequence.json) under DIR, via hydra.sweeper.params.

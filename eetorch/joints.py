@@ -22,6 +22,13 @@ STANDARD_JOINTS: tuple[str, ...] = (
     "r_wrist",
 )
 
+LR_SWAP: tuple[int, ...] = tuple(
+    STANDARD_JOINTS.index(n.replace("l_", "#").replace("r_", "l_").replace("#", "r_"))
+    for n in STANDARD_JOINTS
+)
+"""Index permutation of :data:`STANDARD_JOINTS` exchanging every ``l_*`` joint with its ``r_*``
+partner."""
+
 STANDARD_BONES: tuple[tuple[str, str], ...] = (
     ("pelvis", "thorax"),
     ("thorax", "neck"),

@@ -310,7 +310,11 @@ def _check_inference(cfg: Mapping[str, Any]) -> None:
             _number(cfg, f"smoother.sigma.{prefix}", 0.0, open_low=True)
     from eetorch.energy.robust import ROBUST_LOSSES
 
-    _unknown(cfg, "energy", tuple(_TERMS))
+    _unknown(cfg, "energy", (*_TERMS, "mirror_depth"))
+    if _get(cfg, "energy.mirror_depth") is not None:
+        from eetorch.energy.reprojection import mirror_depth_mode
+
+        mirror_depth_mode(_get(cfg, "energy.mirror_depth"))
     for term, keys in _TERMS.items():
         _unknown(cfg, f"energy.{term}", keys)
         _number(cfg, f"energy.{term}.weight", 0.0)

@@ -347,6 +347,7 @@ def test_shipped_configs_pass(overrides):
         ("particles=2.5", "particles=2.5", "integer >= 1"),
         ("particles=true", "particles=true", "integer >= 1"),
         ("seed=-1", "seed=-1", "integer >= 0"),
+        ("energy.mirror_depth=sideways", "energy.mirror_depth=sideways", "false, true, both"),
         ("dtype=float16", "dtype=float16", "float32, float64"),
         ("device=cuda:99", "device=cuda:99", "GPU"),
         ("device=tpu", "device=tpu", "torch device"),

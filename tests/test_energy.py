@@ -18,7 +18,7 @@ from eetorch.energy.head import FACE_OFFSETS, HeadOrientation
 from eetorch.energy.keypoints import FrameKeypoints
 from eetorch.energy.pelvis import PelvisOrientation
 from eetorch.energy.prior import TemporalPrior, sigma_by_prefix
-from eetorch.energy.reprojection import Reprojection, lr_swapped
+from eetorch.energy.reprojection import Reprojection, lr_mirrored, lr_swapped
 from eetorch.energy.robust import _LR_SWAP, ROBUST_DERIVATIVES, ROBUST_LOSSES
 from eetorch.energy.root import PelvisDepth, RootPosition
 
@@ -328,6 +328,51 @@ def test_lr_swapped_exchanges_sides_per_pose():
     torch.testing.assert_close(out[0], x)
     torch.testing.assert_close(out[1], x[list(_LR_SWAP)])
     assert out[1, 4, 0] == 5.0  # l_shoulder <- r_shoulder
+
+
+def test_lr_mirrored_reflects_the_exchanged_reading_in_depth():
+    """The exchanged reading of 3-D evidence: the labels exchanged (lr_swapped) and every vector
+    reflected across the plane normal to the view (numpy's Householder matrix I - 2 a a^T); the
+    poses read as detected stay; without a view the labels alone."""
+    rng = np.random.default_rng(4)
+    x = torch.as_tensor(rng.normal(size=(10, 3)))
+    a = np.array([0.3, 0.9, -0.2])
+    a /= np.linalg.norm(a)
+    swap = torch.tensor([False, True])
+    out = lr_mirrored(x, swap, torch.as_tensor(a))
+    H = np.eye(3) - 2.0 * np.outer(a, a)
+    np.testing.assert_allclose(out[0].numpy(), x.numpy())
+    np.testing.assert_allclose(out[1].numpy(), x.numpy()[list(_LR_SWAP)] @ H.T, atol=1e-12)
+    torch.testing.assert_close(lr_mirrored(x, swap), lr_swapped(x, swap))
+
+
+def test_bone_directions_read_a_detector_that_saw_the_back_with_mirror_depth(body):
+    """A detector that takes the subject for their back labels the sides the other way and puts
+    every limb's depth the other way (its 3-D: the pose reflected in depth, sides exchanged).
+    The exchanged reading with mirror_depth scores the true pose at zero; the labels alone
+    do not (the arms and clavicles point the wrong way in depth)."""
+    cam = _camera()
+    theta = _poses(body, 1)
+    X = body.points(theta)[0, body.standard_index]
+    view = cam.R[2]
+    rel = X - X[0]
+    seen = (rel - 2.0 * (rel @ view)[:, None] * view)[list(_LR_SWAP)]  # the back, sides exchanged
+    fk = FrameKeypoints(cam.project(X)[list(_LR_SWAP)], torch.ones(10, dtype=DT), world=seen)
+    fr = Frame(1, fk, extra={"lr_swap": torch.tensor([True])})
+    kin = Kinematics(body, theta, False)
+    mirrored = BoneDirections(bone_lengths(X), robust="l2", view=view, mirror_depth=True)
+    labels = BoneDirections(bone_lengths(X), robust="l2")
+    assert mirrored.residuals(kin, fr, False).energy().item() == pytest.approx(0.0, abs=1e-18)
+    assert labels.residuals(kin, fr, False).energy().item() > 1.0
+    with pytest.raises(ValueError, match="view"):
+        BoneDirections(bone_lengths(X), mirror_depth=True)
+    # per pose (the online fit's mirror_both): the frame's lr_mirror says which reading is
+    # reflected; replacing it on the same frame reads the evidence anew
+    per_pose = BoneDirections(bone_lengths(X), robust="l2", view=view)
+    fr.extra["lr_mirror"] = torch.tensor([True])
+    assert per_pose.residuals(kin, fr, False).energy().item() == pytest.approx(0.0, abs=1e-18)
+    fr.extra["lr_mirror"] = torch.tensor([False])
+    assert per_pose.residuals(kin, fr, False).energy().item() > 1.0
 
 
 def test_bone_directions_vanish_at_the_detectors_shape_of_any_size(body):
@@ -668,6 +713,19 @@ def test_pelvis_term_sees_the_pelvis_turn_and_reads_left_and_right(body):
     fr = Frame(1, fk, extra={"lr_swap": torch.tensor([True])})
     e_sw = term.residuals(Kinematics(body, theta, False), fr, jacobian=False).energy()
     assert float(e_sw[0]) > 5.0  # the reversed line: |r| = 2 L / sigma = 4.5 (Huber: 8)
+    # mirror_depth: the exchanged reading also reflects the line in depth; a detector that saw
+    # the back of a turned pelvis gives the reversed line reflected, which it reads as the pose's
+    view = torch.tensor([0.0, 1.0, 0.0], dtype=DT)
+    turned = term.hips.points(root)[0]
+    ut = (turned[0] - turned[1]) / (turned[0] - turned[1]).norm()
+    back = -(ut - 2.0 * (ut @ view) * view)
+    fk_back = FrameKeypoints(torch.zeros(10, 2, dtype=DT), torch.ones(10, dtype=DT), hips=back,
+                             hips_confidence=torch.tensor(1.0, dtype=DT))  # fmt: skip
+    fr_back = Frame(1, fk_back, extra={"lr_swap": torch.tensor([True])})
+    kin_root = Kinematics(body, root, False)
+    mirrored = PelvisOrientation(body, sigma=0.08, view=view, mirror_depth=True)
+    assert float(mirrored.residuals(kin_root, fr_back, False).energy()[0]) < 1e-20
+    assert float(term.residuals(kin_root, fr_back, False).energy()[0]) > 0.4
 
 
 @pytest.mark.parametrize("pitch_deg", [0.0, -25.0])

@@ -626,3 +626,46 @@ def test_a_trunk_off_the_evidence_comes_back_with_its_own_shape(body):
     _, steps, fit = _track(body, cam, body.fit_clamp(arm), kp, X[0], T, recover=0.1,
                            recover_from=("root",))  # fmt: skip
     assert not any(s.recovered for s in steps)
+
+
+def test_both_readings_undo_a_detector_that_took_the_front_for_the_back(body):
+    """Frames where the detector read the subject's back (its 2-D with left and right exchanged,
+    its 3-D the pose reflected in depth with the sides exchanged) beside frames of a plain label
+    swap (2-D and 3-D exchanged, depth right): with both readings of the exchanged 3-D as
+    hypotheses (``mirror_both``) the fit stays on the truth in all of them and says which
+    reading it chose; with the labels alone the back-read frames cost it the arms' depth."""
+    back_at, swap_at = (4, 5, 6), (9,)
+    cam, theta, X, _ = _synthetic(body)
+    view = cam.R[2].numpy()
+    uv = cam.project(X).numpy()
+    world = (X - X[:, :1]).numpy()
+    for t in back_at:
+        uv[t] = uv[t][list(_LR_SWAP)]
+        w = world[t] - 2.0 * (world[t] @ view)[:, None] * view
+        world[t] = w[list(_LR_SWAP)]
+    for t in swap_at:
+        uv[t], world[t] = uv[t][list(_LR_SWAP)], world[t][list(_LR_SWAP)]
+    kp = KeypointTerm(uv, np.ones((len(X), 10)), world=world, world_weight=1.0,
+                      root=X[:, 0].numpy())  # fmt: skip
+
+    def run(**cfg):
+        terms = [
+            Reprojection(cam, sigma=0.01, robust="huber", gate=0.3),
+            BoneDirections(bone_lengths(X[0]), sigma=0.05, robust="huber", view=cam.R[2]),
+            TemporalPrior(torch.full((body.dof,), 0.2, dtype=DT)),
+            RootPosition(cam, sigma=0.02, sigma_depth=0.02),
+        ]
+        fit = FitTracker(body, cam, theta[:1], terms, kp, FitConfig(flips=False, **cfg))
+        fit.start(np.zeros((240, 320, 3), np.uint8))
+        e = [0.0]
+        for t in range(1, len(theta)):
+            est = fit.step(np.zeros((240, 320, 3), np.uint8)).theta
+            e.append((body.points(est)[0, body.standard_index] - X[t]).norm(dim=-1).mean().item())
+        return np.array(e), fit
+
+    both, fit = run(mirror_both=True)
+    labels, _ = run()
+    assert both.max() < 0.01, both
+    assert [fit.mirrored[t] for t in (*back_at, *swap_at)] == [True] * len(back_at) + [False]
+    assert [fit.swapped[t] for t in (*back_at, *swap_at)] == [True] * (len(back_at) + 1)
+    assert labels[list(back_at)].max() > 3 * both[list(back_at)].max(), (labels, both)

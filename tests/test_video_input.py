@@ -17,11 +17,13 @@ import torch
 from eetorch.body.anthropometry import posture_joints
 from eetorch.body.subject import fit_subject
 from eetorch.data.video import VideoInputError, camera_from_config, open_frames
-from eetorch.joints import STANDARD_JOINTS
+from eetorch.errors import ConfigError
+from eetorch.joints import LR_SWAP, STANDARD_JOINTS
 from eetorch.session.init import (
     InitConfig,
     InitialisationError,
     _pitch_matrix,
+    face_the_camera,
     initialise,
     intrinsics_from_hfov,
     scene_camera,
@@ -204,6 +206,55 @@ def test_keypoint_start_pitch_is_the_median_over_the_first_frames():
     assert src1 == "trunk" and src == "trunk, median of 12 frames"
     assert abs(many - others) < 3.0, (many, others)
     assert abs(one - many) > 7.0, (one, many)
+
+
+@pytest.mark.parametrize("yaw_deg", [0.0, 35.0, -70.0])
+def test_face_the_camera_turns_a_back_view_into_the_front_view(yaw_deg):
+    """A body facing the camera (yaw from facing it, one hand forward) and the same picture read
+    as its back (reflected in depth through the pelvis, sides exchanged: what a detector that
+    takes the front for the back places): the back view is turned into the body itself, the
+    front view and a frame without joints are left alone, and the turned joints project where
+    the back view's did, exactly for a distant camera (12 m: within 2.5 % of the person's
+    height in the picture; at 3 m the upright trunk, in the reflection's plane, exactly)."""
+    from scipy.spatial.transform import Rotation
+
+    body = posture_joints(1.70, "neutral").copy()  # body frame: x forward, y left, z up
+    body[STANDARD_JOINTS.index("r_wrist")] += [0.35, 0.0, 0.25]  # a hand forward
+    rot = Rotation.from_euler("z", yaw_deg - 90.0, degrees=True).as_matrix()  # x -> -y: faces it
+    C = np.array([0.0, 0.0, 1.2])  # the scene camera: at the origin, 1.2 m up, looking along +y
+    cam = scene_camera(intrinsics_from_hfov((W, H), 60.0), (W, H), 1.2, 0.0)
+    for distance, tol, joints in ((12.0, 0.025, slice(None)), (3.0, 1e-9, slice(0, 4))):
+        front = body @ rot.T + [0.2, distance, 0.0]
+        P = front[PELVIS]
+        a = (P - C) * [1.0, 1.0, 0.0]
+        a /= np.linalg.norm(a)
+        back = (front - 2.0 * ((front - P) @ a)[:, None] * a)[list(LR_SWAP)]
+        nan = np.full_like(front, np.nan)
+        out, turned = face_the_camera(np.stack([back, front, nan]), C)
+        assert turned.tolist() == [True, False, False]
+        np.testing.assert_allclose(out[0], front, atol=1e-12)
+        np.testing.assert_allclose(out[1], front)
+        assert np.isnan(out[2]).all()
+        one, was = face_the_camera(back, C)
+        assert bool(was) and one.shape == (10, 3)
+        uv_back = cam.project(torch.as_tensor(back)).numpy()[list(LR_SWAP)]
+        uv_out = cam.project(torch.as_tensor(out[0])).numpy()
+        err = np.linalg.norm(uv_out - uv_back, axis=-1) / np.ptp(uv_out[:, 1])
+        assert err[joints].max() < tol, (distance, err)
+
+
+def test_facing_camera_leaves_a_start_facing_it_alone_and_is_checked(walk):
+    """MediaPipe reads the walking figure facing the camera: facing=camera gives the same start
+    as facing=any; a facing the config does not know is refused naming the setting."""
+    cam, _ = camera_from_config({"hfov_deg": 60.0, "height": 1.2}, (W, H))
+    any_ = initialise(walk["frames"], InitConfig(method="keypoints"), cam, 1.70, fit)
+    cam_ = initialise(
+        walk["frames"], InitConfig(method="keypoints", facing="camera"), cam, 1.70, fit
+    )
+    assert abs(any_.yaw_deg) < 60.0 and not cam_.details["turned_to_face_camera"]
+    np.testing.assert_allclose(cam_.joints, any_.joints)
+    with pytest.raises(ConfigError, match="init_search.facing"):
+        InitConfig(method="keypoints", facing="sideways")
 
 
 def _standing_landmarks(cam, stature, x=0.3, y=3.0):

@@ -1,5 +1,10 @@
 # The terms of the energy the online fit minimises (eetorch/energy/; docs/method.md has the
 # equations). weight 0 turns a term off. Noise values are per frame.
+mirror_depth: false      # the left/right-exchanged reading of the detector's 3-D (bones, pelvis):
+                         # false, labels only | true, also reflected in depth (a detector that took
+                         # the front for the back puts every limb's depth the other way;
+                         # eetorch.energy.reprojection.lr_mirrored) | both, each a hypothesis of
+                         # the online fit
 reprojection:            # 2-D keypoints (eetorch.energy.reprojection)
   weight: 1.0
   sigma: 0.02            # detection noise, fraction of the image height

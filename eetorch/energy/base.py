@@ -114,9 +114,9 @@ class Frame:
     def cached(self, owner: object, compute):
         """``compute()`` once per frame for ``owner`` (a term's view of the evidence: gated,
         left/right read, its detected directions), not once per solver iteration; computed
-        anew when ``extra``'s ``gate_at``, ``lr_swap`` or ``calibrated`` is replaced by another
-        object."""
-        deps = tuple(self.extra.get(k) for k in ("gate_at", "lr_swap", "calibrated"))
+        anew when ``extra``'s ``gate_at``, ``lr_swap``, ``lr_mirror`` or ``calibrated`` is
+        replaced by another object."""
+        deps = tuple(self.extra.get(k) for k in ("gate_at", "lr_swap", "lr_mirror", "calibrated"))
         hit = self._cache.get(id(owner))
         if hit is not None and all(a is b for a, b in zip(hit[0], deps)):
             return hit[1]

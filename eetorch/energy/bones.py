@@ -20,7 +20,7 @@ from kornia.geometry.conversions import axis_angle_to_rotation_matrix
 from torch import Tensor
 
 from eetorch.energy.base import Frame, Kinematics, LeastSquares, LeastSquaresTerm
-from eetorch.energy.reprojection import lr_swapped
+from eetorch.energy.reprojection import lr_mirrored, lr_swapped
 from eetorch.joints import STANDARD_BONES, STANDARD_JOINTS
 
 __all__ = ["BONES", "MAX_TRUNK_TILT_DEG", "BoneDirections", "direction_residuals"]
@@ -67,6 +67,13 @@ class BoneDirections(LeastSquaresTerm):
             the pose's current trunk axes (held fixed within a step, as a target), so that an
             arm the detector reads wrong in depth pulls on the arm's joints and not on the
             trunk's (issue 28: no coupling of the arms' errors into the trunk).
+        calibrate_trunk: frame 0's depth tilt of the detector's trunk undone (needs ``view``).
+        mirror_depth: the left/right-exchanged reading (``Frame.extra["lr_swap"]``) also
+            reflects the detector's directions in depth, across the plane normal to ``view``
+            (:func:`eetorch.energy.reprojection.lr_mirrored`: a detector that read the back for
+            the front); ``False``: the labels alone. Either way a frame's
+            ``extra["lr_mirror"]`` (``(P,)`` bool, the online fit's ``mirror_both``) says per
+            pose which readings are reflected (needs ``view``).
     """
 
     name = "bones"
@@ -84,6 +91,7 @@ class BoneDirections(LeastSquaresTerm):
         view: Tensor | None = None,
         arms_in_trunk: bool = False,
         calibrate_trunk: bool = False,
+        mirror_depth: bool = False,
     ) -> None:
         self.lengths = lengths
         arms = torch.tensor(["shoulder" in a or "elbow" in a for a, _ in BONES])
@@ -101,6 +109,9 @@ class BoneDirections(LeastSquaresTerm):
             raise ValueError("calibrate_trunk needs the camera's optical axis (view)")
         self.calibrate_trunk = bool(calibrate_trunk)
         self._view = None if view is None else _unit(torch.as_tensor(view).to(lengths))
+        if mirror_depth and view is None:
+            raise ValueError("mirror_depth needs the camera's optical axis (view)")
+        self.mirror_depth = bool(mirror_depth)  # every exchanged reading reflected in depth
         self.trunk_tilt: Tensor | None = None  # (3, 3): frame 0's depth tilt of the trunk, undone
         if sigma_trunk_depth is not None:
             if view is None:
@@ -150,7 +161,7 @@ class BoneDirections(LeastSquaresTerm):
         W, conf = fk.world, fk.confidence
         swap = frame.extra.get("lr_swap")
         if swap is not None:
-            W, conf = lr_swapped(W, swap), lr_swapped(conf, swap, vector=False)
+            W, conf = _exchanged(self, W, swap, frame), lr_swapped(conf, swap, vector=False)
         vd = W[..., _E, :] - W[..., _A, :]  # (B, 3) or (P, B, 3)
         if self.trunk_tilt is not None:  # frame 0's depth tilt of the trunk, in the world
             trunk = ~self._arms.to(vd.device)
@@ -202,7 +213,7 @@ class BoneDirections(LeastSquaresTerm):
         W = frame.keypoints.world
         swap = frame.extra.get("lr_swap")
         if swap is not None:
-            W = lr_swapped(W, swap)
+            W = _exchanged(self, W, swap, frame)
         return torso_frame(W)
 
     def residuals(self, kin: Kinematics, frame: Frame, jacobian: bool) -> LeastSquares | None:
@@ -241,6 +252,18 @@ def direction_residuals(
 MAX_TRUNK_TILT_DEG = 20.0
 """The largest depth tilt of the detector's trunk that frame 0 corrects (``calibrate_trunk``):
 beyond it the detection of frame 0 is taken as wrong, not as a bias."""
+
+
+def _exchanged(term, W: Tensor, swap: Tensor, frame: Frame) -> Tensor:
+    """The detector's 3-D joints ``W`` read as each pose's left/right says (``swap``), reflected
+    in depth where the frame's ``extra["lr_mirror"]`` says so, else (``term.mirror_depth``)
+    wherever exchanged (:func:`~eetorch.energy.reprojection.lr_mirrored`)."""
+    mirror = frame.extra.get("lr_mirror")
+    if mirror is None and not term.mirror_depth:
+        return lr_swapped(W, swap)
+    if term._view is None:
+        raise ValueError("a mirrored reading (lr_mirror) needs the bones term's view")
+    return lr_mirrored(W, swap, term._view, mirror)
 
 
 def _trunk_tilt(X0: Tensor, W0: Tensor, view: Tensor) -> Tensor | None:

@@ -13,7 +13,8 @@ a group of three with the hips' confidence and a robust loss, ``H_l``, ``H_r`` t
 the pelvis segment ``L / 2`` to its left and right (``L`` the hip width), so ``sigma`` is in
 metres at a hip. Jacobian: ``L / sigma (I - u u^T) / |v| (J_l - J_r)``, as the bone directions'
 (:func:`eetorch.energy.bones.direction_residuals`). Left/right: ``Frame.extra["lr_swap"]`` reverses the detected
-direction for the poses read with the sides exchanged.
+direction for the poses read with the sides exchanged (and, with ``mirror_depth``, reflects it
+in depth: :func:`eetorch.energy.reprojection.lr_mirrored`).
 """
 
 from __future__ import annotations
@@ -36,13 +37,17 @@ class PelvisOrientation(LeastSquaresTerm):
         robust: loss name (:data:`eetorch.energy.robust.ROBUST_LOSSES`).
         weight: factor on the term.
         width: the hip width ``L`` (m, between the hip joints' centres).
+        view: ``(3,)`` the camera's optical axis in world axes, needed for a reflected reading
+            (``mirror_depth``, or a frame's ``extra["lr_mirror"]``).
+        mirror_depth: the exchanged reading also reflects the direction across the plane
+            normal to ``view``; ``False``: reversed only.
     """
 
     name = "pelvis"
 
     def __init__(
         self, body, sigma: float = 0.08, robust: str = "huber", weight: float = 1.0,
-        width: float = 0.18,
+        width: float = 0.18, view: Tensor | None = None, mirror_depth: bool = False,
     ) -> None:  # fmt: skip
         kw = {"dtype": body.dtype, "device": body.device}
         off = torch.tensor([[0.0, 0.5 * width, 0.0], [0.0, -0.5 * width, 0.0]], **kw)
@@ -50,6 +55,10 @@ class PelvisOrientation(LeastSquaresTerm):
         self._index = torch.arange(2, device=body.device)
         self.scale = float(width) / float(sigma)
         self.robust, self.weight = robust, float(weight)
+        if mirror_depth and view is None:
+            raise ValueError("mirror_depth needs the camera's optical axis (view)")
+        self._view = None if view is None else torch.as_tensor(view, **kw)
+        self.mirror_depth = bool(mirror_depth)
 
     def _detected(self, frame: Frame) -> tuple[Tensor, Tensor]:
         """The detected direction ``(1, 3)`` or ``(P, 1, 3)`` and confidence, read as the
@@ -60,7 +69,15 @@ class PelvisOrientation(LeastSquaresTerm):
         u, c = torch.nan_to_num(u)[..., None, :], torch.where(ok, c, 0.0)[..., None]
         swap = frame.extra.get("lr_swap")
         if swap is not None:
-            u = torch.where(swap.reshape(-1, 1, 1), -u, u)
+            v = -u.expand(len(swap), *u.shape[-2:])
+            mirror = frame.extra.get("lr_mirror", swap if self.mirror_depth else None)
+            if mirror is not None:
+                if self._view is None:
+                    raise ValueError("a mirrored reading (lr_mirror) needs the pelvis term's view")
+                a = self._view / self._view.norm()
+                refl = v - 2.0 * (v @ a)[..., None] * a
+                v = torch.where(mirror.reshape(-1, 1, 1), refl, v)
+            u = torch.where(swap.reshape(-1, 1, 1), v, u)
         return u, c
 
     def residuals(self, kin: Kinematics, frame: Frame, jacobian: bool) -> LeastSquares | None:

@@ -32,8 +32,17 @@ from torch import Tensor
 from eetorch.camera import Camera
 from eetorch.energy.base import Frame, Kinematics, LeastSquares, LeastSquaresTerm
 from eetorch.energy.robust import _LR_SWAP
+from eetorch.errors import ConfigError
 
-__all__ = ["GATE_MODES", "Reprojection", "lr_swapped", "pixel_residuals"]
+__all__ = [
+    "GATE_MODES",
+    "MIRROR_DEPTH_MODES",
+    "Reprojection",
+    "lr_mirrored",
+    "lr_swapped",
+    "mirror_depth_mode",
+    "pixel_residuals",
+]
 
 _TORSO = [0, 1, 2, 3, 4, 5]  # pelvis, thorax, neck, head, shoulders (STANDARD_JOINTS)
 
@@ -48,6 +57,44 @@ def lr_swapped(x: Tensor, swap: Tensor, vector: bool = True) -> Tensor:
         x, sw = x.unsqueeze(0), sw.unsqueeze(0)
     m = swap.reshape((-1,) + (1,) * (x.ndim - 1))
     return torch.where(m, sw, x)
+
+
+def lr_mirrored(
+    x: Tensor, swap: Tensor, view: Tensor | None = None, mirror: Tensor | None = None
+) -> Tensor:
+    """The detector's 3-D evidence of the standard joints ``x`` (``(10, 3)`` or ``(P, 10, 3)``
+    vectors in world axes, e.g. joints relative to its pelvis) read with left and right
+    exchanged where ``swap (P,)`` is true: :func:`lr_swapped`, and with ``view`` (``(3,)``
+    unit, the camera's optical axis in world axes) each vector then reflected across the plane
+    normal to it. A detector that takes a person facing the camera for their back labels the
+    sides the other way and, its 3-D being a body seen from the back, puts every limb's depth
+    the other way too: exchanging the labels alone leaves a mirror image in depth.
+    ``view=None``: the labels alone (:func:`lr_swapped`). ``mirror (P,)`` bool: reflect only
+    these poses' readings (default: every exchanged one). Returns ``(P, 10, 3)``."""
+    out = lr_swapped(x, swap)
+    if view is None:
+        return out
+    a = view.to(out)
+    refl = out - 2.0 * (out @ a)[..., None] * a
+    m = swap if mirror is None else mirror
+    return torch.where(m.reshape(-1, 1, 1), refl, out)
+
+
+MIRROR_DEPTH_MODES: tuple[str, ...] = ("false", "true", "both")
+"""``energy.mirror_depth``: the exchanged left/right reading of the detector's 3-D as labels
+only, always reflected in depth too (:func:`lr_mirrored`), or both, each a hypothesis of the
+online fit."""
+
+
+def mirror_depth_mode(value) -> str:
+    """``energy.mirror_depth`` (``false``, ``true``, ``both``; YAML's booleans read as the first
+    two) as one of :data:`MIRROR_DEPTH_MODES`; anything else refused naming the setting."""
+    mode = ("true" if value else "false") if isinstance(value, bool) else str(value).lower()
+    if mode not in MIRROR_DEPTH_MODES:
+        raise ConfigError(
+            f"energy.mirror_depth={value} is invalid: must be one of {', '.join(MIRROR_DEPTH_MODES)}"
+        )
+    return mode
 
 
 def pixel_residuals(

@@ -13,7 +13,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from eetorch.joints import STANDARD_JOINTS
+from eetorch.joints import LR_SWAP, STANDARD_JOINTS
 
 __all__ = ["ROBUST_DERIVATIVES", "ROBUST_LOSSES", "keypoint_energy"]
 
@@ -139,11 +139,7 @@ def keypoint_energy(
     return _energy(uv_model, det, conf, sigma, robust, normalize)
 
 
-_LR_SWAP = tuple(
-    STANDARD_JOINTS.index(n.replace("l_", "#").replace("r_", "l_").replace("#", "r_"))
-    for n in STANDARD_JOINTS
-)
-"""Index permutation exchanging every ``l_*`` standard joint with its ``r_*`` partner."""
+_LR_SWAP = LR_SWAP  # the standard joints' left/right permutation (eetorch.joints.LR_SWAP)
 
 
 def _energy(uv_model, det, conf, sigma, robust, normalize) -> Tensor:

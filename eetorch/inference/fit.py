@@ -47,7 +47,7 @@ from eetorch.body.model import BodyModel
 from eetorch.camera import Camera, detection_rays
 from eetorch.energy.base import Frame, Kinematics, energy_of
 from eetorch.energy.keypoints import KeypointTerm
-from eetorch.energy.reprojection import lr_swapped
+from eetorch.energy.reprojection import lr_mirrored, lr_swapped
 from eetorch.ik import IKConfig
 from eetorch.ik import solve as ik_solve
 from eetorch.inference.hypotheses import ARMS, arm_flips
@@ -114,6 +114,10 @@ class FitConfig:
             a hypothesis too, and let the energy choose per frame between the two readings
             of the detector (biased as at frame 0, or not): where the bias of frame 0 does
             not hold, the corrected directions disagree with the 2-D keypoints.
+        mirror_both: with ``mirror``, the exchanged reading of the detector's 3-D twice, as
+            labels only and reflected in depth (``Frame.extra["lr_mirror"]``,
+            :func:`eetorch.energy.reprojection.lr_mirrored`: a detector that took the front for
+            the back), each a hypothesis of its own (``energy.mirror_depth: both``).
     """
 
     solver: SolverConfig = field(default_factory=SolverConfig)
@@ -138,6 +142,7 @@ class FitConfig:
     recover_after: int = 1
     recover_from: tuple[str, ...] = ("placed", "arms")
     recover_witness: float = 0.0
+    mirror_both: bool = False
 
 
 def previous_detections(keypoints, t: int, dtype=torch.float64, device=None) -> Tensor | None:
@@ -187,6 +192,7 @@ class FitTracker:
         self._ik = IKConfig(method="lm", max_iter=15, tol=1e-3)
         self._std = body.standard_index
         self.swapped: list[bool] = [False]  # per frame: the chosen hypothesis swapped left/right
+        self.mirrored: list[bool] = [False]  # ... and read the detector's 3-D reflected in depth
         self.recovered: list[bool] = [False]  # per frame: off the evidence, the detector's pose won
         self.off_evidence: list[bool] = [False]  # per frame: the check of step 5 fired
         self._off_run: dict[str, int] = {}  # the parts off now: for how many frames in a row
@@ -207,7 +213,7 @@ class FitTracker:
             self._calibrate()
         self.prev = self.prev2 = self.theta0
         self._t = 1
-        self.swapped = [False]
+        self.swapped, self.mirrored = [False], [False]
         self.recovered, self.off_evidence = [False], [False]
         self._off_run: dict[str, int] = {}
         self.calibrated = [True] if self._two_readings() else None
@@ -256,11 +262,17 @@ class FitTracker:
         gate_at = self.camera.project(b.points(pred)[:, self._std])[0]
         detected = fk is not None and fk.detected
         swaps = [False, True] if (cfg.mirror and detected) else [False]
+        mirrors = [False] * len(swaps)
+        if cfg.mirror_both and len(swaps) == 2:  # the exchanged reading reflected in depth too
+            swaps, mirrors = swaps + [True], mirrors + [True]
         two = self.calibrated is not None and detected
         cal = torch.tensor([True] * len(swaps) + [False] * len(swaps) if two else [True] * len(swaps),
                            device=b.device)  # fmt: skip
         swap = torch.tensor(swaps * (2 if two else 1), device=b.device)
+        mir = torch.tensor(mirrors * (2 if two else 1), device=b.device)
         extra = {"gate_at": gate_at, "lr_swap": swap, "calibrated": cal}
+        if cfg.mirror_both:
+            extra["lr_mirror"] = mir
         if fk is not None and self._track_gate:  # the detector's previous frame (track gate)
             extra["previous_uv"] = previous_detections(self.keypoints, t, b.dtype, b.device)
         for term in self.terms:  # the terms that read the image prepare their evidence
@@ -269,23 +281,29 @@ class FitTracker:
         fr = Frame(t, fk, prediction=pred, image=image, extra=extra)
         res = solve(self.terms, b, pred.expand(len(swap), -1), fr, cfg.solver)
         thetas, energies, swapped, readings = [res.theta], [res.energy], [swap], [cal]
+        reflected = [mir]
         if cfg.flips and detected:
             k = int(torch.argmin(res.energy))
-            sides = self._disputed(res.theta[k : k + 1], fk, bool(swap[k]))
+            sides = self._disputed(res.theta[k : k + 1], fk, bool(swap[k]), bool(mir[k]))
             flipped = self._flips(res.theta[k : k + 1], sides) if sides else None
             if flipped is not None:
                 s = swap[k].expand(flipped.shape[0])
                 c = cal[k].expand(flipped.shape[0])
+                m = mir[k].expand(flipped.shape[0])
                 fr.extra["lr_swap"], fr.extra["calibrated"] = s, c
+                if cfg.mirror_both:
+                    fr.extra["lr_mirror"] = m
                 sub = SolverConfig(**{**cfg.solver.__dict__, "iterations": cfg.flip_iterations})
                 r2 = solve(self.terms, b, flipped, fr, sub)
                 thetas.append(r2.theta), energies.append(r2.energy), swapped.append(s)
-                readings.append(c)
+                readings.append(c), reflected.append(m)
         theta = torch.cat(thetas)
         energy = torch.cat(energies)
-        sw, rd = torch.cat(swapped), torch.cat(readings)
+        sw, rd, mi = torch.cat(swapped), torch.cat(readings), torch.cat(reflected)
         if any(not getattr(term, "least_squares", True) for term in self.terms):
             fr.extra["lr_swap"], fr.extra["calibrated"] = sw, rd
+            if cfg.mirror_both:
+                fr.extra["lr_mirror"] = mi
             energy = energy_of(self.terms, Kinematics(b, theta, jacobian=False), fr)
         if cfg.switch_margin > 0:  # hysteresis: the other left/right reading must win clearly
             energy = energy + cfg.switch_margin * (sw != self.swapped[-1]).to(energy.dtype)
@@ -297,19 +315,21 @@ class FitTracker:
             self._off_run = {p: self._off_run.get(p, 0) + 1 for p in parts}  # consecutive frames
             lasting = [p for p in parts if self._off_run[p] >= cfg.recover_after]
             if lasting:
-                got = self._recover(theta, energy, sw, rd, k, lasting, fk, fr, frame)
+                got = self._recover(theta, energy, sw, rd, mi, k, lasting, fk, fr, frame)
                 if got is not None:
-                    theta, energy, sw, rd, k, recovered = got
+                    theta, energy, sw, rd, mi, k, recovered = got
         best = theta[k : k + 1]
         close = energy - energy[k] < cfg.ambiguity
         close[k] = False
-        same = (sw == sw[k]) & (rd != rd[k])  # the other 3-D reading of the same left/right
+        # the other 3-D reading of the same left/right (calibrated or raw, reflected or not)
+        same = (sw == sw[k]) & ((rd != rd[k]) | (mi != mi[k]))
         if bool((close & same).any()):  # ... counts only where it puts a joint elsewhere
             X = b.points(theta[close & same])[:, self._std]
             far = (X - b.points(best)[:, self._std]).norm(dim=-1).amax(-1) > cfg.ambiguity_m
             close[close & same] = far
         unsure = bool(close.any())
         self.swapped.append(bool(sw[k]))
+        self.mirrored.append(bool(mi[k]))
         if self.calibrated is not None:
             self.calibrated.append(bool(rd[k]))
         self.recovered.append(recovered)
@@ -344,11 +364,13 @@ class FitTracker:
             off.append("trunk")
         return off
 
-    def _recover(self, theta, energy, sw, rd, k: int, off: list[str], fk, fr: Frame, frame=None):
+    def _recover(
+        self, theta, energy, sw, rd, mi, k: int, off: list[str], fk, fr: Frame, frame=None
+    ):
         """Step 5 for the parts ``off``: the hypotheses of :attr:`FitConfig.recover_from` beside
         ``theta (H, D)`` (those from the detector's placed 3-D pose only where it has one in
         this frame), reached by IK and refined by the solver on the frame's evidence. Returns
-        ``(theta, energy, sw, rd, k, True)`` of every hypothesis scored without the gate where
+        ``(theta, energy, sw, rd, mi, k, True)`` of every hypothesis scored without the gate where
         a recovered one scores below the chosen one ``k`` (by ``recover_margin``), else
         ``None``; with a :attr:`witness` (``recover_witness``) its energy on ``frame`` counts
         in that choice for every hypothesis."""
@@ -357,7 +379,7 @@ class FitTracker:
         goals = []
         placed = fk.placed
         if placed is not None and bool(torch.isfinite(placed).all()):
-            P = lr_swapped(placed, sw[k : k + 1])[0]  # the detector's joints read as the choice
+            P = self._read_3d(placed - placed[:1], sw[k], mi[k]) + placed[:1]  # read as the choice
             if "placed" in cfg.recover_from:
                 goals.append(placed)
             if "root" in cfg.recover_from and "trunk" in off:  # the chosen shape, moved
@@ -394,20 +416,23 @@ class FitTracker:
         if not starts:
             return None
         n = len(sw)
-        swaps, cals = sw.unique(), rd.unique()
-        s = swaps.repeat_interleave(len(cals))
-        c = cals.repeat(len(swaps))
-        thetas, ss, cs = [theta], [sw], [rd]
+        readings = torch.unique(torch.stack([sw, rd, mi], dim=1).to(torch.int8), dim=0).bool()
+        s, c, m = readings.unbind(1)  # every reading of the detector among the hypotheses
+        thetas, ss, cs, ms = [theta], [sw], [rd], [mi]
         evidence = [x for x in self.terms if x.name != "prior"]  # the frame's evidence alone
         sub = SolverConfig(**{**cfg.solver.__dict__, "iterations": cfg.recover_iterations})
         for start, gate in zip(starts, gated):
             at = self.camera.project(b.points(start)[:, self._std])[0] if gate else None
             fr.extra.update(gate_at=at, lr_swap=s, calibrated=c)
+            if cfg.mirror_both:
+                fr.extra["lr_mirror"] = m
             r = solve(evidence, b, start.expand(len(s), -1), fr, sub)
-            thetas.append(r.theta), ss.append(s), cs.append(c)
-        theta, sw, rd = torch.cat(thetas), torch.cat(ss), torch.cat(cs)
+            thetas.append(r.theta), ss.append(s), cs.append(c), ms.append(m)
+        theta, sw, rd, mi = torch.cat(thetas), torch.cat(ss), torch.cat(cs), torch.cat(ms)
         terms = self.terms if cfg.recover_prior else evidence
         fr.extra.update(gate_at=None, lr_swap=sw, calibrated=rd)
+        if cfg.mirror_both:
+            fr.extra["lr_mirror"] = mi
         witness = self.witness is not None and frame is not None
         if witness:  # the image, a third witness: in this choice only
             fr.extra[self.witness.name] = self.witness.prepare(frame)
@@ -418,7 +443,15 @@ class FitTracker:
         j = n + int(torch.argmin(energy[n:]))
         if not bool(energy[j] < energy[k] - cfg.recover_margin):  # the choice of step 4 stands
             return None
-        return theta, energy, sw, rd, j, True
+        return theta, energy, sw, rd, mi, j, True
+
+    def _read_3d(self, W: Tensor, swapped, mirrored) -> Tensor:
+        """The detector's 3-D joints relative to its pelvis ``W (10, 3)`` read as one hypothesis
+        does: left and right exchanged where ``swapped``, reflected in depth (the camera's
+        optical axis) where ``mirrored`` (:func:`eetorch.energy.reprojection.lr_mirrored`)."""
+        sw = torch.tensor([bool(swapped)], device=W.device)
+        mi = torch.tensor([bool(mirrored)], device=W.device)
+        return lr_mirrored(W, sw, self.camera.R[2].to(W), mi)[0]
 
     def _on_rays(self, X: Tensor, uv: Tensor, side: str) -> Tensor:
         """The joints ``X (10, 3)`` with arm ``side``'s elbow and wrist moved onto the viewing
@@ -436,14 +469,14 @@ class FitTracker:
                 out[j] = cam.R.T @ (torch.stack([xn[j, 0] * z, xn[j, 1] * z, z]) - cam.t)
         return out
 
-    def _disputed(self, theta: Tensor, fk, swapped: bool) -> list[str]:
+    def _disputed(self, theta: Tensor, fk, swapped: bool, mirrored: bool = False) -> list[str]:
         """The arms (``"l"``, ``"r"``) whose flips to propose for the pose ``theta (1, D)``: all
         without a threshold or 3-D evidence, else those where the detector's direction of the
         upper arm or forearm differs from the pose's by more than ``flip_threshold``."""
         thr = float(self.config.flip_threshold)
         if thr <= 0 or fk.world is None:
             return ["l", "r"]
-        W = lr_swapped(fk.world, torch.tensor([swapped]))[0]
+        W = self._read_3d(fk.world, swapped, mirrored)
         X = self.body.points(theta)[0, self._std]
         out = []
         for side, (s, e, w) in ARMS.items():

@@ -20,6 +20,7 @@ import torch
 from eetorch.body.skeleton import STANDARD_JOINTS, default_limbs
 from eetorch.body.subject import fit_subject
 from eetorch.energy.keypoints import KeypointTerm
+from eetorch.energy.reprojection import mirror_depth_mode
 from eetorch.errors import ConfigError
 from eetorch.ik import IKConfig
 from eetorch.likelihood import LikelihoodConfig
@@ -59,6 +60,9 @@ def build_terms(
 
     kw = {"dtype": body.dtype, "device": body.device}
     terms: list = []
+    mode = mirror_depth_mode(ecfg.get("mirror_depth", False))
+    mirror = mode != "false"  # the terms that read the detector's 3-D get the view
+    always = mode == "true"  # ... and reflect every exchanged reading
 
     def on(name: str) -> dict | None:
         c = dict(ecfg.get(name) or {})
@@ -73,14 +77,14 @@ def build_terms(
         lengths = bone_lengths(torch.as_tensor(np.asarray(initial_joints), **kw))
         arms, depth = c.get("sigma_arms"), c.get("sigma_trunk_depth")
         tilt = bool(c.get("calibration_trunk", False))
-        view = camera.R[2].to(**kw) if depth is not None or tilt else None  # optical axis, world
+        view = camera.R[2].to(**kw) if depth is not None or tilt or mirror else None  # optical axis
         terms.append(BoneDirections(lengths, float(c.get("sigma", 0.08)),
                                     str(c.get("robust", "huber")), float(c["weight"]),
                                     None if arms is None else float(arms),
                                     float(c.get("calibration_max_turn", 45.0)),
                                     float(c.get("calibration_pose_gate", 0.0)),
                                     None if depth is None else float(depth), view,
-                                    bool(c.get("arms_in_trunk", False)), tilt))  # fmt: skip
+                                    bool(c.get("arms_in_trunk", False)), tilt, always))  # fmt: skip
     if (c := on("prior")) is not None:
         sigma = sigma_by_prefix(body.dof_names, dict(c.get("sigma") or {}),
                                 float(c.get("default", 0.1)), **kw)  # fmt: skip
@@ -105,7 +109,8 @@ def build_terms(
 
         terms.append(PelvisOrientation(body, float(c.get("sigma", 0.08)),
                                        str(c.get("robust", "huber")), float(c["weight"]),
-                                       float(c.get("width", 0.18))))  # fmt: skip
+                                       float(c.get("width", 0.18)),
+                                       camera.R[2].to(**kw) if mirror else None, always))  # fmt: skip
     if (c := on("silhouette")) is not None:
         terms.append(silhouette_term(c, camera, background, float(c["weight"])))
     return terms
@@ -169,6 +174,7 @@ def build_fit(
         calibrate=float(icfg.get("calibrate", 0.0)) if known_start else 0.0,
         calibrate_3d=bool(icfg.get("calibrate_3d", False)) and known_start,
         calibrate_3d_raw=bool(icfg.get("calibrate_3d_raw", True)),
+        mirror_both=mirror_depth_mode(ecfg.get("mirror_depth", False)) == "both",
     )  # fmt: skip
     witness = None
     if fc.recover > 0 and fc.recover_witness > 0:  # the image as the recovery's third witness
@@ -214,6 +220,9 @@ def run_smoother(
     )
     terms = [t for t in terms if t.name != "prior"]
     swaps = torch.tensor(getattr(engine, "swapped", [False] * n)[:n], device=body.device)
+    mirrors = getattr(engine, "mirrored", None)  # per frame: the 3-D read reflected in depth
+    both = getattr(getattr(engine, "config", None), "mirror_both", False)
+    mirrors = torch.tensor(mirrors[:n], device=body.device) if both and mirrors else None
     cal = getattr(engine, "calibrated", None)  # per frame: the 3-D directions' reading chosen
     cal = None if cal is None else torch.tensor(cal[:n], device=body.device)
     th = torch.as_tensor(theta[:n], **kw)
@@ -225,6 +234,8 @@ def run_smoother(
     def frames(a: int, b: int) -> Frame:
         fk = None if keypoints is None else keypoints.frames(range(a, b), session=True, **kw)
         extra = {"gate_at": gate_at[a:b], "lr_swap": swaps[a:b]}
+        if mirrors is not None:
+            extra["lr_mirror"] = mirrors[a:b]
         if cal is not None:
             extra["calibrated"] = cal[a:b]
         if fk is not None and track_gate:  # the detector's own previous frames (track gate)

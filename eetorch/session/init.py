@@ -27,7 +27,12 @@ Two methods:
   anthropometric bone lengths (:func:`eetorch.detect.mediapipe.world_from_mediapipe`,
   ``scale="bones"``); the camera pitch, when not given, is the one that makes the placed trunk
   (pelvis -> neck) vertical; the body model (anthropometric bones) is then fitted to the placed
-  joints by IK, so the posture is the detected one.
+  joints by IK, so the posture is the detected one. A single picture does not tell a person
+  facing the camera from one seen from the back with left and right exchanged (the same 2-D
+  points); the detector decides from appearance, and sometimes reads a person facing it as
+  their back. ``facing="camera"`` (the exercise commands: the patient watches the screen)
+  turns a start read as facing away to face the camera (:func:`face_the_camera`), said in
+  the log; ``"any"`` keeps the detector's reading.
 
 Each result carries its own reprojection error (:class:`Initialisation`) and
 :func:`check_plausible` refuses implausible ones with :class:`InitialisationError`.
@@ -48,7 +53,7 @@ import torch
 from eetorch.body.anthropometry import POSTURES, bone_lengths, leg_points, posture_joints
 from eetorch.camera import Camera, intrinsics_from_hfov, scene_camera
 from eetorch.errors import ConfigError, InputError
-from eetorch.joints import STANDARD_JOINTS
+from eetorch.joints import LR_SWAP, STANDARD_JOINTS
 from eetorch.likelihood import LikelihoodConfig
 
 log = logging.getLogger(__name__)
@@ -58,7 +63,9 @@ __all__ = [
     "InitConfig",
     "Initialisation",
     "InitialisationError",
+    "FACINGS",
     "check_plausible",
+    "face_the_camera",
     "floor_pitch",
     "hips_in_view",
     "initialise",
@@ -71,6 +78,10 @@ __all__ = [
 
 INIT_METHODS: tuple[str, ...] = ("auto", *POSTURES, "keypoints")
 PITCH_SOURCES: tuple[str, ...] = ("trunk", "floor")
+
+FACINGS: tuple[str, ...] = ("any", "camera")
+"""The keypoint start's facing (:attr:`InitConfig.facing`): the detector's reading, or turned to
+face the camera where the detector reads the subject's back."""
 """What the keypoint start reads the camera pitch from (``InitConfig.pitch_from``)."""
 
 EYE_HEIGHT = 0.936
@@ -114,6 +125,9 @@ class InitConfig:
             true height, ``camera.height``, and its calibration, ``camera.file``: it reads
             angles in pixels; the trunk where no frame shows a standing person's heels and
             eyes, said in the log).
+        facing: the keypoint start's facing (:data:`FACINGS`): ``any``, as the detector reads
+            it; ``camera``, a start read as facing away turned to face the camera
+            (:func:`face_the_camera`; a patient exercising in front of a screen faces it).
     """
 
     method: str = "neutral"
@@ -128,6 +142,7 @@ class InitConfig:
     proportion_frames: int = 1
     pitch_frames: int = 1
     pitch_from: str = "trunk"
+    facing: str = "any"
 
     def __post_init__(self) -> None:
         if self.method not in INIT_METHODS:
@@ -141,6 +156,10 @@ class InitConfig:
             raise ConfigError(
                 f"init_search.pitch_from must be one of {', '.join(PITCH_SOURCES)}, "
                 f"got {self.pitch_from!r}"
+            )
+        if self.facing not in FACINGS:
+            raise ConfigError(
+                f"init_search.facing must be one of {', '.join(FACINGS)}, got {self.facing!r}"
             )
         lo, hi = self.pitch_range_deg
         if not (-89.0 < lo <= hi < 89.0):
@@ -554,6 +573,43 @@ def replace_pitch(camera: Camera, pitch_deg: float) -> Camera:
 # --------------------------------------------------------------------------------------
 
 
+def face_the_camera(joints: np.ndarray, center: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Standard joints turned to face the camera where they face away from it.
+
+    A body seen from the back with its left and right exchanged and the same body reflected in
+    depth, facing the camera, make the same picture (exactly for a distant camera): what the
+    detector's appearance decides. Per frame whose body faces away from the camera at
+    ``center`` (its forward, the shoulders' left ``l - r`` crossed with up ``+z``, points along
+    the horizontal ray from the camera to the pelvis), the joints are reflected through the
+    vertical plane through the pelvis across that ray and their left and right exchanged
+    (:data:`eetorch.joints.LR_SWAP`): the same 2-D joints, the body facing the camera, each
+    joint's angles now on the other side.
+
+    Args:
+        joints: ``(N, 10, 3)`` or ``(10, 3)`` standard joints, world frame (z up).
+        center: ``(3,)`` the camera's optical centre in the same frame.
+
+    Returns:
+        The joints (same shape; frames facing the camera, or not finite, unchanged) and which
+        frames were turned, ``(N,)`` (or ``()``) bool.
+    """
+    X = np.asarray(joints, dtype=np.float64)
+    one = X.ndim == 2
+    X = X[None] if one else X
+    P = X[:, STANDARD_JOINTS.index("pelvis")]
+    a = P - np.asarray(center, dtype=np.float64)
+    a[:, 2] = 0.0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        a = a / np.linalg.norm(a, axis=-1, keepdims=True)
+    left = X[:, STANDARD_JOINTS.index("l_shoulder")] - X[:, STANDARD_JOINTS.index("r_shoulder")]
+    forward = np.cross(left, np.array([0.0, 0.0, 1.0]))
+    away = np.nan_to_num((forward * a).sum(-1), nan=-1.0) > 0
+    depth = ((X - P[:, None]) * a[:, None]).sum(-1, keepdims=True)
+    turned = (X - 2.0 * depth * a[:, None])[:, list(LR_SWAP)]
+    out = np.where(away[:, None, None], turned, X)
+    return (out[0], away[0]) if one else (out, away)
+
+
 def keypoint_init(
     frames,
     camera: Camera,
@@ -566,6 +622,7 @@ def keypoint_init(
     pitch_frames: int = 1,
     pitch_range_deg: tuple[float, float] = (-90.0, 90.0),
     pitch_from: str = "trunk",
+    facing: str = "any",
 ) -> Initialisation:
     """Place and pose the subject from MediaPipe Pose on the first frame(s) (module docstring).
 
@@ -591,6 +648,9 @@ def keypoint_init(
         pitch_from: ``trunk`` (above) or ``floor``: the median of :func:`floor_pitch` over the
             same frames (the camera's height as ``camera`` has it, the subject's ``height``),
             the trunk's where no frame shows the heels and eyes (a warning says so).
+        facing: ``any`` (the detector's reading) or ``camera``: where the detector reads the
+            subject's back, the start (and each pitch frame) turned to face the camera
+            (:func:`face_the_camera`), a warning says so.
 
     Raises:
         InitialisationError: MediaPipe finds no person.
@@ -617,6 +677,17 @@ def keypoint_init(
     cam0 = replace_pitch(camera, 0.0 if pitch_deg is None else float(pitch_deg))
     pl = kp.rows(f, f + 1).placed(cam0, neutral, scale="bones", fill=None)
     joints = pl.joints3d[0]
+    turned = False
+    if facing == "camera":
+        joints, turned = face_the_camera(joints, cam0.center.numpy())
+        if turned:
+            log.warning(
+                "initialisation: MediaPipe reads the subject's back in frame %d; an exercise "
+                "session assumes the patient faces the camera (init_search.facing=camera): the "
+                "start is turned to face it, left and right the other way round "
+                "(init_search.facing=any keeps the detector's reading)",
+                f,
+            )
     cam = cam0
     pitch_source = "given" if pitch_deg is not None else "trunk"
     floor = None
@@ -659,7 +730,10 @@ def keypoint_init(
                 kp.landmarks_world[det], kp.landmarks_px[det, :, :2], kp.visibility[det], cam0,
                 neutral, scale="bones", fill=None,
             )  # fmt: skip
-            u = pls.joints3d[:, STANDARD_JOINTS.index("neck")] - pls.joints3d[:, 0]
+            J = pls.joints3d
+            if facing == "camera":
+                J = face_the_camera(J, C)[0]
+            u = J[:, STANDARD_JOINTS.index("neck")] - J[:, 0]
             ps = np.arctan2(u[:, 1], u[:, 2])
             ps = ps[np.isfinite(ps)]
             if len(ps):
@@ -691,11 +765,12 @@ def keypoint_init(
     )  # fmt: skip
     fitted = body.points(res.theta)[0, idx].detach().numpy()
     uv = cam.project(torch.as_tensor(fitted)).numpy()
-    conf = kp.confidence[f]
-    ok = (conf >= 0.5) & np.isfinite(kp.uv[f]).all(-1)
+    side = list(LR_SWAP) if turned else list(range(len(STANDARD_JOINTS)))  # as the start reads them
+    conf, det_uv = kp.confidence[f][side], kp.uv[f][side]
+    ok = (conf >= 0.5) & np.isfinite(det_uv).all(-1)
     if not ok.any():
-        ok = np.isfinite(kp.uv[f]).all(-1)
-    err = np.linalg.norm(uv - kp.uv[f], axis=-1)
+        ok = np.isfinite(det_uv).all(-1)
+    err = np.linalg.norm(uv - det_uv, axis=-1)
     rep = float(np.sum(err[ok] * conf[ok]) / max(np.sum(conf[ok]), 1e-9))
     lm = kp.landmarks_px[f, :, :2]
     vis = kp.visibility[f] >= 0.5
@@ -719,6 +794,7 @@ def keypoint_init(
             "ik_error_mm": 1e3 * float(res.error.max()),
             "detected_joints": int(ok.sum()),
             "pitch_source": pitch_source,
+            "turned_to_face_camera": bool(turned),
         },
     )
 
@@ -910,6 +986,7 @@ def initialise(
                 frames, camera, height, fit, pitch_deg,
                 proportion_frames=cfg.proportion_frames, pitch_frames=cfg.pitch_frames,
                 pitch_range_deg=cfg.pitch_range_deg, pitch_from=cfg.pitch_from,
+                facing=cfg.facing,
             )  # fmt: skip
         else:
             if background is None:
