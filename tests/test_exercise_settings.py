@@ -65,3 +65,29 @@ def test_the_shipped_configurations_free_the_elbow_for_a_wave_only():
         assert other["energy"]["prior"]["sigma"].get("elbow") != 0.3
         assert per["waving"]["energy"]["prior"]["sigma"]["elbow"] == 0.3
         assert per["waving"]["smoother"]["sigma"]["elbow"] == 0.4
+
+
+def test_the_exercise_commands_assume_the_patient_faces_the_camera():
+    """The exercise commands turn a start read as the subject's back and reflect the exchanged
+    3-D reading in depth (validated as the runs validate them); eetorch.run keeps the
+    detector's reading and the labels-only exchange."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    import eetorch.live  # noqa: F401  (the config resolvers)
+    from eetorch.energy.reprojection import mirror_depth_mode
+    from eetorch.session.init import InitConfig
+
+    def composed(name):
+        with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+            return OmegaConf.to_container(compose(name))
+
+    for name in ("exercise", "exercise_live"):
+        cfg = composed(name)
+        search = dict(cfg["init_search"])
+        search["pitch_range_deg"] = tuple(search["pitch_range_deg"])
+        assert InitConfig(method="keypoints", **search).facing == "camera", name
+        assert mirror_depth_mode(cfg["energy"]["mirror_depth"]) == "true", name
+    run = composed("run")
+    assert run["init_search"]["facing"] == "any"
+    assert mirror_depth_mode(run["energy"]["mirror_depth"]) == "false"
