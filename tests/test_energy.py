@@ -252,6 +252,21 @@ def test_reprojection_gate_and_left_right_swap(body):
     fr = Frame(1, swapped, extra={"lr_swap": torch.tensor([True])})
     assert term.residuals(kin, fr, False).energy().item() == pytest.approx(0.0, abs=1e-18)
     assert term.residuals(kin, Frame(1, swapped), False).energy().item() > 1.0
+    # the gate reads each pose's own left/right first: around the prediction (the pose itself),
+    # the exchanged reading of swapped detections keeps every joint and scores a pose whose arm
+    # moved (within the gate); the detections as they came lose the joints whose sides lie
+    # farther apart than the gate
+    tight = Reprojection(cam, sigma=0.02, robust="l2", gate=0.04)
+    both = {"gate_at": uv, "lr_swap": torch.tensor([False, True])}
+    _, c = tight._detections(Frame(1, swapped, extra=both))
+    assert c[1].min().item() == 1.0, c
+    lateral = [j for j in range(10) if (uv[j] - uv[_LR_SWAP[j]]).norm() > tight.gate_px]
+    assert lateral and (c[0, lateral] == 0.0).all(), (lateral, c)
+    moved = theta.clone()
+    moved[0, body.dof_names.index("r_elbow_flexion")] += 0.1
+    one = Frame(1, swapped, extra={"gate_at": uv, "lr_swap": torch.tensor([True])})
+    e = tight.residuals(Kinematics(body, moved, jacobian=False), one, False).energy().item()
+    assert e > 0.1, e
 
 
 def test_the_person_gate_keeps_a_fast_arm_and_drops_another_person(body):

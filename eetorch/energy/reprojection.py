@@ -167,6 +167,12 @@ class Reprojection(LeastSquaresTerm):
         fk = frame.keypoints
         d, c = fk.uv, fk.confidence
         c = torch.where(torch.isfinite(d).all(-1) & (c >= self.min_confidence), c, 0.0)
+        swap = frame.extra.get("lr_swap")
+        prev = frame.extra.get("previous_uv")
+        if swap is not None:  # each pose's reading first: its gate compares its own joints
+            d, c = lr_swapped(d, swap), lr_swapped(c, swap, vector=False)
+            if prev is not None:
+                prev = lr_swapped(prev, swap)
         gate_at = frame.extra.get("gate_at")
         if gate_at is not None and self.gate_px > 0:
             dist = (torch.nan_to_num(d, nan=1e9) - gate_at).norm(dim=-1)  # (..., 10)
@@ -177,18 +183,13 @@ class Reprojection(LeastSquaresTerm):
                 whole = (med <= self.gate_px).unsqueeze(-1).expand_as(dist)
             if self.gate_mode == "person":
                 near = torch.where(torch.isnan(med).unsqueeze(-1), near, whole)
-            elif self.gate_mode == "track" and frame.extra.get("previous_uv") is not None:
-                prev = frame.extra["previous_uv"]
+            elif self.gate_mode == "track" and prev is not None:
                 moved = (torch.nan_to_num(d, nan=1e9) - torch.nan_to_num(prev, nan=-1e9)).norm(
                     dim=-1
                 )
                 near = near | (whole & (moved <= self.gate_px))
             c = c * near.to(c.dtype)
-        d = torch.nan_to_num(d)
-        swap = frame.extra.get("lr_swap")
-        if swap is not None:
-            d, c = lr_swapped(d, swap), lr_swapped(c, swap, vector=False)
-        return d, c
+        return torch.nan_to_num(d), c
 
     def residuals(self, kin: Kinematics, frame: Frame, jacobian: bool) -> LeastSquares | None:
         if frame.keypoints is None:
