@@ -381,7 +381,7 @@ def test_bone_directions_read_a_detector_that_saw_the_back_with_mirror_depth(bod
     assert labels.residuals(kin, fr, False).energy().item() > 1.0
     with pytest.raises(ValueError, match="view"):
         BoneDirections(bone_lengths(X), mirror_depth=True)
-    # per pose (the online fit's mirror_both): the frame's lr_mirror says which reading is
+    # per pose (the online fit's readings): the frame's lr_mirror says which reading is
     # reflected; replacing it on the same frame reads the evidence anew
     per_pose = BoneDirections(bone_lengths(X), robust="l2", view=view)
     fr.extra["lr_mirror"] = torch.tensor([True])

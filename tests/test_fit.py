@@ -632,7 +632,7 @@ def test_both_readings_undo_a_detector_that_took_the_front_for_the_back(body):
     """Frames where the detector read the subject's back (its 2-D with left and right exchanged,
     its 3-D the pose reflected in depth with the sides exchanged) beside frames of a plain label
     swap (2-D and 3-D exchanged, depth right): with both readings of the exchanged 3-D as
-    hypotheses (``mirror_both``) the fit stays on the truth in all of them and says which
+    hypotheses (``mirror_depth="both"``) the fit stays on the truth in all of them and says which
     reading it chose; with the labels alone the back-read frames cost it the arms' depth."""
     back_at, swap_at = (4, 5, 6), (9,)
     cam, theta, X, _ = _synthetic(body)
@@ -663,9 +663,15 @@ def test_both_readings_undo_a_detector_that_took_the_front_for_the_back(body):
             e.append((body.points(est)[0, body.standard_index] - X[t]).norm(dim=-1).mean().item())
         return np.array(e), fit
 
-    both, fit = run(mirror_both=True)
-    labels, _ = run()
+    both, fit = run(mirror_depth="both")
+    labels, fit_labels = run()
     assert both.max() < 0.01, both
     assert [fit.mirrored[t] for t in (*back_at, *swap_at)] == [True] * len(back_at) + [False]
     assert [fit.swapped[t] for t in (*back_at, *swap_at)] == [True] * (len(back_at) + 1)
     assert labels[list(back_at)].max() > 3 * both[list(back_at)].max(), (labels, both)
+    # always reflected ("true", the exercise commands'): the fit records each frame's reading as
+    # the terms read it, every exchanged frame reflected, so the smoother reads it so too
+    always, fit_true = run(mirror_depth="true")
+    assert fit_true.mirrored == fit_true.swapped and any(fit_true.mirrored)
+    assert always[list(back_at)].max() < 0.01, always
+    assert not any(fit_labels.mirrored)  # labels only: no frame reflected

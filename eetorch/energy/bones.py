@@ -72,7 +72,7 @@ class BoneDirections(LeastSquaresTerm):
             reflects the detector's directions in depth, across the plane normal to ``view``
             (:func:`eetorch.energy.reprojection.lr_mirrored`: a detector that read the back for
             the front); ``False``: the labels alone. Either way a frame's
-            ``extra["lr_mirror"]`` (``(P,)`` bool, the online fit's ``mirror_both``) says per
+            ``extra["lr_mirror"]`` (``(P,)`` bool, the online fit's reading per hypothesis) says per
             pose which readings are reflected (needs ``view``).
     """
 
@@ -161,7 +161,7 @@ class BoneDirections(LeastSquaresTerm):
         W, conf = fk.world, fk.confidence
         swap = frame.extra.get("lr_swap")
         if swap is not None:
-            W, conf = _exchanged(self, W, swap, frame), lr_swapped(conf, swap, vector=False)
+            W, conf = self._exchanged(W, swap, frame), lr_swapped(conf, swap, vector=False)
         vd = W[..., _E, :] - W[..., _A, :]  # (B, 3) or (P, B, 3)
         if self.trunk_tilt is not None:  # frame 0's depth tilt of the trunk, in the world
             trunk = ~self._arms.to(vd.device)
@@ -207,13 +207,24 @@ class BoneDirections(LeastSquaresTerm):
         use = ok[:, None, None] & self._arms.to(ud.device)[None, :, None]
         return torch.where(use, rel, ud)
 
+    def _exchanged(self, W: Tensor, swap: Tensor, frame: Frame) -> Tensor:
+        """The detector's 3-D joints ``W`` read as each pose's left/right says (``swap``),
+        reflected in depth where the frame's ``extra["lr_mirror"]`` says so, else (with
+        ``mirror_depth``) wherever exchanged (:func:`~eetorch.energy.reprojection.lr_mirrored`)."""
+        mirror = frame.extra.get("lr_mirror")
+        if mirror is None and not self.mirror_depth:
+            return lr_swapped(W, swap)
+        if self._view is None:
+            raise ValueError("a mirrored reading (lr_mirror) needs the bones term's view")
+        return lr_mirrored(W, swap, self._view, mirror)
+
     def _detector_trunk(self, frame: Frame) -> Tensor:
         """The detector's trunk axes ``(3, 3)`` (:func:`torso_frame` of its world joints, left
         and right as the frame reads them) or ``(P, 3, 3)`` per hypothesis."""
         W = frame.keypoints.world
         swap = frame.extra.get("lr_swap")
         if swap is not None:
-            W = _exchanged(self, W, swap, frame)
+            W = self._exchanged(W, swap, frame)
         return torso_frame(W)
 
     def residuals(self, kin: Kinematics, frame: Frame, jacobian: bool) -> LeastSquares | None:
@@ -252,18 +263,6 @@ def direction_residuals(
 MAX_TRUNK_TILT_DEG = 20.0
 """The largest depth tilt of the detector's trunk that frame 0 corrects (``calibrate_trunk``):
 beyond it the detection of frame 0 is taken as wrong, not as a bias."""
-
-
-def _exchanged(term, W: Tensor, swap: Tensor, frame: Frame) -> Tensor:
-    """The detector's 3-D joints ``W`` read as each pose's left/right says (``swap``), reflected
-    in depth where the frame's ``extra["lr_mirror"]`` says so, else (``term.mirror_depth``)
-    wherever exchanged (:func:`~eetorch.energy.reprojection.lr_mirrored`)."""
-    mirror = frame.extra.get("lr_mirror")
-    if mirror is None and not term.mirror_depth:
-        return lr_swapped(W, swap)
-    if term._view is None:
-        raise ValueError("a mirrored reading (lr_mirror) needs the bones term's view")
-    return lr_mirrored(W, swap, term._view, mirror)
 
 
 def _trunk_tilt(X0: Tensor, W0: Tensor, view: Tensor) -> Tensor | None:

@@ -24,6 +24,7 @@ from torch import Tensor
 
 from eetorch.energy.base import Frame, Kinematics, LeastSquares, LeastSquaresTerm
 from eetorch.energy.bones import direction_residuals
+from eetorch.energy.reprojection import depth_reflected
 
 __all__ = ["PelvisOrientation"]
 
@@ -74,9 +75,7 @@ class PelvisOrientation(LeastSquaresTerm):
             if mirror is not None:
                 if self._view is None:
                     raise ValueError("a mirrored reading (lr_mirror) needs the pelvis term's view")
-                a = self._view / self._view.norm()
-                refl = v - 2.0 * (v @ a)[..., None] * a
-                v = torch.where(mirror.reshape(-1, 1, 1), refl, v)
+                v = torch.where(mirror.reshape(-1, 1, 1), depth_reflected(v, self._view), v)
             u = torch.where(swap.reshape(-1, 1, 1), v, u)
         return u, c
 

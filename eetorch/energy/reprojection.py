@@ -38,6 +38,7 @@ __all__ = [
     "GATE_MODES",
     "MIRROR_DEPTH_MODES",
     "Reprojection",
+    "depth_reflected",
     "lr_mirrored",
     "lr_swapped",
     "mirror_depth_mode",
@@ -59,14 +60,21 @@ def lr_swapped(x: Tensor, swap: Tensor, vector: bool = True) -> Tensor:
     return torch.where(m, sw, x)
 
 
+def depth_reflected(x: Tensor, view: Tensor) -> Tensor:
+    """Vectors ``x (..., 3)`` reflected across the plane normal to ``view (3,)`` (the camera's
+    optical axis in world axes; normalised here): ``x - 2 (x . a) a``."""
+    a = view.to(x) / view.norm()
+    return x - 2.0 * (x @ a)[..., None] * a
+
+
 def lr_mirrored(
     x: Tensor, swap: Tensor, view: Tensor | None = None, mirror: Tensor | None = None
 ) -> Tensor:
     """The detector's 3-D evidence of the standard joints ``x`` (``(10, 3)`` or ``(P, 10, 3)``
     vectors in world axes, e.g. joints relative to its pelvis) read with left and right
     exchanged where ``swap (P,)`` is true: :func:`lr_swapped`, and with ``view`` (``(3,)``
-    unit, the camera's optical axis in world axes) each vector then reflected across the plane
-    normal to it. A detector that takes a person facing the camera for their back labels the
+    the camera's optical axis in world axes) each vector then reflected across the plane
+    normal to it (:func:`depth_reflected`). A detector that takes a person facing the camera for their back labels the
     sides the other way and, its 3-D being a body seen from the back, puts every limb's depth
     the other way too: exchanging the labels alone leaves a mirror image in depth.
     ``view=None``: the labels alone (:func:`lr_swapped`). ``mirror (P,)`` bool: reflect only
@@ -74,10 +82,8 @@ def lr_mirrored(
     out = lr_swapped(x, swap)
     if view is None:
         return out
-    a = view.to(out)
-    refl = out - 2.0 * (out @ a)[..., None] * a
     m = swap if mirror is None else mirror
-    return torch.where(m.reshape(-1, 1, 1), refl, out)
+    return torch.where(m.reshape(-1, 1, 1), depth_reflected(out, view), out)
 
 
 MIRROR_DEPTH_MODES: tuple[str, ...] = ("false", "true", "both")

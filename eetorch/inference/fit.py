@@ -47,7 +47,7 @@ from eetorch.body.model import BodyModel
 from eetorch.camera import Camera, detection_rays
 from eetorch.energy.base import Frame, Kinematics, energy_of
 from eetorch.energy.keypoints import KeypointTerm
-from eetorch.energy.reprojection import lr_mirrored, lr_swapped
+from eetorch.energy.reprojection import lr_mirrored, lr_swapped, mirror_depth_mode
 from eetorch.ik import IKConfig
 from eetorch.ik import solve as ik_solve
 from eetorch.inference.hypotheses import ARMS, arm_flips
@@ -114,10 +114,13 @@ class FitConfig:
             a hypothesis too, and let the energy choose per frame between the two readings
             of the detector (biased as at frame 0, or not): where the bias of frame 0 does
             not hold, the corrected directions disagree with the 2-D keypoints.
-        mirror_both: with ``mirror``, the exchanged reading of the detector's 3-D twice, as
-            labels only and reflected in depth (``Frame.extra["lr_mirror"]``,
-            :func:`eetorch.energy.reprojection.lr_mirrored`: a detector that took the front for
-            the back), each a hypothesis of its own (``energy.mirror_depth: both``).
+        mirror_depth: how the exchanged reading (``mirror``) reads the detector's 3-D
+            (``energy.mirror_depth``, :data:`eetorch.energy.reprojection.MIRROR_DEPTH_MODES`):
+            ``"false"`` relabelled only, ``"true"`` also reflected in depth
+            (:func:`eetorch.energy.reprojection.lr_mirrored`: a detector that took the front
+            for the back), ``"both"`` each a hypothesis of its own. Every hypothesis carries
+            its reading (``Frame.extra["lr_mirror"]``), and :attr:`FitTracker.mirrored` the
+            chosen one's per frame, for the terms, the recovery, the flips and the smoother.
     """
 
     solver: SolverConfig = field(default_factory=SolverConfig)
@@ -142,7 +145,10 @@ class FitConfig:
     recover_after: int = 1
     recover_from: tuple[str, ...] = ("placed", "arms")
     recover_witness: float = 0.0
-    mirror_both: bool = False
+    mirror_depth: str = "false"
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "mirror_depth", mirror_depth_mode(self.mirror_depth))
 
 
 def previous_detections(keypoints, t: int, dtype=torch.float64, device=None) -> Tensor | None:
@@ -262,8 +268,9 @@ class FitTracker:
         gate_at = self.camera.project(b.points(pred)[:, self._std])[0]
         detected = fk is not None and fk.detected
         swaps = [False, True] if (cfg.mirror and detected) else [False]
-        mirrors = [False] * len(swaps)
-        if cfg.mirror_both and len(swaps) == 2:  # the exchanged reading reflected in depth too
+        mode = cfg.mirror_depth
+        mirrors = [s and mode == "true" for s in swaps]  # the exchanged 3-D reflected in depth
+        if mode == "both" and len(swaps) == 2:  # ... or both ways, each a hypothesis
             swaps, mirrors = swaps + [True], mirrors + [True]
         two = self.calibrated is not None and detected
         cal = torch.tensor([True] * len(swaps) + [False] * len(swaps) if two else [True] * len(swaps),
@@ -271,7 +278,7 @@ class FitTracker:
         swap = torch.tensor(swaps * (2 if two else 1), device=b.device)
         mir = torch.tensor(mirrors * (2 if two else 1), device=b.device)
         extra = {"gate_at": gate_at, "lr_swap": swap, "calibrated": cal}
-        if cfg.mirror_both:
+        if cfg.mirror_depth != "false":
             extra["lr_mirror"] = mir
         if fk is not None and self._track_gate:  # the detector's previous frame (track gate)
             extra["previous_uv"] = previous_detections(self.keypoints, t, b.dtype, b.device)
@@ -291,7 +298,7 @@ class FitTracker:
                 c = cal[k].expand(flipped.shape[0])
                 m = mir[k].expand(flipped.shape[0])
                 fr.extra["lr_swap"], fr.extra["calibrated"] = s, c
-                if cfg.mirror_both:
+                if cfg.mirror_depth != "false":
                     fr.extra["lr_mirror"] = m
                 sub = SolverConfig(**{**cfg.solver.__dict__, "iterations": cfg.flip_iterations})
                 r2 = solve(self.terms, b, flipped, fr, sub)
@@ -302,7 +309,7 @@ class FitTracker:
         sw, rd, mi = torch.cat(swapped), torch.cat(readings), torch.cat(reflected)
         if any(not getattr(term, "least_squares", True) for term in self.terms):
             fr.extra["lr_swap"], fr.extra["calibrated"] = sw, rd
-            if cfg.mirror_both:
+            if cfg.mirror_depth != "false":
                 fr.extra["lr_mirror"] = mi
             energy = energy_of(self.terms, Kinematics(b, theta, jacobian=False), fr)
         if cfg.switch_margin > 0:  # hysteresis: the other left/right reading must win clearly
@@ -424,14 +431,14 @@ class FitTracker:
         for start, gate in zip(starts, gated):
             at = self.camera.project(b.points(start)[:, self._std])[0] if gate else None
             fr.extra.update(gate_at=at, lr_swap=s, calibrated=c)
-            if cfg.mirror_both:
+            if cfg.mirror_depth != "false":
                 fr.extra["lr_mirror"] = m
             r = solve(evidence, b, start.expand(len(s), -1), fr, sub)
             thetas.append(r.theta), ss.append(s), cs.append(c), ms.append(m)
         theta, sw, rd, mi = torch.cat(thetas), torch.cat(ss), torch.cat(cs), torch.cat(ms)
         terms = self.terms if cfg.recover_prior else evidence
         fr.extra.update(gate_at=None, lr_swap=sw, calibrated=rd)
-        if cfg.mirror_both:
+        if cfg.mirror_depth != "false":
             fr.extra["lr_mirror"] = mi
         witness = self.witness is not None and frame is not None
         if witness:  # the image, a third witness: in this choice only

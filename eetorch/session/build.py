@@ -174,7 +174,7 @@ def build_fit(
         calibrate=float(icfg.get("calibrate", 0.0)) if known_start else 0.0,
         calibrate_3d=bool(icfg.get("calibrate_3d", False)) and known_start,
         calibrate_3d_raw=bool(icfg.get("calibrate_3d_raw", True)),
-        mirror_both=mirror_depth_mode(ecfg.get("mirror_depth", False)) == "both",
+        mirror_depth=mirror_depth_mode(ecfg.get("mirror_depth", False)),
     )  # fmt: skip
     witness = None
     if fc.recover > 0 and fc.recover_witness > 0:  # the image as the recovery's third witness
@@ -221,8 +221,8 @@ def run_smoother(
     terms = [t for t in terms if t.name != "prior"]
     swaps = torch.tensor(getattr(engine, "swapped", [False] * n)[:n], device=body.device)
     mirrors = getattr(engine, "mirrored", None)  # per frame: the 3-D read reflected in depth
-    both = getattr(getattr(engine, "config", None), "mirror_both", False)
-    mirrors = torch.tensor(mirrors[:n], device=body.device) if both and mirrors else None
+    reflects = getattr(getattr(engine, "config", None), "mirror_depth", "false") != "false"
+    mirrors = torch.tensor(mirrors[:n], device=body.device) if reflects and mirrors else None
     cal = getattr(engine, "calibrated", None)  # per frame: the 3-D directions' reading chosen
     cal = None if cal is None else torch.tensor(cal[:n], device=body.device)
     th = torch.as_tensor(theta[:n], **kw)
