@@ -216,6 +216,9 @@ def _check_keypoints(cfg: Mapping[str, Any]) -> None:
     _choice(cfg, "keypoints.gate_mode", ("joint", "person"))
     for key in ("root_threshold", "root_depth_threshold", "root_identity", "refine_spread_min"):
         _number(cfg, f"keypoints.{key}", 0.0, open_low=True)
+    hold = _get(cfg, "keypoints.root_hold_depth")
+    if hold is not _MISSING and not isinstance(hold, bool):
+        raise _bad("keypoints.root_hold_depth", hold, "must be true or false")
     _int(cfg, "keypoints.root_window", 1)
     _int(cfg, "keypoints.root_ramp", 1)
     _int(cfg, "keypoints.refine", 0)

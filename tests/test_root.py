@@ -147,3 +147,54 @@ def test_depth_noise_does_not_latch_but_a_walk_towards_the_camera_does():
     walk = X0 + np.outer(np.linspace(0.0, 1.0, T), [0.0, 1.0, 0.0])
     latched = follow_root(walk, X0, cfg, camera_R=R)[1]
     assert latched == int(np.argmax(np.linspace(0.0, 1.0, T) > 0.6))
+
+
+def test_hold_depth_follows_a_squat_across_the_view_and_holds_its_runaway_depth():
+    """``hold_depth``: a subject who squats (0.5 m down, across the view) while the
+    detector's depth of the pelvis runs 0.4 m away: the root follows the drop and keeps the
+    initial depth; one latch (the default) follows the depth too; a walk of 1 m along the axis
+    still latches the depth once it passes depth_threshold, the across part staying put."""
+    R = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # world y = optical axis
+    T = 40
+    s = np.r_[0.0, np.linspace(0.0, 1.0, T - 1)]
+    squat = X0 + np.outer(s, [0.0, 0.4, -0.5])  # down 0.5 m, 0.4 m away in the detector's depth
+    held = RootFollowConfig(threshold=0.3, depth_threshold=0.6, window=1, ramp=1, hold_depth=True)
+    f = RootFollower(X0, held, first=X0, camera_R=R)
+    root = f.run(squat)
+    assert f.across_at is not None and f.depth_at is None and f.latched_at == f.across_at
+    np.testing.assert_allclose(root[:, 1], X0[1])  # the depth (world y) held
+    np.testing.assert_allclose(root[f.across_at :, 2], squat[f.across_at :, 2])  # the drop followed
+    one, latched = follow_root(squat, X0, RootFollowConfig(threshold=0.3, window=1, ramp=1), R)
+    assert latched == f.across_at
+    np.testing.assert_allclose(one[latched:, 1], squat[latched:, 1])  # one latch: depth runs away
+    walk = X0 + np.outer(np.r_[0.0, np.linspace(0.0, 1.0, T - 1)], [0.0, 1.0, 0.0])
+    g = RootFollower(X0, held, first=X0, camera_R=R)
+    groot = g.run(walk)
+    assert g.across_at is None and g.depth_at == int(np.argmax(walk[:, 1] - X0[1] > 0.6))
+    np.testing.assert_allclose(groot[g.depth_at :, 1], walk[g.depth_at :, 1])
+    np.testing.assert_allclose(groot[:, [0, 2]], np.broadcast_to(X0[[0, 2]], (T, 2)))
+    # without the camera one latch holds, as without hold_depth
+    np.testing.assert_array_equal(
+        RootFollower(X0, held, first=X0).run(squat),
+        follow_root(
+            squat, X0, RootFollowConfig(threshold=0.3, depth_threshold=0.6, window=1, ramp=1)
+        )[0],
+    )
+
+
+def test_hold_depth_session_root_takes_each_part_from_its_own_latch():
+    """The session smoother's root under ``hold_depth``: across the view the centred median
+    from before the across latch, in depth the causal root's held depth (no depth latch)."""
+    R = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+    rng = np.random.default_rng(3)
+    T, h = 60, 4
+    s = np.r_[0.0, np.linspace(0.0, 1.0, T - 1)]
+    obs = X0 + np.outer(s, [0.0, 0.4, -0.5]) + rng.normal(0.0, 0.01, size=(T, 3))
+    cfg = RootFollowConfig(threshold=0.3, depth_threshold=0.6, window=3, ramp=2, hold_depth=True)
+    f = RootFollower(X0, cfg, first=obs[0], camera_R=R)
+    root = f.run(obs)
+    late = f.session(obs, root, h)
+    np.testing.assert_allclose(late[:, 1], X0[1])
+    ref = session_root(obs, root, f.across_at, half_window=h, ramp=cfg.ramp)
+    np.testing.assert_allclose(late[:, [0, 2]], ref[:, [0, 2]])
+    assert np.abs(late[f.across_at :, 2] - obs[f.across_at :, 2]).max() < 0.05

@@ -29,6 +29,9 @@ root: follow             # fixed: the root is the space's own (held by the IK's 
 root_threshold: 0.3      # metres the median of the recent detected pelvis positions must move across
                          # the camera's viewing direction to latch
 root_depth_threshold: 0.6  # ... or along it (the detector's depth is the noisy part)
+root_hold_depth: false   # true: the depth latches on its own (root_depth_threshold along the view), the
+                         # rest across it; false: either departure latches all three (a subject on the
+                         # spot who squats moves across the view while the detector's depth runs away)
 root_window: 5           # detections in the causal median (latch) and the line it follows
 root_ramp: 5             # frames over which the root blends into the detected pelvis
 root_session_window: 12  # > 0: the session smoother's root looks ahead: the centred median of the placed

@@ -61,6 +61,13 @@ class RootFollowConfig:
         ramp: frames over which the root blends from the initial pelvis into the line.
         identity: frame 0's detected pelvis farther than this (metres) from the known one
             means the detector is on another person: the root never follows.
+        hold_depth: the depth (along the camera's optical axis) latches on its own: the root
+            follows the detector across the view once the median departs by ``threshold``
+            there, and in depth only once it departs by ``depth_threshold`` along the axis
+            (``False``: either departure latches all three). A subject on the spot who squats
+            or bends moves across the view while the detector's depth of the pelvis runs
+            away (it reads the forward lean short, the foreshortened trunk as distance);
+            needs the camera (``camera_R``), without which one latch holds.
     """
 
     threshold: float = 0.3
@@ -68,6 +75,7 @@ class RootFollowConfig:
     ramp: int = 5
     identity: float = 0.3
     depth_threshold: float = 0.6
+    hold_depth: bool = False
 
     @classmethod
     def from_keypoints(cls, kcfg) -> RootFollowConfig:
@@ -78,6 +86,7 @@ class RootFollowConfig:
             ramp=int(kcfg.get("root_ramp", 5)),
             identity=float(kcfg.get("root_identity", 0.3)),
             depth_threshold=float(kcfg.get("root_depth_threshold", 0.6)),
+            hold_depth=bool(kcfg.get("root_hold_depth", False)),
         )
 
     def __post_init__(self) -> None:
@@ -115,7 +124,10 @@ class RootFollower:
         self.cfg = cfg
         self._R = None if camera_R is None else np.asarray(camera_R, dtype=np.float64)
         self._recent: deque[tuple[int, np.ndarray]] = deque(maxlen=int(cfg.window))
-        self.latched_at: int | None = None
+        self.latched_at: int | None = None  # the first frame that follows (in any direction)
+        self.split = bool(cfg.hold_depth) and self._R is not None  # the depth latches apart
+        self.across_at: int | None = None  # with split: the first frame following across the view
+        self.depth_at: int | None = None  # ... and in depth
         self._t = 0
         self._last = self.initial.copy()
         self.identity_ok = True
@@ -141,6 +153,8 @@ class RootFollower:
         if not self._recent or self._recent[-1][0] != t:
             return self._last.copy()  # no detection now: hold
         X = np.stack([x for _, x in self._recent])  # (n, 3)
+        if self.split:
+            return self._update_split(t, X)
         if self.latched_at is None:
             if self._moved(np.median(X, axis=0) - self.initial):
                 self.latched_at = t
@@ -154,6 +168,57 @@ class RootFollower:
         a = min(1.0, (t - self.latched_at + 1) / float(self.cfg.ramp))
         self._last = (1.0 - a) * self.initial + a * now
         return self._last.copy()
+
+    def _now(self, t: int, X: np.ndarray) -> np.ndarray:
+        """The line through the recent detections ``X (n, 3)`` at frame ``t`` (the last one
+        with fewer than three)."""
+        if len(X) < 3:
+            return X[-1]
+        dt = np.array([s - t for s, _ in self._recent], dtype=np.float64)
+        A = np.stack([np.ones_like(dt), dt], axis=1)
+        return np.linalg.lstsq(A, X, rcond=None)[0][0]
+
+    def _update_split(self, t: int, X: np.ndarray) -> np.ndarray:
+        """:meth:`update` with the depth latched apart (:attr:`RootFollowConfig.hold_depth`):
+        each of the two latches blends its own part of the displacement in camera axes."""
+        dc = self._R @ (np.median(X, axis=0) - self.initial)  # x, y across the view, z along it
+        if self.across_at is None and float(np.linalg.norm(dc[:2])) > self.cfg.threshold:
+            self.across_at = t
+        if self.depth_at is None and abs(float(dc[2])) > self.cfg.depth_threshold:
+            self.depth_at = t
+        if self.across_at is None and self.depth_at is None:
+            return self.initial.copy()
+        self.latched_at = min(s for s in (self.across_at, self.depth_at) if s is not None)
+        d = self._R @ (self._now(t, X) - self.initial)
+        for sl, at in ((slice(0, 2), self.across_at), (slice(2, 3), self.depth_at)):
+            d[sl] *= 0.0 if at is None else min(1.0, (t - at + 1) / float(self.cfg.ramp))
+        self._last = self.initial + self._R.T @ d
+        return self._last.copy()
+
+    def run(self, observed: np.ndarray) -> np.ndarray:
+        """The root ``(T, 3)`` of a whole sequence's placed pelvis ``(T, 3)`` (row 0 frame 0's
+        detection, taken as the known pose), updating this follower frame by frame."""
+        obs = np.asarray(observed, dtype=np.float64)
+        if obs.ndim != 2 or obs.shape[1] != 3:
+            raise ValueError(f"observed must have shape (T, 3), got {obs.shape}")
+        out = np.empty_like(obs)
+        if len(obs):
+            out[0] = self.initial
+            self.update(None)  # frame 0 is the known pose
+        for t in range(1, len(obs)):
+            out[t] = self.update(obs[t])
+        return out
+
+    def session(self, observed: np.ndarray, root: np.ndarray, half_window: int) -> np.ndarray:
+        """:func:`session_root` of this follower's latch (each part from its own latch where
+        the depth latches apart), for the rows ``root (T, 3)`` it gave for ``observed``."""
+        if not self.split:
+            return session_root(observed, root, self.latched_at, half_window, self.cfg.ramp)
+        a = session_root(observed, root, self.across_at, half_window, self.cfg.ramp)
+        d = session_root(observed, root, self.depth_at, half_window, self.cfg.ramp)
+        ca, cd = a @ self._R.T, d @ self._R.T  # camera axes
+        ca[:, 2] = cd[:, 2]
+        return ca @ self._R
 
 
 def follow_root(
@@ -179,13 +244,7 @@ def follow_root(
     if obs.ndim != 2 or obs.shape[1] != 3:
         raise ValueError(f"observed must have shape (T, 3), got {obs.shape}")
     f = RootFollower(initial, cfg, first=obs[0] if len(obs) else None, camera_R=camera_R)
-    out = np.empty_like(obs)
-    if len(obs):
-        out[0] = f.initial
-        f.update(None)  # frame 0 is the known pose
-    for t in range(1, len(obs)):
-        out[t] = f.update(obs[t])
-    return out, f.latched_at
+    return f.run(obs), f.latched_at
 
 
 def session_root(

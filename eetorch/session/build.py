@@ -439,7 +439,7 @@ def follow_keypoint_root(kcfg: Mapping[str, Any], kp, seq):
     ``keypoints.root_*``, and the session smoother's (:func:`eetorch.energy.root.session_root`,
     half window ``keypoints.root_session_window``; ``None`` where that is 0); both ``None``
     where no detection can be placed."""
-    from eetorch.energy.root import RootFollowConfig, follow_root, session_root
+    from eetorch.energy.root import RootFollowConfig, RootFollower
 
     pl = _placed(kp, seq, "the latched root", scale="frame0", fill=None)
     if pl is None:  # the root keeps its own dynamics
@@ -447,15 +447,18 @@ def follow_keypoint_root(kcfg: Mapping[str, Any], kp, seq):
     p = STANDARD_JOINTS.index("pelvis")
     cfg = RootFollowConfig.from_keypoints(kcfg)
     R = seq.camera.R.detach().cpu().double().numpy()
-    root, latched = follow_root(pl.joints3d[:, p], seq.initial_joints[p], cfg, camera_R=R)
-    log.info(
-        "root: %s",
-        "stays at the initial pelvis"
-        if latched is None
-        else f"follows the subject from frame {latched}",
-    )
+    obs = pl.joints3d[:, p]
+    f = RootFollower(seq.initial_joints[p], cfg, first=obs[0] if len(obs) else None, camera_R=R)
+    root = f.run(obs)
+    if f.latched_at is None:
+        said = "stays at the initial pelvis"
+    elif f.split:
+        depth = "held" if f.depth_at is None else f"from frame {f.depth_at}"
+        across = "never" if f.across_at is None else f"from frame {f.across_at}"
+        said = f"follows the subject across the view {across}, in depth {depth}"
+    else:
+        said = f"follows the subject from frame {f.latched_at}"
+    log.info("root: %s", said)
     half = int(kcfg.get("root_session_window", 0))
-    late = None
-    if half > 0:
-        late = session_root(pl.joints3d[:, p], root, latched, half_window=half, ramp=cfg.ramp)
+    late = f.session(obs, root, half) if half > 0 else None
     return root, late

@@ -189,16 +189,12 @@ class KeypointStream:
         Returns:
             :attr:`term` (its rows unchanged; only ``session_root`` is set).
         """
-        from eetorch.energy.root import session_root
-
         term = self.term
         half = int(self.kcfg.get("root_session_window", 0))
         late = None
         if term.root is not None and half > 0 and self._follower is not None:
             T = self.rows
-            late = session_root(np.stack(self._observed[:T]), term.root[:T],
-                                self._follower.latched_at, half_window=half,
-                                ramp=self._root_cfg.ramp)  # fmt: skip
+            late = self._follower.session(np.stack(self._observed[:T]), term.root[:T], half)
         object.__setattr__(term, "session_root", late)
         return term
 
