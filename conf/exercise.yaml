@@ -20,6 +20,13 @@ truth: true                    # also analyse the sequence's ground truth, when 
 init_search:
   facing: camera         # the patient faces the screen: a start MediaPipe reads as their back is
                          # turned to face the camera, said in the log (conf/run.yaml)
+keypoints:
+  root_hold_depth: true        # the root's depth latches on its own (conf/keypoints/mediapipe.yaml):
+  root_depth_threshold: 1.0    # a squat's or a bow's foreshortened trunk no longer runs the body
+                               # away from the camera on MediaPipe's depth; a patient who walks 1 m
+                               # towards it is followed. Captured dev squats' pelvis fall MAE 8.3 ->
+                               # 3.3 cm (sequences), 21.0 -> 12.8 (videos); no other session's count
+                               # or range moved by more than 0.4 deg (docs/exercise.md); off in eetorch.run
 
 detection:                     # override the catalogue's detection settings (null = catalogue)
   min_rom: null                # degrees a repetition must rise and fall (hysteresis)

@@ -26,6 +26,13 @@ threads: 1               # torch threads of the tracker (the detector runs besid
 init_search:
   facing: camera         # the patient faces the screen: a start MediaPipe reads as their back is
                          # turned to face the camera, said in the log (conf/run.yaml)
+keypoints:
+  root_hold_depth: true        # the root's depth latches on its own (conf/keypoints/mediapipe.yaml):
+  root_depth_threshold: 1.0    # a squat's or a bow's foreshortened trunk no longer runs the body
+                               # away from the camera on MediaPipe's depth; a patient who walks 1 m
+                               # towards it is followed. Captured dev squats' pelvis fall MAE 8.3 ->
+                               # 3.3 cm (sequences), 21.0 -> 12.8 (videos); no other session's count
+                               # or range moved by more than 0.4 deg (docs/exercise.md); off in eetorch.run
 max_frames: null         # stop after this many frames (null: the whole source, or until quit)
 display:
   window: auto           # auto: a window when OpenCV has a GUI and a display exists; display=false
