@@ -3,6 +3,8 @@ leaf by leaf, under the command line's own overrides; the shipped configurations
 
 from pathlib import Path
 
+import pytest
+
 from eetorch.exercise.settings import exercise_settings, override_keys
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
@@ -91,3 +93,32 @@ def test_the_exercise_commands_assume_the_patient_faces_the_camera():
     run = composed("run")
     assert run["init_search"]["facing"] == "any"
     assert mirror_depth_mode(run["energy"]["mirror_depth"]) == "false"
+
+
+def test_the_exercise_commands_hold_the_roots_depth_apart():
+    """The exercise commands latch the root's depth on its own (a squat's detector depth does
+    not carry the body away), as RootFollowConfig reads the composed settings; eetorch.run keeps
+    one latch."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    import eetorch.live  # noqa: F401  (the config resolvers)
+    from eetorch.energy.root import RootFollowConfig
+    from eetorch.errors import ConfigError
+    from eetorch.validate import check_run_config
+
+    def composed(name):
+        with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+            return OmegaConf.to_container(compose(name))
+
+    for name in ("exercise", "exercise_live"):
+        cfg = composed(name)
+        check_run_config(cfg)
+        rc = RootFollowConfig.from_keypoints(cfg["keypoints"])
+        assert rc.hold_depth and rc.depth_threshold == 1.0, name
+    run = composed("run")
+    assert not RootFollowConfig.from_keypoints(run["keypoints"]).hold_depth
+    bad = composed("exercise")
+    bad["keypoints"]["root_hold_depth"] = "yes"
+    with pytest.raises(ConfigError, match="keypoints.root_hold_depth=yes"):
+        check_run_config(bad)
