@@ -228,10 +228,12 @@ def test_replayed_detections_give_the_detectors_poses(clip):
     np.testing.assert_array_equal(replayed.result.theta, live.result.theta)
 
 
-def test_the_session_root_looks_ahead_as_offline(clip):
+@pytest.mark.parametrize("hold_depth", [False, True])
+def test_the_session_root_looks_ahead_as_offline(clip, hold_depth):
     """At the session's end the stream's term gets the smoother's look-ahead root
     (``KeypointStream.look_ahead``), row for row the one the offline builder gives: on the
-    clip's detections moved sideways 6 px a frame, so the root latches and follows."""
+    clip's detections moved sideways 6 px a frame, so the root latches and follows (with the
+    depth latched apart too, as the exercise commands latch it)."""
     from eetorch.energy.root import RootFollowConfig
 
     seq, frames, kp = clip
@@ -242,7 +244,7 @@ def test_the_session_root_looks_ahead_as_offline(clip):
         uv=kp.uv + np.stack([shift, 0 * shift], -1),
         landmarks_px=kp.landmarks_px + np.stack([shift, 0 * shift, 0 * shift], -1),
     )
-    kcfg = {**KCFG, "root_session_window": 3}
+    kcfg = {**KCFG, "root_session_window": 3, "root_hold_depth": hold_depth}
     off = keypoint_term(kcfg, moved, seq)
     ks = KeypointStream(kcfg, seq.camera, seq.initial_joints)
     for t in range(T):
@@ -250,6 +252,7 @@ def test_the_session_root_looks_ahead_as_offline(clip):
     assert ks.term.session_root is None  # the causal rows only, until the session ends
     term = ks.look_ahead()
     assert term is ks.term and ks._follower.latched_at is not None  # the root did follow
+    assert ks._follower.split == hold_depth
     np.testing.assert_array_equal(term.session_root, off.session_root)
     np.testing.assert_array_equal(term.root[:T], off.root)
     assert not np.array_equal(off.session_root, off.root)  # it looks ahead: not the causal rows
