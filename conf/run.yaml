@@ -74,6 +74,9 @@ init_search:             # the initialisation (eetorch.session.init.InitConfig)
                          # back to the camera) | camera (a start MediaPipe reads as the subject's
                          # back is turned to face the camera, left and right exchanged: the
                          # exercise commands, whose patient watches the screen)
+  shoulder_width: null   # keypoint start: the shoulder joints apart, a fraction of subject.height
+                         # (null: Winter's 0.259, the breadth across the acromia, wider than the
+                         # joint centres MediaPipe reports; eetorch.body.anthropometry)
 
 # Data-set sweeps: python -m eetorch.run -m dataset.root=DIR space=ee,fp seed=0,1,2 runs
 # every sequence directory (one with a sequence.json) under DIR, via hydra.sweeper.params.

@@ -138,3 +138,24 @@ def test_with_proportions_keeps_the_size_and_takes_the_proportions():
     bad = measured.copy()
     bad[2] = np.nan
     np.testing.assert_array_equal(with_proportions(base, bad), base)  # nothing measured: unchanged
+
+
+@pytest.mark.parametrize("sw", [0.18, 0.21, 0.3])
+def test_shoulder_width_sets_the_shoulders_apart_and_nothing_else(sw):
+    """``shoulder_width`` (a fraction of H) moves the shoulders, elbows and wrists sideways to
+    ``sw H`` apart; every other coordinate is the table's; ``None`` is Winter's."""
+    H = 1.7
+    base, j = posture_joints(H), posture_joints(H, "neutral", sw)
+    np.testing.assert_array_equal(posture_joints(H, "neutral", None), base)
+    for side in ("shoulder", "elbow", "wrist"):
+        assert j[J[f"l_{side}"], 1] - j[J[f"r_{side}"], 1] == pytest.approx(sw * H)
+    moved = [J[f"{s}_{p}"] for s in "lr" for p in ("shoulder", "elbow", "wrist")]
+    keep = np.ones_like(base, dtype=bool)
+    keep[moved, 1] = False
+    np.testing.assert_array_equal(j[keep], base[keep])
+
+
+@pytest.mark.parametrize("sw", [0.05, 0.5, float("nan")])
+def test_shoulder_width_out_of_range_is_refused(sw):
+    with pytest.raises(ConfigError, match="shoulder_width"):
+        posture_joints(1.7, "neutral", sw)

@@ -441,3 +441,19 @@ def test_run_video_end_to_end(tmp_path, walk):
     np.testing.assert_allclose(m["init"]["camera"]["K"], intrinsics_from_hfov((W, H), 60.0))
     assert abs(joints[0, PELVIS, 1] - walk["distance"]) < 0.15 * walk["distance"]
     assert (out / "angles.npz").is_file()
+
+
+def test_shoulder_width_of_the_keypoint_start_is_the_models(walk):
+    """``init_search.shoulder_width``: the keypoint start's body has its shoulder joints that
+    far apart (fraction of the height, within the IK's fit); the default is Winter's;
+    out-of-range and non-numeric values are refused naming the setting."""
+    cam, _ = camera_from_config({"hfov_deg": 60.0, "height": 1.2}, (W, H))
+    i = STANDARD_JOINTS.index
+    for sw in (None, 0.21):
+        init = initialise(walk["frames"], InitConfig(method="keypoints", shoulder_width=sw), cam,
+                          1.70, fit)  # fmt: skip
+        width = np.linalg.norm(init.joints[i("l_shoulder")] - init.joints[i("r_shoulder")])
+        assert width == pytest.approx((0.259 if sw is None else sw) * 1.70, abs=0.01)
+    for bad in (0.05, "wide", True):
+        with pytest.raises(ConfigError, match="init_search.shoulder_width"):
+            InitConfig(method="keypoints", shoulder_width=bad)

@@ -36,6 +36,8 @@ body model's zero-pose frame, :mod:`eetorch.body.skeleton`):
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from eetorch.errors import ConfigError
@@ -81,12 +83,17 @@ def _check_height(height: float) -> float:
     return h
 
 
-def posture_joints(height: float = DEFAULT_HEIGHT, posture: str = "neutral") -> np.ndarray:
+def posture_joints(
+    height: float = DEFAULT_HEIGHT, posture: str = "neutral", shoulder_width: float | None = None
+) -> np.ndarray:
     """The ten standard joints of a subject of ``height`` metres in a standing ``posture``.
 
     Args:
         height: body height ``H`` in metres.
         posture: one of :data:`POSTURES`.
+        shoulder_width: the shoulder joints' distance as a fraction of ``H`` (``None``:
+            Winter's 0.259, his shoulder width, which is the breadth across the acromia and
+            wider than the gleno-humeral joint centres a pose detector reports).
 
     Returns:
         ``(10, 3)`` float64 in :data:`~eetorch.joints.STANDARD_JOINTS` order, body frame
@@ -101,7 +108,12 @@ def posture_joints(height: float = DEFAULT_HEIGHT, posture: str = "neutral") -> 
         raise ConfigError(f"init must be one of {POSTURES} or keypoints, got {posture!r}")
     H = _check_height(height)
     f = WINTER_FRACTIONS
-    half = 0.5 * f["shoulder_width"] * H
+    sw = f["shoulder_width"] if shoulder_width is None else float(shoulder_width)
+    if not (math.isfinite(sw) and 0.1 <= sw <= 0.4):
+        raise ConfigError(
+            f"shoulder_width must be a fraction of the height in [0.1, 0.4], got {sw}"
+        )
+    half = 0.5 * sw * H
     zs = f["shoulder"] * H
     p = {
         "pelvis": (0.0, 0.0, f["hip"] * H),

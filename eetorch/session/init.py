@@ -128,6 +128,9 @@ class InitConfig:
         facing: the keypoint start's facing (:data:`FACINGS`): ``any``, as the detector reads
             it; ``camera``, a start read as facing away turned to face the camera
             (:func:`face_the_camera`; a patient exercising in front of a screen faces it).
+        shoulder_width: the keypoint start's shoulder joints apart, as a fraction of the
+            height (:func:`eetorch.body.anthropometry.posture_joints`; ``None``: Winter's
+            0.259, the breadth across the acromia).
     """
 
     method: str = "neutral"
@@ -143,6 +146,7 @@ class InitConfig:
     pitch_frames: int = 1
     pitch_from: str = "trunk"
     facing: str = "any"
+    shoulder_width: float | None = None
 
     def __post_init__(self) -> None:
         if self.method not in INIT_METHODS:
@@ -160,6 +164,14 @@ class InitConfig:
         if self.facing not in FACINGS:
             raise ConfigError(
                 f"init_search.facing must be one of {', '.join(FACINGS)}, got {self.facing!r}"
+            )
+        sw = self.shoulder_width
+        if sw is not None and not (
+            isinstance(sw, (int, float)) and not isinstance(sw, bool) and 0.1 <= sw <= 0.4
+        ):
+            raise ConfigError(
+                f"init_search.shoulder_width={sw} is invalid: a fraction of the height in "
+                "[0.1, 0.4], or null (Winter's 0.259)"
             )
         lo, hi = self.pitch_range_deg
         if not (-89.0 < lo <= hi < 89.0):
@@ -623,6 +635,7 @@ def keypoint_init(
     pitch_range_deg: tuple[float, float] = (-90.0, 90.0),
     pitch_from: str = "trunk",
     facing: str = "any",
+    shoulder_width: float | None = None,
 ) -> Initialisation:
     """Place and pose the subject from MediaPipe Pose on the first frame(s) (module docstring).
 
@@ -651,6 +664,8 @@ def keypoint_init(
         facing: ``any`` (the detector's reading) or ``camera``: where the detector reads the
             subject's back, the start (and each pitch frame) turned to face the camera
             (:func:`face_the_camera`), a warning says so.
+        shoulder_width: the body's shoulder joints apart as a fraction of ``height``
+            (:func:`eetorch.body.anthropometry.posture_joints`; ``None``: Winter's).
 
     Raises:
         InitialisationError: MediaPipe finds no person.
@@ -667,7 +682,7 @@ def keypoint_init(
         where = "" if n == 1 else f" in the first {n} frames"  # one frame: the caller names it
         raise InitialisationError(f"no person found{where} by MediaPipe Pose")
     f = int(np.argmax(kp.detected))
-    neutral = posture_joints(height, "neutral")
+    neutral = posture_joints(height, "neutral", shoulder_width)
     if proportion_frames > 1:  # the subject's own proportions, the height's size
         from eetorch.body.anthropometry import with_proportions
         from eetorch.detect.mediapipe import landmarks_to_standard
@@ -986,7 +1001,7 @@ def initialise(
                 frames, camera, height, fit, pitch_deg,
                 proportion_frames=cfg.proportion_frames, pitch_frames=cfg.pitch_frames,
                 pitch_range_deg=cfg.pitch_range_deg, pitch_from=cfg.pitch_from,
-                facing=cfg.facing,
+                facing=cfg.facing, shoulder_width=cfg.shoulder_width,
             )  # fmt: skip
         else:
             if background is None:
