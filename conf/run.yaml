@@ -74,6 +74,9 @@ init_search:             # the initialisation (eetorch.session.init.InitConfig)
                          # back to the camera) | camera (a start MediaPipe reads as the subject's
                          # back is turned to face the camera, left and right exchanged: the
                          # exercise commands, whose patient watches the screen)
+  distance_frames: 1     # keypoint start: its distance is the median over this many first frames of each
+                         # frame's placed pelvis depth (1: frame 0's alone; MediaPipe's first frame
+                         # of a video is its least settled). Live: frame 0 alone
   shoulder_width: null   # keypoint start: the shoulder joints apart, a fraction of subject.height
                          # (null: Winter's 0.259, the breadth across the acromia, wider than the
                          # joint centres MediaPipe reports; eetorch.body.anthropometry)

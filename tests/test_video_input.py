@@ -457,3 +457,27 @@ def test_shoulder_width_of_the_keypoint_start_is_the_models(walk):
     for bad in (0.05, "wide", True):
         with pytest.raises(ConfigError, match="init_search.shoulder_width"):
             InitConfig(method="keypoints", shoulder_width=bad)
+
+
+def test_keypoint_start_distance_is_the_median_over_the_first_frames():
+    """A first frame 4 m away and the 11 after it 3 m away (a first detection that places the
+    body far, as MediaPipe's unsettled first frame of a video may): frame 0 alone starts near
+    4 m, the median over the first 12 frames near 3 m, on frame 0's ray (the pelvis projects
+    where frame 0's start's does); a distance_frames below 1 is refused naming the setting."""
+    far, _, _, _ = render([0.2], 4.0, 0.0, -5.0)
+    near, _, _, _ = render(np.full(11, 0.2), 3.0, 0.0, -5.0)
+    cam, _ = camera_from_config({"hfov_deg": 60.0, "height": 1.2}, (W, H))
+
+    def start(n):
+        cfg = InitConfig(method="keypoints", distance_frames=n)
+        return initialise(far + near, cfg, cam, 1.70, fit)
+
+    one, many = start(1), start(12)
+    assert one.details["distance_source"] == "frame 0"
+    assert many.details["distance_source"].startswith("median of 12 frames")
+    assert abs(one.distance_m - 4.0) < 0.4, one.distance_m
+    assert abs(many.distance_m - 3.0) < 0.3, many.distance_m
+    uv = [r.camera.project(torch.as_tensor(r.joints[PELVIS])).numpy() for r in (one, many)]
+    assert np.linalg.norm(uv[0] - uv[1]) < 0.02 * one.height_px
+    with pytest.raises(ConfigError, match="init_search.distance_frames"):
+        InitConfig(method="keypoints", distance_frames=0)

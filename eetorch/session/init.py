@@ -131,6 +131,9 @@ class InitConfig:
         shoulder_width: the keypoint start's shoulder joints apart, as a fraction of the
             height (:func:`eetorch.body.anthropometry.posture_joints`; ``None``: Winter's
             0.259, the breadth across the acromia).
+        distance_frames: the keypoint start's distance from the camera is the median over
+            this many first frames of each frame's placed pelvis depth, not frame 0's alone
+            (1): MediaPipe's first frame of a video is its least settled.
     """
 
     method: str = "neutral"
@@ -147,11 +150,12 @@ class InitConfig:
     pitch_from: str = "trunk"
     facing: str = "any"
     shoulder_width: float | None = None
+    distance_frames: int = 1
 
     def __post_init__(self) -> None:
         if self.method not in INIT_METHODS:
             raise ConfigError(f"init must be one of {', '.join(INIT_METHODS)}, got {self.method!r}")
-        for key in ("proportion_frames", "pitch_frames"):
+        for key in ("proportion_frames", "pitch_frames", "distance_frames"):
             if int(getattr(self, key)) < 1:
                 raise ConfigError(
                     f"init_search.{key}={getattr(self, key)} is invalid: must be >= 1"
@@ -636,6 +640,7 @@ def keypoint_init(
     pitch_from: str = "trunk",
     facing: str = "any",
     shoulder_width: float | None = None,
+    distance_frames: int = 1,
 ) -> Initialisation:
     """Place and pose the subject from MediaPipe Pose on the first frame(s) (module docstring).
 
@@ -666,6 +671,10 @@ def keypoint_init(
             (:func:`face_the_camera`), a warning says so.
         shoulder_width: the body's shoulder joints apart as a fraction of ``height``
             (:func:`eetorch.body.anthropometry.posture_joints`; ``None``: Winter's).
+        distance_frames: > 1: the start moved along the camera's ray through its pelvis to
+            the median, over the detected frames among this many first ones, of each frame's
+            placed pelvis depth (each placed as frame 0 is, at the known bone lengths); 1:
+            frame 0's own.
 
     Raises:
         InitialisationError: MediaPipe finds no person.
@@ -676,7 +685,8 @@ def keypoint_init(
     from eetorch.detect.sequence import detect_keypoints
     from eetorch.ik import IKConfig, solve
 
-    n = max(1, min(max(int(num_frames), int(proportion_frames), int(pitch_frames)), len(frames)))
+    most = max(int(num_frames), int(proportion_frames), int(pitch_frames), int(distance_frames))
+    n = max(1, min(most, len(frames)))
     kp = detect_keypoints((frames[i] for i in range(n)), model_complexity=model_complexity)
     if not kp.detected.any():
         where = "" if n == 1 else f" in the first {n} frames"  # one frame: the caller names it
@@ -692,6 +702,23 @@ def keypoint_init(
     cam0 = replace_pitch(camera, 0.0 if pitch_deg is None else float(pitch_deg))
     pl = kp.rows(f, f + 1).placed(cam0, neutral, scale="bones", fill=None)
     joints = pl.joints3d[0]
+    distance_source = f"frame {f}"
+    if distance_frames > 1:  # the median depth of the first frames' placed pelvis
+        det = np.flatnonzero(kp.detected[: int(distance_frames)])
+        pls = world_from_mediapipe(
+            kp.landmarks_world[det], kp.landmarks_px[det, :, :2], kp.visibility[det], cam0,
+            neutral, scale="bones", fill=None,
+        )  # fmt: skip
+        z = cam0.depth(torch.as_tensor(pls.joints3d[:, 0])).numpy()
+        z = z[np.isfinite(z) & (z > 0)]
+        z0 = float(cam0.depth(torch.as_tensor(joints[0])))
+        if len(z) and z0 > 0:
+            C = cam0.center.numpy()
+            joints = joints + (joints[0] - C) * (float(np.median(z)) / z0 - 1.0)
+            distance_source = (
+                f"median of {len(z)} frames ({float(np.median(z)):.2f} m deep; frame {f}'s "
+                f"{z0:.2f} m)"
+            )
     turned = False
     if facing == "camera":
         joints, turned = face_the_camera(joints, cam0.center.numpy())
@@ -809,6 +836,7 @@ def keypoint_init(
             "ik_error_mm": 1e3 * float(res.error.max()),
             "detected_joints": int(ok.sum()),
             "pitch_source": pitch_source,
+            "distance_source": distance_source,
             "turned_to_face_camera": bool(turned),
         },
     )
@@ -1002,6 +1030,7 @@ def initialise(
                 proportion_frames=cfg.proportion_frames, pitch_frames=cfg.pitch_frames,
                 pitch_range_deg=cfg.pitch_range_deg, pitch_from=cfg.pitch_from,
                 facing=cfg.facing, shoulder_width=cfg.shoulder_width,
+                distance_frames=cfg.distance_frames,
             )  # fmt: skip
         else:
             if background is None:
