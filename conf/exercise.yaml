@@ -20,6 +20,10 @@ truth: true                    # also analyse the sequence's ground truth, when 
 init_search:
   facing: camera         # the patient faces the screen: a start MediaPipe reads as their back is
                          # turned to face the camera, said in the log (conf/run.yaml)
+  distance_frames: 10    # the start's distance the median over the first 0.4 s, not MediaPipe's
+                         # unsettled frame 0 alone (conf/run.yaml); dev videos: ROM within tolerance
+                         # 64 -> 67 of 138, off by >1 4 -> 3, median peak 8.7 -> 7.7 deg, MAE 13.47 ->
+                         # 13.69; 100 frames (4 s) takes in the squat itself (docs/exercise.md)
 keypoints:
   root_hold_depth: true        # the root's depth latches on its own (conf/keypoints/mediapipe.yaml):
   root_depth_threshold: 1.0    # a squat's or a bow's foreshortened trunk no longer runs the body

@@ -122,3 +122,21 @@ def test_the_exercise_commands_hold_the_roots_depth_apart():
     bad["keypoints"]["root_hold_depth"] = "yes"
     with pytest.raises(ConfigError, match="keypoints.root_hold_depth=yes"):
         check_run_config(bad)
+
+
+def test_the_exercise_command_takes_the_starts_distance_from_the_first_frames():
+    """eetorch.exercise's video start reads its distance over the first 10 frames (validated as
+    InitConfig reads it); eetorch.run keeps frame 0's."""
+    from hydra import compose, initialize_config_dir
+    from omegaconf import OmegaConf
+
+    from eetorch.session.init import InitConfig
+
+    def search(name):
+        with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+            s = dict(OmegaConf.to_container(compose(name))["init_search"])
+        s["pitch_range_deg"] = tuple(s["pitch_range_deg"])
+        return InitConfig(method="keypoints", **s)
+
+    assert search("exercise").distance_frames == 10
+    assert search("run").distance_frames == 1
