@@ -479,5 +479,15 @@ def test_keypoint_start_distance_is_the_median_over_the_first_frames():
     assert abs(many.distance_m - 3.0) < 0.3, many.distance_m
     uv = [r.camera.project(torch.as_tensor(r.joints[PELVIS])).numpy() for r in (one, many)]
     assert np.linalg.norm(uv[0] - uv[1]) < 0.02 * one.height_px
+    # a moved start that no longer fits frame 0 (init_search.max_error) keeps frame 0's distance
+    strict = InitConfig(method="keypoints", distance_frames=12, max_error=1.0)
+    from eetorch.session.init import keypoint_init
+
+    kept = keypoint_init(far + near, cam, 1.70, fit, distance_frames=12, max_error=1e-4)
+    assert kept.details["distance_source"].startswith("frame 0 (the median")
+    assert kept.distance_m == pytest.approx(one.distance_m, abs=1e-6)
+    assert initialise(far + near, strict, cam, 1.70, fit).distance_m == pytest.approx(
+        many.distance_m
+    )
     with pytest.raises(ConfigError, match="init_search.distance_frames"):
         InitConfig(method="keypoints", distance_frames=0)

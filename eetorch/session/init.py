@@ -641,6 +641,7 @@ def keypoint_init(
     facing: str = "any",
     shoulder_width: float | None = None,
     distance_frames: int = 1,
+    max_error: float | None = None,
 ) -> Initialisation:
     """Place and pose the subject from MediaPipe Pose on the first frame(s) (module docstring).
 
@@ -675,6 +676,10 @@ def keypoint_init(
             the median, over the detected frames among this many first ones, of each frame's
             placed pelvis depth (each placed as frame 0 is, at the known bone lengths); 1:
             frame 0's own.
+        max_error: with ``distance_frames > 1``: a moved start whose reprojection error in
+            frame 0 exceeds this fraction of the person's image height (the start's check,
+            ``init_search.max_error``) is given up for frame 0's own distance, a warning says
+            so (the detector's frame-0 pose then fits only at its own depth).
 
     Raises:
         InitialisationError: MediaPipe finds no person.
@@ -703,6 +708,7 @@ def keypoint_init(
     pl = kp.rows(f, f + 1).placed(cam0, neutral, scale="bones", fill=None)
     joints = pl.joints3d[0]
     distance_source = f"frame {f}"
+    shift = None  # the start's move along the ray (world, cam0's frame), to undo it
     if distance_frames > 1:  # the median depth of the first frames' placed pelvis
         det = np.flatnonzero(kp.detected[: int(distance_frames)])
         pls = world_from_mediapipe(
@@ -714,7 +720,8 @@ def keypoint_init(
         z0 = float(cam0.depth(torch.as_tensor(joints[0])))
         if len(z) and z0 > 0:
             C = cam0.center.numpy()
-            joints = joints + (joints[0] - C) * (float(np.median(z)) / z0 - 1.0)
+            shift = (joints[0] - C) * (float(np.median(z)) / z0 - 1.0)
+            joints = joints + shift
             distance_source = (
                 f"median of {len(z)} frames ({float(np.median(z)):.2f} m deep; frame {f}'s "
                 f"{z0:.2f} m)"
@@ -794,29 +801,47 @@ def keypoint_init(
             pitch_source += ", clamped to init_search.pitch_range_deg"
         M = _pitch_matrix(torch.tensor([p], dtype=torch.float64))[0].numpy()
         joints = C + (joints - C) @ M
+        if shift is not None:
+            shift = shift @ M
         cam = replace_pitch(cam0, math.degrees(p))
     body0, _, _ = fit(neutral)
     body = BodyModel(body0.bones, body0.spine_segments, body0.limbs, torch.float64)
-    theta0 = rigid_initial_guess(body, joints)
-    goals = torch.as_tensor(joints, dtype=torch.float64)[None]
     idx = body.standard_index
-    res = solve(
-        lambda th: body.points_and_jacobian(th, idx),
-        lambda th: body.points(th)[:, idx],
-        goals, theta0, body.lower, body.upper, IKConfig(method="lm", max_iter=100, tol=1e-4),
-    )  # fmt: skip
-    fitted = body.points(res.theta)[0, idx].detach().numpy()
-    uv = cam.project(torch.as_tensor(fitted)).numpy()
     side = list(LR_SWAP) if turned else list(range(len(STANDARD_JOINTS)))  # as the start reads them
     conf, det_uv = kp.confidence[f][side], kp.uv[f][side]
     ok = (conf >= 0.5) & np.isfinite(det_uv).all(-1)
     if not ok.any():
         ok = np.isfinite(det_uv).all(-1)
-    err = np.linalg.norm(uv - det_uv, axis=-1)
-    rep = float(np.sum(err[ok] * conf[ok]) / max(np.sum(conf[ok]), 1e-9))
+
+    def posed(goal_joints):
+        """The body's IK fit to ``goal_joints`` and its reprojection error in frame ``f``."""
+        theta0 = rigid_initial_guess(body, goal_joints)
+        goals = torch.as_tensor(goal_joints, dtype=torch.float64)[None]
+        res = solve(
+            lambda th: body.points_and_jacobian(th, idx),
+            lambda th: body.points(th)[:, idx],
+            goals, theta0, body.lower, body.upper, IKConfig(method="lm", max_iter=100, tol=1e-4),
+        )  # fmt: skip
+        fitted = body.points(res.theta)[0, idx].detach().numpy()
+        uv = cam.project(torch.as_tensor(fitted)).numpy()
+        err = np.linalg.norm(uv - det_uv, axis=-1)
+        return res, fitted, float(np.sum(err[ok] * conf[ok]) / max(np.sum(conf[ok]), 1e-9))
+
     lm = kp.landmarks_px[f, :, :2]
     vis = kp.visibility[f] >= 0.5
     ys = lm[vis, 1] if vis.sum() >= 2 else lm[:, 1]
+    height_px = float(np.nanmax(ys) - np.nanmin(ys))
+    res, fitted, rep = posed(joints)
+    if shift is not None and max_error is not None and rep > float(max_error) * height_px:
+        res0, fitted0, rep0 = posed(joints - shift)
+        log.warning(
+            "initialisation: at the first frames' median distance the start reprojects %.1f px "
+            "(%.2f of the person's height, above init_search.max_error=%g): frame %d's own "
+            "distance kept (%.1f px); init_search.distance_frames=%d",
+            rep, rep / max(height_px, 1e-9), float(max_error), f, rep0, int(distance_frames),
+        )  # fmt: skip
+        distance_source = f"frame {f} (the median of the first frames does not fit it)"
+        res, fitted, rep = res0, fitted0, rep0
     p = fitted[STANDARD_JOINTS.index("pelvis")]
     left = fitted[STANDARD_JOINTS.index("l_shoulder")] - fitted[STANDARD_JOINTS.index("r_shoulder")]
     yaw = math.atan2(-left[0], left[1]) + math.pi / 2  # body +x is "left" turned by -90 deg
@@ -826,7 +851,7 @@ def keypoint_init(
         method="keypoints",
         posture="detected",
         reprojection_px=rep,
-        height_px=float(np.nanmax(ys) - np.nanmin(ys)),
+        height_px=height_px,
         pitch_deg=float(cam_pitch_deg(cam)),
         yaw_deg=math.degrees(math.atan2(math.sin(yaw), math.cos(yaw))),
         distance_m=float(p[1]),
@@ -1030,7 +1055,7 @@ def initialise(
                 proportion_frames=cfg.proportion_frames, pitch_frames=cfg.pitch_frames,
                 pitch_range_deg=cfg.pitch_range_deg, pitch_from=cfg.pitch_from,
                 facing=cfg.facing, shoulder_width=cfg.shoulder_width,
-                distance_frames=cfg.distance_frames,
+                distance_frames=cfg.distance_frames, max_error=cfg.max_error,
             )  # fmt: skip
         else:
             if background is None:
