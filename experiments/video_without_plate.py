@@ -14,7 +14,9 @@ size as ``subject.height`` (the height whose anthropometric torso, shoulder and 
 sum to the ground truth's: a diagnostic of the size-distance trade-off); ``_accurate`` adds
 ``+preset=accurate`` (MediaPipe keypoints as a likelihood term while tracking), also to the
 normal run (``normal_accurate``); ``_smoothed`` adds the session smoother (``smoother=sequence``); ``_pitchN`` finds the camera
-pitch from the median trunk of the first N frames (``init_search.pitch_frames=N``);
+pitch from the median trunk of the first N frames (``init_search.pitch_frames=N``); ``_distN`` the
+start's distance from the median placed pelvis depth of the first N frames
+(``init_search.distance_frames=N``);
 ``_camheight`` gives the camera's true height (``camera.height``, as a user who measured it
 would), ``_floor`` that and the start's pitch from the floor (``init_search.pitch_from=floor``). The tracker's world differs from the ground truth's, so every run is scored
 in its own camera frame (the tracker's camera from ``metrics.json`` ``init.camera``, the true
@@ -139,6 +141,8 @@ def overrides(
     for e in extra:  # pitchN: the start's pitch from the median trunk of the first N frames
         if e.startswith("pitch") and e[5:].isdigit():
             ov.append(f"init_search.pitch_frames={int(e[5:])}")
+        if e.startswith("dist") and e[4:].isdigit():  # distN: its distance from N frames
+            ov.append(f"init_search.distance_frames={int(e[4:])}")
     return ov
 
 
