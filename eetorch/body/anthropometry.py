@@ -46,6 +46,7 @@ from eetorch.joints import STANDARD_JOINTS
 __all__ = [
     "DEFAULT_HEIGHT",
     "POSTURES",
+    "SHOULDER_WIDTH_RANGE",
     "WINTER_FRACTIONS",
     "leg_points",
     "posture_joints",
@@ -67,6 +68,9 @@ WINTER_FRACTIONS: dict[str, float] = {
 """Segment lengths and landmark heights as fractions of body height (Winter, Fig. 4.1)."""
 
 DEFAULT_HEIGHT = 1.70
+
+SHOULDER_WIDTH_RANGE = (0.1, 0.4)
+"""The shoulder widths :func:`posture_joints` takes, as fractions of the height."""
 """Default body height in metres: about the mean of adult men (~1.77 m) and women (~1.64 m)
 in Europe and North America (NCD Risk Factor Collaboration, "A century of trends in adult
 human height", eLife 5:e13410, 2016)."""
@@ -109,9 +113,10 @@ def posture_joints(
     H = _check_height(height)
     f = WINTER_FRACTIONS
     sw = f["shoulder_width"] if shoulder_width is None else float(shoulder_width)
-    if not (math.isfinite(sw) and 0.1 <= sw <= 0.4):
+    lo, hi = SHOULDER_WIDTH_RANGE
+    if not (math.isfinite(sw) and lo <= sw <= hi):
         raise ConfigError(
-            f"shoulder_width must be a fraction of the height in [0.1, 0.4], got {sw}"
+            f"shoulder_width must be a fraction of the height in [{lo}, {hi}], got {sw}"
         )
     half = 0.5 * sw * H
     zs = f["shoulder"] * H

@@ -160,13 +160,8 @@ class RootFollower:
                 self.latched_at = t
             else:
                 return self.initial.copy()
-        now = X[-1]
-        if len(X) >= 3:  # the line through the recent detections, at frame t
-            dt = np.array([s - t for s, _ in self._recent], dtype=np.float64)
-            A = np.stack([np.ones_like(dt), dt], axis=1)
-            now = np.linalg.lstsq(A, X, rcond=None)[0][0]
         a = min(1.0, (t - self.latched_at + 1) / float(self.cfg.ramp))
-        self._last = (1.0 - a) * self.initial + a * now
+        self._last = (1.0 - a) * self.initial + a * self._now(t, X)
         return self._last.copy()
 
     def _now(self, t: int, X: np.ndarray) -> np.ndarray:

@@ -150,6 +150,12 @@ class FitConfig:
     def __post_init__(self) -> None:
         object.__setattr__(self, "mirror_depth", mirror_depth_mode(self.mirror_depth))
 
+    @property
+    def reflects(self) -> bool:
+        """Whether an exchanged reading may be reflected in depth (``mirror_depth`` true or
+        both): the hypotheses then carry their reading, ``Frame.extra["lr_mirror"]``."""
+        return self.mirror_depth != "false"
+
 
 def previous_detections(keypoints, t: int, dtype=torch.float64, device=None) -> Tensor | None:
     """The detections ``(10, 2)`` of frame ``t - 1`` (NaN where not confident), for the
@@ -278,7 +284,7 @@ class FitTracker:
         swap = torch.tensor(swaps * (2 if two else 1), device=b.device)
         mir = torch.tensor(mirrors * (2 if two else 1), device=b.device)
         extra = {"gate_at": gate_at, "lr_swap": swap, "calibrated": cal}
-        if cfg.mirror_depth != "false":
+        if cfg.reflects:
             extra["lr_mirror"] = mir
         if fk is not None and self._track_gate:  # the detector's previous frame (track gate)
             extra["previous_uv"] = previous_detections(self.keypoints, t, b.dtype, b.device)
@@ -298,7 +304,7 @@ class FitTracker:
                 c = cal[k].expand(flipped.shape[0])
                 m = mir[k].expand(flipped.shape[0])
                 fr.extra["lr_swap"], fr.extra["calibrated"] = s, c
-                if cfg.mirror_depth != "false":
+                if cfg.reflects:
                     fr.extra["lr_mirror"] = m
                 sub = SolverConfig(**{**cfg.solver.__dict__, "iterations": cfg.flip_iterations})
                 r2 = solve(self.terms, b, flipped, fr, sub)
@@ -309,7 +315,7 @@ class FitTracker:
         sw, rd, mi = torch.cat(swapped), torch.cat(readings), torch.cat(reflected)
         if any(not getattr(term, "least_squares", True) for term in self.terms):
             fr.extra["lr_swap"], fr.extra["calibrated"] = sw, rd
-            if cfg.mirror_depth != "false":
+            if cfg.reflects:
                 fr.extra["lr_mirror"] = mi
             energy = energy_of(self.terms, Kinematics(b, theta, jacobian=False), fr)
         if cfg.switch_margin > 0:  # hysteresis: the other left/right reading must win clearly
@@ -431,14 +437,14 @@ class FitTracker:
         for start, gate in zip(starts, gated):
             at = self.camera.project(b.points(start)[:, self._std])[0] if gate else None
             fr.extra.update(gate_at=at, lr_swap=s, calibrated=c)
-            if cfg.mirror_depth != "false":
+            if cfg.reflects:
                 fr.extra["lr_mirror"] = m
             r = solve(evidence, b, start.expand(len(s), -1), fr, sub)
             thetas.append(r.theta), ss.append(s), cs.append(c), ms.append(m)
         theta, sw, rd, mi = torch.cat(thetas), torch.cat(ss), torch.cat(cs), torch.cat(ms)
         terms = self.terms if cfg.recover_prior else evidence
         fr.extra.update(gate_at=None, lr_swap=sw, calibrated=rd)
-        if cfg.mirror_depth != "false":
+        if cfg.reflects:
             fr.extra["lr_mirror"] = mi
         witness = self.witness is not None and frame is not None
         if witness:  # the image, a third witness: in this choice only

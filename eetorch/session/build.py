@@ -221,7 +221,7 @@ def run_smoother(
     terms = [t for t in terms if t.name != "prior"]
     swaps = torch.tensor(getattr(engine, "swapped", [False] * n)[:n], device=body.device)
     mirrors = getattr(engine, "mirrored", None)  # per frame: the 3-D read reflected in depth
-    reflects = getattr(getattr(engine, "config", None), "mirror_depth", "false") != "false"
+    reflects = getattr(getattr(engine, "config", None), "reflects", False)
     mirrors = torch.tensor(mirrors[:n], device=body.device) if reflects and mirrors else None
     cal = getattr(engine, "calibrated", None)  # per frame: the 3-D directions' reading chosen
     cal = None if cal is None else torch.tensor(cal[:n], device=body.device)

@@ -50,7 +50,13 @@ import cv2
 import numpy as np
 import torch
 
-from eetorch.body.anthropometry import POSTURES, bone_lengths, leg_points, posture_joints
+from eetorch.body.anthropometry import (
+    POSTURES,
+    SHOULDER_WIDTH_RANGE,
+    bone_lengths,
+    leg_points,
+    posture_joints,
+)
 from eetorch.camera import Camera, intrinsics_from_hfov, scene_camera
 from eetorch.errors import ConfigError, InputError
 from eetorch.joints import LR_SWAP, STANDARD_JOINTS
@@ -169,13 +175,13 @@ class InitConfig:
             raise ConfigError(
                 f"init_search.facing must be one of {', '.join(FACINGS)}, got {self.facing!r}"
             )
-        sw = self.shoulder_width
+        sw, (lo, hi) = self.shoulder_width, SHOULDER_WIDTH_RANGE
         if sw is not None and not (
-            isinstance(sw, (int, float)) and not isinstance(sw, bool) and 0.1 <= sw <= 0.4
+            isinstance(sw, (int, float)) and not isinstance(sw, bool) and lo <= sw <= hi
         ):
             raise ConfigError(
                 f"init_search.shoulder_width={sw} is invalid: a fraction of the height in "
-                "[0.1, 0.4], or null (Winter's 0.259)"
+                f"[{lo}, {hi}], or null (Winter's 0.259)"
             )
         lo, hi = self.pitch_range_deg
         if not (-89.0 < lo <= hi < 89.0):
@@ -707,15 +713,25 @@ def keypoint_init(
     cam0 = replace_pitch(camera, 0.0 if pitch_deg is None else float(pitch_deg))
     pl = kp.rows(f, f + 1).placed(cam0, neutral, scale="bones", fill=None)
     joints = pl.joints3d[0]
+    first: dict[str, np.ndarray] = {}
+
+    def first_placed(k: int) -> np.ndarray:
+        """``(m, 10, 3)``: the detected frames among the first ``k``, each placed as frame
+        ``f`` is (in ``cam0``, at the known bone lengths); all ``n`` placed once, for the
+        distance and the pitch alike (each frame's placement is its own)."""
+        if not first:
+            det = np.flatnonzero(kp.detected)
+            first["det"] = det
+            first["J"] = world_from_mediapipe(
+                kp.landmarks_world[det], kp.landmarks_px[det, :, :2], kp.visibility[det], cam0,
+                neutral, scale="bones", fill=None,
+            ).joints3d  # fmt: skip
+        return first["J"][first["det"] < int(k)]
+
     distance_source = f"frame {f}"
     shift = None  # the start's move along the ray (world, cam0's frame), to undo it
     if distance_frames > 1:  # the median depth of the first frames' placed pelvis
-        det = np.flatnonzero(kp.detected[: int(distance_frames)])
-        pls = world_from_mediapipe(
-            kp.landmarks_world[det], kp.landmarks_px[det, :, :2], kp.visibility[det], cam0,
-            neutral, scale="bones", fill=None,
-        )  # fmt: skip
-        z = cam0.depth(torch.as_tensor(pls.joints3d[:, 0])).numpy()
+        z = cam0.depth(torch.as_tensor(first_placed(distance_frames)[:, 0])).numpy()
         z = z[np.isfinite(z) & (z > 0)]
         z0 = float(cam0.depth(torch.as_tensor(joints[0])))
         if len(z) and z0 > 0:
@@ -774,12 +790,7 @@ def keypoint_init(
         p = math.atan2(up[1], up[2]) if floor is None else floor
         # the median over the first frames, each placed as frame f
         if pitch_frames > 1 and floor is None:
-            det = np.flatnonzero(kp.detected[: int(pitch_frames)])
-            pls = world_from_mediapipe(
-                kp.landmarks_world[det], kp.landmarks_px[det, :, :2], kp.visibility[det], cam0,
-                neutral, scale="bones", fill=None,
-            )  # fmt: skip
-            J = pls.joints3d
+            J = first_placed(pitch_frames)
             if facing == "camera":
                 J = face_the_camera(J, C)[0]
             u = J[:, STANDARD_JOINTS.index("neck")] - J[:, 0]
